@@ -1,0 +1,32 @@
+"""halfquad_gym: the Quanser Aero half-quadrotor as a Gymnasium environment.
+
+``import halfquad_gym`` registers ``HalfQuadYaw-v0``; ``gym.make("halfquad_gym:HalfQuadYaw-v0")``
+works without the import.
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from . import model
+from .params import PROFILES, AeroParams
+
+__version__ = "0.1.0"
+__all__ = ["AeroParams", "PROFILES", "model", "register_envs", "ENV_ID", "__version__"]
+
+ENV_ID = "HalfQuadYaw-v0"
+
+
+def register_envs() -> None:
+    """Register ``HalfQuadYaw-v0`` with Gymnasium (idempotent)."""
+    if ENV_ID in registry:
+        return
+    register(
+        id=ENV_ID,
+        entry_point="halfquad_gym.env:HalfQuadYawEnv",
+        vector_entry_point="halfquad_gym.vector:HalfQuadYawVectorEnv",
+        max_episode_steps=1000,
+    )
+
+
+register_envs()

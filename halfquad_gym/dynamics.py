@@ -1,0 +1,591 @@
+"""The true plant: every piece of physics in the project lives in this module.
+
+One control period of the half-quadrotor yaw axis, with the voltage held (zero-order
+hold, like the DAC), for a batch of plants at once::
+
+    u_cmd --saturation--> u --dead zone, roll-off--> u_e --first-order lag--> v
+    Jy psi'' = -2 Kyp v - Dy psi' - T_f(psi', v)
+
+``T_f`` is Coulomb friction ``Fc sign(psi')`` while the yaw moves, and static friction
+while it is at rest: the yaw stays stuck while the motor torque ``|2 Kyp v|`` does not
+exceed ``Fs``, and breaks away when it does.
+
+Between friction events the system is linear with a constant input, so it is solved
+in closed form (sums of exponentials, written with the numerically stable
+``phi`` functions ``phi1(z) = (e^z - 1)/z`` and ``phi2(z) = (e^z - 1 - z)/z^2``); no
+Euler steps.  The events themselves are located exactly:
+
+* a moving yaw stops where ``psi'(t) = 0``.  ``psi'(t)`` is a constant plus two
+  exponentials, so it has at most one extremum, which is found in closed form; the
+  first root is then bracketed and polished by safeguarded Newton to machine
+  precision.  At the stop the yaw sticks if ``|2 Kyp v| <= Fs``, else reverses.
+* a stuck yaw breaks away where the lagged voltage crosses ``Fs / |2 Kyp|``, found
+  in closed form.
+
+All functions accept either Python floats (one plant; the fast path of the single
+environment) or 1-D numpy arrays (a batch of plants, the vector environment), with
+the same code.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from .params import AeroParams, validate_dt
+
+__all__ = [
+    "PlantState",
+    "Plant",
+    "plant_coefficients",
+    "step",
+    "saturate",
+    "thrust_voltage",
+    "rest_state",
+    "MAX_SEGMENTS",
+]
+
+#: Upper bound on friction events (stop, stick, breakaway, reversal) in one period.
+MAX_SEGMENTS = 64
+
+ArrayLike = float | np.ndarray
+
+
+class PlantState(NamedTuple):
+    """True state of one plant (floats) or of a batch (1-D arrays).
+
+    Attributes
+    ----------
+    psi : float or ndarray
+        Yaw angle, rad.
+    omega : float or ndarray
+        Yaw rate, rad/s.  Exactly 0.0 means "at rest" (static friction acts).
+    thrust : float or ndarray
+        Effective (lagged) thrust voltage ``v``, V.  Equals the applied voltage when
+        there is no thrust lag.
+    """
+
+    psi: ArrayLike
+    omega: ArrayLike
+    thrust: ArrayLike
+
+
+def rest_state(psi0: ArrayLike = 0.0) -> PlantState:
+    """A plant at rest at yaw ``psi0`` (rad), motors off."""
+    if isinstance(psi0, np.ndarray):
+        z = np.zeros_like(psi0, dtype=float)
+        return PlantState(psi0.astype(float), z, z.copy())
+    return PlantState(float(psi0), 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Plant:
+    """Per-plant coefficients for one control period ``dt`` (floats or 1-D arrays).
+
+    Build with :func:`plant_coefficients`; never by hand.
+    """
+
+    dt: float
+    a: ArrayLike  # Dy / Jy, 1/s
+    b: ArrayLike  # -2 Kyp / Jy, rad/s^2 per V
+    lam: ArrayLike  # 1 / thrust_lag, 1/s (unused where has_lag is False)
+    fc: ArrayLike  # Coulomb friction / Jy, rad/s^2
+    fs: ArrayLike  # static friction / Jy, rad/s^2
+    vmax: ArrayLike  # voltage limit, V
+    deadzone: ArrayLike  # V
+    rolloff: ArrayLike  # V (0 = linear thrust)
+    has_lag: ArrayLike  # bool
+    # full-period coefficients of the closed-form solution
+    ea: ArrayLike  # exp(-a dt)
+    Ea: ArrayLike  # int_0^dt exp(-a s) ds
+    Fa: ArrayLike  # int_0^dt Ea(s) ds
+    el: ArrayLike  # exp(-lam dt)
+    Gb: ArrayLike  # b * G(dt)
+    Hb: ArrayLike  # b * H(dt)
+    # Python-level flags that select code paths
+    frictionless: bool
+    any_lag: bool
+    all_lag: bool
+    any_deadzone: bool
+    any_rolloff: bool
+
+    @property
+    def n(self) -> int:
+        """Number of plants (1 for the float form)."""
+        return int(np.size(self.a))
+
+
+# ---------------------------------------------------------------------------
+# Two backends for the same formulas: numpy for batches, math for one plant
+# ---------------------------------------------------------------------------
+
+
+class _ScalarOps:
+    """The subset of numpy used below, on Python floats (one plant, no array overhead)."""
+
+    inf = math.inf
+    exp = staticmethod(math.exp)
+    expm1 = staticmethod(math.expm1)
+    log = staticmethod(math.log)
+    log1p = staticmethod(math.log1p)
+    abs = staticmethod(abs)
+    minimum = staticmethod(min)
+    maximum = staticmethod(max)
+    isfinite = staticmethod(math.isfinite)
+
+    @staticmethod
+    def where(c, a, b):
+        return a if c else b
+
+    @staticmethod
+    def sign(x):
+        return float((x > 0.0) - (x < 0.0))
+
+    @staticmethod
+    def not_(x) -> bool:
+        return not x
+
+    @staticmethod
+    def any(x) -> bool:
+        return bool(x)
+
+    @staticmethod
+    def all(x) -> bool:
+        return bool(x)
+
+    @staticmethod
+    def clip(x, lo, hi):
+        return lo if x < lo else (hi if x > hi else x)
+
+    @staticmethod
+    def div(a, b):
+        return a / b if b != 0.0 else math.copysign(math.inf, a) if a != 0.0 else math.nan
+
+    @staticmethod
+    def asarray(x):
+        return float(x)
+
+
+class _ArrayOps:
+    """numpy, with the two helpers the scalar backend needs too."""
+
+    inf = np.inf
+    exp, expm1, log, log1p, abs = np.exp, np.expm1, np.log, np.log1p, np.abs
+    minimum, maximum, isfinite, where, sign, clip = np.minimum, np.maximum, np.isfinite, np.where, np.sign, np.clip
+    not_ = np.logical_not
+
+    @staticmethod
+    def any(x) -> bool:
+        return bool(np.any(x))
+
+    @staticmethod
+    def all(x) -> bool:
+        return bool(np.all(x))
+
+    @staticmethod
+    def div(a, b):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.divide(a, b)
+
+    @staticmethod
+    def asarray(x):
+        return np.asarray(x, dtype=float)
+
+
+# ---------------------------------------------------------------------------
+# Numerically stable building blocks (``xp`` is one of the two backends)
+# ---------------------------------------------------------------------------
+
+
+def _phi1(z, xp=_ArrayOps):
+    """(e^z - 1)/z, with its limit 1 at z = 0."""
+    if xp is _ScalarOps:  # same formula, only the branch that is needed
+        return 1.0 + z / 2.0 + z * z / 6.0 if abs(z) < 1e-5 else math.expm1(z) / z
+    z = xp.asarray(z)
+    small = xp.abs(z) < 1e-5
+    zs = xp.where(small, 1.0, z)
+    return xp.where(small, 1.0 + z / 2.0 + z * z / 6.0, xp.expm1(zs) / zs)
+
+
+def _phi2(z, xp=_ArrayOps):
+    """(e^z - 1 - z)/z^2, with its limit 1/2 at z = 0."""
+    z = xp.asarray(z)
+    small = xp.abs(z) < 1e-2
+    if xp is _ScalarOps and not small:
+        return (math.expm1(z) - z) / (z * z)
+    zs = xp.where(small, 1.0, z)
+    series = 0.5 + z / 6.0 + z**2 / 24.0 + z**3 / 120.0 + z**4 / 720.0 + z**5 / 5040.0
+    return xp.where(small, series, (xp.expm1(zs) - zs) / (zs * zs))
+
+
+def _E(k, t, xp=_ArrayOps):
+    """int_0^t exp(-k s) ds."""
+    return t * _phi1(-k * t, xp)
+
+
+def _F(k, t, xp=_ArrayOps):
+    """int_0^t int_0^s exp(-k r) dr ds."""
+    return t * t * _phi2(-k * t, xp)
+
+
+def _G(a, lam, t, xp=_ArrayOps):
+    """int_0^t exp(-a (t - s)) exp(-lam s) ds (response of the rate to the lag mode)."""
+    lo = xp.minimum(a, lam)
+    gap = xp.abs(a - lam)
+    return xp.exp(-lo * t) * t * _phi1(-gap * t, xp)
+
+
+def _H(a, lam, t, xp=_ArrayOps):
+    """int_0^t G(s) ds = (E(lam, t) - E(a, t)) / (a - lam), stable for a ~ lam."""
+    gap = a - lam
+    near = xp.abs(gap * t) < 1e-5
+    if xp is _ScalarOps and not near:
+        return (_E(lam, t, xp) - _E(a, t, xp)) / gap
+    gs = xp.where(near, 1.0, gap)
+    direct = (_E(lam, t, xp) - _E(a, t, xp)) / gs
+    zbar = -0.5 * (a + lam) * t
+    # symmetric in (a, lam): the midpoint expansion is second-order accurate
+    mid = t * t * (_phi1(zbar, xp) - _phi2(zbar, xp))
+    return xp.where(near, mid, direct)
+
+
+def _scalar_or_array(values: dict, batched: bool) -> dict:
+    if batched:
+        return {k: np.asarray(v, dtype=float) for k, v in values.items()}
+    return {k: float(np.asarray(v).reshape(-1)[0]) for k, v in values.items()}
+
+
+def plant_coefficients(params: AeroParams | Sequence[AeroParams], dt: float) -> Plant:
+    """Coefficients of one plant (float form) or a batch (array form) for period ``dt``.
+
+    Parameters
+    ----------
+    params : AeroParams or sequence of AeroParams
+        One plant, or one per batch member.
+    dt : float
+        Control period, s, in :data:`halfquad_gym.params.DT_RANGE`.
+
+    Returns
+    -------
+    Plant
+    """
+    dt = validate_dt(dt)
+    batched = not isinstance(params, AeroParams)
+    plist = list(params) if batched else [params]
+    if not plist:
+        raise ValueError("plant_coefficients needs at least one AeroParams")
+    for p in plist:
+        if not isinstance(p, AeroParams):
+            raise TypeError(f"expected AeroParams, got {type(p).__name__}")
+
+    def col(fn):
+        return np.array([fn(p) for p in plist], dtype=float)
+
+    a = col(lambda p: p.Dy / p.Jy)
+    b = col(lambda p: -2.0 * p.Kyp / p.Jy)
+    has_lag = col(lambda p: p.thrust_lag > 0.0) > 0.5
+    lag = col(lambda p: p.thrust_lag)
+    # placeholder rate where there is no lag (its terms are multiplied by zero)
+    lam = np.where(has_lag, 1.0 / np.where(has_lag, lag, 1.0), 1.0)
+    fc = col(lambda p: p.coulomb_friction / p.Jy)
+    fs = col(lambda p: p.static_friction / p.Jy)
+    values = dict(
+        a=a,
+        b=b,
+        lam=lam,
+        fc=fc,
+        fs=fs,
+        vmax=col(lambda p: p.voltage_limit),
+        deadzone=col(lambda p: p.voltage_deadzone),
+        rolloff=col(lambda p: p.thrust_rolloff),
+        ea=np.exp(-a * dt),
+        Ea=_E(a, dt),
+        Fa=_F(a, dt),
+        el=np.where(has_lag, np.exp(-lam * dt), 0.0),
+        Gb=np.where(has_lag, b * _G(a, lam, dt), 0.0),
+        Hb=np.where(has_lag, b * _H(a, lam, dt), 0.0),
+    )
+    coeffs = _scalar_or_array(values, batched)
+    return Plant(
+        dt=dt,
+        has_lag=has_lag.copy() if batched else bool(has_lag[0]),
+        frictionless=bool(np.all(fs == 0.0)),
+        any_lag=bool(has_lag.any()),
+        all_lag=bool(has_lag.all()),
+        any_deadzone=bool(np.any(values["deadzone"] > 0.0)),
+        any_rolloff=bool(np.any(values["rolloff"] > 0.0)),
+        **coeffs,
+    )
+
+
+# ---------------------------------------------------------------------------
+# Float/array generic helpers for the fast path
+# ---------------------------------------------------------------------------
+
+
+def _sign(x):
+    if isinstance(x, np.ndarray):
+        return np.sign(x)
+    return float((x > 0.0) - (x < 0.0))
+
+
+def saturate(u: ArrayLike, limit: ArrayLike) -> ArrayLike:
+    """Clip a voltage ``u`` to ``[-limit, limit]`` (V), floats or arrays."""
+    if isinstance(u, np.ndarray) or isinstance(limit, np.ndarray):
+        return np.clip(u, -limit, limit)
+    return limit if u > limit else (-limit if u < -limit else u)
+
+
+def _deadzone(u, width):
+    if isinstance(u, np.ndarray) or isinstance(width, np.ndarray):
+        return np.sign(u) * np.maximum(np.abs(u) - width, 0.0)
+    m = abs(u) - width
+    return 0.0 if m <= 0.0 else (m if u > 0 else -m)
+
+
+def _rolloff(u, v0):
+    """``v0 tanh(u / v0)``: thrust gain falling off at high voltage (identity where v0 = 0)."""
+    if isinstance(u, np.ndarray) or isinstance(v0, np.ndarray):
+        v0 = np.asarray(v0, dtype=float)
+        safe = np.where(v0 > 0.0, v0, 1.0)
+        return np.where(v0 > 0.0, safe * np.tanh(u / safe), u)
+    return v0 * math.tanh(u / v0) if v0 > 0.0 else u
+
+
+def thrust_voltage(plant: Plant, u: ArrayLike) -> ArrayLike:
+    """Effective thrust voltage for an applied (saturated) voltage ``u``: dead zone, then roll-off."""
+    if plant.any_deadzone:
+        u = _deadzone(u, plant.deadzone)
+    if plant.any_rolloff:
+        u = _rolloff(u, plant.rolloff)
+    return u
+
+
+# ---------------------------------------------------------------------------
+# One period
+# ---------------------------------------------------------------------------
+
+
+def step(plant: Plant, state: PlantState, u_cmd: ArrayLike) -> tuple[PlantState, ArrayLike]:
+    """Advance every plant by one control period with the voltage held.
+
+    Parameters
+    ----------
+    plant : Plant
+        Coefficients from :func:`plant_coefficients` (float or array form).
+    state : PlantState
+        State at the start of the period (same form as ``plant``).
+    u_cmd : float or ndarray
+        Commanded voltage, V, held over the period.  Must be finite; the caller
+        validates user input.
+
+    Returns
+    -------
+    state : PlantState
+        State at the end of the period.
+    u : float or ndarray
+        Voltage actually applied after saturation, V.
+    """
+    psi, w, v = state
+    u = saturate(u_cmd, plant.vmax)
+    ue = thrust_voltage(plant, u)
+    if not plant.any_lag:
+        v = ue
+    elif not plant.all_lag:
+        v = np.where(plant.has_lag, v, ue)
+    d = v - ue
+
+    if plant.frictionless:
+        acc = plant.b * ue
+        new = PlantState(
+            psi + plant.Ea * w + plant.Fa * acc + plant.Hb * d,
+            plant.ea * w + plant.Ea * acc + plant.Gb * d,
+            ue + plant.el * d,
+        )
+        return new, u
+
+    s = _sign(w)
+    fcs = plant.fc * s
+    acc = plant.b * ue - fcs
+    w_T = plant.ea * w + plant.Ea * acc + plant.Gb * d
+    v_T = ue + plant.el * d
+    psi_T = psi + plant.Ea * w + plant.Fa * acc + plant.Hb * d
+    # No event in the period if the yaw keeps its direction at both ends and the rate
+    # has no interior minimum (towards zero) in between: the rate's derivative
+    # w' = -a w + b v - Fc s changes sign at most once.  A yaw at rest stays at rest
+    # if the thrust stays inside the breakaway band; the lagged voltage moves
+    # monotonically from v to ue, so checking both ends suffices.
+    if not isinstance(w, np.ndarray):
+        if s * w > 0.0 and s * w_T > 0.0:
+            if not plant.any_lag or not (
+                s * (plant.b * v - plant.a * w - fcs) < 0.0 and s * (plant.b * v_T - plant.a * w_T - fcs) > 0.0
+            ):
+                return PlantState(psi_T, w_T, v_T), u
+        elif w == 0.0 and abs(plant.b * ue) <= plant.fs and abs(plant.b * v) <= plant.fs:
+            return PlantState(psi, 0.0, v_T), u
+        return PlantState(*_advance_with_events(_subset(plant, None), psi, w, v, ue, _ScalarOps)), u
+
+    ok = (s * w > 0.0) & (s * w_T > 0.0)
+    if plant.any_lag:
+        dw0 = plant.b * v - plant.a * w - fcs
+        dwT = plant.b * v_T - plant.a * w_T - fcs
+        ok &= ~((s * dw0 < 0.0) & (s * dwT > 0.0))
+    held = (w == 0.0) & (np.abs(plant.b * ue) <= plant.fs) & (np.abs(plant.b * v) <= plant.fs)
+    if held.any():
+        psi_T = np.where(held, psi, psi_T)
+        w_T = np.where(held, 0.0, w_T)
+        ok |= held
+    if ok.all():
+        return PlantState(psi_T, w_T, v_T), u
+
+    idx = np.flatnonzero(~ok)
+    p, ww, vv = _advance_with_events(_subset(plant, idx), psi[idx], w[idx], v[idx], ue[idx], _ArrayOps)
+    psi_T[idx], w_T[idx], v_T[idx] = p, ww, vv
+    return PlantState(psi_T, w_T, v_T), u
+
+
+class _Sub(NamedTuple):
+    dt: float
+    a: ArrayLike
+    b: ArrayLike
+    lam: ArrayLike
+    fc: ArrayLike
+    fs: ArrayLike
+    has_lag: ArrayLike
+
+
+def _subset(plant: Plant, idx) -> _Sub:
+    if idx is None:  # one plant, float form
+        return _Sub(plant.dt, plant.a, plant.b, plant.lam, plant.fc, plant.fs, bool(plant.has_lag))
+    return _Sub(
+        plant.dt,
+        plant.a[idx],
+        plant.b[idx],
+        plant.lam[idx],
+        plant.fc[idx],
+        plant.fs[idx],
+        np.asarray(plant.has_lag)[idx].astype(bool),
+    )
+
+
+def _propagate(P: _Sub, psi, w, v, ue, c, t, xp):
+    """Closed-form state after time ``t`` with constant input ``ue`` and friction accel ``c``."""
+    d = v - ue
+    acc = P.b * ue - c
+    Ea = _E(P.a, t, xp)
+    G = xp.where(P.has_lag, _G(P.a, P.lam, t, xp), 0.0)
+    H = xp.where(P.has_lag, _H(P.a, P.lam, t, xp), 0.0)
+    psi_t = psi + w * Ea + acc * _F(P.a, t, xp) + P.b * d * H
+    w_t = w * xp.exp(-P.a * t) + acc * Ea + P.b * d * G
+    v_t = ue + d * xp.where(P.has_lag, xp.exp(-P.lam * t), 0.0)
+    return psi_t, w_t, v_t
+
+
+def _rate(P: _Sub, w, v, ue, c, t, xp):
+    """Yaw rate after time ``t`` and its time derivative (from the ODE); the rate part of
+    :func:`_propagate`, without the angle."""
+    d = v - ue
+    G = xp.where(P.has_lag, _G(P.a, P.lam, t, xp), 0.0)
+    w_t = w * xp.exp(-P.a * t) + (P.b * ue - c) * _E(P.a, t, xp) + P.b * d * G
+    v_t = ue + d * xp.where(P.has_lag, xp.exp(-P.lam * t), 0.0)
+    return w_t, -P.a * w_t + P.b * v_t - c
+
+
+def _extremum_time(P: _Sub, w, v, ue, c, xp):
+    """Time of the rate's single extremum, or +inf where it has none for t > 0.
+
+    ``w'(t) = w'(0) e^{-at} - b lam (v0 - u) G(t)``; its zero solves
+    ``e^{(a - lam) t} = 1 + (a - lam) R`` with ``R = w'(0) / (b lam (v0 - u))``.
+    """
+    dw0 = -P.a * w + P.b * v - c
+    den = P.b * P.lam * (v - ue)
+    valid = P.has_lag & (den != 0.0)
+    R = xp.where(valid, dw0 / xp.where(den == 0.0, 1.0, den), -1.0)
+    x = (P.a - P.lam) * R
+    valid = valid & (R > 0.0) & (x > -1.0)
+    xs = xp.where(valid, x, 0.0)
+    small = xp.abs(xs) < 1e-8
+    ratio = xp.where(small, 1.0 - xs / 2.0, xp.log1p(xs) / xp.where(small, 1.0, xs))
+    return xp.where(valid, R * ratio, xp.inf)
+
+
+def _stop_time(P: _Sub, s, w, v, ue, t_max, xp):
+    """First time in (0, t_max] at which a yaw moving in direction ``s`` stops (+inf if none)."""
+    c = P.fc * s
+    t_e = _extremum_time(P, w, v, ue, c, xp)
+    interior = (t_e > 0.0) & (t_e < t_max)
+    t_e = xp.where(interior, t_e, 0.0)
+    w_e, _ = _rate(P, w, v, ue, c, t_e, xp)
+    w_end, _ = _rate(P, w, v, ue, c, t_max, xp)
+    in_first = interior & (s * w_e <= 0.0)
+    in_second = xp.not_(in_first) & (s * w_end <= 0.0)
+    # A yaw that has just broken away starts at rest with s*w'(0) >= 0 and |v| growing,
+    # so s*w rises from 0: a zero "extremum" there is its minimum at t = 0 (rounding can
+    # put it a hair later), never a stop.
+    from_rest = (w == 0.0) & (s * (-P.a * w + P.b * v - c) <= 0.0)
+    found = (in_first | in_second) & xp.not_(from_rest)
+    if not xp.any(found):
+        return xp.where(found, 0.0, xp.inf)
+    lo = xp.where(in_first, 0.0, t_e)
+    hi = xp.where(in_first, t_e, t_max)
+    # safeguarded Newton on the monotone bracket [lo, hi]: s*w(lo) >= 0 >= s*w(hi)
+    x = hi
+    for _ in range(100):
+        f, fp = _rate(P, w, v, ue, c, x, xp)
+        f, fp = s * f, s * fp
+        lo = xp.where(f > 0.0, x, lo)
+        hi = xp.where(f > 0.0, hi, x)
+        xn = x - xp.div(f, fp)
+        bad = xp.not_(xp.isfinite(xn)) | (xn <= lo) | (xn >= hi)
+        xn = xp.where(bad, 0.5 * (lo + hi), xn)
+        step_small = xp.abs(xn - x) <= 4e-16 * t_max
+        done = step_small | (f == 0.0) | xp.not_(found)
+        x = xp.where(f == 0.0, x, xn)
+        if xp.all(done):
+            break
+    return xp.where(found, xp.clip(x, 0.0, t_max), xp.inf)
+
+
+def _breakaway_time(P: _Sub, v, ue, xp):
+    """Time at which a stuck yaw's lagged voltage first exceeds the breakaway level."""
+    vth = P.fs / xp.abs(P.b)
+    crosses = P.has_lag & (xp.abs(ue) > vth)
+    target = xp.sign(ue) * vth
+    den = xp.where(crosses, v - ue, 1.0)
+    ratio = xp.where(crosses, (target - ue) / xp.where(den == 0.0, 1.0, den), 1.0)
+    ok = crosses & (ratio > 0.0) & (ratio <= 1.0)
+    t = -xp.log(xp.where(ok, ratio, 1.0)) / P.lam
+    return xp.where(ok, t, xp.inf)
+
+
+def _advance_with_events(P: _Sub, psi, w, v, ue, xp):
+    """Advance plants across one period, segment by segment, event by event."""
+    t_rem = P.dt + 0.0 * psi
+    forced = 0.0 * psi  # direction imposed by a breakaway at the segment start
+    for _ in range(MAX_SEGMENTS):
+        active = t_rem > 0.0
+        if not xp.any(active):
+            return psi, w, v
+        at_rest = w == 0.0
+        drive = P.b * v
+        breaks = xp.where(xp.abs(drive) > P.fs, xp.sign(drive), 0.0)
+        s = xp.where(at_rest, xp.where(forced != 0.0, forced, breaks), xp.sign(w))
+        stuck = s == 0.0
+        t_b = xp.where(stuck, _breakaway_time(P, v, ue, xp), xp.inf)
+        t_s = xp.where(stuck, xp.inf, _stop_time(P, s, w, v, ue, t_rem, xp))
+        t_ev = xp.minimum(t_b, t_s)
+        hit = active & (t_ev <= t_rem)
+        seg = xp.where(active, xp.minimum(t_ev, t_rem), 0.0)
+        p1, w1, v1 = _propagate(P, psi, w, v, ue, P.fc * s, seg, xp)
+        psi = xp.where(stuck, psi, p1)
+        w = xp.where(stuck | hit, 0.0, w1)
+        v = v1
+        forced = xp.where(hit & stuck, xp.sign(P.b * ue), 0.0)
+        t_rem = xp.where(active & hit, t_rem - seg, 0.0)
+    raise RuntimeError(
+        f"more than {MAX_SEGMENTS} friction events in one period of {P.dt} s; check the friction and lag parameters"
+    )

@@ -1,0 +1,177 @@
+"""Scores of one step response against the lab's specifications.
+
+Definitions follow the lab guide and ``control.step_info``:
+
+* the final value ``y_f`` is the mean of the response over its last second;
+* overshoot is measured against the response's own final value,
+  ``PO = 100 (peak - y_f) / |y_f - r0|`` with the peak taken in the step's
+  direction, and 0 if the response never exceeds ``y_f``;
+* peak time is the time of that peak, from the step;
+* rise time is 10 % to 90 % of ``y_f - r0``; settling time the last time the
+  response is outside 2 % of ``|y_f - r0|`` around ``y_f``;
+* steady-state error is ``|r1 - y_f|``.
+
+So a response that stops beyond the setpoint without ever exceeding its own final
+value, like the guide's hardware run (48.3 deg for 45 deg), shows PO = 0 % and
+e_ss = 3.3 deg.  Angles go in as radians; results carry their units in their names.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+__all__ = ["Specs", "LAB_SPECS", "StepMetrics", "step_metrics"]
+
+
+@dataclass(frozen=True)
+class Specs:
+    """Bounds of the lab's closed-loop specifications (guide, section 3.2)."""
+
+    steady_state_error_deg: float = 2.0
+    peak_time_s: float = 2.0
+    overshoot_pct: float = 7.5
+    voltage_limit: float = 24.0
+    #: the guide accepts saturation "only for a short instant"
+    saturated_time_s: float = 0.5
+
+
+LAB_SPECS = Specs()
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Metrics of one step response, and their check against :class:`Specs`."""
+
+    peak_time_s: float
+    overshoot_pct: float
+    steady_state_error_deg: float
+    rise_time_s: float
+    settling_time_s: float
+    saturated_time_s: float
+    final_value_deg: float
+    peak_value_deg: float
+    iae: float
+    max_abs_voltage: float
+    specs: Specs = LAB_SPECS
+
+    @property
+    def checks(self) -> dict[str, bool]:
+        """Pass/fail of each spec by name."""
+        s = self.specs
+        return {
+            "e_ss": self.steady_state_error_deg <= s.steady_state_error_deg,
+            "t_p": self.peak_time_s <= s.peak_time_s,
+            "PO": self.overshoot_pct <= s.overshoot_pct,
+            "voltage": self.saturated_time_s <= s.saturated_time_s
+            and self.max_abs_voltage <= s.voltage_limit * (1 + 1e-9),
+        }
+
+    @property
+    def passed(self) -> bool:
+        """True when every spec is met."""
+        return all(self.checks.values())
+
+    def as_dict(self) -> dict[str, float | bool]:
+        """Flat record with the checks and ``passed`` (no ``specs``)."""
+        d = asdict(self)
+        d.pop("specs")
+        d.update({f"pass_{k}": v for k, v in self.checks.items()})
+        d["passed"] = self.passed
+        return d
+
+
+def _as_1d(name: str, x, n: int | None = None) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    if a.ndim != 1:
+        raise ValueError(f"{name} must be 1-D, got shape {a.shape}")
+    if n is not None and a.size != n:
+        raise ValueError(f"{name} must have the same length as t ({n}), got {a.size}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} contains NaN or inf")
+    return a
+
+
+def step_metrics(
+    t,
+    y,
+    r0: float,
+    r1: float,
+    u=None,
+    voltage_limit: float = 24.0,
+    specs: Specs = LAB_SPECS,
+    final_window: float = 1.0,
+) -> StepMetrics:
+    """Score one recorded step response.
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times, s, increasing; ``t[0]`` is the instant of the step.
+    y : array_like
+        Yaw at those times, rad.
+    r0, r1 : float
+        Setpoint before and after the step, rad.  ``r1 != r0``.
+    u : array_like, optional
+        Applied voltage, V, held from each sample to the next.
+    voltage_limit : float
+        Saturation level, V, for ``saturated_time_s``.
+    specs : Specs
+        Bounds to check against; the lab's by default.
+    final_window : float
+        Length of the tail, s, averaged for the final value.
+
+    Returns
+    -------
+    StepMetrics
+    """
+    t = _as_1d("t", t)
+    y = _as_1d("y", y, t.size)
+    if t.size < 3 or np.any(np.diff(t) <= 0):
+        raise ValueError("t must hold at least 3 strictly increasing times")
+    if not (math.isfinite(r0) and math.isfinite(r1)) or r0 == r1:
+        raise ValueError(f"r0 and r1 must be finite and differ, got r0={r0!r}, r1={r1!r}")
+    if not 0 < final_window < t[-1] - t[0]:
+        raise ValueError(f"final_window={final_window!r} s must be positive and shorter than the record")
+    direction = 1.0 if r1 > r0 else -1.0
+    tt = t - t[0]
+    tail = tt >= tt[-1] - final_window
+    yf = float(np.mean(y[tail]))
+    amp = yf - r0  # the response's own step
+    z = direction * (y - yf)  # > 0 beyond the final value
+    ipk = int(np.argmax(direction * y))
+    peak = float(y[ipk])
+    peak_time = float(tt[ipk])
+    if abs(amp) > 0.0 and direction * amp > 0.0:
+        overshoot = max(0.0, float(z[ipk]) / abs(amp) * 100.0)
+        frac = (y - r0) / amp
+        above10 = np.flatnonzero(frac >= 0.1)
+        above90 = np.flatnonzero(frac >= 0.9)
+        rise = float(tt[above90[0]] - tt[above10[0]]) if above90.size and above10.size else math.inf
+        outside = np.flatnonzero(np.abs(y - yf) > 0.02 * abs(amp))
+        settling = 0.0 if outside.size == 0 else float(tt[min(outside[-1] + 1, tt.size - 1)])
+    else:  # the response went the wrong way or not at all
+        overshoot, rise, settling = math.inf, math.inf, math.inf
+    dt = np.diff(t, append=t[-1] + (t[-1] - t[-2]))
+    iae = float(np.sum(np.abs(r1 - y) * dt))
+    if u is not None:
+        ua = np.abs(_as_1d("u", u, t.size))
+        sat = float(np.sum(dt[ua >= voltage_limit * (1.0 - 1e-9)]))
+        umax = float(ua.max())
+    else:
+        sat, umax = 0.0, 0.0
+    return StepMetrics(
+        peak_time_s=peak_time,
+        overshoot_pct=overshoot,
+        steady_state_error_deg=math.degrees(abs(r1 - yf)),
+        rise_time_s=rise,
+        settling_time_s=settling,
+        saturated_time_s=sat,
+        final_value_deg=math.degrees(yf),
+        peak_value_deg=math.degrees(peak),
+        iae=iae,
+        max_abs_voltage=umax,
+        specs=specs,
+    )

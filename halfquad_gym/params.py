@@ -1,0 +1,277 @@
+"""Physical, sensor and actuator constants of the Quanser Aero half-quadrotor.
+
+Every constant the simulator uses lives in :class:`AeroParams`, with its unit and
+source.  The lab guide's symbols are kept (``Jy``, ``Dy``, ``Kyp``).  Three named
+profiles are provided:
+
+``ideal``
+    The lab guide's transfer-function model with voltage saturation only: no
+    friction, no thrust lag, perfect sensors.
+``lab`` (the default)
+    Coulomb and static friction, a first-order thrust lag, encoder quantisation,
+    gyro bias and noise, saturation.  Calibrated so that the guide's PD reproduces
+    the guide's hardware run (Fig. 3.6); see ``halfquad identify --experiment
+    calibrate`` and :mod:`halfquad_gym.identify`.
+``randomized``
+    ``lab`` plus per-episode domain randomisation of ``Jy``, ``Dy``, ``Kyp``, the
+    friction, the thrust lag and the gyro bias (see :data:`RANDOMIZATION`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "AeroParams",
+    "PROFILES",
+    "RANDOMIZATION",
+    "inertia_from_geometry",
+    "get_profile",
+    "sample_params",
+    "validate_dt",
+    "DT_RANGE",
+]
+
+INCH = 0.0254  # m
+
+#: Smallest nonzero thrust lag, s (shorter lags are physically instantaneous)
+MIN_LAG = 1e-4
+
+#: Allowed control periods, s.  500 Hz (QUARC's rate) to 10 Hz.
+DT_RANGE = (0.001, 0.1)
+
+
+def inertia_from_geometry() -> float:
+    """Yaw moment of inertia from the Aero's masses and lengths.
+
+    Follows Quanser's ``quanser_aero_parameters.m``: body tube as a rod about its
+    centre, yoke as a solid cylinder, and each motor/guard/propeller assembly as a
+    point mass at 6.25 in.
+
+    Returns
+    -------
+    float
+        ``Jy`` in kg m^2 (0.0219921).
+    """
+    j_body = 0.094 * (6.5 * INCH) ** 2 / 12.0  # body tube, m L^2 / 12
+    j_yoke = 0.526 * 0.02**2 / 2.0  # yoke, m r^2 / 2
+    j_prop = 0.43 * (6.25 * INCH) ** 2  # one motor + guard + propeller, m r^2
+    return j_body + 2.0 * j_prop + j_yoke
+
+
+def _f(default: float, unit: str, source: str, lo: float, hi: float, lo_open: bool = False) -> Any:
+    """A dataclass field carrying its unit, source and allowed range."""
+    return field(
+        default=default,
+        metadata={"unit": unit, "source": source, "range": (lo, hi), "lo_open": lo_open},
+    )
+
+
+@dataclass(frozen=True)
+class AeroParams:
+    """Constants of one half-quadrotor plant, its sensors and its amplifier.
+
+    The equation of motion is ``Jy psi'' + Dy psi' = -2 Kyp v - T_f`` where ``v`` is
+    the effective (lagged) motor voltage and ``T_f`` the Coulomb/static friction.
+    Instances are immutable; use :func:`dataclasses.replace` to derive variants.
+    Every field is validated on construction, and an invalid value raises
+    ``ValueError`` naming the field and its allowed range.
+    """
+
+    # --- plant (lab guide, section 2; Quanser's quanser_aero_parameters.m) ----
+    #: yaw moment of inertia, kg m^2 (body + 2 rotors + yoke, from geometry)
+    Jy: float = _f(inertia_from_geometry(), "kg m^2", "quanser_aero_parameters.m", 0.0, 100.0, True)
+    #: viscous yaw damping, N m s/rad (free-decay test, tau = Jy/Dy = 1.00 s)
+    Dy: float = _f(0.0220, "N m s/rad", "quanser_aero_parameters.m; guide 2.2.1", 0.0, 100.0)
+    #: cross-torque thrust gain, N m/V, nonzero (negative on the Aero)
+    Kyp: float = _f(-0.0027, "N m/V", "quanser_aero_parameters.m; guide 2.2.3", -10.0, 10.0)
+
+    # --- amplifier / thrust path ---------------------------------------------
+    #: amplifier saturation, V (guide section 3.2, Quanser Aero user manual)
+    voltage_limit: float = _f(24.0, "V", "guide 3.2; Aero user manual", 0.0, 1000.0, True)
+    #: first-order lag from voltage to thrust torque, s (0 = none).  Aero 2
+    #: courseware: rotor time constant about 0.165 s; thrust follows rotor speed.
+    thrust_lag: float = _f(0.0, "s", "Aero 2 courseware rotor model", 0.0, 10.0)
+    #: voltage scale of the thrust roll-off, V (0 = linear): the thrust path sees
+    #: ``V0 tanh(u / V0)``, a thrust gain that drops at high voltage
+    thrust_rolloff: float = _f(0.0, "V", "fit to guide Fig. 3.6 (calibrate)", 0.0, 1000.0)
+    #: symmetric dead zone of the thrust path, V (0 = none)
+    voltage_deadzone: float = _f(0.0, "V", "assumed; 0 unless identified", 0.0, 1000.0)
+
+    # --- friction about the yaw axis ----------------------------------------
+    #: Coulomb (kinetic) friction torque, N m (0 = none)
+    coulomb_friction: float = _f(0.0, "N m", "fit to guide Fig. 3.6", 0.0, 10.0)
+    #: static (breakaway) friction torque, N m, >= coulomb_friction
+    static_friction: float = _f(0.0, "N m", "fit to guide Fig. 3.6", 0.0, 10.0)
+
+    # --- sensors ----------------------------------------------------------
+    #: yaw encoder resolution, counts/rev in quadrature (0 = ideal, unquantised)
+    encoder_counts: int = _f(0, "counts/rev", "Aero user manual: 4096 (0.088 deg)", 0, 2**31)
+    #: gyro white-noise standard deviation per sample, rad/s
+    gyro_noise_std: float = _f(0.0, "rad/s", "TDK IIM-42652 + rotor vibration (assumed)", 0.0, 10.0)
+    #: standard deviation of the gyro bias drawn at every reset, rad/s
+    gyro_bias_std: float = _f(0.0, "rad/s", "TDK IIM-42652 ZRO +/-0.5 deg/s", 0.0, 10.0)
+    #: gyro full-scale range, rad/s (readings saturate there)
+    gyro_range: float = _f(math.radians(500.0), "rad/s", "TDK IIM-42652: +/-500 deg/s", 0.0, math.inf, True)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise ValueError(f"AeroParams.{f.name} must be a real number, got {value!r}")
+            if not math.isfinite(value) and not (f.name == "gyro_range" and value == math.inf):
+                raise ValueError(f"AeroParams.{f.name} must be finite, got {value!r}")
+            lo, hi = f.metadata["range"]
+            bad_lo = value <= lo if f.metadata["lo_open"] else value < lo
+            if bad_lo or value > hi:
+                lb = "(" if f.metadata["lo_open"] else "["
+                raise ValueError(
+                    f"AeroParams.{f.name}={value!r} is out of range; allowed {lb}{lo}, {hi}] {f.metadata['unit']}"
+                )
+        if self.Kyp == 0.0:
+            raise ValueError("AeroParams.Kyp must be nonzero (the Aero's value is -0.0027 N m/V), got 0")
+        if self.static_friction < self.coulomb_friction:
+            raise ValueError(
+                "AeroParams.static_friction must be >= coulomb_friction "
+                f"({self.static_friction} < {self.coulomb_friction} N m)"
+            )
+        if 0.0 < self.thrust_lag < MIN_LAG:
+            raise ValueError(
+                f"AeroParams.thrust_lag={self.thrust_lag!r} s is too small; allowed 0 (no lag) or [{MIN_LAG}, 10] s"
+            )
+        if self.encoder_counts != int(self.encoder_counts):
+            raise ValueError(f"AeroParams.encoder_counts must be an integer, got {self.encoder_counts!r}")
+
+    # --- derived quantities (lab guide, section 3.1) --------------------------
+    @property
+    def K(self) -> float:
+        """Steady-state gain ``K = -2 Kyp / Dy``, rad/(V s)."""
+        if self.Dy == 0.0:
+            raise ValueError("K = -2 Kyp / Dy is undefined for Dy = 0")
+        return -2.0 * self.Kyp / self.Dy
+
+    @property
+    def tau(self) -> float:
+        """Time constant ``tau = Jy / Dy``, s."""
+        if self.Dy == 0.0:
+            raise ValueError("tau = Jy / Dy is undefined for Dy = 0")
+        return self.Jy / self.Dy
+
+    @property
+    def encoder_resolution(self) -> float:
+        """Encoder quantum, rad (0 if unquantised)."""
+        return 0.0 if self.encoder_counts == 0 else 2.0 * math.pi / self.encoder_counts
+
+    def describe(self) -> dict[str, dict[str, Any]]:
+        """Each field's value, unit and source, for reports."""
+        return {
+            f.name: {"value": getattr(self, f.name), "unit": f.metadata["unit"], "source": f.metadata["source"]}
+            for f in fields(self)
+        }
+
+    def to_dict(self) -> dict[str, float]:
+        """Plain ``{field: value}`` mapping (round-trips through :meth:`from_dict`)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> AeroParams:
+        """Build from a mapping; unknown keys raise ``ValueError`` listing the valid ones."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"unknown AeroParams field(s) {unknown}; valid fields: {sorted(names)}")
+        return cls(**data)
+
+
+# --------------------------------------------------------------------------
+# Profiles
+# --------------------------------------------------------------------------
+
+_IDEAL = AeroParams()
+
+#: The calibrated lab plant.  Friction and thrust lag were fitted by
+#: ``halfquad identify --experiment calibrate`` so that the guide's PD
+#: (kp = 43.2128, kd = 12.8045) on the lab square wave reproduces the hardware
+#: run of guide Fig. 3.6 (e_ss = 3.3 deg, t_p = 1.9 s, PO = 0 %), measured through
+#: the encoder and the gyro at the benchmark's 50 Hz.  The fit is documented in
+#: ``halfquad_gym/identify.py`` (``CALIBRATION_TARGET``) and the README.
+_LAB = replace(
+    _IDEAL,
+    thrust_lag=0.165,  # s; Aero 2 courseware rotor time constant (kept, not fitted)
+    coulomb_friction=0.0114,  # N m; fitted (calibrate)
+    static_friction=0.0140,  # N m; fitted (calibrate)
+    encoder_counts=4096,  # counts/rev, Aero user manual
+    gyro_noise_std=0.005,  # rad/s per sample (~0.3 deg/s incl. rotor vibration; assumed)
+    gyro_bias_std=math.radians(0.5),  # rad/s, IIM-42652 zero-rate offset
+)
+
+PROFILES: dict[str, AeroParams] = {"ideal": _IDEAL, "lab": _LAB, "randomized": _LAB}
+
+#: Domain randomisation of the ``randomized`` profile: each entry is a
+#: multiplicative factor drawn uniformly in ``[lo, hi]`` around the ``lab`` value
+#: at every reset.  The gyro bias itself is drawn at every reset on every
+#: profile with ``gyro_bias_std``; ``randomized`` scales that std as well.
+RANDOMIZATION: dict[str, tuple[float, float]] = {
+    "Jy": (0.9, 1.1),
+    "Dy": (0.75, 1.25),
+    "Kyp": (0.85, 1.15),
+    "coulomb_friction": (0.6, 1.4),
+    "static_friction": (0.6, 1.4),
+    "thrust_lag": (0.7, 1.3),
+    "thrust_rolloff": (0.8, 1.2),
+    "gyro_bias_std": (0.5, 2.0),
+}
+
+
+def get_profile(name: str) -> AeroParams:
+    """The nominal parameters of a named profile.
+
+    Parameters
+    ----------
+    name : str
+        ``"ideal"``, ``"lab"`` or ``"randomized"`` (whose nominal values are ``lab``'s).
+
+    Returns
+    -------
+    AeroParams
+    """
+    if name not in PROFILES:
+        raise ValueError(f"unknown profile {name!r}; valid profiles: {sorted(PROFILES)}")
+    return PROFILES[name]
+
+
+def sample_params(nominal: AeroParams, rng: np.random.Generator) -> AeroParams:
+    """Draw one randomized plant around ``nominal`` (see :data:`RANDOMIZATION`).
+
+    Static friction is kept at least equal to the Coulomb friction.
+
+    Parameters
+    ----------
+    nominal : AeroParams
+        Centre of the randomisation.
+    rng : numpy.random.Generator
+        The only source of randomness.
+
+    Returns
+    -------
+    AeroParams
+    """
+    draws = {k: getattr(nominal, k) * rng.uniform(lo, hi) for k, (lo, hi) in RANDOMIZATION.items()}
+    draws["static_friction"] = max(draws["static_friction"], draws["coulomb_friction"])
+    return replace(nominal, **draws)
+
+
+def validate_dt(dt: float) -> float:
+    """Check a control period, s, against :data:`DT_RANGE` and return it as float."""
+    try:
+        value = float(dt)
+    except (TypeError, ValueError):
+        raise ValueError(f"dt must be a number of seconds in {list(DT_RANGE)}, got {dt!r}") from None
+    if not (DT_RANGE[0] <= value <= DT_RANGE[1]):
+        raise ValueError(f"dt={dt!r} s is out of range; allowed [{DT_RANGE[0]}, {DT_RANGE[1]}] s")
+    return value

@@ -1,0 +1,166 @@
+import math
+from dataclasses import replace
+
+import control
+import numpy as np
+import pytest
+import scipy.linalg
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from reference_plant import simulate
+
+from halfquad_gym import dynamics as D
+from halfquad_gym import model
+from halfquad_gym.params import AeroParams, get_profile, sample_params
+
+
+def run(p, u_seq, dt, psi0=0.0):
+    P = D.plant_coefficients(p, dt)
+    s = D.rest_state(psi0)
+    out = []
+    for u in u_seq:
+        s, _ = D.step(P, s, float(u))
+        out.append(tuple(s))
+    return np.array(out)
+
+
+def piecewise_voltages(rng, n, dt, hold=0.5, scale=30.0):
+    levels = rng.uniform(-scale, scale, size=int(n * dt / hold) + 2)
+    return np.array([levels[int(k * dt / hold)] for k in range(n)])
+
+
+@pytest.mark.parametrize("dt", [0.001, 0.002, 0.0137, 0.02, 0.05, 0.1])
+def test_ideal_equals_zoh_transfer_function(dt):
+    p = get_profile("ideal")
+    rng = np.random.default_rng(0)
+    n = int(round(10.0 / dt))
+    u = rng.uniform(-24, 24, size=n)
+    sysd = control.c2d(model.state_space(p), dt, method="zoh")
+    x = np.zeros(2)
+    ref = []
+    for uk in u:
+        x = sysd.A @ x + sysd.B[:, 0] * uk
+        ref.append(x.copy())
+    ref = np.array(ref)
+    got = run(p, u, dt)
+    assert np.max(np.abs(got[:, 0] - ref[:, 0])) < 1e-9
+    assert np.max(np.abs(got[:, 1] - ref[:, 1])) < 1e-9
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    dt=st.floats(0.001, 0.1),
+    Dy=st.floats(0.0, 0.2),
+    lag=st.one_of(st.just(0.0), st.floats(0.01, 1.0)),
+    u=st.floats(-24, 24),
+)
+def test_linear_period_equals_matrix_exponential(dt, Dy, lag, u):
+    """One period of the frictionless plant (with lag) vs scipy.linalg.expm."""
+    p = AeroParams(Dy=Dy, thrust_lag=lag)
+    a, b = Dy / p.Jy, -2 * p.Kyp / p.Jy
+    x0 = np.array([0.3, -0.7, 5.0 if lag else u])
+    if lag:
+        A = np.array([[0, 1, 0, 0], [0, -a, b, 0], [0, 0, -1 / lag, 1 / lag], [0, 0, 0, 0]])
+    else:
+        A = np.array([[0, 1, 0, 0], [0, -a, b, 0], [0, 0, 0, 0], [0, 0, 0, 0]])
+    ref = scipy.linalg.expm(A * dt) @ np.append(x0, u)
+    P = D.plant_coefficients(p, dt)
+    s, _ = D.step(P, D.PlantState(*x0), u)
+    assert s.psi == pytest.approx(ref[0], abs=1e-11)
+    assert s.omega == pytest.approx(ref[1], abs=1e-11)
+    assert s.thrust == pytest.approx(ref[2], abs=1e-10)
+
+
+@pytest.mark.parametrize("dt", [0.002, 0.02])
+@pytest.mark.parametrize(
+    "variant",
+    [
+        {},
+        {"thrust_lag": 0.0},
+        {"thrust_lag": 0.0, "static_friction": 0.0114},
+        {"thrust_rolloff": 10.0},
+    ],
+    ids=["lab", "no-lag", "no-stiction", "rolloff"],
+)
+def test_friction_matches_solve_ivp_with_events(dt, variant):
+    p = replace(get_profile("lab"), **variant)
+    rng = np.random.default_rng(7)
+    n = int(round(10.0 / dt))
+    u = piecewise_voltages(rng, n, dt, hold=0.4, scale=30.0)
+    # add stretches of small voltages around the breakaway level, where it sticks
+    vth = p.static_friction / (2 * abs(p.Kyp))
+    small = rng.uniform(-1.6 * vth, 1.6 * vth, size=n)
+    u = np.where((np.arange(n) * dt) % 2.0 > 1.2, small, u)
+    ref = simulate(p, u, dt)
+    got = run(p, u, dt)
+    assert np.max(np.abs(got[:, 0] - ref[:, 0])) < 1e-6
+    assert got[-1, 0] == pytest.approx(ref[-1, 0], abs=1e-6)
+
+
+def test_static_friction_holds_and_breaks_away():
+    p = replace(get_profile("lab"), thrust_lag=0.0)
+    vth = p.static_friction / (2 * abs(p.Kyp))
+    hold = run(p, [0.99 * vth] * 200, 0.01, psi0=0.25)
+    assert np.all(hold[:, 0] == 0.25) and np.all(hold[:, 1] == 0.0)
+    move = run(p, [1.01 * vth] * 200, 0.01, psi0=0.25)
+    assert move[-1, 0] > 0.25 and move[-1, 1] > 0
+
+
+def test_coulomb_stops_exactly_without_chattering():
+    p = get_profile("lab")
+    u = [24.0] * 50 + [0.0] * 400
+    out = run(p, u, 0.01)
+    stop = 50 + int(np.flatnonzero(out[50:, 1] == 0.0)[0])
+    assert 50 < stop < 400
+    tail = out[stop:]
+    assert np.all(tail[:, 1] == 0.0)  # at rest, exactly, ever after
+    assert np.all(tail[:, 0] == tail[0, 0])  # no creep
+    assert np.all(out[50:stop, 1] > 0)  # no sign flip while coasting
+
+
+def test_saturation_applied_and_reported():
+    p = get_profile("ideal")
+    P = D.plant_coefficients(p, 0.02)
+    s1, u1 = D.step(P, D.rest_state(), 100.0)
+    s2, u2 = D.step(P, D.rest_state(), 24.0)
+    assert u1 == 24.0 and u2 == 24.0 and s1 == s2
+
+
+def test_batch_equals_single():
+    rng = np.random.default_rng(1)
+    lab = get_profile("lab")
+    plist = [sample_params(lab, rng) for _ in range(6)] + [get_profile("ideal")]
+    dt = 0.02
+    Pb = D.plant_coefficients(plist, dt)
+    n = 300
+    u = rng.uniform(-20, 20, size=(n, len(plist))) * (rng.uniform(size=(n, 1)) > 0.3)
+    sb = D.rest_state(np.linspace(-1, 1, len(plist)))
+    singles = [run(p, u[:, i], dt, psi0=float(sb.psi[i])) for i, p in enumerate(plist)]
+    for k in range(n):
+        sb, _ = D.step(Pb, sb, u[k])
+    for i in range(len(plist)):
+        assert sb.psi[i] == pytest.approx(singles[i][-1, 0], abs=1e-12)
+        assert sb.omega[i] == pytest.approx(singles[i][-1, 1], abs=1e-12)
+
+
+def test_dead_zone_blocks_small_voltages():
+    p = replace(get_profile("ideal"), voltage_deadzone=1.0)
+    out = run(p, [0.9] * 50, 0.02)
+    assert np.all(out[:, 0] == 0.0)
+    assert run(p, [2.0] * 50, 0.02)[-1, 0] == pytest.approx(run(get_profile("ideal"), [1.0] * 50, 0.02)[-1, 0])
+
+
+def test_bad_dt_rejected():
+    with pytest.raises(ValueError, match="dt"):
+        D.plant_coefficients(get_profile("lab"), 0.0)
+    with pytest.raises(ValueError, match="dt"):
+        D.plant_coefficients(get_profile("lab"), 0.2)
+
+
+def test_phi_functions_are_stable_near_zero():
+    for z in (1e-12, 1e-6, 1e-3, 0.5, -3.0):
+        assert D._phi1(z) == pytest.approx(math.expm1(z) / z, rel=1e-12)
+    assert D._phi2(1e-9) == pytest.approx(0.5, rel=1e-8)
+    assert D._phi2(-2.0) == pytest.approx((math.exp(-2.0) - 1 + 2.0) / 4.0, rel=1e-12)
+    # H is continuous across a ~ lam
+    assert D._H(1.0, 1.0 + 1e-7, 0.1) == pytest.approx(D._H(1.0, 1.0 + 1e-3, 0.1), rel=1e-3)

@@ -1,0 +1,240 @@
+import math
+import warnings
+from dataclasses import replace
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import halfquad_gym  # noqa: F401  (registers the env)
+from halfquad_gym.env import HalfQuadYawEnv
+from halfquad_gym.metrics import step_metrics
+from halfquad_gym.params import AeroParams, get_profile
+from halfquad_gym.references import LabSquare, Step
+
+PROFILES = ["ideal", "lab", "randomized"]
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_gymnasium_check_env_no_warnings(profile):
+    env = gym.make("HalfQuadYaw-v0", profile=profile, render_mode="rgb_array")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_sb3_check_env_no_warnings(profile):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sb3_check_env(HalfQuadYawEnv(profile=profile), warn=True)
+
+
+def test_registration_and_time_limit():
+    env = gym.make("HalfQuadYaw-v0")
+    assert env.spec.max_episode_steps == 1000
+    assert isinstance(env.unwrapped, HalfQuadYawEnv) and env.unwrapped.profile == "lab"
+    env2 = gym.make("halfquad_gym:HalfQuadYaw-v0", profile="ideal", dt=0.01)
+    assert env2.unwrapped.dt == 0.01
+
+
+def test_make_without_import_in_fresh_process():
+    import subprocess
+    import sys
+
+    code = "import gymnasium as gym; e = gym.make('halfquad_gym:HalfQuadYaw-v0'); print(e.reset(seed=0)[0].shape)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "(5,)"
+
+
+def rollout(env, seed, actions):
+    obs, info = env.reset(seed=seed)
+    traj = [obs]
+    for a in actions:
+        obs, r, term, trunc, info = env.step(np.array([a], dtype=np.float32))
+        traj.append(np.append(obs, [r, info["yaw"]]))
+    return traj
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_seeding(profile):
+    acts = np.random.default_rng(0).uniform(-1, 1, 200)
+    env = HalfQuadYawEnv(profile=profile)
+    a = rollout(env, 11, acts)
+    b = rollout(env, 11, acts)
+    c = rollout(HalfQuadYawEnv(profile=profile), 12, acts)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not all(np.array_equal(x, y) for x, y in zip(a, c, strict=True))
+
+
+def test_non_finite_action_raises_and_keeps_state():
+    env = HalfQuadYawEnv()
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step(np.array([0.7], dtype=np.float32))
+    before = (env._state, env._k, env._integral, env._prev_action, env._meas)
+    rng_state = env.np_random.bit_generator.state
+    for bad in (np.nan, np.inf, -np.inf):
+        with pytest.raises(ValueError, match="finite"):
+            env.step(np.array([bad], dtype=np.float32))
+    with pytest.raises(ValueError, match=r"shape \(1,\)"):
+        env.step(np.array([0.1, 0.2]))
+    assert (env._state, env._k, env._integral, env._prev_action, env._meas) == before
+    assert env.np_random.bit_generator.state == rng_state
+
+
+def test_out_of_box_action_is_clipped_and_reported():
+    env = HalfQuadYawEnv(profile="ideal")
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([3.0]))
+    assert info["action_clipped"] and info["voltage"] == 24.0
+    env2 = HalfQuadYawEnv(profile="ideal")
+    env2.reset(seed=0)
+    _, _, _, _, info2 = env2.step(np.array([1.0]))
+    assert not info2["action_clipped"] and info2["yaw"] == info["yaw"]
+
+
+def test_info_keys_after_reset_and_step():
+    env = HalfQuadYawEnv()
+    _, info = env.reset(seed=0)
+    for k in ("yaw", "yaw_rate", "voltage", "reference", "time"):
+        assert k in info
+    _, _, _, _, info = env.step(np.array([0.2]))
+    assert info["time"] == pytest.approx(0.02) and info["voltage"] == pytest.approx(0.2 * 24)
+
+
+def test_observation_is_what_the_hardware_measures():
+    env = HalfQuadYawEnv(profile="lab", reference=Step(final=0.5))
+    obs, info = env.reset(seed=0, options={"initial_yaw": 0.1})
+    q = get_profile("lab").encoder_resolution
+    assert info["yaw"] == 0.1
+    assert obs[0] == pytest.approx(0.5 - round(0.1 / q) * q, abs=1e-6)
+    assert obs[2] == pytest.approx(0.5)
+    ideal = HalfQuadYawEnv(profile="ideal", reference=Step(final=0.5))
+    obs, info = ideal.reset(seed=0)
+    obs, *_ = ideal.step(np.array([0.5]))
+    assert obs[1] == pytest.approx(ideal._state.omega, abs=1e-6)  # perfect gyro
+    assert obs[3] == pytest.approx(0.5)
+
+
+def test_integral_resets_on_new_setpoint():
+    env = HalfQuadYawEnv(profile="ideal", reference=LabSquare(half_period=1.0))
+    obs, _ = env.reset(seed=0)
+    for _ in range(49):
+        obs, *_ = env.step(np.array([0.0]))
+    assert obs[4] == pytest.approx(0.0)  # error is zero at -45 deg
+    obs, *_ = env.step(np.array([0.0]))  # t = 1.0 s: new setpoint, integral restarts
+    assert obs[4] == pytest.approx(math.radians(90) * 0.02, rel=1e-5)
+
+
+def test_truncation_and_no_termination():
+    env = HalfQuadYawEnv(episode_seconds=1.0)
+    env.reset(seed=0)
+    for k in range(50):
+        _, _, term, trunc, _ = env.step(np.array([1.0]))
+        assert not term
+        assert trunc == (k == 49)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.array([0.0]))
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="unknown profile"):
+        HalfQuadYawEnv(profile="real")
+    with pytest.raises(ValueError, match="dt"):
+        HalfQuadYawEnv(dt=0.0)
+    with pytest.raises(ValueError, match="unknown reference"):
+        HalfQuadYawEnv(reference="zigzag")
+    with pytest.raises(ValueError, match="render_mode"):
+        HalfQuadYawEnv(render_mode="ascii")
+    with pytest.raises(ValueError, match="unknown reset option"):
+        HalfQuadYawEnv().reset(options={"yaw": 1.0})
+
+
+def test_params_replace_profile_values():
+    p = replace(get_profile("ideal"), Dy=0.05)
+    env = HalfQuadYawEnv(profile="lab", params=p)
+    assert env.plant_params.Dy == 0.05
+
+
+def test_randomized_draws_new_plants_per_episode():
+    env = HalfQuadYawEnv(profile="randomized")
+    env.reset(seed=0)
+    p1 = env.plant_params
+    env.reset()
+    p2 = env.plant_params
+    env.reset(seed=0)
+    assert p1 != p2 and env.plant_params == p1
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    Jy=st.floats(0.005, 0.1),
+    Dy=st.floats(0.0, 0.1),
+    Kyp=st.floats(-0.01, -0.0005),
+    fc=st.floats(0.0, 0.03),
+    extra=st.floats(0.0, 0.02),
+    lag=st.one_of(st.just(0.0), st.floats(1e-4, 0.5)),
+    dt=st.floats(0.001, 0.1),
+    seed=st.integers(0, 2**31 - 1),
+    actions=st.lists(st.floats(-3, 3), min_size=5, max_size=60),
+)
+def test_property_finite_and_inside_space(Jy, Dy, Kyp, fc, extra, lag, dt, seed, actions):
+    p = AeroParams(
+        Jy=Jy,
+        Dy=Dy,
+        Kyp=Kyp,
+        coulomb_friction=fc,
+        static_friction=fc + extra,
+        thrust_lag=lag,
+        encoder_counts=4096,
+        gyro_noise_std=0.01,
+        gyro_bias_std=0.01,
+    )
+    env = HalfQuadYawEnv(params=p, dt=dt, episode_seconds=100.0)
+    obs, _ = env.reset(seed=seed)
+    assert env.observation_space.contains(obs)
+    for a in actions:
+        obs, r, term, trunc, info = env.step(np.array([a], dtype=np.float32))
+        assert env.observation_space.contains(obs)
+        assert np.isfinite(r) and -1.12 <= r <= 0.25
+        assert all(np.isfinite(info[k]) for k in ("yaw", "yaw_rate", "voltage"))
+
+
+def test_render_rgb_array_headless():
+    env = HalfQuadYawEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(np.array([0.5]))
+    frame = env.render()
+    assert frame.shape == (400, 400, 3) and frame.dtype == np.uint8
+    assert frame.std() > 0
+    env.close()
+
+
+def guide_pd_lab_square(profile, dt):
+    env = HalfQuadYawEnv(profile=profile, dt=dt, reference="lab_square", episode_seconds=20.0)
+    obs, info = env.reset(seed=0)
+    t, y, u = [0.0], [info["yaw"]], []
+    for _ in range(env.n_steps):
+        v = 43.2128 * obs[0] - 12.8045 * obs[1]
+        obs, _, _, _, info = env.step(np.array([v / 24.0]))
+        t.append(info["time"])
+        y.append(info["yaw"])
+        u.append(info["voltage"])
+    t, y, u = np.array(t), np.array(y), np.array(u + [u[-1]])
+    m = t >= 10.0 - 1e-9
+    return step_metrics(t[m], y[m], -math.pi / 4, math.pi / 4, u=u[m])
+
+
+def test_lab_test_chain_on_ideal_profile():
+    """Guide Fig. 3.3: t_p ~ 1.4 s, PO ~ 5.4 % (4..7.5), e_ss ~ 0, on the ideal plant at 500 Hz."""
+    m = guide_pd_lab_square("ideal", 0.002)
+    assert m.peak_time_s == pytest.approx(1.4, abs=0.1)
+    assert 4.0 <= m.overshoot_pct <= 7.5
+    assert m.steady_state_error_deg < 0.01
+    assert 0 < m.saturated_time_s < 0.5

@@ -1,0 +1,103 @@
+import math
+
+import control
+import numpy as np
+import pytest
+
+from halfquad_gym.metrics import LAB_SPECS, step_metrics
+
+
+def second_order(zeta, wn, T=60.0, n=60001, gain=1.0):
+    sys = control.tf([gain * wn**2], [1, 2 * zeta * wn, wn**2])
+    t = np.linspace(0, T, n)
+    return sys, t, control.step_response(sys, t).outputs
+
+
+@pytest.mark.parametrize("zeta,wn", [(0.2, 2.0), (0.6364, 2.7), (0.45, 5.0)])
+def test_against_analytic_second_order(zeta, wn):
+    _, t, y = second_order(zeta, wn)
+    m = step_metrics(t, y, 0.0, 1.0)
+    wd = wn * math.sqrt(1 - zeta**2)
+    assert m.peak_time_s == pytest.approx(math.pi / wd, abs=2e-3)
+    assert m.overshoot_pct == pytest.approx(100 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2)), abs=1e-3)
+    assert m.steady_state_error_deg == pytest.approx(0.0, abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    "num,den",
+    [([4.0], [1, 1.2, 4.0]), ([2.0, 6.0], [1, 3, 6.0]), ([1.0], [1, 2, 1]), ([3.0], [1, 0.8, 2.0])],
+)
+def test_against_control_step_info(num, den):
+    sys = control.tf(num, den)
+    t = np.linspace(0, 30, 30001)
+    y = control.step_response(sys, t).outputs
+    m = step_metrics(t, y, 0.0, 1.0)
+    ref = control.step_info(y, t, yfinal=math.radians(m.final_value_deg))
+    assert m.peak_time_s == pytest.approx(ref["PeakTime"], abs=1e-9)
+    assert m.overshoot_pct == pytest.approx(ref["Overshoot"], abs=1e-6)
+    assert m.rise_time_s == pytest.approx(ref["RiseTime"], abs=1e-9)
+    assert m.settling_time_s == pytest.approx(ref["SettlingTime"], abs=1e-9)
+    sysref = control.step_info(sys, T=t)
+    assert m.overshoot_pct == pytest.approx(sysref["Overshoot"], abs=1e-3)
+
+
+def test_negative_and_offset_steps_mirror():
+    _, t, y = second_order(0.5, 3.0)
+    up = step_metrics(t, math.radians(-45) + math.radians(90) * y, math.radians(-45), math.radians(45))
+    down = step_metrics(t, math.radians(45) - math.radians(90) * y, math.radians(45), math.radians(-45))
+    for f in ("peak_time_s", "overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error_deg"):
+        assert getattr(up, f) == pytest.approx(getattr(down, f), abs=1e-9)
+
+
+def test_hardware_run_semantics():
+    """Guide Fig. 3.6: stops at 48.3 deg for a 45 deg setpoint, never exceeding it."""
+    t = np.linspace(0, 10, 5001)
+    final = math.radians(48.3)
+    r0 = math.radians(-45)
+    y = r0 + (final - r0) * np.clip(t / 1.9, 0, 1) ** 0.5
+    m = step_metrics(t, y, r0, math.radians(45))
+    assert m.overshoot_pct == pytest.approx(0.0, abs=1e-9)
+    assert m.steady_state_error_deg == pytest.approx(3.3, abs=1e-9)
+    assert m.peak_time_s == pytest.approx(1.9, abs=2e-3)
+    assert not m.passed and m.checks == {"e_ss": False, "t_p": True, "PO": True, "voltage": True}
+
+
+def test_guide_simulation_numbers():
+    """Guide Fig. 3.3: peak 49.9 deg on a -45 -> 45 step is PO = 5.4 %."""
+    t = np.linspace(0, 10, 10001)
+    r0, r1 = math.radians(-45), math.radians(45)
+    y = np.full_like(t, r1)
+    y[t < 1.4] = r0 + (r1 - r0) * t[t < 1.4] / 1.4 * (49.9 + 45) / 90
+    y[(t >= 1.4) & (t < 3)] = r1 + math.radians(4.9) * (1 - (t[(t >= 1.4) & (t < 3)] - 1.4) / 1.6)
+    m = step_metrics(t, y, r0, r1)
+    assert m.overshoot_pct == pytest.approx(4.9 / 90 * 100, abs=0.01)
+    assert round(m.overshoot_pct, 1) == 5.4
+    assert m.passed
+
+
+def test_saturated_time_and_voltage_check():
+    t = np.arange(0, 5, 0.01)
+    y = 1 - np.exp(-3 * t)
+    u = np.where(t < 0.3, 24.0, 3.0)
+    m = step_metrics(t, y, 0.0, 1.0, u=u)
+    assert m.saturated_time_s == pytest.approx(0.3, abs=1e-9)
+    assert m.max_abs_voltage == 24.0 and m.checks["voltage"]
+    m2 = step_metrics(t, y, 0.0, 1.0, u=np.where(t < 0.8, -24.0, 0.0))
+    assert m2.saturated_time_s == pytest.approx(0.8, abs=1e-9) and not m2.checks["voltage"]
+    assert LAB_SPECS.saturated_time_s == 0.5
+
+
+@pytest.mark.parametrize(
+    "kwargs,needle",
+    [
+        ({"t": [0, 1], "y": [0, 1]}, "at least 3"),
+        ({"t": [0, 2, 1, 3], "y": [0, 1, 1, 1]}, "increasing"),
+        ({"t": [0, 1, 2, 3], "y": [0, np.nan, 1, 1]}, "NaN"),
+        ({"t": [0, 1, 2, 3], "y": [0, 1, 1]}, "same length"),
+        ({"t": [0, 1, 2, 3], "y": [0, 1, 1, 1], "r1": 0.0}, "differ"),
+    ],
+)
+def test_bad_input(kwargs, needle):
+    args = {"r0": 0.0, "r1": 1.0, **kwargs}
+    with pytest.raises(ValueError, match=needle):
+        step_metrics(args.pop("t"), args.pop("y"), args.pop("r0"), args.pop("r1"), final_window=0.5)

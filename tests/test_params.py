@@ -1,0 +1,89 @@
+import math
+from dataclasses import replace
+
+import pytest
+
+from halfquad_gym import AeroParams
+from halfquad_gym.params import PROFILES, get_profile, inertia_from_geometry, sample_params, validate_dt
+
+
+def test_inertia_from_geometry_matches_quanser():
+    assert inertia_from_geometry() == pytest.approx(0.0219921, abs=5e-8)
+    assert AeroParams().Jy == pytest.approx(0.0219921, abs=5e-8)
+
+
+def test_defaults_and_derived():
+    p = AeroParams()
+    assert (p.Dy, p.Kyp, p.voltage_limit) == (0.0220, -0.0027, 24.0)
+    assert p.K == pytest.approx(-2 * p.Kyp / p.Dy)
+    assert p.tau == pytest.approx(p.Jy / p.Dy)
+    assert p.tau == pytest.approx(1.0, abs=0.001)
+
+
+@pytest.mark.parametrize(
+    "field,value,needle",
+    [
+        ("Jy", 0.0, "Jy"),
+        ("Jy", -1.0, "Jy"),
+        ("Dy", -0.1, "Dy"),
+        ("Kyp", 0.0, "Kyp"),
+        ("voltage_limit", 0.0, "voltage_limit"),
+        ("coulomb_friction", -1e-3, "coulomb_friction"),
+        ("thrust_lag", -0.1, "thrust_lag"),
+        ("thrust_lag", 1e-9, "thrust_lag"),
+        ("Jy", math.nan, "Jy"),
+        ("Dy", "fast", "Dy"),
+    ],
+)
+def test_invalid_values_name_the_field(field, value, needle):
+    with pytest.raises(ValueError, match=needle):
+        replace(AeroParams(), **{field: value})
+
+
+def test_static_below_coulomb_rejected():
+    with pytest.raises(ValueError, match="static_friction"):
+        AeroParams(coulomb_friction=0.02, static_friction=0.01)
+
+
+def test_range_in_message():
+    with pytest.raises(ValueError, match=r"allowed \(0.0, 100.0\]"):
+        AeroParams(Jy=-1)
+
+
+def test_profiles():
+    assert set(PROFILES) == {"ideal", "lab", "randomized"}
+    ideal = get_profile("ideal")
+    assert ideal.coulomb_friction == ideal.static_friction == ideal.thrust_lag == 0.0
+    assert ideal.encoder_counts == 0 and ideal.gyro_noise_std == 0.0
+    lab = get_profile("lab")
+    assert lab.encoder_counts == 4096
+    assert lab.encoder_resolution == pytest.approx(math.radians(0.087890625))
+    assert lab.coulomb_friction > 0 and lab.gyro_noise_std > 0 and lab.gyro_bias_std > 0
+    with pytest.raises(ValueError, match="unknown profile 'real'.*ideal"):
+        get_profile("real")
+
+
+def test_dt_validation():
+    assert validate_dt(0.02) == 0.02
+    for bad in (0.0, -0.01, 0.5, "x", None):
+        with pytest.raises(ValueError, match="dt"):
+            validate_dt(bad)
+
+
+def test_round_trip_and_unknown_keys():
+    lab = get_profile("lab")
+    assert AeroParams.from_dict(lab.to_dict()) == lab
+    with pytest.raises(ValueError, match="unknown AeroParams field.*'mass'"):
+        AeroParams.from_dict({"mass": 1.0})
+
+
+def test_sample_params_is_seeded_and_bounded():
+    import numpy as np
+
+    lab = get_profile("lab")
+    a = sample_params(lab, np.random.default_rng(3))
+    b = sample_params(lab, np.random.default_rng(3))
+    c = sample_params(lab, np.random.default_rng(4))
+    assert a == b and a != c
+    assert 0.9 * lab.Jy <= a.Jy <= 1.1 * lab.Jy
+    assert a.static_friction >= a.coulomb_friction
