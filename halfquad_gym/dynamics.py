@@ -205,18 +205,20 @@ def _phi1(z, xp=_ArrayOps):
     """(e^z - 1)/z, with its limit 1 at z = 0."""
     if xp is _ScalarOps:  # same formula, only the branch that is needed
         return 1.0 + z / 2.0 + z * z / 6.0 if abs(z) < 1e-5 else math.expm1(z) / z
-    z = xp.asarray(z)
-    small = xp.abs(z) < 1e-5
-    zs = xp.where(small, 1.0, z)
-    return xp.where(small, 1.0 + z / 2.0 + z * z / 6.0, xp.expm1(zs) / zs)
+    z = np.asarray(z, dtype=float)
+    small = np.abs(z) < 1e-5
+    if not small.any():
+        return np.expm1(z) / z
+    zs = np.where(small, 1.0, z)
+    return np.where(small, 1.0 + z / 2.0 + z * z / 6.0, np.expm1(zs) / zs)
 
 
 def _phi2(z, xp=_ArrayOps):
     """(e^z - 1 - z)/z^2, with its limit 1/2 at z = 0."""
     z = xp.asarray(z)
     small = xp.abs(z) < 1e-2
-    if xp is _ScalarOps and not small:
-        return (math.expm1(z) - z) / (z * z)
+    if not xp.any(small):
+        return (xp.expm1(z) - z) / (z * z)
     zs = xp.where(small, 1.0, z)
     series = 0.5 + z / 6.0 + z**2 / 24.0 + z**3 / 120.0 + z**4 / 720.0 + z**5 / 5040.0
     return xp.where(small, series, (xp.expm1(zs) - zs) / (zs * zs))
@@ -419,10 +421,17 @@ def step(plant: Plant, state: PlantState, u_cmd: ArrayLike) -> tuple[PlantState,
     # w' = -a w + b v - Fc s changes sign at most once.  A yaw at rest stays at rest
     # if the thrust stays inside the breakaway band; the lagged voltage moves
     # monotonically from v to ue, so checking both ends suffices.
+    # Where it has such a minimum, a lower bound of s*w over the period still rules a
+    # stop out: w = w0 e^{-at} + acc E(a, t) + b d G(t) with e^{-at} >= e^{-aT},
+    # 0 <= E <= E(a, T) and 0 <= G <= T.
     if not isinstance(w, np.ndarray):
         if s * w > 0.0 and s * w_T > 0.0:
-            if not plant.any_lag or not (
-                s * (plant.b * v - plant.a * w - fcs) < 0.0 and s * (plant.b * v_T - plant.a * w_T - fcs) > 0.0
+            if (
+                not plant.any_lag
+                or not (
+                    s * (plant.b * v - plant.a * w - fcs) < 0.0 and s * (plant.b * v_T - plant.a * w_T - fcs) > 0.0
+                )
+                or s * w * plant.ea + min(0.0, s * acc) * plant.Ea + min(0.0, s * plant.b * d) * plant.dt > 0.0
             ):
                 return PlantState(psi_T, w_T, v_T), u
         elif w == 0.0 and abs(plant.b * ue) <= plant.fs and abs(plant.b * v) <= plant.fs:
@@ -433,7 +442,8 @@ def step(plant: Plant, state: PlantState, u_cmd: ArrayLike) -> tuple[PlantState,
     if plant.any_lag:
         dw0 = plant.b * v - plant.a * w - fcs
         dwT = plant.b * v_T - plant.a * w_T - fcs
-        ok &= ~((s * dw0 < 0.0) & (s * dwT > 0.0))
+        lower = s * w * plant.ea + np.minimum(0.0, s * acc) * plant.Ea + np.minimum(0.0, s * plant.b * d) * plant.dt
+        ok &= ~((s * dw0 < 0.0) & (s * dwT > 0.0)) | (lower > 0.0)
     held = (w == 0.0) & (np.abs(plant.b * ue) <= plant.fs) & (np.abs(plant.b * v) <= plant.fs)
     if held.any():
         psi_T = np.where(held, psi, psi_T)
@@ -532,22 +542,60 @@ def _stop_time(P: _Sub, s, w, v, ue, t_max, xp):
         return xp.where(found, 0.0, xp.inf)
     lo = xp.where(in_first, 0.0, t_e)
     hi = xp.where(in_first, t_e, t_max)
-    # safeguarded Newton on the monotone bracket [lo, hi]: s*w(lo) >= 0 >= s*w(hi)
-    x = hi
+    f_lo = xp.where(in_first | xp.not_(interior), s * w, s * w_e)
+    f_hi = xp.where(in_first, s * w_e, s * w_end)
+    # size of the terms of w(t): the rounding level of the root's residual
+    scale = xp.abs(w) + (xp.abs(P.b * ue) + P.fc) * t_max + xp.abs(P.b * (v - ue)) * t_max
+    if xp is _ScalarOps:
+        return _newton(P, s, w, v, ue, c, lo, hi, f_lo, f_hi, scale, t_max, xp) if found else math.inf
+    root = np.full(np.shape(w), np.inf)
+    i = np.flatnonzero(found)
+    sub = _Sub(P.dt, *(x[i] for x in P[1:]))
+    args = (s, w, v, ue, c, lo, hi, f_lo, f_hi, scale, t_max)
+    root[i] = _newton(sub, *(x[i] for x in args), xp)
+    return root
+
+
+def _newton(P: _Sub, s, w, v, ue, c, lo, hi, f_lo, f_hi, scale, t_max, xp):
+    """Root of ``s*w`` in a monotone bracket ``[lo, hi]`` with ``f_lo >= 0 >= f_hi``.
+
+    Starts from the secant (regula falsi) point and polishes with Newton, falling
+    back to bisection whenever a step leaves the bracket.  A row stops when its
+    residual reaches the rounding level of the rate's terms, its Newton step falls
+    below 1e-9 of the period (quadratic convergence: the step taken leaves an error
+    of order 1e-18 of the period) or its bracket below 1e-14; converged rows leave
+    the batch.
+    """
+    batched = xp is _ArrayOps
+    if batched:
+        out = hi.copy()
+        rows = np.arange(np.size(hi))
+    den = f_lo - f_hi
+    x = xp.where(den > 0.0, lo + (hi - lo) * xp.div(f_lo, xp.where(den > 0.0, den, 1.0)), hi)
     for _ in range(100):
         f, fp = _rate(P, w, v, ue, c, x, xp)
         f, fp = s * f, s * fp
         lo = xp.where(f > 0.0, x, lo)
         hi = xp.where(f > 0.0, hi, x)
         xn = x - xp.div(f, fp)
-        bad = xp.not_(xp.isfinite(xn)) | (xn <= lo) | (xn >= hi)
+        bad = xp.not_(xp.isfinite(xn)) | (xn < lo) | (xn > hi)
         xn = xp.where(bad, 0.5 * (lo + hi), xn)
-        step_small = xp.abs(xn - x) <= 4e-16 * t_max
-        done = step_small | (f == 0.0) | xp.not_(found)
-        x = xp.where(f == 0.0, x, xn)
-        if xp.all(done):
-            break
-    return xp.where(found, xp.clip(x, 0.0, t_max), xp.inf)
+        # a Newton step of 1e-9 of the period leaves an error of order its square
+        done = (xp.abs(f) <= 4e-16 * scale) | (xp.abs(xn - x) <= 1e-9 * t_max) | (hi - lo <= 1e-14 * t_max)
+        x = xp.where(xp.abs(f) <= 4e-16 * scale, x, xn)
+        if not batched:
+            if done:
+                return xp.clip(x, 0.0, t_max)
+            continue
+        if done.any():
+            out[rows[done]] = np.clip(x[done], 0.0, t_max[done])
+            keep = ~done
+            if not keep.any():
+                return out
+            rows = rows[keep]
+            P = _Sub(P.dt, *(y[keep] for y in P[1:]))
+            s, w, v, ue, c, lo, hi, t_max, x, scale = (y[keep] for y in (s, w, v, ue, c, lo, hi, t_max, x, scale))
+    raise RuntimeError("friction event root search did not converge")
 
 
 def _breakaway_time(P: _Sub, v, ue, xp):
@@ -563,29 +611,57 @@ def _breakaway_time(P: _Sub, v, ue, xp):
 
 
 def _advance_with_events(P: _Sub, psi, w, v, ue, xp):
-    """Advance plants across one period, segment by segment, event by event."""
+    """Advance plants across one period, segment by segment, event by event.
+
+    Each pass moves every remaining plant to its next event (stop, breakaway) or to
+    the end of the period; plants that reach the end drop out of the batch.
+    """
+    batched = xp is _ArrayOps
+    if batched:
+        out = [psi.astype(float), w.astype(float), v.astype(float)]
+        rows = np.arange(psi.size)
     t_rem = P.dt + 0.0 * psi
     forced = 0.0 * psi  # direction imposed by a breakaway at the segment start
     for _ in range(MAX_SEGMENTS):
-        active = t_rem > 0.0
-        if not xp.any(active):
-            return psi, w, v
-        at_rest = w == 0.0
         drive = P.b * v
         breaks = xp.where(xp.abs(drive) > P.fs, xp.sign(drive), 0.0)
-        s = xp.where(at_rest, xp.where(forced != 0.0, forced, breaks), xp.sign(w))
+        s = xp.where(w == 0.0, xp.where(forced != 0.0, forced, breaks), xp.sign(w))
         stuck = s == 0.0
-        t_b = xp.where(stuck, _breakaway_time(P, v, ue, xp), xp.inf)
-        t_s = xp.where(stuck, xp.inf, _stop_time(P, s, w, v, ue, t_rem, xp))
-        t_ev = xp.minimum(t_b, t_s)
-        hit = active & (t_ev <= t_rem)
-        seg = xp.where(active, xp.minimum(t_ev, t_rem), 0.0)
+        if batched:  # each row needs only one of the two event searches
+            t_ev = np.full(psi.shape, np.inf)
+            i_st, i_mv = np.flatnonzero(stuck), np.flatnonzero(~stuck)
+            if i_st.size:
+                Ps = _Sub(P.dt, *(x[i_st] for x in P[1:]))
+                t_ev[i_st] = _breakaway_time(Ps, v[i_st], ue[i_st], xp)
+            if i_mv.size:
+                Pm = _Sub(P.dt, *(x[i_mv] for x in P[1:]))
+                t_ev[i_mv] = _stop_time(Pm, s[i_mv], w[i_mv], v[i_mv], ue[i_mv], t_rem[i_mv], xp)
+        elif stuck:
+            t_ev = _breakaway_time(P, v, ue, xp)
+        else:
+            t_ev = _stop_time(P, s, w, v, ue, t_rem, xp)
+        hit = t_ev <= t_rem
+        seg = xp.minimum(t_ev, t_rem)
         p1, w1, v1 = _propagate(P, psi, w, v, ue, P.fc * s, seg, xp)
         psi = xp.where(stuck, psi, p1)
         w = xp.where(stuck | hit, 0.0, w1)
         v = v1
         forced = xp.where(hit & stuck, xp.sign(P.b * ue), 0.0)
-        t_rem = xp.where(active & hit, t_rem - seg, 0.0)
+        t_rem = xp.where(hit, t_rem - seg, 0.0)
+        if not batched:
+            if t_rem <= 0.0:
+                return psi, w, v
+            continue
+        live = t_rem > 0.0
+        if not live.all():
+            fin = ~live
+            for o, x in zip(out, (psi, w, v), strict=True):
+                o[rows[fin]] = x[fin]
+            if not live.any():
+                return tuple(out)
+            rows = rows[live]
+            P = _Sub(P.dt, *(x[live] for x in P[1:]))
+            psi, w, v, ue, t_rem, forced = (x[live] for x in (psi, w, v, ue, t_rem, forced))
     raise RuntimeError(
         f"more than {MAX_SEGMENTS} friction events in one period of {P.dt} s; check the friction and lag parameters"
     )

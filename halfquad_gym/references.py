@@ -103,8 +103,8 @@ class BatchSchedule:
     def set(self, i: int, s: Schedule) -> None:
         """Load schedule ``s`` into row ``i``."""
         k = len(s.times)
-        if k > self.times.shape[1]:
-            raise ValueError(f"reference has {k} segments; at most {self.times.shape[1]} are supported")
+        if k >= self.times.shape[1]:
+            raise ValueError(f"reference has {k} segments; at most {self.times.shape[1] - 1} are supported")
         self.times[i] = np.inf
         self.times[i, :k] = s.times
         self.levels[i] = s.levels[-1]
@@ -114,6 +114,11 @@ class BatchSchedule:
     def segment(self, t: np.ndarray, dt: float) -> np.ndarray:
         """Level index of each row at its time ``t`` (times on the ``dt`` grid)."""
         return (self.times <= (t + 1e-9 * dt)[:, None]).sum(axis=1) - 1
+
+    def advance(self, seg: np.ndarray, t: np.ndarray, dt: float) -> np.ndarray:
+        """Level index one grid step after ``seg``: levels are held longer than ``dt``."""
+        nxt = self.times[self._rows, np.minimum(seg + 1, self.times.shape[1] - 1)]
+        return seg + (nxt <= t + 1e-9 * dt)
 
     def value(self, t: np.ndarray, seg: np.ndarray) -> np.ndarray:
         """Reference of each row at its time ``t`` and level ``seg``, rad."""

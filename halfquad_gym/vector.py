@@ -1,0 +1,307 @@
+"""``HalfQuadYawVectorEnv``: N half-quadrotors stepped in one numpy call.
+
+A thin layer over the same physics core as the single environment
+(:func:`halfquad_gym.dynamics.step` in its array form), the same sensors, references
+and reward.  Made by::
+
+    gym.make_vec("HalfQuadYaw-v0", num_envs=N, vectorization_mode="vector_entry_point", **kwargs)
+
+with the single environment's keyword arguments.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from . import dynamics, sensors
+from .env import ANGLE_BOUND, INTEGRAL_BOUND, observation_space, reward
+from .params import AeroParams, get_profile, sample_params, validate_dt
+from .references import BatchSchedule, make_reference
+
+__all__ = ["HalfQuadYawVectorEnv"]
+
+
+class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
+    """``num_envs`` copies of :class:`~halfquad_gym.env.HalfQuadYawEnv` in lockstep.
+
+    Observations, actions, rewards and ``info`` entries are those of the single
+    environment, batched along the first axis.  ``info`` holds arrays ``yaw``,
+    ``yaw_rate``, ``voltage``, ``reference``, ``time``, ``measured_yaw`` and
+    ``action_clipped``.
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of sub-environments.
+    profile, params, dt, reference, episode_seconds, render_mode
+        As for the single environment.  ``render_mode="rgb_array"`` draws sub-env 0.
+    autoreset_mode : AutoresetMode
+        ``NEXT_STEP`` (default, like Gymnasium's own vector environments): a
+        sub-environment that ended is reset on the following ``step``, whose action
+        for it is ignored and which returns its first observation with reward 0.
+        ``SAME_STEP``: it is reset within the step that ended it, and the last
+        observation is in ``info["final_obs"]`` (used by the SB3 adapter).
+
+    Notes
+    -----
+    ``reset(seed=s)`` seeds one generator for the whole batch (as Gymnasium's
+    ``CartPoleVectorEnv``).  ``reset(options=...)`` accepts ``reset_mask`` (bool array:
+    reset only these), ``initial_yaw`` (array, rad), ``reference`` (one reference or
+    one per sub-env) and ``params`` (one :class:`AeroParams` per sub-env, replacing
+    the profile's for that reset).
+    """
+
+    metadata = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 50,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        profile: str = "lab",
+        params: AeroParams | None = None,
+        dt: float = 0.02,
+        reference: Any = "random_steps",
+        episode_seconds: float = 20.0,
+        render_mode: str | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        max_episode_steps: int | None = None,
+    ) -> None:
+        if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        nominal = get_profile(profile)
+        if params is not None:
+            if not isinstance(params, AeroParams):
+                raise ValueError(f"params must be an AeroParams, got {type(params).__name__}")
+            nominal = params
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode={render_mode!r}; allowed: {self.metadata['render_modes']} or None")
+        if not (isinstance(episode_seconds, (int, float)) and 0 < episode_seconds < math.inf):
+            raise ValueError(f"episode_seconds must be a positive number of seconds, got {episode_seconds!r}")
+        mode = AutoresetMode(autoreset_mode)
+        if mode == AutoresetMode.DISABLED:
+            raise ValueError("autoreset_mode must be NEXT_STEP or SAME_STEP")
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self.num_envs = int(num_envs)
+        self.profile = profile
+        self.nominal = nominal
+        self.dt = validate_dt(dt)
+        self.reference = make_reference(reference)
+        self.episode_seconds = float(episode_seconds)
+        self.n_steps = int(round(self.episode_seconds / self.dt))
+        if max_episode_steps is not None:  # gym.make_vec passes the registered limit
+            self.n_steps = min(self.n_steps, int(max_episode_steps))
+        self.render_mode = render_mode
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.single_observation_space = observation_space(nominal)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        n = self.num_envs
+        self._params: list[AeroParams] = [nominal] * n
+        self._plant = dynamics.plant_coefficients(self._params, self.dt)
+        self._refs = BatchSchedule(n)
+        self._state = dynamics.rest_state(np.zeros(n))
+        self._k = np.zeros(n, dtype=np.int64)
+        self._seg = np.zeros(n, dtype=np.int64)
+        self._r = np.zeros(n)
+        self._bias = np.zeros(n)
+        self._prev_action = np.zeros(n)
+        self._integral = np.zeros(n)
+        self._voltage = np.zeros(n)
+        self._meas = (np.zeros(n), np.zeros(n))
+        self._done = np.zeros(n, dtype=bool)
+        self._renderer = None
+        self._sensor_arrays()
+
+    # -- internals -----------------------------------------------------------
+    def _sensor_arrays(self) -> None:
+        p = self._params
+        self._q = np.array([x.encoder_resolution for x in p])
+        self._noise = np.array([x.gyro_noise_std for x in p])
+        self._range = np.array([x.gyro_range for x in p])
+        self._vmax = np.array([x.voltage_limit for x in p])
+
+    def _reset_idx(self, idx: np.ndarray, options: dict[str, Any]) -> None:
+        """Reset sub-environments ``idx`` in place (state, plant, reference, sensors)."""
+        if idx.size == 0:
+            return
+        rng = self.np_random
+        new_params = options.get("params")
+        if new_params is not None:
+            if len(new_params) != self.num_envs or not all(isinstance(p, AeroParams) for p in new_params):
+                raise ValueError(f"options['params'] must hold one AeroParams per sub-env ({self.num_envs})")
+            for i in idx:
+                self._params[i] = new_params[i]
+        elif self.profile == "randomized":
+            for i in idx:
+                self._params[i] = sample_params(self.nominal, rng)
+        if new_params is not None or self.profile == "randomized":
+            self._plant = dynamics.plant_coefficients(self._params, self.dt)
+            self._sensor_arrays()
+        refs = options.get("reference", self.reference)
+        if isinstance(refs, (list, tuple)):
+            if len(refs) != self.num_envs:
+                raise ValueError(f"options['reference'] must be one reference or {self.num_envs} of them")
+            refs = [make_reference(r) for r in refs]
+        else:
+            refs = [make_reference(refs)] * self.num_envs
+        yaw0 = np.zeros(idx.size)
+        for j, i in enumerate(idx):
+            sched = refs[i].build(rng, self.episode_seconds)
+            self._refs.set(int(i), sched)
+            yaw0[j] = sched.initial_yaw
+        if options.get("initial_yaw") is not None:
+            y = np.broadcast_to(np.asarray(options["initial_yaw"], dtype=float), (self.num_envs,))
+            if not np.all(np.isfinite(y)):
+                raise ValueError("options['initial_yaw'] must be finite angles in rad")
+            yaw0 = y[idx]
+        psi, w, v = (np.array(x, dtype=float, copy=True) for x in self._state)
+        psi[idx], w[idx], v[idx] = yaw0, 0.0, 0.0
+        self._state = dynamics.PlantState(psi, w, v)
+        std = np.array([self._params[i].gyro_bias_std for i in idx])
+        self._bias[idx] = rng.standard_normal(idx.size) * std
+        self._k[idx] = 0
+        self._prev_action[idx] = 0.0
+        self._integral[idx] = 0.0
+        self._voltage[idx] = 0.0
+        t = self._k * self.dt
+        self._seg = self._refs.segment(t, self.dt)
+        self._r = self._refs.value(t, self._seg)
+
+    def _measure(self) -> None:
+        self._meas = (
+            sensors.encoder(self._state.psi, self._q),
+            sensors.gyro(self._state.omega, self._bias, self._noise, self._range, self.np_random),
+        )
+
+    def _obs(self) -> np.ndarray:
+        enc, gyr = self._meas
+        obs = np.empty((self.num_envs, 5), dtype=np.float32)
+        obs[:, 0] = np.clip(self._r - enc, -ANGLE_BOUND, ANGLE_BOUND)
+        obs[:, 1] = gyr
+        obs[:, 2] = np.clip(self._r, -ANGLE_BOUND, ANGLE_BOUND)
+        obs[:, 3] = self._prev_action
+        obs[:, 4] = self._integral
+        return obs
+
+    def _info(self, clipped: np.ndarray) -> dict[str, np.ndarray]:
+        return {
+            "yaw": self._state.psi.copy(),
+            "yaw_rate": self._state.omega.copy(),
+            "voltage": self._voltage.copy(),
+            "reference": self._r.copy(),
+            "time": self._k * self.dt,
+            "measured_yaw": self._meas[0].copy(),
+            "action_clipped": clipped,
+        }
+
+    # -- Gymnasium API -------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        allowed = {"reset_mask", "initial_yaw", "reference", "params"}
+        unknown = sorted(set(options) - allowed)
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}; allowed: {sorted(allowed)}")
+        mask = options.get("reset_mask")
+        if mask is None:
+            idx = np.arange(self.num_envs)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (self.num_envs,) or mask.dtype != bool:
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},)")
+            idx = np.flatnonzero(mask)
+        self._reset_idx(idx, options)
+        self._done[idx] = False
+        self._measure()
+        return self._obs(), self._info(np.zeros(self.num_envs, dtype=bool))
+
+    def step(self, actions):
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape not in ((self.num_envs, 1), (self.num_envs,)):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {a.shape}")
+        a = a.reshape(self.num_envs)
+        bad = ~np.isfinite(a)
+        if bad.any():
+            raise ValueError(
+                f"actions must be finite; sub-environment(s) {np.flatnonzero(bad).tolist()} got "
+                f"{a[bad].tolist()}; allowed: floats in [-1, 1]"
+            )
+        clipped = (a > 1.0) | (a < -1.0)
+        a = np.clip(a, -1.0, 1.0)
+        self._state, u = dynamics.step(self._plant, self._state, a * self._vmax)
+        self._voltage = u
+        self._k += 1
+        t = self._k * self.dt
+        seg = self._refs.advance(self._seg, t, self.dt)
+        self._integral[seg != self._seg] = 0.0
+        self._seg = seg
+        self._r = self._refs.value(t, seg)
+        self._measure()
+        self._integral = np.clip(self._integral + (self._r - self._meas[0]) * self.dt, -INTEGRAL_BOUND, INTEGRAL_BOUND)
+        self._prev_action = a
+        saturated = (np.abs(u) >= self._vmax).astype(float)
+        rew = reward(self._r - self._state.psi, a, saturated)
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        truncated = self._k >= self.n_steps
+        if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
+            prev = self._done
+            if prev.any():
+                self._reset_idx(np.flatnonzero(prev), {})
+                self._measure_rows(prev)
+                rew = np.where(prev, 0.0, rew)
+                truncated = truncated & ~prev
+                clipped = clipped & ~prev
+            self._done = terminated | truncated
+            return self._obs(), rew, terminated, truncated, self._info(clipped)
+        # SAME_STEP
+        done = terminated | truncated
+        if not done.any():
+            return self._obs(), rew, terminated, truncated, self._info(clipped)
+        final_obs, final_info = self._obs(), self._info(clipped)
+        self._reset_idx(np.flatnonzero(done), {})
+        self._measure_rows(done)
+        info = self._info(clipped & ~done)
+        info.update(final_obs=final_obs, final_info=final_info, _final_obs=done.copy(), _final_info=done.copy())
+        return self._obs(), rew, terminated, truncated, info
+
+    def _measure_rows(self, mask: np.ndarray) -> None:
+        """Fresh sensor readings for the rows just reset (others keep this step's)."""
+        enc, gyr = self._meas
+        idx = np.flatnonzero(mask)
+        enc = enc.copy()
+        gyr = gyr.copy()
+        enc[idx] = sensors.encoder(self._state.psi[idx], self._q[idx])
+        gyr[idx] = sensors.gyro(self._state.omega[idx], self._bias[idx], self._noise[idx], self._range[idx], self.np_random)
+        self._meas = (enc, gyr)
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        from .render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self.render_mode, self.metadata["render_fps"])
+        return self._renderer.draw(
+            yaw=float(self._state.psi[0]),
+            reference=float(self._r[0]),
+            voltage=float(self._voltage[0]),
+            voltage_limit=float(self._vmax[0]),
+            time=float(self._k[0] * self.dt),
+        )
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+

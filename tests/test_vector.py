@@ -1,0 +1,116 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import halfquad_gym  # noqa: F401
+from halfquad_gym.env import HalfQuadYawEnv
+from halfquad_gym.vector import HalfQuadYawVectorEnv
+
+
+def make(n, **kw):
+    return gym.make_vec("HalfQuadYaw-v0", num_envs=n, vectorization_mode="vector_entry_point", **kw)
+
+
+def test_make_vec_and_spaces():
+    v = make(3, profile="lab", dt=0.01)
+    single = HalfQuadYawEnv(profile="lab", dt=0.01)
+    assert v.single_observation_space == single.observation_space
+    assert v.single_action_space == single.action_space
+    assert v.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    obs, info = v.reset(seed=0)
+    assert obs.shape == (3, 5) and v.observation_space.contains(obs)
+    assert set(info) >= {"yaw", "yaw_rate", "voltage", "reference", "time"}
+
+
+@pytest.mark.parametrize("profile", ["ideal", "lab"])
+def test_equivalent_to_single_env(profile):
+    """Same physics: each sub-env's true trajectory equals a single env's, deterministic setting."""
+    n = 5
+    v = make(n, profile=profile, reference="lab_square")
+    singles = [HalfQuadYawEnv(profile=profile, reference="lab_square") for _ in range(n)]
+    yaw0 = np.linspace(-1.0, 1.0, n)
+    v.reset(seed=0, options={"initial_yaw": yaw0})
+    for e, y in zip(singles, yaw0, strict=True):
+        e.reset(seed=0, options={"initial_yaw": float(y)})
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(600):
+        a = rng.uniform(-1.2, 1.2, (n, 1))
+        _, r, _, _, info = v.step(a)
+        for j, e in enumerate(singles):
+            _, r1, _, _, i1 = e.step(a[j])
+            worst = max(worst, abs(i1["yaw"] - info["yaw"][j]), abs(i1["yaw_rate"] - info["yaw_rate"][j]))
+            if profile == "ideal":
+                assert r1 == pytest.approx(r[j], abs=1e-9)
+    assert worst < 1e-6
+
+
+def test_next_step_autoreset():
+    v = make(2, profile="ideal", episode_seconds=0.1)  # 5 steps
+    v.reset(seed=0)
+    a = np.full((2, 1), 0.5)
+    for k in range(5):
+        obs, r, term, trunc, info = v.step(a)
+    assert trunc.all() and info["time"][0] == pytest.approx(0.1)
+    obs, r, term, trunc, info = v.step(a)  # the reset step: action ignored
+    assert np.all(r == 0.0) and not trunc.any() and not term.any()
+    assert np.all(info["time"] == 0.0) and np.all(info["yaw_rate"] == 0.0)
+    obs, r, term, trunc, info = v.step(a)
+    assert np.all(info["time"] == pytest.approx(0.02))
+
+
+def test_same_step_autoreset_gives_final_obs():
+    v = HalfQuadYawVectorEnv(2, profile="ideal", episode_seconds=0.1, autoreset_mode="SameStep")
+    v.reset(seed=0)
+    for _ in range(5):
+        obs, r, term, trunc, info = v.step(np.full((2, 1), 0.5))
+    assert trunc.all() and "final_obs" in info and info["_final_obs"].all()
+    assert np.all(info["time"] == 0.0)  # already reset
+    assert np.all(info["final_info"]["time"] == pytest.approx(0.1))
+
+
+def test_seeding_and_randomization():
+    a = make(4, profile="randomized")
+    b = make(4, profile="randomized")
+    oa, _ = a.reset(seed=3)
+    ob, _ = b.reset(seed=3)
+    assert np.array_equal(oa, ob)
+    pa = a.unwrapped._params if hasattr(a, "unwrapped") else a._params
+    assert len({p.Jy for p in pa}) == 4  # a different plant per sub-env
+    oc, _ = b.reset(seed=4)
+    assert not np.array_equal(oa, oc)
+    b.reset(seed=3)
+    for x in np.random.default_rng(0).uniform(-1, 1, (50, 4, 1)):
+        assert np.array_equal(a.step(x)[0], b.step(x)[0])
+
+
+def test_bad_actions_name_the_sub_env():
+    v = make(4)
+    v.reset(seed=0)
+    state = tuple(x.copy() for x in v._state)
+    acts = np.zeros((4, 1))
+    acts[2] = np.nan
+    with pytest.raises(ValueError, match=r"sub-environment\(s\) \[2\]"):
+        v.step(acts)
+    with pytest.raises(ValueError, match="shape"):
+        v.step(np.zeros((3, 1)))
+    assert all(np.array_equal(x, y) for x, y in zip(v._state, state, strict=True))
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="num_envs"):
+        HalfQuadYawVectorEnv(0)
+    with pytest.raises(ValueError, match="unknown reset option"):
+        HalfQuadYawVectorEnv(2).reset(options={"foo": 1})
+    with pytest.raises(ValueError, match="reset_mask"):
+        HalfQuadYawVectorEnv(2).reset(options={"reset_mask": np.array([1, 0])})
+
+
+def test_partial_reset_mask():
+    v = HalfQuadYawVectorEnv(3, profile="ideal", reference="lab_square")
+    v.reset(seed=0)
+    for _ in range(10):
+        v.step(np.full((3, 1), 0.5))
+    _, info = v.reset(options={"reset_mask": np.array([False, True, False])})
+    assert info["time"][1] == 0.0 and info["time"][0] == pytest.approx(0.2)
