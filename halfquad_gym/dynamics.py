@@ -428,9 +428,7 @@ def step(plant: Plant, state: PlantState, u_cmd: ArrayLike) -> tuple[PlantState,
         if s * w > 0.0 and s * w_T > 0.0:
             if (
                 not plant.any_lag
-                or not (
-                    s * (plant.b * v - plant.a * w - fcs) < 0.0 and s * (plant.b * v_T - plant.a * w_T - fcs) > 0.0
-                )
+                or not (s * (plant.b * v - plant.a * w - fcs) < 0.0 and s * (plant.b * v_T - plant.a * w_T - fcs) > 0.0)
                 or s * w * plant.ea + min(0.0, s * acc) * plant.Ea + min(0.0, s * plant.b * d) * plant.dt > 0.0
             ):
                 return PlantState(psi_T, w_T, v_T), u

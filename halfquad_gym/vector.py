@@ -281,7 +281,9 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
         enc = enc.copy()
         gyr = gyr.copy()
         enc[idx] = sensors.encoder(self._state.psi[idx], self._q[idx])
-        gyr[idx] = sensors.gyro(self._state.omega[idx], self._bias[idx], self._noise[idx], self._range[idx], self.np_random)
+        gyr[idx] = sensors.gyro(
+            self._state.omega[idx], self._bias[idx], self._noise[idx], self._range[idx], self.np_random
+        )
         self._meas = (enc, gyr)
 
     def render(self):
@@ -304,4 +306,3 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
-

@@ -50,7 +50,7 @@ def test_next_step_autoreset():
     v = make(2, profile="ideal", episode_seconds=0.1)  # 5 steps
     v.reset(seed=0)
     a = np.full((2, 1), 0.5)
-    for k in range(5):
+    for _ in range(5):
         obs, r, term, trunc, info = v.step(a)
     assert trunc.all() and info["time"][0] == pytest.approx(0.1)
     obs, r, term, trunc, info = v.step(a)  # the reset step: action ignored
