@@ -3,13 +3,74 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
+import numpy as np
+
 import halfquad_gym
+from halfquad_gym.params import PROFILES
 
 __all__ = ["main", "build_parser"]
 
 
+# --------------------------------------------------------------------------- design
+def _cmd_design(args: argparse.Namespace) -> int:
+    from baselines import design_lqi, design_lqr, design_pd
+    from baselines.lqr import LQ_R, LQI_Q, LQR_Q, LQR_R
+
+    p = halfquad_gym.params.get_profile("ideal")
+    if args.controller == "pd":
+        d = design_pd(po=args.po, tp=args.tp, params=p)
+        print(f"% PD design for PO = {args.po} %, tp = {args.tp} s (half_quad_pd_design.m)")
+        print(f"zeta =\n    {d.zeta:.4f}\nwn =\n    {d.wn:.4f}\nkp =\n   {d.kp:.4f}\nkd =\n   {d.kd:.4f}")
+        return 0
+    fn, q_default, r_default = (design_lqr, LQR_Q, LQR_R) if args.controller == "lqr" else (design_lqi, LQI_Q, LQ_R)
+    q = tuple(args.q) if args.q else q_default
+    r = args.r if args.r is not None else r_default
+    d = fn(p, Q=q, R=r)
+    states = "[psi - r, psi']" if args.controller == "lqr" else "[int(psi - r), psi - r, psi']"
+    print(f"{args.controller.upper()} on the nominal model, x = {states}")
+    print(f"Q = diag({', '.join(f'{v:g}' for v in np.diag(d.Q))}), R = {d.R[0, 0]:g}")
+    print("K = [" + ", ".join(f"{k:.4f}" for k in d.K) + "]   (u = -K x, V per unit state)")
+    print("closed-loop poles: " + ", ".join(f"{complex(e):.4f}".strip("()") for e in d.poles))
+    return 0
+
+
+# --------------------------------------------------------------------------- eval / compare
+def _print_card(card) -> None:
+    print(card.to_markdown())
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from halfquad_gym.benchmark import run_protocol
+    from halfquad_gym.plots import plot_step_response
+
+    from .policies import load_policy
+
+    policy, dt = load_policy(args.policy, dt=args.dt)
+    card = run_protocol(policy, profile=args.profile, dt=dt, seed=args.seed, name=args.policy)
+    _print_card(card)
+    if args.json:
+        card.save_json(args.json)
+        print(f"wrote {args.json}")
+    if args.csv:
+        card.save_csv(args.csv)
+        print(f"wrote {args.csv}")
+    if args.plot:
+        plot_step_response(card, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from .evaluate import compare
+
+    compare(args.policies, profile=args.profile, out=args.out, seed=args.seed, dt=args.dt)
+    return 0
+
+
+# --------------------------------------------------------------------------- bench
 def _cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
@@ -19,6 +80,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         bench.BENCHMARKS[name](args)
         print()
     return 0
+
+
+def _positive_float(text: str) -> float:
+    v = float(text)
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return v
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -32,11 +100,47 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"halfquad_gym {halfquad_gym.__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
+    d = sub.add_parser("design", help="design a classical controller and print its gains")
+    d.add_argument("controller", choices=["pd", "lqr", "lqi"])
+    d.add_argument("--po", type=float, default=7.5, help="percent overshoot spec for PD (default 7.5)")
+    d.add_argument("--tp", type=_positive_float, default=1.25, help="peak time spec for PD, s (default 1.25)")
+    d.add_argument("--q", type=float, nargs="+", help="LQR/LQI state weights (diagonal of Q)")
+    d.add_argument("--r", type=_positive_float, help="LQR/LQI input weight R")
+    d.set_defaults(func=_cmd_design)
+
+    e = sub.add_parser("eval", help="score a policy with the benchmark protocol")
+    e.add_argument("--policy", required=True, help="pd, lqr, lqi, kalman-lqi, or a trained agent's .zip")
+    e.add_argument("--profile", default="lab", choices=sorted(PROFILES))
+    e.add_argument("--dt", type=_positive_float, default=0.02, help="control period for baselines, s")
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--json", help="write the scorecard as JSON")
+    e.add_argument("--csv", help="write the time series as CSV (t, reference, yaw, gyro, voltage)")
+    e.add_argument("--plot", help="write the lab_square step response as PNG")
+    e.set_defaults(func=_cmd_eval)
+
+    c = sub.add_parser("compare", help="score several policies and overlay their step responses")
+    c.add_argument("--policies", nargs="+", required=True)
+    c.add_argument("--profile", default="lab", choices=sorted(PROFILES))
+    c.add_argument("--dt", type=_positive_float, default=0.02)
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--out", required=True, help="directory for scorecard.md, compare.json and compare.png")
+    c.set_defaults(func=_cmd_compare)
+
     b = sub.add_parser("bench", help="speed benchmarks against Gymnasium's own environments")
     b.add_argument("which", nargs="?", default="all", choices=["all", *bench.BENCHMARKS])
     b.add_argument("--seconds", type=float, default=2.0, help="seconds per measurement round")
     b.set_defaults(func=_cmd_bench)
+
+    for extra in _extra_parsers():
+        extra(sub)
     return parser
+
+
+def _extra_parsers() -> list:
+    """Subcommands kept in their own modules (identify, train)."""
+    from . import identify_cli, train
+
+    return [identify_cli.add_parser, train.add_parser]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,58 @@
+"""Classical baselines for the half-quadrotor, each a design function plus a controller.
+
+Every controller follows Stable-Baselines3's predictor protocol,
+``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)``,
+reads only the environment's observation (encoder error, gyro rate, reference, previous
+action) and is designed on the nominal linear model of :mod:`halfquad_gym.model`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from halfquad_gym.params import AeroParams
+
+from .kalman import KalmanLQI, design_kalman
+from .lqr import LQIController, LQRController, design_lqi, design_lqr
+from .pd import PDController, design_pd
+
+__all__ = [
+    "BASELINES",
+    "make_baseline",
+    "design_pd",
+    "PDController",
+    "design_lqr",
+    "design_lqi",
+    "LQRController",
+    "LQIController",
+    "design_kalman",
+    "KalmanLQI",
+]
+
+
+def _pd(dt: float, params: AeroParams) -> PDController:
+    d = design_pd(po=7.5, tp=1.25, params=params)
+    return PDController(d.kp, d.kd, params)
+
+
+def _lqr(dt: float, params: AeroParams) -> LQRController:
+    return LQRController(design_lqr(params), params)
+
+
+def _lqi(dt: float, params: AeroParams) -> LQIController:
+    return LQIController(design_lqi(params), dt, params)
+
+
+def _kalman_lqi(dt: float, params: AeroParams) -> KalmanLQI:
+    return KalmanLQI(design_lqi(params), design_kalman(dt, params), params)
+
+
+#: name -> factory(dt, nominal params); the names accepted by ``halfquad eval --policy``.
+BASELINES: dict[str, Callable] = {"pd": _pd, "lqr": _lqr, "lqi": _lqi, "kalman-lqi": _kalman_lqi}
+
+
+def make_baseline(name: str, dt: float = 0.02, params: AeroParams | None = None):
+    """A ready baseline controller by name (``pd``, ``lqr``, ``lqi``, ``kalman-lqi``)."""
+    if name not in BASELINES:
+        raise ValueError(f"unknown baseline {name!r}; valid names: {sorted(BASELINES)}")
+    return BASELINES[name](dt, params if params is not None else AeroParams())

@@ -194,17 +194,19 @@ class AeroParams:
 
 _IDEAL = AeroParams()
 
-#: The calibrated lab plant.  Friction and thrust lag were fitted by
+#: The calibrated lab plant.  Coulomb and static friction were fitted by
 #: ``halfquad identify --experiment calibrate`` so that the guide's PD
 #: (kp = 43.2128, kd = 12.8045) on the lab square wave reproduces the hardware
-#: run of guide Fig. 3.6 (e_ss = 3.3 deg, t_p = 1.9 s, PO = 0 %), measured through
-#: the encoder and the gyro at the benchmark's 50 Hz.  The fit is documented in
-#: ``halfquad_gym/identify.py`` (``CALIBRATION_TARGET``) and the README.
+#: run of guide Fig. 3.6 (settles at 48.3 deg: e_ss = 3.3 deg, PO = 0 %, brief
+#: saturation), measured through the encoder and the gyro at the benchmark's 50 Hz.
+#: Its peak time is 1.46 s, not the hardware's 1.9 s: the thrust lag and roll-off
+#: that would delay the peak also keep the motors saturated for ~1 s, against the
+#: guide's "only for a short instant" (``calibrate(mode="full")`` and the README).
+#: Thrust lag and roll-off are therefore off (0) here; set them with ``params``.
 _LAB = replace(
     _IDEAL,
-    thrust_lag=0.165,  # s; Aero 2 courseware rotor time constant (kept, not fitted)
-    coulomb_friction=0.0114,  # N m; fitted (calibrate)
-    static_friction=0.0140,  # N m; fitted (calibrate)
+    coulomb_friction=0.01098,  # N m; fitted (halfquad identify --experiment calibrate)
+    static_friction=0.01462,  # N m; fitted (calibrate)
     encoder_counts=4096,  # counts/rev, Aero user manual
     gyro_noise_std=0.005,  # rad/s per sample (~0.3 deg/s incl. rotor vibration; assumed)
     gyro_bias_std=math.radians(0.5),  # rad/s, IIM-42652 zero-rate offset

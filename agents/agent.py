@@ -1,0 +1,43 @@
+"""Loading trained agents for evaluation: the model plus the environment settings it was trained with."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["load_agent", "TrainedAgent"]
+
+
+class TrainedAgent:
+    """A trained SB3 model with ``predict`` and the control period ``dt`` it was trained at."""
+
+    def __init__(self, model, dt: float, config) -> None:
+        self.model = model
+        self.dt = dt
+        self.config = config
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        action, _ = self.model.predict(obs, deterministic=deterministic)
+        return action, state
+
+
+def load_agent(path) -> TrainedAgent:
+    """Load ``model.zip`` / ``best_model.zip`` and the ``config.yaml`` beside it.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.zip`` file, or a run directory (then its ``best_model.zip``).
+    """
+    from .train import TrainConfig, _algo_class
+
+    path = Path(path)
+    if path.is_dir():
+        path = path / "best_model.zip"
+    if not path.exists():
+        raise FileNotFoundError(f"no trained agent at {path}")
+    cfg_path = path.parent / "config.yaml"
+    if not cfg_path.exists():
+        raise FileNotFoundError(f"{path} has no config.yaml beside it; it is needed to rebuild the environment")
+    cfg = TrainConfig.load(cfg_path)
+    model = _algo_class(cfg.algo).load(path, device="cpu")
+    return TrainedAgent(model, cfg.dt, cfg)

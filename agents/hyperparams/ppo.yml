@@ -1,0 +1,15 @@
+# PPO on HalfQuadYaw-v0, in rl-zoo3's layout (plain values only).
+HalfQuadYaw-v0:
+  n_timesteps: 400000
+  policy: MlpPolicy
+  n_envs: 16
+  n_steps: 256
+  batch_size: 512
+  n_epochs: 10
+  learning_rate: 0.0003
+  gamma: 0.98
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs:
+    net_arch: [64, 64]

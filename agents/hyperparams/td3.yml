@@ -1,0 +1,17 @@
+# TD3 on HalfQuadYaw-v0, in rl-zoo3's layout (plain values only).
+HalfQuadYaw-v0:
+  n_timesteps: 60000
+  policy: MlpPolicy
+  n_envs: 4
+  learning_rate: 0.001
+  buffer_size: 100000
+  learning_starts: 2000
+  batch_size: 256
+  tau: 0.02
+  gamma: 0.98
+  train_freq: 4
+  gradient_steps: 2
+  noise_type: normal
+  noise_std: 0.2
+  policy_kwargs:
+    net_arch: [64, 64]

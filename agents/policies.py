@@ -1,0 +1,44 @@
+"""Policies by name or path: the classical baselines and trained SB3 agents."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from baselines import BASELINES, make_baseline
+from halfquad_gym.params import AeroParams
+
+__all__ = ["load_policy", "policy_names"]
+
+
+def policy_names() -> list[str]:
+    """The baseline names ``--policy`` accepts (a path to a trained agent's .zip works too)."""
+    return sorted(BASELINES)
+
+
+def load_policy(spec: str, dt: float = 0.02, params: AeroParams | None = None):
+    """A policy with ``predict`` from a baseline name or a trained agent's ``.zip``.
+
+    Parameters
+    ----------
+    spec : str
+        ``pd``, ``lqr``, ``lqi``, ``kalman-lqi``, or a path to ``model.zip`` /
+        ``best_model.zip`` inside a run directory (or a shipped pretrained agent).
+    dt : float
+        Control period for the baselines' integrators and observers, s.
+    params : AeroParams, optional
+        Nominal plant the baselines are designed on.
+
+    Returns
+    -------
+    tuple
+        ``(policy, dt)``: a trained agent brings the control period it was trained at.
+    """
+    if spec in BASELINES:
+        return make_baseline(spec, dt, params), dt
+    path = Path(spec)
+    if path.suffix == ".zip" or path.is_dir():
+        from .agent import load_agent
+
+        agent = load_agent(path)
+        return agent, agent.dt
+    raise ValueError(f"unknown policy {spec!r}; valid names: {policy_names()}, or a path to a trained agent's .zip")

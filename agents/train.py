@@ -1,0 +1,387 @@
+"""Stable-Baselines3 training on ``HalfQuadYaw-v0``: ``python train.py`` / ``halfquad train``.
+
+Reads top to bottom: resolve the configuration, seed, build the batched environment,
+build the agent, train with periodic spec evaluation, checkpoints and a progress bar,
+then score the final agent with the benchmark protocol beside PD and LQI.
+
+A run directory ``runs/HalfQuadYaw-v0__<algo>__<seed>__<time>/`` holds ``model.zip``,
+``best_model.zip``, the resolved ``config.yaml``, ``scorecard.json`` / ``.md``,
+``step_response.png``, ``evaluations.json``, checkpoints and TensorBoard logs.  Ctrl-C
+saves the model, the replay buffer and the config before exiting; ``--resume RUN_DIR``
+continues the step count.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from halfquad_gym import ENV_ID
+from halfquad_gym.benchmark import run_protocol
+from halfquad_gym.fileio import atomic_path, atomic_write_text
+from halfquad_gym.params import PROFILES
+
+__all__ = ["TrainConfig", "load_hyperparams", "train", "add_parser", "main", "ALGOS"]
+
+ALGOS = ("sac", "td3", "ppo")
+HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
+#: keys of the zoo files that are not constructor arguments of the algorithm
+_NON_MODEL_KEYS = {"n_timesteps", "policy", "n_envs", "noise_type", "noise_std", "normalize"}
+
+
+def load_hyperparams(algo: str, path: str | Path | None = None, overrides: list[str] | None = None) -> dict:
+    """Hyperparameters for ``algo`` from an rl-zoo3-style YAML file, with ``key=value`` overrides.
+
+    Values of overrides are parsed as YAML (``learning_rate=3e-4``, ``policy_kwargs={net_arch: [32, 32]}``).
+    """
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algorithm {algo!r}; valid: {list(ALGOS)}")
+    path = Path(path) if path else HYPERPARAMS_DIR / f"{algo}.yml"
+    if not path.exists():
+        raise FileNotFoundError(f"no hyperparameter file {path}")
+    data = yaml.safe_load(path.read_text()) or {}
+    if ENV_ID not in data:
+        raise ValueError(f"{path} has no entry for {ENV_ID}; top-level keys must be env ids (rl-zoo3 layout)")
+    hp = dict(data[ENV_ID])
+    for item in overrides or []:
+        if "=" not in item:
+            raise ValueError(f"--set takes key=value, got {item!r}")
+        k, v = item.split("=", 1)
+        hp[k.strip()] = yaml.safe_load(v)
+    for k, v in hp.items():
+        if isinstance(v, str) and ("(" in v or "lambda" in v):
+            raise ValueError(f"hyperparameter {k}={v!r} looks like code; only plain values are allowed")
+    return hp
+
+
+@dataclass
+class TrainConfig:
+    """Everything needed to reproduce a run (saved as ``config.yaml``)."""
+
+    algo: str = "sac"
+    timesteps: int = 60000
+    seed: int = 0
+    profile: str = "lab"
+    n_envs: int = 4
+    dt: float = 0.02
+    reference: str = "random_steps"
+    device: str = "cpu"
+    eval_freq: int = 2500  # vector steps between evaluations
+    checkpoint_freq: int = 10000  # vector steps between checkpoints
+    out: str = "runs"
+    run_dir: str = ""
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+    version: int = 1
+
+    def validate(self) -> None:
+        if self.algo not in ALGOS:
+            raise ValueError(f"unknown algorithm {self.algo!r}; valid: {list(ALGOS)}")
+        if not (isinstance(self.timesteps, int) and self.timesteps > 0):
+            raise ValueError(f"timesteps must be a positive integer, got {self.timesteps!r}")
+        if self.profile not in PROFILES:
+            raise ValueError(f"unknown profile {self.profile!r}; valid: {sorted(PROFILES)}")
+        if not (isinstance(self.n_envs, int) and self.n_envs >= 1):
+            raise ValueError(f"n_envs must be a positive integer, got {self.n_envs!r}")
+        if self.eval_freq < 0 or self.checkpoint_freq < 0:
+            raise ValueError("eval_freq and checkpoint_freq must be >= 0 (0 disables)")
+        if self.device not in ("cpu", "cuda", "auto") and not self.device.startswith("cuda:"):
+            raise ValueError(f"device must be cpu, cuda, cuda:N or auto, got {self.device!r}")
+
+    def save(self, path: Path) -> None:
+        atomic_write_text(path, yaml.safe_dump(asdict(self), sort_keys=False))
+
+    @classmethod
+    def load(cls, path: Path) -> TrainConfig:
+        data = yaml.safe_load(Path(path).read_text())
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"{path}: unknown config key(s) {unknown}")
+        cfg = cls(**data)
+        cfg.validate()
+        return cfg
+
+
+# --------------------------------------------------------------------------- building blocks
+def _algo_class(algo: str):
+    from stable_baselines3 import PPO, SAC, TD3
+
+    return {"sac": SAC, "td3": TD3, "ppo": PPO}[algo]
+
+
+def make_env(cfg: TrainConfig, seed: int | None = None):
+    """The batched training environment (SB3 ``VecEnv`` over the native vector env)."""
+    from .vec_adapter import HalfQuadSB3VecEnv
+
+    return HalfQuadSB3VecEnv(cfg.n_envs, seed=cfg.seed if seed is None else seed, profile=cfg.profile,
+                             dt=cfg.dt, reference=cfg.reference)  # fmt: skip
+
+
+def make_model(cfg: TrainConfig, env, run_dir: Path):
+    """A fresh SB3 model from the resolved hyperparameters."""
+    hp = copy.deepcopy(cfg.hyperparams)
+    kwargs = {k: v for k, v in hp.items() if k not in _NON_MODEL_KEYS}
+    if cfg.algo == "td3" and hp.get("noise_type") == "normal":
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(1), np.full(1, float(hp.get("noise_std", 0.1))))
+    Algo = _algo_class(cfg.algo)
+    return Algo(hp.get("policy", "MlpPolicy"), env, seed=cfg.seed, device=cfg.device, verbose=0,
+                tensorboard_log=str(run_dir / "tb"), **kwargs)  # fmt: skip
+
+
+def save_model(model, path: Path) -> None:
+    """Save an SB3 model atomically (``model.save`` to a temporary file, then rename)."""
+    with atomic_path(path, suffix=".zip") as tmp:
+        model.save(tmp)
+
+
+def save_replay_buffer(model, path: Path) -> None:
+    if hasattr(model, "replay_buffer") and model.replay_buffer is not None:
+        with atomic_path(path, suffix=".pkl") as tmp:
+            model.save_replay_buffer(tmp)
+
+
+class AgentPolicy:
+    """An SB3 model as a benchmark policy (deterministic actions, no state)."""
+
+    def __init__(self, model, dt: float) -> None:
+        self.model = model
+        self.dt = dt
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        action, _ = self.model.predict(obs, deterministic=deterministic)
+        return action, state
+
+
+def spec_score(card) -> tuple[int, float]:
+    """Ranking of an evaluation: tests passing every spec, then lower mean IAE."""
+    s = card.summary()
+    return s["passed"], -s["mean_iae"]
+
+
+# --------------------------------------------------------------------------- callbacks
+def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class SpecEval(BaseCallback):
+        """Every ``eval_freq`` vector steps: the benchmark protocol on the training profile."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.best: tuple[int, float] | None = None
+            self.history: list[dict[str, Any]] = []
+            path = run_dir / "evaluations.json"
+            if path.exists():
+                self.history = json.loads(path.read_text())
+                if self.history:
+                    self.best = max((h["passed"], -h["mean_iae"]) for h in self.history)
+
+        def _on_step(self) -> bool:
+            if cfg.eval_freq and self.n_calls % cfg.eval_freq == 0:
+                self.evaluate()
+            return True
+
+        def evaluate(self) -> None:
+            card = run_protocol(AgentPolicy(self.model, cfg.dt), profile=cfg.profile, dt=cfg.dt, record=False)
+            lab = next(r for r in card.records if r["test"] == "lab_square")
+            s = card.summary()
+            for k, key in (("t_p", "peak_time_s"), ("PO", "overshoot_pct"), ("e_ss", "steady_state_error_deg")):
+                v = lab[key]
+                self.logger.record(f"eval/lab_square_{k}", v if math.isfinite(v) else 1e3)
+            self.logger.record("eval/tests_passed", s["passed"])
+            self.logger.record("eval/mean_iae", s["mean_iae"])
+            entry = {
+                "timesteps": int(self.num_timesteps),
+                "wall_s": time.time() - t_start,
+                "passed": s["passed"],
+                "tests": s["tests"],
+                "mean_iae": s["mean_iae"],
+                "lab_square_passed": bool(lab["passed"]),
+                "lab_square": {k: lab[k] for k in ("peak_time_s", "overshoot_pct", "steady_state_error_deg")},
+            }
+            self.history.append(entry)
+            atomic_write_text(run_dir / "evaluations.json", json.dumps(self.history, indent=1))
+            score = (s["passed"], -s["mean_iae"])
+            better = self.best is None or score > self.best
+            if better:
+                self.best = score
+                save_model(self.model, run_dir / "best_model.zip")
+            print(
+                f"[eval {self.num_timesteps:>7d} steps, {entry['wall_s']:6.0f} s] "
+                f"lab_square t_p {lab['peak_time_s']:.2f} s"
+                f"  PO {lab['overshoot_pct']:.1f} %  e_ss {lab['steady_state_error_deg']:.2f} deg  "
+                f"tests passed {s['passed']}/{s['tests']}  IAE {s['mean_iae']:.3f}{'  (best)' if better else ''}",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    class Checkpoint(BaseCallback):
+        """Every ``checkpoint_freq`` vector steps: model, replay buffer, config (atomically)."""
+
+        def _on_step(self) -> bool:
+            if cfg.checkpoint_freq and self.n_calls % cfg.checkpoint_freq == 0:
+                save_model(self.model, run_dir / "model.zip")
+                save_replay_buffer(self.model, run_dir / "replay_buffer.pkl")
+            return True
+
+    return SpecEval(), Checkpoint()
+
+
+# --------------------------------------------------------------------------- main flow
+def _run_dir(cfg: TrainConfig) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return Path(cfg.out) / f"{ENV_ID}__{cfg.algo}__{cfg.seed}__{stamp}"
+
+
+def train(cfg: TrainConfig, resume: str | None = None, progress_bar: bool = True) -> Path:
+    """Train (or resume) and score; returns the run directory.  Ctrl-C saves everything and re-raises."""
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList
+    from stable_baselines3.common.utils import set_random_seed
+
+    if resume:
+        run_dir = Path(resume)
+        if not (run_dir / "config.yaml").exists() or not (run_dir / "model.zip").exists():
+            raise FileNotFoundError(f"{run_dir} holds no checkpoint (needs config.yaml and model.zip) to resume")
+        saved = TrainConfig.load(run_dir / "config.yaml")
+        saved.timesteps = max(saved.timesteps, cfg.timesteps) if cfg.timesteps else saved.timesteps
+        cfg = saved
+    else:
+        cfg.validate()
+        run_dir = _run_dir(cfg)
+        run_dir.mkdir(parents=True, exist_ok=False)
+        cfg.run_dir = str(run_dir)
+    cfg.save(run_dir / "config.yaml")
+
+    # one seeding block
+    set_random_seed(cfg.seed)
+    torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
+
+    env = make_env(cfg)
+    if resume:
+        model = _algo_class(cfg.algo).load(run_dir / "model.zip", env=env, device=cfg.device)
+        if (run_dir / "replay_buffer.pkl").exists() and hasattr(model, "load_replay_buffer"):
+            model.load_replay_buffer(run_dir / "replay_buffer.pkl")
+        print(f"resuming {run_dir} at {model.num_timesteps} of {cfg.timesteps} steps", file=sys.stderr)
+    else:
+        model = make_model(cfg, env, run_dir)
+        print(f"training {cfg.algo} on {ENV_ID} ({cfg.profile}) for {cfg.timesteps} steps -> {run_dir}",
+              file=sys.stderr)  # fmt: skip
+    remaining = cfg.timesteps - model.num_timesteps
+    t_start = time.time()
+    evaluator, checkpointer = _callbacks(cfg, run_dir, t_start)
+    try:
+        if remaining > 0:
+            model.learn(remaining, callback=CallbackList([evaluator, checkpointer]), progress_bar=progress_bar,
+                        reset_num_timesteps=not resume, tb_log_name="tb")  # fmt: skip
+    except KeyboardInterrupt:
+        save_model(model, run_dir / "model.zip")
+        save_replay_buffer(model, run_dir / "replay_buffer.pkl")
+        cfg.save(run_dir / "config.yaml")
+        print(f"\ninterrupted at {model.num_timesteps} steps; saved model, replay buffer and config in {run_dir}"
+              f"\nresume with: python train.py --resume {run_dir}", file=sys.stderr)  # fmt: skip
+        raise
+    finally:
+        env.close()
+    save_model(model, run_dir / "model.zip")
+    save_replay_buffer(model, run_dir / "replay_buffer.pkl")
+    if not (run_dir / "best_model.zip").exists():
+        save_model(model, run_dir / "best_model.zip")
+    report(run_dir, cfg)
+    return run_dir
+
+
+def report(run_dir: Path, cfg: TrainConfig) -> None:
+    """Score ``best_model.zip`` with the protocol; write the scorecard and plot; print it beside PD and LQI."""
+    from baselines import make_baseline
+    from halfquad_gym.plots import plot_step_response
+
+    from .agent import load_agent
+    from .evaluate import summary_table
+
+    agent = load_agent(run_dir / "best_model.zip")
+    card = run_protocol(agent, profile=cfg.profile, dt=cfg.dt, name=f"{cfg.algo} (best_model)")
+    card.save_json(run_dir / "scorecard.json")
+    card.save_markdown(run_dir / "scorecard.md")
+    plot_step_response(card, run_dir / "step_response.png")
+    cards = [card] + [
+        run_protocol(make_baseline(b, cfg.dt), profile=cfg.profile, dt=cfg.dt, name=b) for b in ("pd", "lqi")
+    ]
+    print()
+    print(card.to_markdown())
+    print()
+    print(summary_table(cards))
+    print(f"\nrun directory: {run_dir}")
+
+
+# --------------------------------------------------------------------------- command line
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--algo", default="sac", choices=ALGOS)
+    p.add_argument("--timesteps", type=int, help="total environment steps (default: the hyperparameter file's)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--profile", default="lab", choices=sorted(PROFILES))
+    p.add_argument("--n-envs", type=int, help="parallel plants (default: the hyperparameter file's)")
+    p.add_argument("--hyperparams", help="rl-zoo3-style YAML file (default: agents/hyperparams/<algo>.yml)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a hyperparameter")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--eval-freq", type=int, default=2500, help="vector steps between spec evaluations (0: off)")
+    p.add_argument("--checkpoint-freq", type=int, default=10000, help="vector steps between checkpoints (0: off)")
+    p.add_argument("--out", default="runs", help="parent directory of the run directory")
+    p.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its model.zip and config.yaml")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    if args.timesteps is not None and args.timesteps <= 0:
+        raise ValueError(f"--timesteps must be a positive integer, got {args.timesteps}")
+    if args.n_envs is not None and args.n_envs <= 0:
+        raise ValueError(f"--n-envs must be a positive integer, got {args.n_envs}")
+    hp = load_hyperparams(args.algo, args.hyperparams, args.set)
+    return TrainConfig(
+        algo=args.algo,
+        timesteps=int(args.timesteps if args.timesteps is not None else hp.get("n_timesteps", 60000)),
+        seed=args.seed,
+        profile=args.profile,
+        n_envs=int(args.n_envs if args.n_envs is not None else hp.get("n_envs", 1)),
+        device=args.device,
+        eval_freq=args.eval_freq,
+        checkpoint_freq=args.checkpoint_freq,
+        out=args.out,
+        hyperparams=hp,
+    )
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    if args.resume:
+        cfg = TrainConfig(timesteps=args.timesteps or 0)
+    else:
+        cfg = config_from_args(args)
+    try:
+        train(cfg, resume=args.resume, progress_bar=not args.no_progress)
+    except KeyboardInterrupt:
+        return 130
+    return 0
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("train", help="train an SB3 agent and score it (same as python train.py)")
+    add_arguments(p)
+    p.set_defaults(func=run_cli)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python train.py``: the same as ``halfquad train``."""
+    from .cli import main as cli_main
+
+    return cli_main(["train", *(sys.argv[1:] if argv is None else argv)])

@@ -1,0 +1,40 @@
+"""What every baseline controller shares: reading observations, writing actions."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from halfquad_gym.env import OBS_NAMES
+
+__all__ = ["as_batch", "to_action", "OBS"]
+
+#: index of each observation entry by name
+OBS = {name: i for i, name in enumerate(OBS_NAMES)}
+
+
+def as_batch(obs) -> tuple[np.ndarray, bool]:
+    """Observations as an ``(n, 5)`` float array, and whether the input was a single one."""
+    a = np.asarray(obs, dtype=np.float64)
+    single = a.ndim == 1
+    a = np.atleast_2d(a)
+    if a.ndim != 2 or a.shape[1] != len(OBS_NAMES):
+        raise ValueError(f"observations must have shape ({len(OBS_NAMES)},) or (n, {len(OBS_NAMES)}), got {a.shape}")
+    return a, single
+
+
+def to_action(volts: np.ndarray, voltage_limit: float, single: bool) -> np.ndarray:
+    """Voltages, V, as normalised actions in [-1, 1] (saturated like the amplifier)."""
+    act = np.clip(volts / voltage_limit, -1.0, 1.0).astype(np.float32).reshape(-1, 1)
+    return act[0] if single else act
+
+
+def episode_mask(episode_start, n: int) -> np.ndarray:
+    """``episode_start`` as a bool array of length ``n`` (all True if None)."""
+    if episode_start is None:
+        return np.ones(n, dtype=bool)
+    m = np.asarray(episode_start, dtype=bool).reshape(-1)
+    if m.size == 1 and n > 1:
+        m = np.full(n, bool(m[0]))
+    if m.size != n:
+        raise ValueError(f"episode_start must have {n} entries, got {m.size}")
+    return m

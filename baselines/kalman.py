@@ -1,0 +1,111 @@
+"""A Kalman observer fusing the encoder and the gyro, feeding LQI (lab guide, section 1).
+
+The filter runs on the nominal model discretised with zero-order hold, with the state
+``[psi, psi', b]`` (``b`` the gyro bias), the applied voltage as input, and the
+measurements ``y = [psi_enc, gyro] = [psi, psi' + b] + noise``.
+
+Noise covariances come from the sensor parameters: the encoder's quantisation
+(``q^2 / 12``) and the gyro's white noise; process noise is the unmodelled friction
+torque on the rate and a slow random walk of the bias.  The steady-state gain solves the
+discrete Riccati equation (``scipy.linalg.solve_discrete_are``); ``control.dlqe``
+gives the same filter in predictor form (tested).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import control
+import numpy as np
+import scipy.linalg
+
+from halfquad_gym import model
+from halfquad_gym.params import AeroParams, get_profile, validate_dt
+
+from .common import OBS, as_batch, episode_mask, to_action
+from .lqr import LQIController, LQRDesign
+
+__all__ = ["KalmanDesign", "design_kalman", "KalmanLQI"]
+
+#: process noise: rate disturbance, rad/s^2 (about the lab friction / Jy), and bias walk, rad/s per sqrt(s)
+RATE_DISTURBANCE = 0.5
+BIAS_WALK = 1e-3
+
+
+class KalmanDesign(NamedTuple):
+    """Discrete model and steady-state gains of the observer."""
+
+    A: np.ndarray  #: 3x3 state transition over one period
+    B: np.ndarray  #: 3x1 input matrix, per V
+    C: np.ndarray  #: 2x3 measurement matrix
+    M: np.ndarray  #: 3x2 measurement-update gain (current estimator)
+    P: np.ndarray  #: steady-state a priori error covariance
+    Q: np.ndarray
+    R: np.ndarray
+    dt: float
+
+
+def design_kalman(
+    dt: float = 0.02, params: AeroParams | None = None, sensors: AeroParams | None = None
+) -> KalmanDesign:
+    """Steady-state Kalman filter for ``[psi, psi', bias]``.
+
+    Parameters
+    ----------
+    dt : float
+        Control period, s.
+    params : AeroParams, optional
+        Nominal plant (``Jy``, ``Dy``, ``Kyp``); the Aero's defaults if omitted.
+    sensors : AeroParams, optional
+        Where the noise levels come from; the ``lab`` profile's sensors if omitted.
+
+    Returns
+    -------
+    KalmanDesign
+    """
+    dt = validate_dt(dt)
+    p = params if params is not None else AeroParams()
+    s = sensors if sensors is not None else get_profile("lab")
+    d = control.c2d(model.state_space(p), dt, method="zoh")
+    A = np.eye(3)
+    A[:2, :2] = d.A
+    B = np.zeros((3, 1))
+    B[:2, 0] = d.B[:, 0]
+    C = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]])
+    q = s.encoder_resolution
+    R = np.diag([max(q * q / 12.0, 1e-12), max(s.gyro_noise_std**2, 1e-12)])
+    Q = np.diag([1e-12, (RATE_DISTURBANCE * dt) ** 2, BIAS_WALK**2 * dt])
+    P = scipy.linalg.solve_discrete_are(A.T, C.T, Q, R)
+    M = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
+    return KalmanDesign(A, B, C, M, P, Q, R, dt)
+
+
+class KalmanLQI:
+    """Observer-based LQI: the Kalman estimate of ``[psi, psi']`` feeds the LQI law.
+
+    A stateful SB3-style policy; ``state`` is an ``(n, 5)`` array per environment of
+    ``[psi_hat, rate_hat, bias_hat, z, previous reference]``.  At an episode start the
+    plant is at rest, so the estimate starts at the encoder angle, zero rate, and the
+    gyro reading as the bias.
+    """
+
+    def __init__(self, lqi: LQRDesign, kf: KalmanDesign, params: AeroParams | None = None) -> None:
+        self.law = LQIController(lqi, kf.dt, params)
+        self.kf = kf
+        self.voltage_limit = self.law.voltage_limit
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        """SB3 predictor protocol with the observer and integrator in ``state``."""
+        o, single = as_batch(obs)
+        n = o.shape[0]
+        start = episode_mask(episode_start, n) if state is not None else np.ones(n, dtype=bool)
+        st = np.zeros((n, 5)) if state is None else np.array(state, dtype=float).reshape(n, 5)
+        r = o[:, OBS["reference"]]
+        y = np.stack([r - o[:, OBS["error"]], o[:, OBS["gyro_rate"]]], axis=1)
+        u_prev = o[:, OBS["prev_action"]] * self.voltage_limit
+        x = st[:, :3] @ self.kf.A.T + u_prev[:, None] * self.kf.B[:, 0]
+        x = x + (y - x @ self.kf.C.T) @ self.kf.M.T
+        x0 = np.stack([y[:, 0], np.zeros(n), y[:, 1]], axis=1)
+        x = np.where(start[:, None], x0, x)
+        z, u = self.law.integrate(st[:, 3], st[:, 4], r - x[:, 0], r, x[:, 1], start)
+        return to_action(u, self.voltage_limit, single), np.column_stack([x, z, r])

@@ -1,0 +1,484 @@
+"""The lab's identification experiments (guide, section 2.2) and the ``lab`` calibration.
+
+Every experiment runs on the simulator or on recorded data.  Recorded data is a CSV
+file with a header row and the columns
+
+========  ======  =========================================
+column    unit    meaning
+========  ======  =========================================
+t         s       sample time, strictly increasing
+voltage   V       voltage applied to both rotors
+yaw       rad     encoder yaw angle
+gyro      rad/s   gyro yaw rate (optional; else from yaw)
+========  ======  =========================================
+
+Experiments
+-----------
+``free-decay``
+    A voltage pulse, then coasting.  ``tau`` and ``Dy = Jy / tau`` twice: by the guide's
+    37 % method, and by a least-squares fit of ``w(t) = (w0 + c) e^{-t/tau} - c`` whose
+    offset ``c`` also absorbs Coulomb friction (``Fc = Jy c / tau``).
+``step``
+    A 20 V step, plus 12 V and 6 V steps that separate the thrust gain from Coulomb
+    friction and from the thrust roll-off.  ``Kyp`` twice: by the guide's formula
+    ``Kyp = -(Jy dw/dt + Dy dw) / (2 V)`` at the end of a 4 s window of the 20 V step,
+    and by least squares over the whole responses (the small-signal gain, with the
+    roll-off voltage and the Coulomb friction fitted beside it).
+``friction``
+    A staircase of small voltage steps in both directions.  Static friction from the
+    breakaway voltage, Coulomb friction from the steady rates above it.
+``calibrate``
+    Fits the ``lab`` profile's friction so that the guide's PD on the lab square wave
+    reproduces the guide's hardware run (Fig. 3.6); see :func:`calibrate`.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize, minimize_scalar
+
+from .env import HalfQuadYawEnv
+from .params import AeroParams, get_profile
+
+__all__ = [
+    "Trace",
+    "load_csv",
+    "save_csv",
+    "simulate",
+    "free_decay_input",
+    "step_input",
+    "friction_input",
+    "identify_free_decay",
+    "identify_step",
+    "identify_friction",
+    "calibrate",
+    "CALIBRATION_TARGET",
+    "EXPERIMENTS",
+]
+
+#: the guide's hardware run (Fig. 3.6) and the acceptance bands of the calibration
+CALIBRATION_TARGET = {
+    "steady_state_error_deg": (3.3, 0.5),
+    "peak_time_s": (1.9, 0.2),
+    "overshoot_pct": (0.0, 1.0),
+}
+#: the guide's free-decay result (section 2.2.1): tau = 1.00 s from w0 = 0.56 rad/s, and its band
+GUIDE_FREE_DECAY_TAU = (1.00, 0.1)
+#: the pulse (V, s) that makes the simulated Aero coast from about the guide's 0.56 rad/s
+GUIDE_PULSE = (8.0, 0.5)
+#: starting point of the calibration fit: (Coulomb N m, static/Coulomb, roll-off V)
+CALIBRATION_START = (0.012, 1.2, 12.0)
+
+
+@dataclass
+class Trace:
+    """A recorded or simulated experiment: time (s), voltage (V), yaw (rad), gyro (rad/s)."""
+
+    t: np.ndarray
+    voltage: np.ndarray
+    yaw: np.ndarray
+    gyro: np.ndarray | None = None
+
+    def rate(self) -> np.ndarray:
+        """The yaw rate: the gyro if recorded, else the central difference of the yaw."""
+        if self.gyro is not None:
+            return self.gyro
+        return np.gradient(self.yaw, self.t)
+
+
+REQUIRED = ("t", "voltage", "yaw")
+
+
+def load_csv(path) -> Trace:
+    """Read a recorded experiment; a malformed file raises ``ValueError`` naming the problem."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no such CSV file: {path}")
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        try:
+            header = [h.strip() for h in next(reader)]
+        except StopIteration:
+            raise ValueError(f"{path}: empty file; expected a header with columns {list(REQUIRED)} (+ gyro)") from None
+        rows = list(reader)
+    missing = [c for c in REQUIRED if c not in header]
+    if missing:
+        raise ValueError(f"{path}: missing column(s) {missing}; required {list(REQUIRED)}, optional ['gyro']")
+    cols: dict[str, np.ndarray] = {}
+    for name in (*REQUIRED, "gyro"):
+        if name not in header:
+            continue
+        j = header.index(name)
+        vals = []
+        for i, row in enumerate(rows, start=2):
+            try:
+                vals.append(float(row[j]))
+            except (ValueError, IndexError):
+                raise ValueError(f"{path}: line {i}, column {name!r}: not a number ({row[j : j + 1]})") from None
+        a = np.array(vals)
+        if not np.all(np.isfinite(a)):
+            bad = int(np.flatnonzero(~np.isfinite(a))[0]) + 2
+            raise ValueError(f"{path}: column {name!r} has NaN or inf (line {bad})")
+        cols[name] = a
+    if cols["t"].size < 10:
+        raise ValueError(f"{path}: needs at least 10 samples, got {cols['t'].size}")
+    if np.any(np.diff(cols["t"]) <= 0):
+        bad = int(np.flatnonzero(np.diff(cols["t"]) <= 0)[0]) + 3
+        raise ValueError(f"{path}: column 't' must increase strictly (line {bad})")
+    return Trace(cols["t"], cols["voltage"], cols["yaw"], cols.get("gyro"))
+
+
+def save_csv(trace: Trace, path) -> None:
+    """Write a trace in the documented CSV format, atomically."""
+    from .fileio import atomic_write_text
+
+    lines = ["t,voltage,yaw" + (",gyro" if trace.gyro is not None else "")]
+    for k in range(trace.t.size):
+        row = f"{trace.t[k]:.6f},{trace.voltage[k]:.6g},{trace.yaw[k]:.10g}"
+        if trace.gyro is not None:
+            row += f",{trace.gyro[k]:.10g}"
+        lines.append(row)
+    atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+# ---------------------------------------------------------------------------
+# Experiments on the simulator
+# ---------------------------------------------------------------------------
+
+
+def free_decay_input(dt: float, pulse_v: float = 24.0, t_on: float = 1.0, width: float = 3.0, T: float = 8.0):
+    """Voltage of the free-decay test: a pulse of ``pulse_v`` V for ``width`` s, then 0."""
+    t = np.arange(int(round(T / dt))) * dt
+    return np.where((t >= t_on) & (t < t_on + width), pulse_v, 0.0)
+
+
+def step_input(dt: float, volts: float = 20.0, t_on: float = 1.0, T: float = 5.0):
+    """Voltage of the step test: ``volts`` from ``t_on`` on (the guide: 20 V at 1 s)."""
+    t = np.arange(int(round(T / dt))) * dt
+    return np.where(t >= t_on, volts, 0.0)
+
+
+def friction_input(dt: float, fine: float = 0.05, hold: float = 0.5, v_max: float = 8.0, coarse_hold: float = 5.0):
+    """Staircase for the friction test, one direction: ``fine`` V steps held ``hold`` s up to
+    ``v_max``, then levels every 1 V held ``coarse_hold`` s for the Coulomb fit."""
+    fine_levels = np.arange(0.0, v_max + 1e-9, fine)
+    coarse_levels = np.arange(math.ceil(v_max / 2), v_max + 6.0, 1.0)
+    u = [np.full(int(round(hold / dt)), v) for v in fine_levels]
+    u += [np.full(int(round(coarse_hold / dt)), v) for v in coarse_levels]
+    return np.concatenate(u)
+
+
+def simulate(
+    voltage: np.ndarray, profile: str = "lab", params: AeroParams | None = None, dt: float = 0.002, seed: int = 0
+) -> Trace:
+    """Apply a voltage sequence (one value per period) to the simulator and record its sensors."""
+    env = HalfQuadYawEnv(profile=profile, params=params, dt=dt, reference="step",
+                         episode_seconds=(len(voltage) + 1) * dt)  # fmt: skip
+    obs, info = env.reset(seed=seed, options={"initial_yaw": 0.0})
+    n = len(voltage)
+    t = np.arange(n + 1) * dt
+    yaw = np.empty(n + 1)
+    gyro = np.empty(n + 1)
+    volt = np.empty(n + 1)
+    yaw[0], gyro[0] = info["measured_yaw"], obs[1]
+    vmax = env.plant_params.voltage_limit
+    for k, u in enumerate(voltage):
+        obs, _, _, _, info = env.step(np.array([u / vmax]))
+        volt[k] = info["voltage"]
+        yaw[k + 1], gyro[k + 1] = info["measured_yaw"], obs[1]
+    volt[n] = volt[n - 1]
+    return Trace(t, volt, yaw, gyro)
+
+
+# ---------------------------------------------------------------------------
+# Estimators
+# ---------------------------------------------------------------------------
+
+
+def _rest_bias(trace: Trace, t_on: float) -> float:
+    """Gyro offset measured while the plant rests before the first voltage."""
+    rest = trace.t < t_on - 1e-9
+    return float(np.mean(trace.rate()[rest])) if rest.sum() >= 5 else 0.0
+
+
+def _first_on(trace: Trace) -> float:
+    on = np.flatnonzero(np.abs(trace.voltage) > 1e-9)
+    if on.size == 0:
+        raise ValueError("the trace has no nonzero voltage: not an identification experiment")
+    return float(trace.t[on[0]])
+
+
+def identify_free_decay(trace: Trace, Jy: float) -> dict[str, Any]:
+    """``tau`` and ``Dy`` from a free-decay test, by the guide's 37 % method and by least squares.
+
+    Parameters
+    ----------
+    trace : Trace
+        Pulse, then coasting at 0 V.
+    Jy : float
+        Known inertia, kg m^2 (from geometry).
+
+    Returns
+    -------
+    dict
+        ``Dy`` (least squares) with its residual, ``Dy_guide``, ``tau``, ``tau_guide``, and the
+        Coulomb friction ``coulomb_friction`` seen by the fit.
+    """
+    t_on = _first_on(trace)
+    w = trace.rate() - _rest_bias(trace, t_on)
+    on = np.abs(trace.voltage) > 1e-9
+    last_on = int(np.flatnonzero(on)[-1])
+    coast = np.arange(last_on + 1, trace.t.size)
+    if coast.size < 10:
+        raise ValueError("free-decay trace has fewer than 10 samples after the pulse")
+    sgn = math.copysign(1.0, w[coast[0]] if w[coast[0]] != 0 else trace.voltage[last_on])
+    ws = sgn * w
+    # the guide's method: from the peak rate w0 after the pulse to 37 % of it
+    i0 = coast[int(np.argmax(ws[coast[: max(10, coast.size // 4)]]))]
+    w0 = ws[i0]
+    below = np.flatnonzero(ws[i0:] <= 0.37 * w0)
+    if below.size == 0:
+        raise ValueError("the rate never decays to 37 % of its peak: record a longer coast")
+    i1 = i0 + int(below[0])
+    tau_guide = float(trace.t[i1] - trace.t[i0])
+    # least squares: w = A e^{-(t - t0)/tau} - c over the coast while it still moves
+    t_lag = trace.t[last_on] + 0.6  # let the thrust lag die out
+    moving = np.flatnonzero((trace.t > t_lag) & (ws > 0.08 * w0))
+    idx = moving[moving >= i0]
+    if idx.size < 10:
+        raise ValueError("too few moving samples in the coast for the fit")
+    tt, yy = trace.t[idx] - trace.t[idx[0]], ws[idx]
+
+    def sse(tau: float) -> tuple[float, np.ndarray]:
+        X = np.column_stack([np.exp(-tt / tau), -np.ones_like(tt)])
+        coef, *_ = np.linalg.lstsq(X, yy, rcond=None)
+        r = yy - X @ coef
+        return float(r @ r), coef
+
+    taus = np.geomspace(0.05, 20.0, 400)
+    k = int(np.argmin([sse(x)[0] for x in taus]))
+    res = minimize_scalar(lambda x: sse(x)[0], bounds=(taus[max(k - 1, 0)], taus[min(k + 1, 399)]), method="bounded")
+    tau = float(res.x)
+    err, (_, c) = sse(tau)
+    rms = math.sqrt(err / tt.size)
+    return {
+        "tau": tau,
+        "Dy": Jy / tau,
+        "Dy_residual": rms,
+        "tau_guide": tau_guide,
+        "Dy_guide": Jy / tau_guide,
+        "coulomb_friction": max(0.0, float(c) * Jy / tau),
+        "w0": float(w0),
+    }
+
+
+def identify_step(traces: list[Trace], Jy: float, Dy: float, window: float = 4.0) -> dict[str, Any]:
+    """``Kyp`` from step tests, by the guide's formula and by least squares.
+
+    Parameters
+    ----------
+    traces : list of Trace
+        One or more voltage steps from rest; the first is the guide's (20 V).  With two
+        or more different voltages the fit separates thrust from Coulomb friction.
+    Jy, Dy : float
+        Known inertia (kg m^2) and damping (N m s/rad, from the free-decay test).
+    window : float
+        The guide's window after the step, s (4 s).
+
+    Returns
+    -------
+    dict
+        ``Kyp`` (least squares) with ``Kyp_residual``, ``Kyp_guide``, and
+        ``coulomb_friction`` where it can be separated.
+    """
+    a = Dy / Jy
+    rows, rhs, per = [], [], []
+    guide = None
+    for tr in traces:
+        t_on = _first_on(tr)
+        V = float(np.median(tr.voltage[tr.t >= t_on]))
+        w = tr.rate() - _rest_bias(tr, t_on)
+        if guide is None:
+            # the guide's formula, Jy dw/dt + Dy dw = -2 Kyp V, read at the end of the window
+            t1 = t_on + window
+            if tr.t[-1] < t1:
+                raise ValueError(f"the step trace must last {window} s after the step")
+            near = (tr.t >= t1 - 0.25) & (tr.t <= t1)
+            slope = np.polyfit(tr.t[near], w[near], 1)[0]
+            dw = float(np.mean(w[near]))
+            guide = -(Jy * slope + Dy * dw) / (2.0 * V)
+        # least squares: after the thrust lag, w = w_ss + A e^{-a (t - t_on)}
+        sel = tr.t >= t_on + 0.5
+        tt = tr.t[sel] - t_on
+        X = np.column_stack([np.ones_like(tt), np.exp(-a * tt)])
+        coef, *_ = np.linalg.lstsq(X, w[sel], rcond=None)
+        per.append(float(np.sqrt(np.mean((w[sel] - X @ coef) ** 2))))
+        # a w_ss = b V - fc sign(V), with b = -2 Kyp / Jy
+        rows.append([V, -math.copysign(1.0, V)])
+        rhs.append(a * coef[0])
+    A = np.array(rows)
+    V, y = A[:, 0], np.array(rhs)
+    if len(traces) >= 3:  # thrust b V0 tanh(V / V0) and Coulomb friction, by least squares
+        from scipy.optimize import least_squares
+
+        def resid(x):
+            b, inv_v0, fc = x
+            thrust = V if inv_v0 <= 1e-9 else np.tanh(V * inv_v0) / inv_v0
+            return b * thrust - fc * np.sign(V) - y
+
+        sol = least_squares(resid, x0=[y[0] / V[0], 0.01, 0.0], bounds=([-np.inf, 0.0, 0.0], [np.inf, 1.0, np.inf]))
+        b, inv_v0, fc = sol.x
+        extra = {
+            "coulomb_friction_step": float(fc * Jy),
+            "thrust_rolloff": float(1.0 / inv_v0) if inv_v0 > 1e-9 else 0.0,
+        }
+    elif len(traces) == 2 and np.linalg.matrix_rank(A) == 2:
+        (b, fc), *_ = np.linalg.lstsq(A, y, rcond=None)
+        extra = {"coulomb_friction_step": float(fc * Jy)}
+    else:
+        b, extra = float(np.mean(y / V)), {}
+    out = {"Kyp": float(-b * Jy / 2.0), "Kyp_residual": float(np.mean(per)), "Kyp_guide": float(guide)}
+    out.update(extra)
+    return out
+
+
+def identify_friction(traces: list[Trace], Jy: float, Dy: float, Kyp: float) -> dict[str, Any]:
+    """Static (breakaway) and Coulomb friction from staircase tests, one per direction.
+
+    The breakaway voltage is midway between the last level at which the yaw stays put and
+    the first at which it moves (more than 3 encoder counts); ``Fs = 2 |Kyp| V_b``.  Above
+    it, the steady rate at each held level obeys ``Dy w = -2 Kyp V - Fc sign(V)``.
+    """
+    fs, fcs, res = [], [], []
+    for tr in traces:
+        sign = math.copysign(1.0, float(np.sum(tr.voltage)))
+        w = tr.rate() - _rest_bias(tr, _first_on(tr))
+        levels, starts = np.unique(np.round(tr.voltage, 9), return_index=True)
+        order = np.argsort(starts)
+        levels, starts = levels[order], starts[order]
+        ends = np.append(starts[1:], tr.t.size)
+        yaw0 = tr.yaw[0]
+        vb = None
+        steady_v, steady_w = [], []
+        for lv, i0, i1 in zip(levels, starts, ends, strict=True):
+            moved = np.abs(tr.yaw[i1 - 1] - yaw0) > 3 * (2 * math.pi / 4096)
+            if vb is None and moved and abs(lv) > 0:
+                prev = levels[max(0, list(levels).index(lv) - 1)]
+                vb = 0.5 * (abs(lv) + abs(prev))
+            span = tr.t[i1 - 1] - tr.t[i0]
+            if vb is not None and span >= 3.0:
+                tail = slice(i1 - max(5, (i1 - i0) // 3), i1)
+                steady_v.append(abs(lv))
+                steady_w.append(sign * float(np.mean(w[tail])))
+        if vb is None:
+            raise ValueError("the yaw never broke away: raise the staircase's top voltage")
+        fs.append(2 * abs(Kyp) * vb)
+        if len(steady_v) >= 2:
+            V = np.array(steady_v)
+            fc = 2 * abs(Kyp) * V - Dy * np.array(steady_w)
+            fcs.append(float(np.mean(fc)))
+            res.append(float(np.std(fc)))
+    out = {"static_friction": float(np.mean(fs)), "static_friction_residual": float(np.std(fs))}
+    if fcs:
+        out["coulomb_friction"] = float(np.mean(fcs))
+        out["coulomb_friction_residual"] = float(np.mean(res))
+    return out
+
+
+# ---------------------------------------------------------------------------
+# Calibration of the lab profile against the guide's hardware run
+# ---------------------------------------------------------------------------
+
+
+def _pd_lab_square(params: AeroParams, dt: float = 0.02) -> dict[str, Any]:
+    from baselines import make_baseline
+
+    from .benchmark import run_protocol
+
+    card = run_protocol(make_baseline("pd", dt), profile="lab", params=params, dt=dt, steps_deg=(), record=False)
+    return card.records[0]
+
+
+def guide_free_decay(params: AeroParams, seed: int = 0) -> dict[str, Any]:
+    """The guide's free-decay test on a plant: a short pulse to about 0.56 rad/s, then coasting."""
+    u = free_decay_input(0.002, pulse_v=GUIDE_PULSE[0], width=GUIDE_PULSE[1])
+    return identify_free_decay(simulate(u, params=params, dt=0.002, seed=seed), params.Jy)
+
+
+def calibrate(
+    base: AeroParams | None = None, mode: str = "friction", maxiter: int = 300, verbose: bool = False
+) -> tuple[AeroParams, dict[str, Any]]:
+    """Fit the plant so the guide's PD reproduces the guide's hardware run (Fig. 3.6).
+
+    The targets are those of the ``lab_square`` test under the guide's PD, measured
+    through the encoder and gyro at 50 Hz: ``e_ss = 3.3 deg`` (it settles at 48.3 deg),
+    ``t_p = 1.9 s`` and ``PO = 0 %``; the guide also notes that the motors saturate
+    "only for a short instant".
+
+    Parameters
+    ----------
+    base : AeroParams, optional
+        Plant whose friction (and roll-off) are fitted; the ``lab`` profile by default.
+    mode : {"friction", "full"}
+        ``"friction"`` (what the ``lab`` profile uses): Coulomb and static friction, no
+        thrust lag or roll-off, fitted to e_ss and PO.  The peak time stays at about
+        1.46 s and the saturation at 0.44 s.
+        ``"full"``: the Aero 2's rotor lag (0.165 s) kept, and Coulomb friction, the
+        static/Coulomb ratio and a thrust roll-off voltage fitted to all three numbers.
+        It matches t_p = 1.9 s too, but only by a plant so slow that the PD sits at the
+        24 V limit for about 1 s, which contradicts the guide's "short instant" and
+        leaves no controller able to meet the 0.5 s saturation spec on 90 deg steps.
+        Every mechanism we tried that delays the peak (lag, roll-off, dead zone) does
+        the same, so ``lab`` keeps the friction fit; see the README.
+    maxiter : int
+        Nelder-Mead iterations.
+
+    Returns
+    -------
+    params : AeroParams
+        The fitted plant.
+    metrics : dict
+        Its ``lab_square`` record.
+    """
+    if mode not in ("friction", "full"):
+        raise ValueError(f"mode must be 'friction' or 'full', got {mode!r}")
+    base = base if base is not None else get_profile("lab")
+    if mode == "friction":
+        base = replace(base, thrust_lag=0.0, thrust_rolloff=0.0)
+        targets = {k: CALIBRATION_TARGET[k] for k in ("steady_state_error_deg", "overshoot_pct")}
+        start = CALIBRATION_START[:2]
+    else:
+        base = replace(base, thrust_lag=0.165)
+        targets = CALIBRATION_TARGET
+        start = CALIBRATION_START
+
+    def plant(x) -> AeroParams | None:
+        fc, ratio = x[0], x[1]
+        roll = x[2] if len(x) > 2 else 0.0
+        if not (0 < fc < 0.2 and 1.0 <= ratio < 5 and (len(x) == 2 or 1.0 < roll < 200)):
+            return None
+        return replace(base, coulomb_friction=fc, static_friction=fc * ratio, thrust_rolloff=roll)
+
+    def cost(x) -> float:
+        p = plant(x)
+        if p is None:
+            return 1e6
+        r = _pd_lab_square(p)
+        c = sum(((r[k] - mu) / (sd / 5)) ** 2 for k, (mu, sd) in targets.items())
+        if verbose:
+            print("  " + "  ".join(f"{v:.5g}" for v in x) + f"  cost={c:.4g}", flush=True)
+        return c
+
+    res = minimize(cost, np.array(start, dtype=float), method="Nelder-Mead",
+                   options={"maxiter": maxiter, "xatol": 1e-6, "fatol": 1e-4})  # fmt: skip
+    p = plant(res.x)
+    return p, _pd_lab_square(p)
+
+
+EXPERIMENTS = ("free-decay", "step", "friction", "calibrate", "all")

@@ -1,0 +1,11 @@
+"""Train an SB3 agent on HalfQuadYaw-v0 and print its scorecard beside PD and LQI.
+
+python train.py [--algo sac|td3|ppo] [--timesteps N] [--seed S] ...   (= halfquad train)
+"""
+
+import sys
+
+from agents.train import main
+
+if __name__ == "__main__":
+    sys.exit(main())
