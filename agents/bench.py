@@ -6,6 +6,7 @@ measurements, not tests: they print numbers and ratios and never fail on speed.
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import time
@@ -76,5 +77,129 @@ def run_single(args) -> None:
     print_single(single_env(seconds=args.seconds, profile="lab"), "lab")
 
 
-#: name -> runner(args); extended by the vector and protocol benchmarks.
-BENCHMARKS: dict[str, Callable] = {"single": run_single}
+def _rss_mb() -> float:
+    """Resident memory of this process, MB (Linux /proc; 0 where unavailable)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
+def _vec_steps_per_second(env, actions: np.ndarray, seconds: float, hold: int = 1) -> float:
+    env.reset(seed=0)
+    n, k = 0, 0
+    t0 = time.perf_counter()
+    while True:
+        for _ in range(10):
+            env.step(actions[(k // hold) % len(actions)])
+            k += 1
+        n += 10
+        now = time.perf_counter()
+        if now - t0 >= seconds:
+            return n * env.num_envs / (now - t0)
+
+
+def vector_env(seconds: float = 2.0, sizes=(1, 64, 1024, 4096, 65536), profile: str = "lab") -> dict:
+    """Steps/s of the native vector env against ``CartPoleVectorEnv``, and memory at the largest N.
+
+    Two workloads on our side: a fresh uniform random action every step (the worst case
+    for friction: the yaw reverses and sticks constantly, so most plants need the exact
+    event solver every period) and random actions held for 0.5 s (25 steps), closer to
+    what a trained policy does.  CartPole gets fresh random actions every step.
+    """
+    rng = np.random.default_rng(0)
+    out: dict = {"rows": []}
+    for n in sizes:
+        acts = rng.uniform(-1, 1, size=(16, n, 1)).astype(np.float32)
+        base = _rss_mb()
+        ours = gym.make_vec("HalfQuadYaw-v0", num_envs=n, vectorization_mode="vector_entry_point", profile=profile)
+        fresh = _vec_steps_per_second(ours, acts, seconds)
+        held = _vec_steps_per_second(ours, acts, seconds, hold=25)
+        mem = _rss_mb() - base
+        ours.close()
+        del ours
+        cp = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
+        cp_acts = (acts[..., 0] > 0).astype(np.int64)
+        cart = _vec_steps_per_second(cp, cp_acts, seconds)
+        cp.close()
+        out["rows"].append({"n": n, "random": fresh, "held": held, "cartpole": cart, "memory_mb": mem})
+    return out
+
+
+def print_vector(res: dict, profile: str = "lab") -> None:
+    print(f"vector env ({profile} profile) vs CartPoleVectorEnv, steps/s (sub-env steps per second)")
+    print(f"  {'N':>6} | {'random a':>12} | {'held a':>12} | {'CartPole':>12} | ratio rnd | ratio held | mem MB")
+    for r in res["rows"]:
+        print(
+            f"  {r['n']:>6} | {r['random']:>12,.0f} | {r['held']:>12,.0f} | {r['cartpole']:>12,.0f} | "
+            f"{r['random'] / r['cartpole']:>8.2f}x | {r['held'] / r['cartpole']:>9.2f}x | {r['memory_mb']:6.1f}"
+        )
+    print("  target: >= 1.0x CartPoleVectorEnv at N = 4096; < 100 MB above the baseline process at N = 65536")
+
+
+def run_vector(args) -> None:
+    print_vector(vector_env(seconds=args.seconds))
+
+
+def protocol(rounds: int = 3) -> dict[str, float]:
+    """Wall time of the full benchmark protocol for the classical baselines."""
+    from baselines import make_baseline
+    from halfquad_gym.benchmark import run_protocol
+
+    res = {}
+    for profile in ("lab", "randomized"):
+        for name in ("pd", "lqi", "kalman-lqi"):
+            best = math.inf
+            for _ in range(rounds):
+                t0 = time.perf_counter()
+                run_protocol(make_baseline(name), profile=profile, name=name)
+                best = min(best, time.perf_counter() - t0)
+            res[f"{name}/{profile}"] = best
+    return res
+
+
+def run_protocol_bench(args) -> None:
+    res = protocol()
+    print("benchmark protocol wall time (7 tests x 20 s at 50 Hz; randomized: x 20 plants), best of 3")
+    for k, v in res.items():
+        print(f"  {k:24s} {v:6.2f} s")
+
+
+def sb3_adapter(timesteps: int = 16384, n_envs: int = 16) -> dict[str, float]:
+    """PPO training throughput with the native adapter against ``DummyVecEnv`` of single envs."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from .vec_adapter import HalfQuadSB3VecEnv
+
+    out = {}
+    for name, make in (
+        ("adapter", lambda: HalfQuadSB3VecEnv(n_envs, seed=0)),
+        ("DummyVecEnv", lambda: make_vec_env("HalfQuadYaw-v0", n_envs=n_envs, seed=0)),
+    ):
+        env = make()
+        model = PPO("MlpPolicy", env, n_steps=256, batch_size=1024, n_epochs=1, seed=0, device="cpu")
+        t0 = time.perf_counter()
+        model.learn(timesteps)
+        out[name] = timesteps / (time.perf_counter() - t0)
+        env.close()
+    out["ratio"] = out["adapter"] / out["DummyVecEnv"]
+    return out
+
+
+def run_sb3(args) -> None:
+    res = sb3_adapter()
+    print("PPO training throughput, n_envs = 16 (n_steps 256, one epoch per rollout)")
+    print(f"  native adapter : {res['adapter']:>10,.0f} steps/s")
+    print(f"  DummyVecEnv    : {res['DummyVecEnv']:>10,.0f} steps/s")
+    print(f"  ratio          : {res['ratio']:.2f}x DummyVecEnv")
+
+
+#: name -> runner(args)
+BENCHMARKS: dict[str, Callable] = {
+    "single": run_single,
+    "vector": run_vector,
+    "protocol": run_protocol_bench,
+    "sb3": run_sb3,
+}

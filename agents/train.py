@@ -57,7 +57,13 @@ def load_hyperparams(algo: str, path: str | Path | None = None, overrides: list[
         if "=" not in item:
             raise ValueError(f"--set takes key=value, got {item!r}")
         k, v = item.split("=", 1)
-        hp[k.strip()] = yaml.safe_load(v)
+        value = yaml.safe_load(v)
+        if isinstance(value, str):  # YAML 1.1 reads 3e-4 as a string
+            try:
+                value = float(value)
+            except ValueError:
+                pass
+        hp[k.strip()] = value
     for k, v in hp.items():
         if isinstance(v, str) and ("(" in v or "lambda" in v):
             raise ValueError(f"hyperparameter {k}={v!r} looks like code; only plain values are allowed")
@@ -255,7 +261,8 @@ def train(cfg: TrainConfig, resume: str | None = None, progress_bar: bool = True
         if not (run_dir / "config.yaml").exists() or not (run_dir / "model.zip").exists():
             raise FileNotFoundError(f"{run_dir} holds no checkpoint (needs config.yaml and model.zip) to resume")
         saved = TrainConfig.load(run_dir / "config.yaml")
-        saved.timesteps = max(saved.timesteps, cfg.timesteps) if cfg.timesteps else saved.timesteps
+        if cfg.timesteps:  # a new total for the resumed run
+            saved.timesteps = cfg.timesteps
         cfg = saved
     else:
         cfg.validate()

@@ -9,7 +9,8 @@ Definitions follow the lab guide and ``control.step_info``:
 * peak time is the time of that peak, from the step;
 * rise time is 10 % to 90 % of ``y_f - r0``; settling time the last time the
   response is outside 2 % of ``|y_f - r0|`` around ``y_f``;
-* steady-state error is ``|r1 - y_f|``.
+* steady-state error is ``|r1 - y_f|``;
+* saturated time is the time spent at 99 % of the voltage limit or beyond.
 
 So a response that stops beyond the setpoint without ever exceeding its own final
 value, like the guide's hardware run (48.3 deg for 45 deg), shows PO = 0 % and
@@ -23,7 +24,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-__all__ = ["Specs", "LAB_SPECS", "StepMetrics", "step_metrics"]
+__all__ = ["Specs", "LAB_SPECS", "StepMetrics", "step_metrics", "SATURATION_FRACTION"]
+
+#: a voltage counts as "at the limit" from this fraction of it on (99 %), so that a
+#: policy hugging the limit (23.9 V of 24 V) is not scored as unsaturated
+SATURATION_FRACTION = 0.99
 
 
 @dataclass(frozen=True)
@@ -158,7 +163,7 @@ def step_metrics(
     iae = float(np.sum(np.abs(r1 - y) * dt))
     if u is not None:
         ua = np.abs(_as_1d("u", u, t.size))
-        sat = float(np.sum(dt[ua >= voltage_limit * (1.0 - 1e-9)]))
+        sat = float(np.sum(dt[ua >= SATURATION_FRACTION * voltage_limit]))
         umax = float(ua.max())
     else:
         sat, umax = 0.0, 0.0

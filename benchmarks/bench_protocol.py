@@ -1,0 +1,10 @@
+"""Wall time of the full benchmark protocol for the classical baselines.
+
+python benchmarks/bench_protocol.py
+"""
+
+from agents import bench
+
+if __name__ == "__main__":
+    print(f"machine: {bench.machine()}")
+    bench.run_protocol_bench(None)

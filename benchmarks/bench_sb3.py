@@ -1,0 +1,10 @@
+"""PPO training throughput at n_envs = 16: the native SB3 adapter against DummyVecEnv.
+
+python benchmarks/bench_sb3.py
+"""
+
+from agents import bench
+
+if __name__ == "__main__":
+    print(f"machine: {bench.machine()}")
+    bench.run_sb3(None)

@@ -1,0 +1,79 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from agents.cli import main
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "agents.cli", *args], cwd=ROOT, capture_output=True, text=True)
+
+
+def test_version():
+    out = run("--version")
+    assert out.returncode == 0 and "halfquad_gym 0.1.0" in out.stdout
+
+
+def test_design_pd_prints_the_guide_gains(capsys):
+    assert main(["design", "pd", "--po", "7.5", "--tp", "1.25"]) == 0
+    out = capsys.readouterr().out
+    assert "43.2128" in out and "12.8045" in out and "zeta" in out and "wn" in out
+
+
+@pytest.mark.parametrize("which", ["lqr", "lqi"])
+def test_design_lq_prints_gains_and_poles(capsys, which):
+    assert main(["design", which]) == 0
+    out = capsys.readouterr().out
+    assert "K = [" in out and "closed-loop poles" in out
+
+
+def test_eval_writes_json_csv_and_plot(tmp_path, capsys):
+    j, c, p = tmp_path / "s.json", tmp_path / "s.csv", tmp_path / "s.png"
+    assert (
+        main(["eval", "--policy", "pd", "--profile", "ideal", "--json", str(j), "--csv", str(c), "--plot", str(p)]) == 0
+    )
+    out = capsys.readouterr().out
+    assert "| lab_square |" in out and "pass" in out
+    data = json.loads(j.read_text())
+    assert data["records"][0]["test"] == "lab_square" and data["profile"] == "ideal"
+    for key in ("peak_time_s", "overshoot_pct", "steady_state_error_deg", "rise_time_s", "settling_time_s",
+                "saturated_time_s", "iae", "max_abs_voltage", "passed", "test", "profile"):  # fmt: skip
+        assert key in data["records"][0]
+    header = c.read_text().splitlines()[0]
+    assert header == "test,plant,t,reference,yaw,gyro,voltage"
+    assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["s.csv", "s.json", "s.png"]  # nothing half-written
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["eval", "--policy", "mpc"], "unknown policy 'mpc'; valid names: ['kalman-lqi', 'lqi', 'lqr', 'pd']"),
+        (["eval", "--policy", "pd", "--profile", "real"], "invalid choice: 'real'"),
+        (["design", "pd", "--po", "120"], "po must be"),
+        (["identify", "--experiment", "step", "--csv", "missing.csv"], "no such CSV file"),
+    ],
+)
+def test_bad_input_exits_nonzero_naming_what_is_allowed(args, needle):
+    out = run(*args)
+    assert out.returncode != 0
+    assert needle in out.stderr
+
+
+def test_compare_writes_table_and_overlay(tmp_path):
+    assert main(["compare", "--policies", "pd", "lqi", "--profile", "lab", "--out", str(tmp_path)]) == 0
+    md = (tmp_path / "scorecard.md").read_text()
+    assert "| pd | lab |" in md and "| lqi | lab |" in md
+    assert (tmp_path / "compare.png").exists() and json.loads((tmp_path / "compare.json").read_text())
+
+
+def test_identify_json(tmp_path):
+    j = tmp_path / "id.json"
+    assert main(["identify", "--experiment", "free-decay", "--profile", "ideal", "--json", str(j)]) == 0
+    data = json.loads(j.read_text())
+    assert data["free-decay"]["Dy"] == pytest.approx(0.022, rel=0.02)
+    assert "Dy_residual" in data["free-decay"]

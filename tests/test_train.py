@@ -1,0 +1,111 @@
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from agents.cli import main as cli
+from agents.train import TrainConfig, load_hyperparams
+
+ROOT = Path(__file__).resolve().parents[1]
+RUN_FILES = ("model.zip", "best_model.zip", "config.yaml", "scorecard.json", "scorecard.md", "step_response.png")
+
+
+def only_run(out: Path) -> Path:
+    runs = list(out.iterdir())
+    assert len(runs) == 1
+    return runs[0]
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_training_smoke_through_the_cli(tmp_path, algo):
+    args = ["train", "--algo", algo, "--timesteps", "512", "--n-envs", "2", "--eval-freq", "128",
+            "--checkpoint-freq", "128", "--out", str(tmp_path), "--no-progress"]  # fmt: skip
+    if algo == "ppo":
+        args += ["--set", "n_steps=64", "--set", "batch_size=64"]
+    assert cli(args) == 0
+    run = only_run(tmp_path)
+    assert run.name.startswith(f"HalfQuadYaw-v0__{algo}__0__")
+    for f in RUN_FILES:
+        assert (run / f).exists(), f
+    assert any((run / "tb").rglob("events.out.tfevents.*"))
+    card = json.loads((run / "scorecard.json").read_text())
+    assert card["summary"]["tests"] == 7 and card["records"][0]["test"] == "lab_square"
+    evals = json.loads((run / "evaluations.json").read_text())
+    assert [e["timesteps"] for e in evals] == [256 * (i + 1) for i in range(len(evals))]
+    cfg = TrainConfig.load(run / "config.yaml")
+    assert cfg.algo == algo and cfg.timesteps == 512 and cfg.n_envs == 2
+    # the saved config rebuilds the agent for evaluation
+    assert cli(["eval", "--policy", str(run / "best_model.zip"), "--profile", "ideal"]) == 0
+
+
+def test_config_round_trip(tmp_path):
+    cfg = TrainConfig(algo="td3", timesteps=1234, seed=7, hyperparams=load_hyperparams("td3"))
+    cfg.save(tmp_path / "c.yaml")
+    assert TrainConfig.load(tmp_path / "c.yaml") == cfg
+
+
+def test_hyperparams_overrides_and_plain_values(tmp_path):
+    hp = load_hyperparams("sac", overrides=["learning_rate=3e-4", "policy_kwargs={net_arch: [32, 32]}"])
+    assert hp["learning_rate"] == 3e-4 and hp["policy_kwargs"] == {"net_arch": [32, 32]}
+    bad = tmp_path / "bad.yml"
+    bad.write_text("HalfQuadYaw-v0:\n  policy_kwargs: 'dict(net_arch=[8])'\n")
+    with pytest.raises(ValueError, match="looks like code"):
+        load_hyperparams("sac", bad)
+    with pytest.raises(ValueError, match="key=value"):
+        load_hyperparams("sac", overrides=["learning_rate"])
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--algo", "dqn"], "invalid choice: 'dqn'"),
+        (["--timesteps", "-5"], "--timesteps must be a positive integer"),
+        (["--n-envs", "0"], "--n-envs must be a positive integer"),
+        (["--resume", "nowhere"], "no checkpoint"),
+    ],
+)
+def test_bad_arguments_exit_nonzero_with_a_message(args, needle, tmp_path):
+    out = subprocess.run([sys.executable, "train.py", "--out", str(tmp_path), *args], cwd=ROOT,
+                         capture_output=True, text=True)  # fmt: skip
+    assert out.returncode != 0
+    assert needle in out.stderr
+    assert not any(tmp_path.iterdir())
+
+
+def test_sigint_saves_everything_and_resume_continues(tmp_path):
+    from stable_baselines3 import SAC
+
+    cmd = [sys.executable, "train.py", "--timesteps", "200000", "--n-envs", "2", "--eval-freq", "0",
+           "--checkpoint-freq", "0", "--out", str(tmp_path), "--no-progress",
+           "--set", "learning_starts=100"]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline:  # wait until it is in the training loop
+        runs = list(tmp_path.iterdir())
+        if runs and (runs[0] / "tb").exists() and any((runs[0] / "tb").rglob("events.out.tfevents.*")):
+            break
+        time.sleep(0.2)
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    run = only_run(tmp_path)
+    for f in ("model.zip", "replay_buffer.pkl", "config.yaml"):
+        assert (run / f).exists(), f
+    assert "interrupted at" in err
+    steps_at_interrupt = SAC.load(run / "model.zip").num_timesteps
+    assert 0 < steps_at_interrupt < 200000
+    total = steps_at_interrupt + 300
+    out = subprocess.run([sys.executable, "train.py", "--resume", str(run), "--timesteps", str(total), "--no-progress"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert f"resuming {run} at {steps_at_interrupt}" in out.stderr
+    final = SAC.load(run / "model.zip").num_timesteps
+    assert total <= final < total + 10  # continues the count (a vector step adds n_envs)
+    assert TrainConfig.load(run / "config.yaml").timesteps == total
+    assert (run / "scorecard.json").exists()
+    assert not [p for p in run.iterdir() if p.name.startswith(".")]  # no temporary files left
