@@ -51,6 +51,8 @@ __all__ = [
 
 #: Upper bound on friction events (stop, stick, breakaway, reversal) in one period.
 MAX_SEGMENTS = 64
+#: Batches with at most this many plants in an event are solved plant by plant in floats.
+SCALAR_EVENT_ROWS = 16
 
 ArrayLike = float | np.ndarray
 
@@ -451,6 +453,14 @@ def step(plant: Plant, state: PlantState, u_cmd: ArrayLike) -> tuple[PlantState,
         return PlantState(psi_T, w_T, v_T), u
 
     idx = np.flatnonzero(~ok)
+    if idx.size <= SCALAR_EVENT_ROWS:  # a few rows: the float backend beats numpy's per-call cost
+        for i in idx:
+            sub = _Sub(plant.dt, *(float(x[i]) for x in (plant.a, plant.b, plant.lam, plant.fc, plant.fs)),
+                       bool(plant.has_lag[i]))  # fmt: skip
+            psi_T[i], w_T[i], v_T[i] = _advance_with_events(
+                sub, float(psi[i]), float(w[i]), float(v[i]), float(ue[i]), _ScalarOps
+            )
+        return PlantState(psi_T, w_T, v_T), u
     p, ww, vv = _advance_with_events(_subset(plant, idx), psi[idx], w[idx], v[idx], ue[idx], _ArrayOps)
     psi_T[idx], w_T[idx], v_T[idx] = p, ww, vv
     return PlantState(psi_T, w_T, v_T), u
