@@ -6,7 +6,7 @@ import numpy as np
 
 from halfquad_gym.env import OBS_NAMES
 
-__all__ = ["as_batch", "to_action", "OBS"]
+__all__ = ["as_batch", "to_action", "stateful_inputs", "OBS"]
 
 #: index of each observation entry by name
 OBS = {name: i for i, name in enumerate(OBS_NAMES)}
@@ -38,3 +38,15 @@ def episode_mask(episode_start, n: int) -> np.ndarray:
     if m.size != n:
         raise ValueError(f"episode_start must have {n} entries, got {m.size}")
     return m
+
+
+def stateful_inputs(obs, state, episode_start, width: int):
+    """Batch, single flag, episode-start mask and an ``(n, width)`` state for a stateful policy.
+
+    With no ``state`` every row starts an episode.
+    """
+    o, single = as_batch(obs)
+    n = o.shape[0]
+    start = episode_mask(episode_start, n) if state is not None else np.ones(n, dtype=bool)
+    st = np.zeros((n, width)) if state is None else np.array(state, dtype=float).reshape(n, width)
+    return o, single, start, st

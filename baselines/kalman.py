@@ -22,7 +22,7 @@ import scipy.linalg
 from halfquad_gym import model
 from halfquad_gym.params import AeroParams, get_profile, validate_dt
 
-from .common import OBS, as_batch, episode_mask, to_action
+from .common import OBS, stateful_inputs, to_action
 from .lqr import LQIController, LQRDesign
 
 __all__ = ["KalmanDesign", "design_kalman", "KalmanLQI"]
@@ -96,10 +96,8 @@ class KalmanLQI:
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         """SB3 predictor protocol with the observer and integrator in ``state``."""
-        o, single = as_batch(obs)
+        o, single, start, st = stateful_inputs(obs, state, episode_start, 5)
         n = o.shape[0]
-        start = episode_mask(episode_start, n) if state is not None else np.ones(n, dtype=bool)
-        st = np.zeros((n, 5)) if state is None else np.array(state, dtype=float).reshape(n, 5)
         r = o[:, OBS["reference"]]
         y = np.stack([r - o[:, OBS["error"]], o[:, OBS["gyro_rate"]]], axis=1)
         u_prev = o[:, OBS["prev_action"]] * self.voltage_limit

@@ -28,7 +28,7 @@ import numpy as np
 from halfquad_gym import model
 from halfquad_gym.params import AeroParams
 
-from .common import OBS, as_batch, episode_mask, to_action
+from .common import OBS, as_batch, stateful_inputs, to_action
 
 __all__ = ["LQRDesign", "design_lqr", "design_lqi", "LQRController", "LQIController", "LQR_Q", "LQR_R", "LQI_Q", "LQ_R"]
 
@@ -155,10 +155,7 @@ class LQIController:
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         """SB3 predictor protocol with ``state`` = ``[z, previous reference]`` per env."""
-        o, single = as_batch(obs)
-        n = o.shape[0]
-        start = episode_mask(episode_start, n) if state is not None else np.ones(n, dtype=bool)
-        st = np.zeros((n, 2)) if state is None else np.array(state, dtype=float).reshape(n, 2)
+        o, single, start, st = stateful_inputs(obs, state, episode_start, 2)
         r = o[:, OBS["reference"]]
         z, u = self.integrate(st[:, 0], st[:, 1], o[:, OBS["error"]], r, o[:, OBS["gyro_rate"]], start)
         return to_action(u, self.voltage_limit, single), np.stack([z, r], axis=1)

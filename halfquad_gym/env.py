@@ -13,7 +13,7 @@ from . import dynamics, sensors
 from .params import AeroParams, get_profile, sample_params, validate_dt
 from .references import Schedule, make_reference
 
-__all__ = ["HalfQuadYawEnv", "reward", "observation_space", "OBS_NAMES", "REWARD_WEIGHTS"]
+__all__ = ["HalfQuadYawEnv", "reward", "observation_space", "configure", "OBS_NAMES", "REWARD_WEIGHTS"]
 
 #: Names of the observation entries, in order.
 OBS_NAMES = ("error", "gyro_rate", "reference", "prev_action", "error_integral")
@@ -54,6 +54,26 @@ def reward(error, action, saturated):
 
 def _clamp(x: float, bound: float) -> float:
     return bound if x > bound else (-bound if x < -bound else x)
+
+
+def configure(env, profile, params, dt, reference, episode_seconds, render_mode) -> None:
+    """Validate and set the keyword arguments the single and the vector environment share."""
+    nominal = get_profile(profile)
+    if params is not None:
+        if not isinstance(params, AeroParams):
+            raise ValueError(f"params must be an AeroParams, got {type(params).__name__}")
+        nominal = params
+    if render_mode is not None and render_mode not in env.metadata["render_modes"]:
+        raise ValueError(f"render_mode={render_mode!r}; allowed: {env.metadata['render_modes']} or None")
+    if not (isinstance(episode_seconds, (int, float)) and 0 < episode_seconds < math.inf):
+        raise ValueError(f"episode_seconds must be a positive number of seconds, got {episode_seconds!r}")
+    env.profile = profile
+    env.nominal = nominal
+    env.dt = validate_dt(dt)
+    env.reference = make_reference(reference)
+    env.episode_seconds = float(episode_seconds)
+    env.n_steps = int(round(env.episode_seconds / env.dt))
+    env.render_mode = render_mode
 
 
 class HalfQuadYawEnv(gym.Env):
@@ -165,22 +185,8 @@ class HalfQuadYawEnv(gym.Env):
         episode_seconds: float = 20.0,
         render_mode: str | None = None,
     ) -> None:
-        nominal = get_profile(profile)
-        if params is not None:
-            if not isinstance(params, AeroParams):
-                raise ValueError(f"params must be an AeroParams, got {type(params).__name__}")
-            nominal = params
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode={render_mode!r}; allowed: {self.metadata['render_modes']} or None")
-        if not (isinstance(episode_seconds, (int, float)) and 0 < episode_seconds < math.inf):
-            raise ValueError(f"episode_seconds must be a positive number of seconds, got {episode_seconds!r}")
-        self.profile = profile
-        self.nominal = nominal
-        self.dt = validate_dt(dt)
-        self.reference = make_reference(reference)
-        self.episode_seconds = float(episode_seconds)
-        self.n_steps = int(round(self.episode_seconds / self.dt))
-        self.render_mode = render_mode
+        configure(self, profile, params, dt, reference, episode_seconds, render_mode)
+        nominal = self.nominal
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = observation_space(nominal)
         self._renderer = None
@@ -291,14 +297,10 @@ class HalfQuadYawEnv(gym.Env):
         return self._obs(), rew, False, truncated, self._info(clipped)
 
     def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
-            return None
-        from .render import Renderer
+        from .render import draw_for
 
-        if self._renderer is None:
-            self._renderer = Renderer(self.render_mode, self.metadata["render_fps"])
-        return self._renderer.draw(
+        return draw_for(
+            self,
             yaw=float(self._state.psi),
             reference=float(self._ref[self._k]),
             voltage=float(self._voltage),

@@ -26,6 +26,25 @@ def _pyplot():
     return plt
 
 
+def _figure(height: float = 6.0):
+    plt = _pyplot()
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8.5, height), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    return plt, fig, ax1, ax2
+
+
+def _finish(plt, fig, ax1, ax2, path) -> None:
+    """Axis labels, grid, layout, and an atomic PNG write."""
+    ax1.set_ylabel("yaw (deg)")
+    ax1.grid(True, alpha=0.3)
+    ax2.set_ylabel("voltage (V)")
+    ax2.set_xlabel("time (s)")
+    ax2.grid(True, alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
 def _row(card: Scorecard, test: str, plant: int | None = None) -> int:
     for j, r in enumerate(card.records):
         if r["test"] == test and (plant is None or r.get("plant") in (None, plant)):
@@ -37,15 +56,13 @@ def plot_step_response(card: Scorecard, path, test: str = "lab_square", plant: i
     """One test's response, like the guide's figures, saved as PNG at ``path``."""
     if not card.series:
         raise ValueError("the scorecard has no time series; run the protocol with record=True")
-    plt = _pyplot()
     j = _row(card, test, plant)
     rec = card.records[j]
     s = card.series
     t = s["t"]
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    plt, fig, ax1, ax2 = _figure()
     ax1.plot(t, np.degrees(s["reference"][j]), "r--", lw=1.2, label="reference")
     ax1.plot(t, np.degrees(s["yaw"][j]), "b-", lw=1.5, label="yaw")
-    ax1.set_ylabel("yaw (deg)")
     t0 = 10.0 if test == "lab_square" else 0.0
     tp = t0 + rec["peak_time_s"]
     ax1.plot([tp], [rec["peak_value_deg"]], "ko", ms=4)
@@ -55,25 +72,16 @@ def plot_step_response(card: Scorecard, path, test: str = "lab_square", plant: i
         f"{'PASS' if rec['passed'] else 'FAIL'}"
     )
     ax1.set_title(f"{card.policy} on '{card.profile}': {test}\n{txt}", fontsize=10)
-    ax1.grid(True, alpha=0.3)
     ax1.legend(loc="lower right")
     ax2.plot(t, s["voltage"][j], "g-", lw=1.2, drawstyle="steps-post")
-    lim = 24.0
-    ax2.axhline(lim, color="k", ls=":", lw=0.8)
-    ax2.axhline(-lim, color="k", ls=":", lw=0.8)
-    ax2.set_ylabel("voltage (V)")
-    ax2.set_xlabel("time (s)")
-    ax2.grid(True, alpha=0.3)
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    for lim in (24.0, -24.0):
+        ax2.axhline(lim, color="k", ls=":", lw=0.8)
+    _finish(plt, fig, ax1, ax2, path)
 
 
 def plot_overlay(cards: Sequence[Scorecard], path, test: str = "lab_square") -> None:
     """Overlay one test's response of several policies (``halfquad compare``)."""
-    plt = _pyplot()
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    plt, fig, ax1, ax2 = _figure(6.5)
     for k, card in enumerate(cards):
         j = _row(card, test)
         s = card.series
@@ -86,36 +94,19 @@ def plot_overlay(cards: Sequence[Scorecard], path, test: str = "lab_square") -> 
         )
         ax1.plot(s["t"], np.degrees(s["yaw"][j]), lw=1.4, label=label)
         ax2.plot(s["t"], s["voltage"][j], lw=1.0, drawstyle="steps-post", label=card.policy)
-    ax1.set_ylabel("yaw (deg)")
     ax1.set_title(f"{test} on '{cards[0].profile}'")
-    ax1.grid(True, alpha=0.3)
     ax1.legend(fontsize=8, loc="lower right")
-    ax2.set_ylabel("voltage (V)")
-    ax2.set_xlabel("time (s)")
-    ax2.grid(True, alpha=0.3)
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    _finish(plt, fig, ax1, ax2, path)
 
 
 def plot_trace_overlay(sim: dict[str, np.ndarray], rec: dict[str, np.ndarray], path, label: str = "recorded") -> None:
     """Overlay a simulated run on a recorded trace (columns ``t``, ``yaw`` (rad), ``voltage``)."""
-    plt = _pyplot()
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    plt, fig, ax1, ax2 = _figure()
     ax1.plot(rec["t"], np.degrees(rec["yaw"]), "k-", lw=1.4, label=label)
     ax1.plot(sim["t"], np.degrees(sim["yaw"]), "b--", lw=1.4, label="simulated")
     if "reference" in sim:
         ax1.plot(sim["t"], np.degrees(sim["reference"]), "r:", lw=1.0, label="reference")
-    ax1.set_ylabel("yaw (deg)")
-    ax1.grid(True, alpha=0.3)
     ax1.legend()
     ax2.plot(rec["t"], rec["voltage"], "k-", lw=1.0, label=label)
     ax2.plot(sim["t"], sim["voltage"], "b--", lw=1.0, label="simulated")
-    ax2.set_ylabel("voltage (V)")
-    ax2.set_xlabel("time (s)")
-    ax2.grid(True, alpha=0.3)
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    _finish(plt, fig, ax1, ax2, path)

@@ -11,7 +11,7 @@ import os
 
 import numpy as np
 
-__all__ = ["Renderer"]
+__all__ = ["Renderer", "draw_for"]
 
 SIZE = 400
 
@@ -86,3 +86,15 @@ class Renderer:
             self.pg.display.quit()
             self.window = None
         self.pg.font.quit()
+
+
+def draw_for(env, **state):
+    """Draw ``state`` with the environment's renderer, made on first use (``env._renderer``)."""
+    if env.render_mode is None:
+        import gymnasium as gym
+
+        gym.logger.warn(f"render() called without a render_mode; pass one of {env.metadata['render_modes']}")
+        return None
+    if env._renderer is None:
+        env._renderer = Renderer(env.render_mode, env.metadata["render_fps"])
+    return env._renderer.draw(**state)

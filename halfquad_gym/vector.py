@@ -11,7 +11,6 @@ with the single environment's keyword arguments.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium as gym
@@ -21,8 +20,8 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from . import dynamics, sensors
-from .env import ANGLE_BOUND, INTEGRAL_BOUND, observation_space, reward
-from .params import AeroParams, get_profile, sample_params, validate_dt
+from .env import ANGLE_BOUND, INTEGRAL_BOUND, configure, observation_space, reward
+from .params import AeroParams, sample_params
 from .references import BatchSchedule, make_reference
 
 __all__ = ["HalfQuadYawVectorEnv"]
@@ -78,29 +77,15 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
     ) -> None:
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        nominal = get_profile(profile)
-        if params is not None:
-            if not isinstance(params, AeroParams):
-                raise ValueError(f"params must be an AeroParams, got {type(params).__name__}")
-            nominal = params
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode={render_mode!r}; allowed: {self.metadata['render_modes']} or None")
-        if not (isinstance(episode_seconds, (int, float)) and 0 < episode_seconds < math.inf):
-            raise ValueError(f"episode_seconds must be a positive number of seconds, got {episode_seconds!r}")
+        configure(self, profile, params, dt, reference, episode_seconds, render_mode)
+        nominal = self.nominal
         mode = AutoresetMode(autoreset_mode)
         if mode == AutoresetMode.DISABLED:
             raise ValueError("autoreset_mode must be NEXT_STEP or SAME_STEP")
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.num_envs = int(num_envs)
-        self.profile = profile
-        self.nominal = nominal
-        self.dt = validate_dt(dt)
-        self.reference = make_reference(reference)
-        self.episode_seconds = float(episode_seconds)
-        self.n_steps = int(round(self.episode_seconds / self.dt))
         if max_episode_steps is not None:  # gym.make_vec passes the registered limit
             self.n_steps = min(self.n_steps, int(max_episode_steps))
-        self.render_mode = render_mode
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.single_observation_space = observation_space(nominal)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -287,14 +272,11 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
         self._meas = (enc, gyr)
 
     def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
-            return None
-        from .render import Renderer
+        """A frame of sub-environment 0."""
+        from .render import draw_for
 
-        if self._renderer is None:
-            self._renderer = Renderer(self.render_mode, self.metadata["render_fps"])
-        return self._renderer.draw(
+        return draw_for(
+            self,
             yaw=float(self._state.psi[0]),
             reference=float(self._r[0]),
             voltage=float(self._voltage[0]),
