@@ -334,10 +334,9 @@ def identify_step(traces: list[Trace], Jy: float, Dy: float, window: float = 4.0
 
         sol = least_squares(resid, x0=[y[0] / V[0], 0.01, 0.0], bounds=([-np.inf, 0.0, 0.0], [np.inf, 1.0, np.inf]))
         b, inv_v0, fc = sol.x
-        extra = {
-            "coulomb_friction_step": float(fc * Jy),
-            "thrust_rolloff": float(1.0 / inv_v0) if inv_v0 > 1e-9 else 0.0,
-        }
+        v0 = 1.0 / inv_v0 if inv_v0 > 1e-9 else math.inf
+        # a roll-off ten times beyond the largest step is indistinguishable from linear: report 0
+        extra = {"coulomb_friction_step": float(fc * Jy), "thrust_rolloff": v0 if v0 < 10 * np.abs(V).max() else 0.0}
     elif len(traces) == 2 and np.linalg.matrix_rank(A) == 2:
         (b, fc), *_ = np.linalg.lstsq(A, y, rcond=None)
         extra = {"coulomb_friction_step": float(fc * Jy)}
