@@ -14,7 +14,7 @@ import numpy as np
 from .benchmark import Scorecard
 from .fileio import atomic_path
 
-__all__ = ["plot_step_response", "plot_overlay", "plot_trace_overlay"]
+__all__ = ["plot_step_response", "plot_overlay"]
 
 
 def _pyplot():
@@ -96,17 +96,4 @@ def plot_overlay(cards: Sequence[Scorecard], path, test: str = "lab_square") -> 
         ax2.plot(s["t"], s["voltage"][j], lw=1.0, drawstyle="steps-post", label=card.policy)
     ax1.set_title(f"{test} on '{cards[0].profile}'")
     ax1.legend(fontsize=8, loc="lower right")
-    _finish(plt, fig, ax1, ax2, path)
-
-
-def plot_trace_overlay(sim: dict[str, np.ndarray], rec: dict[str, np.ndarray], path, label: str = "recorded") -> None:
-    """Overlay a simulated run on a recorded trace (columns ``t``, ``yaw`` (rad), ``voltage``)."""
-    plt, fig, ax1, ax2 = _figure()
-    ax1.plot(rec["t"], np.degrees(rec["yaw"]), "k-", lw=1.4, label=label)
-    ax1.plot(sim["t"], np.degrees(sim["yaw"]), "b--", lw=1.4, label="simulated")
-    if "reference" in sim:
-        ax1.plot(sim["t"], np.degrees(sim["reference"]), "r:", lw=1.0, label="reference")
-    ax1.legend()
-    ax2.plot(rec["t"], rec["voltage"], "k-", lw=1.0, label=label)
-    ax2.plot(sim["t"], sim["voltage"], "b--", lw=1.0, label="simulated")
     _finish(plt, fig, ax1, ax2, path)
