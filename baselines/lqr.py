@@ -8,8 +8,9 @@ Default weights, found by a seeded random search over the benchmark protocol on 
 ``ideal`` and ``lab`` profiles (the design itself uses only the nominal model):
 
 * LQR: ``Q = diag(250, 6)``, ``R = 0.2``: meets every spec on ``ideal``.
-* LQI: ``Q = diag(6.5, 225, 2)`` over ``[z, psi - r, psi']``, ``R = 0.063``, with the
-  integrator active within 1.25 deg of the setpoint.  A wider band lets the integrator
+* LQI: ``Q = diag(2, 236, 2.3)`` over ``[z, psi - r, psi']``, ``R = 0.063``, with the
+  integrator active within 0.9 deg of the setpoint: every spec on every test on
+  ``ideal`` and ``lab`` (with and without the Kalman observer).  A wider band lets the integrator
   creep the yaw through the static friction long after the step, which moves the
   response's peak (and so t_p) to the end of the record.
 
@@ -34,10 +35,10 @@ __all__ = ["LQRDesign", "design_lqr", "design_lqi", "LQRController", "LQIControl
 
 LQR_Q = (250.0, 6.0)
 LQR_R = 0.2
-LQI_Q = (6.5, 225.0, 2.0)
+LQI_Q = (2.0, 236.0, 2.3)
 LQ_R = 0.063
 #: the integrator runs only within this error band, rad (integral separation)
-INTEGRAL_BAND = math.radians(1.25)
+INTEGRAL_BAND = math.radians(0.9)
 
 
 class LQRDesign(NamedTuple):
@@ -121,7 +122,7 @@ class LQIController:
 
     ``u = -Kz z + Kp e - Kd gyro`` with ``z[k] = z[k-1] - e[k] dt`` (``z`` integrates
     ``psi - r``).  Anti-windup by conditional integration: the integrator runs only
-    within ``band`` of the setpoint (integral separation, 5 deg by default), and holds
+    within ``band`` of the setpoint (integral separation, 0.9 deg by default), and holds
     while the unsaturated command is beyond the voltage limit and the integrator would
     drive it further.  ``z`` restarts at 0 at every episode start and every new setpoint.
 

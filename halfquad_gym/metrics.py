@@ -66,12 +66,13 @@ class StepMetrics:
     def checks(self) -> dict[str, bool]:
         """Pass/fail of each spec by name."""
         s = self.specs
+        eps = 1e-9  # times are sums of sample periods: allow for their rounding
         return {
             "e_ss": self.steady_state_error_deg <= s.steady_state_error_deg,
-            "t_p": self.peak_time_s <= s.peak_time_s,
+            "t_p": self.peak_time_s <= s.peak_time_s + eps,
             "PO": self.overshoot_pct <= s.overshoot_pct,
-            "voltage": self.saturated_time_s <= s.saturated_time_s
-            and self.max_abs_voltage <= s.voltage_limit * (1 + 1e-9),
+            "voltage": self.saturated_time_s <= s.saturated_time_s + eps
+            and self.max_abs_voltage <= s.voltage_limit * (1 + eps),
         }
 
     @property

@@ -1,0 +1,79 @@
+import json
+import math
+
+import numpy as np
+import pytest
+
+from baselines import make_baseline
+from halfquad_gym.benchmark import protocol_tests, randomized_plants, run_protocol
+from halfquad_gym.env import HalfQuadYawEnv
+from halfquad_gym.metrics import step_metrics
+from halfquad_gym.params import get_profile
+
+FIELDS = ("test", "profile", "peak_time_s", "overshoot_pct", "steady_state_error_deg", "rise_time_s",
+          "settling_time_s", "saturated_time_s", "iae", "max_abs_voltage", "passed")  # fmt: skip
+
+
+def test_protocol_tests():
+    names = [t.name for t in protocol_tests()]
+    assert names == ["lab_square", "step_+10", "step_-10", "step_+45", "step_-45", "step_+90", "step_-90"]
+    with pytest.raises(ValueError, match="step sizes"):
+        protocol_tests((0.0,))
+
+
+def test_batched_protocol_equals_a_single_env_run():
+    """The batched pass scores lab_square exactly like a single env driven by hand."""
+    card = run_protocol(make_baseline("pd"), profile="ideal")
+    env = HalfQuadYawEnv(profile="ideal", reference="lab_square")
+    pd = make_baseline("pd")
+    obs, info = env.reset(seed=0)
+    t, y, u = [0.0], [info["yaw"]], []
+    for _ in range(env.n_steps):
+        a, _ = pd.predict(obs)
+        obs, _, _, _, info = env.step(a)
+        t.append(info["time"])
+        y.append(info["yaw"])
+        u.append(info["voltage"])
+    t, y, u = np.array(t), np.array(y), np.array(u + [u[-1]])
+    m = t >= 10 - 1e-9
+    ref = step_metrics(t[m] - 10.0, y[m], -math.pi / 4, math.pi / 4, u=u[m])
+    rec = card.records[0]
+    assert rec["test"] == "lab_square"
+    for f in ("peak_time_s", "overshoot_pct", "steady_state_error_deg", "saturated_time_s", "iae"):
+        assert rec[f] == pytest.approx(getattr(ref, f), abs=1e-9)
+
+
+def test_scorecard_records_and_files(tmp_path):
+    card = run_protocol(make_baseline("lqi"), profile="lab", name="lqi")
+    for r in card.records:
+        assert all(k in r for k in FIELDS)
+    card.save_json(tmp_path / "c.json")
+    data = json.loads((tmp_path / "c.json").read_text())
+    assert data["summary"]["tests"] == 7 and data["policy"] == "lqi"
+    card.save_csv(tmp_path / "c.csv")
+    lines = (tmp_path / "c.csv").read_text().splitlines()
+    assert len(lines) == 1 + 7 * 1001
+    assert "| lab_square |" in card.to_markdown()
+
+
+def test_guide_pd_on_ideal_and_lab():
+    ideal = run_protocol(make_baseline("pd"), profile="ideal").records[0]
+    assert ideal["peak_time_s"] == pytest.approx(1.4, abs=0.1) and ideal["overshoot_pct"] < 7.5
+    lab = run_protocol(make_baseline("pd"), profile="lab").records[0]
+    assert lab["steady_state_error_deg"] > 2.0 and not lab["passed"]  # the hardware's failure mode
+
+
+@pytest.mark.parametrize("name", ["lqi", "kalman-lqi"])
+def test_integral_baselines_pass_every_spec_on_lab(name):
+    card = run_protocol(make_baseline(name), profile="lab", name=name)
+    assert [r["test"] for r in card.records if not r["passed"]] == []
+
+
+def test_randomized_uses_fixed_seeded_plants():
+    nominal = get_profile("lab")
+    a, b = randomized_plants(nominal), randomized_plants(nominal)
+    assert a == b and len(a) == 20 and len(set(a)) == 20
+    card = run_protocol(make_baseline("pd"), profile="randomized", record=False)
+    assert len(card.records) == 140 and {r["plant"] for r in card.records} == set(range(20))
+    again = run_protocol(make_baseline("pd"), profile="randomized", record=False)
+    assert [r["iae"] for r in card.records] == [r["iae"] for r in again.records]
