@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     kinds = ["free-decay", "step", "friction"] if args.experiment == "all" else [args.experiment]
     if args.experiment == "calibrate":
         print(f"calibrating ({args.mode}) to the guide's hardware run (Fig. 3.6): e_ss 3.3 deg, t_p 1.9 s, PO 0 %")
-        p, rec = ident.calibrate(mode=args.mode, verbose=args.verbose)
+        p, rec = ident.calibrate(mode=args.mode, verbose=args.verbose, progress=True)
         fitted = {k: getattr(p, k) for k in ("coulomb_friction", "static_friction", "thrust_rolloff", "thrust_lag")}
         print("fitted:", ", ".join(f"{k} = {v:.5g}" for k, v in fitted.items()))
         print(

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import csv
 import math
+import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -411,7 +412,11 @@ def guide_free_decay(params: AeroParams, seed: int = 0) -> dict[str, Any]:
 
 
 def calibrate(
-    base: AeroParams | None = None, mode: str = "friction", maxiter: int = 300, verbose: bool = False
+    base: AeroParams | None = None,
+    mode: str = "friction",
+    maxiter: int = 300,
+    verbose: bool = False,
+    progress: bool = False,
 ) -> tuple[AeroParams, dict[str, Any]]:
     """Fit the plant so the guide's PD reproduces the guide's hardware run (Fig. 3.6).
 
@@ -437,6 +442,8 @@ def calibrate(
         the same, so ``lab`` keeps the friction fit; see the README.
     maxiter : int
         Nelder-Mead iterations.
+    verbose, progress : bool
+        Print every evaluation of the fit, or every tenth, to stderr.
 
     Returns
     -------
@@ -464,14 +471,18 @@ def calibrate(
             return None
         return replace(base, coulomb_friction=fc, static_friction=fc * ratio, thrust_rolloff=roll)
 
+    evals = [0]
+
     def cost(x) -> float:
         p = plant(x)
         if p is None:
             return 1e6
         r = _pd_lab_square(p)
         c = sum(((r[k] - mu) / (sd / 5)) ** 2 for k, (mu, sd) in targets.items())
-        if verbose:
-            print("  " + "  ".join(f"{v:.5g}" for v in x) + f"  cost={c:.4g}", flush=True)
+        evals[0] += 1
+        if verbose or (progress and evals[0] % 10 == 0):
+            print(f"  fit {evals[0]:4d}: " + "  ".join(f"{v:.5g}" for v in x) + f"  cost {c:.4g}",
+                  file=sys.stderr, flush=True)  # fmt: skip
         return c
 
     res = minimize(cost, np.array(start, dtype=float), method="Nelder-Mead",

@@ -1,6 +1,6 @@
 # TD3 on HalfQuadYaw-v0, in rl-zoo3's layout (plain values only).
 HalfQuadYaw-v0:
-  n_timesteps: 60000
+  n_timesteps: 200000
   policy: MlpPolicy
   n_envs: 4
   learning_rate: 0.001
