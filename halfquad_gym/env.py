@@ -10,6 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import dynamics, sensors
+from .metrics import SATURATION_FRACTION
 from .params import AeroParams, get_profile, sample_params, validate_dt
 from .references import Schedule, make_reference
 
@@ -36,7 +37,8 @@ def reward(error, action, saturated):
     """Per-step reward; floats or arrays.
 
     ``-min(|e|, pi)/pi - 0.01 a^2 - 0.1 [saturated] + 0.25 exp(-(e / 2 deg)^2)``, with ``e``
-    the true tracking error (rad) and ``a`` the normalised action.  It lies in
+    the true tracking error (rad), ``a`` the normalised action, and ``saturated`` 1 when
+    the applied voltage is at 99 % of the limit or beyond (as the metrics count it).  It lies in
     ``[-1.11, 0.25]``.
     """
     if isinstance(error, np.ndarray):
@@ -126,7 +128,7 @@ class HalfQuadYawEnv(gym.Env):
 
     Each step, with ``e`` the true tracking error (rad) and ``a`` the action::
 
-        r = -min(|e|, pi)/pi - 0.01 a^2 - 0.1 [|u| = 24 V] + 0.25 exp(-(e / 2 deg)^2)
+        r = -min(|e|, pi)/pi - 0.01 a^2 - 0.1 [|u| >= 0.99 x 24 V] + 0.25 exp(-(e / 2 deg)^2)
 
     The first term drives tracking, the last rewards being inside the lab's 2 deg
     steady-state band, and the middle ones penalise effort and time at the voltage
@@ -209,6 +211,7 @@ class HalfQuadYawEnv(gym.Env):
         self._noise = float(params.gyro_noise_std)
         self._range = float(params.gyro_range)
         self._vmax = float(params.voltage_limit)
+        self._vsat = SATURATION_FRACTION * self._vmax  # as the metrics count it
 
     def _measure(self) -> tuple[float, float]:
         psi, w, _ = self._state
@@ -289,7 +292,7 @@ class HalfQuadYawEnv(gym.Env):
         integ = self._integral + err_meas * self.dt
         self._integral = INTEGRAL_BOUND if integ > INTEGRAL_BOUND else max(integ, -INTEGRAL_BOUND)
         self._prev_action = x
-        saturated = 1.0 if abs(u) >= self._vmax else 0.0
+        saturated = 1.0 if abs(u) >= self._vsat else 0.0
         rew = reward(r - self._state.psi, x, saturated)
         truncated = k >= self.n_steps
         if self.render_mode == "human":

@@ -21,6 +21,7 @@ from gymnasium.vector.utils import batch_space
 
 from . import dynamics, sensors
 from .env import ANGLE_BOUND, INTEGRAL_BOUND, configure, observation_space, reward
+from .metrics import SATURATION_FRACTION
 from .params import AeroParams, sample_params
 from .references import BatchSchedule, make_reference
 
@@ -234,7 +235,7 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
         self._measure()
         self._integral = np.clip(self._integral + (self._r - self._meas[0]) * self.dt, -INTEGRAL_BOUND, INTEGRAL_BOUND)
         self._prev_action = a
-        saturated = (np.abs(u) >= self._vmax).astype(float)
+        saturated = (np.abs(u) >= SATURATION_FRACTION * self._vmax).astype(float)
         rew = reward(self._r - self._state.psi, a, saturated)
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = self._k >= self.n_steps

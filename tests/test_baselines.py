@@ -89,15 +89,15 @@ def test_lqi_gain_equals_control_lqr_on_augmented_plant():
 
 def test_lqi_integrator_resets_and_does_not_wind_up():
     c = LQIController(design_lqi(), dt=0.02)
-    obs = np.array([[0.02, 0.0, 0.5, 0.0, 0.0]], np.float32)  # small error inside the band
+    obs = np.array([[0.01, 0.0, 0.5, 0.0, 0.0]], np.float32)  # small error inside the 0.9 deg band
     _, st = c.predict(obs)
     for _ in range(50):
         _, st = c.predict(obs, st, episode_start=np.array([False]))
     assert st[0, 0] < 0  # z integrates psi - r = -e
-    _, st2 = c.predict(np.array([[0.02, 0.0, 0.7, 0.0, 0.0]], np.float32), st, np.array([False]))
-    assert st2[0, 0] == pytest.approx(-0.02 * 0.02, rel=1e-5)  # new setpoint: restarted
+    _, st2 = c.predict(np.array([[0.01, 0.0, 0.7, 0.0, 0.0]], np.float32), st, np.array([False]))
+    assert st2[0, 0] == pytest.approx(-0.01 * 0.02, rel=1e-5)  # new setpoint: restarted
     _, st3 = c.predict(obs, st, episode_start=np.array([True]))
-    assert st3[0, 0] == pytest.approx(-0.02 * 0.02, rel=1e-5)  # episode start: restarted
+    assert st3[0, 0] == pytest.approx(-0.01 * 0.02, rel=1e-5)  # episode start: restarted
     big = np.array([[1.0, 0.0, 0.5, 0.0, 0.0]], np.float32)  # outside the band, saturated
     _, s4 = c.predict(big)
     for _ in range(100):
