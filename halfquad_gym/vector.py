@@ -153,8 +153,7 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
         psi, w, v = (np.array(x, dtype=float, copy=True) for x in self._state)
         psi[idx], w[idx], v[idx] = yaw0, 0.0, 0.0
         self._state = dynamics.PlantState(psi, w, v)
-        std = np.array([self._params[i].gyro_bias_std for i in idx])
-        self._bias[idx] = rng.standard_normal(idx.size) * std
+        self._bias[idx] = sensors.draw_gyro_bias([self._params[i] for i in idx], rng)
         self._k[idx] = 0
         self._prev_action[idx] = 0.0
         self._integral[idx] = 0.0
@@ -163,11 +162,17 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
         self._seg = self._refs.segment(t, self.dt)
         self._r = self._refs.value(t, self._seg)
 
-    def _measure(self) -> None:
-        self._meas = (
-            sensors.encoder(self._state.psi, self._q),
-            sensors.gyro(self._state.omega, self._bias, self._noise, self._range, self.np_random),
-        )
+    def _measure(self, mask: np.ndarray | None = None) -> None:
+        """Fresh sensor readings: all rows, or only the rows of ``mask`` (just reset)."""
+        idx = slice(None) if mask is None else np.flatnonzero(mask)
+        enc = sensors.encoder(self._state.psi[idx], self._q[idx])
+        gyr = sensors.gyro(self._state.omega[idx], self._bias[idx], self._noise[idx], self._range[idx], self.np_random)
+        if mask is None:
+            self._meas = (enc, gyr)
+        else:
+            e, g = self._meas[0].copy(), self._meas[1].copy()
+            e[idx], g[idx] = enc, gyr
+            self._meas = (e, g)
 
     def _obs(self) -> np.ndarray:
         enc, gyr = self._meas
@@ -243,7 +248,7 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
             prev = self._done
             if prev.any():
                 self._reset_idx(np.flatnonzero(prev), {})
-                self._measure_rows(prev)
+                self._measure(prev)
                 rew = np.where(prev, 0.0, rew)
                 truncated = truncated & ~prev
                 clipped = clipped & ~prev
@@ -255,22 +260,10 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
             return self._obs(), rew, terminated, truncated, self._info(clipped)
         final_obs, final_info = self._obs(), self._info(clipped)
         self._reset_idx(np.flatnonzero(done), {})
-        self._measure_rows(done)
+        self._measure(done)
         info = self._info(clipped & ~done)
         info.update(final_obs=final_obs, final_info=final_info, _final_obs=done.copy(), _final_info=done.copy())
         return self._obs(), rew, terminated, truncated, info
-
-    def _measure_rows(self, mask: np.ndarray) -> None:
-        """Fresh sensor readings for the rows just reset (others keep this step's)."""
-        enc, gyr = self._meas
-        idx = np.flatnonzero(mask)
-        enc = enc.copy()
-        gyr = gyr.copy()
-        enc[idx] = sensors.encoder(self._state.psi[idx], self._q[idx])
-        gyr[idx] = sensors.gyro(
-            self._state.omega[idx], self._bias[idx], self._noise[idx], self._range[idx], self.np_random
-        )
-        self._meas = (enc, gyr)
 
     def render(self):
         """A frame of sub-environment 0."""
