@@ -203,3 +203,14 @@ BENCHMARKS: dict[str, Callable] = {
     "protocol": run_protocol_bench,
     "sb3": run_sb3,
 }
+
+
+def script_main(name: str, doc: str | None = None) -> None:
+    """Entry point of a ``benchmarks/`` script: ``--seconds``, the machine line, one benchmark."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=doc)
+    ap.add_argument("--seconds", type=float, default=2.0, help="seconds per measurement round")
+    args = ap.parse_args()
+    print(f"machine: {machine()}")
+    BENCHMARKS[name](args)

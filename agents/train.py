@@ -158,27 +158,16 @@ def save_replay_buffer(model, path: Path) -> None:
             model.save_replay_buffer(tmp)
 
 
-class AgentPolicy:
-    """An SB3 model as a benchmark policy (deterministic actions, no state)."""
-
-    def __init__(self, model, dt: float) -> None:
-        self.model = model
-        self.dt = dt
-
-    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
-        action, _ = self.model.predict(obs, deterministic=deterministic)
-        return action, state
-
-
-def spec_score(card) -> tuple[int, float]:
-    """Ranking of an evaluation: tests passing every spec, then lower mean IAE."""
-    s = card.summary()
-    return s["passed"], -s["mean_iae"]
+def spec_score(summary: dict[str, Any]) -> tuple[int, float]:
+    """Ranking of an evaluation summary: tests passing every spec, then lower mean IAE."""
+    return summary["passed"], -summary["mean_iae"]
 
 
 # --------------------------------------------------------------------------- callbacks
 def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float):
     from stable_baselines3.common.callbacks import BaseCallback
+
+    from .agent import TrainedAgent
 
     class SpecEval(BaseCallback):
         """Every ``eval_freq`` vector steps: the benchmark protocol on the training profile."""
@@ -191,7 +180,7 @@ def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float):
             if path.exists():
                 self.history = json.loads(path.read_text())
                 if self.history:
-                    self.best = max((h["passed"], -h["mean_iae"]) for h in self.history)
+                    self.best = max(spec_score(h) for h in self.history)
 
         def _on_step(self) -> bool:
             if cfg.eval_freq and self.n_calls % cfg.eval_freq == 0:
@@ -199,7 +188,8 @@ def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float):
             return True
 
         def evaluate(self) -> None:
-            card = run_protocol(AgentPolicy(self.model, cfg.dt), profile=cfg.profile, dt=cfg.dt, record=False)
+            agent = TrainedAgent(self.model, cfg.dt, cfg)
+            card = run_protocol(agent, profile=cfg.profile, dt=cfg.dt, record=False)
             lab = next(r for r in card.records if r["test"] == "lab_square")
             s = card.summary()
             for k, key in (("t_p", "peak_time_s"), ("PO", "overshoot_pct"), ("e_ss", "steady_state_error_deg")):
@@ -218,7 +208,7 @@ def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float):
             }
             self.history.append(entry)
             atomic_write_text(run_dir / "evaluations.json", json.dumps(self.history, indent=1))
-            score = (s["passed"], -s["mean_iae"])
+            score = spec_score(s)
             better = self.best is None or score > self.best
             if better:
                 self.best = score

@@ -6,5 +6,4 @@ python benchmarks/bench_protocol.py
 from agents import bench
 
 if __name__ == "__main__":
-    print(f"machine: {bench.machine()}")
-    bench.run_protocol_bench(None)
+    bench.script_main("protocol", __doc__)

@@ -6,5 +6,4 @@ python benchmarks/bench_sb3.py
 from agents import bench
 
 if __name__ == "__main__":
-    print(f"machine: {bench.machine()}")
-    bench.run_sb3(None)
+    bench.script_main("sb3", __doc__)

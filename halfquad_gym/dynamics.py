@@ -115,11 +115,6 @@ class Plant:
     any_deadzone: bool
     any_rolloff: bool
 
-    @property
-    def n(self) -> int:
-        """Number of plants (1 for the float form)."""
-        return int(np.size(self.a))
-
 
 # ---------------------------------------------------------------------------
 # Two backends for the same formulas: numpy for batches, math for one plant
