@@ -50,7 +50,9 @@ def test_ideal_equals_zoh_transfer_function(dt):
 @settings(max_examples=25, deadline=None)
 @given(
     dt=st.floats(0.001, 0.1),
-    Dy=st.floats(0.0, 0.2),
+    # scipy's expm (the reference) loses the integrator term for entries near 1e-229,
+    # so the damping is 0 or physically sized
+    Dy=st.one_of(st.just(0.0), st.floats(1e-6, 0.2)),
     lag=st.one_of(st.just(0.0), st.floats(0.01, 1.0)),
     u=st.floats(-24, 24),
 )
