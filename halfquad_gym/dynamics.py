@@ -114,6 +114,8 @@ class Plant:
     all_lag: bool
     any_deadzone: bool
     any_rolloff: bool
+    #: float coefficients for the event solvers where every plant of a batch is the same
+    shared: _Sub | None = None
 
 
 # ---------------------------------------------------------------------------
@@ -212,13 +214,44 @@ def _phi1(z, xp=_ArrayOps):
 
 def _phi2(z, xp=_ArrayOps):
     """(e^z - 1 - z)/z^2, with its limit 1/2 at z = 0."""
-    z = xp.asarray(z)
-    small = xp.abs(z) < 1e-2
-    if not xp.any(small):
-        return (xp.expm1(z) - z) / (z * z)
-    zs = xp.where(small, 1.0, z)
-    series = 0.5 + z / 6.0 + z**2 / 24.0 + z**3 / 120.0 + z**4 / 720.0 + z**5 / 5040.0
-    return xp.where(small, series, (xp.expm1(zs) - zs) / (zs * zs))
+    if xp is _ScalarOps:
+        return _phi2_series(z, abs(z)) if abs(z) < 0.1 else (math.expm1(z) - z) / (z * z)
+    z = np.asarray(z, dtype=float)
+    size = np.abs(z).max(initial=0.0)
+    if size < 0.1:
+        return _phi2_series(z, size)
+    small = np.abs(z) < 0.1
+    if not small.any():
+        return (np.expm1(z) - z) / (z * z)
+    zs = np.where(small, 1.0, z)
+    return np.where(small, _phi2_series(z, 0.1), (np.expm1(zs) - zs) / (zs * zs))
+
+
+#: Taylor coefficients of phi2, 1/(n+2)! for n = 0 .. 9
+_PHI2_TAYLOR = tuple(1.0 / math.factorial(n + 2) for n in range(10))
+#: With terms up to z^(n-1) for |z| below _PHI2_REACH[n - 1], the first omitted term,
+#: |z|^n / (n+2)!, is below 1e-17 (phi2 is above 0.48 there): n = 10 covers |z| < 0.1.
+_PHI2_REACH = tuple((1e-17 * math.factorial(n + 2)) ** (1.0 / n) for n in range(1, 11))
+
+
+def _phi2_series(z, size):
+    """phi2 by its Taylor series (Horner) for ``|z| <= size < 0.1``, with only the
+    terms needed there; no cancellation."""
+    n = next(k for k, reach in enumerate(_PHI2_REACH, start=1) if size < reach)
+    c = _PHI2_TAYLOR[:n]
+    if not isinstance(z, np.ndarray):
+        r = c[-1]
+        for ck in c[-2::-1]:
+            r = r * z + ck
+        return r
+    if n == 1:
+        return np.full(z.shape, c[0])
+    r = z * c[-1]
+    r += c[-2]
+    for ck in c[-3::-1]:
+        r *= z
+        r += ck
+    return r
 
 
 def _E(k, t, xp=_ArrayOps):
@@ -229,6 +262,13 @@ def _E(k, t, xp=_ArrayOps):
 def _F(k, t, xp=_ArrayOps):
     """int_0^t int_0^s exp(-k r) dr ds."""
     return t * t * _phi2(-k * t, xp)
+
+
+def _EF(k, t, xp=_ArrayOps):
+    """``(E(k, t), F(k, t))`` from one phi evaluation (``phi1 = 1 + z phi2``)."""
+    z = -k * t
+    p2 = _phi2(z, xp)
+    return t * (1.0 + z * p2), t * t * p2
 
 
 def _G(a, lam, t, xp=_ArrayOps):
@@ -309,7 +349,11 @@ def plant_coefficients(params: AeroParams | Sequence[AeroParams], dt: float) -> 
         Hb=np.where(has_lag, b * _H(a, lam, dt), 0.0),
     )
     coeffs = _scalar_or_array(values, batched)
+    same = batched and all(p == plist[0] for p in plist)
+    first = (a, b, lam, fc, fs, has_lag, values["Ea"], values["Fa"])
+    shared = _Sub(dt, *(x[0].item() for x in first))
     return Plant(
+        shared=shared if same else None,
         dt=dt,
         has_lag=has_lag.copy() if batched else bool(has_lag[0]),
         frictionless=bool(np.all(fs == 0.0)),
@@ -335,7 +379,7 @@ def _sign(x):
 def saturate(u: ArrayLike, limit: ArrayLike) -> ArrayLike:
     """Clip a voltage ``u`` to ``[-limit, limit]`` (V), floats or arrays."""
     if isinstance(u, np.ndarray) or isinstance(limit, np.ndarray):
-        return np.clip(u, -limit, limit)
+        return np.minimum(np.maximum(u, -limit), limit)
     return limit if u > limit else (-limit if u < -limit else u)
 
 
@@ -393,8 +437,11 @@ def step(plant: Plant, state: PlantState, u_cmd: ArrayLike) -> tuple[PlantState,
     u = saturate(u_cmd, plant.vmax)
     ue = thrust_voltage(plant, u)
     if not plant.any_lag:
-        v = ue
-    elif not plant.all_lag:
+        if plant.frictionless:
+            acc = plant.b * ue
+            return PlantState(psi + plant.Ea * w + plant.Fa * acc, plant.ea * w + plant.Ea * acc, ue), u
+        return _step_without_lag(plant, psi, w, ue), u
+    if not plant.all_lag:
         v = np.where(plant.has_lag, v, ue)
     d = v - ue
 
@@ -450,8 +497,7 @@ def step(plant: Plant, state: PlantState, u_cmd: ArrayLike) -> tuple[PlantState,
     idx = np.flatnonzero(~ok)
     if idx.size <= SCALAR_EVENT_ROWS:  # a few rows: the float backend beats numpy's per-call cost
         for i in idx:
-            sub = _Sub(plant.dt, *(float(x[i]) for x in (plant.a, plant.b, plant.lam, plant.fc, plant.fs)),
-                       bool(plant.has_lag[i]))  # fmt: skip
+            sub = _subset(plant, i, item=True)
             psi_T[i], w_T[i], v_T[i] = _advance_with_events(
                 sub, float(psi[i]), float(w[i]), float(v[i]), float(ue[i]), _ScalarOps
             )
@@ -461,7 +507,70 @@ def step(plant: Plant, state: PlantState, u_cmd: ArrayLike) -> tuple[PlantState,
     return PlantState(psi_T, w_T, v_T), u
 
 
+def _step_without_lag(plant: Plant, psi, w, ue) -> PlantState:
+    """One period of plants with friction and no thrust lag: the drive is constant.
+
+    Where the yaw keeps its direction to the end of the period (the rate moves
+    monotonically towards ``(b u - Fc s)/a``, so both ends decide), the full-period
+    formula holds; every other plant stops or starts within the period and goes
+    through :func:`_advance_no_lag`.
+    """
+    s = _sign(w)
+    acc = plant.b * ue - plant.fc * s
+    w_T = plant.ea * w + plant.Ea * acc
+    psi_T = psi + plant.Ea * w + plant.Fa * acc
+    if not isinstance(w, np.ndarray):
+        if s * w_T > 0.0:
+            return PlantState(psi_T, w_T, ue)
+        return PlantState(*_advance_no_lag(_subset(plant, None), psi, w, ue, s, acc, _ScalarOps), ue)
+    event = s * w_T <= 0.0  # stops in the period, or starts at rest (s = 0)
+    if event.any():
+        i = event.nonzero()[0]
+        sub = plant.shared
+        if sub is None:
+            sub = _subset(plant, i)
+        psi_T[i], w_T[i] = _advance_no_lag(sub, psi[i], w[i], ue[i], s[i], acc[i], _ArrayOps)
+    return PlantState(psi_T, w_T, ue)
+
+
+def _advance_no_lag(P: _Sub, psi, w, ue, s, acc, xp):
+    """Closed-form period of plants without lag that stop, stick or break away in it.
+
+    With the drive ``b u`` constant, a yaw moving in direction ``s = sign(w)``
+    decelerates with ``acc = b u - Fc s`` (``s acc < 0``) and stops once, where
+    ``w e^{-a t} + acc E(a, t) = 0``::
+
+        t* = log(1 + a tau) / a,   tau = |w| / |acc|   (tau: the undamped stop time)
+
+    At rest (at ``t*``, or from the start, ``s = 0``) it sticks if ``|b u| <= Fs`` and
+    otherwise moves off in the direction of ``b u`` for the rest of the period.
+    Moving off, the rate grows monotonically towards ``(b u - Fc s')/a``, of the same
+    sign since ``Fs >= Fc``, so there is no second event.
+
+    Returns
+    -------
+    psi, omega at the end of the period.
+    """
+    tau = xp.abs(w) / (xp.abs(acc) + 1e-300)  # 0 at rest
+    x = xp.maximum(P.a * tau, 1e-300)  # log1p(x)/x is 1 to rounding for x this small
+    t1 = xp.minimum(tau * (xp.log1p(x) / x), P.dt)
+    E1, F1 = _EF(P.a, t1, xp)
+    # The rest of the period, t2 = dt - t1, from the full-period coefficients:
+    # E(dt) = E(t1) + e^{-a t1} E(t2) and F(dt) = F(t1) + t2 E(t1) + e^{-a t1} F(t2),
+    # with e^{-a t1} = 1 - a E(t1).  Rounding leaves absolute errors of order
+    # 1e-16 E(dt) and 1e-16 F(dt); the clip keeps both >= 0, as they are.
+    e1 = 1.0 - P.a * E1
+    E2 = xp.maximum((P.Ea - E1) / e1, 0.0)
+    F2 = xp.maximum((P.Fa - F1 - (P.dt - t1) * E1) / e1, 0.0)
+    drive = P.b * ue
+    breaks = xp.abs(drive) > P.fs
+    acc2 = (drive - P.fc * xp.sign(drive)) * breaks  # 0: it stays stuck
+    return psi + w * E1 + acc * F1 + acc2 * F2, acc2 * E2
+
+
 class _Sub(NamedTuple):
+    """The coefficients the event solvers use, for one plant (floats) or some rows."""
+
     dt: float
     a: ArrayLike
     b: ArrayLike
@@ -469,20 +578,19 @@ class _Sub(NamedTuple):
     fc: ArrayLike
     fs: ArrayLike
     has_lag: ArrayLike
+    Ea: ArrayLike
+    Fa: ArrayLike
 
 
-def _subset(plant: Plant, idx) -> _Sub:
-    if idx is None:  # one plant, float form
-        return _Sub(plant.dt, plant.a, plant.b, plant.lam, plant.fc, plant.fs, bool(plant.has_lag))
-    return _Sub(
-        plant.dt,
-        plant.a[idx],
-        plant.b[idx],
-        plant.lam[idx],
-        plant.fc[idx],
-        plant.fs[idx],
-        np.asarray(plant.has_lag)[idx].astype(bool),
-    )
+def _subset(plant: Plant, idx, item: bool = False) -> _Sub:
+    """Coefficients of a float-form plant (``idx`` None), of rows ``idx`` of a batch, or
+    of its row ``idx`` as floats (``item``)."""
+    cols = (plant.a, plant.b, plant.lam, plant.fc, plant.fs, plant.has_lag, plant.Ea, plant.Fa)
+    if idx is None:
+        return _Sub(plant.dt, *cols)
+    if item:
+        return _Sub(plant.dt, *(x[idx].item() for x in cols))
+    return _Sub(plant.dt, *(x[idx] for x in cols))
 
 
 def _propagate(P: _Sub, psi, w, v, ue, c, t, xp):

@@ -46,12 +46,12 @@ def reward(error, action, saturated):
     else:
         ae, exp = min(abs(error), math.pi), math.exp
     w = REWARD_WEIGHTS
-    return (
-        -ae / math.pi
-        - w["effort"] * action * action
-        - w["saturation"] * saturated
-        + w["precision"] * exp(-((ae / PRECISION_SCALE) ** 2))
-    )
+    x = ae / PRECISION_SCALE
+    # exp(-x^2) < 1e-26 beyond x^2 = 60, where it no longer changes the sum (the first
+    # term is then below -0.08), so its argument is cut there: numpy's exp is several
+    # times slower on arguments that underflow.
+    bonus = exp(-(np.minimum(x * x, 60.0) if isinstance(x, np.ndarray) else min(x * x, 60.0)))
+    return -ae / math.pi - w["effort"] * action * action - w["saturation"] * saturated + w["precision"] * bonus
 
 
 def _clamp(x: float, bound: float) -> float:

@@ -1,7 +1,9 @@
 """Yaw setpoints: steps, the lab's square wave, random step sequences and sines.
 
 A reference object is a frozen description; :meth:`build` turns it, with a seeded
-generator, into a :class:`Schedule` for one episode.  Every schedule has the same
+generator, into a :class:`Schedule` for one episode, and :func:`build_batch` into a
+:class:`ScheduleBatch` for many episodes at once (the vector environment; the built-in
+references draw a whole batch with a few numpy calls).  Every schedule has the same
 form, a piecewise-constant level plus a sine::
 
     r(t) = levels[k] + amplitude * sin(2 pi frequency t + phase),  times[k] <= t < times[k+1]
@@ -19,6 +21,8 @@ import numpy as np
 
 __all__ = [
     "Schedule",
+    "ScheduleBatch",
+    "build_batch",
     "BatchSchedule",
     "Step",
     "LabSquare",
@@ -89,8 +93,83 @@ class Schedule:
         return r, seg
 
 
+@dataclass(frozen=True)
+class ScheduleBatch:
+    """``n`` schedules as arrays: row ``i`` is one episode's :class:`Schedule`.
+
+    Attributes
+    ----------
+    times : ndarray, shape (n, K)
+        Start times of the levels, s; each row starts at 0, increases strictly and is
+        padded with ``inf``.
+    levels : ndarray, shape (n, K)
+        Levels, rad; each row padded with its last level.
+    amplitude, frequency, phase, initial_yaw : ndarray, shape (n,)
+        As in :class:`Schedule`.
+    """
+
+    times: np.ndarray
+    levels: np.ndarray
+    amplitude: np.ndarray
+    frequency: np.ndarray
+    phase: np.ndarray
+    initial_yaw: np.ndarray
+
+    def __len__(self) -> int:
+        return self.times.shape[0]
+
+    @classmethod
+    def of(cls, schedules: list[Schedule]) -> ScheduleBatch:
+        """Pack single schedules."""
+        k = max(len(s.times) for s in schedules)
+        n = len(schedules)
+        times, levels = np.full((n, k), np.inf), np.empty((n, k))
+        for i, s in enumerate(schedules):
+            m = len(s.times)
+            times[i, :m] = s.times
+            levels[i, :m] = s.levels
+            levels[i, m:] = s.levels[-1]
+
+        def col(name):
+            return np.array([getattr(s, name) for s in schedules], dtype=float)
+
+        return cls(times, levels, col("amplitude"), col("frequency"), col("phase"), col("initial_yaw"))
+
+    @classmethod
+    def repeat(cls, s: Schedule, n: int) -> ScheduleBatch:
+        """``n`` copies of one schedule."""
+
+        def full(x):
+            return np.full(n, float(x))
+
+        return cls(np.tile(s.times, (n, 1)), np.tile(s.levels, (n, 1)), full(s.amplitude), full(s.frequency),
+                   full(s.phase), full(s.initial_yaw))  # fmt: skip
+
+    def row(self, i: int) -> Schedule:
+        """Row ``i`` as a :class:`Schedule`."""
+        m = int(np.sum(np.isfinite(self.times[i])))
+        return Schedule(self.times[i, :m].copy(), self.levels[i, :m].copy(), float(self.amplitude[i]),
+                        float(self.frequency[i]), float(self.phase[i]), float(self.initial_yaw[i]))  # fmt: skip
+
+
+def build_batch(reference, rng: np.random.Generator, duration: float, n: int) -> ScheduleBatch:
+    """``n`` episodes' schedules of one reference object.
+
+    Uses the reference's own ``build_batch(rng, duration, n)`` where it has one (all
+    built-in references do) and otherwise calls its ``build`` ``n`` times.
+    """
+    if hasattr(reference, "build_batch"):
+        return reference.build_batch(rng, duration, n)
+    return ScheduleBatch.of([reference.build(rng, duration) for _ in range(n)])
+
+
 class BatchSchedule:
-    """Many schedules evaluated together, each at its own time (vector environment)."""
+    """Many schedules evaluated together, each at its own time (vector environment).
+
+    Besides the stateless :meth:`segment` and :meth:`value`, it tracks each row's
+    current level (:meth:`restart`, :meth:`tick`, :attr:`level`), so that a step of
+    the vector environment costs one comparison while no level changes.
+    """
 
     def __init__(self, n: int, max_segments: int = 64) -> None:
         self.times = np.full((n, max_segments), np.inf)
@@ -99,9 +178,14 @@ class BatchSchedule:
         self.frequency = np.zeros(n)
         self.phase = np.zeros(n)
         self._rows = np.arange(n)
+        self._sine = False
+        #: current level index and constant part of the reference of each row
+        self.seg = np.zeros(n, dtype=np.int64)
+        self.level = np.zeros(n)
+        self._due = np.full(n, np.inf)  # start time of each row's next level, less the grid tolerance
 
     def set(self, i: int, s: Schedule) -> None:
-        """Load schedule ``s`` into row ``i``."""
+        """Load schedule ``s`` into row ``i`` (then :meth:`restart` it)."""
         k = len(s.times)
         if k >= self.times.shape[1]:
             raise ValueError(f"reference has {k} segments; at most {self.times.shape[1] - 1} are supported")
@@ -110,22 +194,61 @@ class BatchSchedule:
         self.levels[i] = s.levels[-1]
         self.levels[i, :k] = s.levels
         self.amplitude[i], self.frequency[i], self.phase[i] = s.amplitude, s.frequency, s.phase
+        self._sine = bool(np.any(self.amplitude != 0.0))
+
+    def load(self, idx: np.ndarray, batch: ScheduleBatch) -> None:
+        """Load ``batch`` (one schedule per index) into rows ``idx`` (then :meth:`restart` them)."""
+        k = batch.times.shape[1]
+        if k >= self.times.shape[1]:
+            raise ValueError(f"reference has {k} segments; at most {self.times.shape[1] - 1} are supported")
+        self.times[idx] = np.inf
+        self.times[idx, :k] = batch.times
+        self.levels[idx] = batch.levels[:, -1:]
+        self.levels[idx, :k] = batch.levels
+        self.amplitude[idx], self.frequency[idx], self.phase[idx] = batch.amplitude, batch.frequency, batch.phase
+        self._sine = bool(np.any(self.amplitude != 0.0))
 
     def segment(self, t: np.ndarray, dt: float) -> np.ndarray:
         """Level index of each row at its time ``t`` (times on the ``dt`` grid)."""
         return (self.times <= (t + 1e-9 * dt)[:, None]).sum(axis=1) - 1
 
-    def advance(self, seg: np.ndarray, t: np.ndarray, dt: float) -> np.ndarray:
-        """Level index one grid step after ``seg``: levels are held longer than ``dt``."""
-        nxt = self.times[self._rows, np.minimum(seg + 1, self.times.shape[1] - 1)]
-        return seg + (nxt <= t + 1e-9 * dt)
-
     def value(self, t: np.ndarray, seg: np.ndarray) -> np.ndarray:
         """Reference of each row at its time ``t`` and level ``seg``, rad."""
-        r = self.levels[self._rows, seg]
-        if np.any(self.amplitude != 0.0):
+        return self._add_sine(self.levels[self._rows, seg], t)
+
+    def _add_sine(self, r: np.ndarray, t: np.ndarray) -> np.ndarray:
+        if self._sine:
             r = r + self.amplitude * np.sin(2.0 * math.pi * self.frequency * t + self.phase)
         return r
+
+    def _track(self, idx: np.ndarray, dt: float) -> None:
+        rows, seg = self._rows[idx], self.seg[idx]
+        self.level[idx] = self.levels[rows, seg]
+        self._due[idx] = self.times[rows, np.minimum(seg + 1, self.times.shape[1] - 1)] - 1e-9 * dt
+
+    def restart(self, idx: np.ndarray, t: np.ndarray, dt: float) -> None:
+        """Find the current level of rows ``idx`` at their times ``t`` (after :meth:`set`)."""
+        self.seg[idx] = self.segment(t, dt)[idx]
+        self._track(idx, dt)
+
+    def tick(self, t: np.ndarray, dt: float) -> np.ndarray:
+        """Move every row to time ``t``, one grid step on; levels last longer than ``dt``.
+
+        Returns
+        -------
+        ndarray of bool
+            The rows whose level changed.
+        """
+        changed = self._due <= t
+        if changed.any():
+            idx = np.flatnonzero(changed)
+            self.seg[idx] += 1
+            self._track(idx, dt)
+        return changed
+
+    def current(self, t: np.ndarray) -> np.ndarray:
+        """Reference of each row at its time ``t`` (its tracked level plus any sine), rad."""
+        return self._add_sine(self.level, t) if self._sine else self.level.copy()
 
 
 def _check(name: str, value: float, lo: float = -math.inf, hi: float = math.inf, open_lo: bool = False) -> None:
@@ -153,6 +276,9 @@ class Step:
             return Schedule(np.array([0.0, self.time]), np.array([self.initial, self.final]), initial_yaw=self.initial)
         return Schedule(np.array([0.0]), np.array([self.final]), initial_yaw=self.initial)
 
+    def build_batch(self, rng: np.random.Generator, duration: float, n: int) -> ScheduleBatch:
+        return ScheduleBatch.repeat(self.build(rng, duration), n)
+
 
 @dataclass(frozen=True)
 class LabSquare:
@@ -174,6 +300,9 @@ class LabSquare:
         times = np.arange(n) * self.half_period
         levels = np.where(np.arange(n) % 2 == 0, -self.amplitude, self.amplitude)
         return Schedule(times, levels.astype(float), initial_yaw=-self.amplitude)
+
+    def build_batch(self, rng: np.random.Generator, duration: float, n: int) -> ScheduleBatch:
+        return ScheduleBatch.repeat(self.build(rng, duration), n)
 
 
 @dataclass(frozen=True)
@@ -199,23 +328,48 @@ class RandomSteps:
         _check("RandomSteps.min_hold", self.min_hold, 0.0, open_lo=True)
         _check("RandomSteps.max_hold", self.max_hold, self.min_hold)
 
+    def _reflect(self, level):
+        """Fold a level into ``[-max_angle, max_angle]`` (floats or arrays)."""
+        span = 2.0 * self.max_angle
+        y = (level + self.max_angle) % (2.0 * span)
+        if isinstance(y, np.ndarray):
+            return np.where(y > span, 2.0 * span - y, y) - self.max_angle
+        return (2.0 * span - y if y > span else y) - self.max_angle
+
     def build(self, rng: np.random.Generator, duration: float) -> Schedule:
         yaw0 = rng.uniform(-self.max_angle, self.max_angle)
         times, levels = [0.0], []
         level = yaw0
         while True:
             step = rng.uniform(self.min_step, self.max_step) * rng.choice([-1.0, 1.0])
-            level = level + step
-            # reflect into [-max_angle, max_angle]
-            span = 2.0 * self.max_angle
-            y = (level + self.max_angle) % (2.0 * span)
-            level = (2.0 * span - y if y > span else y) - self.max_angle
+            level = self._reflect(level + step)
             levels.append(level)
             nxt = times[-1] + rng.uniform(self.min_hold, self.max_hold)
             if nxt >= duration:
                 break
             times.append(nxt)
         return Schedule(np.array(times), np.array(levels), initial_yaw=yaw0)
+
+    def build_batch(self, rng: np.random.Generator, duration: float, n: int) -> ScheduleBatch:
+        """The same process as :meth:`build` for ``n`` episodes, drawn row-parallel."""
+        yaw0 = rng.uniform(-self.max_angle, self.max_angle, n)
+        k = int(math.ceil(duration / self.min_hold)) + 1  # holds last >= min_hold
+        steps = rng.uniform(self.min_step, self.max_step, (n, k)) * np.where(rng.random((n, k)) < 0.5, -1.0, 1.0)
+        holds = rng.uniform(self.min_hold, self.max_hold, (n, k - 1))
+        times = np.zeros((n, k))
+        np.cumsum(holds, axis=1, out=times[:, 1:])
+        live = times < duration
+        m = int(live.sum(axis=1).max())  # columns any row uses
+        levels = np.empty((n, m))
+        level = yaw0
+        for j in range(m):
+            level = self._reflect(level + steps[:, j])
+            levels[:, j] = level
+        live, times = live[:, :m], times[:, :m]
+        last = live.sum(axis=1) - 1
+        levels = np.where(live, levels, levels[np.arange(n), last][:, None])
+        zeros = np.zeros(n)
+        return ScheduleBatch(np.where(live, times, np.inf), levels, zeros, zeros.copy(), zeros.copy(), yaw0)
 
 
 @dataclass(frozen=True)
@@ -233,6 +387,9 @@ class Sine:
 
     def build(self, rng: np.random.Generator, duration: float) -> Schedule:
         return Schedule(np.array([0.0]), np.array([self.offset]), self.amplitude, self.frequency, 0.0, self.offset)
+
+    def build_batch(self, rng: np.random.Generator, duration: float, n: int) -> ScheduleBatch:
+        return ScheduleBatch.repeat(self.build(rng, duration), n)
 
 
 Reference = Step | LabSquare | RandomSteps | Sine

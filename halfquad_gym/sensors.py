@@ -30,12 +30,16 @@ def encoder(psi, resolution):
     float or ndarray
         Measured yaw, rad, within ``resolution / 2`` of ``psi``.
     """
-    if isinstance(psi, np.ndarray) or isinstance(resolution, np.ndarray):
-        q = np.asarray(resolution, dtype=float)
+    if isinstance(resolution, np.ndarray):
+        q = resolution
+        if q.min() > 0.0:
+            return np.floor(psi / q + 0.5) * q
         safe = np.where(q > 0.0, q, 1.0)
-        return np.where(q > 0.0, np.round(psi / safe) * safe, psi)
+        return np.where(q > 0.0, np.floor(psi / safe + 0.5) * safe, psi)
     if resolution <= 0.0:
         return psi
+    if isinstance(psi, np.ndarray):
+        return np.floor(psi / resolution + 0.5) * resolution
     return math.floor(psi / resolution + 0.5) * resolution
 
 
@@ -52,6 +56,7 @@ def gyro(omega, bias, noise_std, full_scale, rng: np.random.Generator):
         White-noise standard deviation per sample, rad/s.
     full_scale : float or ndarray
         Range of the sensor, rad/s; readings saturate at +/- this value.
+    (Arrays of one value per plant and floats shared by the batch can be mixed.)
     rng : numpy.random.Generator
         Source of the noise.
 
@@ -60,8 +65,11 @@ def gyro(omega, bias, noise_std, full_scale, rng: np.random.Generator):
     float or ndarray
     """
     if isinstance(omega, np.ndarray):
-        noise = rng.standard_normal(omega.shape) * noise_std
-        return np.clip(omega + bias + noise, -full_scale, full_scale)
+        r = rng.standard_normal(omega.shape)
+        r *= noise_std
+        r += omega
+        r += bias
+        return np.minimum(np.maximum(r, -full_scale, out=r), full_scale, out=r)
     r = omega + bias + (rng.standard_normal() * noise_std if noise_std > 0.0 else 0.0)
     return full_scale if r > full_scale else (-full_scale if r < -full_scale else r)
 

@@ -23,9 +23,14 @@ from . import dynamics, sensors
 from .env import ANGLE_BOUND, INTEGRAL_BOUND, configure, observation_space, reward
 from .metrics import SATURATION_FRACTION
 from .params import AeroParams, sample_params
-from .references import BatchSchedule, make_reference
+from .references import BatchSchedule, ScheduleBatch, build_batch, make_reference
 
 __all__ = ["HalfQuadYawVectorEnv"]
+
+
+def _bound(x: np.ndarray, bound: float, out: np.ndarray | None = None) -> np.ndarray:
+    """``clip(x, -bound, bound)``, into ``out`` if given (two ufuncs: cheaper than np.clip)."""
+    return np.minimum(np.maximum(x, -bound), bound, out=out)
 
 
 class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
@@ -97,7 +102,7 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
         self._refs = BatchSchedule(n)
         self._state = dynamics.rest_state(np.zeros(n))
         self._k = np.zeros(n, dtype=np.int64)
-        self._seg = np.zeros(n, dtype=np.int64)
+        self._t = np.zeros(n)
         self._r = np.zeros(n)
         self._bias = np.zeros(n)
         self._prev_action = np.zeros(n)
@@ -110,11 +115,19 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
 
     # -- internals -----------------------------------------------------------
     def _sensor_arrays(self) -> None:
+        """Per-plant sensor and voltage constants: one float where the batch shares it
+        (cheaper to broadcast), else one value per sub-env."""
         p = self._params
-        self._q = np.array([x.encoder_resolution for x in p])
-        self._noise = np.array([x.gyro_noise_std for x in p])
-        self._range = np.array([x.gyro_range for x in p])
-        self._vmax = np.array([x.voltage_limit for x in p])
+
+        def per_plant(values):
+            arr = np.array(values, dtype=float)
+            return float(arr[0]) if np.all(arr == arr[0]) else arr
+
+        self._q = per_plant([x.encoder_resolution for x in p])
+        self._noise = per_plant([x.gyro_noise_std for x in p])
+        self._range = per_plant([x.gyro_range for x in p])
+        self._vmax = per_plant([x.voltage_limit for x in p])
+        self._vsat = SATURATION_FRACTION * self._vmax
 
     def _reset_idx(self, idx: np.ndarray, options: dict[str, Any]) -> None:
         """Reset sub-environments ``idx`` in place (state, plant, reference, sensors)."""
@@ -137,14 +150,11 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
         if isinstance(refs, (list, tuple)):
             if len(refs) != self.num_envs:
                 raise ValueError(f"options['reference'] must be one reference or {self.num_envs} of them")
-            refs = [make_reference(r) for r in refs]
+            batch = ScheduleBatch.of([make_reference(refs[i]).build(rng, self.episode_seconds) for i in idx])
         else:
-            refs = [make_reference(refs)] * self.num_envs
-        yaw0 = np.zeros(idx.size)
-        for j, i in enumerate(idx):
-            sched = refs[i].build(rng, self.episode_seconds)
-            self._refs.set(int(i), sched)
-            yaw0[j] = sched.initial_yaw
+            batch = build_batch(make_reference(refs), rng, self.episode_seconds, idx.size)
+        self._refs.load(idx, batch)
+        yaw0 = batch.initial_yaw
         if options.get("initial_yaw") is not None:
             y = np.broadcast_to(np.asarray(options["initial_yaw"], dtype=float), (self.num_envs,))
             if not np.all(np.isfinite(y)):
@@ -155,43 +165,53 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
         self._state = dynamics.PlantState(psi, w, v)
         self._bias[idx] = sensors.draw_gyro_bias([self._params[i] for i in idx], rng)
         self._k[idx] = 0
+        self._prev_action = self._prev_action.copy()
         self._prev_action[idx] = 0.0
         self._integral[idx] = 0.0
+        self._voltage = self._voltage.copy()
         self._voltage[idx] = 0.0
-        t = self._k * self.dt
-        self._seg = self._refs.segment(t, self.dt)
-        self._r = self._refs.value(t, self._seg)
+        self._t = self._k * self.dt
+        self._refs.restart(idx, self._t, self.dt)
+        self._r = self._refs.current(self._t)
 
     def _measure(self, mask: np.ndarray | None = None) -> None:
         """Fresh sensor readings: all rows, or only the rows of ``mask`` (just reset)."""
-        idx = slice(None) if mask is None else np.flatnonzero(mask)
-        enc = sensors.encoder(self._state.psi[idx], self._q[idx])
-        gyr = sensors.gyro(self._state.omega[idx], self._bias[idx], self._noise[idx], self._range[idx], self.np_random)
         if mask is None:
+            enc = sensors.encoder(self._state.psi, self._q)
+            gyr = sensors.gyro(self._state.omega, self._bias, self._noise, self._range, self.np_random)
             self._meas = (enc, gyr)
-        else:
-            e, g = self._meas[0].copy(), self._meas[1].copy()
-            e[idx], g[idx] = enc, gyr
-            self._meas = (e, g)
+            return
+        idx = np.flatnonzero(mask)
+
+        def rows(x):
+            return x[idx] if isinstance(x, np.ndarray) else x
+
+        enc = sensors.encoder(self._state.psi[idx], rows(self._q))
+        omega, bias = self._state.omega[idx], self._bias[idx]
+        gyr = sensors.gyro(omega, bias, rows(self._noise), rows(self._range), self.np_random)
+        e, g = self._meas[0].copy(), self._meas[1].copy()
+        e[idx], g[idx] = enc, gyr
+        self._meas = (e, g)
 
     def _obs(self) -> np.ndarray:
         enc, gyr = self._meas
         obs = np.empty((self.num_envs, 5), dtype=np.float32)
-        obs[:, 0] = np.clip(self._r - enc, -ANGLE_BOUND, ANGLE_BOUND)
+        _bound(self._r - enc, ANGLE_BOUND, obs[:, 0])
         obs[:, 1] = gyr
-        obs[:, 2] = np.clip(self._r, -ANGLE_BOUND, ANGLE_BOUND)
+        _bound(self._r, ANGLE_BOUND, obs[:, 2])
         obs[:, 3] = self._prev_action
         obs[:, 4] = self._integral
         return obs
 
     def _info(self, clipped: np.ndarray) -> dict[str, np.ndarray]:
+        # Fresh arrays each step, never written in place afterwards: no copies needed.
         return {
-            "yaw": self._state.psi.copy(),
-            "yaw_rate": self._state.omega.copy(),
-            "voltage": self._voltage.copy(),
-            "reference": self._r.copy(),
-            "time": self._k * self.dt,
-            "measured_yaw": self._meas[0].copy(),
+            "yaw": self._state.psi,
+            "yaw_rate": self._state.omega,
+            "voltage": self._voltage,
+            "reference": self._r,
+            "time": self._t,
+            "measured_yaw": self._meas[0],
             "action_clipped": clipped,
         }
 
@@ -221,27 +241,28 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
         if a.shape not in ((self.num_envs, 1), (self.num_envs,)):
             raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {a.shape}")
         a = a.reshape(self.num_envs)
-        bad = ~np.isfinite(a)
-        if bad.any():
-            raise ValueError(
-                f"actions must be finite; sub-environment(s) {np.flatnonzero(bad).tolist()} got "
-                f"{a[bad].tolist()}; allowed: floats in [-1, 1]"
-            )
-        clipped = (a > 1.0) | (a < -1.0)
-        a = np.clip(a, -1.0, 1.0)
+        if not np.isfinite(a.sum()):  # a finite sum has no inf or nan in it
+            bad = ~np.isfinite(a)
+            if bad.any():
+                raise ValueError(
+                    f"actions must be finite; sub-environment(s) {np.flatnonzero(bad).tolist()} got "
+                    f"{a[bad].tolist()}; allowed: floats in [-1, 1]"
+                )
+        clipped = np.abs(a) > 1.0
+        if clipped.any():
+            a = np.clip(a, -1.0, 1.0)
         self._state, u = dynamics.step(self._plant, self._state, a * self._vmax)
         self._voltage = u
         self._k += 1
-        t = self._k * self.dt
-        seg = self._refs.advance(self._seg, t, self.dt)
-        self._integral[seg != self._seg] = 0.0
-        self._seg = seg
-        self._r = self._refs.value(t, seg)
+        self._t = t = self._k * self.dt
+        changed = self._refs.tick(t, self.dt)
+        if changed.any():
+            self._integral[changed] = 0.0
+        self._r = self._refs.current(t)
         self._measure()
-        self._integral = np.clip(self._integral + (self._r - self._meas[0]) * self.dt, -INTEGRAL_BOUND, INTEGRAL_BOUND)
+        self._integral = _bound(self._integral + (self._r - self._meas[0]) * self.dt, INTEGRAL_BOUND)
         self._prev_action = a
-        saturated = (np.abs(u) >= SATURATION_FRACTION * self._vmax).astype(float)
-        rew = reward(self._r - self._state.psi, a, saturated)
+        rew = reward(self._r - self._state.psi, a, np.abs(u) >= self._vsat)
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = self._k >= self.n_steps
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
@@ -274,7 +295,7 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
             yaw=float(self._state.psi[0]),
             reference=float(self._r[0]),
             voltage=float(self._voltage[0]),
-            voltage_limit=float(self._vmax[0]),
+            voltage_limit=float(np.broadcast_to(self._vmax, (self.num_envs,))[0]),
             time=float(self._k[0] * self.dt),
         )
 

@@ -81,8 +81,10 @@ def test_linear_period_equals_matrix_exponential(dt, Dy, lag, u):
         {"thrust_lag": 0.0},
         {"thrust_lag": 0.0, "static_friction": 0.0114},
         {"thrust_rolloff": 10.0},
+        {"thrust_lag": 0.165},
+        {"thrust_lag": 0.165, "static_friction": 0.0114, "thrust_rolloff": 17.0},
     ],
-    ids=["lab", "no-lag", "no-stiction", "rolloff"],
+    ids=["lab", "no-lag", "no-stiction", "rolloff", "lag", "lag-rolloff"],
 )
 def test_friction_matches_solve_ivp_with_events(dt, variant):
     p = replace(get_profile("lab"), **variant)
