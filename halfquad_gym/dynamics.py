@@ -29,6 +29,7 @@ the same code.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -237,7 +238,7 @@ _PHI2_REACH = tuple((1e-17 * math.factorial(n + 2)) ** (1.0 / n) for n in range(
 def _phi2_series(z, size):
     """phi2 by its Taylor series (Horner) for ``|z| <= size < 0.1``, with only the
     terms needed there; no cancellation."""
-    n = next(k for k, reach in enumerate(_PHI2_REACH, start=1) if size < reach)
+    n = bisect.bisect_right(_PHI2_REACH, size) + 1
     c = _PHI2_TAYLOR[:n]
     if not isinstance(z, np.ndarray):
         r = c[-1]
@@ -515,25 +516,29 @@ def _step_without_lag(plant: Plant, psi, w, ue) -> PlantState:
     formula holds; every other plant stops or starts within the period and goes
     through :func:`_advance_no_lag`.
     """
-    s = _sign(w)
-    acc = plant.b * ue - plant.fc * s
+    # Coulomb friction against the motion; its sign is arbitrary at rest, where the
+    # event solver takes over anyway
+    if isinstance(w, np.ndarray):
+        acc = plant.b * ue - np.copysign(plant.fc, w)
+    else:
+        acc = plant.b * ue - math.copysign(plant.fc, w)
     w_T = plant.ea * w + plant.Ea * acc
     psi_T = psi + plant.Ea * w + plant.Fa * acc
     if not isinstance(w, np.ndarray):
-        if s * w_T > 0.0:
+        if w * w_T > 0.0:
             return PlantState(psi_T, w_T, ue)
-        return PlantState(*_advance_no_lag(_subset(plant, None), psi, w, ue, s, acc, _ScalarOps), ue)
-    event = s * w_T <= 0.0  # stops in the period, or starts at rest (s = 0)
+        return PlantState(*_advance_no_lag(_subset(plant, None), psi, w, ue, acc, _ScalarOps), ue)
+    event = w * w_T <= 0.0  # stops in the period, or starts at rest
     if event.any():
         i = event.nonzero()[0]
         sub = plant.shared
         if sub is None:
             sub = _subset(plant, i)
-        psi_T[i], w_T[i] = _advance_no_lag(sub, psi[i], w[i], ue[i], s[i], acc[i], _ArrayOps)
+        psi_T[i], w_T[i] = _advance_no_lag(sub, psi[i], w[i], ue[i], acc[i], _ArrayOps)
     return PlantState(psi_T, w_T, ue)
 
 
-def _advance_no_lag(P: _Sub, psi, w, ue, s, acc, xp):
+def _advance_no_lag(P: _Sub, psi, w, ue, acc, xp):
     """Closed-form period of plants without lag that stop, stick or break away in it.
 
     With the drive ``b u`` constant, a yaw moving in direction ``s = sign(w)``
@@ -542,10 +547,11 @@ def _advance_no_lag(P: _Sub, psi, w, ue, s, acc, xp):
 
         t* = log(1 + a tau) / a,   tau = |w| / |acc|   (tau: the undamped stop time)
 
-    At rest (at ``t*``, or from the start, ``s = 0``) it sticks if ``|b u| <= Fs`` and
-    otherwise moves off in the direction of ``b u`` for the rest of the period.
-    Moving off, the rate grows monotonically towards ``(b u - Fc s')/a``, of the same
-    sign since ``Fs >= Fc``, so there is no second event.
+    At rest (at ``t*``, or from the start, ``w = 0``, whatever ``acc``) it sticks if
+    ``|b u| <= Fs`` and otherwise moves off in the direction of ``b u`` for the rest
+    of the period.  Moving off, the rate grows monotonically towards
+    ``(b u - Fc s')/a``, of the same sign since ``Fs >= Fc``, so there is no second
+    event.
 
     Returns
     -------

@@ -41,17 +41,38 @@ def reward(error, action, saturated):
     the applied voltage is at 99 % of the limit or beyond (as the metrics count it).  It lies in
     ``[-1.11, 0.25]``.
     """
-    if isinstance(error, np.ndarray):
-        ae, exp = np.minimum(np.abs(error), math.pi), np.exp
-    else:
-        ae, exp = min(abs(error), math.pi), math.exp
     w = REWARD_WEIGHTS
-    x = ae / PRECISION_SCALE
     # exp(-x^2) < 1e-26 beyond x^2 = 60, where it no longer changes the sum (the first
-    # term is then below -0.08), so its argument is cut there: numpy's exp is several
-    # times slower on arguments that underflow.
-    bonus = exp(-(np.minimum(x * x, 60.0) if isinstance(x, np.ndarray) else min(x * x, 60.0)))
-    return -ae / math.pi - w["effort"] * action * action - w["saturation"] * saturated + w["precision"] * bonus
+    # term is then below -0.08), so its argument is cut there (numpy's exp is several
+    # times slower on arguments that underflow), or the term skipped.
+    if not isinstance(error, np.ndarray):
+        ae = min(abs(error), math.pi)
+        x = ae / PRECISION_SCALE
+        bonus = math.exp(-min(x * x, 60.0))
+        return -ae / math.pi - w["effort"] * action * action - w["saturation"] * saturated + w["precision"] * bonus
+    # the same sum, term by term in place (the vector env's hot path)
+    ae = np.abs(error)
+    np.minimum(ae, math.pi, out=ae)
+    x = ae / PRECISION_SCALE
+    x *= x
+    near = x < 60.0
+    if 4 * np.count_nonzero(near) < x.size:  # few rows near their setpoint: exp only there
+        i = near.nonzero()[0]
+        bonus = np.zeros_like(x)
+        bonus[i] = np.exp(-x[i])
+        x = bonus
+    else:
+        np.minimum(x, 60.0, out=x)
+        np.negative(x, out=x)
+        np.exp(x, out=x)
+    x *= w["precision"]
+    r = np.divide(ae, -math.pi, out=ae)
+    t = w["effort"] * action
+    t *= action
+    r -= t
+    r -= np.multiply(saturated, w["saturation"], out=t)
+    r += x
+    return r
 
 
 def _clamp(x: float, bound: float) -> float:

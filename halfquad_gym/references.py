@@ -179,6 +179,7 @@ class BatchSchedule:
         self.phase = np.zeros(n)
         self._rows = np.arange(n)
         self._sine = False
+        self.max_abs = 0.0
         #: current level index and constant part of the reference of each row
         self.seg = np.zeros(n, dtype=np.int64)
         self.level = np.zeros(n)
@@ -194,7 +195,7 @@ class BatchSchedule:
         self.levels[i] = s.levels[-1]
         self.levels[i, :k] = s.levels
         self.amplitude[i], self.frequency[i], self.phase[i] = s.amplitude, s.frequency, s.phase
-        self._sine = bool(np.any(self.amplitude != 0.0))
+        self._loaded(s.levels, s.amplitude)
 
     def load(self, idx: np.ndarray, batch: ScheduleBatch) -> None:
         """Load ``batch`` (one schedule per index) into rows ``idx`` (then :meth:`restart` them)."""
@@ -206,7 +207,12 @@ class BatchSchedule:
         self.levels[idx] = batch.levels[:, -1:]
         self.levels[idx, :k] = batch.levels
         self.amplitude[idx], self.frequency[idx], self.phase[idx] = batch.amplitude, batch.frequency, batch.phase
+        self._loaded(batch.levels, batch.amplitude)
+
+    def _loaded(self, levels, amplitude) -> None:
         self._sine = bool(np.any(self.amplitude != 0.0))
+        #: a bound on |reference| over every row and time, rad (only grows)
+        self.max_abs = max(self.max_abs, float(np.max(np.abs(levels)) + np.max(np.abs(amplitude))))
 
     def segment(self, t: np.ndarray, dt: float) -> np.ndarray:
         """Level index of each row at its time ``t`` (times on the ``dt`` grid)."""

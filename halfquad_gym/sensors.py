@@ -6,8 +6,6 @@ from a passed :class:`numpy.random.Generator`.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .params import AeroParams
@@ -33,14 +31,14 @@ def encoder(psi, resolution):
     if isinstance(resolution, np.ndarray):
         q = resolution
         if q.min() > 0.0:
-            return np.floor(psi / q + 0.5) * q
+            return np.rint(psi / q) * q
         safe = np.where(q > 0.0, q, 1.0)
-        return np.where(q > 0.0, np.floor(psi / safe + 0.5) * safe, psi)
+        return np.where(q > 0.0, np.rint(psi / safe) * safe, psi)
     if resolution <= 0.0:
         return psi
     if isinstance(psi, np.ndarray):
-        return np.floor(psi / resolution + 0.5) * resolution
-    return math.floor(psi / resolution + 0.5) * resolution
+        return np.rint(psi / resolution) * resolution
+    return round(psi / resolution) * resolution  # half to even, like np.rint
 
 
 def gyro(omega, bias, noise_std, full_scale, rng: np.random.Generator):

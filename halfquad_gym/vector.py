@@ -198,7 +198,10 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
         obs = np.empty((self.num_envs, 5), dtype=np.float32)
         _bound(self._r - enc, ANGLE_BOUND, obs[:, 0])
         obs[:, 1] = gyr
-        _bound(self._r, ANGLE_BOUND, obs[:, 2])
+        if self._refs.max_abs <= ANGLE_BOUND:
+            obs[:, 2] = self._r
+        else:
+            _bound(self._r, ANGLE_BOUND, obs[:, 2])
         obs[:, 3] = self._prev_action
         obs[:, 4] = self._integral
         return obs
@@ -241,15 +244,16 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
         if a.shape not in ((self.num_envs, 1), (self.num_envs,)):
             raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {a.shape}")
         a = a.reshape(self.num_envs)
-        if not np.isfinite(a.sum()):  # a finite sum has no inf or nan in it
+        if np.abs(a).max() <= 1.0:  # the usual case; false for nan too
+            clipped = np.zeros(self.num_envs, dtype=bool)
+        else:
             bad = ~np.isfinite(a)
             if bad.any():
                 raise ValueError(
                     f"actions must be finite; sub-environment(s) {np.flatnonzero(bad).tolist()} got "
                     f"{a[bad].tolist()}; allowed: floats in [-1, 1]"
                 )
-        clipped = np.abs(a) > 1.0
-        if clipped.any():
+            clipped = np.abs(a) > 1.0
             a = np.clip(a, -1.0, 1.0)
         self._state, u = dynamics.step(self._plant, self._state, a * self._vmax)
         self._voltage = u
