@@ -20,6 +20,7 @@ profiles are provided:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
@@ -33,6 +34,7 @@ __all__ = [
     "inertia_from_geometry",
     "get_profile",
     "sample_params",
+    "sample_params_batch",
     "validate_dt",
     "DT_RANGE",
 ]
@@ -120,19 +122,15 @@ class AeroParams:
     gyro_range: float = _f(math.radians(500.0), "rad/s", "TDK IIM-42652: +/-500 deg/s", 0.0, math.inf, True)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
+        for name, lo, hi, lo_open, unit in _field_checks():
+            value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-                raise ValueError(f"AeroParams.{f.name} must be a real number, got {value!r}")
-            if not math.isfinite(value) and not (f.name == "gyro_range" and value == math.inf):
-                raise ValueError(f"AeroParams.{f.name} must be finite, got {value!r}")
-            lo, hi = f.metadata["range"]
-            bad_lo = value <= lo if f.metadata["lo_open"] else value < lo
-            if bad_lo or value > hi:
-                lb = "(" if f.metadata["lo_open"] else "["
-                raise ValueError(
-                    f"AeroParams.{f.name}={value!r} is out of range; allowed {lb}{lo}, {hi}] {f.metadata['unit']}"
-                )
+                raise ValueError(f"AeroParams.{name} must be a real number, got {value!r}")
+            if not math.isfinite(value) and not (name == "gyro_range" and value == math.inf):
+                raise ValueError(f"AeroParams.{name} must be finite, got {value!r}")
+            if (value <= lo if lo_open else value < lo) or value > hi:
+                lb = "(" if lo_open else "["
+                raise ValueError(f"AeroParams.{name}={value!r} is out of range; allowed {lb}{lo}, {hi}] {unit}")
         if self.Kyp == 0.0:
             raise ValueError("AeroParams.Kyp must be nonzero (the Aero's value is -0.0027 N m/V), got 0")
         if self.static_friction < self.coulomb_friction:
@@ -186,6 +184,12 @@ class AeroParams:
         if unknown:
             raise ValueError(f"unknown AeroParams field(s) {unknown}; valid fields: {sorted(names)}")
         return cls(**data)
+
+
+@functools.cache
+def _field_checks() -> tuple[tuple[str, float, float, bool, str], ...]:
+    """(name, lo, hi, lo_open, unit) of every AeroParams field, for validation."""
+    return tuple((f.name, *f.metadata["range"], f.metadata["lo_open"], f.metadata["unit"]) for f in fields(AeroParams))
 
 
 # --------------------------------------------------------------------------
@@ -266,6 +270,21 @@ def sample_params(nominal: AeroParams, rng: np.random.Generator) -> AeroParams:
     draws = {k: getattr(nominal, k) * rng.uniform(lo, hi) for k, (lo, hi) in RANDOMIZATION.items()}
     draws["static_friction"] = max(draws["static_friction"], draws["coulomb_friction"])
     return replace(nominal, **draws)
+
+
+def sample_params_batch(nominal: AeroParams, rng: np.random.Generator, n: int) -> list[AeroParams]:
+    """``n`` randomized plants around ``nominal``, drawn with one call to ``rng``.
+
+    Each plant has the law of :func:`sample_params` (the draws come from the stream in
+    another order, so the plants differ from ``n`` calls of it).
+    """
+    lo, hi = np.array(list(RANDOMIZATION.values())).T
+    factors = rng.uniform(lo, hi, size=(n, len(RANDOMIZATION)))
+    values = factors * np.array([getattr(nominal, k) for k in RANDOMIZATION])
+    cols = dict(zip(RANDOMIZATION, values.T, strict=True))
+    cols["static_friction"] = np.maximum(cols["static_friction"], cols["coulomb_friction"])
+    rows = zip(*(c.tolist() for c in cols.values()), strict=True)
+    return [replace(nominal, **dict(zip(cols, r, strict=True))) for r in rows]
 
 
 def validate_dt(dt: float) -> float:

@@ -22,7 +22,7 @@ from gymnasium.vector.utils import batch_space
 from . import dynamics, sensors
 from .env import ANGLE_BOUND, INTEGRAL_BOUND, configure, observation_space, reward
 from .metrics import SATURATION_FRACTION
-from .params import AeroParams, sample_params
+from .params import AeroParams, sample_params_batch
 from .references import BatchSchedule, ScheduleBatch, build_batch, make_reference
 
 __all__ = ["HalfQuadYawVectorEnv"]
@@ -141,8 +141,8 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
             for i in idx:
                 self._params[i] = new_params[i]
         elif self.profile == "randomized":
-            for i in idx:
-                self._params[i] = sample_params(self.nominal, rng)
+            for i, p in zip(idx, sample_params_batch(self.nominal, rng, idx.size), strict=True):
+                self._params[i] = p
         if new_params is not None or self.profile == "randomized":
             self._plant = dynamics.plant_coefficients(self._params, self.dt)
             self._sensor_arrays()

@@ -168,3 +168,66 @@ def test_phi_functions_are_stable_near_zero():
     assert D._phi2(-2.0) == pytest.approx((math.exp(-2.0) - 1 + 2.0) / 4.0, rel=1e-12)
     # H is continuous across a ~ lam
     assert D._H(1.0, 1.0 + 1e-7, 0.1) == pytest.approx(D._H(1.0, 1.0 + 1e-3, 0.1), rel=1e-3)
+
+
+def _phi2_decimal(z: float) -> float:
+    """sum z^n/(n+2)! in 50-digit decimal arithmetic: an independent reference for phi2."""
+    from decimal import Decimal, localcontext
+
+    with localcontext() as ctx:
+        ctx.prec = 50
+        d, term, total, n = Decimal(z), Decimal(1) / 2, Decimal(0), 0
+        while abs(term) > Decimal(10) ** -45:
+            total += term
+            n += 1
+            term = term * d / (n + 2)
+        return float(total)
+
+
+def test_phi2_series_and_direct_match_high_precision():
+    # both sides of every switch between series lengths, and of the 0.1 switch to expm1
+    zs = [0.0, 1e-300, 1e-12, 3e-9, -2e-5, 1e-3, -0.02, 0.049, -0.0999, 0.1, -0.1, 0.35, -2.0, 5.0]
+    zs += [s * r * f for r in D._PHI2_REACH[1:] for f in (0.999, 1.001) for s in (1, -1)]
+    zs = np.array(zs)
+    want = np.array([_phi2_decimal(z) for z in zs])
+    # the Taylor branch (|z| < 0.1) is good to rounding; the direct (expm1(z) - z)/z^2
+    # loses about eps/|z| to cancellation, at most ~1.5e-15 at |z| = 0.1
+    tol = np.where(np.abs(zs) < 0.1, 5e-16, 2.5e-15)
+    got_scalar = np.array([D._phi2(float(z), D._ScalarOps) for z in zs])
+    assert np.all(np.abs(got_scalar / want - 1) < tol)
+    assert np.all(np.abs(D._phi2(zs) / want - 1) < tol)
+    # a batch inside the series range takes the shorter series for its largest |z|
+    small = np.abs(zs) < 0.01
+    assert np.all(np.abs(D._phi2(zs[small]) / want[small] - 1) < 5e-16)
+
+
+@pytest.mark.parametrize("variant", [{}, {"thrust_lag": 0.165}], ids=["no-lag", "lag"])
+def test_fresh_random_voltage_every_period_matches_solve_ivp(variant):
+    """The benchmark's workload: a new random voltage each period, so the yaw stops,
+    sticks, breaks away and reverses within periods all the time."""
+    p = replace(get_profile("lab"), **variant)
+    dt = 0.02
+    u = np.random.default_rng(11).uniform(-24, 24, size=250)
+    ref = simulate(p, u, dt, psi0=0.3)
+    got = run(p, u, dt, psi0=0.3)
+    assert np.max(np.abs(got[:, 0] - ref[:, 0])) < 1e-9
+    assert np.max(np.abs(got[:, 1] - ref[:, 1])) < 1e-9
+    assert np.sum(np.diff(np.sign(got[:, 1])) != 0) > 20  # it did stop and reverse, often
+
+
+def test_uniform_batch_equals_single():
+    """A batch of identical plants (the float coefficients of Plant.shared) equals the
+    float path, bit for bit."""
+    lab = get_profile("lab")
+    dt = 0.02
+    n, steps = 64, 200
+    Pb = D.plant_coefficients([lab] * n, dt)
+    assert Pb.shared is not None
+    rng = np.random.default_rng(5)
+    u = rng.uniform(-24, 24, size=(steps, n)) * (rng.uniform(size=(steps, n)) > 0.2)
+    sb = D.rest_state(np.linspace(-1, 1, n))
+    for k in range(steps):
+        sb, _ = D.step(Pb, sb, u[k])
+    for i in range(0, n, 9):
+        single = run(lab, u[:, i], dt, psi0=float(np.linspace(-1, 1, n)[i]))
+        assert sb.psi[i] == single[-1, 0] and sb.omega[i] == single[-1, 1]

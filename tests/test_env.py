@@ -238,3 +238,23 @@ def test_lab_test_chain_on_ideal_profile():
     assert 4.0 <= m.overshoot_pct <= 7.5
     assert m.steady_state_error_deg < 0.01
     assert 0 < m.saturated_time_s < 0.5
+
+
+@pytest.mark.parametrize("spread", [1e-3, 1.0], ids=["most-near-setpoint", "most-far"])
+def test_reward_is_the_documented_sum(spread):
+    from halfquad_gym.env import PRECISION_SCALE, reward
+
+    assert reward(0.0, 0.0, 0.0) == 0.25
+    assert reward(math.pi, 1.0, 1.0) == pytest.approx(-1.11, abs=1e-12)
+    rng = np.random.default_rng(0)
+    n = 4000
+    e = rng.normal(0, 1, n) * rng.choice([spread * 0.01, spread, 5.0 * spread], n)
+    a = rng.uniform(-1, 1, n)
+    sat = rng.random(n) < 0.3
+    ae = np.minimum(np.abs(e), math.pi)
+    want = -ae / math.pi - 0.01 * a**2 - 0.1 * sat + 0.25 * np.exp(-((ae / PRECISION_SCALE) ** 2))
+    got = reward(e, a, sat)
+    assert np.max(np.abs(got - want)) < 1e-15
+    # the batched form is the float form, to the bit
+    assert np.array_equal(got, [reward(float(x), float(y), float(z)) for x, y, z in zip(e, a, sat, strict=True)])
+    assert got.min() >= -1.11 and got.max() <= 0.25

@@ -87,3 +87,31 @@ def test_sample_params_is_seeded_and_bounded():
     assert a == b and a != c
     assert 0.9 * lab.Jy <= a.Jy <= 1.1 * lab.Jy
     assert a.static_friction >= a.coulomb_friction
+
+
+def test_sample_params_batch_has_the_law_of_sample_params():
+    import numpy as np
+    from scipy import stats
+
+    from halfquad_gym.params import RANDOMIZATION, sample_params_batch
+
+    lab = get_profile("lab")
+    n = 2000
+    batch = sample_params_batch(lab, np.random.default_rng(0), n)
+    rng = np.random.default_rng(1)
+    singles = [sample_params(lab, rng) for _ in range(n)]
+    assert sample_params_batch(lab, np.random.default_rng(0), 3) == batch[:3]  # seeded
+    for p in batch:
+        assert p.static_friction >= p.coulomb_friction
+        assert p.encoder_counts == lab.encoder_counts  # not randomised
+    for name, (lo, hi) in RANDOMIZATION.items():
+        x = np.array([getattr(p, name) for p in batch])
+        nominal = getattr(lab, name)
+        if nominal == 0.0:
+            assert np.all(x == 0.0)
+            continue
+        if name != "static_friction":  # raised to the Coulomb value where it falls below
+            a, b = sorted((lo * nominal, hi * nominal))  # Kyp is negative
+            assert np.all((x >= a) & (x <= b)), name
+        pval = stats.ks_2samp(x, [getattr(p, name) for p in singles]).pvalue
+        assert pval > 1e-3, f"{name}: KS p = {pval}"

@@ -3,13 +3,17 @@ import math
 import numpy as np
 import pytest
 
+from scipy import stats
+
 from halfquad_gym.references import (
     BatchSchedule,
     LabSquare,
     RandomSteps,
     Schedule,
+    ScheduleBatch,
     Sine,
     Step,
+    build_batch,
     make_reference,
 )
 
@@ -75,3 +79,71 @@ def test_bad_references():
         Schedule(np.array([0.0, 0.0]), np.array([1.0, 2.0]))
     with pytest.raises(ValueError, match="max_hold"):
         RandomSteps(min_hold=5.0, max_hold=1.0)
+
+
+def test_random_steps_batch_is_the_same_process():
+    """build_batch draws row-parallel; its episodes must have the law of build's."""
+    ref, duration, n = RandomSteps(), 20.0, 3000
+    batch = ref.build_batch(np.random.default_rng(0), duration, n)
+    rng = np.random.default_rng(1)
+    singles = [ref.build(rng, duration) for _ in range(n)]
+    rows = [batch.row(i) for i in range(n)]  # each row is a valid Schedule
+    for s in rows:
+        assert s.times[-1] < duration and np.all(np.abs(s.levels) <= ref.max_angle + 1e-12)
+        holds = np.diff(s.times)
+        assert np.all((holds >= ref.min_hold) & (holds <= ref.max_hold))
+
+    def feature(schedules, f):
+        return np.array([f(s) for s in schedules])
+
+    features = {
+        "initial yaw": lambda s: s.initial_yaw,
+        "levels": lambda s: len(s.levels),
+        "first level": lambda s: s.levels[0],
+        "last level": lambda s: s.levels[-1],
+        "last start": lambda s: s.times[-1],
+        "first move": lambda s: abs(s.levels[0] - s.initial_yaw),
+    }
+    for name, f in features.items():
+        p = stats.ks_2samp(feature(rows, f), feature(singles, f)).pvalue
+        assert p > 1e-3, f"{name}: KS p = {p}"
+
+
+def test_schedule_batch_round_trip_and_fallback():
+    rng = np.random.default_rng(4)
+    scheds = [RandomSteps().build(rng, 30.0) for _ in range(4)] + [Sine().build(rng, 30.0), Step().build(rng, 30.0)]
+    batch = ScheduleBatch.of(scheds)
+    for i, s in enumerate(scheds):
+        r = batch.row(i)
+        assert np.array_equal(r.times, s.times) and np.array_equal(r.levels, s.levels)
+        assert (r.amplitude, r.frequency, r.phase, r.initial_yaw) == (s.amplitude, s.frequency, s.phase, s.initial_yaw)
+
+    class Custom:  # a user reference with build() only
+        def build(self, rng, duration):
+            return Schedule(np.array([0.0, 1.0]), np.array([0.1, rng.uniform()]))
+
+    b = build_batch(Custom(), np.random.default_rng(0), 5.0, 3)
+    assert b.times.shape == (3, 2) and len(set(b.levels[:, 1])) == 3
+    lab = build_batch(LabSquare(), np.random.default_rng(0), 20.0, 2)
+    assert np.array_equal(lab.row(1).levels, LabSquare().build(np.random.default_rng(0), 20.0).levels)
+
+
+def test_batch_schedule_tracking_equals_stateless_lookup():
+    rng = np.random.default_rng(8)
+    n, dt, steps = 50, 0.02, 1500
+    bs = BatchSchedule(n)
+    idx = np.arange(n)
+    bs.load(idx[:40], RandomSteps(min_hold=0.5, max_hold=2.0).build_batch(rng, steps * dt, 40))
+    bs.load(idx[40:], ScheduleBatch.of([Sine(frequency=0.3).build(rng, 30.0)] * 10))
+    t = np.zeros(n)
+    bs.restart(idx, t, dt)
+    switches = 0
+    for k in range(1, steps + 1):
+        t = np.full(n, k * dt)
+        changed = bs.tick(t, dt)
+        switches += int(changed.sum())
+        seg = bs.segment(t, dt)
+        assert np.array_equal(bs.seg, seg)
+        assert np.array_equal(bs.current(t), bs.value(t, seg))
+    assert switches > 40 * 10
+    assert bs.max_abs >= np.max(np.abs(bs.levels))

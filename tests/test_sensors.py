@@ -13,9 +13,11 @@ def test_encoder_quantises_to_nearest_count():
     meas = sensors.encoder(psi, q)
     assert np.all(np.abs(meas - psi) <= q / 2 + 1e-15)
     assert np.allclose(meas / q, np.round(meas / q))
-    assert all(
-        sensors.encoder(float(x), q) == pytest.approx(m, abs=1e-12) for x, m in zip(psi[:200], meas[:200], strict=True)
-    )
+    assert all(sensors.encoder(float(x), q) == m for x, m in zip(psi[:200], meas[:200], strict=True))
+    # per-plant resolutions (one ideal encoder among them) in one call
+    qs = np.where(np.arange(psi.size) % 3 == 0, 0.0, q)
+    mixed = sensors.encoder(psi, qs)
+    assert np.array_equal(mixed[qs > 0], meas[qs > 0]) and np.array_equal(mixed[qs == 0], psi[qs == 0])
     assert sensors.encoder(0.123, 0.0) == 0.123
 
 

@@ -41,8 +41,7 @@ def test_equivalent_to_single_env(profile):
         for j, e in enumerate(singles):
             _, r1, _, _, i1 = e.step(a[j])
             worst = max(worst, abs(i1["yaw"] - info["yaw"][j]), abs(i1["yaw_rate"] - info["yaw_rate"][j]))
-            if profile == "ideal":
-                assert r1 == pytest.approx(r[j], abs=1e-9)
+            assert r1 == r[j]  # the reward depends on the true state only: same to the bit
     assert worst < 1e-6
 
 
