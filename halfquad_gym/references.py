@@ -184,6 +184,9 @@ class BatchSchedule:
         self.seg = np.zeros(n, dtype=np.int64)
         self.level = np.zeros(n)
         self._due = np.full(n, np.inf)  # start time of each row's next level, less the grid tolerance
+        # flat views for 1-D gathers (a row's last column is always inf: seg + 1 stays in it)
+        self._times_flat, self._levels_flat = self.times.reshape(-1), self.levels.reshape(-1)
+        self._width = max_segments
 
     def set(self, i: int, s: Schedule) -> None:
         """Load schedule ``s`` into row ``i`` (then :meth:`restart` it)."""
@@ -227,15 +230,15 @@ class BatchSchedule:
             r = r + self.amplitude * np.sin(2.0 * math.pi * self.frequency * t + self.phase)
         return r
 
-    def _track(self, idx: np.ndarray, dt: float) -> None:
-        rows, seg = self._rows[idx], self.seg[idx]
-        self.level[idx] = self.levels[rows, seg]
-        self._due[idx] = self.times[rows, np.minimum(seg + 1, self.times.shape[1] - 1)] - 1e-9 * dt
+    def _track(self, idx: np.ndarray, seg: np.ndarray, dt: float) -> None:
+        self.seg[idx] = seg
+        flat = idx * self._width + seg
+        self.level[idx] = self._levels_flat.take(flat)
+        self._due[idx] = self._times_flat.take(flat + 1) - 1e-9 * dt
 
     def restart(self, idx: np.ndarray, t: np.ndarray, dt: float) -> None:
         """Find the current level of rows ``idx`` at their times ``t`` (after :meth:`set`)."""
-        self.seg[idx] = self.segment(t, dt)[idx]
-        self._track(idx, dt)
+        self._track(idx, self.segment(t, dt)[idx], dt)
 
     def tick(self, t: np.ndarray, dt: float) -> np.ndarray:
         """Move every row to time ``t``, one grid step on; levels last longer than ``dt``.
@@ -247,9 +250,8 @@ class BatchSchedule:
         """
         changed = self._due <= t
         if changed.any():
-            idx = np.flatnonzero(changed)
-            self.seg[idx] += 1
-            self._track(idx, dt)
+            idx = changed.nonzero()[0]
+            self._track(idx, self.seg[idx] + 1, dt)
         return changed
 
     def current(self, t: np.ndarray) -> np.ndarray:
