@@ -15,12 +15,15 @@ in closed form (sums of exponentials, written with the numerically stable
 ``phi`` functions ``phi1(z) = (e^z - 1)/z`` and ``phi2(z) = (e^z - 1 - z)/z^2``); no
 Euler steps.  The events themselves are located exactly:
 
-* a moving yaw stops where ``psi'(t) = 0``.  ``psi'(t)`` is a constant plus two
-  exponentials, so it has at most one extremum, which is found in closed form; the
-  first root is then bracketed and polished by safeguarded Newton to machine
-  precision.  At the stop the yaw sticks if ``|2 Kyp v| <= Fs``, else reverses.
+* a moving yaw stops where ``psi'(t) = 0``.  Without thrust lag the drive is
+  constant over the period and the stop time is closed form,
+  ``log(1 + a tau) / a`` (:func:`_advance_no_lag`).  With lag, ``psi'(t)`` is a
+  constant plus two exponentials, so it has at most one extremum, which is found in
+  closed form; the first root is then bracketed and polished by safeguarded Newton
+  to machine precision.  At the stop the yaw sticks if ``|2 Kyp v| <= Fs``, else
+  reverses.
 * a stuck yaw breaks away where the lagged voltage crosses ``Fs / |2 Kyp|``, found
-  in closed form.
+  in closed form (at once, without lag).
 
 All functions accept either Python floats (one plant; the fast path of the single
 environment) or 1-D numpy arrays (a batch of plants, the vector environment), with
