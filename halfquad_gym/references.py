@@ -200,11 +200,16 @@ class BatchSchedule:
         self.amplitude[i], self.frequency[i], self.phase[i] = s.amplitude, s.frequency, s.phase
         self._loaded(s.levels, s.amplitude)
 
-    def load(self, idx: np.ndarray, batch: ScheduleBatch) -> None:
-        """Load ``batch`` (one schedule per index) into rows ``idx`` (then :meth:`restart` them)."""
+    def check(self, batch: ScheduleBatch) -> None:
+        """Raise ``ValueError`` if ``batch`` does not fit (too many segments)."""
         k = batch.times.shape[1]
         if k >= self.times.shape[1]:
             raise ValueError(f"reference has {k} segments; at most {self.times.shape[1] - 1} are supported")
+
+    def load(self, idx: np.ndarray, batch: ScheduleBatch) -> None:
+        """Load ``batch`` (one schedule per index) into rows ``idx`` (then :meth:`restart` them)."""
+        self.check(batch)
+        k = batch.times.shape[1]
         self.times[idx] = np.inf
         self.times[idx, :k] = batch.times
         self.levels[idx] = batch.levels[:, -1:]

@@ -134,18 +134,16 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
         if idx.size == 0:
             return
         rng = self.np_random
+        # everything that can fail is checked and built before any state changes
         new_params = options.get("params")
         if new_params is not None:
             if len(new_params) != self.num_envs or not all(isinstance(p, AeroParams) for p in new_params):
                 raise ValueError(f"options['params'] must hold one AeroParams per sub-env ({self.num_envs})")
-            for i in idx:
-                self._params[i] = new_params[i]
+            rows = [new_params[i] for i in idx]
         elif self.profile == "randomized":
-            for i, p in zip(idx, sample_params_batch(self.nominal, rng, idx.size), strict=True):
-                self._params[i] = p
-        if new_params is not None or self.profile == "randomized":
-            self._plant = dynamics.plant_coefficients(self._params, self.dt)
-            self._sensor_arrays()
+            rows = sample_params_batch(self.nominal, rng, idx.size)
+        else:
+            rows = None
         refs = options.get("reference", self.reference)
         if isinstance(refs, (list, tuple)):
             if len(refs) != self.num_envs:
@@ -153,13 +151,21 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
             batch = ScheduleBatch.of([make_reference(refs[i]).build(rng, self.episode_seconds) for i in idx])
         else:
             batch = build_batch(make_reference(refs), rng, self.episode_seconds, idx.size)
-        self._refs.load(idx, batch)
+        self._refs.check(batch)
         yaw0 = batch.initial_yaw
         if options.get("initial_yaw") is not None:
             y = np.broadcast_to(np.asarray(options["initial_yaw"], dtype=float), (self.num_envs,))
             if not np.all(np.isfinite(y)):
                 raise ValueError("options['initial_yaw'] must be finite angles in rad")
             yaw0 = y[idx]
+        if rows is not None:
+            params = list(self._params)
+            for i, p in zip(idx, rows, strict=True):
+                params[i] = p
+            self._plant = dynamics.plant_coefficients(params, self.dt)
+            self._params = params
+            self._sensor_arrays()
+        self._refs.load(idx, batch)
         psi, w, v = (np.array(x, dtype=float, copy=True) for x in self._state)
         psi[idx], w[idx], v[idx] = yaw0, 0.0, 0.0
         self._state = dynamics.PlantState(psi, w, v)

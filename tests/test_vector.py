@@ -113,3 +113,18 @@ def test_partial_reset_mask():
         v.step(np.full((3, 1), 0.5))
     _, info = v.reset(options={"reset_mask": np.array([False, True, False])})
     assert info["time"][1] == 0.0 and info["time"][0] == pytest.approx(0.2)
+
+
+def test_bad_reset_options_change_nothing():
+    v = HalfQuadYawVectorEnv(3, profile="randomized")
+    v.reset(seed=0)
+    for _ in range(5):
+        v.step(np.full((3, 1), 0.3))
+    params, psi, k = list(v._params), v._state.psi.copy(), v._k.copy()
+    with pytest.raises(ValueError, match="unknown reference 'square'"):
+        v.reset(options={"reference": ["step", "square", "step"]})
+    with pytest.raises(ValueError, match="initial_yaw"):
+        v.reset(options={"initial_yaw": [0.0, np.nan, 0.0]})
+    assert v._params == params and np.array_equal(v._state.psi, psi) and np.array_equal(v._k, k)
+    _, _, _, _, info = v.step(np.zeros((3, 1)))
+    assert np.all(info["time"] == pytest.approx(0.12))
