@@ -22,10 +22,17 @@ from gymnasium.vector.utils import batch_space
 from . import dynamics, sensors
 from .env import ANGLE_BOUND, INTEGRAL_BOUND, configure, observation_space, reward
 from .metrics import SATURATION_FRACTION
-from .params import AeroParams, sample_params_batch
+from .params import AeroParams, sample_params, sample_params_batch
 from .references import BatchSchedule, ScheduleBatch, build_batch, make_reference
 
-__all__ = ["HalfQuadYawVectorEnv"]
+__all__ = ["HalfQuadYawVectorEnv", "SEQUENTIAL_ROWS"]
+
+#: Resets of at most this many sub-envs draw their plants and references episode by
+#: episode, in the single environment's order of random draws (the training runs of
+#: small batches stay those of earlier versions); larger resets draw them
+#: row-parallel (``sample_params_batch``, ``build_batch``), the same laws at a
+#: fraction of the cost.
+SEQUENTIAL_ROWS = 64
 
 
 def _bound(x: np.ndarray, bound: float, out: np.ndarray | None = None) -> np.ndarray:
@@ -141,7 +148,10 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
                 raise ValueError(f"options['params'] must hold one AeroParams per sub-env ({self.num_envs})")
             rows = [new_params[i] for i in idx]
         elif self.profile == "randomized":
-            rows = sample_params_batch(self.nominal, rng, idx.size)
+            if idx.size <= SEQUENTIAL_ROWS:
+                rows = [sample_params(self.nominal, rng) for _ in idx]
+            else:
+                rows = sample_params_batch(self.nominal, rng, idx.size)
         else:
             rows = None
         refs = options.get("reference", self.reference)
@@ -149,6 +159,9 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
             if len(refs) != self.num_envs:
                 raise ValueError(f"options['reference'] must be one reference or {self.num_envs} of them")
             batch = ScheduleBatch.of([make_reference(refs[i]).build(rng, self.episode_seconds) for i in idx])
+        elif idx.size <= SEQUENTIAL_ROWS:
+            ref = make_reference(refs)
+            batch = ScheduleBatch.of([ref.build(rng, self.episode_seconds) for _ in idx])
         else:
             batch = build_batch(make_reference(refs), rng, self.episode_seconds, idx.size)
         self._refs.check(batch)

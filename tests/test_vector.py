@@ -128,3 +128,31 @@ def test_bad_reset_options_change_nothing():
     assert v._params == params and np.array_equal(v._state.psi, psi) and np.array_equal(v._k, k)
     _, _, _, _, info = v.step(np.zeros((3, 1)))
     assert np.all(info["time"] == pytest.approx(0.12))
+
+
+@pytest.mark.parametrize("profile", ["lab", "randomized"])
+def test_small_batch_draws_the_single_env_episodes(profile):
+    """A reset of few sub-envs draws plants, references, bias and noise in the single
+    env's order: one sub-env, seeded alike, is the single env to the bit."""
+    v = HalfQuadYawVectorEnv(1, profile=profile, reference="random_steps")
+    e = HalfQuadYawEnv(profile=profile, reference="random_steps")
+    ov, _ = v.reset(seed=3)
+    oe, _ = e.reset(seed=3)
+    assert np.array_equal(ov[0], oe)
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        a = rng.uniform(-1, 1, (1, 1)).astype(np.float32)
+        ov, rv, _, _, iv = v.step(a)
+        oe, re, _, _, ie = e.step(a[0])
+        assert np.array_equal(ov[0], oe) and rv[0] == re and iv["yaw"][0] == ie["yaw"]
+
+
+def test_large_batch_draws_row_parallel():
+    from halfquad_gym.vector import SEQUENTIAL_ROWS
+
+    n = SEQUENTIAL_ROWS + 1
+    v = HalfQuadYawVectorEnv(n, profile="randomized", reference="random_steps")
+    _, info = v.reset(seed=0)
+    assert len({p.Jy for p in v._params}) == n  # one plant each
+    assert len(set(np.round(info["reference"], 12))) > n // 2
+    assert np.all(np.abs(info["reference"]) <= np.pi + 1e-12)
