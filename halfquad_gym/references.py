@@ -115,6 +115,27 @@ class ScheduleBatch:
     phase: np.ndarray
     initial_yaw: np.ndarray
 
+    def __post_init__(self) -> None:
+        t, lv = np.asarray(self.times, dtype=float), np.asarray(self.levels, dtype=float)
+        if t.ndim != 2 or t.shape != lv.shape or t.shape[1] == 0:
+            raise ValueError(f"ScheduleBatch needs 2-D times and levels of one shape, got {t.shape} and {lv.shape}")
+        n = t.shape[0]
+        cols = {k: np.asarray(getattr(self, k), dtype=float) for k in ("amplitude", "frequency", "phase", "initial_yaw")}
+        for k, v in cols.items():
+            if v.shape != (n,) or not np.all(np.isfinite(v)):
+                raise ValueError(f"ScheduleBatch.{k} must hold {n} finite values")
+        with np.errstate(invalid="ignore"):  # inf - inf past the last level
+            gaps = np.diff(t, axis=1)
+        live = np.isfinite(t)
+        if np.any(t[:, 0] != 0.0) or np.any(live[:, 1:] & ~live[:, :-1]) or np.any(live[:, 1:] & ~(gaps > 0)):
+            raise ValueError("ScheduleBatch.times rows must start at 0, increase strictly, then hold only inf")
+        if not np.all(np.isfinite(lv)):
+            raise ValueError("ScheduleBatch.levels must be finite")
+        object.__setattr__(self, "times", t)
+        object.__setattr__(self, "levels", lv)
+        for k, v in cols.items():
+            object.__setattr__(self, k, v)
+
     def __len__(self) -> int:
         return self.times.shape[0]
 

@@ -146,3 +146,23 @@ def test_batch_schedule_tracking_equals_stateless_lookup():
         assert np.array_equal(bs.current(t), bs.value(t, seg))
     assert switches > 40 * 10
     assert bs.max_abs >= np.max(np.abs(bs.levels))
+
+
+def test_schedule_batch_refuses_malformed_rows():
+    ok = dict(amplitude=np.zeros(2), frequency=np.zeros(2), phase=np.zeros(2), initial_yaw=np.zeros(2))
+    good = np.array([[0.0, 1.0, np.inf], [0.0, 2.0, 3.0]])
+    ScheduleBatch(good, np.zeros((2, 3)), **ok)
+    bad_times = {
+        "start": np.array([[0.1, 1.0, np.inf], [0.0, 2.0, 3.0]]),
+        "order": np.array([[0.0, 1.0, 1.0], [0.0, 2.0, 3.0]]),
+        "gap": np.array([[0.0, np.inf, 2.0], [0.0, 2.0, 3.0]]),
+    }
+    for name, t in bad_times.items():
+        with pytest.raises(ValueError, match="start at 0, increase strictly"):
+            ScheduleBatch(t, np.zeros((2, 3)), **ok)
+    with pytest.raises(ValueError, match="levels must be finite"):
+        ScheduleBatch(good, np.full((2, 3), np.nan), **ok)
+    with pytest.raises(ValueError, match="initial_yaw must hold 2 finite"):
+        ScheduleBatch(good, np.zeros((2, 3)), **{**ok, "initial_yaw": np.zeros(3)})
+    with pytest.raises(ValueError, match="one shape"):
+        ScheduleBatch(good, np.zeros((2, 2)), **ok)
