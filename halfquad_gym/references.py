@@ -120,7 +120,8 @@ class ScheduleBatch:
         if t.ndim != 2 or t.shape != lv.shape or t.shape[1] == 0:
             raise ValueError(f"ScheduleBatch needs 2-D times and levels of one shape, got {t.shape} and {lv.shape}")
         n = t.shape[0]
-        cols = {k: np.asarray(getattr(self, k), dtype=float) for k in ("amplitude", "frequency", "phase", "initial_yaw")}
+        names = ("amplitude", "frequency", "phase", "initial_yaw")
+        cols = {k: np.asarray(getattr(self, k), dtype=float) for k in names}
         for k, v in cols.items():
             if v.shape != (n,) or not np.all(np.isfinite(v)):
                 raise ValueError(f"ScheduleBatch.{k} must hold {n} finite values")

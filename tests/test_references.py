@@ -152,12 +152,12 @@ def test_schedule_batch_refuses_malformed_rows():
     ok = dict(amplitude=np.zeros(2), frequency=np.zeros(2), phase=np.zeros(2), initial_yaw=np.zeros(2))
     good = np.array([[0.0, 1.0, np.inf], [0.0, 2.0, 3.0]])
     ScheduleBatch(good, np.zeros((2, 3)), **ok)
-    bad_times = {
-        "start": np.array([[0.1, 1.0, np.inf], [0.0, 2.0, 3.0]]),
-        "order": np.array([[0.0, 1.0, 1.0], [0.0, 2.0, 3.0]]),
-        "gap": np.array([[0.0, np.inf, 2.0], [0.0, 2.0, 3.0]]),
-    }
-    for name, t in bad_times.items():
+    bad_times = [
+        np.array([[0.1, 1.0, np.inf], [0.0, 2.0, 3.0]]),  # does not start at 0
+        np.array([[0.0, 1.0, 1.0], [0.0, 2.0, 3.0]]),  # not increasing
+        np.array([[0.0, np.inf, 2.0], [0.0, 2.0, 3.0]]),  # a level after the padding
+    ]
+    for t in bad_times:
         with pytest.raises(ValueError, match="start at 0, increase strictly"):
             ScheduleBatch(t, np.zeros((2, 3)), **ok)
     with pytest.raises(ValueError, match="levels must be finite"):
