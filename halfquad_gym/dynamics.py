@@ -55,8 +55,11 @@ __all__ = [
 
 #: Upper bound on friction events (stop, stick, breakaway, reversal) in one period.
 MAX_SEGMENTS = 64
-#: Batches with at most this many plants in an event are solved plant by plant in floats.
+#: Batches with at most this many plants in an event are solved plant by plant in floats
+#: (with thrust lag, where the array solver iterates; without lag its closed form is
+#: cheaper, and the float path pays off only below SCALAR_NO_LAG_ROWS).
 SCALAR_EVENT_ROWS = 16
+SCALAR_NO_LAG_ROWS = 4
 
 ArrayLike = float | np.ndarray
 
@@ -534,6 +537,12 @@ def _step_without_lag(plant: Plant, psi, w, ue) -> PlantState:
     event = w * w_T <= 0.0  # stops in the period, or starts at rest
     if event.any():
         i = event.nonzero()[0]
+        if i.size <= SCALAR_NO_LAG_ROWS:  # the float backend beats numpy's per-call cost
+            for j in i.tolist():
+                sub = plant.shared or _subset(plant, j, item=True)
+                psi_T[j], w_T[j] = _advance_no_lag(sub, psi[j].item(), w[j].item(), ue[j].item(), acc[j].item(),
+                                                   _ScalarOps)  # fmt: skip
+            return PlantState(psi_T, w_T, ue)
         sub = plant.shared
         if sub is None:
             sub = _subset(plant, i)
