@@ -183,8 +183,11 @@ class HalfQuadYawEnv(gym.Env):
       ``"randomized"`` (``lab`` with per-episode domain randomisation).
     * ``params``: an :class:`~halfquad_gym.AeroParams` replacing the profile's values.
     * ``dt``: control period, s, in [0.001, 0.1].
-    * ``reference``: ``"random_steps"``, ``"step"``, ``"sine"``, ``"lab_square"``, or an
-      object from :mod:`halfquad_gym.references`.
+    * ``reference``: ``"random_steps"``, ``"step"``, ``"sine"``, ``"lab_square"``, an
+      object from :mod:`halfquad_gym.references`, or your own object with
+      ``build(rng, duration) -> Schedule`` (and optionally
+      ``build_batch(rng, duration, n) -> ScheduleBatch``, which the vector
+      environment uses for resets of many sub-envs).
     * ``episode_seconds``: episode length, s.
     * ``render_mode``: ``"human"`` or ``"rgb_array"`` (a top view of the Aero).
 
