@@ -356,11 +356,11 @@ def plant_coefficients(params: AeroParams | Sequence[AeroParams], dt: float) -> 
         Hb=np.where(has_lag, b * _H(a, lam, dt), 0.0),
     )
     coeffs = _scalar_or_array(values, batched)
-    same = batched and all(p == plist[0] for p in plist)
-    first = (a, b, lam, fc, fs, has_lag, values["Ea"], values["Fa"])
-    shared = _Sub(dt, *(x[0].item() for x in first))
+    shared = None
+    if batched and all(p == plist[0] for p in plist):
+        shared = _Sub(dt, *(x[0].item() for x in (a, b, lam, fc, fs, has_lag, values["Ea"], values["Fa"])))
     return Plant(
-        shared=shared if same else None,
+        shared=shared,
         dt=dt,
         has_lag=has_lag.copy() if batched else bool(has_lag[0]),
         frictionless=bool(np.all(fs == 0.0)),
@@ -444,11 +444,10 @@ def step(plant: Plant, state: PlantState, u_cmd: ArrayLike) -> tuple[PlantState,
     u = saturate(u_cmd, plant.vmax)
     ue = thrust_voltage(plant, u)
     if not plant.any_lag:
-        if plant.frictionless:
-            acc = plant.b * ue
-            return PlantState(psi + plant.Ea * w + plant.Fa * acc, plant.ea * w + plant.Ea * acc, ue), u
-        return _step_without_lag(plant, psi, w, ue), u
-    if not plant.all_lag:
+        if not plant.frictionless:
+            return _step_without_lag(plant, psi, w, ue), u
+        v = ue
+    elif not plant.all_lag:
         v = np.where(plant.has_lag, v, ue)
     d = v - ue
 
@@ -543,9 +542,7 @@ def _step_without_lag(plant: Plant, psi, w, ue) -> PlantState:
                 psi_T[j], w_T[j] = _advance_no_lag(sub, psi[j].item(), w[j].item(), ue[j].item(), acc[j].item(),
                                                    _ScalarOps)  # fmt: skip
             return PlantState(psi_T, w_T, ue)
-        sub = plant.shared
-        if sub is None:
-            sub = _subset(plant, i)
+        sub = plant.shared or _subset(plant, i)
         psi_T[i], w_T[i] = _advance_no_lag(sub, psi[i], w[i], ue[i], acc[i], _ArrayOps)
     return PlantState(psi_T, w_T, ue)
 

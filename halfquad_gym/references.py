@@ -212,15 +212,7 @@ class BatchSchedule:
 
     def set(self, i: int, s: Schedule) -> None:
         """Load schedule ``s`` into row ``i`` (then :meth:`restart` it)."""
-        k = len(s.times)
-        if k >= self.times.shape[1]:
-            raise ValueError(f"reference has {k} segments; at most {self.times.shape[1] - 1} are supported")
-        self.times[i] = np.inf
-        self.times[i, :k] = s.times
-        self.levels[i] = s.levels[-1]
-        self.levels[i, :k] = s.levels
-        self.amplitude[i], self.frequency[i], self.phase[i] = s.amplitude, s.frequency, s.phase
-        self._loaded(s.levels, s.amplitude)
+        self.load(np.array([i]), ScheduleBatch.of([s]))
 
     def check(self, batch: ScheduleBatch) -> None:
         """Raise ``ValueError`` if ``batch`` does not fit (too many segments)."""
@@ -237,12 +229,9 @@ class BatchSchedule:
         self.levels[idx] = batch.levels[:, -1:]
         self.levels[idx, :k] = batch.levels
         self.amplitude[idx], self.frequency[idx], self.phase[idx] = batch.amplitude, batch.frequency, batch.phase
-        self._loaded(batch.levels, batch.amplitude)
-
-    def _loaded(self, levels, amplitude) -> None:
         self._sine = bool(np.any(self.amplitude != 0.0))
         #: a bound on |reference| over every row and time, rad (only grows)
-        self.max_abs = max(self.max_abs, float(np.max(np.abs(levels)) + np.max(np.abs(amplitude))))
+        self.max_abs = max(self.max_abs, float(np.max(np.abs(batch.levels)) + np.max(np.abs(batch.amplitude))))
 
     def segment(self, t: np.ndarray, dt: float) -> np.ndarray:
         """Level index of each row at its time ``t`` (times on the ``dt`` grid)."""

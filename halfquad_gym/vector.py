@@ -142,28 +142,8 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
             return
         rng = self.np_random
         # everything that can fail is checked and built before any state changes
-        new_params = options.get("params")
-        if new_params is not None:
-            if len(new_params) != self.num_envs or not all(isinstance(p, AeroParams) for p in new_params):
-                raise ValueError(f"options['params'] must hold one AeroParams per sub-env ({self.num_envs})")
-            rows = [new_params[i] for i in idx]
-        elif self.profile == "randomized":
-            if idx.size <= SEQUENTIAL_ROWS:
-                rows = [sample_params(self.nominal, rng) for _ in idx]
-            else:
-                rows = sample_params_batch(self.nominal, rng, idx.size)
-        else:
-            rows = None
-        refs = options.get("reference", self.reference)
-        if isinstance(refs, (list, tuple)):
-            if len(refs) != self.num_envs:
-                raise ValueError(f"options['reference'] must be one reference or {self.num_envs} of them")
-            batch = ScheduleBatch.of([make_reference(refs[i]).build(rng, self.episode_seconds) for i in idx])
-        elif idx.size <= SEQUENTIAL_ROWS:
-            ref = make_reference(refs)
-            batch = ScheduleBatch.of([ref.build(rng, self.episode_seconds) for _ in idx])
-        else:
-            batch = build_batch(make_reference(refs), rng, self.episode_seconds, idx.size)
+        rows = self._draw_params(idx, options.get("params"), rng)
+        batch = self._draw_schedules(idx, options.get("reference", self.reference), rng)
         self._refs.check(batch)
         yaw0 = batch.initial_yaw
         if options.get("initial_yaw") is not None:
@@ -184,6 +164,7 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
         self._state = dynamics.PlantState(psi, w, v)
         self._bias[idx] = sensors.draw_gyro_bias([self._params[i] for i in idx], rng)
         self._k[idx] = 0
+        # copies: the previous action may be the caller's array, the voltage is in info
         self._prev_action = self._prev_action.copy()
         self._prev_action[idx] = 0.0
         self._integral[idx] = 0.0
@@ -192,6 +173,31 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
         self._t = self._k * self.dt
         self._refs.restart(idx, self._t, self.dt)
         self._r = self._refs.current(self._t)
+
+    def _draw_params(self, idx: np.ndarray, new_params, rng) -> list[AeroParams] | None:
+        """The plants of sub-envs ``idx`` for this reset, or None to keep theirs."""
+        if new_params is not None:
+            if len(new_params) != self.num_envs or not all(isinstance(p, AeroParams) for p in new_params):
+                raise ValueError(f"options['params'] must hold one AeroParams per sub-env ({self.num_envs})")
+            return [new_params[i] for i in idx]
+        if self.profile != "randomized":
+            return None
+        if idx.size <= SEQUENTIAL_ROWS:
+            return [sample_params(self.nominal, rng) for _ in idx]
+        return sample_params_batch(self.nominal, rng, idx.size)
+
+    def _draw_schedules(self, idx: np.ndarray, refs, rng) -> ScheduleBatch:
+        """The reference schedules of sub-envs ``idx`` for this reset."""
+        if isinstance(refs, (list, tuple)):
+            if len(refs) != self.num_envs:
+                raise ValueError(f"options['reference'] must be one reference or {self.num_envs} of them")
+            every = [make_reference(r) for r in refs]  # all checked, as a reset of all would
+            per_env = [every[i] for i in idx]
+        elif idx.size <= SEQUENTIAL_ROWS:
+            per_env = [make_reference(refs)] * idx.size
+        else:
+            return build_batch(make_reference(refs), rng, self.episode_seconds, idx.size)
+        return ScheduleBatch.of([r.build(rng, self.episode_seconds) for r in per_env])
 
     def _measure(self, mask: np.ndarray | None = None) -> None:
         """Fresh sensor readings: all rows, or only the rows of ``mask`` (just reset)."""
@@ -318,7 +324,7 @@ class HalfQuadYawVectorEnv(gym.vector.VectorEnv):
             yaw=float(self._state.psi[0]),
             reference=float(self._r[0]),
             voltage=float(self._voltage[0]),
-            voltage_limit=float(np.broadcast_to(self._vmax, (self.num_envs,))[0]),
+            voltage_limit=self._params[0].voltage_limit,
             time=float(self._k[0] * self.dt),
         )
 
