@@ -5,7 +5,7 @@ python train.py [--algo sac|td3|ppo] [--timesteps N] [--seed S] ...   (= halfqua
 
 import sys
 
-from agents.train import main
+from agents.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(["train", *sys.argv[1:]]))

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
+
+from .config import TrainConfig, algo_class
 
 __all__ = ["load_agent", "TrainedAgent"]
 
@@ -10,17 +13,19 @@ __all__ = ["load_agent", "TrainedAgent"]
 class TrainedAgent:
     """A trained SB3 model with ``predict`` and the control period ``dt`` it was trained at."""
 
-    def __init__(self, model, dt: float, config) -> None:
+    def __init__(self, model: Any, dt: float, config: TrainConfig) -> None:
         self.model = model
         self.dt = dt
         self.config = config
 
-    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[Any, Any]:
         action, _ = self.model.predict(obs, deterministic=deterministic)
         return action, state
 
 
-def load_agent(path) -> TrainedAgent:
+def load_agent(path: str | Path) -> TrainedAgent:
     """Load ``model.zip`` / ``best_model.zip`` and the ``config.yaml`` beside it.
 
     Parameters
@@ -28,7 +33,6 @@ def load_agent(path) -> TrainedAgent:
     path : str or Path
         The ``.zip`` file, or a run directory (then its ``best_model.zip``).
     """
-    from .train import TrainConfig, _algo_class
 
     path = Path(path)
     if path.is_dir():
@@ -39,5 +43,5 @@ def load_agent(path) -> TrainedAgent:
     if not cfg_path.exists():
         raise FileNotFoundError(f"{path} has no config.yaml beside it; it is needed to rebuild the environment")
     cfg = TrainConfig.load(cfg_path)
-    model = _algo_class(cfg.algo).load(path, device="cpu")
+    model = algo_class(cfg.algo).load(path, device="cpu")
     return TrainedAgent(model, cfg.dt, cfg)

@@ -6,11 +6,16 @@ measurements, not tests: they print numbers and ratios and never fail on speed.
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
 import platform
+import statistics
+import subprocess
+import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -70,10 +75,10 @@ def print_single(res: dict[str, float], profile: str = "lab") -> None:
     print(f"single env ({profile} profile), gym.make with default wrappers, random actions")
     print(f"  HalfQuadYaw-v0 : {res['halfquad']:>12,.0f} steps/s")
     print(f"  Pendulum-v1    : {res['pendulum']:>12,.0f} steps/s")
-    print(f"  ratio          : {res['ratio']:.2f}x Pendulum-v1 (target >= 1.0x)")
+    print(f"  ratio          : {res['ratio']:.2f}x Pendulum-v1 (floor: 1.5x)")
 
 
-def run_single(args) -> None:
+def run_single(args: argparse.Namespace) -> None:
     print_single(single_env(seconds=args.seconds, profile="lab"), "lab")
 
 
@@ -86,7 +91,7 @@ def _rss_mb() -> float:
         return 0.0
 
 
-def _vec_steps_per_second(env, actions: np.ndarray, seconds: float, hold: int = 1) -> float:
+def _vec_steps_per_second(env: Any, actions: np.ndarray, seconds: float, hold: int = 1) -> float:
     env.reset(seed=0)
     n, k = 0, 0
     t0 = time.perf_counter()
@@ -100,29 +105,34 @@ def _vec_steps_per_second(env, actions: np.ndarray, seconds: float, hold: int = 
             return n * env.num_envs / (now - t0)
 
 
-def vector_env(seconds: float = 2.0, sizes=(1, 64, 1024, 4096, 65536), profile: str = "lab") -> dict:
-    """Steps/s of the native vector env against ``CartPoleVectorEnv``, and memory at the largest N.
+def vector_env(
+    seconds: float = 2.0, sizes: Sequence[int] = (1, 64, 1024, 4096, 65536), profile: str = "lab", rounds: int = 3
+) -> dict:
+    """Steps/s of the native vector env against ``CartPoleVectorEnv``, and memory at each N.
 
     Two workloads on our side: a fresh uniform random action every step (the worst case
     for friction: the yaw reverses and sticks constantly, so most plants need the exact
     event solver every period) and random actions held for 0.5 s (25 steps), closer to
-    what a trained policy does.  CartPole gets fresh random actions every step.
+    what a trained policy does.  CartPole gets fresh random actions every step.  The
+    three are measured in alternating rounds and the best of each is kept.
     """
     rng = np.random.default_rng(0)
     out: dict = {"rows": []}
     for n in sizes:
         acts = rng.uniform(-1, 1, size=(16, n, 1)).astype(np.float32)
+        cp_acts = (acts[..., 0] > 0).astype(np.int64)
         base = _rss_mb()
         ours = gym.make_vec("HalfQuadYaw-v0", num_envs=n, vectorization_mode="vector_entry_point", profile=profile)
-        fresh = _vec_steps_per_second(ours, acts, seconds)
-        held = _vec_steps_per_second(ours, acts, seconds, hold=25)
+        cp = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
+        fresh = held = cart = 0.0
+        for _ in range(rounds):
+            fresh = max(fresh, _vec_steps_per_second(ours, acts, seconds))
+            held = max(held, _vec_steps_per_second(ours, acts, seconds, hold=25))
+            cart = max(cart, _vec_steps_per_second(cp, cp_acts, seconds))
         mem = _rss_mb() - base
         ours.close()
-        del ours
-        cp = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
-        cp_acts = (acts[..., 0] > 0).astype(np.int64)
-        cart = _vec_steps_per_second(cp, cp_acts, seconds)
         cp.close()
+        del ours, cp
         out["rows"].append({"n": n, "random": fresh, "held": held, "cartpole": cart, "memory_mb": mem})
     return out
 
@@ -135,10 +145,10 @@ def print_vector(res: dict, profile: str = "lab") -> None:
             f"  {r['n']:>6} | {r['random']:>12,.0f} | {r['held']:>12,.0f} | {r['cartpole']:>12,.0f} | "
             f"{r['random'] / r['cartpole']:>8.2f}x | {r['held'] / r['cartpole']:>9.2f}x | {r['memory_mb']:6.1f}"
         )
-    print("  target: >= 1.0x CartPoleVectorEnv at N = 4096; < 100 MB above the baseline process at N = 65536")
+    print("  goal: 1.0x CartPoleVectorEnv at N = 4096 (floor: 0.7x); < 100 MB above the baseline process at N = 65536")
 
 
-def run_vector(args) -> None:
+def run_vector(args: argparse.Namespace) -> None:
     print_vector(vector_env(seconds=args.seconds))
 
 
@@ -159,7 +169,7 @@ def protocol(rounds: int = 3) -> dict[str, float]:
     return res
 
 
-def run_protocol_bench(args) -> None:
+def run_protocol_bench(args: argparse.Namespace) -> None:
     res = protocol()
     print("benchmark protocol wall time (7 tests x 20 s at 50 Hz; randomized: x 20 plants), best of 3")
     for k, v in res.items():
@@ -188,7 +198,7 @@ def sb3_adapter(timesteps: int = 16384, n_envs: int = 16) -> dict[str, float]:
     return out
 
 
-def run_sb3(args) -> None:
+def run_sb3(args: argparse.Namespace) -> None:
     res = sb3_adapter()
     print("PPO training throughput, n_envs = 16 (n_steps 256, one epoch per rollout)")
     print(f"  native adapter : {res['adapter']:>10,.0f} steps/s")
@@ -196,8 +206,53 @@ def run_sb3(args) -> None:
     print(f"  ratio          : {res['ratio']:.2f}x DummyVecEnv")
 
 
+def _fresh_process_seconds(code: list[str]) -> float:
+    """Wall time of one fresh Python process running ``code`` (argv after the interpreter)."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, *code], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def startup(runs: int = 7) -> dict[str, float]:
+    """Fresh-process start-up: ``gym.make("HalfQuadYaw-v0")`` against ``gym.make("Pendulum-v1")``, and
+    ``halfquad --help``; median of ``runs`` alternating runs each.
+
+    Returns
+    -------
+    dict
+        ``halfquad``, ``pendulum``, ``help`` and ``interpreter`` (an empty process) in s,
+        and ``ratio`` of the first two.
+    """
+    cases = {
+        "halfquad": ["-c", "import gymnasium as gym, halfquad_gym; gym.make('HalfQuadYaw-v0').reset(seed=0)"],
+        "pendulum": ["-c", "import gymnasium as gym; gym.make('Pendulum-v1').reset(seed=0)"],
+        "help": ["-c", "import sys; from agents.cli import main; sys.argv = ['halfquad', '--help']; main()"],
+        "interpreter": ["-c", "pass"],
+    }
+    for code in cases.values():  # warm the file cache
+        subprocess.run([sys.executable, *code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    times: dict[str, list[float]] = {k: [] for k in cases}
+    for _ in range(runs):
+        for k, code in cases.items():
+            times[k].append(_fresh_process_seconds(code))
+    res = {k: statistics.median(v) for k, v in times.items()}
+    res["ratio"] = res["halfquad"] / res["pendulum"]
+    return res
+
+
+def run_startup(args: argparse.Namespace) -> None:
+    res = startup()
+    print("fresh-process start-up, median of 7 alternating runs")
+    print(f"  gym.make('HalfQuadYaw-v0') : {res['halfquad']:.3f} s")
+    print(f"  gym.make('Pendulum-v1')    : {res['pendulum']:.3f} s")
+    print(f"  ratio                      : {res['ratio']:.2f}x Pendulum-v1 (target <= 1.5x)")
+    print(f"  halfquad --help            : {res['help']:.3f} s (target < 1 s)")
+    print(f"  empty interpreter          : {res['interpreter']:.3f} s")
+
+
 #: name -> runner(args)
 BENCHMARKS: dict[str, Callable] = {
+    "import": run_startup,
     "single": run_single,
     "vector": run_vector,
     "protocol": run_protocol_bench,

@@ -5,11 +5,15 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 import halfquad_gym
 from halfquad_gym.params import PROFILES
+
+if TYPE_CHECKING:
+    from halfquad_gym.benchmark import Scorecard
 
 __all__ = ["main", "build_parser"]
 
@@ -19,7 +23,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     from baselines import design_lqi, design_lqr, design_pd
     from baselines.lqr import LQ_R, LQI_Q, LQR_Q, LQR_R
 
-    p = halfquad_gym.params.get_profile("ideal")
+    p = halfquad_gym.params.get_profile("ideal").nominal
     if args.controller == "pd":
         d = design_pd(po=args.po, tp=args.tp, params=p)
         print(f"% PD design for PO = {args.po} %, tp = {args.tp} s (half_quad_pd_design.m)")
@@ -28,17 +32,17 @@ def _cmd_design(args: argparse.Namespace) -> int:
     fn, q_default, r_default = (design_lqr, LQR_Q, LQR_R) if args.controller == "lqr" else (design_lqi, LQI_Q, LQ_R)
     q = tuple(args.q) if args.q else q_default
     r = args.r if args.r is not None else r_default
-    d = fn(p, Q=q, R=r)
+    lq = fn(p, Q=q, R=r)
     states = "[psi - r, psi']" if args.controller == "lqr" else "[int(psi - r), psi - r, psi']"
     print(f"{args.controller.upper()} on the nominal model, x = {states}")
-    print(f"Q = diag({', '.join(f'{v:g}' for v in np.diag(d.Q))}), R = {d.R[0, 0]:g}")
-    print("K = [" + ", ".join(f"{k:.4f}" for k in d.K) + "]   (u = -K x, V per unit state)")
-    print("closed-loop poles: " + ", ".join(f"{complex(e):.4f}".strip("()") for e in d.poles))
+    print(f"Q = diag({', '.join(f'{v:g}' for v in np.diag(lq.Q))}), R = {lq.R[0, 0]:g}")
+    print("K = [" + ", ".join(f"{k:.4f}" for k in lq.K) + "]   (u = -K x, V per unit state)")
+    print("closed-loop poles: " + ", ".join(f"{complex(e):.4f}".strip("()") for e in lq.poles))
     return 0
 
 
 # --------------------------------------------------------------------------- eval / compare
-def _print_card(card) -> None:
+def _print_card(card: Scorecard) -> None:
     print(card.to_markdown())
 
 

@@ -31,7 +31,9 @@ def summary_table(cards: list[Scorecard]) -> str:
     return "\n".join(lines)
 
 
-def compare(policies: list[str], profile: str = "lab", out=".", seed: int = 0, dt: float = 0.02) -> list[Scorecard]:
+def compare(
+    policies: list[str], profile: str = "lab", out: str | Path = ".", seed: int = 0, dt: float = 0.02
+) -> list[Scorecard]:
     """Score ``policies`` on ``profile``; write ``scorecard.md``, ``compare.json`` and ``compare.png`` to ``out``."""
     out = Path(out)
     cards = []

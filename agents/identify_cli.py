@@ -4,19 +4,24 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Any
 
 import numpy as np
 
-from halfquad_gym import identify as ident
 from halfquad_gym.fileio import atomic_write_text
+from halfquad_gym.identify import EXPERIMENTS as IDENTIFICATION
 from halfquad_gym.params import PROFILES, get_profile
 
-__all__ = ["add_parser", "run"]
+__all__ = ["add_parser", "run", "EXPERIMENTS"]
+
+#: the experiments of :mod:`halfquad_gym.identify`, the calibration, and all identification experiments
+EXPERIMENTS = (*IDENTIFICATION, "calibrate", "all")
 
 
-def add_parser(sub) -> None:
+def add_parser(sub: Any) -> None:
+    """Add the ``identify`` subcommand to the ``halfquad`` parser."""
     p = sub.add_parser("identify", help="identify Dy, Kyp and friction; calibrate the lab profile")
-    p.add_argument("--experiment", required=True, choices=ident.EXPERIMENTS)
+    p.add_argument("--experiment", required=True, choices=EXPERIMENTS)
     p.add_argument("--profile", default="lab", choices=sorted(PROFILES), help="simulator profile (without --csv)")
     p.add_argument("--csv", nargs="+", help="recorded trace(s) in the documented CSV format instead of the simulator")
     p.add_argument("--json", help="write the estimates as JSON")
@@ -32,10 +37,12 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _traces(args, kind: str, dt: float = 0.002):
+def _traces(args: argparse.Namespace, kind: str, dt: float = 0.002) -> list:
+    from halfquad_gym import identify as ident
+
     if args.csv:
         return [ident.load_csv(f) for f in args.csv]
-    p = get_profile(args.profile)
+    p = get_profile(args.profile).nominal
     seed = args.seed
     if kind == "free-decay":
         return [ident.simulate(ident.free_decay_input(dt), params=p, profile=args.profile, dt=dt, seed=seed)]
@@ -54,13 +61,18 @@ def _traces(args, kind: str, dt: float = 0.002):
 
 
 def run(args: argparse.Namespace) -> int:
-    Jy = get_profile(args.profile).Jy
-    truth = get_profile(args.profile)
+    """``halfquad identify``: run the chosen experiments and print the estimates."""
+    from halfquad_gym import identify as ident
+
+    from .calibrate import calibrate
+
+    truth = get_profile(args.profile).nominal
+    Jy = truth.Jy
     results: dict[str, dict] = {}
-    kinds = ["free-decay", "step", "friction"] if args.experiment == "all" else [args.experiment]
+    kinds = list(IDENTIFICATION) if args.experiment == "all" else [args.experiment]
     if args.experiment == "calibrate":
         print(f"calibrating ({args.mode}) to the guide's hardware run (Fig. 3.6): e_ss 3.3 deg, t_p 1.9 s, PO 0 %")
-        p, rec = ident.calibrate(mode=args.mode, verbose=args.verbose, progress=True)
+        p, rec = calibrate(mode=args.mode, verbose=args.verbose, progress=True)
         fitted = {k: getattr(p, k) for k in ("coulomb_friction", "static_friction", "thrust_rolloff", "thrust_lag")}
         print("fitted:", ", ".join(f"{k} = {v:.5g}" for k, v in fitted.items()))
         print(
@@ -102,8 +114,10 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _plot(traces: dict, args) -> None:
+def _plot(traces: dict, args: argparse.Namespace) -> None:
     import matplotlib
+
+    from halfquad_gym import identify as ident
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

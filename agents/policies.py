@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from baselines import BASELINES, make_baseline
+from halfquad_gym.benchmark import Policy
 from halfquad_gym.params import AeroParams
 
 __all__ = ["load_policy", "policy_names"]
@@ -15,7 +16,7 @@ def policy_names() -> list[str]:
     return sorted(BASELINES)
 
 
-def load_policy(spec: str, dt: float = 0.02, params: AeroParams | None = None):
+def load_policy(spec: str, dt: float = 0.02, params: AeroParams | None = None) -> tuple[Policy, float]:
     """A policy with ``predict`` from a baseline name or a trained agent's ``.zip``.
 
     Parameters

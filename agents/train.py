@@ -14,118 +14,34 @@ continues the step count.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import json
 import math
+import signal
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import yaml
 
 from halfquad_gym import ENV_ID
 from halfquad_gym.benchmark import run_protocol
 from halfquad_gym.fileio import atomic_path, atomic_write_text
 from halfquad_gym.params import PROFILES
 
-__all__ = ["TrainConfig", "load_hyperparams", "train", "add_parser", "main", "ALGOS"]
+from .config import ALGOS, NON_MODEL_KEYS, TrainConfig, algo_class, load_hyperparams
 
-ALGOS = ("sac", "td3", "ppo")
-HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
-#: keys of the zoo files that are not constructor arguments of the algorithm
-_NON_MODEL_KEYS = {"n_timesteps", "policy", "n_envs", "noise_type", "noise_std", "normalize"}
+if TYPE_CHECKING:
+    from .vec_adapter import HalfQuadSB3VecEnv
 
-
-def load_hyperparams(algo: str, path: str | Path | None = None, overrides: list[str] | None = None) -> dict:
-    """Hyperparameters for ``algo`` from an rl-zoo3-style YAML file, with ``key=value`` overrides.
-
-    Values of overrides are parsed as YAML (``learning_rate=3e-4``, ``policy_kwargs={net_arch: [32, 32]}``).
-    """
-    if algo not in ALGOS:
-        raise ValueError(f"unknown algorithm {algo!r}; valid: {list(ALGOS)}")
-    path = Path(path) if path else HYPERPARAMS_DIR / f"{algo}.yml"
-    if not path.exists():
-        raise FileNotFoundError(f"no hyperparameter file {path}")
-    data = yaml.safe_load(path.read_text()) or {}
-    if ENV_ID not in data:
-        raise ValueError(f"{path} has no entry for {ENV_ID}; top-level keys must be env ids (rl-zoo3 layout)")
-    hp = dict(data[ENV_ID])
-    for item in overrides or []:
-        if "=" not in item:
-            raise ValueError(f"--set takes key=value, got {item!r}")
-        k, v = item.split("=", 1)
-        value = yaml.safe_load(v)
-        if isinstance(value, str):  # YAML 1.1 reads 3e-4 as a string
-            try:
-                value = float(value)
-            except ValueError:
-                pass
-        hp[k.strip()] = value
-    for k, v in hp.items():
-        if isinstance(v, str) and ("(" in v or "lambda" in v):
-            raise ValueError(f"hyperparameter {k}={v!r} looks like code; only plain values are allowed")
-    return hp
-
-
-@dataclass
-class TrainConfig:
-    """Everything needed to reproduce a run (saved as ``config.yaml``)."""
-
-    algo: str = "sac"
-    timesteps: int = 60000
-    seed: int = 0
-    profile: str = "lab"
-    n_envs: int = 4
-    dt: float = 0.02
-    reference: str = "random_steps"
-    device: str = "cpu"
-    eval_freq: int = 2500  # vector steps between evaluations
-    checkpoint_freq: int = 10000  # vector steps between checkpoints
-    out: str = "runs"
-    run_dir: str = ""
-    hyperparams: dict[str, Any] = field(default_factory=dict)
-    version: int = 1
-
-    def validate(self) -> None:
-        if self.algo not in ALGOS:
-            raise ValueError(f"unknown algorithm {self.algo!r}; valid: {list(ALGOS)}")
-        if not (isinstance(self.timesteps, int) and self.timesteps > 0):
-            raise ValueError(f"timesteps must be a positive integer, got {self.timesteps!r}")
-        if self.profile not in PROFILES:
-            raise ValueError(f"unknown profile {self.profile!r}; valid: {sorted(PROFILES)}")
-        if not (isinstance(self.n_envs, int) and self.n_envs >= 1):
-            raise ValueError(f"n_envs must be a positive integer, got {self.n_envs!r}")
-        if self.eval_freq < 0 or self.checkpoint_freq < 0:
-            raise ValueError("eval_freq and checkpoint_freq must be >= 0 (0 disables)")
-        if self.device not in ("cpu", "cuda", "auto") and not self.device.startswith("cuda:"):
-            raise ValueError(f"device must be cpu, cuda, cuda:N or auto, got {self.device!r}")
-
-    def save(self, path: Path) -> None:
-        atomic_write_text(path, yaml.safe_dump(asdict(self), sort_keys=False))
-
-    @classmethod
-    def load(cls, path: Path) -> TrainConfig:
-        data = yaml.safe_load(Path(path).read_text())
-        known = set(cls.__dataclass_fields__)
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"{path}: unknown config key(s) {unknown}")
-        cfg = cls(**data)
-        cfg.validate()
-        return cfg
+__all__ = ["TrainConfig", "load_hyperparams", "train", "add_parser", "ALGOS", "make_env", "make_model"]
 
 
 # --------------------------------------------------------------------------- building blocks
-def _algo_class(algo: str):
-    from stable_baselines3 import PPO, SAC, TD3
-
-    return {"sac": SAC, "td3": TD3, "ppo": PPO}[algo]
-
-
-def make_env(cfg: TrainConfig, seed: int | None = None):
+def make_env(cfg: TrainConfig, seed: int | None = None) -> HalfQuadSB3VecEnv:
     """The batched training environment (SB3 ``VecEnv`` over the native vector env)."""
     from .vec_adapter import HalfQuadSB3VecEnv
 
@@ -133,26 +49,27 @@ def make_env(cfg: TrainConfig, seed: int | None = None):
                              dt=cfg.dt, reference=cfg.reference)  # fmt: skip
 
 
-def make_model(cfg: TrainConfig, env, run_dir: Path):
+def make_model(cfg: TrainConfig, env: HalfQuadSB3VecEnv, run_dir: Path) -> Any:
     """A fresh SB3 model from the resolved hyperparameters."""
     hp = copy.deepcopy(cfg.hyperparams)
-    kwargs = {k: v for k, v in hp.items() if k not in _NON_MODEL_KEYS}
+    kwargs = {k: v for k, v in hp.items() if k not in NON_MODEL_KEYS}
     if cfg.algo == "td3" and hp.get("noise_type") == "normal":
         from stable_baselines3.common.noise import NormalActionNoise
 
         kwargs["action_noise"] = NormalActionNoise(np.zeros(1), np.full(1, float(hp.get("noise_std", 0.1))))
-    Algo = _algo_class(cfg.algo)
+    Algo = algo_class(cfg.algo)
     return Algo(hp.get("policy", "MlpPolicy"), env, seed=cfg.seed, device=cfg.device, verbose=0,
                 tensorboard_log=str(run_dir / "tb"), **kwargs)  # fmt: skip
 
 
-def save_model(model, path: Path) -> None:
+def save_model(model: Any, path: Path) -> None:
     """Save an SB3 model atomically (``model.save`` to a temporary file, then rename)."""
     with atomic_path(path, suffix=".zip") as tmp:
         model.save(tmp)
 
 
-def save_replay_buffer(model, path: Path) -> None:
+def save_replay_buffer(model: Any, path: Path) -> None:
+    """Save an off-policy model's replay buffer atomically (PPO has none)."""
     if hasattr(model, "replay_buffer") and model.replay_buffer is not None:
         with atomic_path(path, suffix=".pkl") as tmp:
             model.save_replay_buffer(tmp)
@@ -164,7 +81,7 @@ def spec_score(summary: dict[str, Any]) -> tuple[int, float]:
 
 
 # --------------------------------------------------------------------------- callbacks
-def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float):
+def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float) -> tuple[Any, Any]:
     from stable_baselines3.common.callbacks import BaseCallback
 
     from .agent import TrainedAgent
@@ -240,6 +157,22 @@ def _run_dir(cfg: TrainConfig) -> Path:
     return Path(cfg.out) / f"{ENV_ID}__{cfg.algo}__{cfg.seed}__{stamp}"
 
 
+@contextlib.contextmanager
+def _interrupts_raise() -> Iterator[None]:
+    """SIGINT and SIGTERM raise ``KeyboardInterrupt`` (so both save the run), whatever
+    the process inherited: a job started in the background has SIGINT ignored."""
+
+    def handler(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
 def train(cfg: TrainConfig, resume: str | None = None, progress_bar: bool = True) -> Path:
     """Train (or resume) and score; returns the run directory.  Ctrl-C saves everything and re-raises."""
     import torch
@@ -267,7 +200,7 @@ def train(cfg: TrainConfig, resume: str | None = None, progress_bar: bool = True
 
     env = make_env(cfg)
     if resume:
-        model = _algo_class(cfg.algo).load(run_dir / "model.zip", env=env, device=cfg.device)
+        model = algo_class(cfg.algo).load(run_dir / "model.zip", env=env, device=cfg.device)
         if (run_dir / "replay_buffer.pkl").exists() and hasattr(model, "load_replay_buffer"):
             model.load_replay_buffer(run_dir / "replay_buffer.pkl")
         print(f"resuming {run_dir} at {model.num_timesteps} of {cfg.timesteps} steps", file=sys.stderr)
@@ -279,9 +212,10 @@ def train(cfg: TrainConfig, resume: str | None = None, progress_bar: bool = True
     t_start = time.time()
     evaluator, checkpointer = _callbacks(cfg, run_dir, t_start)
     try:
-        if remaining > 0:
-            model.learn(remaining, callback=CallbackList([evaluator, checkpointer]), progress_bar=progress_bar,
-                        reset_num_timesteps=not resume, tb_log_name="tb")  # fmt: skip
+        with _interrupts_raise():
+            if remaining > 0:
+                model.learn(remaining, callback=CallbackList([evaluator, checkpointer]), progress_bar=progress_bar,
+                            reset_num_timesteps=not resume, tb_log_name="tb")  # fmt: skip
     except KeyboardInterrupt:
         save_model(model, run_dir / "model.zip")
         save_replay_buffer(model, run_dir / "replay_buffer.pkl")
@@ -371,14 +305,8 @@ def run_cli(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_parser(sub) -> None:
+def add_parser(sub: Any) -> None:
+    """Add the ``train`` subcommand to the ``halfquad`` parser."""
     p = sub.add_parser("train", help="train an SB3 agent and score it (same as python train.py)")
     add_arguments(p)
     p.set_defaults(func=run_cli)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python train.py``: the same as ``halfquad train``."""
-    from .cli import main as cli_main
-
-    return cli_main(["train", *(sys.argv[1:] if argv is None else argv)])

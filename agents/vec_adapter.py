@@ -53,6 +53,8 @@ class HalfQuadSB3VecEnv(VecEnv):
         self._actions = np.asarray(actions)
 
     def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("step_wait() without step_async()")
         obs, rew, term, trunc, info = self.venv.step(self._actions.reshape(self.num_envs, 1))
         dones = term | trunc
         infos = [{k: info[k][i] for k in _INFO_KEYS} for i in range(self.num_envs)]
@@ -64,20 +66,20 @@ class HalfQuadSB3VecEnv(VecEnv):
     def close(self) -> None:
         self.venv.close()
 
-    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
         return [getattr(self.venv, attr_name) for _ in self._get_indices(indices)]
 
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
         setattr(self.venv, attr_name, value)
 
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+    def env_method(self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any) -> list[Any]:
         fn = getattr(self.venv, method_name)
         return [fn(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
 
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+    def env_is_wrapped(self, wrapper_class: Any, indices: Any = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
 
-    def seed(self, seed: int | None = None):
+    def seed(self, seed: int | None = None) -> list[int | None]:
         self._seed = seed
         return [seed for _ in range(self.num_envs)]
 

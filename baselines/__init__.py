@@ -17,6 +17,7 @@ from .lqr import LQIController, LQRController, design_lqi, design_lqr
 from .pd import PDController, design_pd
 
 __all__ = [
+    "Baseline",
     "BASELINES",
     "make_baseline",
     "design_pd",
@@ -47,11 +48,18 @@ def _kalman_lqi(dt: float, params: AeroParams) -> KalmanLQI:
     return KalmanLQI(design_lqi(params), design_kalman(dt, params), params)
 
 
+Baseline = PDController | LQRController | LQIController | KalmanLQI
+
 #: name -> factory(dt, nominal params); the names accepted by ``halfquad eval --policy``.
-BASELINES: dict[str, Callable] = {"pd": _pd, "lqr": _lqr, "lqi": _lqi, "kalman-lqi": _kalman_lqi}
+BASELINES: dict[str, Callable[[float, AeroParams], Baseline]] = {
+    "pd": _pd,
+    "lqr": _lqr,
+    "lqi": _lqi,
+    "kalman-lqi": _kalman_lqi,
+}
 
 
-def make_baseline(name: str, dt: float = 0.02, params: AeroParams | None = None):
+def make_baseline(name: str, dt: float = 0.02, params: AeroParams | None = None) -> Baseline:
     """A ready baseline controller by name (``pd``, ``lqr``, ``lqi``, ``kalman-lqi``)."""
     if name not in BASELINES:
         raise ValueError(f"unknown baseline {name!r}; valid names: {sorted(BASELINES)}")

@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
-from halfquad_gym.env import OBS_NAMES
+from halfquad_gym.task import OBS, OBS_NAMES
 
-__all__ = ["as_batch", "to_action", "stateful_inputs", "OBS"]
-
-#: index of each observation entry by name
-OBS = {name: i for i, name in enumerate(OBS_NAMES)}
+__all__ = ["as_batch", "to_action", "episode_mask", "stateful_inputs", "OBS"]
 
 
-def as_batch(obs) -> tuple[np.ndarray, bool]:
+def as_batch(obs: Any) -> tuple[np.ndarray, bool]:
     """Observations as an ``(n, 5)`` float array, and whether the input was a single one."""
     a = np.asarray(obs, dtype=np.float64)
     single = a.ndim == 1
@@ -28,7 +27,7 @@ def to_action(volts: np.ndarray, voltage_limit: float, single: bool) -> np.ndarr
     return act[0] if single else act
 
 
-def episode_mask(episode_start, n: int) -> np.ndarray:
+def episode_mask(episode_start: Any, n: int) -> np.ndarray:
     """``episode_start`` as a bool array of length ``n`` (all True if None)."""
     if episode_start is None:
         return np.ones(n, dtype=bool)
@@ -40,7 +39,9 @@ def episode_mask(episode_start, n: int) -> np.ndarray:
     return m
 
 
-def stateful_inputs(obs, state, episode_start, width: int):
+def stateful_inputs(
+    obs: Any, state: Any, episode_start: Any, width: int
+) -> tuple[np.ndarray, bool, np.ndarray, np.ndarray]:
     """Batch, single flag, episode-start mask and an ``(n, width)`` state for a stateful policy.
 
     With no ``state`` every row starts an episode.

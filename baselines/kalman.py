@@ -13,7 +13,7 @@ gives the same filter in predictor form (tested).
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import control
 import numpy as np
@@ -65,7 +65,7 @@ def design_kalman(
     """
     dt = validate_dt(dt)
     p = params if params is not None else AeroParams()
-    s = sensors if sensors is not None else get_profile("lab")
+    s = sensors if sensors is not None else get_profile("lab").nominal
     d = control.c2d(model.state_space(p), dt, method="zoh")
     A = np.eye(3)
     A[:2, :2] = d.A
@@ -94,7 +94,9 @@ class KalmanLQI:
         self.kf = kf
         self.voltage_limit = self.law.voltage_limit
 
-    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
         """SB3 predictor protocol with the observer and integrator in ``state``."""
         o, single, start, st = stateful_inputs(obs, state, episode_start, 5)
         n = o.shape[0]

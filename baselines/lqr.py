@@ -21,7 +21,7 @@ For comparison, Quanser's 2-DOF courseware used ``Q = diag(200, 75, 0, 0)`` and
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import control
 import numpy as np
@@ -51,7 +51,7 @@ class LQRDesign(NamedTuple):
     integral: bool
 
 
-def _weights(Q, R, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _weights(Q: Any, R: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
     Qm = np.diag(np.asarray(Q, dtype=float)) if np.ndim(Q) == 1 else np.asarray(Q, dtype=float)
     Rm = np.atleast_2d(np.asarray(R, dtype=float))
     if Qm.shape != (n, n) or Rm.shape != (1, 1):
@@ -61,7 +61,7 @@ def _weights(Q, R, n: int) -> tuple[np.ndarray, np.ndarray]:
     return Qm, Rm
 
 
-def design_lqr(params: AeroParams | None = None, Q=LQR_Q, R=LQR_R) -> LQRDesign:
+def design_lqr(params: AeroParams | None = None, Q: Any = LQR_Q, R: Any = LQR_R) -> LQRDesign:
     """LQR gain on ``x = [psi - r, psi']`` with ``control.lqr``.
 
     Parameters
@@ -93,7 +93,7 @@ def lqi_system(params: AeroParams | None = None) -> tuple[np.ndarray, np.ndarray
     return A, B
 
 
-def design_lqi(params: AeroParams | None = None, Q=LQI_Q, R=LQ_R) -> LQRDesign:
+def design_lqi(params: AeroParams | None = None, Q: Any = LQI_Q, R: Any = LQ_R) -> LQRDesign:
     """LQI gain on ``[z, psi - r, psi']`` (integral action) with ``control.lqr``."""
     A, B = lqi_system(params)
     Qm, Rm = _weights(Q, R, 3)
@@ -110,7 +110,9 @@ class LQRController:
         self.K = design.K.copy()
         self.voltage_limit = (params or AeroParams()).voltage_limit
 
-    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]:
         """SB3 predictor protocol; stateless."""
         o, single = as_batch(obs)
         u = self.K[0] * o[:, OBS["error"]] - self.K[1] * o[:, OBS["gyro_rate"]]
@@ -143,7 +145,9 @@ class LQIController:
         self.band = float(band)
         self.voltage_limit = (params or AeroParams()).voltage_limit
 
-    def integrate(self, z, r_prev, e, r, gyro, start):
+    def integrate(
+        self, z: np.ndarray, r_prev: np.ndarray, e: np.ndarray, r: np.ndarray, gyro: np.ndarray, start: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """One integrator update and the command; arrays of length n."""
         new_sp = start | (np.abs(r - r_prev) > 1e-9)
         z = np.where(new_sp, 0.0, z)
@@ -154,7 +158,9 @@ class LQIController:
         z = np.where(winding, z, z_try)
         return z, -Kz * z + Kp * e - Kd * gyro
 
-    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
         """SB3 predictor protocol with ``state`` = ``[z, previous reference]`` per env."""
         o, single, start, st = stateful_inputs(obs, state, episode_start, 2)
         r = o[:, OBS["reference"]]

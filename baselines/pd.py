@@ -12,7 +12,9 @@ exactly as ``half_quad_pd_design.m``::
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
+
+import numpy as np
 
 from halfquad_gym.params import AeroParams
 
@@ -79,7 +81,9 @@ class PDController:
         self.kp, self.kd = float(kp), float(kd)
         self.voltage_limit = (params or AeroParams()).voltage_limit
 
-    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]:
         """SB3 predictor protocol; stateless (returns ``state`` unchanged)."""
         o, single = as_batch(obs)
         u = self.kp * o[:, OBS["error"]] - self.kd * o[:, OBS["gyro_rate"]]

@@ -11,11 +11,15 @@ Protocol (version 1):
   2 s spec while staying at the 24 V limit for at most 0.5 s; see the README.)
 * Every test runs for 20 s at the policy's control period (50 Hz by default) through
   the vector environment, so a whole profile is one batched pass over the physics.
+  With ``env=`` the tests run one after another through that single environment
+  instead, whatever plant it steps (a simulator, or a real Aero); on the same plant
+  the two paths agree to 1e-9.
 * ``ideal`` and ``lab`` run each test once; ``randomized`` runs each on the same 20
   seeded plants (``sample_params`` with seed 2024 + plant index).  Sensor noise is
   seeded too (``seed``), so scorecards are reproducible.
 
-Each record holds the test name, the profile, the plant index, the metrics of
+Each record holds the test name, the profile, the plant index, the time of the scored
+step (``step_time_s``), the metrics of
 :func:`halfquad_gym.metrics.step_metrics` (``peak_time_s``, ``overshoot_pct``,
 ``steady_state_error_deg``, ``rise_time_s``, ``settling_time_s``,
 ``saturated_time_s``, ``iae``, ``max_abs_voltage``) and ``passed``.
@@ -27,14 +31,17 @@ import csv
 import io
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Protocol
 
+import gymnasium as gym
 import numpy as np
 
 from .fileio import atomic_write_text
 from .metrics import LAB_SPECS, step_metrics
-from .params import AeroParams, get_profile, sample_params
+from .params import AeroParams, Profile, get_profile
 from .references import DEG, LabSquare, Step
 from .vector import HalfQuadYawVectorEnv
 
@@ -50,7 +57,9 @@ PLANT_SEED = 2024
 class Policy(Protocol):
     """Anything with SB3's ``predict``: classical baselines and trained agents alike."""
 
-    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True): ...
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[Any, Any]: ...
 
 
 @dataclass(frozen=True)
@@ -65,7 +74,7 @@ class BenchTest:
     r1: float
 
 
-def protocol_tests(steps_deg=DEFAULT_STEPS_DEG) -> list[BenchTest]:
+def protocol_tests(steps_deg: Sequence[float] = DEFAULT_STEPS_DEG) -> list[BenchTest]:
     """The protocol's tests: ``lab_square`` and steps of +/- each of ``steps_deg`` from rest."""
     a = 45 * DEG
     tests = [BenchTest("lab_square", LabSquare(amplitude=a, half_period=10.0), -a, 10.0, -a, a)]
@@ -78,9 +87,9 @@ def protocol_tests(steps_deg=DEFAULT_STEPS_DEG) -> list[BenchTest]:
     return tests
 
 
-def randomized_plants(nominal: AeroParams, n: int = N_RANDOM_PLANTS) -> list[AeroParams]:
-    """The fixed, seeded set of randomized plants of the protocol."""
-    return [sample_params(nominal, np.random.default_rng(PLANT_SEED + i)) for i in range(n)]
+def randomized_plants(profile: Profile, n: int = N_RANDOM_PLANTS) -> list[AeroParams]:
+    """The fixed, seeded set of plants of a randomised profile in the protocol."""
+    return [profile.sample(np.random.default_rng(PLANT_SEED + i)) for i in range(n)]
 
 
 @dataclass
@@ -92,6 +101,8 @@ class Scorecard:
     dt: float
     records: list[dict[str, Any]]
     series: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    #: the plant's voltage limit, V (for plots)
+    voltage_limit: float = LAB_SPECS.voltage_limit
 
     @property
     def n_passed(self) -> int:
@@ -108,7 +119,7 @@ class Scorecard:
         }
 
     def to_json(self) -> str:
-        def clean(v):
+        def clean(v: Any) -> Any:
             if isinstance(v, float) and not math.isfinite(v):
                 return None
             return v
@@ -124,7 +135,7 @@ class Scorecard:
         }
         return json.dumps(data, indent=2)
 
-    def save_json(self, path) -> None:
+    def save_json(self, path: str | Path) -> None:
         """Write the scorecard as JSON, atomically."""
         atomic_write_text(path, self.to_json())
 
@@ -148,10 +159,11 @@ class Scorecard:
         lines += ["", f"{s['passed']}/{s['tests']} tests pass every spec; mean IAE {s['mean_iae']:.3f} rad s."]
         return "\n".join(lines)
 
-    def save_markdown(self, path) -> None:
+    def save_markdown(self, path: str | Path) -> None:
+        """Write :meth:`to_markdown`, atomically."""
         atomic_write_text(path, self.to_markdown() + "\n")
 
-    def save_csv(self, path) -> None:
+    def save_csv(self, path: str | Path) -> None:
         """The recorded time series (t, reference, yaw, gyro, voltage per test), atomically."""
         if not self.series:
             raise ValueError("this scorecard has no time series; run the protocol with record=True")
@@ -177,82 +189,146 @@ class Scorecard:
 
 def run_protocol(
     policy: Policy,
-    profile: str = "lab",
+    profile: str | Profile = "lab",
     dt: float = 0.02,
     params: AeroParams | None = None,
-    steps_deg=DEFAULT_STEPS_DEG,
+    steps_deg: Sequence[float] = DEFAULT_STEPS_DEG,
     n_plants: int = N_RANDOM_PLANTS,
     seed: int = 0,
     name: str = "policy",
     record: bool = True,
     deterministic: bool = True,
+    env: gym.Env | None = None,
 ) -> Scorecard:
-    """Run ``policy`` through the protocol on one profile.
+    """Run ``policy`` through the protocol on one profile, or through one environment.
 
     Parameters
     ----------
     policy : Policy
         Anything with SB3's ``predict``.  It gets a batch of observations, one row
         per test (and plant), and ``episode_start`` on the first step.
-    profile : str
-        ``"ideal"``, ``"lab"`` or ``"randomized"``.
+    profile : str or Profile
+        ``"ideal"``, ``"lab"`` or ``"randomized"`` (ignored with ``env``).
     dt : float
-        Control period, s.
+        Control period, s (with ``env``, the env's own).
     params : AeroParams, optional
         Nominal plant replacing the profile's values.
     steps_deg : sequence of float
         Step sizes of the step tests, deg.
     n_plants : int
-        Number of seeded plants on ``randomized``.
+        Number of seeded plants on a randomised profile.
     seed : int
         Seed of the sensor noise and gyro bias.
     name : str
         Policy name for the scorecard.
     record : bool
         Keep the time series (for CSV and plots).
+    deterministic : bool
+        Passed to ``predict``.
+    env : gymnasium.Env, optional
+        A single ``HalfQuadYaw`` environment on any plant: the tests run through it one
+        by one (a batch of one row each), instead of the batched simulator.  Its
+        episodes must last the protocol's 20 s.
 
     Returns
     -------
     Scorecard
     """
-    nominal = params if params is not None else get_profile(profile)
     tests = protocol_tests(steps_deg)
-    plants = randomized_plants(nominal, n_plants) if profile == "randomized" else [nominal]
-    rows = [(t, i) for i, _ in enumerate(plants) for t in tests]
+    if env is not None:
+        return _run_single_env(policy, env, tests, seed, name, record, deterministic)
+    prof = get_profile(profile)
+    nominal = params if params is not None else prof.nominal
+    plants = randomized_plants(prof.with_nominal(nominal), n_plants) if prof.randomized else [nominal]
+    rows = [(t, i if prof.randomized else None) for i, _ in enumerate(plants) for t in tests]
     n = len(rows)
-    env = HalfQuadYawVectorEnv(n, profile="lab" if profile == "randomized" else profile, params=nominal, dt=dt,
-                               episode_seconds=DURATION)  # fmt: skip
-    obs, info = env.reset(
+    venv = HalfQuadYawVectorEnv(n, profile=Profile(prof.name, nominal), dt=dt, episode_seconds=DURATION)
+    obs, info = venv.reset(
         seed=seed,
         options={
             "reference": [t.reference for t, _ in rows],
             "initial_yaw": np.array([t.initial_yaw for t, _ in rows]),
-            "params": [plants[i] for _, i in rows],
+            "params": [plants[i or 0] for _, i in rows],
         },
     )
-    steps = env.n_steps
-    yaw = np.empty((n, steps + 1))
-    ref = np.empty((n, steps + 1))
-    gyro = np.empty((n, steps + 1))
-    volt = np.zeros((n, steps + 1))
-    yaw[:, 0], ref[:, 0], gyro[:, 0] = info["yaw"], info["reference"], obs[:, 1]
+    series = _Series(n, venv.n_steps)
+    series.record(0, info, obs)
     state = None
     start = np.ones(n, dtype=bool)
-    for k in range(steps):
+    for k in range(venv.n_steps):
         action, state = policy.predict(obs, state=state, episode_start=start, deterministic=deterministic)
         start = np.zeros(n, dtype=bool)
-        obs, _, _, _, info = env.step(np.asarray(action, dtype=np.float64).reshape(n, 1))
-        yaw[:, k + 1], ref[:, k + 1], gyro[:, k + 1] = info["yaw"], info["reference"], obs[:, 1]
-        volt[:, k] = info["voltage"]  # held over [t_k, t_k+1)
-    volt[:, steps] = volt[:, steps - 1]
-    t = np.arange(steps + 1) * dt
+        obs, _, _, _, info = venv.step(np.asarray(action, dtype=np.float64).reshape(n, 1))
+        series.record(k + 1, info, obs)
+    return _scorecard(name, prof.name, venv.dt, rows, series, nominal.voltage_limit, record)
+
+
+def _run_single_env(
+    policy: Policy, env: gym.Env, tests: list[BenchTest], seed: int, name: str, record: bool, deterministic: bool
+) -> Scorecard:
+    """The protocol through one single environment, test by test (see :func:`run_protocol`)."""
+    base: Any = env.unwrapped
+    dt = float(base.dt)
+    steps = int(round(DURATION / dt))
+    series = _Series(len(tests), steps)
+    for j, test in enumerate(tests):
+        obs, info = env.reset(seed=seed + j, options={"reference": test.reference, "initial_yaw": test.initial_yaw})
+        series.record(0, info, obs, j)
+        state = None
+        start = np.ones(1, dtype=bool)
+        for k in range(steps):
+            action, state = policy.predict(obs[None, :], state=state, episode_start=start, deterministic=deterministic)
+            start = np.zeros(1, dtype=bool)
+            obs, _, terminated, truncated, info = env.step(np.asarray(action, dtype=np.float64).reshape(1))
+            series.record(k + 1, info, obs, j)
+            if (terminated or truncated) and k + 1 < steps:
+                raise ValueError(
+                    f"the environment's episode ended after {(k + 1) * dt:g} s; the protocol needs {DURATION:g} s "
+                    f"(make it with episode_seconds={DURATION:g} and max_episode_steps={steps})"
+                )
+    profile = getattr(base, "profile", "custom")
+    rows = [(t, None) for t in tests]
+    return _scorecard(name, profile, dt, rows, series, float(base.plant.params.voltage_limit), record)
+
+
+class _Series:
+    """The recorded time series of a protocol run, one row per test."""
+
+    def __init__(self, n: int, steps: int) -> None:
+        self.yaw = np.empty((n, steps + 1))
+        self.ref = np.empty((n, steps + 1))
+        self.gyro = np.empty((n, steps + 1))
+        self.volt = np.zeros((n, steps + 1))
+        self.steps = steps
+
+    def record(self, k: int, info: dict[str, Any], obs: np.ndarray, row: Any = slice(None)) -> None:
+        """Sample ``k`` of ``row`` (all rows by default); the voltage of step k is held from t_(k-1)."""
+        self.yaw[row, k], self.ref[row, k] = info["yaw"], info["reference"]
+        self.gyro[row, k] = np.asarray(obs)[..., 1]
+        if k > 0:
+            self.volt[row, k - 1] = info["voltage"]
+        if k == self.steps:
+            self.volt[row, k] = self.volt[row, k - 1]
+
+
+def _scorecard(
+    name: str,
+    profile: str,
+    dt: float,
+    rows: Sequence[tuple[BenchTest, int | None]],
+    series: _Series,
+    vmax: float,
+    record: bool,
+) -> Scorecard:
+    """Score every row's recorded response with :func:`~halfquad_gym.metrics.step_metrics`."""
+    t = np.arange(series.steps + 1) * dt
     records = []
-    vmax = nominal.voltage_limit
-    for j, (test, i) in enumerate(rows):
+    for j, (test, plant) in enumerate(rows):
         m = t >= test.step_time - 1e-9
-        sm = step_metrics(t[m] - test.step_time, yaw[j, m], test.r0, test.r1, u=volt[j, m], voltage_limit=vmax)
-        rec = {"test": test.name, "profile": profile, "plant": i if profile == "randomized" else None}
+        sm = step_metrics(t[m] - test.step_time, series.yaw[j, m], test.r0, test.r1, u=series.volt[j, m],
+                          voltage_limit=vmax)  # fmt: skip
+        rec: dict[str, Any] = {"test": test.name, "profile": profile, "plant": plant, "step_time_s": test.step_time}
         rec.update(sm.as_dict())
         records.append(rec)
-    series = {"t": t, "yaw": yaw, "reference": ref, "gyro": gyro, "voltage": volt} if record else {}
-    return Scorecard(name, profile, dt, records, series)
+    data = {"t": t, "yaw": series.yaw, "reference": series.ref, "gyro": series.gyro, "voltage": series.volt}
+    return Scorecard(name, profile, dt, records, data if record else {}, vmax)

@@ -16,7 +16,7 @@ __all__ = ["atomic_write_text", "atomic_write_bytes", "atomic_path"]
 
 
 @contextlib.contextmanager
-def atomic_path(path, suffix: str | None = None) -> Iterator[Path]:
+def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path``.
 
     For libraries that write files themselves (matplotlib, Stable-Baselines3).  The
@@ -40,7 +40,7 @@ def atomic_path(path, suffix: str | None = None) -> Iterator[Path]:
             tmp_path.unlink()
 
 
-def atomic_write_bytes(path, data: bytes) -> None:
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (fsynced before the rename)."""
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
@@ -49,6 +49,6 @@ def atomic_write_bytes(path, data: bytes) -> None:
             os.fsync(f.fileno())
 
 
-def atomic_write_text(path, text: str) -> None:
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     atomic_write_bytes(path, text.encode("utf-8"))

@@ -27,25 +27,23 @@ Experiments
 ``friction``
     A staircase of small voltage steps in both directions.  Static friction from the
     breakaway voltage, Coulomb friction from the steady rates above it.
-``calibrate``
-    Fits the ``lab`` profile's friction so that the guide's PD on the lab square wave
-    reproduces the guide's hardware run (Fig. 3.6); see :func:`calibrate`.
+The calibration of the ``lab`` profile against the guide's hardware run (Fig. 3.6)
+needs the PD baseline, so it lives above this package, in :mod:`agents.calibrate`.
 """
 
 from __future__ import annotations
 
 import csv
 import math
-import sys
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize, minimize_scalar
 
 from .env import HalfQuadYawEnv
-from .params import AeroParams, get_profile
+from .fileio import atomic_write_text
+from .params import AeroParams
 
 __all__ = [
     "Trace",
@@ -58,23 +56,15 @@ __all__ = [
     "identify_free_decay",
     "identify_step",
     "identify_friction",
-    "calibrate",
-    "CALIBRATION_TARGET",
+    "guide_free_decay",
+    "GUIDE_FREE_DECAY_TAU",
     "EXPERIMENTS",
 ]
 
-#: the guide's hardware run (Fig. 3.6) and the acceptance bands of the calibration
-CALIBRATION_TARGET = {
-    "steady_state_error_deg": (3.3, 0.5),
-    "peak_time_s": (1.9, 0.2),
-    "overshoot_pct": (0.0, 1.0),
-}
 #: the guide's free-decay result (section 2.2.1): tau = 1.00 s from w0 = 0.56 rad/s, and its band
 GUIDE_FREE_DECAY_TAU = (1.00, 0.1)
 #: the pulse (V, s) that makes the simulated Aero coast from about the guide's 0.56 rad/s
 GUIDE_PULSE = (8.0, 0.5)
-#: starting point of the calibration fit: (Coulomb N m, static/Coulomb, roll-off V)
-CALIBRATION_START = (0.012, 1.2, 12.0)
 
 
 @dataclass
@@ -96,7 +86,7 @@ class Trace:
 REQUIRED = ("t", "voltage", "yaw")
 
 
-def load_csv(path) -> Trace:
+def load_csv(path: str | Path) -> Trace:
     """Read a recorded experiment; a malformed file raises ``ValueError`` naming the problem."""
     path = Path(path)
     if not path.exists():
@@ -135,10 +125,8 @@ def load_csv(path) -> Trace:
     return Trace(cols["t"], cols["voltage"], cols["yaw"], cols.get("gyro"))
 
 
-def save_csv(trace: Trace, path) -> None:
+def save_csv(trace: Trace, path: str | Path) -> None:
     """Write a trace in the documented CSV format, atomically."""
-    from .fileio import atomic_write_text
-
     lines = ["t,voltage,yaw" + (",gyro" if trace.gyro is not None else "")]
     for k in range(trace.t.size):
         row = f"{trace.t[k]:.6f},{trace.voltage[k]:.6g},{trace.yaw[k]:.10g}"
@@ -153,19 +141,23 @@ def save_csv(trace: Trace, path) -> None:
 # ---------------------------------------------------------------------------
 
 
-def free_decay_input(dt: float, pulse_v: float = 24.0, t_on: float = 1.0, width: float = 3.0, T: float = 8.0):
+def free_decay_input(
+    dt: float, pulse_v: float = 24.0, t_on: float = 1.0, width: float = 3.0, T: float = 8.0
+) -> np.ndarray:
     """Voltage of the free-decay test: a pulse of ``pulse_v`` V for ``width`` s, then 0."""
     t = np.arange(int(round(T / dt))) * dt
     return np.where((t >= t_on) & (t < t_on + width), pulse_v, 0.0)
 
 
-def step_input(dt: float, volts: float = 20.0, t_on: float = 1.0, T: float = 5.0):
+def step_input(dt: float, volts: float = 20.0, t_on: float = 1.0, T: float = 5.0) -> np.ndarray:
     """Voltage of the step test: ``volts`` from ``t_on`` on (the guide: 20 V at 1 s)."""
     t = np.arange(int(round(T / dt))) * dt
     return np.where(t >= t_on, volts, 0.0)
 
 
-def friction_input(dt: float, fine: float = 0.05, hold: float = 0.5, v_max: float = 8.0, coarse_hold: float = 5.0):
+def friction_input(
+    dt: float, fine: float = 0.05, hold: float = 0.5, v_max: float = 8.0, coarse_hold: float = 5.0
+) -> np.ndarray:
     """Staircase for the friction test, one direction: ``fine`` V steps held ``hold`` s up to
     ``v_max``, then levels every 1 V held ``coarse_hold`` s for the Coulomb fit."""
     fine_levels = np.arange(0.0, v_max + 1e-9, fine)
@@ -255,6 +247,7 @@ def identify_free_decay(trace: Trace, Jy: float) -> dict[str, Any]:
     if idx.size < 10:
         raise ValueError("too few moving samples in the coast for the fit")
     tt, yy = trace.t[idx] - trace.t[idx[0]], ws[idx]
+    from scipy.optimize import minimize_scalar
 
     def sse(tau: float) -> tuple[float, np.ndarray]:
         X = np.column_stack([np.exp(-tt / tau), -np.ones_like(tt)])
@@ -324,25 +317,28 @@ def identify_step(traces: list[Trace], Jy: float, Dy: float, window: float = 4.0
         rows.append([V, -math.copysign(1.0, V)])
         rhs.append(a * coef[0])
     A = np.array(rows)
-    V, y = A[:, 0], np.array(rhs)
+    volts, y = A[:, 0], np.array(rhs)
+    if guide is None:
+        raise ValueError("identify_step needs at least one step trace")
     if len(traces) >= 3:  # thrust b V0 tanh(V / V0) and Coulomb friction, by least squares
         from scipy.optimize import least_squares
 
-        def resid(x):
+        def resid(x: np.ndarray) -> np.ndarray:
             b, inv_v0, fc = x
-            thrust = V if inv_v0 <= 1e-9 else np.tanh(V * inv_v0) / inv_v0
-            return b * thrust - fc * np.sign(V) - y
+            thrust = volts if inv_v0 <= 1e-9 else np.tanh(volts * inv_v0) / inv_v0
+            return b * thrust - fc * np.sign(volts) - y
 
-        sol = least_squares(resid, x0=[y[0] / V[0], 0.01, 0.0], bounds=([-np.inf, 0.0, 0.0], [np.inf, 1.0, np.inf]))
+        sol = least_squares(resid, x0=[y[0] / volts[0], 0.01, 0.0], bounds=([-np.inf, 0.0, 0.0], [np.inf, 1.0, np.inf]))
         b, inv_v0, fc = sol.x
         v0 = 1.0 / inv_v0 if inv_v0 > 1e-9 else math.inf
         # a roll-off ten times beyond the largest step is indistinguishable from linear: report 0
-        extra = {"coulomb_friction_step": float(fc * Jy), "thrust_rolloff": v0 if v0 < 10 * np.abs(V).max() else 0.0}
+        linear = v0 >= 10 * np.abs(volts).max()
+        extra = {"coulomb_friction_step": float(fc * Jy), "thrust_rolloff": 0.0 if linear else v0}
     elif len(traces) == 2 and np.linalg.matrix_rank(A) == 2:
         (b, fc), *_ = np.linalg.lstsq(A, y, rcond=None)
         extra = {"coulomb_friction_step": float(fc * Jy)}
     else:
-        b, extra = float(np.mean(y / V)), {}
+        b, extra = float(np.mean(y / volts)), {}
     out = {"Kyp": float(-b * Jy / 2.0), "Kyp_residual": float(np.mean(per)), "Kyp_guide": float(guide)}
     out.update(extra)
     return out
@@ -391,104 +387,11 @@ def identify_friction(traces: list[Trace], Jy: float, Dy: float, Kyp: float) -> 
     return out
 
 
-# ---------------------------------------------------------------------------
-# Calibration of the lab profile against the guide's hardware run
-# ---------------------------------------------------------------------------
-
-
-def _pd_lab_square(params: AeroParams, dt: float = 0.02) -> dict[str, Any]:
-    from baselines import make_baseline
-
-    from .benchmark import run_protocol
-
-    card = run_protocol(make_baseline("pd", dt), profile="lab", params=params, dt=dt, steps_deg=(), record=False)
-    return card.records[0]
-
-
 def guide_free_decay(params: AeroParams, seed: int = 0) -> dict[str, Any]:
     """The guide's free-decay test on a plant: a short pulse to about 0.56 rad/s, then coasting."""
     u = free_decay_input(0.002, pulse_v=GUIDE_PULSE[0], width=GUIDE_PULSE[1])
     return identify_free_decay(simulate(u, params=params, dt=0.002, seed=seed), params.Jy)
 
 
-def calibrate(
-    base: AeroParams | None = None,
-    mode: str = "friction",
-    maxiter: int = 300,
-    verbose: bool = False,
-    progress: bool = False,
-) -> tuple[AeroParams, dict[str, Any]]:
-    """Fit the plant so the guide's PD reproduces the guide's hardware run (Fig. 3.6).
-
-    The targets are those of the ``lab_square`` test under the guide's PD, measured
-    through the encoder and gyro at 50 Hz: ``e_ss = 3.3 deg`` (it settles at 48.3 deg),
-    ``t_p = 1.9 s`` and ``PO = 0 %``; the guide also notes that the motors saturate
-    "only for a short instant".
-
-    Parameters
-    ----------
-    base : AeroParams, optional
-        Plant whose friction (and roll-off) are fitted; the ``lab`` profile by default.
-    mode : {"friction", "full"}
-        ``"friction"`` (what the ``lab`` profile uses): Coulomb and static friction, no
-        thrust lag or roll-off, fitted to e_ss and PO.  The peak time stays at about
-        1.46 s and the saturation at 0.44 s.
-        ``"full"``: the Aero 2's rotor lag (0.165 s) kept, and Coulomb friction, the
-        static/Coulomb ratio and a thrust roll-off voltage fitted to all three numbers.
-        It matches t_p = 1.9 s too, but only by a plant so slow that the PD sits at the
-        24 V limit for about 1 s, which contradicts the guide's "short instant" and
-        leaves no controller able to meet the 0.5 s saturation spec on 90 deg steps.
-        Every mechanism we tried that delays the peak (lag, roll-off, dead zone) does
-        the same, so ``lab`` keeps the friction fit; see the README.
-    maxiter : int
-        Nelder-Mead iterations.
-    verbose, progress : bool
-        Print every evaluation of the fit, or every tenth, to stderr.
-
-    Returns
-    -------
-    params : AeroParams
-        The fitted plant.
-    metrics : dict
-        Its ``lab_square`` record.
-    """
-    if mode not in ("friction", "full"):
-        raise ValueError(f"mode must be 'friction' or 'full', got {mode!r}")
-    base = base if base is not None else get_profile("lab")
-    if mode == "friction":
-        base = replace(base, thrust_lag=0.0, thrust_rolloff=0.0)
-        targets = {k: CALIBRATION_TARGET[k] for k in ("steady_state_error_deg", "overshoot_pct")}
-        start = CALIBRATION_START[:2]
-    else:
-        base = replace(base, thrust_lag=0.165)
-        targets = CALIBRATION_TARGET
-        start = CALIBRATION_START
-
-    def plant(x) -> AeroParams | None:
-        fc, ratio = x[0], x[1]
-        roll = x[2] if len(x) > 2 else 0.0
-        if not (0 < fc < 0.2 and 1.0 <= ratio < 5 and (len(x) == 2 or 1.0 < roll < 200)):
-            return None
-        return replace(base, coulomb_friction=fc, static_friction=fc * ratio, thrust_rolloff=roll)
-
-    evals = [0]
-
-    def cost(x) -> float:
-        p = plant(x)
-        if p is None:
-            return 1e6
-        r = _pd_lab_square(p)
-        c = sum(((r[k] - mu) / (sd / 5)) ** 2 for k, (mu, sd) in targets.items())
-        evals[0] += 1
-        if verbose or (progress and evals[0] % 10 == 0):
-            print(f"  fit {evals[0]:4d}: " + "  ".join(f"{v:.5g}" for v in x) + f"  cost {c:.4g}",
-                  file=sys.stderr, flush=True)  # fmt: skip
-        return c
-
-    res = minimize(cost, np.array(start, dtype=float), method="Nelder-Mead",
-                   options={"maxiter": maxiter, "xatol": 1e-6, "fatol": 1e-4})  # fmt: skip
-    p = plant(res.x)
-    return p, _pd_lab_square(p)
-
-
-EXPERIMENTS = ("free-decay", "step", "friction", "calibrate", "all")
+#: the identification experiments, by name
+EXPERIMENTS = ("free-decay", "step", "friction")

@@ -21,8 +21,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["Specs", "LAB_SPECS", "StepMetrics", "step_metrics", "SATURATION_FRACTION"]
 
@@ -89,7 +91,7 @@ class StepMetrics:
         return d
 
 
-def _as_1d(name: str, x, n: int | None = None) -> np.ndarray:
+def _as_1d(name: str, x: Any, n: int | None = None) -> np.ndarray:
     a = np.asarray(x, dtype=float)
     if a.ndim != 1:
         raise ValueError(f"{name} must be 1-D, got shape {a.shape}")
@@ -101,11 +103,11 @@ def _as_1d(name: str, x, n: int | None = None) -> np.ndarray:
 
 
 def step_metrics(
-    t,
-    y,
+    t: ArrayLike,
+    y: ArrayLike,
     r0: float,
     r1: float,
-    u=None,
+    u: ArrayLike | None = None,
     voltage_limit: float = 24.0,
     specs: Specs = LAB_SPECS,
     final_window: float = 1.0,

@@ -2,14 +2,21 @@
 
 Controllers are designed on this nominal model (lab guide, section 2), never on
 the true, possibly randomized plant of :mod:`halfquad_gym.dynamics`.
+
+python-control is imported on the first call, so ``import halfquad_gym`` and
+``gym.make`` stay fast.
 """
 
 from __future__ import annotations
 
-import control
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .params import AeroParams
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["transfer_function", "state_space", "steady_state_gain", "time_constant"]
 
@@ -35,6 +42,8 @@ def transfer_function(params: AeroParams | None = None) -> control.TransferFunct
     control.TransferFunction
         From voltage ``u`` (V) to yaw ``psi`` (rad).
     """
+    import control
+
     p = _params(params)
     return control.tf([-2.0 * p.Kyp], [p.Jy, p.Dy, 0.0], inputs="u", outputs="psi")
 
@@ -42,17 +51,16 @@ def transfer_function(params: AeroParams | None = None) -> control.TransferFunct
 def state_space(params: AeroParams | None = None) -> control.StateSpace:
     """State-space model with ``x = [psi, psi']`` (rad, rad/s), input ``u`` (V), output ``psi``.
 
-    ``A = [[0, 1], [0, -Dy/Jy]]``, ``B = [[0], [-2 Kyp / Jy]]``, ``C = [1, 0]``, ``D = 0``.
-
-    Parameters
-    ----------
-    params : AeroParams, optional
-        Plant constants; the Aero's defaults if omitted.
+    ``A = [[0, 1], [0, -Dy/Jy]]``, ``B = [[0], [-2 Kyp / Jy]]``, ``C = [1, 0]``, ``D = 0``;
+    ``params`` as for :func:`transfer_function`.
 
     Returns
     -------
     control.StateSpace
+        Realisation of the same transfer function, states named ``psi`` and ``psi_dot``.
     """
+    import control
+
     p = _params(params)
     A = np.array([[0.0, 1.0], [0.0, -p.Dy / p.Jy]])
     B = np.array([[0.0], [-2.0 * p.Kyp / p.Jy]])

@@ -8,13 +8,17 @@ profiles are provided:
     The lab guide's transfer-function model with voltage saturation only: no
     friction, no thrust lag, perfect sensors.
 ``lab`` (the default)
-    Coulomb and static friction, a first-order thrust lag, encoder quantisation,
-    gyro bias and noise, saturation.  Calibrated so that the guide's PD reproduces
-    the guide's hardware run (Fig. 3.6); see ``halfquad identify --experiment
-    calibrate`` and :mod:`halfquad_gym.identify`.
+    Coulomb and static friction, encoder quantisation, gyro bias and noise,
+    saturation; no thrust lag.  The friction is calibrated so that the guide's PD
+    reproduces the final value and the missing overshoot of the guide's hardware run
+    (Fig. 3.6); see ``halfquad identify --experiment calibrate`` and
+    :mod:`agents.calibrate`.
 ``randomized``
     ``lab`` plus per-episode domain randomisation of ``Jy``, ``Dy``, ``Kyp``, the
-    friction, the thrust lag and the gyro bias (see :data:`RANDOMIZATION`).
+    friction and the gyro bias (see :data:`RANDOMIZATION`).
+
+A :class:`Profile` bundles a name, the nominal :class:`AeroParams` and the
+randomisation (or ``None``); :func:`get_profile` returns one.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
@@ -29,6 +34,7 @@ import numpy as np
 
 __all__ = [
     "AeroParams",
+    "Profile",
     "PROFILES",
     "RANDOMIZATION",
     "inertia_from_geometry",
@@ -216,8 +222,6 @@ _LAB = replace(
     gyro_bias_std=math.radians(0.5),  # rad/s, IIM-42652 zero-rate offset
 )
 
-PROFILES: dict[str, AeroParams] = {"ideal": _IDEAL, "lab": _LAB, "randomized": _LAB}
-
 #: Domain randomisation of the ``randomized`` profile: each entry is a
 #: multiplicative factor drawn uniformly in ``[lo, hi]`` around the ``lab`` value
 #: at every reset.  The gyro bias itself is drawn at every reset on every
@@ -234,24 +238,89 @@ RANDOMIZATION: dict[str, tuple[float, float]] = {
 }
 
 
-def get_profile(name: str) -> AeroParams:
-    """The nominal parameters of a named profile.
+@dataclass(frozen=True)
+class Profile:
+    """A named plant: its nominal parameters and, optionally, a per-episode randomisation.
+
+    Attributes
+    ----------
+    name : str
+        ``"ideal"``, ``"lab"``, ``"randomized"``, or a user's name.
+    nominal : AeroParams
+        The plant (the centre of the randomisation, if any).  Controllers are designed
+        on it.
+    randomization : mapping of str to (float, float), optional
+        Multiplicative ranges per field (as :data:`RANDOMIZATION`); ``None`` for a
+        fixed plant.
+    """
+
+    name: str
+    nominal: AeroParams
+    randomization: Mapping[str, tuple[float, float]] | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.nominal, AeroParams):
+            raise ValueError(f"Profile.nominal must be an AeroParams, got {type(self.nominal).__name__}")
+        for k, rng in (self.randomization or {}).items():
+            if k not in _FIELD_NAMES:
+                raise ValueError(f"Profile.randomization: unknown field {k!r}; valid fields: {sorted(_FIELD_NAMES)}")
+            lo, hi = rng
+            if not (0.0 < lo <= hi < math.inf):
+                raise ValueError(f"Profile.randomization[{k!r}] = {rng!r}; allowed: 0 < lo <= hi (factors)")
+
+    @property
+    def randomized(self) -> bool:
+        """True when every episode draws a new plant."""
+        return self.randomization is not None
+
+    def with_nominal(self, params: AeroParams) -> Profile:
+        """The same profile around other nominal parameters."""
+        return replace(self, nominal=params)
+
+    def sample(self, rng: np.random.Generator) -> AeroParams:
+        """This episode's plant: a draw around the nominal, or the nominal itself."""
+        if self.randomization is None:
+            return self.nominal
+        return sample_params(self.nominal, rng, self.randomization)
+
+    def sample_batch(self, rng: np.random.Generator, n: int) -> list[AeroParams]:
+        """``n`` plants with one call to ``rng`` (see :func:`sample_params_batch`)."""
+        if self.randomization is None:
+            return [self.nominal] * n
+        return sample_params_batch(self.nominal, rng, n, self.randomization)
+
+
+_FIELD_NAMES = frozenset(f.name for f in fields(AeroParams))
+
+PROFILES: dict[str, Profile] = {
+    "ideal": Profile("ideal", _IDEAL),
+    "lab": Profile("lab", _LAB),
+    "randomized": Profile("randomized", _LAB, RANDOMIZATION),
+}
+
+
+def get_profile(name: str | Profile) -> Profile:
+    """A named profile (a :class:`Profile` is returned as it is).
 
     Parameters
     ----------
-    name : str
+    name : str or Profile
         ``"ideal"``, ``"lab"`` or ``"randomized"`` (whose nominal values are ``lab``'s).
 
     Returns
     -------
-    AeroParams
+    Profile
     """
-    if name not in PROFILES:
+    if isinstance(name, Profile):
+        return name
+    if not isinstance(name, str) or name not in PROFILES:
         raise ValueError(f"unknown profile {name!r}; valid profiles: {sorted(PROFILES)}")
     return PROFILES[name]
 
 
-def sample_params(nominal: AeroParams, rng: np.random.Generator) -> AeroParams:
+def sample_params(
+    nominal: AeroParams, rng: np.random.Generator, randomization: Mapping[str, tuple[float, float]] = RANDOMIZATION
+) -> AeroParams:
     """Draw one randomized plant around ``nominal`` (see :data:`RANDOMIZATION`).
 
     Static friction is kept at least equal to the Coulomb friction.
@@ -262,27 +331,36 @@ def sample_params(nominal: AeroParams, rng: np.random.Generator) -> AeroParams:
         Centre of the randomisation.
     rng : numpy.random.Generator
         The only source of randomness.
+    randomization : mapping of str to (float, float)
+        Factor range per field.
 
     Returns
     -------
     AeroParams
     """
-    draws = {k: getattr(nominal, k) * rng.uniform(lo, hi) for k, (lo, hi) in RANDOMIZATION.items()}
-    draws["static_friction"] = max(draws["static_friction"], draws["coulomb_friction"])
+    draws = {k: getattr(nominal, k) * rng.uniform(lo, hi) for k, (lo, hi) in randomization.items()}
+    fc = draws.get("coulomb_friction", nominal.coulomb_friction)
+    draws["static_friction"] = max(draws.get("static_friction", nominal.static_friction), fc)
     return replace(nominal, **draws)
 
 
-def sample_params_batch(nominal: AeroParams, rng: np.random.Generator, n: int) -> list[AeroParams]:
+def sample_params_batch(
+    nominal: AeroParams,
+    rng: np.random.Generator,
+    n: int,
+    randomization: Mapping[str, tuple[float, float]] = RANDOMIZATION,
+) -> list[AeroParams]:
     """``n`` randomized plants around ``nominal``, drawn with one call to ``rng``.
 
     Each plant has the law of :func:`sample_params` (the draws come from the stream in
     another order, so the plants differ from ``n`` calls of it).
     """
-    lo, hi = np.array(list(RANDOMIZATION.values())).T
-    factors = rng.uniform(lo, hi, size=(n, len(RANDOMIZATION)))
-    values = factors * np.array([getattr(nominal, k) for k in RANDOMIZATION])
-    cols = dict(zip(RANDOMIZATION, values.T, strict=True))
-    cols["static_friction"] = np.maximum(cols["static_friction"], cols["coulomb_friction"])
+    lo, hi = np.array(list(randomization.values())).T
+    factors = rng.uniform(lo, hi, size=(n, len(randomization)))
+    values = factors * np.array([getattr(nominal, k) for k in randomization])
+    cols = dict(zip(randomization, values.T, strict=True))
+    fc = cols.get("coulomb_friction", np.full(n, nominal.coulomb_friction))
+    cols["static_friction"] = np.maximum(cols.get("static_friction", np.full(n, nominal.static_friction)), fc)
     rows = zip(*(c.tolist() for c in cols.values()), strict=True)
     return [replace(nominal, **dict(zip(cols, r, strict=True))) for r in rows]
 

@@ -8,6 +8,8 @@ files are written atomically.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -17,7 +19,7 @@ from .fileio import atomic_path
 __all__ = ["plot_step_response", "plot_overlay"]
 
 
-def _pyplot():
+def _pyplot() -> Any:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -26,13 +28,13 @@ def _pyplot():
     return plt
 
 
-def _figure(height: float = 6.0):
+def _figure(height: float = 6.0) -> tuple[Any, Any, Any, Any]:
     plt = _pyplot()
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8.5, height), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
     return plt, fig, ax1, ax2
 
 
-def _finish(plt, fig, ax1, ax2, path) -> None:
+def _finish(plt: Any, fig: Any, ax1: Any, ax2: Any, path: str | Path) -> None:
     """Axis labels, grid, layout, and an atomic PNG write."""
     ax1.set_ylabel("yaw (deg)")
     ax1.grid(True, alpha=0.3)
@@ -52,7 +54,7 @@ def _row(card: Scorecard, test: str, plant: int | None = None) -> int:
     raise ValueError(f"no test {test!r} in the scorecard; tests: {sorted({r['test'] for r in card.records})}")
 
 
-def plot_step_response(card: Scorecard, path, test: str = "lab_square", plant: int | None = None) -> None:
+def plot_step_response(card: Scorecard, path: str | Path, test: str = "lab_square", plant: int | None = None) -> None:
     """One test's response, like the guide's figures, saved as PNG at ``path``."""
     if not card.series:
         raise ValueError("the scorecard has no time series; run the protocol with record=True")
@@ -63,8 +65,7 @@ def plot_step_response(card: Scorecard, path, test: str = "lab_square", plant: i
     plt, fig, ax1, ax2 = _figure()
     ax1.plot(t, np.degrees(s["reference"][j]), "r--", lw=1.2, label="reference")
     ax1.plot(t, np.degrees(s["yaw"][j]), "b-", lw=1.5, label="yaw")
-    t0 = 10.0 if test == "lab_square" else 0.0
-    tp = t0 + rec["peak_time_s"]
+    tp = rec["step_time_s"] + rec["peak_time_s"]
     ax1.plot([tp], [rec["peak_value_deg"]], "ko", ms=4)
     txt = (
         f"t_p = {rec['peak_time_s']:.2f} s   PO = {rec['overshoot_pct']:.1f} %   "
@@ -74,12 +75,12 @@ def plot_step_response(card: Scorecard, path, test: str = "lab_square", plant: i
     ax1.set_title(f"{card.policy} on '{card.profile}': {test}\n{txt}", fontsize=10)
     ax1.legend(loc="lower right")
     ax2.plot(t, s["voltage"][j], "g-", lw=1.2, drawstyle="steps-post")
-    for lim in (24.0, -24.0):
+    for lim in (card.voltage_limit, -card.voltage_limit):
         ax2.axhline(lim, color="k", ls=":", lw=0.8)
     _finish(plt, fig, ax1, ax2, path)
 
 
-def plot_overlay(cards: Sequence[Scorecard], path, test: str = "lab_square") -> None:
+def plot_overlay(cards: Sequence[Scorecard], path: str | Path, test: str = "lab_square") -> None:
     """Overlay one test's response of several policies (``halfquad compare``)."""
     plt, fig, ax1, ax2 = _figure(6.5)
     for k, card in enumerate(cards):

@@ -15,7 +15,8 @@ way.  Angles are in radians, times in seconds.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -174,7 +175,7 @@ class ScheduleBatch:
                         float(self.frequency[i]), float(self.phase[i]), float(self.initial_yaw[i]))  # fmt: skip
 
 
-def build_batch(reference, rng: np.random.Generator, duration: float, n: int) -> ScheduleBatch:
+def build_batch(reference: Any, rng: np.random.Generator, duration: float, n: int) -> ScheduleBatch:
     """``n`` episodes' schedules of one reference object.
 
     Uses the reference's own ``build_batch(rng, duration, n)`` where it has one (all
@@ -275,25 +276,36 @@ class BatchSchedule:
         return self._add_sine(self.level, t) if self._sine else self.level.copy()
 
 
-def _check(name: str, value: float, lo: float = -math.inf, hi: float = math.inf, open_lo: bool = False) -> None:
-    if not isinstance(value, (int, float, np.integer, np.floating)) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    if (value <= lo if open_lo else value < lo) or value > hi:
-        raise ValueError(f"{name}={value!r} is out of range; allowed {'(' if open_lo else '['}{lo}, {hi}]")
+def _num(default: float, lo: float | str = -math.inf, open_lo: bool = False) -> Any:
+    """A reference field: a finite number of at least ``lo`` (a bound, or the name of
+    another field), above it if ``open_lo``."""
+    return field(default=default, metadata={"lo": lo, "open_lo": open_lo})
+
+
+class _Checked:
+    """Validates every field declared with :func:`_num` on construction."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):  # type: ignore[arg-type]
+            value, lo, open_lo = getattr(self, f.name), f.metadata["lo"], f.metadata["open_lo"]
+            name = f"{type(self).__name__}.{f.name}"
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+            bound = getattr(self, lo) if isinstance(lo, str) else lo
+            if value <= bound if open_lo else value < bound:
+                text = f"{'(' if open_lo else '['}{bound}, inf)" + (f" (>= {lo})" if isinstance(lo, str) else "")
+                raise ValueError(f"{name}={value!r} is out of range; allowed {text}")
 
 
 @dataclass(frozen=True)
-class Step:
+class Step(_Checked):
     """A single step from rest: ``initial`` before ``time``, ``final`` after (rad, s)."""
 
-    final: float = 45 * DEG
-    initial: float = 0.0
-    time: float = 0.0
-
-    def __post_init__(self) -> None:
-        _check("Step.final", self.final)
-        _check("Step.initial", self.initial)
-        _check("Step.time", self.time, 0.0)
+    final: float = _num(45 * DEG)
+    initial: float = _num(0.0)
+    time: float = _num(0.0, 0.0)
 
     def build(self, rng: np.random.Generator, duration: float) -> Schedule:
         if self.time > 0.0:
@@ -305,19 +317,15 @@ class Step:
 
 
 @dataclass(frozen=True)
-class LabSquare:
+class LabSquare(_Checked):
     """The lab guide's test: -amplitude for 0 <= t < half_period, +amplitude until 2 half_periods, ...
 
     The plant starts at rest at ``-amplitude``; the scored step is the one at
     ``t = half_period`` (10 s by default: -45 deg to +45 deg).
     """
 
-    amplitude: float = 45 * DEG
-    half_period: float = 10.0
-
-    def __post_init__(self) -> None:
-        _check("LabSquare.amplitude", self.amplitude, 0.0, open_lo=True)
-        _check("LabSquare.half_period", self.half_period, 0.0, open_lo=True)
+    amplitude: float = _num(45 * DEG, 0.0, open_lo=True)
+    half_period: float = _num(10.0, 0.0, open_lo=True)
 
     def build(self, rng: np.random.Generator, duration: float) -> Schedule:
         n = max(1, int(math.ceil(duration / self.half_period)) + 1)
@@ -330,7 +338,7 @@ class LabSquare:
 
 
 @dataclass(frozen=True)
-class RandomSteps:
+class RandomSteps(_Checked):
     """Random step sequence, the training default.
 
     Each new level is the previous one plus a step of random sign whose magnitude is
@@ -339,18 +347,11 @@ class RandomSteps:
     (s).  The plant starts at rest at a yaw uniform in ``[-max_angle, max_angle]``.
     """
 
-    min_step: float = 5 * DEG
-    max_step: float = 180 * DEG
-    max_angle: float = 180 * DEG
-    min_hold: float = 4.0
-    max_hold: float = 8.0
-
-    def __post_init__(self) -> None:
-        _check("RandomSteps.min_step", self.min_step, 0.0)
-        _check("RandomSteps.max_step", self.max_step, self.min_step)
-        _check("RandomSteps.max_angle", self.max_angle, 0.0, open_lo=True)
-        _check("RandomSteps.min_hold", self.min_hold, 0.0, open_lo=True)
-        _check("RandomSteps.max_hold", self.max_hold, self.min_hold)
+    min_step: float = _num(5 * DEG, 0.0)
+    max_step: float = _num(180 * DEG, "min_step")
+    max_angle: float = _num(180 * DEG, 0.0, open_lo=True)
+    min_hold: float = _num(4.0, 0.0, open_lo=True)
+    max_hold: float = _num(8.0, "min_hold")
 
     def _reflect(self, level):
         """Fold a level into ``[-max_angle, max_angle]`` (floats or arrays)."""
@@ -397,17 +398,12 @@ class RandomSteps:
 
 
 @dataclass(frozen=True)
-class Sine:
+class Sine(_Checked):
     """A sinusoidal setpoint ``offset + amplitude sin(2 pi frequency t)``, starting at rest at ``offset``."""
 
-    amplitude: float = 45 * DEG
-    frequency: float = 0.1
-    offset: float = 0.0
-
-    def __post_init__(self) -> None:
-        _check("Sine.amplitude", self.amplitude)
-        _check("Sine.frequency", self.frequency, 0.0)
-        _check("Sine.offset", self.offset)
+    amplitude: float = _num(45 * DEG)
+    frequency: float = _num(0.1, 0.0)
+    offset: float = _num(0.0)
 
     def build(self, rng: np.random.Generator, duration: float) -> Schedule:
         return Schedule(np.array([0.0]), np.array([self.offset]), self.amplitude, self.frequency, 0.0, self.offset)

@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import math
 import os
+from typing import Any
 
 import numpy as np
 
-__all__ = ["Renderer", "draw_for"]
+__all__ = ["Renderer"]
 
 SIZE = 400
 
@@ -26,17 +27,28 @@ class Renderer:
             raise ImportError("rendering needs pygame: pip install 'halfquad_gym[render]'") from exc
         if mode == "rgb_array":
             os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+        if mode not in ("human", "rgb_array"):
+            raise ValueError(f"render mode {mode!r}; allowed: 'human', 'rgb_array'")
         self.pg = pygame
         self.mode = mode
         self.fps = fps
-        self.surface = pygame.Surface((SIZE, SIZE))
-        self.window = None
-        self.clock = None
-        pygame.font.init()
-        self.font = pygame.font.Font(None, 20)
+        self.surface: Any = None
+        self.font: Any = None
+        self.window: Any = None
+        self.clock: Any = None
 
-    def draw(self, yaw: float, reference: float, voltage: float, voltage_limit: float, time: float):
-        """Draw the state; returns an ``(H, W, 3)`` uint8 array in ``rgb_array`` mode."""
+    def _open(self) -> None:
+        """Surface and font, made on the first frame (and again after :meth:`close`)."""
+        if self.surface is None:
+            self.pg.font.init()
+            self.surface = self.pg.Surface((SIZE, SIZE))
+            self.font = self.pg.font.Font(None, 20)
+
+    def draw(
+        self, yaw: float, reference: float, voltage: float, voltage_limit: float, time: float
+    ) -> np.ndarray | None:
+        """Draw the state; returns an ``(H, W, 3)`` uint8 array in ``rgb_array`` mode, None in ``human``."""
+        self._open()
         pg = self.pg
         s = self.surface
         s.fill((250, 250, 250))
@@ -82,19 +94,10 @@ class Renderer:
         return np.transpose(np.array(pg.surfarray.pixels3d(s)), (1, 0, 2)).copy()
 
     def close(self) -> None:
+        """Close the window, if any; the next frame opens what it needs again."""
         if self.window is not None:
             self.pg.display.quit()
             self.window = None
-        self.pg.font.quit()
-
-
-def draw_for(env, **state):
-    """Draw ``state`` with the environment's renderer, made on first use (``env._renderer``)."""
-    if env.render_mode is None:
-        import gymnasium as gym
-
-        gym.logger.warn(f"render() called without a render_mode; pass one of {env.metadata['render_modes']}")
-        return None
-    if env._renderer is None:
-        env._renderer = Renderer(env.render_mode, env.metadata["render_fps"])
-    return env._renderer.draw(**state)
+        if self.surface is not None:
+            self.pg.font.quit()
+            self.surface = self.font = None

@@ -146,6 +146,6 @@ def test_unknown_baseline():
 
 
 def test_baselines_use_the_nominal_model_only():
-    lab = get_profile("lab")
+    lab = get_profile("lab").nominal
     d_lab, d_nom = design_lqr(lab), design_lqr(AeroParams())
     assert np.allclose(d_lab.K, d_nom.K)  # friction and sensors do not enter the design

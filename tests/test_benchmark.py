@@ -70,8 +70,8 @@ def test_integral_baselines_pass_every_spec_on_lab(name):
 
 
 def test_randomized_uses_fixed_seeded_plants():
-    nominal = get_profile("lab")
-    a, b = randomized_plants(nominal), randomized_plants(nominal)
+    rnd = get_profile("randomized")
+    a, b = randomized_plants(rnd), randomized_plants(rnd)
     assert a == b and len(a) == 20 and len(set(a)) == 20
     card = run_protocol(make_baseline("pd"), profile="randomized", record=False)
     assert len(card.records) == 140 and {r["plant"] for r in card.records} == set(range(20))

@@ -11,6 +11,7 @@ from reference_plant import simulate
 
 from halfquad_gym import dynamics as D
 from halfquad_gym import model
+from halfquad_gym.backend import Arrays, Floats
 from halfquad_gym.params import AeroParams, get_profile, sample_params
 
 
@@ -31,7 +32,7 @@ def piecewise_voltages(rng, n, dt, hold=0.5, scale=30.0):
 
 @pytest.mark.parametrize("dt", [0.001, 0.002, 0.0137, 0.02, 0.05, 0.1])
 def test_ideal_equals_zoh_transfer_function(dt):
-    p = get_profile("ideal")
+    p = get_profile("ideal").nominal
     rng = np.random.default_rng(0)
     n = int(round(10.0 / dt))
     u = rng.uniform(-24, 24, size=n)
@@ -87,7 +88,7 @@ def test_linear_period_equals_matrix_exponential(dt, Dy, lag, u):
     ids=["lab", "no-lag", "no-stiction", "rolloff", "lag", "lag-rolloff"],
 )
 def test_friction_matches_solve_ivp_with_events(dt, variant):
-    p = replace(get_profile("lab"), **variant)
+    p = replace(get_profile("lab").nominal, **variant)
     rng = np.random.default_rng(7)
     n = int(round(10.0 / dt))
     u = piecewise_voltages(rng, n, dt, hold=0.4, scale=30.0)
@@ -102,7 +103,7 @@ def test_friction_matches_solve_ivp_with_events(dt, variant):
 
 
 def test_static_friction_holds_and_breaks_away():
-    p = replace(get_profile("lab"), thrust_lag=0.0)
+    p = replace(get_profile("lab").nominal, thrust_lag=0.0)
     vth = p.static_friction / (2 * abs(p.Kyp))
     hold = run(p, [0.99 * vth] * 200, 0.01, psi0=0.25)
     assert np.all(hold[:, 0] == 0.25) and np.all(hold[:, 1] == 0.0)
@@ -111,7 +112,7 @@ def test_static_friction_holds_and_breaks_away():
 
 
 def test_coulomb_stops_exactly_without_chattering():
-    p = get_profile("lab")
+    p = get_profile("lab").nominal
     u = [24.0] * 50 + [0.0] * 400
     out = run(p, u, 0.01)
     stop = 50 + int(np.flatnonzero(out[50:, 1] == 0.0)[0])
@@ -123,7 +124,7 @@ def test_coulomb_stops_exactly_without_chattering():
 
 
 def test_saturation_applied_and_reported():
-    p = get_profile("ideal")
+    p = get_profile("ideal").nominal
     P = D.plant_coefficients(p, 0.02)
     s1, u1 = D.step(P, D.rest_state(), 100.0)
     s2, u2 = D.step(P, D.rest_state(), 24.0)
@@ -132,8 +133,8 @@ def test_saturation_applied_and_reported():
 
 def test_batch_equals_single():
     rng = np.random.default_rng(1)
-    lab = get_profile("lab")
-    plist = [sample_params(lab, rng) for _ in range(6)] + [get_profile("ideal")]
+    lab = get_profile("lab").nominal
+    plist = [sample_params(lab, rng) for _ in range(6)] + [get_profile("ideal").nominal]
     dt = 0.02
     Pb = D.plant_coefficients(plist, dt)
     n = 300
@@ -148,26 +149,30 @@ def test_batch_equals_single():
 
 
 def test_dead_zone_blocks_small_voltages():
-    p = replace(get_profile("ideal"), voltage_deadzone=1.0)
+    p = replace(get_profile("ideal").nominal, voltage_deadzone=1.0)
     out = run(p, [0.9] * 50, 0.02)
     assert np.all(out[:, 0] == 0.0)
-    assert run(p, [2.0] * 50, 0.02)[-1, 0] == pytest.approx(run(get_profile("ideal"), [1.0] * 50, 0.02)[-1, 0])
+    assert run(p, [2.0] * 50, 0.02)[-1, 0] == pytest.approx(run(get_profile("ideal").nominal, [1.0] * 50, 0.02)[-1, 0])
 
 
 def test_bad_dt_rejected():
     with pytest.raises(ValueError, match="dt"):
-        D.plant_coefficients(get_profile("lab"), 0.0)
+        D.plant_coefficients(get_profile("lab").nominal, 0.0)
     with pytest.raises(ValueError, match="dt"):
-        D.plant_coefficients(get_profile("lab"), 0.2)
+        D.plant_coefficients(get_profile("lab").nominal, 0.2)
 
 
-def test_phi_functions_are_stable_near_zero():
+@pytest.mark.parametrize("xp", [Floats, Arrays], ids=["floats", "arrays"])
+def test_phi_functions_are_stable_near_zero(xp):
+    def f(x):
+        return x if xp is Floats else np.array([x])
+
     for z in (1e-12, 1e-6, 1e-3, 0.5, -3.0):
-        assert D._phi1(z) == pytest.approx(math.expm1(z) / z, rel=1e-12)
-    assert D._phi2(1e-9) == pytest.approx(0.5, rel=1e-8)
-    assert D._phi2(-2.0) == pytest.approx((math.exp(-2.0) - 1 + 2.0) / 4.0, rel=1e-12)
+        assert D._phi1(f(z), xp) == pytest.approx(math.expm1(z) / z, rel=1e-12)
+    assert D._phi2(f(1e-9), xp) == pytest.approx(0.5, rel=1e-8)
+    assert D._phi2(f(-2.0), xp) == pytest.approx((math.exp(-2.0) - 1 + 2.0) / 4.0, rel=1e-12)
     # H is continuous across a ~ lam
-    assert D._H(1.0, 1.0 + 1e-7, 0.1) == pytest.approx(D._H(1.0, 1.0 + 1e-3, 0.1), rel=1e-3)
+    assert D._H(1.0, f(1.0 + 1e-7), 0.1, xp) == pytest.approx(D._H(1.0, f(1.0 + 1e-3), 0.1, xp), rel=1e-3)
 
 
 def _phi2_decimal(z: float) -> float:
@@ -193,19 +198,19 @@ def test_phi2_series_and_direct_match_high_precision():
     # the Taylor branch (|z| < 0.1) is good to rounding; the direct (expm1(z) - z)/z^2
     # loses about eps/|z| to cancellation, at most ~1.5e-15 at |z| = 0.1
     tol = np.where(np.abs(zs) < 0.1, 5e-16, 2.5e-15)
-    got_scalar = np.array([D._phi2(float(z), D._ScalarOps) for z in zs])
+    got_scalar = np.array([D._phi2(float(z), Floats) for z in zs])
     assert np.all(np.abs(got_scalar / want - 1) < tol)
-    assert np.all(np.abs(D._phi2(zs) / want - 1) < tol)
+    assert np.all(np.abs(D._phi2(zs, Arrays) / want - 1) < tol)
     # a batch inside the series range takes the shorter series for its largest |z|
     small = np.abs(zs) < 0.01
-    assert np.all(np.abs(D._phi2(zs[small]) / want[small] - 1) < 5e-16)
+    assert np.all(np.abs(D._phi2(zs[small], Arrays) / want[small] - 1) < 5e-16)
 
 
 @pytest.mark.parametrize("variant", [{}, {"thrust_lag": 0.165}], ids=["no-lag", "lag"])
 def test_fresh_random_voltage_every_period_matches_solve_ivp(variant):
     """The benchmark's workload: a new random voltage each period, so the yaw stops,
     sticks, breaks away and reverses within periods all the time."""
-    p = replace(get_profile("lab"), **variant)
+    p = replace(get_profile("lab").nominal, **variant)
     dt = 0.02
     u = np.random.default_rng(11).uniform(-24, 24, size=250)
     ref = simulate(p, u, dt, psi0=0.3)
@@ -216,13 +221,14 @@ def test_fresh_random_voltage_every_period_matches_solve_ivp(variant):
 
 
 def test_uniform_batch_equals_single():
-    """A batch of identical plants (the float coefficients of Plant.shared) equals the
-    float path, bit for bit."""
-    lab = get_profile("lab")
+    """A batch of identical plants (whose event solvers share float coefficients) equals
+    the float path of each plant, to a few ulp (numpy's SIMD exp/log1p may differ from
+    libm's by an ulp, so never bit for bit)."""
+    lab = get_profile("lab").nominal
     dt = 0.02
     n, steps = 64, 200
     Pb = D.plant_coefficients([lab] * n, dt)
-    assert Pb.shared is not None
+    assert Pb.sub.uniform and Pb.xp is Arrays and D.plant_coefficients(lab, dt).xp is Floats
     rng = np.random.default_rng(5)
     u = rng.uniform(-24, 24, size=(steps, n)) * (rng.uniform(size=(steps, n)) > 0.2)
     sb = D.rest_state(np.linspace(-1, 1, n))
@@ -230,4 +236,7 @@ def test_uniform_batch_equals_single():
         sb, _ = D.step(Pb, sb, u[k])
     for i in range(0, n, 9):
         single = run(lab, u[:, i], dt, psi0=float(np.linspace(-1, 1, n)[i]))
-        assert sb.psi[i] == single[-1, 0] and sb.omega[i] == single[-1, 1]
+        # rounding differences in one period stay at the ulp level over 200 periods,
+        # relative to the size of the state
+        assert sb.psi[i] == pytest.approx(single[-1, 0], rel=1e-12, abs=1e-13)
+        assert sb.omega[i] == pytest.approx(single[-1, 1], rel=1e-12, abs=1e-13)

@@ -77,14 +77,14 @@ def test_non_finite_action_raises_and_keeps_state():
     env.reset(seed=0)
     for _ in range(10):
         env.step(np.array([0.7], dtype=np.float32))
-    before = (env._state, env._k, env._integral, env._prev_action, env._meas)
+    before = (env.plant.state, env._k, env._integral, env._prev_action, env._meas)
     rng_state = env.np_random.bit_generator.state
     for bad in (np.nan, np.inf, -np.inf):
         with pytest.raises(ValueError, match="finite"):
             env.step(np.array([bad], dtype=np.float32))
     with pytest.raises(ValueError, match=r"shape \(1,\)"):
         env.step(np.array([0.1, 0.2]))
-    assert (env._state, env._k, env._integral, env._prev_action, env._meas) == before
+    assert (env.plant.state, env._k, env._integral, env._prev_action, env._meas) == before
     assert env.np_random.bit_generator.state == rng_state
 
 
@@ -111,14 +111,14 @@ def test_info_keys_after_reset_and_step():
 def test_observation_is_what_the_hardware_measures():
     env = HalfQuadYawEnv(profile="lab", reference=Step(final=0.5))
     obs, info = env.reset(seed=0, options={"initial_yaw": 0.1})
-    q = get_profile("lab").encoder_resolution
+    q = get_profile("lab").nominal.encoder_resolution
     assert info["yaw"] == 0.1
     assert obs[0] == pytest.approx(0.5 - round(0.1 / q) * q, abs=1e-6)
     assert obs[2] == pytest.approx(0.5)
     ideal = HalfQuadYawEnv(profile="ideal", reference=Step(final=0.5))
     obs, info = ideal.reset(seed=0)
     obs, *_ = ideal.step(np.array([0.5]))
-    assert obs[1] == pytest.approx(ideal._state.omega, abs=1e-6)  # perfect gyro
+    assert obs[1] == pytest.approx(ideal.plant.state.omega, abs=1e-6)  # perfect gyro
     assert obs[3] == pytest.approx(0.5)
 
 
@@ -157,7 +157,7 @@ def test_bad_arguments():
 
 
 def test_params_replace_profile_values():
-    p = replace(get_profile("ideal"), Dy=0.05)
+    p = replace(get_profile("ideal").nominal, Dy=0.05)
     env = HalfQuadYawEnv(profile="lab", params=p)
     assert env.plant_params.Dy == 0.05
 
@@ -242,7 +242,7 @@ def test_lab_test_chain_on_ideal_profile():
 
 @pytest.mark.parametrize("spread", [1e-3, 1.0], ids=["most-near-setpoint", "most-far"])
 def test_reward_is_the_documented_sum(spread):
-    from halfquad_gym.env import PRECISION_SCALE, reward
+    from halfquad_gym.task import PRECISION_SCALE, reward
 
     assert reward(0.0, 0.0, 0.0) == 0.25
     assert reward(math.pi, 1.0, 1.0) == pytest.approx(-1.11, abs=1e-12)
@@ -255,6 +255,7 @@ def test_reward_is_the_documented_sum(spread):
     want = -ae / math.pi - 0.01 * a**2 - 0.1 * sat + 0.25 * np.exp(-((ae / PRECISION_SCALE) ** 2))
     got = reward(e, a, sat)
     assert np.max(np.abs(got - want)) < 1e-15
-    # the batched form is the float form, to the bit
-    assert np.array_equal(got, [reward(float(x), float(y), float(z)) for x, y, z in zip(e, a, sat, strict=True)])
+    # the batched form is the float form, to a few ulp (numpy's SIMD exp may differ from libm's)
+    floats = [reward(float(x), float(y), float(z)) for x, y, z in zip(e, a, sat, strict=True)]
+    np.testing.assert_allclose(got, floats, rtol=4e-16 * 8, atol=1e-16)
     assert got.min() >= -1.11 and got.max() <= 0.25

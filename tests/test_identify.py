@@ -6,7 +6,7 @@ from halfquad_gym.params import get_profile
 
 
 def traces(profile, kind, seed=0):
-    p = get_profile(profile)
+    p = get_profile(profile).nominal
     if kind == "free-decay":
         return [ident.simulate(ident.free_decay_input(0.002), profile=profile, dt=0.002, seed=seed)]
     if kind == "step":
@@ -18,7 +18,7 @@ def traces(profile, kind, seed=0):
 
 @pytest.mark.parametrize("profile,tol", [("ideal", 0.02), ("lab", 0.05)])
 def test_damping_and_thrust_gain(profile, tol):
-    p = get_profile(profile)
+    p = get_profile(profile).nominal
     fd = ident.identify_free_decay(traces(profile, "free-decay")[0], p.Jy)
     assert fd["Dy"] == pytest.approx(p.Dy, rel=tol)
     st = ident.identify_step(traces(profile, "step"), p.Jy, fd["Dy"])
@@ -26,7 +26,7 @@ def test_damping_and_thrust_gain(profile, tol):
 
 
 def test_guide_methods_recover_the_guide_numbers_on_the_ideal_plant():
-    p = get_profile("ideal")
+    p = get_profile("ideal").nominal
     fd = ident.identify_free_decay(traces("ideal", "free-decay")[0], p.Jy)
     assert fd["tau_guide"] == pytest.approx(1.00, abs=0.01)  # guide: tau = 1.00 s (37 % is e^-1 rounded)
     st = ident.identify_step(traces("ideal", "step")[:1], p.Jy, p.Dy)
@@ -34,7 +34,7 @@ def test_guide_methods_recover_the_guide_numbers_on_the_ideal_plant():
 
 
 def test_friction_within_ten_percent_on_lab():
-    p = get_profile("lab")
+    p = get_profile("lab").nominal
     fr = ident.identify_friction(traces("lab", "friction"), p.Jy, p.Dy, p.Kyp)
     assert fr["static_friction"] == pytest.approx(p.static_friction, rel=0.10)
     assert fr["coulomb_friction"] == pytest.approx(p.coulomb_friction, rel=0.10)
@@ -68,21 +68,3 @@ def test_malformed_csv_is_refused(tmp_path, text, needle):
     path.write_text(text)
     with pytest.raises(ValueError, match=needle):
         ident.load_csv(path)
-
-
-def test_pd_on_lab_reproduces_the_hardware_final_value():
-    """Guide Fig. 3.6: settles 3.3 deg beyond the setpoint with no overshoot (PD fails e_ss)."""
-    r = ident._pd_lab_square(get_profile("lab"))
-    assert r["steady_state_error_deg"] == pytest.approx(3.3, abs=0.5)
-    assert r["overshoot_pct"] <= 1.0
-    assert not r["pass_e_ss"]
-
-
-def test_calibration_refits_the_lab_friction():
-    """The fit from its documented start lands on the hardware's final value with no overshoot."""
-    p, rec = ident.calibrate(mode="friction", maxiter=80)
-    assert rec["steady_state_error_deg"] == pytest.approx(3.3, abs=0.5)
-    assert rec["overshoot_pct"] <= 1.0
-    lab = get_profile("lab")
-    assert p.coulomb_friction == pytest.approx(lab.coulomb_friction, rel=0.05)
-    assert p.static_friction == pytest.approx(lab.static_friction, rel=0.05)

@@ -52,10 +52,10 @@ def test_range_in_message():
 
 def test_profiles():
     assert set(PROFILES) == {"ideal", "lab", "randomized"}
-    ideal = get_profile("ideal")
+    ideal = get_profile("ideal").nominal
     assert ideal.coulomb_friction == ideal.static_friction == ideal.thrust_lag == 0.0
     assert ideal.encoder_counts == 0 and ideal.gyro_noise_std == 0.0
-    lab = get_profile("lab")
+    lab = get_profile("lab").nominal
     assert lab.encoder_counts == 4096
     assert lab.encoder_resolution == pytest.approx(math.radians(0.087890625))
     assert lab.coulomb_friction > 0 and lab.gyro_noise_std > 0 and lab.gyro_bias_std > 0
@@ -71,7 +71,7 @@ def test_dt_validation():
 
 
 def test_round_trip_and_unknown_keys():
-    lab = get_profile("lab")
+    lab = get_profile("lab").nominal
     assert AeroParams.from_dict(lab.to_dict()) == lab
     with pytest.raises(ValueError, match="unknown AeroParams field.*'mass'"):
         AeroParams.from_dict({"mass": 1.0})
@@ -80,7 +80,7 @@ def test_round_trip_and_unknown_keys():
 def test_sample_params_is_seeded_and_bounded():
     import numpy as np
 
-    lab = get_profile("lab")
+    lab = get_profile("lab").nominal
     a = sample_params(lab, np.random.default_rng(3))
     b = sample_params(lab, np.random.default_rng(3))
     c = sample_params(lab, np.random.default_rng(4))
@@ -95,7 +95,7 @@ def test_sample_params_batch_has_the_law_of_sample_params():
 
     from halfquad_gym.params import RANDOMIZATION, sample_params_batch
 
-    lab = get_profile("lab")
+    lab = get_profile("lab").nominal
     n = 2000
     batch = sample_params_batch(lab, np.random.default_rng(0), n)
     rng = np.random.default_rng(1)
@@ -115,3 +115,29 @@ def test_sample_params_batch_has_the_law_of_sample_params():
             assert np.all((x >= a) & (x <= b)), name
         pval = stats.ks_2samp(x, [getattr(p, name) for p in singles]).pvalue
         assert pval > 1e-3, f"{name}: KS p = {pval}"
+
+
+def test_profile_objects():
+    import numpy as np
+
+    from halfquad_gym.params import Profile
+
+    lab, rnd = get_profile("lab"), get_profile("randomized")
+    assert not lab.randomized and rnd.randomized and rnd.nominal == lab.nominal
+    assert get_profile(lab) is lab
+    rng = np.random.default_rng(0)
+    assert lab.sample(rng) is lab.nominal and lab.sample_batch(rng, 3) == [lab.nominal] * 3
+    assert rnd.sample(np.random.default_rng(1)) == sample_params(lab.nominal, np.random.default_rng(1))
+    other = rnd.with_nominal(get_profile("ideal").nominal)
+    assert other.randomized and other.nominal == get_profile("ideal").nominal
+    with pytest.raises(ValueError, match="unknown field 'mass'"):
+        Profile("x", lab.nominal, {"mass": (0.9, 1.1)})
+    with pytest.raises(ValueError, match="0 < lo <= hi"):
+        Profile("x", lab.nominal, {"Jy": (1.1, 0.9)})
+    with pytest.raises(ValueError, match="must be an AeroParams"):
+        Profile("x", "lab")  # type: ignore[arg-type]
+    # a randomisation without the friction fields still keeps static >= Coulomb
+    only_jy = Profile("x", lab.nominal, {"Jy": (0.5, 2.0)})
+    p = only_jy.sample(np.random.default_rng(2))
+    assert p.static_friction == lab.nominal.static_friction and p.Jy != lab.nominal.Jy
+    assert only_jy.sample_batch(np.random.default_rng(2), 4)[0].coulomb_friction == lab.nominal.coulomb_friction

@@ -8,7 +8,7 @@ from halfquad_gym.params import get_profile
 
 
 def test_encoder_quantises_to_nearest_count():
-    q = get_profile("lab").encoder_resolution
+    q = get_profile("lab").nominal.encoder_resolution
     psi = np.random.default_rng(0).uniform(-10, 10, 10000)
     meas = sensors.encoder(psi, q)
     assert np.all(np.abs(meas - psi) <= q / 2 + 1e-15)
@@ -39,8 +39,8 @@ def test_gyro_saturates_at_full_scale():
 
 
 def test_bias_draws_are_seeded():
-    lab = get_profile("lab")
+    lab = get_profile("lab").nominal
     a = sensors.draw_gyro_bias(lab, np.random.default_rng(5))
     b = sensors.draw_gyro_bias(lab, np.random.default_rng(5))
     assert a == b != 0.0
-    assert sensors.draw_gyro_bias(get_profile("ideal"), np.random.default_rng(5)) == 0.0
+    assert sensors.draw_gyro_bias(get_profile("ideal").nominal, np.random.default_rng(5)) == 0.0

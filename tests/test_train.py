@@ -76,22 +76,30 @@ def test_bad_arguments_exit_nonzero_with_a_message(args, needle, tmp_path):
     assert not any(tmp_path.iterdir())
 
 
-def test_sigint_saves_everything_and_resume_continues(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_saves_everything_and_resume_continues(tmp_path, sig):
+    """Ctrl-C and SIGTERM (batch schedulers, docker stop) both save the run, whatever
+    signal disposition the process inherited."""
     from stable_baselines3 import SAC
 
     cmd = [sys.executable, "train.py", "--timesteps", "200000", "--n-envs", "2", "--eval-freq", "0",
            "--checkpoint-freq", "0", "--out", str(tmp_path), "--no-progress",
            "--set", "learning_starts=100"]  # fmt: skip
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
-    while time.time() < deadline:  # wait until it is in the training loop
-        runs = list(tmp_path.iterdir())
-        if runs and (runs[0] / "tb").exists() and any((runs[0] / "tb").rglob("events.out.tfevents.*")):
-            break
-        time.sleep(0.2)
-    time.sleep(3.0)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
+    # started with SIGINT ignored, as a background job is: training must install its own handler
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))  # fmt: skip
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline:  # wait until it is in the training loop
+            runs = list(tmp_path.iterdir())
+            if runs and (runs[0] / "tb").exists() and any((runs[0] / "tb").rglob("events.out.tfevents.*")):
+                break
+            time.sleep(0.2)
+        time.sleep(3.0)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
     assert proc.returncode == 130, err
     run = only_run(tmp_path)
     for f in ("model.zip", "replay_buffer.pkl", "config.yaml"):

@@ -41,7 +41,8 @@ def test_equivalent_to_single_env(profile):
         for j, e in enumerate(singles):
             _, r1, _, _, i1 = e.step(a[j])
             worst = max(worst, abs(i1["yaw"] - info["yaw"][j]), abs(i1["yaw_rate"] - info["yaw_rate"][j]))
-            assert r1 == r[j]  # the reward depends on the true state only: same to the bit
+            # the reward depends on the true state only: the same to a few ulp
+            assert r1 == pytest.approx(r[j], rel=1e-12, abs=1e-15)
     assert worst < 1e-6
 
 
@@ -87,14 +88,14 @@ def test_seeding_and_randomization():
 def test_bad_actions_name_the_sub_env():
     v = make(4)
     v.reset(seed=0)
-    state = tuple(x.copy() for x in v._state)
+    state = tuple(x.copy() for x in v.plant.state)
     acts = np.zeros((4, 1))
     acts[2] = np.nan
     with pytest.raises(ValueError, match=r"sub-environment\(s\) \[2\]"):
         v.step(acts)
     with pytest.raises(ValueError, match="shape"):
         v.step(np.zeros((3, 1)))
-    assert all(np.array_equal(x, y) for x, y in zip(v._state, state, strict=True))
+    assert all(np.array_equal(x, y) for x, y in zip(v.plant.state, state, strict=True))
 
 
 def test_bad_arguments():
@@ -120,12 +121,12 @@ def test_bad_reset_options_change_nothing():
     v.reset(seed=0)
     for _ in range(5):
         v.step(np.full((3, 1), 0.3))
-    params, psi, k = list(v._params), v._state.psi.copy(), v._k.copy()
+    params, psi, k = list(v._params), v.plant.state.psi.copy(), v._k.copy()
     with pytest.raises(ValueError, match="unknown reference 'square'"):
         v.reset(options={"reference": ["step", "square", "step"]})
     with pytest.raises(ValueError, match="initial_yaw"):
         v.reset(options={"initial_yaw": [0.0, np.nan, 0.0]})
-    assert v._params == params and np.array_equal(v._state.psi, psi) and np.array_equal(v._k, k)
+    assert v._params == params and np.array_equal(v.plant.state.psi, psi) and np.array_equal(v._k, k)
     _, _, _, _, info = v.step(np.zeros((3, 1)))
     assert np.all(info["time"] == pytest.approx(0.12))
 
@@ -133,18 +134,22 @@ def test_bad_reset_options_change_nothing():
 @pytest.mark.parametrize("profile", ["lab", "randomized"])
 def test_small_batch_draws_the_single_env_episodes(profile):
     """A reset of few sub-envs draws plants, references, bias and noise in the single
-    env's order: one sub-env, seeded alike, is the single env to the bit."""
+    env's order: one sub-env, seeded alike, is the single env (to a few ulp: the float
+    and the array path may round numpy's and libm's exp differently)."""
     v = HalfQuadYawVectorEnv(1, profile=profile, reference="random_steps")
     e = HalfQuadYawEnv(profile=profile, reference="random_steps")
     ov, _ = v.reset(seed=3)
     oe, _ = e.reset(seed=3)
-    assert np.array_equal(ov[0], oe)
+    np.testing.assert_array_max_ulp(ov[0], oe, maxulp=2)
+    assert v._params[0] == e.plant_params
     rng = np.random.default_rng(0)
     for _ in range(300):
         a = rng.uniform(-1, 1, (1, 1)).astype(np.float32)
         ov, rv, _, _, iv = v.step(a)
         oe, re, _, _, ie = e.step(a[0])
-        assert np.array_equal(ov[0], oe) and rv[0] == re and iv["yaw"][0] == ie["yaw"]
+        np.testing.assert_array_max_ulp(ov[0], oe, maxulp=2)
+        assert rv[0] == pytest.approx(re, rel=1e-12, abs=1e-15)
+        assert iv["yaw"][0] == pytest.approx(ie["yaw"], rel=1e-12, abs=1e-15)
 
 
 def test_large_batch_draws_row_parallel():

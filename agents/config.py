@@ -1,0 +1,113 @@
+"""Training configuration: the algorithm table, hyperparameter files and ``TrainConfig``.
+
+Everything that loading a trained agent needs as well as training it, so that
+:mod:`agents.agent` does not depend on :mod:`agents.train`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from halfquad_gym import ENV_ID
+from halfquad_gym.fileio import atomic_write_text
+from halfquad_gym.params import PROFILES
+
+__all__ = ["ALGOS", "HYPERPARAMS_DIR", "TrainConfig", "load_hyperparams", "algo_class"]
+
+ALGOS = ("sac", "td3", "ppo")
+HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
+#: keys of the zoo files that are not constructor arguments of the algorithm
+NON_MODEL_KEYS = {"n_timesteps", "policy", "n_envs", "noise_type", "noise_std", "normalize"}
+
+
+def load_hyperparams(algo: str, path: str | Path | None = None, overrides: list[str] | None = None) -> dict:
+    """Hyperparameters for ``algo`` from an rl-zoo3-style YAML file, with ``key=value`` overrides.
+
+    Values of overrides are parsed as YAML (``learning_rate=3e-4``, ``policy_kwargs={net_arch: [32, 32]}``).
+    """
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algorithm {algo!r}; valid: {list(ALGOS)}")
+    path = Path(path) if path else HYPERPARAMS_DIR / f"{algo}.yml"
+    if not path.exists():
+        raise FileNotFoundError(f"no hyperparameter file {path}")
+    data = yaml.safe_load(path.read_text()) or {}
+    if ENV_ID not in data:
+        raise ValueError(f"{path} has no entry for {ENV_ID}; top-level keys must be env ids (rl-zoo3 layout)")
+    hp = dict(data[ENV_ID])
+    for item in overrides or []:
+        if "=" not in item:
+            raise ValueError(f"--set takes key=value, got {item!r}")
+        k, v = item.split("=", 1)
+        value = yaml.safe_load(v)
+        if isinstance(value, str):  # YAML 1.1 reads 3e-4 as a string
+            try:
+                value = float(value)
+            except ValueError:
+                pass
+        hp[k.strip()] = value
+    for k, v in hp.items():
+        if isinstance(v, str) and ("(" in v or "lambda" in v):
+            raise ValueError(f"hyperparameter {k}={v!r} looks like code; only plain values are allowed")
+    return hp
+
+
+@dataclass
+class TrainConfig:
+    """Everything needed to reproduce a run (saved as ``config.yaml``)."""
+
+    algo: str = "sac"
+    timesteps: int = 60000
+    seed: int = 0
+    profile: str = "lab"
+    n_envs: int = 4
+    dt: float = 0.02
+    reference: str = "random_steps"
+    device: str = "cpu"
+    eval_freq: int = 2500  # vector steps between evaluations
+    checkpoint_freq: int = 10000  # vector steps between checkpoints
+    out: str = "runs"
+    run_dir: str = ""
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+    version: int = 1
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first invalid field and what is allowed."""
+        if self.algo not in ALGOS:
+            raise ValueError(f"unknown algorithm {self.algo!r}; valid: {list(ALGOS)}")
+        if not (isinstance(self.timesteps, int) and self.timesteps > 0):
+            raise ValueError(f"timesteps must be a positive integer, got {self.timesteps!r}")
+        if self.profile not in PROFILES:
+            raise ValueError(f"unknown profile {self.profile!r}; valid: {sorted(PROFILES)}")
+        if not (isinstance(self.n_envs, int) and self.n_envs >= 1):
+            raise ValueError(f"n_envs must be a positive integer, got {self.n_envs!r}")
+        if self.eval_freq < 0 or self.checkpoint_freq < 0:
+            raise ValueError("eval_freq and checkpoint_freq must be >= 0 (0 disables)")
+        if self.device not in ("cpu", "cuda", "auto") and not self.device.startswith("cuda:"):
+            raise ValueError(f"device must be cpu, cuda, cuda:N or auto, got {self.device!r}")
+
+    def save(self, path: Path) -> None:
+        """Write ``config.yaml``, atomically."""
+        atomic_write_text(path, yaml.safe_dump(asdict(self), sort_keys=False))
+
+    @classmethod
+    def load(cls, path: Path) -> TrainConfig:
+        """Read and validate a saved ``config.yaml``."""
+        data = yaml.safe_load(Path(path).read_text())
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"{path}: unknown config key(s) {unknown}")
+        cfg = cls(**data)
+        cfg.validate()
+        return cfg
+
+
+def algo_class(algo: str) -> Any:
+    """The Stable-Baselines3 class of ``algo`` (imported on first use)."""
+    from stable_baselines3 import PPO, SAC, TD3
+
+    return {"sac": SAC, "td3": TD3, "ppo": PPO}[algo]

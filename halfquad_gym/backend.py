@@ -1,0 +1,223 @@
+"""Two backends for one set of formulas: Python floats for one plant, numpy for a batch.
+
+Every formula of the simulator (:mod:`~halfquad_gym.dynamics`, :mod:`~halfquad_gym.sensors`,
+the reward in :mod:`~halfquad_gym.task`) is written once, against the small set of
+operations below, and runs on either backend:
+
+* :class:`Floats` works on Python floats with :mod:`math`: the single environment's
+  fast path, free of numpy's per-call cost;
+* :class:`Arrays` works on 1-D numpy arrays: the vector environment, one call for all
+  plants.
+
+Besides elementwise operations, both backends know how to run a function on *some*
+rows only (:meth:`Arrays.on_rows`, :meth:`Arrays.patch`, :meth:`Arrays.retire`): the
+event solvers of the dynamics need it, and on floats it is a plain ``if``.
+
+The two backends agree to a few ulp, not bit for bit: numpy's SIMD kernels
+(``exp``, ``expm1``, ``log1p``) may differ from libm by an ulp on some CPUs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Floats", "Arrays", "Backend", "backend_of"]
+
+
+class Floats:
+    """The backend of one plant: Python floats and :mod:`math`."""
+
+    inf = math.inf
+    exp = staticmethod(math.exp)
+    expm1 = staticmethod(math.expm1)
+    log = staticmethod(math.log)
+    log1p = staticmethod(math.log1p)
+    tanh = staticmethod(math.tanh)
+    copysign = staticmethod(math.copysign)
+    isfinite = staticmethod(math.isfinite)
+    abs = staticmethod(abs)
+    minimum = staticmethod(min)
+    maximum = staticmethod(max)
+
+    @staticmethod
+    def rint(x: float) -> float:
+        """Nearest integer, half to even (as ``np.rint``)."""
+        return float(round(x))
+
+    @staticmethod
+    def where(c: Any, a: Any, b: Any) -> Any:
+        return a if c else b
+
+    @staticmethod
+    def sign(x: float) -> float:
+        return float((x > 0.0) - (x < 0.0))
+
+    @staticmethod
+    def not_(x: Any) -> bool:
+        return not x
+
+    @staticmethod
+    def any(x: Any) -> bool:
+        return bool(x)
+
+    @staticmethod
+    def all(x: Any) -> bool:
+        return bool(x)
+
+    @staticmethod
+    def clip(x: float, lo: float, hi: float) -> float:
+        return lo if x < lo else (hi if x > hi else x)
+
+    @staticmethod
+    def div(a: float, b: float) -> float:
+        """``a / b`` with IEEE semantics for ``b = 0`` (no exception)."""
+        if b != 0.0:
+            return a / b
+        return math.copysign(math.inf, a) if a != 0.0 else math.nan
+
+    @staticmethod
+    def max_abs(x: float) -> float:
+        return abs(x)
+
+    @staticmethod
+    def copy(x: Any) -> Any:
+        return x
+
+    @staticmethod
+    def zeros_like(x: Any) -> float:
+        return 0.0
+
+    @staticmethod
+    def row_ids(x: Any) -> None:
+        return None
+
+    @staticmethod
+    def normal(rng: np.random.Generator, like: Any) -> float:
+        """One standard normal draw."""
+        return float(rng.standard_normal())
+
+    # -- running a function on some rows: on floats, an ``if`` ----------------------
+    @staticmethod
+    def on_rows(mask: Any, fn: Callable[..., Any], P: Any, args: Sequence[Any], base: Any) -> Any:
+        """``fn(P, *args, Floats)`` where ``mask``, else ``base``."""
+        return fn(P, *args, Floats) if mask else base
+
+    @staticmethod
+    def patch(mask: Any, fn: Callable[..., Any], P: Any, args: Sequence[Any], base: tuple, float_rows: int = 0) -> Any:
+        """The tuple ``fn(P, *args, Floats)`` where ``mask``, else ``base``."""
+        return fn(P, *args, Floats) if mask else base
+
+    @staticmethod
+    def retire(done: Any, outs: tuple, rows: Any, vals: tuple) -> tuple[tuple, Any, Any, bool]:
+        """A finished iteration: the values are the result, and nothing is left."""
+        return vals, None, None, False
+
+
+class Arrays:
+    """The backend of a batch: 1-D numpy arrays, one entry per plant."""
+
+    inf = np.inf
+    exp, expm1, log, log1p, tanh, copysign = np.exp, np.expm1, np.log, np.log1p, np.tanh, np.copysign
+    isfinite, abs, minimum, maximum, rint, where, sign = (
+        np.isfinite, np.abs, np.minimum, np.maximum, np.rint, np.where, np.sign,
+    )  # fmt: skip
+    not_ = np.logical_not
+
+    @staticmethod
+    def any(x: Any) -> bool:
+        return bool(np.any(x))
+
+    @staticmethod
+    def all(x: Any) -> bool:
+        return bool(np.all(x))
+
+    @staticmethod
+    def clip(x: Any, lo: Any, hi: Any) -> np.ndarray:
+        # two ufuncs: cheaper than np.clip on small arrays
+        return np.minimum(np.maximum(x, lo), hi)
+
+    @staticmethod
+    def div(a: Any, b: Any) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.divide(a, b)
+
+    @staticmethod
+    def max_abs(x: np.ndarray) -> float:
+        return float(np.abs(x).max(initial=0.0))
+
+    @staticmethod
+    def copy(x: np.ndarray) -> np.ndarray:
+        return np.array(x, dtype=float, copy=True)
+
+    @staticmethod
+    def zeros_like(x: np.ndarray) -> np.ndarray:
+        return np.zeros(np.shape(x))
+
+    @staticmethod
+    def row_ids(x: np.ndarray) -> np.ndarray:
+        return np.arange(np.size(x))
+
+    @staticmethod
+    def normal(rng: np.random.Generator, like: np.ndarray) -> np.ndarray:
+        """Standard normal draws, one per entry of ``like``."""
+        return rng.standard_normal(np.shape(like))
+
+    # -- running a function on some rows ------------------------------------------
+    @staticmethod
+    def on_rows(mask: np.ndarray, fn: Callable[..., Any], P: Any, args: Sequence[Any], base: Any) -> np.ndarray:
+        """``fn`` on the rows of ``mask`` (coefficients ``P.take(rows)``), ``base`` elsewhere."""
+        out = np.array(np.broadcast_to(base, np.shape(mask)), dtype=float)
+        i = np.flatnonzero(mask)
+        if i.size:
+            out[i] = fn(P.take(i), *(a[i] for a in args), Arrays)
+        return out
+
+    @staticmethod
+    def patch(
+        mask: np.ndarray, fn: Callable[..., Any], P: Any, args: Sequence[Any], base: tuple, float_rows: int = 0
+    ) -> tuple:
+        """Overwrite the rows of ``mask`` in the arrays ``base`` with the tuple that ``fn`` returns.
+
+        Up to ``float_rows`` rows are solved one by one on :class:`Floats` (cheaper than
+        numpy's per-call cost for so few), more in one call on :class:`Arrays`.
+        """
+        i = np.flatnonzero(mask)
+        if i.size == 0:
+            return base
+        if i.size <= float_rows:
+            for j in i.tolist():
+                res = fn(P.row(j), *(a[j].item() for a in args), Floats)
+                for o, r in zip(base, res, strict=True):
+                    o[j] = r
+            return base
+        res = fn(P.take(i), *(a[i] for a in args), Arrays)
+        for o, r in zip(base, res, strict=True):
+            o[i] = r
+        return base
+
+    @staticmethod
+    def retire(
+        done: np.ndarray, outs: tuple, rows: np.ndarray, vals: tuple
+    ) -> tuple[tuple, np.ndarray, np.ndarray, bool]:
+        """Store the finished rows of an iteration; returns the outputs, the rows still
+        running, the mask that selects them, and whether any are left."""
+        fin = rows[done]
+        for o, v in zip(outs, vals, strict=True):
+            o[fin] = v[done]
+        keep = ~done
+        return outs, rows[keep], keep, bool(keep.any())
+
+
+#: :class:`Floats` or :class:`Arrays`.  Their operations take and return floats or arrays
+#: alike (a float coefficient broadcasts against a batch), so the type is left open;
+#: the tests run every formula on both backends.
+Backend = Any
+
+
+def backend_of(*values: Any) -> Backend:
+    """:class:`Arrays` if any of ``values`` is a numpy array, else :class:`Floats`."""
+    return Arrays if any(isinstance(v, np.ndarray) for v in values) else Floats

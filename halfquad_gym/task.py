@@ -1,0 +1,216 @@
+"""The yaw-tracking task: what the single env, the vector env and the baselines share.
+
+* the observation layout (:data:`OBS_NAMES`, :data:`OBS`), its bounds and
+  :func:`observation_space`;
+* the per-step :func:`reward`, one formula for one plant or a batch;
+* :class:`EnvConfig`, the validated, frozen settings of an environment.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, TypedDict, Unpack
+
+import numpy as np
+from gymnasium import spaces
+
+from .backend import Backend, backend_of
+from .params import AeroParams, Profile, get_profile, validate_dt
+from .references import make_reference
+
+__all__ = [
+    "OBS_NAMES",
+    "OBS",
+    "ANGLE_BOUND",
+    "INTEGRAL_BOUND",
+    "REWARD_WEIGHTS",
+    "PRECISION_SCALE",
+    "observation_space",
+    "reward",
+    "EnvConfig",
+    "EnvKwargs",
+    "ENV_DEFAULTS",
+    "ConfigView",
+]
+
+#: Names of the observation entries, in order.
+OBS_NAMES = ("error", "gyro_rate", "reference", "prev_action", "error_integral")
+#: Index of each observation entry by name.
+OBS = {name: i for i, name in enumerate(OBS_NAMES)}
+#: Bounds of the observation entries that are not set by the sensors themselves.
+ANGLE_BOUND = 4.0 * math.pi  # rad
+INTEGRAL_BOUND = 0.5  # rad s
+#: Weights of the reward terms (see :func:`reward`).
+REWARD_WEIGHTS = {"effort": 0.01, "saturation": 0.1, "precision": 0.25}
+PRECISION_SCALE = math.radians(2.0)  # rad; the lab's e_ss spec
+#: gyro bound used where a plant's gyro has no finite range, rad/s
+_UNBOUNDED_GYRO = 100.0
+
+
+def observation_space(params: AeroParams) -> spaces.Box:
+    """The observation space for plants with the sensors of ``params``.
+
+    Parameters
+    ----------
+    params : AeroParams
+        Supplies the gyro's range (entry 1's bound).
+
+    Returns
+    -------
+    gymnasium.spaces.Box
+        Shape ``(5,)``, float32, in the order of :data:`OBS_NAMES`.
+    """
+    g = float(params.gyro_range) if math.isfinite(params.gyro_range) else _UNBOUNDED_GYRO
+    high = np.array([ANGLE_BOUND, g, ANGLE_BOUND, 1.0, INTEGRAL_BOUND], dtype=np.float32)
+    return spaces.Box(-high, high, dtype=np.float32)
+
+
+def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None) -> Any:
+    """Per-step reward; floats or arrays.
+
+    ``-min(|e|, pi)/pi - 0.01 a^2 - 0.1 [saturated] + 0.25 exp(-(e / 2 deg)^2)``
+
+    Parameters
+    ----------
+    error : float or ndarray
+        Tracking error ``r - psi``, rad: the true yaw where the plant knows it, the
+        measured yaw otherwise (on hardware).
+    action : float or ndarray
+        Normalised action in [-1, 1].
+    saturated : float, bool or ndarray
+        1 when the applied voltage is at 99 % of the limit or beyond (as the metrics
+        count it).
+    xp : backend, optional
+        Found from ``error`` if omitted.
+
+    Returns
+    -------
+    float or ndarray
+        In ``[-1.11, 0.25]``.
+    """
+    xp = xp or backend_of(error)
+    w = REWARD_WEIGHTS
+    ae = xp.minimum(xp.abs(error), math.pi)
+    x = ae / PRECISION_SCALE
+    # exp(-x^2) < 1e-26 beyond x^2 = 60, where it no longer changes the sum (the first
+    # term is then below -0.08); the cut keeps exp off arguments that underflow
+    bonus = xp.exp(-xp.minimum(x * x, 60.0))
+    return -ae / math.pi - w["effort"] * action * action - w["saturation"] * saturated + w["precision"] * bonus
+
+
+class EnvKwargs(TypedDict, total=False):
+    """The keyword arguments of ``HalfQuadYaw-v0`` that the single and the vector
+    environment share (see :class:`~halfquad_gym.env.HalfQuadYawEnv`); defaults in
+    :data:`ENV_DEFAULTS`."""
+
+    profile: str | Profile
+    params: AeroParams | None
+    dt: float
+    reference: Any
+    episode_seconds: float
+    render_mode: str | None
+
+
+#: The default of each of :class:`EnvKwargs`.
+ENV_DEFAULTS: EnvKwargs = {
+    "profile": "lab",
+    "params": None,
+    "dt": 0.02,
+    "reference": "random_steps",
+    "episode_seconds": 20.0,
+    "render_mode": None,
+}
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The validated settings of an environment (single or vector); build with :meth:`make`.
+
+    Attributes
+    ----------
+    profile : Profile
+        Plant profile, with ``params`` already applied as its nominal values.
+    dt : float
+        Control period, s.
+    reference : object
+        Reference with ``build(rng, duration)`` (see :mod:`halfquad_gym.references`).
+    episode_seconds : float
+        Episode length, s.
+    render_mode : str or None
+    """
+
+    profile: Profile
+    dt: float
+    reference: Any
+    episode_seconds: float
+    render_mode: str | None = None
+
+    @classmethod
+    def make(cls, render_modes: Sequence[str] = ("human", "rgb_array"), **kwargs: Unpack[EnvKwargs]) -> EnvConfig:
+        """Validate the keyword arguments of ``HalfQuadYaw-v0``; errors name the argument and what is allowed.
+
+        Parameters
+        ----------
+        render_modes : sequence of str
+            The modes the environment supports.
+        **kwargs
+            :class:`EnvKwargs`: ``profile`` (``"lab"``, ``"ideal"``, ``"randomized"`` or a
+            :class:`Profile`), ``params`` (an :class:`AeroParams` replacing the profile's
+            nominal values), ``dt`` (s), ``reference`` (a name or reference object),
+            ``episode_seconds`` (positive, s) and ``render_mode``.  Omitted ones take
+            :data:`ENV_DEFAULTS`.
+
+        Returns
+        -------
+        EnvConfig
+        """
+        unknown = sorted(set(kwargs) - set(ENV_DEFAULTS))
+        if unknown:
+            raise TypeError(f"unknown keyword argument(s) {unknown}; allowed: {sorted(ENV_DEFAULTS)}")
+        args: EnvKwargs = {**ENV_DEFAULTS, **kwargs}
+        prof = get_profile(args["profile"])
+        params = args["params"]
+        if params is not None:
+            if not isinstance(params, AeroParams):
+                raise ValueError(f"params must be an AeroParams, got {type(params).__name__}")
+            prof = prof.with_nominal(params)
+        render_mode = args["render_mode"]
+        if render_mode is not None and render_mode not in render_modes:
+            raise ValueError(f"render_mode={render_mode!r}; allowed: {list(render_modes)} or None")
+        seconds = args["episode_seconds"]
+        if isinstance(seconds, bool) or not (isinstance(seconds, (int, float)) and 0 < seconds < math.inf):
+            raise ValueError(f"episode_seconds must be a positive number of seconds, got {seconds!r}")
+        return cls(prof, validate_dt(args["dt"]), make_reference(args["reference"]), float(seconds), render_mode)
+
+    @property
+    def n_steps(self) -> int:
+        """Steps per episode, ``round(episode_seconds / dt)``."""
+        return int(round(self.episode_seconds / self.dt))
+
+
+class ConfigView:
+    """The settings of an environment, read from its :class:`EnvConfig` (``self.config``)."""
+
+    config: EnvConfig
+
+    @property
+    def profile(self) -> str:
+        """Name of the plant profile."""
+        return self.config.profile.name
+
+    @property
+    def dt(self) -> float:
+        """Control period, s."""
+        return self.config.dt
+
+    @property
+    def reference(self) -> Any:
+        """The default reference of each episode."""
+        return self.config.reference
+
+    @property
+    def episode_seconds(self) -> float:
+        """Episode length, s."""
+        return self.config.episode_seconds

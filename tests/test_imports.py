@@ -1,0 +1,101 @@
+"""The package layering: imports run one way, agents -> baselines -> halfquad_gym.
+
+Walks every module's imports with ``ast`` (top-level and function-local alike), so a
+lazy import cannot hide a dependency on a layer above.
+"""
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+#: each package and the project packages it may import
+LAYERS = {"halfquad_gym": set(), "baselines": {"halfquad_gym"}, "agents": {"baselines", "halfquad_gym"}}
+
+
+def imports_of(path: Path, package: str) -> set[str]:
+    """The dotted names a module imports, with relative imports resolved."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    module = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+    parts = module.split(".")
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = parts[: len(parts) - node.level + (1 if path.name == "__init__.py" else 0)]
+                name = ".".join(base + ([node.module] if node.module else []))
+            else:
+                name = node.module or ""
+            out.add(name)
+            out.update(f"{name}.{a.name}" for a in node.names)
+    return out
+
+
+def modules(package: str) -> list[Path]:
+    return sorted((ROOT / package).rglob("*.py"))
+
+
+@pytest.mark.parametrize("package", sorted(LAYERS))
+def test_imports_run_one_way(package):
+    allowed = LAYERS[package] | {package}
+    bad = []
+    for path in modules(package):
+        for name in imports_of(path, package):
+            top = name.split(".")[0]
+            if top in LAYERS and top not in allowed:
+                bad.append(f"{path.relative_to(ROOT)} imports {name}")
+    assert bad == [], "\n".join(bad)
+
+
+def test_agents_have_no_import_cycle():
+    graph = {}
+    for path in modules("agents"):
+        mod = ".".join(path.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
+        names = imports_of(path, "agents")
+        graph[mod] = {
+            n
+            for n in names
+            if n.startswith("agents.")
+            and n in {".".join(p.relative_to(ROOT).with_suffix("").parts) for p in modules("agents")}
+        } - {mod}
+
+    def cycle_from(node, stack, seen):
+        for nxt in sorted(graph.get(node, ())):
+            if nxt in stack:
+                return stack[stack.index(nxt) :] + [nxt]
+            if nxt not in seen:
+                seen.add(nxt)
+                found = cycle_from(nxt, stack + [nxt], seen)
+                if found:
+                    return found
+        return None
+
+    for mod in sorted(graph):
+        found = cycle_from(mod, [mod], {mod})
+        assert found is None, " -> ".join(found)
+
+
+def test_the_walker_sees_relative_and_local_imports(tmp_path):
+    """The checker itself: a function-local relative import of an upper layer is caught."""
+    pkg = ROOT / "halfquad_gym"
+    mod = pkg / "identify.py"
+    names = imports_of(mod, "halfquad_gym")
+    assert "halfquad_gym.env" in names and "halfquad_gym.env.HalfQuadYawEnv" in names
+    probe = ast.parse("def f():\n    from baselines import make_baseline\n")
+    assert any(isinstance(n, ast.ImportFrom) and n.module == "baselines" for n in ast.walk(probe))
+
+
+def test_core_import_is_light():
+    """``import halfquad_gym`` and ``gym.make`` load neither python-control, scipy nor the upper layers."""
+    code = (
+        "import sys, gymnasium as gym, halfquad_gym; gym.make('HalfQuadYaw-v0').reset(seed=0); "
+        "print(' '.join(m for m in ('control', 'scipy', 'baselines', 'agents', 'torch', 'matplotlib') "
+        "if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert out.stdout.strip() == ""

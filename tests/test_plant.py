@@ -1,0 +1,119 @@
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from baselines import make_baseline
+from halfquad_gym import dynamics
+from halfquad_gym.benchmark import run_protocol
+from halfquad_gym.env import HalfQuadYawEnv
+from halfquad_gym.params import get_profile
+from halfquad_gym.plant import Plant, SimulatedPlant
+from halfquad_gym.task import reward
+
+
+class MeasuredOnly:
+    """A plant that, like hardware, does not know its true state: a simulator behind a
+    Plant that reports only its sensors."""
+
+    def __init__(self, profile: str, dt: float) -> None:
+        self.inner = SimulatedPlant(profile, dt)
+        self.dt = dt
+        self.closed = False
+
+    @property
+    def params(self):
+        return self.inner.params
+
+    def reset(self, yaw0, rng):
+        self.inner.reset(yaw0, rng)
+
+    def apply(self, voltage):
+        return self.inner.apply(voltage)
+
+    def measure(self):
+        return self.inner.measure()
+
+    def truth(self):
+        return None
+
+    def close(self):
+        self.closed = True
+
+
+def test_simulated_plant_is_a_plant_and_follows_the_dynamics():
+    lab = get_profile("lab").nominal
+    plant = SimulatedPlant("lab", 0.02)
+    assert isinstance(plant, Plant) and isinstance(MeasuredOnly("lab", 0.02), Plant)
+    with pytest.raises(RuntimeError, match="reset"):
+        plant.measure()
+    plant.reset(0.3, np.random.default_rng(0))
+    coef, state = dynamics.plant_coefficients(lab, 0.02), dynamics.rest_state(0.3)
+    for u in (30.0, -5.0, 0.1, 12.0):
+        applied = plant.apply(u)
+        state, want = dynamics.step(coef, state, u)
+        assert applied == want == max(-24.0, min(24.0, u))
+        assert plant.truth() == (state.psi, state.omega)
+        enc, _ = plant.measure()
+        assert abs(enc - state.psi) <= lab.encoder_resolution / 2 + 1e-15
+
+
+def test_batch_plant_validates_before_it_changes_anything():
+    plant = SimulatedPlant("randomized", 0.02, num=3)
+    plant.reset(np.zeros(3), np.random.default_rng(0))
+    before = (list(plant.plants), plant.state, plant.bias.copy())
+    with pytest.raises(ValueError, match="one AeroParams per reset row"):
+        plant.reset(np.zeros(2), np.random.default_rng(1), rows=np.array([0, 2]), params=[get_profile("ideal").nominal])
+    assert plant.plants == before[0] and plant.state is before[1] and np.array_equal(plant.bias, before[2])
+    with pytest.raises(ValueError, match="num must be"):
+        SimulatedPlant("lab", 0.02, num=0)
+    with pytest.raises(ValueError, match="for a batch"):
+        SimulatedPlant("lab", 0.02).reset(0.0, np.random.default_rng(0), rows=np.array([0]))
+
+
+def test_env_on_a_plant_without_truth_uses_the_measurements():
+    plant = MeasuredOnly("lab", 0.02)
+    env = HalfQuadYawEnv(plant=plant, reference="step")
+    obs, info = env.reset(seed=0)
+    assert info["yaw"] == info["measured_yaw"]
+    for _ in range(20):
+        obs, r, _, _, info = env.step(np.array([0.4]))
+        enc, gyr = plant.inner.meas
+        assert info["yaw"] == enc and info["yaw_rate"] == gyr
+        assert info["yaw"] != plant.inner.state.psi  # the encoder's quantum, not the truth
+        assert r == reward(info["reference"] - enc, 0.4, 0.0)
+    env.close()
+    assert plant.closed
+
+
+def test_env_rejects_a_plant_of_another_period_or_with_params():
+    with pytest.raises(ValueError, match="differs from the plant's control period"):
+        HalfQuadYawEnv(plant=SimulatedPlant("lab", 0.01), dt=0.02)
+    with pytest.raises(ValueError, match="either params"):
+        HalfQuadYawEnv(plant=SimulatedPlant("lab", 0.02), params=get_profile("ideal").nominal)
+
+
+@pytest.mark.parametrize("name", ["pd", "lqi", "kalman-lqi"])
+def test_protocol_through_a_single_env_agrees_with_the_batched_pass(name):
+    """run_protocol through one env on any plant, test by test, equals the batched vector
+    pass on ideal (no sensor noise, so the seeds do not matter) to 1e-9."""
+    batched = run_protocol(make_baseline(name), profile="ideal")
+    env = HalfQuadYawEnv(plant=SimulatedPlant("ideal", 0.02), episode_seconds=20.0)
+    single = run_protocol(make_baseline(name), env=env)
+    assert [r["test"] for r in single.records] == [r["test"] for r in batched.records]
+    for a, b in zip(single.records, batched.records, strict=True):
+        for k in ("peak_time_s", "overshoot_pct", "steady_state_error_deg", "saturated_time_s", "iae",
+                  "max_abs_voltage", "final_value_deg"):  # fmt: skip
+            assert a[k] == pytest.approx(b[k], abs=1e-9), (a["test"], k)
+        assert a["passed"] == b["passed"]
+    np.testing.assert_allclose(single.series["yaw"], batched.series["yaw"], rtol=0, atol=1e-9)
+
+
+def test_protocol_through_a_wrapped_env_needs_twenty_second_episodes():
+    short = gym.make("HalfQuadYaw-v0", profile="ideal", dt=0.01)  # 1000 steps: 10 s
+    with pytest.raises(ValueError, match=r"ended after 10 s; the protocol needs 20 s"):
+        run_protocol(make_baseline("pd", 0.01), env=short)
+    ok = gym.make("HalfQuadYaw-v0", profile="ideal", dt=0.01, max_episode_steps=2000)
+    card = run_protocol(make_baseline("pd", 0.01), env=ok, steps_deg=(45.0,))
+    assert len(card.records) == 3 and card.dt == 0.01 and math.isfinite(card.records[0]["iae"])
