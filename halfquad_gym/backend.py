@@ -95,11 +95,6 @@ class Floats:
     def row_ids(x: Any) -> None:
         return None
 
-    @staticmethod
-    def normal(rng: np.random.Generator, like: Any) -> float:
-        """One standard normal draw."""
-        return float(rng.standard_normal())
-
     # -- running a function on some rows: on floats, an ``if`` ----------------------
     @staticmethod
     def on_rows(mask: Any, fn: Callable[..., Any], P: Any, args: Sequence[Any], base: Any) -> Any:
@@ -127,18 +122,21 @@ class Arrays:
     )  # fmt: skip
     not_ = np.logical_not
 
+    # (a float shared by a batch stays a float, so these also take Python scalars;
+    # the array methods skip np.any's argument handling)
     @staticmethod
     def any(x: Any) -> bool:
-        return bool(np.any(x))
+        return bool(x.any()) if isinstance(x, np.ndarray) else bool(x)
 
     @staticmethod
     def all(x: Any) -> bool:
-        return bool(np.all(x))
+        return bool(x.all()) if isinstance(x, np.ndarray) else bool(x)
 
     @staticmethod
     def clip(x: Any, lo: Any, hi: Any) -> np.ndarray:
-        # two ufuncs: cheaper than np.clip on small arrays
-        return np.minimum(np.maximum(x, lo), hi)
+        # two ufuncs into one new array: cheaper than np.clip on small arrays
+        r = np.maximum(x, lo)
+        return np.minimum(r, hi, out=r)
 
     @staticmethod
     def div(a: Any, b: Any) -> np.ndarray:
@@ -160,11 +158,6 @@ class Arrays:
     @staticmethod
     def row_ids(x: np.ndarray) -> np.ndarray:
         return np.arange(np.size(x))
-
-    @staticmethod
-    def normal(rng: np.random.Generator, like: np.ndarray) -> np.ndarray:
-        """Standard normal draws, one per entry of ``like``."""
-        return rng.standard_normal(np.shape(like))
 
     # -- running a function on some rows ------------------------------------------
     @staticmethod

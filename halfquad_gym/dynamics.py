@@ -434,7 +434,8 @@ def _step_without_lag(plant: Coefficients, psi: ArrayLike, w: ArrayLike, ue: Arr
     w_T = plant.ea * w + plant.Ea * acc
     psi_T = psi + plant.Ea * w + plant.Fa * acc
     event = w * w_T <= 0.0  # stops in the period, or starts at rest
-    psi_T, w_T = xp.patch(event, _advance_no_lag, plant.sub, (psi, w, ue, acc), (psi_T, w_T), SCALAR_NO_LAG_ROWS)
+    if xp.any(event):
+        psi_T, w_T = xp.patch(event, _advance_no_lag, plant.sub, (psi, w, ue, acc), (psi_T, w_T), SCALAR_NO_LAG_ROWS)
     return PlantState(psi_T, w_T, ue)
 
 

@@ -180,13 +180,13 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         return np.array([e, self._meas[1], _clamp(r, ANGLE_BOUND), self._prev_action, self._integral], dtype=np.float32)
 
     def _info(self, clipped: bool = False) -> dict[str, Any]:
-        psi, w = self._yaw()
+        psi, w = self._meas if self._truth is None else self._truth
         return {
             "yaw": float(psi),
             "yaw_rate": float(w),
             "voltage": float(self._voltage),
             "reference": float(self._ref[self._k]),
-            "time": self._k * self.dt,
+            "time": self._k * self.config.dt,
             "measured_yaw": float(self._meas[0]),
             "action_clipped": bool(clipped),
         }
@@ -241,14 +241,14 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         k = self._k
         if self._seg[k] != self._seg[k - 1]:
             self._integral = 0.0
-        self._meas = self.plant.measure()
-        self._truth = self.plant.truth()
+        self._meas = meas = self.plant.measure()
+        self._truth = truth = self.plant.truth()
         r = self._ref[k]
-        integ = self._integral + (r - self._meas[0]) * self.dt
+        integ = self._integral + (r - meas[0]) * self.config.dt
         self._integral = INTEGRAL_BOUND if integ > INTEGRAL_BOUND else max(integ, -INTEGRAL_BOUND)
         self._prev_action = x
         saturated = 1.0 if abs(u) >= self._vsat else 0.0
-        rew = reward(r - self._yaw()[0], x, saturated, Floats)
+        rew = reward(r - (meas if truth is None else truth)[0], x, saturated, Floats)
         truncated = k >= self.n_steps
         if self.render_mode == "human":
             self.render()

@@ -72,7 +72,8 @@ def gyro(
     xp = xp or backend_of(omega)
     r = omega + bias
     if xp.any(noise_std > 0.0):
-        r = r + xp.normal(rng, omega) * noise_std
+        # one draw per plant: a float for one plant (shape None), an array for a batch
+        r += rng.standard_normal(getattr(omega, "shape", None)) * noise_std
     return xp.clip(r, -full_scale, full_scale)
 
 

@@ -45,6 +45,7 @@ INTEGRAL_BOUND = 0.5  # rad s
 #: Weights of the reward terms (see :func:`reward`).
 REWARD_WEIGHTS = {"effort": 0.01, "saturation": 0.1, "precision": 0.25}
 PRECISION_SCALE = math.radians(2.0)  # rad; the lab's e_ss spec
+_W_EFFORT, _W_SATURATION, _W_PRECISION = (REWARD_WEIGHTS[k] for k in ("effort", "saturation", "precision"))
 #: gyro bound used where a plant's gyro has no finite range, rad/s
 _UNBOUNDED_GYRO = 100.0
 
@@ -91,13 +92,12 @@ def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None) -
         In ``[-1.11, 0.25]``.
     """
     xp = xp or backend_of(error)
-    w = REWARD_WEIGHTS
     ae = xp.minimum(xp.abs(error), math.pi)
     x = ae / PRECISION_SCALE
     # exp(-x^2) < 1e-26 beyond x^2 = 60, where it no longer changes the sum (the first
     # term is then below -0.08); the cut keeps exp off arguments that underflow
     bonus = xp.exp(-xp.minimum(x * x, 60.0))
-    return -ae / math.pi - w["effort"] * action * action - w["saturation"] * saturated + w["precision"] * bonus
+    return -ae / math.pi - _W_EFFORT * action * action - _W_SATURATION * saturated + _W_PRECISION * bonus
 
 
 class EnvKwargs(TypedDict, total=False):
