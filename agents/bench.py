@@ -123,13 +123,14 @@ def vector_env(
         cp_acts = (acts[..., 0] > 0).astype(np.int64)
         base = _rss_mb()
         ours = gym.make_vec("HalfQuadYaw-v0", num_envs=n, vectorization_mode="vector_entry_point", profile=profile)
+        _vec_steps_per_second(ours, acts, 0.2)  # warm: every array it allocates while stepping
+        mem = _rss_mb() - base  # ours alone, before CartPole exists
         cp = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
         fresh = held = cart = 0.0
         for _ in range(rounds):
             fresh = max(fresh, _vec_steps_per_second(ours, acts, seconds))
             held = max(held, _vec_steps_per_second(ours, acts, seconds, hold=25))
             cart = max(cart, _vec_steps_per_second(cp, cp_acts, seconds))
-        mem = _rss_mb() - base
         ours.close()
         cp.close()
         del ours, cp

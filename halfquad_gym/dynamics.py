@@ -289,7 +289,7 @@ def plant_coefficients(params: AeroParams | Sequence[AeroParams], dt: float) -> 
         Hb=np.where(has_lag, b * _H(a, lam, dt, xp), 0.0),
     )
     # a one-term series (phi2 of z = 0, for Dy = 0) is a float: every column is an array
-    values = {k: np.broadcast_to(np.asarray(v), a.shape).copy() for k, v in values.items()}
+    values = {k: v if np.shape(v) == a.shape else np.full(a.shape, v) for k, v in values.items()}
     flags = dict(
         frictionless=bool(np.all(values["fs"] == 0.0)),
         any_lag=bool(has_lag.any()),
