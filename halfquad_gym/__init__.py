@@ -21,11 +21,13 @@ def register_envs() -> None:
     """Register ``HalfQuadYaw-v0`` with Gymnasium (idempotent)."""
     if ENV_ID in registry:
         return
+    # No registered max_episode_steps: the env truncates itself after episode_seconds,
+    # whatever dt is (a fixed TimeLimit would cut 60 s episodes at 20 s, or 10 s ones at
+    # dt = 0.01).  A max_episode_steps given to gym.make still adds a TimeLimit.
     register(
         id=ENV_ID,
         entry_point="halfquad_gym.env:HalfQuadYawEnv",
         vector_entry_point="halfquad_gym.vector:HalfQuadYawVectorEnv",
-        max_episode_steps=1000,
     )
 
 

@@ -14,7 +14,16 @@ from .metrics import SATURATION_FRACTION
 from .params import AeroParams
 from .plant import Plant, SimulatedPlant
 from .references import Schedule, make_reference
-from .task import ANGLE_BOUND, INTEGRAL_BOUND, ConfigView, EnvConfig, EnvKwargs, observation_space, reward
+from .task import (
+    ANGLE_BOUND,
+    INTEGRAL_BOUND,
+    ConfigView,
+    EnvConfig,
+    EnvKwargs,
+    observation_space,
+    real_actions,
+    reward,
+)
 
 __all__ = ["HalfQuadYawEnv"]
 
@@ -92,10 +101,11 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
 
     The yaw axis has no physical limit, so the episode never terminates
     (``terminated`` is always False).  It is truncated after ``episode_seconds``
-    (20 s by default) by the environment itself, and after 1000 steps by the
-    registered ``TimeLimit``; pass ``max_episode_steps`` to ``gym.make`` when you
-    change ``dt`` or ``episode_seconds``.  Calling ``step`` before ``reset`` or
-    after truncation raises ``RuntimeError``.
+    (20 s by default), i.e. after ``round(episode_seconds / dt)`` steps, by the
+    environment itself, whatever ``dt`` is; the registration has no fixed
+    ``max_episode_steps`` (one passed to ``gym.make`` adds a ``TimeLimit`` that may end
+    episodes sooner).  Calling ``step`` before ``reset`` or after truncation raises
+    ``RuntimeError``.
 
     ## Arguments
 
@@ -129,7 +139,8 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
 
     ## Version History
 
-    * v0: initial release.
+    * v0: initial release.  Since 0.2.0 the episode length follows ``episode_seconds /
+      dt`` (it was also capped at 1000 steps by the registration).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
@@ -222,7 +233,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         return self._obs(), self._info()
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
-        a = action if isinstance(action, np.ndarray) else np.asarray(action, dtype=np.float64)
+        a = real_actions(action)
         if a.size != 1:
             raise ValueError(f"action must have shape (1,), got shape {a.shape}")
         x = float(a.item())

@@ -29,6 +29,8 @@ __all__ = [
     "PRECISION_SCALE",
     "observation_space",
     "reward",
+    "real_actions",
+    "ACTION_FORMS",
     "EnvConfig",
     "EnvKwargs",
     "ENV_DEFAULTS",
@@ -66,6 +68,37 @@ def observation_space(params: AeroParams) -> spaces.Box:
     g = float(params.gyro_range) if math.isfinite(params.gyro_range) else _UNBOUNDED_GYRO
     high = np.array([ANGLE_BOUND, g, ANGLE_BOUND, 1.0, INTEGRAL_BOUND], dtype=np.float32)
     return spaces.Box(-high, high, dtype=np.float32)
+
+
+#: what an action may be, for error messages
+ACTION_FORMS = "a real number or a real array (float or int, not bool, str or complex), e.g. np.array([0.5])"
+
+
+def real_actions(action: Any) -> np.ndarray:
+    """An action as a real numpy array, or ``ValueError`` naming the allowed forms.
+
+    Parameters
+    ----------
+    action : float, int, sequence or ndarray
+        Real numbers only: bools, strings, ``None``, dicts and complex numbers are refused.
+
+    Returns
+    -------
+    numpy.ndarray
+        The action's values (not yet checked for size, range or finiteness).
+    """
+    if isinstance(action, np.ndarray):
+        a = action
+    elif isinstance(action, (bool, np.bool_, str, bytes, dict)) or action is None:
+        raise ValueError(f"action must be {ACTION_FORMS}; got {type(action).__name__} {action!r}")
+    else:
+        try:
+            a = np.asarray(action)
+        except (TypeError, ValueError):
+            raise ValueError(f"action must be {ACTION_FORMS}; got {type(action).__name__} {action!r}") from None
+    if a.dtype.kind not in "fiu":
+        raise ValueError(f"action must be {ACTION_FORMS}; got an array of dtype {a.dtype}")
+    return a
 
 
 def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None) -> Any:

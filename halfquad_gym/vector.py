@@ -24,7 +24,16 @@ from .metrics import SATURATION_FRACTION
 from .params import AeroParams
 from .plant import SEQUENTIAL_ROWS, SimulatedPlant
 from .references import BatchSchedule, ScheduleBatch, build_batch, make_reference
-from .task import ANGLE_BOUND, INTEGRAL_BOUND, ConfigView, EnvConfig, EnvKwargs, observation_space, reward
+from .task import (
+    ANGLE_BOUND,
+    INTEGRAL_BOUND,
+    ConfigView,
+    EnvConfig,
+    EnvKwargs,
+    observation_space,
+    real_actions,
+    reward,
+)
 
 __all__ = ["HalfQuadYawVectorEnv", "SEQUENTIAL_ROWS"]
 
@@ -226,7 +235,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if not self._started:
             raise RuntimeError("step() called before reset(); call reset() first")
-        a = np.asarray(actions, dtype=np.float64)
+        a = real_actions(actions).astype(np.float64, copy=False)
         if a.shape not in ((self.num_envs, 1), (self.num_envs,)):
             raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {a.shape}")
         a = a.reshape(self.num_envs)

@@ -35,9 +35,27 @@ def test_sb3_check_env_no_warnings(profile):
         sb3_check_env(HalfQuadYawEnv(profile=profile), warn=True)
 
 
-def test_registration_and_time_limit():
+@pytest.mark.parametrize("dt", [0.002, 0.01, 0.02, 0.05])
+@pytest.mark.parametrize("seconds", [5.0, 20.0, 60.0])
+def test_episode_length_is_episode_seconds_over_dt(dt, seconds):
+    env = gym.make("HalfQuadYaw-v0", profile="ideal", dt=dt, episode_seconds=seconds)
+    env.reset(seed=0)
+    a = np.zeros(1, dtype=np.float32)
+    n, truncated = 0, False
+    while not truncated:
+        _, _, terminated, truncated, info = env.step(a)
+        n += 1
+        assert not terminated and n <= round(seconds / dt)
+    assert n == round(seconds / dt) and info["time"] == pytest.approx(seconds)
+    # the user's explicit limit still wins
+    short = gym.make("HalfQuadYaw-v0", profile="ideal", dt=dt, episode_seconds=seconds, max_episode_steps=7)
+    short.reset(seed=0)
+    assert [short.step(a)[3] for _ in range(7)][-1] is True
+
+
+def test_registration():
     env = gym.make("HalfQuadYaw-v0")
-    assert env.spec.max_episode_steps == 1000
+    assert env.spec.max_episode_steps is None
     assert isinstance(env.unwrapped, HalfQuadYawEnv) and env.unwrapped.profile == "lab"
     env2 = gym.make("halfquad_gym:HalfQuadYaw-v0", profile="ideal", dt=0.01)
     assert env2.unwrapped.dt == 0.01
@@ -259,3 +277,28 @@ def test_reward_is_the_documented_sum(spread):
     floats = [reward(float(x), float(y), float(z)) for x, y, z in zip(e, a, sat, strict=True)]
     np.testing.assert_allclose(got, floats, rtol=4e-16 * 8, atol=1e-16)
     assert got.min() >= -1.11 and got.max() <= 0.25
+
+
+@pytest.mark.parametrize("bad", ["0.5", True, np.bool_(False), None, {"u": 0.5}, 0.5 + 0j, np.array(["0.5"]),
+                                 np.array([1 + 2j]), [True]])  # fmt: skip
+def test_actions_of_the_wrong_type_are_refused_and_change_nothing(bad):
+    env = HalfQuadYawEnv()
+    env.reset(seed=0)
+    env.step(np.array([0.3]))
+    before = (env.plant.state, env._k, env._integral, env._meas)
+    with pytest.raises(ValueError, match="real number or a real array"):
+        env.step(bad)
+    assert (env.plant.state, env._k, env._integral, env._meas) == before
+
+
+@pytest.mark.parametrize("good", [0.5, 1, np.float32(0.5), [0.5], (0.5,), np.array([[0.5]]), np.int64(0)])
+def test_real_numbers_in_any_form_are_actions(good):
+    a, b = HalfQuadYawEnv(profile="ideal"), HalfQuadYawEnv(profile="ideal")
+    a.reset(seed=0)
+    b.reset(seed=0)
+    assert a.step(good)[4]["voltage"] == b.step(np.array([float(np.asarray(good).item())]))[4]["voltage"]
+
+
+def test_step_before_reset_says_to_reset():
+    with pytest.raises(RuntimeError, match=r"before reset\(\); call reset\(\) first"):
+        HalfQuadYawEnv().step(np.array([0.0]))

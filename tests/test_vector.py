@@ -161,3 +161,16 @@ def test_large_batch_draws_row_parallel():
     assert len({p.Jy for p in v._params}) == n  # one plant each
     assert len(set(np.round(info["reference"], 12))) > n // 2
     assert np.all(np.abs(info["reference"]) <= np.pi + 1e-12)
+
+
+def test_vector_refuses_what_the_single_env_refuses_and_needs_a_reset():
+    v = HalfQuadYawVectorEnv(2)
+    with pytest.raises(RuntimeError, match="before reset"):
+        v.step(np.zeros((2, 1)))
+    with pytest.raises(RuntimeError, match="first reset"):
+        v.reset(options={"reset_mask": np.array([True, False])})
+    v.reset(seed=0)
+    for bad in (np.array([["0.5"], ["0.1"]]), np.array([[True], [False]]), np.array([[1j], [0j]]), None):
+        with pytest.raises(ValueError, match="real number or a real array"):
+            v.step(bad)
+    v.step([[0.5], [0.1]])  # a nested list of reals is fine
