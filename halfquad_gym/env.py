@@ -172,7 +172,8 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         self._voltage = 0.0
         self._vmax = self._vsat = 0.0
         self._meas = (0.0, 0.0)
-        self._truth: tuple[float, float] | None = None
+        #: yaw and rate for reward, info and frames: true where the plant knows them, measured otherwise
+        self._yaw: tuple[float, float] = (0.0, 0.0)
 
     @property
     def plant_params(self) -> AeroParams:
@@ -180,9 +181,11 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         return self.plant.params
 
     # -- internals -----------------------------------------------------------
-    def _yaw(self) -> tuple[float, float]:
-        """The yaw and rate for reward and info: true where known, measured otherwise."""
-        return self._truth if self._truth is not None else self._meas
+    def _read_plant(self) -> None:
+        """Fresh sensor readings, and the yaw that reward, info and frames use."""
+        self._meas = meas = self.plant.measure()
+        truth = self.plant.truth()
+        self._yaw = meas if truth is None else truth
 
     def _obs(self) -> np.ndarray:
         # the gyro, the action and the integral are bounded at their source
@@ -191,7 +194,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         return np.array([e, self._meas[1], _clamp(r, ANGLE_BOUND), self._prev_action, self._integral], dtype=np.float32)
 
     def _info(self, clipped: bool = False) -> dict[str, Any]:
-        psi, w = self._meas if self._truth is None else self._truth
+        psi, w = self._yaw
         return {
             "yaw": float(psi),
             "yaw_rate": float(w),
@@ -226,8 +229,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         self._prev_action = 0.0
         self._integral = 0.0
         self._voltage = 0.0
-        self._meas = self.plant.measure()
-        self._truth = self.plant.truth()
+        self._read_plant()
         if self.render_mode == "human":
             self.render()
         return self._obs(), self._info()
@@ -252,14 +254,13 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         k = self._k
         if self._seg[k] != self._seg[k - 1]:
             self._integral = 0.0
-        self._meas = meas = self.plant.measure()
-        self._truth = truth = self.plant.truth()
+        self._read_plant()
         r = self._ref[k]
-        integ = self._integral + (r - meas[0]) * self.config.dt
+        integ = self._integral + (r - self._meas[0]) * self.config.dt
         self._integral = INTEGRAL_BOUND if integ > INTEGRAL_BOUND else max(integ, -INTEGRAL_BOUND)
         self._prev_action = x
         saturated = 1.0 if abs(u) >= self._vsat else 0.0
-        rew = reward(r - (meas if truth is None else truth)[0], x, saturated, Floats)
+        rew = reward(r - self._yaw[0], x, saturated, Floats)
         truncated = k >= self.n_steps
         if self.render_mode == "human":
             self.render()
@@ -271,7 +272,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
             return None
         k = min(self._k, len(self._ref) - 1) if self._ref else 0
         return self._renderer.draw(
-            yaw=float(self._yaw()[0]),
+            yaw=float(self._yaw[0]),
             reference=float(self._ref[k]) if self._ref else 0.0,
             voltage=float(self._voltage),
             voltage_limit=float(self.plant.params.voltage_limit),
