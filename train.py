@@ -1,4 +1,4 @@
-"""Train an SB3 agent on HalfQuadYaw-v0 and print its scorecard beside PD and LQI.
+"""Train an SB3 agent on HalfQuadYaw-v1 and print its scorecard beside PD and LQI.
 
 python train.py [--algo sac|td3|ppo] [--timesteps N] [--seed S] ...   (= halfquad train)
 """

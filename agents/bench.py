@@ -20,7 +20,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import halfquad_gym  # noqa: F401  (registers HalfQuadYaw-v0)
+import halfquad_gym  # noqa: F401  (registers HalfQuadYaw-v1)
 
 __all__ = ["single_env", "machine", "BENCHMARKS"]
 
@@ -48,7 +48,7 @@ def _steps_per_second(env: gym.Env, actions: np.ndarray, seconds: float) -> floa
 
 
 def single_env(seconds: float = 2.0, rounds: int = 3, profile: str = "lab") -> dict[str, float]:
-    """Single-env steps/s of ``HalfQuadYaw-v0`` against ``Pendulum-v1``.
+    """Single-env steps/s of ``HalfQuadYaw-v1`` against ``Pendulum-v1``.
 
     Both are made with ``gym.make`` and its default wrappers and driven with the same
     seeded uniform random actions in [-1, 1]; rounds alternate and the best of each
@@ -61,7 +61,7 @@ def single_env(seconds: float = 2.0, rounds: int = 3, profile: str = "lab") -> d
     """
     rng = np.random.default_rng(0)
     acts = rng.uniform(-1, 1, size=(4096, 1)).astype(np.float32)
-    ours = gym.make("HalfQuadYaw-v0", profile=profile)
+    ours = gym.make("HalfQuadYaw-v1", profile=profile)
     pend = gym.make("Pendulum-v1")
     pend_acts = acts * 2.0  # Pendulum's box is [-2, 2]
     best_ours, best_pend = 0.0, 0.0
@@ -73,7 +73,7 @@ def single_env(seconds: float = 2.0, rounds: int = 3, profile: str = "lab") -> d
 
 def print_single(res: dict[str, float], profile: str = "lab") -> None:
     print(f"single env ({profile} profile), gym.make with default wrappers, random actions")
-    print(f"  HalfQuadYaw-v0 : {res['halfquad']:>12,.0f} steps/s")
+    print(f"  HalfQuadYaw-v1 : {res['halfquad']:>12,.0f} steps/s")
     print(f"  Pendulum-v1    : {res['pendulum']:>12,.0f} steps/s")
     print(f"  ratio          : {res['ratio']:.2f}x Pendulum-v1 (floor: 1.5x)")
 
@@ -122,7 +122,7 @@ def vector_env(
         acts = rng.uniform(-1, 1, size=(16, n, 1)).astype(np.float32)
         cp_acts = (acts[..., 0] > 0).astype(np.int64)
         base = _rss_mb()
-        ours = gym.make_vec("HalfQuadYaw-v0", num_envs=n, vectorization_mode="vector_entry_point", profile=profile)
+        ours = gym.make_vec("HalfQuadYaw-v1", num_envs=n, vectorization_mode="vector_entry_point", profile=profile)
         _vec_steps_per_second(ours, acts, 0.2)  # warm: every array it allocates while stepping
         mem = _rss_mb() - base  # ours alone, before CartPole exists
         cp = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
@@ -187,7 +187,7 @@ def sb3_adapter(timesteps: int = 16384, n_envs: int = 16) -> dict[str, float]:
     out = {}
     for name, make in (
         ("adapter", lambda: HalfQuadSB3VecEnv(n_envs, seed=0)),
-        ("DummyVecEnv", lambda: make_vec_env("HalfQuadYaw-v0", n_envs=n_envs, seed=0)),
+        ("DummyVecEnv", lambda: make_vec_env("HalfQuadYaw-v1", n_envs=n_envs, seed=0)),
     ):
         env = make()
         model = PPO("MlpPolicy", env, n_steps=256, batch_size=1024, n_epochs=1, seed=0, device="cpu")
@@ -215,7 +215,7 @@ def _fresh_process_seconds(code: list[str]) -> float:
 
 
 def startup(runs: int = 7) -> dict[str, float]:
-    """Fresh-process start-up: ``gym.make("HalfQuadYaw-v0")`` against ``gym.make("Pendulum-v1")``, and
+    """Fresh-process start-up: ``gym.make("HalfQuadYaw-v1")`` against ``gym.make("Pendulum-v1")``, and
     ``halfquad --help``; median of ``runs`` alternating runs each.
 
     Returns
@@ -225,7 +225,7 @@ def startup(runs: int = 7) -> dict[str, float]:
         and ``ratio`` of the first two.
     """
     cases = {
-        "halfquad": ["-c", "import gymnasium as gym, halfquad_gym; gym.make('HalfQuadYaw-v0').reset(seed=0)"],
+        "halfquad": ["-c", "import gymnasium as gym, halfquad_gym; gym.make('HalfQuadYaw-v1').reset(seed=0)"],
         "pendulum": ["-c", "import gymnasium as gym; gym.make('Pendulum-v1').reset(seed=0)"],
         "help": ["-c", "import sys; from agents.cli import main; sys.argv = ['halfquad', '--help']; main()"],
         "interpreter": ["-c", "pass"],
@@ -244,7 +244,7 @@ def startup(runs: int = 7) -> dict[str, float]:
 def run_startup(args: argparse.Namespace) -> None:
     res = startup()
     print("fresh-process start-up, median of 7 alternating runs")
-    print(f"  gym.make('HalfQuadYaw-v0') : {res['halfquad']:.3f} s")
+    print(f"  gym.make('HalfQuadYaw-v1') : {res['halfquad']:.3f} s")
     print(f"  gym.make('Pendulum-v1')    : {res['pendulum']:.3f} s")
     print(f"  ratio                      : {res['ratio']:.2f}x Pendulum-v1 (target <= 1.5x)")
     print(f"  halfquad --help            : {res['help']:.3f} s (target < 1 s)")

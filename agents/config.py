@@ -67,18 +67,25 @@ class TrainConfig:
     dt: float = 0.02
     reference: str = "random_steps"
     device: str = "cpu"
-    eval_freq: int = 10000  # environment steps between evaluations (0: none)
+    eval_freq: int = 5000  # environment steps between evaluations (0: none)
     checkpoint_freq: int = 40000  # environment steps between checkpoints (0: none)
     threads: int = 1  # torch threads
     wall_s: float = 0.0  # training wall time so far, s (continues across --resume)
     out: str = "runs"
     run_dir: str = ""
     hyperparams: dict[str, Any] = field(default_factory=dict)
-    #: 2: eval_freq and checkpoint_freq count environment steps (1: vector steps)
-    version: int = 2
+    #: the environment the run trains on (configs before version 3 trained on HalfQuadYaw-v0)
+    env_id: str = ENV_ID
+    #: 2: eval_freq and checkpoint_freq count environment steps (1: vector steps); 3: env_id recorded
+    version: int = 3
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field and what is allowed."""
+        if self.env_id != ENV_ID:
+            raise ValueError(
+                f"the run was trained on {self.env_id}, whose observation this version no longer has; it trains "
+                f"and runs {ENV_ID} (see its Version History): retrain with python train.py"
+            )
         if self.algo not in ALGOS:
             raise ValueError(f"unknown algorithm {self.algo!r}; valid: {list(ALGOS)}")
         if not (isinstance(self.timesteps, int) and self.timesteps > 0):
@@ -137,6 +144,9 @@ class TrainConfig:
                 if k in data:
                     data[k] = int(data[k]) * n
             data["version"] = 2
+        if data["version"] == 2:  # before env ids were recorded: every run trained on v0
+            data.setdefault("env_id", "HalfQuadYaw-v0")
+            data["version"] = 3
         cfg = cls(**data)
         cfg.validate()
         return cfg

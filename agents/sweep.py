@@ -144,7 +144,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--seeds", type=parse_seeds, default=[0], help="seeds, e.g. 0-4 or 0,2,5 (default 0)")
     p.add_argument("--profile", type=profile_arg, default="lab", help="training profile (default lab)")
     p.add_argument("--timesteps", type=int, help="steps per trial (default: each algorithm's file)")
-    p.add_argument("--eval-freq", type=int, default=10000, help="environment steps between evaluations")
+    p.add_argument("--eval-freq", type=int, default=TrainConfig.eval_freq,
+                   help=f"environment steps between evaluations (default {TrainConfig.eval_freq})")  # fmt: skip
     p.add_argument("--search", nargs="+", default=[], metavar="KEY=DIST:ARGS",
                    help="sample hyperparameters (uniform, loguniform, randint LOW:HIGH; choice A,B,...); "
                         "turns on ASHA early stopping")  # fmt: skip

@@ -1,10 +1,10 @@
-"""Stable-Baselines3 training on ``HalfQuadYaw-v0``: ``python train.py`` / ``halfquad train``.
+"""Stable-Baselines3 training on ``HalfQuadYaw-v1``: ``python train.py`` / ``halfquad train``.
 
 Reads top to bottom: resolve the configuration, seed, build the batched environment,
 build the agent, train with periodic spec evaluation, checkpoints and a progress bar,
 then score the final agent with the benchmark protocol beside PD and LQI.
 
-A run directory ``runs/HalfQuadYaw-v0__<algo>__<seed>__<time>/`` holds ``model.zip``,
+A run directory ``runs/HalfQuadYaw-v1__<algo>__<seed>__<time>/`` holds ``model.zip``,
 ``best_model.zip``, the resolved ``config.yaml``, ``scorecard.json`` / ``.md``,
 ``step_response.png``, ``evaluations.json``, checkpoints and TensorBoard logs.  Ctrl-C
 saves the model, the replay buffer and the config before exiting; ``--resume RUN_DIR``

@@ -31,7 +31,7 @@ class HalfQuadSB3VecEnv(VecEnv):
     seed : int, optional
         Seed of the first reset.
     **env_kwargs
-        Keyword arguments of ``HalfQuadYaw-v0`` (``profile``, ``dt``, ``reference`` ...).
+        Keyword arguments of ``HalfQuadYaw-v1`` (``profile``, ``dt``, ``reference`` ...).
     """
 
     def __init__(self, n_envs: int = 1, seed: int | None = None, **env_kwargs: Any) -> None:

@@ -8,7 +8,7 @@ import numpy as np
 
 from halfquad_gym.task import OBS, OBS_NAMES
 
-__all__ = ["as_batch", "to_action", "episode_mask", "stateful_inputs", "OBS"]
+__all__ = ["as_batch", "to_action", "episode_mask", "stateful_inputs", "new_setpoint", "OBS"]
 
 
 def as_batch(obs: Any) -> tuple[np.ndarray, bool]:
@@ -51,3 +51,8 @@ def stateful_inputs(
     start = episode_mask(episode_start, n) if state is not None else np.ones(n, dtype=bool)
     st = np.zeros((n, width)) if state is None else np.array(state, dtype=float).reshape(n, width)
     return o, single, start, st
+
+
+def new_setpoint(obs: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """Rows whose setpoint is new this period: an episode start, or a reference step."""
+    return start | (np.abs(obs[:, OBS["reference_step"]]) > 1e-9)

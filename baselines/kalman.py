@@ -22,7 +22,7 @@ import scipy.linalg
 from halfquad_gym import model
 from halfquad_gym.params import AeroParams, get_profile, validate_dt
 
-from .common import OBS, stateful_inputs, to_action
+from .common import OBS, new_setpoint, stateful_inputs, to_action
 from .lqr import LQIController, LQRDesign
 
 __all__ = ["KalmanDesign", "design_kalman", "KalmanLQI"]
@@ -84,9 +84,11 @@ class KalmanLQI:
     """Observer-based LQI: the Kalman estimate of ``[psi, psi']`` feeds the LQI law.
 
     A stateful SB3-style policy; ``state`` is an ``(n, 5)`` array per environment of
-    ``[psi_hat, rate_hat, bias_hat, z, previous reference]``.  At an episode start the
-    plant is at rest, so the estimate starts at the encoder angle, zero rate, and the
-    gyro reading as the bias.
+    ``[psi_hat, rate_hat, bias_hat, z, r]``, in a frame that puts the episode's first
+    setpoint at 0: the observation holds no absolute angle, so ``r`` sums the
+    ``reference_step`` entries and the measured yaw is ``r - error``.  At an episode
+    start the plant is at rest, so the estimate starts at the encoder angle, zero rate,
+    and the gyro reading as the bias.
     """
 
     def __init__(self, lqi: LQRDesign, kf: KalmanDesign, params: AeroParams | None = None) -> None:
@@ -100,12 +102,12 @@ class KalmanLQI:
         """SB3 predictor protocol with the observer and integrator in ``state``."""
         o, single, start, st = stateful_inputs(obs, state, episode_start, 5)
         n = o.shape[0]
-        r = o[:, OBS["reference"]]
+        r = np.where(start, 0.0, st[:, 4] + o[:, OBS["reference_step"]])
         y = np.stack([r - o[:, OBS["error"]], o[:, OBS["gyro_rate"]]], axis=1)
         u_prev = o[:, OBS["prev_action"]] * self.voltage_limit
         x = st[:, :3] @ self.kf.A.T + u_prev[:, None] * self.kf.B[:, 0]
         x = x + (y - x @ self.kf.C.T) @ self.kf.M.T
         x0 = np.stack([y[:, 0], np.zeros(n), y[:, 1]], axis=1)
         x = np.where(start[:, None], x0, x)
-        z, u = self.law.integrate(st[:, 3], st[:, 4], r - x[:, 0], r, x[:, 1], start)
+        z, u = self.law.integrate(st[:, 3], r - x[:, 0], x[:, 1], new_setpoint(o, start))
         return to_action(u, self.voltage_limit, single), np.column_stack([x, z, r])

@@ -29,7 +29,7 @@ import numpy as np
 from halfquad_gym import model
 from halfquad_gym.params import AeroParams
 
-from .common import OBS, as_batch, stateful_inputs, to_action
+from .common import OBS, as_batch, new_setpoint, stateful_inputs, to_action
 
 __all__ = ["LQRDesign", "design_lqr", "design_lqi", "LQRController", "LQIController", "LQR_Q", "LQR_R", "LQI_Q", "LQ_R"]
 
@@ -128,7 +128,7 @@ class LQIController:
     while the unsaturated command is beyond the voltage limit and the integrator would
     drive it further.  ``z`` restarts at 0 at every episode start and every new setpoint.
 
-    ``state`` is an ``(n, 2)`` array of ``[z, previous reference]`` per environment.
+    ``state`` is an ``(n, 1)`` array of ``[z]`` per environment.
     """
 
     def __init__(
@@ -146,11 +146,10 @@ class LQIController:
         self.voltage_limit = (params or AeroParams()).voltage_limit
 
     def integrate(
-        self, z: np.ndarray, r_prev: np.ndarray, e: np.ndarray, r: np.ndarray, gyro: np.ndarray, start: np.ndarray
+        self, z: np.ndarray, e: np.ndarray, gyro: np.ndarray, new_setpoint: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """One integrator update and the command; arrays of length n."""
-        new_sp = start | (np.abs(r - r_prev) > 1e-9)
-        z = np.where(new_sp, 0.0, z)
+        z = np.where(new_setpoint, 0.0, z)
         Kz, Kp, Kd = self.K
         z_try = np.where(np.abs(e) <= self.band, z - e * self.dt, z)
         u_try = -Kz * z_try + Kp * e - Kd * gyro
@@ -161,8 +160,7 @@ class LQIController:
     def predict(
         self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[np.ndarray, np.ndarray]:
-        """SB3 predictor protocol with ``state`` = ``[z, previous reference]`` per env."""
-        o, single, start, st = stateful_inputs(obs, state, episode_start, 2)
-        r = o[:, OBS["reference"]]
-        z, u = self.integrate(st[:, 0], st[:, 1], o[:, OBS["error"]], r, o[:, OBS["gyro_rate"]], start)
-        return to_action(u, self.voltage_limit, single), np.stack([z, r], axis=1)
+        """SB3 predictor protocol with ``state`` = ``[z]`` per env."""
+        o, single, start, st = stateful_inputs(obs, state, episode_start, 1)
+        z, u = self.integrate(st[:, 0], o[:, OBS["error"]], o[:, OBS["gyro_rate"]], new_setpoint(o, start))
+        return to_action(u, self.voltage_limit, single), z[:, None]

@@ -1,4 +1,4 @@
-"""Single-environment speed: HalfQuadYaw-v0 against Pendulum-v1, side by side.
+"""Single-environment speed: HalfQuadYaw-v1 against Pendulum-v1, side by side.
 
 python benchmarks/bench_env.py [--seconds 2]
 """

@@ -1,7 +1,7 @@
 """halfquad_gym: the Quanser Aero half-quadrotor as a Gymnasium environment.
 
-``import halfquad_gym`` registers ``HalfQuadYaw-v0`` (and ``HalfQuadYawHardware-v0``, the
-same task on a real Aero, :mod:`halfquad_gym.hardware`); ``gym.make("halfquad_gym:HalfQuadYaw-v0")``
+``import halfquad_gym`` registers ``HalfQuadYaw-v1`` (and ``HalfQuadYawHardware-v1``, the
+same task on a real Aero, :mod:`halfquad_gym.hardware`); ``gym.make("halfquad_gym:HalfQuadYaw-v1")``
 works without the import.
 """
 
@@ -12,15 +12,15 @@ from gymnasium.envs.registration import register, registry
 from . import model
 from .params import PROFILES, AeroParams
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 __all__ = ["AeroParams", "PROFILES", "model", "register_envs", "ENV_ID", "HARDWARE_ENV_ID", "__version__"]
 
-ENV_ID = "HalfQuadYaw-v0"
-HARDWARE_ENV_ID = "HalfQuadYawHardware-v0"
+ENV_ID = "HalfQuadYaw-v1"
+HARDWARE_ENV_ID = "HalfQuadYawHardware-v1"
 
 
 def register_envs() -> None:
-    """Register ``HalfQuadYaw-v0`` and ``HalfQuadYawHardware-v0`` with Gymnasium (idempotent)."""
+    """Register ``HalfQuadYaw-v1`` and ``HalfQuadYawHardware-v1`` with Gymnasium (idempotent)."""
     if HARDWARE_ENV_ID not in registry:
         # a real device: never deterministic, and no vector version
         register(id=HARDWARE_ENV_ID, entry_point="halfquad_gym.hardware:HalfQuadYawHardwareEnv", nondeterministic=True)

@@ -1,4 +1,4 @@
-"""``HalfQuadYaw-v0``: yaw tracking on the Quanser Aero half-quadrotor."""
+"""``HalfQuadYaw-v1``: yaw tracking on the Quanser Aero half-quadrotor."""
 
 from __future__ import annotations
 
@@ -70,12 +70,15 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
     |-----|------------------|---------|--------|-------|-------------------------------------|
     | 0   | error            | -4 pi   | 4 pi   | rad   | reference - encoder yaw             |
     | 1   | gyro_rate        | -8.73   | 8.73   | rad/s | IMU gyro (bias, noise, +/-500 deg/s)|
-    | 2   | reference        | -4 pi   | 4 pi   | rad   | setpoint                            |
+    | 2   | reference_step   | -4 pi   | 4 pi   | rad   | setpoint change over the last period|
+    |     |                  |         |        |       | (0 at reset and between changes)    |
     | 3   | prev_action      | -1      | 1      | -     | last applied action                 |
     | 4   | error_integral   | -0.5    | 0.5    | rad s | integral of entry 0 since the last  |
     |     |                  |         |        |       | setpoint change, clamped            |
 
-    Entries are clipped to their bounds.  On the ``lab`` profile the encoder has
+    No entry is an absolute angle: the yaw axis has no end stop, so a step from 500 to
+    545 deg is the same task as one from 0 to 45 deg, and the observation is the same
+    too.  Entries are clipped to their bounds.  On the ``lab`` profile the encoder has
     4096 counts/rev (0.088 deg) and the gyro a per-episode bias and white noise.
 
     ## Rewards
@@ -83,11 +86,16 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
     Each step, with ``e`` the tracking error of the true yaw (rad; of the encoder yaw
     on hardware, where the truth is unknown) and ``a`` the action::
 
-        r = -min(|e|, pi)/pi - 0.01 a^2 - 0.1 [|u| >= 0.99 x 24 V] + 0.25 exp(-(e / 2 deg)^2)
+        r = -min(|e|, pi)/pi - 0.05 |a| - 0.1 [|u| >= 0.99 x 24 V]
+            + 0.25 exp(-(max(|e| - 0.5 deg, 0) / 2 deg)^2)
 
     The first term drives tracking, the last rewards being inside the lab's 2 deg
     steady-state band, and the middle ones penalise effort and time at the voltage
-    limit.  Each step's reward lies in [-1.11, 0.25].
+    limit.  The bonus is full within half a degree, and effort is paid linearly: the
+    few volts that creep the yaw on through its static friction cost about what a
+    degree of error does, so a policy gains nothing by creeping after it stops (which
+    moves the response's peak to the end of the record).  Each step's reward lies in
+    [-1.15, 0.25].
 
     ## Starting State
 
@@ -110,7 +118,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
     ## Arguments
 
     ```python
-    gym.make("HalfQuadYaw-v0", profile="lab", params=None, dt=0.02,
+    gym.make("HalfQuadYaw-v1", profile="lab", params=None, dt=0.02,
              reference="random_steps", episode_seconds=20.0, render_mode=None, plant=None)
     ```
 
@@ -139,8 +147,14 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
 
     ## Version History
 
-    * v0: initial release.  Since 0.2.0 the episode length follows ``episode_seconds /
-      dt`` (it was also capped at 1000 steps by the registration).
+    * v1 (0.2.0): the observation holds no absolute angle (entry 2, the reference, is
+      now ``reference_step``, the setpoint's change over the last period), so a policy
+      sees the same task from every yaw; the reward's effort term is linear and its
+      precision bonus full within 0.5 deg, so creeping after a stop no longer pays.  The
+      episode length follows ``episode_seconds / dt`` (v0 was also capped at 1000 steps
+      by the registration).
+    * v0 (0.1.0): initial release; removed in 0.2.0 (``gym.make`` names v1 instead).
+      Agents trained on it read the old observation and must be retrained.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
@@ -189,9 +203,11 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
 
     def _obs(self) -> np.ndarray:
         # the gyro, the action and the integral are bounded at their source
-        r = self._ref[self._k]
+        k = self._k
+        r = self._ref[k]
         e = _clamp(r - self._meas[0], ANGLE_BOUND)
-        return np.array([e, self._meas[1], _clamp(r, ANGLE_BOUND), self._prev_action, self._integral], dtype=np.float32)
+        dr = _clamp(r - self._ref[k - 1], ANGLE_BOUND) if k else 0.0
+        return np.array([e, self._meas[1], dr, self._prev_action, self._integral], dtype=np.float32)
 
     def _info(self, clipped: bool = False) -> dict[str, Any]:
         psi, w = self._yaw

@@ -5,7 +5,7 @@ configuration through Quanser's Python HIL API (``quanser.hardware``, shipped wi
 Quanser SDK, not on the package registry; imported only when a real card is opened).
 It implements :class:`~halfquad_gym.plant.Plant`, so :class:`~halfquad_gym.env.HalfQuadYawEnv`
 and everything above it (the baselines, trained agents, the benchmark) run on the
-device unchanged.  :class:`HalfQuadYawHardwareEnv` (``HalfQuadYawHardware-v0``) is the
+device unchanged.  :class:`HalfQuadYawHardwareEnv` (``HalfQuadYawHardware-v1``) is the
 same task with the device's reset: wait until still, then home to the episode's
 initial yaw.
 
@@ -250,7 +250,7 @@ class HomingServo:
     ``s^3 + (a + b Kd) s^2 + b Kp s + b Ki``; the gains put its three roots at ``-p``.
     The integral acts within ``band`` of the target only (it breaks the static friction
     near the end), and stops while the command saturates.  An SB3-style policy on the
-    environment's observation; ``state`` is ``[integral, previous reference]`` per row.
+    environment's observation; ``state`` is ``[integral]`` per row.
     Any other policy can home instead (``homing=``), e.g. the LQI baseline; but its
     integral acts only within 0.9 deg (tuned for the step specs), so with more static
     friction than ``lab`` it can stall further off than a tight homing tolerance.
@@ -271,18 +271,14 @@ class HomingServo:
     ) -> tuple[np.ndarray, np.ndarray]:
         """SB3 predictor protocol."""
         o = np.atleast_2d(np.asarray(obs, dtype=float))
-        e, w, r = o[:, OBS["error"]], o[:, OBS["gyro_rate"]], o[:, OBS["reference"]]
-        if state is None:
-            st = np.zeros((o.shape[0], 2))
-            st[:, 1] = r
-        else:
-            st = np.array(state, dtype=float).reshape(o.shape[0], 2)
-        z = np.where(np.abs(r - st[:, 1]) > 1e-12, 0.0, st[:, 0])
+        e, w = o[:, OBS["error"]], o[:, OBS["gyro_rate"]]
+        st = np.zeros(o.shape[0]) if state is None else np.array(state, dtype=float).reshape(o.shape[0])
+        z = np.where(np.abs(o[:, OBS["reference_step"]]) > 0.0, 0.0, st)  # a new target restarts it
         z_try = np.where(np.abs(e) <= self.band, z + e * self.dt, z)
         u = self.kp * e - self.kd * w + self.ki * z_try
         z = np.where(np.abs(u) > self.voltage_limit, z, z_try)
         u = np.clip(self.kp * e - self.kd * w + self.ki * z, -self.voltage_limit, self.voltage_limit)
-        return (u / self.voltage_limit).astype(np.float32).reshape(-1, 1), np.stack([z, r], axis=1)
+        return (u / self.voltage_limit).astype(np.float32).reshape(-1, 1), z[:, None]
 
 
 # ---------------------------------------------------------------------------
@@ -607,8 +603,9 @@ class HardwarePlant:
         self._u = 0.0
 
     def _observation(self, r: float, prev: float, integral: float) -> np.ndarray:
+        """The environment's observation while homing to the fixed target ``r`` (no reference steps)."""
         o = np.zeros(len(OBS_NAMES))
-        o[OBS["error"]], o[OBS["gyro_rate"]], o[OBS["reference"]] = r - self._yaw, self._rate, r
+        o[OBS["error"]], o[OBS["gyro_rate"]] = r - self._yaw, self._rate
         o[OBS["prev_action"]], o[OBS["error_integral"]] = prev, integral
         return o
 
@@ -1081,9 +1078,9 @@ class SimulatedHIL:
 
 
 class HalfQuadYawHardwareEnv(HalfQuadYawEnv):
-    r"""``HalfQuadYawHardware-v0``: ``HalfQuadYaw-v0`` on a real Aero.
+    r"""``HalfQuadYawHardware-v1``: ``HalfQuadYaw-v1`` on a real Aero.
 
-    The observation, action, reward and ``info`` are those of ``HalfQuadYaw-v0``
+    The observation, action, reward and ``info`` are those of ``HalfQuadYaw-v1``
     (:class:`~halfquad_gym.env.HalfQuadYawEnv`), with the measured yaw where the truth is
     unknown (``info["yaw"]`` is the encoder's, and the reward uses it).  It runs in real
     time: each ``step`` holds the voltage for ``dt`` on the device.  ``info`` also holds
@@ -1097,7 +1094,7 @@ class HalfQuadYawHardwareEnv(HalfQuadYawEnv):
     ## Arguments
 
     ```python
-    gym.make("HalfQuadYawHardware-v0", card="quanser_aero2_usb", board="0", dt=0.02,
+    gym.make("HalfQuadYawHardware-v1", card="quanser_aero2_usb", board="0", dt=0.02,
              reference="random_steps", episode_seconds=20.0, voltage_limit=None, config=None)
     ```
 
@@ -1110,11 +1107,12 @@ class HalfQuadYawHardwareEnv(HalfQuadYawEnv):
       for the homing controller and the observation bounds.
     * ``homing``: a policy with SB3's ``predict`` used by ``reset`` (:class:`HomingServo`
       by default).
-    * ``dt``, ``reference``, ``episode_seconds``, ``render_mode``: as ``HalfQuadYaw-v0``.
+    * ``dt``, ``reference``, ``episode_seconds``, ``render_mode``: as ``HalfQuadYaw-v1``.
 
     ## Version History
 
-    * v0: initial release.
+    * v1 (0.2.0): first release, with ``HalfQuadYaw-v1``'s observation and reward (the
+      version numbers of the two stay paired).
     """
 
     def __init__(

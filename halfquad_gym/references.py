@@ -219,7 +219,6 @@ class BatchSchedule:
         self.phase = np.zeros(n)
         self._rows = np.arange(n)
         self._sine = False
-        self.max_abs = 0.0
         #: current level index and constant part of the reference of each row
         self.seg = np.zeros(n, dtype=np.int64)
         self.level = np.zeros(n)
@@ -255,8 +254,6 @@ class BatchSchedule:
         self.levels[idx, :k] = batch.levels
         self.amplitude[idx], self.frequency[idx], self.phase[idx] = batch.amplitude, batch.frequency, batch.phase
         self._sine = bool(np.any(self.amplitude != 0.0))
-        #: a bound on |reference| over every row and time, rad (only grows)
-        self.max_abs = max(self.max_abs, float(np.max(np.abs(batch.levels)) + np.max(np.abs(batch.amplitude))))
 
     def segment(self, t: np.ndarray, dt: float) -> np.ndarray:
         """Level index of each row at its time ``t`` (times on the ``dt`` grid)."""

@@ -84,7 +84,7 @@ class Renderer:
             if self.window is None:
                 pg.display.init()
                 self.window = pg.display.set_mode((SIZE, SIZE))
-                pg.display.set_caption("HalfQuadYaw-v0")
+                pg.display.set_caption("HalfQuadYaw-v1")
                 self.clock = pg.time.Clock()
             self.window.blit(s, (0, 0))
             pg.event.pump()

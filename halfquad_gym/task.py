@@ -27,6 +27,7 @@ __all__ = [
     "INTEGRAL_BOUND",
     "REWARD_WEIGHTS",
     "PRECISION_SCALE",
+    "PRECISION_BAND",
     "observation_space",
     "reward",
     "real_actions",
@@ -37,16 +38,23 @@ __all__ = [
     "ConfigView",
 ]
 
-#: Names of the observation entries, in order.
-OBS_NAMES = ("error", "gyro_rate", "reference", "prev_action", "error_integral")
+#: Names of the observation entries, in order.  No entry is an absolute angle, so the
+#: task looks the same from every yaw (the axis has no end stop): ``reference_step`` is
+#: the setpoint's change over the last period (0 but at a new setpoint), which is what an
+#: observer needs to follow the setpoint in its own frame.  ``HalfQuadYaw-v1`` had the
+#: absolute reference there.
+OBS_NAMES = ("error", "gyro_rate", "reference_step", "prev_action", "error_integral")
 #: Index of each observation entry by name.
 OBS = {name: i for i, name in enumerate(OBS_NAMES)}
 #: Bounds of the observation entries that are not set by the sensors themselves.
 ANGLE_BOUND = 4.0 * math.pi  # rad
 INTEGRAL_BOUND = 0.5  # rad s
 #: Weights of the reward terms (see :func:`reward`).
-REWARD_WEIGHTS = {"effort": 0.01, "saturation": 0.1, "precision": 0.25}
+REWARD_WEIGHTS = {"effort": 0.05, "saturation": 0.1, "precision": 0.25}
 PRECISION_SCALE = math.radians(2.0)  # rad; the lab's e_ss spec
+#: Within this error the precision bonus is full: nothing is paid for the last fraction
+#: of a degree, which the plant reaches only by creeping through its static friction.
+PRECISION_BAND = math.radians(0.5)  # rad
 _W_EFFORT, _W_SATURATION, _W_PRECISION = (REWARD_WEIGHTS[k] for k in ("effort", "saturation", "precision"))
 #: gyro bound used where a plant's gyro has no finite range, rad/s
 _UNBOUNDED_GYRO = 100.0
@@ -54,6 +62,9 @@ _UNBOUNDED_GYRO = 100.0
 
 def observation_space(params: AeroParams) -> spaces.Box:
     """The observation space for plants with the sensors of ``params``.
+
+    Entries 0 and 2 (angles) are bounded by :data:`ANGLE_BOUND`, entry 3 by 1 and entry
+    4 by :data:`INTEGRAL_BOUND`.
 
     Parameters
     ----------
@@ -104,7 +115,12 @@ def real_actions(action: Any) -> np.ndarray:
 def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None) -> Any:
     """Per-step reward; floats or arrays.
 
-    ``-min(|e|, pi)/pi - 0.01 a^2 - 0.1 [saturated] + 0.25 exp(-(e / 2 deg)^2)``
+    ``-min(|e|, pi)/pi - 0.05 |a| - 0.1 [saturated] + 0.25 exp(-(max(|e| - 0.5 deg, 0) / 2 deg)^2)``
+
+    The effort term is linear, so holding the few volts that creep the yaw through its
+    static friction costs as much as a degree of error earns, and the precision bonus is
+    flat within half a degree: a policy gains nothing by creeping on after it stops,
+    which would move its peak to the end of the record (``HalfQuadYaw-v1`` paid for it).
 
     Parameters
     ----------
@@ -122,19 +138,19 @@ def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None) -
     Returns
     -------
     float or ndarray
-        In ``[-1.11, 0.25]``.
+        In ``[-1.15, 0.25]``.
     """
     xp = xp or backend_of(error)
     ae = xp.minimum(xp.abs(error), math.pi)
-    x = ae / PRECISION_SCALE
+    x = xp.maximum(ae - PRECISION_BAND, 0.0) / PRECISION_SCALE
     # exp(-x^2) < 1e-26 beyond x^2 = 60, where it no longer changes the sum (the first
     # term is then below -0.08); the cut keeps exp off arguments that underflow
     bonus = xp.exp(-xp.minimum(x * x, 60.0))
-    return -ae / math.pi - _W_EFFORT * action * action - _W_SATURATION * saturated + _W_PRECISION * bonus
+    return -ae / math.pi - _W_EFFORT * xp.abs(action) - _W_SATURATION * saturated + _W_PRECISION * bonus
 
 
 class EnvKwargs(TypedDict, total=False):
-    """The keyword arguments of ``HalfQuadYaw-v0`` that the single and the vector
+    """The keyword arguments of ``HalfQuadYaw-v1`` that the single and the vector
     environment share (see :class:`~halfquad_gym.env.HalfQuadYawEnv`); defaults in
     :data:`ENV_DEFAULTS`."""
 
@@ -182,7 +198,7 @@ class EnvConfig:
 
     @classmethod
     def make(cls, render_modes: Sequence[str] = ("human", "rgb_array"), **kwargs: Unpack[EnvKwargs]) -> EnvConfig:
-        """Validate the keyword arguments of ``HalfQuadYaw-v0``; errors name the argument and what is allowed.
+        """Validate the keyword arguments of ``HalfQuadYaw-v1``; errors name the argument and what is allowed.
 
         Parameters
         ----------

@@ -4,7 +4,7 @@ A thin layer over the same physics core as the single environment
 (:func:`halfquad_gym.dynamics.step` in its array form), the same sensors, references
 and reward.  Made by::
 
-    gym.make_vec("HalfQuadYaw-v0", num_envs=N, vectorization_mode="vector_entry_point", **kwargs)
+    gym.make_vec("HalfQuadYaw-v1", num_envs=N, vectorization_mode="vector_entry_point", **kwargs)
 
 with the single environment's keyword arguments.
 """
@@ -116,6 +116,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         self._k = np.zeros(n, dtype=np.int64)
         self._t: np.ndarray = np.zeros(n)
         self._r: np.ndarray = np.zeros(n)
+        self._dr: np.ndarray = np.zeros(n)  # the setpoint's change over the last period
         self._prev_action: np.ndarray = np.zeros(n)
         self._integral: np.ndarray = np.zeros(n)
         self._voltage: np.ndarray = np.zeros(n)
@@ -171,6 +172,8 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         self._t = self._k * self.dt
         self._refs.restart(idx, self._t, self.dt)
         self._r = self._refs.current(self._t)
+        self._dr = self._dr.copy()
+        self._dr[idx] = 0.0
 
     def _draw_schedules(self, idx: np.ndarray, refs: Any, rng: np.random.Generator) -> ScheduleBatch:
         """The reference schedules of sub-envs ``idx`` for this reset."""
@@ -190,10 +193,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         obs = np.empty((self.num_envs, 5), dtype=np.float32)
         _bound(self._r - enc, ANGLE_BOUND, obs[:, 0])
         obs[:, 1] = gyr
-        if self._refs.max_abs <= ANGLE_BOUND:
-            obs[:, 2] = self._r
-        else:
-            _bound(self._r, ANGLE_BOUND, obs[:, 2])
+        _bound(self._dr, ANGLE_BOUND, obs[:, 2])
         obs[:, 3] = self._prev_action
         obs[:, 4] = self._integral
         return obs
@@ -262,7 +262,8 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         changed = self._refs.tick(t, self.dt)
         if changed.any():
             self._integral[changed] = 0.0
-        self._r = self._refs.current(t)
+        r_prev, self._r = self._r, self._refs.current(t)
+        self._dr = self._r - r_prev
         enc, _ = self.plant.measure()
         self._integral = _bound(self._integral + (self._r - enc) * self.dt, INTEGRAL_BOUND)
         self._prev_action = a

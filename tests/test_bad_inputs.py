@@ -31,8 +31,9 @@ def test_vector_initial_yaw_of_the_wrong_length():
     env = HalfQuadYawVectorEnv(3)
     with pytest.raises(ValueError, match=r"must be one angle or 3 \(one per sub-env\), rad; got shape \(2,\)"):
         env.reset(seed=0, options={"initial_yaw": np.zeros(2)})
-    obs, _ = env.reset(seed=0, options={"initial_yaw": 0.25})  # one angle for all still works
-    assert np.allclose(obs[:, 0] + 0.25, obs[:, 2], atol=1e-3)
+    obs, info = env.reset(seed=0, options={"initial_yaw": 0.25})  # one angle for all still works
+    assert np.array_equal(info["yaw"], np.full(3, 0.25))
+    assert np.allclose(obs[:, 0] + 0.25, info["reference"], atol=1e-3)
 
 
 def test_vector_env_accepts_what_the_single_env_accepts():

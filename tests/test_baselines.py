@@ -133,10 +133,15 @@ def test_kalman_rate_estimate_beats_the_raw_gyro_on_lab():
 
 def test_kalman_lqi_is_stateful_per_env():
     policy = make_baseline("kalman-lqi")
-    obs = np.array([[0.1, 0.01, 0.5, 0.0, 0.0], [0.2, -0.01, 0.0, 0.0, 0.0]], np.float32)
+    obs = np.array([[0.1, 0.01, 0.0, 0.0, 0.0], [0.2, -0.01, 0.0, 0.0, 0.0]], np.float32)
     a, st = policy.predict(obs)
     assert st.shape == (2, 5)
-    assert st[0, 0] == pytest.approx(0.4, abs=1e-6) and st[0, 2] == pytest.approx(0.01, abs=1e-6)
+    # the first setpoint is the frame's 0: the yaw estimate is -error, the bias the gyro reading
+    assert st[:, 0] == pytest.approx([-0.1, -0.2], abs=1e-6) and st[:, 2] == pytest.approx([0.01, -0.01], abs=1e-6)
+    # a setpoint step of 0.5 rad in row 0 (its error grows by as much) does not move its yaw estimate
+    nxt = np.array([[0.6, 0.01, 0.5, 0.0, 0.0], [0.2, -0.01, 0.0, 0.0, 0.0]], np.float32)
+    _, st2 = policy.predict(nxt, st, np.zeros(2, bool))
+    assert st2[:, 4] == pytest.approx([0.5, 0.0]) and st2[:, 0] == pytest.approx(st[:, 0], abs=1e-6)
     assert isinstance(policy, KalmanLQI)
 
 

@@ -14,8 +14,12 @@ def run(*args):
 
 
 def test_version():
+    """The CLI reports the version that pyproject.toml declares."""
+    import tomllib
+
+    declared = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
     out = run("--version")
-    assert out.returncode == 0 and "halfquad_gym 0.1.0" in out.stdout
+    assert out.returncode == 0 and out.stdout.strip() == f"halfquad_gym {declared}"
 
 
 def test_design_pd_prints_the_guide_gains(capsys):

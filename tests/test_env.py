@@ -20,7 +20,7 @@ PROFILES = ["ideal", "lab", "randomized"]
 
 @pytest.mark.parametrize("profile", PROFILES)
 def test_gymnasium_check_env_no_warnings(profile):
-    env = gym.make("HalfQuadYaw-v0", profile=profile, render_mode="rgb_array")
+    env = gym.make("HalfQuadYaw-v1", profile=profile, render_mode="rgb_array")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env.unwrapped)
@@ -38,7 +38,7 @@ def test_sb3_check_env_no_warnings(profile):
 @pytest.mark.parametrize("dt", [0.002, 0.01, 0.02, 0.05])
 @pytest.mark.parametrize("seconds", [5.0, 20.0, 60.0])
 def test_episode_length_is_episode_seconds_over_dt(dt, seconds):
-    env = gym.make("HalfQuadYaw-v0", profile="ideal", dt=dt, episode_seconds=seconds)
+    env = gym.make("HalfQuadYaw-v1", profile="ideal", dt=dt, episode_seconds=seconds)
     env.reset(seed=0)
     a = np.zeros(1, dtype=np.float32)
     n, truncated = 0, False
@@ -48,16 +48,16 @@ def test_episode_length_is_episode_seconds_over_dt(dt, seconds):
         assert not terminated and n <= round(seconds / dt)
     assert n == round(seconds / dt) and info["time"] == pytest.approx(seconds)
     # the user's explicit limit still wins
-    short = gym.make("HalfQuadYaw-v0", profile="ideal", dt=dt, episode_seconds=seconds, max_episode_steps=7)
+    short = gym.make("HalfQuadYaw-v1", profile="ideal", dt=dt, episode_seconds=seconds, max_episode_steps=7)
     short.reset(seed=0)
     assert [short.step(a)[3] for _ in range(7)][-1] is True
 
 
 def test_registration():
-    env = gym.make("HalfQuadYaw-v0")
+    env = gym.make("HalfQuadYaw-v1")
     assert env.spec.max_episode_steps is None
     assert isinstance(env.unwrapped, HalfQuadYawEnv) and env.unwrapped.profile == "lab"
-    env2 = gym.make("halfquad_gym:HalfQuadYaw-v0", profile="ideal", dt=0.01)
+    env2 = gym.make("halfquad_gym:HalfQuadYaw-v1", profile="ideal", dt=0.01)
     assert env2.unwrapped.dt == 0.01
 
 
@@ -65,7 +65,7 @@ def test_make_without_import_in_fresh_process():
     import subprocess
     import sys
 
-    code = "import gymnasium as gym; e = gym.make('halfquad_gym:HalfQuadYaw-v0'); print(e.reset(seed=0)[0].shape)"
+    code = "import gymnasium as gym; e = gym.make('halfquad_gym:HalfQuadYaw-v1'); print(e.reset(seed=0)[0].shape)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "(5,)"
 
@@ -132,7 +132,7 @@ def test_observation_is_what_the_hardware_measures():
     q = get_profile("lab").nominal.encoder_resolution
     assert info["yaw"] == 0.1
     assert obs[0] == pytest.approx(0.5 - round(0.1 / q) * q, abs=1e-6)
-    assert obs[2] == pytest.approx(0.5)
+    assert obs[2] == 0.0  # no setpoint change yet: the observation holds no absolute angle
     ideal = HalfQuadYawEnv(profile="ideal", reference=Step(final=0.5))
     obs, info = ideal.reset(seed=0)
     obs, *_ = ideal.step(np.array([0.5]))
@@ -146,8 +146,12 @@ def test_integral_resets_on_new_setpoint():
     for _ in range(49):
         obs, *_ = env.step(np.array([0.0]))
     assert obs[4] == pytest.approx(0.0)  # error is zero at -45 deg
+    assert obs[2] == 0.0
     obs, *_ = env.step(np.array([0.0]))  # t = 1.0 s: new setpoint, integral restarts
     assert obs[4] == pytest.approx(math.radians(90) * 0.02, rel=1e-5)
+    assert obs[2] == pytest.approx(math.radians(90))  # the step, seen once
+    obs, *_ = env.step(np.array([0.0]))
+    assert obs[2] == 0.0
 
 
 def test_truncation_and_no_termination():
@@ -260,23 +264,28 @@ def test_lab_test_chain_on_ideal_profile():
 
 @pytest.mark.parametrize("spread", [1e-3, 1.0], ids=["most-near-setpoint", "most-far"])
 def test_reward_is_the_documented_sum(spread):
-    from halfquad_gym.task import PRECISION_SCALE, reward
+    from halfquad_gym.task import PRECISION_BAND, PRECISION_SCALE, reward
 
     assert reward(0.0, 0.0, 0.0) == 0.25
-    assert reward(math.pi, 1.0, 1.0) == pytest.approx(-1.11, abs=1e-12)
+    assert reward(math.pi, 1.0, 1.0) == pytest.approx(-1.15, abs=1e-12)
+    # the bonus is full within half a degree: only the linear term still pays there
+    inside = math.radians(0.4)
+    assert reward(inside, 0.0, 0.0) == pytest.approx(0.25 - inside / math.pi, abs=1e-15)
+    assert PRECISION_BAND == pytest.approx(math.radians(0.5))
     rng = np.random.default_rng(0)
     n = 4000
     e = rng.normal(0, 1, n) * rng.choice([spread * 0.01, spread, 5.0 * spread], n)
     a = rng.uniform(-1, 1, n)
     sat = rng.random(n) < 0.3
     ae = np.minimum(np.abs(e), math.pi)
-    want = -ae / math.pi - 0.01 * a**2 - 0.1 * sat + 0.25 * np.exp(-((ae / PRECISION_SCALE) ** 2))
+    x = np.maximum(ae - PRECISION_BAND, 0.0) / PRECISION_SCALE
+    want = -ae / math.pi - 0.05 * np.abs(a) - 0.1 * sat + 0.25 * np.exp(-(x**2))
     got = reward(e, a, sat)
     assert np.max(np.abs(got - want)) < 1e-15
     # the batched form is the float form, to a few ulp (numpy's SIMD exp may differ from libm's)
     floats = [reward(float(x), float(y), float(z)) for x, y, z in zip(e, a, sat, strict=True)]
     np.testing.assert_allclose(got, floats, rtol=4e-16 * 8, atol=1e-16)
-    assert got.min() >= -1.11 and got.max() <= 0.25
+    assert got.min() >= -1.15 and got.max() <= 0.25
 
 
 @pytest.mark.parametrize("bad", ["0.5", True, np.bool_(False), None, {"u": 0.5}, 0.5 + 0j, np.array(["0.5"]),
@@ -302,3 +311,9 @@ def test_real_numbers_in_any_form_are_actions(good):
 def test_step_before_reset_says_to_reset():
     with pytest.raises(RuntimeError, match=r"before reset\(\); call reset\(\) first"):
         HalfQuadYawEnv().step(np.array([0.0]))
+
+
+def test_v0_is_gone_and_gym_make_names_v1():
+    """v0 observed the absolute reference; asking for it says which version replaced it."""
+    with pytest.warns(DeprecationWarning, match="v1"), pytest.raises(gym.error.DeprecatedEnv, match="HalfQuadYaw-v1"):
+        gym.make("HalfQuadYaw-v0")

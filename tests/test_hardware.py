@@ -206,7 +206,7 @@ def test_virtual_clock_run_matches_eval_on_the_same_plant(tmp_path):
 def test_hardware_env_passes_check_env():
     from gymnasium.utils.env_checker import check_env
 
-    env = gym.make("HalfQuadYawHardware-v0", card=card(), reference="lab_square", episode_seconds=2.0)
+    env = gym.make("HalfQuadYawHardware-v1", card=card(), reference="lab_square", episode_seconds=2.0)
     try:
         check_env(env.unwrapped, skip_render_check=True)
     finally:
@@ -215,7 +215,7 @@ def test_hardware_env_passes_check_env():
 
 def test_hardware_env_info_and_reset_homes_to_the_initial_yaw():
     c = card()
-    env = gym.make("HalfQuadYawHardware-v0", card=c, reference="lab_square", episode_seconds=1.0)
+    env = gym.make("HalfQuadYawHardware-v1", card=c, reference="lab_square", episode_seconds=1.0)
     obs, info = env.reset(seed=0)
     assert abs(info["yaw"] - math.radians(-45)) <= math.radians(2.0)  # homed from 0 deg, at rest
     assert abs(info["yaw_rate"]) < math.radians(2.0) and info["yaw"] == info["measured_yaw"]
@@ -241,7 +241,7 @@ def test_homing_that_cannot_settle_raises_and_leaves_zero_volts():
 # -- exit paths ----------------------------------------------------------------------
 def test_exception_in_the_policy_leaves_the_outputs_safe():
     c = card()
-    env = gym.make("HalfQuadYawHardware-v0", card=c, reference="lab_square")
+    env = gym.make("HalfQuadYawHardware-v1", card=c, reference="lab_square")
     with pytest.raises(RuntimeError, match="policy failure"):
         try:
             run_episode(Raising(100), env)
@@ -300,7 +300,7 @@ def test_uncaught_exception_without_close_is_made_safe_at_exit(tmp_path):
     code = f"""
 import gymnasium as gym, numpy as np, halfquad_gym
 from halfquad_gym.hardware import SimulatedHIL
-env = gym.make("HalfQuadYawHardware-v0", card=SimulatedHIL(realtime=False, record_path={str(log)!r}))
+env = gym.make("HalfQuadYawHardware-v1", card=SimulatedHIL(realtime=False, record_path={str(log)!r}))
 env.reset(seed=0)
 env.step(np.ones(1, dtype=np.float32))
 raise RuntimeError("user code failed mid-episode")
@@ -491,7 +491,7 @@ def test_card_flags_need_hardware(flag, capsys):
 def test_the_benchmark_protocol_runs_on_the_hardware_env():
     """``run_protocol(policy, env=...)``: the seven tests one by one on the device, each homed to its start."""
     c = card()
-    env = gym.make("HalfQuadYawHardware-v0", card=c)
+    env = gym.make("HalfQuadYawHardware-v1", card=c)
     try:
         score = run_protocol(make_baseline("lqi", 0.02), env=env, name="lqi")
     finally:

@@ -93,7 +93,7 @@ def test_the_walker_sees_relative_and_local_imports(tmp_path):
 def test_core_import_is_light():
     """``import halfquad_gym`` and ``gym.make`` load neither python-control, scipy nor the upper layers."""
     code = (
-        "import sys, gymnasium as gym, halfquad_gym; gym.make('HalfQuadYaw-v0').reset(seed=0); "
+        "import sys, gymnasium as gym, halfquad_gym; gym.make('HalfQuadYaw-v1').reset(seed=0); "
         "print(' '.join(m for m in ('control', 'scipy', 'baselines', 'agents', 'torch', 'matplotlib') "
         "if m in sys.modules))"
     )

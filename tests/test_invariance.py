@@ -1,7 +1,8 @@
 """Invariance to a global yaw offset: the yaw axis has no end stop, so a step from 500 deg to
-545 deg is the task of one from 0 to 45 deg, and every baseline must answer it the same way."""
+545 deg is the task of one from 0 to 45 deg, and every policy must answer it the same way."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from halfquad_gym.env import HalfQuadYawEnv
 from halfquad_gym.references import Step
 
 DEG = math.pi / 180
+PRETRAINED = Path(__file__).resolve().parents[1] / "agents" / "pretrained" / "best_model.zip"
 
 
 def response(policy, start_deg, size_deg=45.0):
@@ -21,11 +23,21 @@ def response(policy, start_deg, size_deg=45.0):
     return card.series["yaw"][0] - start_deg * DEG, card.series["voltage"][0]
 
 
-@pytest.mark.parametrize("name", sorted(BASELINES))
+def policy_named(name):
+    if name == "pretrained":
+        from agents.agent import load_agent
+
+        return load_agent(PRETRAINED)
+    return make_baseline(name)
+
+
+@pytest.mark.parametrize("name", [*sorted(BASELINES), "pretrained"])
 @pytest.mark.parametrize("offset", [90.0, -180.0, 500.0])
-def test_baselines_answer_a_shifted_step_the_same_way(name, offset):
-    y0, u0 = response(make_baseline(name), 0.0)
-    y1, u1 = response(make_baseline(name), offset)
+def test_policies_answer_a_shifted_step_the_same_way(name, offset):
+    """The observation holds no absolute angle, so every policy, the shipped agent included,
+    gives the same true-yaw response to the same step from any yaw."""
+    y0, u0 = response(policy_named(name), 0.0)
+    y1, u1 = response(policy_named(name), offset)
     assert np.max(np.abs(y1 - y0)) < 1e-6  # rad
     assert np.max(np.abs(u1 - u0)) < 1e-6 * 24
     assert y0[-1] > 40 * DEG  # it did step

@@ -171,7 +171,7 @@ def test_profile_file_round_trip(tmp_path):
     assert data["fields"]["Jy"]["unit"] == "kg m^2" and data["fields"]["gyro_range"]["value"] == "inf"
     prof = get_profile(str(path))
     assert prof.name == "my_aero.json" and prof.nominal == p and not prof.randomized
-    env = gym.make("HalfQuadYaw-v0", profile=str(path))
+    env = gym.make("HalfQuadYaw-v1", profile=str(path))
     assert env.unwrapped.plant_params == p
     env.close()
 

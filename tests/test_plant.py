@@ -111,9 +111,9 @@ def test_protocol_through_a_single_env_agrees_with_the_batched_pass(name):
 
 
 def test_protocol_through_a_wrapped_env_needs_twenty_second_episodes():
-    short = gym.make("HalfQuadYaw-v0", profile="ideal", dt=0.01, max_episode_steps=1000)  # 10 s
+    short = gym.make("HalfQuadYaw-v1", profile="ideal", dt=0.01, max_episode_steps=1000)  # 10 s
     with pytest.raises(ValueError, match=r"ended after 10 s; the protocol needs 20 s"):
         run_protocol(make_baseline("pd", 0.01), env=short)
-    ok = gym.make("HalfQuadYaw-v0", profile="ideal", dt=0.01)  # 20 s at any dt
+    ok = gym.make("HalfQuadYaw-v1", profile="ideal", dt=0.01)  # 20 s at any dt
     card = run_protocol(make_baseline("pd", 0.01), env=ok, steps_deg=(45.0,))
     assert len(card.records) == 3 and card.dt == 0.01 and math.isfinite(card.records[0]["iae"])

@@ -145,7 +145,6 @@ def test_batch_schedule_tracking_equals_stateless_lookup():
         assert np.array_equal(bs.seg, seg)
         assert np.array_equal(bs.current(t), bs.value(t, seg))
     assert switches > 40 * 10
-    assert bs.max_abs >= np.max(np.abs(bs.levels))
 
 
 def test_schedule_batch_refuses_malformed_rows():

@@ -28,7 +28,7 @@ def test_training_smoke_through_the_cli(tmp_path, algo):
         args += ["--set", "n_steps=64", "--set", "batch_size=64"]
     assert cli(args) == 0
     run = only_run(tmp_path)
-    assert run.name.startswith(f"HalfQuadYaw-v0__{algo}__0__")
+    assert run.name.startswith(f"HalfQuadYaw-v1__{algo}__0__")
     for f in RUN_FILES:
         assert (run / f).exists(), f
     assert any((run / "tb").rglob("events.out.tfevents.*"))
@@ -48,11 +48,22 @@ def test_config_round_trip(tmp_path):
     assert TrainConfig.load(tmp_path / "c.yaml") == cfg
 
 
+@pytest.mark.parametrize("version", [1, 2])
+def test_runs_trained_on_v0_are_refused_with_the_reason(tmp_path, version):
+    """Configs before version 3 trained on HalfQuadYaw-v0, whose observation held the absolute reference."""
+    import yaml
+
+    data = {"algo": "sac", "timesteps": 1000, "version": version}
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(data))
+    with pytest.raises(ValueError, match=r"trained on HalfQuadYaw-v0.*HalfQuadYaw-v1.*retrain"):
+        TrainConfig.load(tmp_path / "config.yaml")
+
+
 def test_hyperparams_overrides_and_plain_values(tmp_path):
     hp = load_hyperparams("sac", overrides=["learning_rate=3e-4", "policy_kwargs={net_arch: [32, 32]}"])
     assert hp["learning_rate"] == 3e-4 and hp["policy_kwargs"] == {"net_arch": [32, 32]}
     bad = tmp_path / "bad.yml"
-    bad.write_text("HalfQuadYaw-v0:\n  policy_kwargs: 'dict(net_arch=[8])'\n")
+    bad.write_text("HalfQuadYaw-v1:\n  policy_kwargs: 'dict(net_arch=[8])'\n")
     with pytest.raises(ValueError, match="looks like code"):
         load_hyperparams("sac", bad)
     with pytest.raises(ValueError, match="key=value"):
@@ -161,12 +172,12 @@ def test_hyperparameter_files_train_through_rl_zoo3(tmp_path):
     pytest.importorskip("rl_zoo3", reason="rl_zoo3 is in the dev extra")
     from stable_baselines3 import SAC
 
-    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", "HalfQuadYaw-v0", "--gym-packages",
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", "HalfQuadYaw-v1", "--gym-packages",
            "halfquad_gym", "--conf-file", str(ROOT / "agents" / "hyperparams" / "sac.yml"), "-n", "2000",
            "--eval-freq", "-1", "--log-folder", str(tmp_path), "--seed", "0"]  # fmt: skip
     out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
-    (model,) = tmp_path.glob("sac/HalfQuadYaw-v0_*/HalfQuadYaw-v0.zip")
+    (model,) = tmp_path.glob("sac/HalfQuadYaw-v1_*/HalfQuadYaw-v1.zip")
     sac = SAC.load(model)
     assert sac.num_timesteps >= 2000 and sac.policy.net_arch == [64, 64]
     assert "Using 4 environments" in out.stdout  # n_envs from our file

@@ -9,7 +9,7 @@ from halfquad_gym.vector import HalfQuadYawVectorEnv
 
 
 def make(n, **kw):
-    return gym.make_vec("HalfQuadYaw-v0", num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    return gym.make_vec("HalfQuadYaw-v1", num_envs=n, vectorization_mode="vector_entry_point", **kw)
 
 
 def test_make_vec_and_spaces():

@@ -1,5 +1,5 @@
-# PPO on HalfQuadYaw-v0, in rl-zoo3's layout (plain values only).
-HalfQuadYaw-v0:
+# PPO on HalfQuadYaw-v1, in rl-zoo3's layout (plain values only).
+HalfQuadYaw-v1:
   n_timesteps: 400000
   policy: MlpPolicy
   n_envs: 16

@@ -1,7 +1,7 @@
-# SAC on HalfQuadYaw-v0, in rl-zoo3's layout (plain values only).
-# Use with: python -m rl_zoo3.train --algo sac --env HalfQuadYaw-v0 --gym-packages halfquad_gym \
+# SAC on HalfQuadYaw-v1, in rl-zoo3's layout (plain values only).
+# Use with: python -m rl_zoo3.train --algo sac --env HalfQuadYaw-v1 --gym-packages halfquad_gym \
 #           --conf-file agents/hyperparams/sac.yml
-HalfQuadYaw-v0:
+HalfQuadYaw-v1:
   n_timesteps: 200000
   policy: MlpPolicy
   n_envs: 4

@@ -1,6 +1,6 @@
-# TD3 on HalfQuadYaw-v0, in rl-zoo3's layout (plain values only).
+# TD3 on HalfQuadYaw-v1, in rl-zoo3's layout (plain values only).
 # Meets every spec on lab at 140 000 steps (253 s on 2 cores) with seed 0.
-HalfQuadYaw-v0:
+HalfQuadYaw-v1:
   n_timesteps: 200000
   policy: MlpPolicy
   n_envs: 4

@@ -1,15 +1,17 @@
 algo: sac
 timesteps: 200000
-seed: 0
+seed: 4
 profile: lab
 n_envs: 4
 dt: 0.02
 reference: random_steps
 device: cpu
-eval_freq: 2500
-checkpoint_freq: 10000
+eval_freq: 5000
+checkpoint_freq: 0
+threads: 1
+wall_s: 187.37715816497803
 out: runs
-run_dir: ''
+run_dir: ""
 hyperparams:
   n_timesteps: 200000
   policy: MlpPolicy
@@ -27,4 +29,5 @@ hyperparams:
     net_arch:
     - 64
     - 64
-version: 1
+env_id: HalfQuadYaw-v1
+version: 3
