@@ -8,7 +8,8 @@ with ``--address`` (``ray start --head`` on one machine, ``ray start --address=H
 on the others), so the same command scales out.  An interrupted sweep resumes where it
 stopped (``Tuner.restore``) when run again with the same ``--out``.
 
-At the end it writes, in ``--out``: ``trials.md`` (one row per trial), the seed
+At the end it writes, in ``--out``: ``trials.md`` (one row per trial: its best
+evaluation, the one its ``best_model.zip`` holds, and its last), the seed
 aggregate of :mod:`agents.report` (``report.md``, ``report.json``, ``report.png``) and
 ``best_hyperparams.yml``, the best trial's hyperparameters in rl-zoo3's layout, which
 ``python train.py --hyperparams`` accepts.
@@ -212,22 +213,32 @@ def run(args: argparse.Namespace) -> int:
     return _write(out, results)
 
 
+def _best_report(result: Any) -> dict[str, Any] | None:
+    """The trial's best evaluation (by the sweep's metric), from its reported history."""
+    hist = result.metrics_dataframe
+    if hist is None or METRIC not in hist or hist[METRIC].isna().all():
+        return None
+    return dict(hist.loc[hist[METRIC].idxmax()])
+
+
 def _write(out: Path, results: Any) -> int:
     """The per-trial table, the seed aggregate and the best configuration."""
     from . import report
 
     rows, dirs, best, best_score = [], [], None, -math.inf
     for r in results:
-        m = r.metrics or {}
+        m = r.metrics or {}  # the last evaluation
+        top = _best_report(r) or m  # the best one: the trial's best_model.zip
         cfg = r.config
-        row = {"algo": cfg["algo"], "seed": cfg["seed"], **cfg["hyperparams"], "passed": m.get("passed"),
-               "tests": m.get("tests"), "mean_iae": m.get("mean_iae"), "timesteps": m.get("timesteps"),
+        row = {"algo": cfg["algo"], "seed": cfg["seed"], **cfg["hyperparams"], "best passed": top.get("passed"),
+               "tests": m.get("tests"), "best mean_iae": top.get("mean_iae"), "best at steps": top.get("timesteps"),
+               "last passed": m.get("passed"), "steps": m.get("timesteps"),
                "error": type(r.error).__name__ if r.error else "", "run_dir": m.get("run_dir", "")}  # fmt: skip
         rows.append(row)
         if m.get("run_dir") and not r.error and Path(m["run_dir"], "best_model.zip").exists():
             dirs.append(m["run_dir"])
-        if m.get(METRIC) is not None and m[METRIC] > best_score:
-            best_score, best = m[METRIC], cfg
+        if top.get(METRIC) is not None and top[METRIC] > best_score:
+            best_score, best = top[METRIC], cfg
     keys = list(dict.fromkeys(k for row in rows for k in row))
     lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     lines += ["| " + " | ".join("" if row.get(k) is None else f"{row[k]}" for k in keys) + " |" for row in rows]

@@ -52,9 +52,18 @@ def test_two_trial_sweep_on_local_ray(tmp_path, capsys):
     agg = json.loads((out / "report.json").read_text())["aggregate"]
     assert [(a["algo"], a["seeds"]) for a in agg] == [("sac", [0, 1])]
     runs = json.loads((out / "report.json").read_text())["runs"]
+    head = [c.strip() for c in trials[0].strip("|").split("|")]
+    rows = {int(row.split("|")[2]): dict(zip(head, (c.strip() for c in row.strip("|").split("|")), strict=True))
+            for row in trials[2:]}  # fmt: skip
     for r in runs:  # each trial is a full run directory, with the evaluations Tune saw
         evals = json.loads((__import__("pathlib").Path(r["run_dir"]) / "evaluations.json").read_text())
         assert [e["timesteps"] for e in evals] == [256, 512]
+        # trials.md: the best evaluation (what best_model.zip holds, as train ranks them) and the last
+        best = max(evals, key=lambda e: (e["passed"], -e["mean_iae"]))
+        row = rows[r["seed"]]
+        assert int(row["best passed"]) == best["passed"] and int(row["best at steps"]) == best["timesteps"]
+        assert float(row["best mean_iae"]) == pytest.approx(best["mean_iae"], rel=1e-12)
+        assert int(row["last passed"]) == evals[-1]["passed"] and int(row["steps"]) == 512
     hp = load_hyperparams("sac", out / "best_hyperparams.yml")  # what train.py --hyperparams reads
     assert hp == load_hyperparams("sac")  # no --search: the file's own values
     capsys.readouterr()

@@ -2,7 +2,7 @@
 # Use with: python -m rl_zoo3.train --algo sac --env HalfQuadYaw-v1 --gym-packages halfquad_gym \
 #           --conf-file agents/hyperparams/sac.yml
 HalfQuadYaw-v1:
-  n_timesteps: 200000
+  n_timesteps: 300000
   policy: MlpPolicy
   n_envs: 4
   learning_rate: 0.001

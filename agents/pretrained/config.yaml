@@ -1,4 +1,4 @@
-algo: sac
+algo: td3
 timesteps: 200000
 seed: 4
 profile: lab
@@ -9,7 +9,7 @@ device: cpu
 eval_freq: 5000
 checkpoint_freq: 0
 threads: 1
-wall_s: 187.37715816497803
+wall_s: 280.76167011260986
 out: runs
 run_dir: ""
 hyperparams:
@@ -24,10 +24,11 @@ hyperparams:
   gamma: 0.98
   train_freq: 4
   gradient_steps: 2
-  ent_coef: auto
+  noise_type: normal
+  noise_std: 0.1
   policy_kwargs:
     net_arch:
-    - 64
-    - 64
+    - 256
+    - 256
 env_id: HalfQuadYaw-v1
 version: 3
