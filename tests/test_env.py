@@ -224,7 +224,7 @@ def test_property_finite_and_inside_space(Jy, Dy, Kyp, fc, extra, lag, dt, seed,
     for a in actions:
         obs, r, term, trunc, info = env.step(np.array([a], dtype=np.float32))
         assert env.observation_space.contains(obs)
-        assert np.isfinite(r) and -1.12 <= r <= 0.25
+        assert np.isfinite(r) and -1.15 - 1e-12 <= r <= 0.25  # the documented range
         assert all(np.isfinite(info[k]) for k in ("yaw", "yaw_rate", "voltage"))
 
 

@@ -1,4 +1,5 @@
 # PPO on HalfQuadYaw-v1, in rl-zoo3's layout (plain values only).
+# Seeds 0 to 4 each give a best model that meets every spec on lab (halfquad sweep, README).
 HalfQuadYaw-v1:
   n_timesteps: 400000
   policy: MlpPolicy

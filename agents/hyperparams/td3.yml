@@ -1,5 +1,5 @@
 # TD3 on HalfQuadYaw-v1, in rl-zoo3's layout (plain values only).
-# Meets every spec on lab at 140 000 steps (253 s on 2 cores) with seed 0.
+# Seeds 0 to 4 each give a best model that meets every spec on lab (halfquad sweep, README).
 HalfQuadYaw-v1:
   n_timesteps: 200000
   policy: MlpPolicy
