@@ -278,6 +278,11 @@ class BatchSchedule:
         """Find the current level of rows ``idx`` at their times ``t`` (after :meth:`set`)."""
         self._track(idx, self.segment(t, dt)[idx], dt)
 
+    @property
+    def moving(self) -> bool:
+        """Whether some row's reference moves between level changes (a sine)."""
+        return self._sine
+
     def tick(self, t: np.ndarray, dt: float) -> np.ndarray:
         """Move every row to time ``t``, one grid step on; levels last longer than ``dt``.
 

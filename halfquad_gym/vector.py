@@ -116,7 +116,8 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         self._k = np.zeros(n, dtype=np.int64)
         self._t: np.ndarray = np.zeros(n)
         self._r: np.ndarray = np.zeros(n)
-        self._dr: np.ndarray = np.zeros(n)  # the setpoint's change over the last period
+        self._dr: np.ndarray = np.zeros(n)  # the setpoint's change over the last period, bounded
+        self._no_step = np.zeros(n)  # _dr where no setpoint moved (never written in place)
         self._prev_action: np.ndarray = np.zeros(n)
         self._integral: np.ndarray = np.zeros(n)
         self._voltage: np.ndarray = np.zeros(n)
@@ -193,7 +194,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         obs = np.empty((self.num_envs, 5), dtype=np.float32)
         _bound(self._r - enc, ANGLE_BOUND, obs[:, 0])
         obs[:, 1] = gyr
-        _bound(self._dr, ANGLE_BOUND, obs[:, 2])
+        obs[:, 2] = self._dr
         obs[:, 3] = self._prev_action
         obs[:, 4] = self._integral
         return obs
@@ -260,10 +261,19 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         self._k += 1
         self._t = t = self._k * self.dt
         changed = self._refs.tick(t, self.dt)
-        if changed.any():
+        new_level = bool(changed.any())
+        if new_level:
             self._integral[changed] = 0.0
         r_prev, self._r = self._r, self._refs.current(t)
-        self._dr = self._r - r_prev
+        # the setpoint moved only where a level changed, or everywhere on a moving reference
+        if self._refs.moving:
+            self._dr = _bound(self._r - r_prev, ANGLE_BOUND)
+        elif new_level:
+            rows = np.flatnonzero(changed)
+            self._dr = self._no_step.copy()
+            self._dr[rows] = _bound(self._r[rows] - r_prev[rows], ANGLE_BOUND)
+        else:
+            self._dr = self._no_step
         enc, _ = self.plant.measure()
         self._integral = _bound(self._integral + (self._r - enc) * self.dt, INTEGRAL_BOUND)
         self._prev_action = a
