@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from halfquad_gym.task import OBS, OBS_NAMES
+from halfquad_gym.task import OBS, OBS_NAMES, setpoint_moved
 
 __all__ = ["as_batch", "to_action", "episode_mask", "stateful_inputs", "new_setpoint", "OBS"]
 
@@ -55,4 +55,4 @@ def stateful_inputs(
 
 def new_setpoint(obs: np.ndarray, start: np.ndarray) -> np.ndarray:
     """Rows whose setpoint is new this period: an episode start, or a reference step."""
-    return start | (np.abs(obs[:, OBS["reference_step"]]) > 1e-9)
+    return start | setpoint_moved(obs)

@@ -70,7 +70,7 @@ from .env import HalfQuadYawEnv
 from .fileio import atomic_write_text
 from .params import AeroParams, Profile, get_profile, validate_dt
 from .plant import SimulatedPlant
-from .task import INTEGRAL_BOUND, OBS, OBS_NAMES, EnvKwargs
+from .task import INTEGRAL_BOUND, OBS, OBS_NAMES, EnvKwargs, setpoint_moved
 
 __all__ = [
     "HardwareConfig",
@@ -273,7 +273,7 @@ class HomingServo:
         o = np.atleast_2d(np.asarray(obs, dtype=float))
         e, w = o[:, OBS["error"]], o[:, OBS["gyro_rate"]]
         st = np.zeros(o.shape[0]) if state is None else np.array(state, dtype=float).reshape(o.shape[0])
-        z = np.where(np.abs(o[:, OBS["reference_step"]]) > 0.0, 0.0, st)  # a new target restarts it
+        z = np.where(setpoint_moved(o), 0.0, st)  # a new target restarts it
         z_try = np.where(np.abs(e) <= self.band, z + e * self.dt, z)
         u = self.kp * e - self.kd * w + self.ki * z_try
         z = np.where(np.abs(u) > self.voltage_limit, z, z_try)

@@ -29,6 +29,7 @@ __all__ = [
     "PRECISION_SCALE",
     "PRECISION_BAND",
     "observation_space",
+    "setpoint_moved",
     "reward",
     "real_actions",
     "ACTION_FORMS",
@@ -41,7 +42,7 @@ __all__ = [
 #: Names of the observation entries, in order.  No entry is an absolute angle, so the
 #: task looks the same from every yaw (the axis has no end stop): ``reference_step`` is
 #: the setpoint's change over the last period (0 but at a new setpoint), which is what an
-#: observer needs to follow the setpoint in its own frame.  ``HalfQuadYaw-v1`` had the
+#: observer needs to follow the setpoint in its own frame.  ``HalfQuadYaw-v0`` had the
 #: absolute reference there.
 OBS_NAMES = ("error", "gyro_rate", "reference_step", "prev_action", "error_integral")
 #: Index of each observation entry by name.
@@ -79,6 +80,12 @@ def observation_space(params: AeroParams) -> spaces.Box:
     g = float(params.gyro_range) if math.isfinite(params.gyro_range) else _UNBOUNDED_GYRO
     high = np.array([ANGLE_BOUND, g, ANGLE_BOUND, 1.0, INTEGRAL_BOUND], dtype=np.float32)
     return spaces.Box(-high, high, dtype=np.float32)
+
+
+def setpoint_moved(obs: np.ndarray) -> np.ndarray:
+    """Rows of an ``(n, 5)`` batch of observations whose setpoint moved this period
+    (a nonzero ``reference_step``): where a controller's integral restarts."""
+    return np.abs(obs[:, OBS["reference_step"]]) > 1e-9
 
 
 #: what an action may be, for error messages
@@ -120,7 +127,7 @@ def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None) -
     The effort term is linear, so holding the few volts that creep the yaw through its
     static friction costs as much as a degree of error earns, and the precision bonus is
     flat within half a degree: a policy gains nothing by creeping on after it stops,
-    which would move its peak to the end of the record (``HalfQuadYaw-v1`` paid for it).
+    which would move its peak to the end of the record (``HalfQuadYaw-v0`` paid for it).
 
     Parameters
     ----------

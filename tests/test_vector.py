@@ -46,6 +46,34 @@ def test_equivalent_to_single_env(profile):
     assert worst < 1e-6
 
 
+@pytest.mark.parametrize("reference", ["lab_square", "sine", "step"], ids=["level-changes", "moving", "one-step"])
+def test_reference_step_entry_equals_the_single_env(reference):
+    """Observation entry 2, the setpoint's change over the last period, in the vector env's
+    three cases (no level changed, some did, a moving reference) and across autoresets."""
+    from halfquad_gym.references import LabSquare, Sine, Step
+
+    refs = {"lab_square": LabSquare(half_period=0.3), "sine": Sine(frequency=0.7), "step": Step(final=0.5, time=0.4)}
+    ref = refs[reference]
+    v = make(1, profile="ideal", reference=ref, episode_seconds=1.0)  # 50 steps, then an autoreset
+    e = HalfQuadYawEnv(profile="ideal", reference=ref, episode_seconds=1.0)
+    obs, _ = v.reset(seed=0)
+    o1, _ = e.reset(seed=0)
+    seen = [o1[2]]
+    assert obs[0, 2] == o1[2] == 0.0
+    done = False
+    for _ in range(120):
+        obs, *_, trunc, _ = v.step(np.zeros((1, 1)))
+        if done:  # the vector env's reset step
+            o1, _ = e.reset(seed=0)
+            done = False
+        else:
+            o1, _, _, t1, _ = e.step(np.zeros(1))
+            done = t1
+        assert obs[0, 2] == pytest.approx(o1[2], rel=1e-6, abs=1e-7)
+        seen.append(o1[2])
+    assert np.count_nonzero(seen) >= (3 if reference == "lab_square" else 1)
+
+
 def test_next_step_autoreset():
     v = make(2, profile="ideal", episode_seconds=0.1)  # 5 steps
     v.reset(seed=0)
