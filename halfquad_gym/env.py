@@ -153,8 +153,11 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
       precision bonus full within 0.5 deg, so creeping after a stop no longer pays.  The
       episode length follows ``episode_seconds / dt`` (v0 was also capped at 1000 steps
       by the registration).
-    * v0 (0.1.0): initial release; removed in 0.2.0 (``gym.make`` names v1 instead).
-      Agents trained on it read the old observation and must be retrained.
+    * v0 (0.1.0): initial release, with the absolute reference as entry 2 and the
+      old reward.  Since 0.2.0 the name ``HalfQuadYaw-v0`` makes the v1 task (it is the
+      project's original public name; Gymnasium warns that v1 is newer).  Agents trained
+      on 0.1.0 read the old observation: loading or resuming such a run is refused, and
+      they must be retrained.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}

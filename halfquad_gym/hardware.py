@@ -1112,7 +1112,8 @@ class HalfQuadYawHardwareEnv(HalfQuadYawEnv):
     ## Version History
 
     * v1 (0.2.0): first release, with ``HalfQuadYaw-v1``'s observation and reward (the
-      version numbers of the two stay paired).
+      version numbers of the two stay paired); ``HalfQuadYawHardware-v0``, the name the
+      design uses, makes the same environment.
     """
 
     def __init__(

@@ -313,7 +313,16 @@ def test_step_before_reset_says_to_reset():
         HalfQuadYawEnv().step(np.array([0.0]))
 
 
-def test_v0_is_gone_and_gym_make_names_v1():
-    """v0 observed the absolute reference; asking for it says which version replaced it."""
-    with pytest.warns(DeprecationWarning, match="v1"), pytest.raises(gym.error.DeprecatedEnv, match="HalfQuadYaw-v1"):
-        gym.make("HalfQuadYaw-v0")
+def test_v0_names_the_current_task_and_gym_make_points_to_v1():
+    """The public name HalfQuadYaw-v0 still makes the env, now v1's task, and says v1 is newer."""
+    with pytest.warns(DeprecationWarning, match="upgrading to version `v1`"):
+        old = gym.make("HalfQuadYaw-v0", profile="ideal")
+    new = gym.make("HalfQuadYaw-v1", profile="ideal")
+    assert old.observation_space == new.observation_space and old.action_space == new.action_space
+    a, b = old.reset(seed=3)[0], new.reset(seed=3)[0]
+    for _ in range(20):
+        assert np.array_equal(a, b)
+        a, ra, *_ = old.step(np.array([0.3]))
+        b, rb, *_ = new.step(np.array([0.3]))
+        assert ra == rb
+    assert gym.spec("HalfQuadYawHardware-v0").entry_point == gym.spec("HalfQuadYawHardware-v1").entry_point
