@@ -164,7 +164,7 @@ class Arrays:
     def on_rows(mask: np.ndarray, fn: Callable[..., Any], P: Any, args: Sequence[Any], base: Any) -> np.ndarray:
         """``fn`` on the rows of ``mask`` (coefficients ``P.take(rows)``), ``base`` elsewhere."""
         out = np.array(np.broadcast_to(base, np.shape(mask)), dtype=float)
-        i = np.flatnonzero(mask)
+        i = mask.nonzero()[0]  # 1-D: flatnonzero's ravel is not needed
         if i.size:
             out[i] = fn(P.take(i), *(a[i] for a in args), Arrays)
         return out
@@ -178,7 +178,7 @@ class Arrays:
         Up to ``float_rows`` rows are solved one by one on :class:`Floats` (cheaper than
         numpy's per-call cost for so few), more in one call on :class:`Arrays`.
         """
-        i = np.flatnonzero(mask)
+        i = mask.nonzero()[0]
         if i.size == 0:
             return base
         if i.size <= float_rows:

@@ -126,7 +126,8 @@ class _Sub(NamedTuple):
 
 @dataclass(frozen=True)
 class Coefficients:
-    """Per-plant coefficients for one control period ``dt`` (floats or 1-D arrays).
+    """Per-plant coefficients for one control period ``dt``: floats for one plant or a
+    batch of identical plants, 1-D arrays for a batch of different ones.
 
     Build with :func:`plant_coefficients`; never by hand.
     """
@@ -301,11 +302,12 @@ def plant_coefficients(params: AeroParams | Sequence[AeroParams], dt: float) -> 
     solver = ("a", "b", "lam", "fc", "fs", "has_lag", "Ea", "Fa")
     if not batched:
         return Coefficients(dt=dt, xp=Floats, sub=_Sub(dt, *(first[k] for k in solver)), **first, **flags)
-    uniform = all(p == plist[0] for p in plist)
-    if uniform:
+    if all(p == plist[0] for p in plist):
+        # identical plants share floats, which broadcast against the state arrays: the
+        # same products as a column of equal values, without reading the column
         sub = _Sub(dt, *(first[k] for k in solver))._replace(uniform=True)
-    else:
-        sub = _Sub(dt, *(values[k] for k in solver))
+        return Coefficients(dt=dt, xp=Arrays, sub=sub, **first, **flags)
+    sub = _Sub(dt, *(values[k] for k in solver))
     return Coefficients(dt=dt, xp=Arrays, sub=sub, **values, **flags)
 
 

@@ -153,7 +153,8 @@ def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None) -
     # exp(-x^2) < 1e-26 beyond x^2 = 60, where it no longer changes the sum (the first
     # term is then below -0.08); the cut keeps exp off arguments that underflow
     bonus = xp.exp(-xp.minimum(x * x, 60.0))
-    return -ae / math.pi - _W_EFFORT * xp.abs(action) - _W_SATURATION * saturated + _W_PRECISION * bonus
+    # ae / -pi is -(ae / pi) to the bit, one pass fewer on a batch
+    return ae / -math.pi - _W_EFFORT * xp.abs(action) - _W_SATURATION * saturated + _W_PRECISION * bonus
 
 
 class EnvKwargs(TypedDict, total=False):

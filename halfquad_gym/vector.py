@@ -192,7 +192,9 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
     def _obs(self) -> np.ndarray:
         enc, gyr = self.plant.meas
         obs = np.empty((self.num_envs, 5), dtype=np.float32)
-        _bound(self._r - enc, ANGLE_BOUND, obs[:, 0])
+        # each column from a contiguous float64 array: a ufunc writing a strided float32
+        # column directly is slower than this one cast
+        obs[:, 0] = _bound(self._r - enc, ANGLE_BOUND)
         obs[:, 1] = gyr
         obs[:, 2] = self._dr
         obs[:, 3] = self._prev_action
@@ -245,7 +247,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         if a.shape not in ((self.num_envs, 1), (self.num_envs,)):
             raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {a.shape}")
         a = a.reshape(self.num_envs)
-        if np.abs(a).max() <= 1.0:  # the usual case; false for nan too
+        if a.min() >= -1.0 and a.max() <= 1.0:  # the usual case; false for nan too
             clipped = np.zeros(self.num_envs, dtype=bool)
         else:
             bad = ~np.isfinite(a)

@@ -229,11 +229,19 @@ def test_uniform_batch_equals_single():
     n, steps = 64, 200
     Pb = D.plant_coefficients([lab] * n, dt)
     assert Pb.sub.uniform and Pb.xp is Arrays and D.plant_coefficients(lab, dt).xp is Floats
+    assert isinstance(Pb.b, float) and isinstance(Pb.Fa, float)  # shared, not a column per row
+    # the same plants as columns of a mixed batch (one other plant appended)
+    Pm = D.plant_coefficients([lab] * n + [get_profile("ideal").nominal], dt)
+    assert not Pm.sub.uniform and Pm.b.shape == (n + 1,)
     rng = np.random.default_rng(5)
     u = rng.uniform(-24, 24, size=(steps, n)) * (rng.uniform(size=(steps, n)) > 0.2)
     sb = D.rest_state(np.linspace(-1, 1, n))
+    sm = D.rest_state(np.append(np.linspace(-1, 1, n), 0.0))
     for k in range(steps):
         sb, _ = D.step(Pb, sb, u[k])
+        sm, _ = D.step(Pm, sm, np.append(u[k], 5.0))
+    np.testing.assert_allclose(sb.psi, sm.psi[:n], rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(sb.omega, sm.omega[:n], rtol=1e-12, atol=1e-13)
     for i in range(0, n, 9):
         single = run(lab, u[:, i], dt, psi0=float(np.linspace(-1, 1, n)[i]))
         # rounding differences in one period stay at the ulp level over 200 periods,
