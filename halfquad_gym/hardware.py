@@ -252,8 +252,9 @@ class HomingServo:
     near the end), and stops while the command saturates.  An SB3-style policy on the
     environment's observation; ``state`` is ``[integral]`` per row.
     Any other policy can home instead (``homing=``), e.g. the LQI baseline; but its
-    integral acts only within 0.9 deg (tuned for the step specs), so with more static
-    friction than ``lab`` it can stall further off than a tight homing tolerance.
+    integral acts only within 0.9 deg (tuned for the step specs), so on ``lab`` it stops
+    about 1 deg short of a target 30 deg away, outside the default 0.5 deg
+    ``homing_tolerance_deg``.
     """
 
     def __init__(self, params: AeroParams, dt: float, pole: float = 3.0, band: float = math.radians(5.0)) -> None:

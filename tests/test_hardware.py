@@ -238,6 +238,69 @@ def test_homing_that_cannot_settle_raises_and_leaves_zero_volts():
     assert_safe(c.record())
 
 
+def test_default_homing_meets_the_tolerance_where_the_lqi_baseline_stalls():
+    """Why the built-in homing is its own servo and not the LQI baseline: on ``lab`` the
+    LQI (tuned for e_ss <= 2 deg, integral within 0.9 deg only) stops about 1 deg short
+    of a target 30 deg away, outside the 0.5 deg homing tolerance, while the servo gets
+    there.  The LQI can still home through ``homing=``, where a looser tolerance suits."""
+    target = math.radians(30.0)
+    cfg = replace(HardwareConfig(), homing_timeout=8.0)
+    env = HalfQuadYawHardwareEnv(card=card(), config=cfg, reference="lab_square")
+    try:
+        env.reset(seed=0, options={"initial_yaw": target})
+        yaw = env.plant.measure()[0]
+        assert abs(yaw - target) <= math.radians(cfg.homing_tolerance_deg)
+    finally:
+        env.close()
+    lqi = make_baseline("lqi", params=get_profile("lab").nominal)
+    env = HalfQuadYawHardwareEnv(card=card(), config=cfg, reference="lab_square", homing=lqi)
+    try:
+        with pytest.raises(HomingError, match="homing to 30.0 deg did not settle") as err:
+            env.reset(seed=0, options={"initial_yaw": target})
+        stalled = float(re.search(r"\(yaw (-?[\d.]+) deg\)", str(err.value)).group(1))
+        assert 0.5 < 30.0 - stalled < 2.0  # short of the target, within the step spec
+    finally:
+        env.close()
+    loose = replace(cfg, homing_tolerance_deg=2.0)
+    env = HalfQuadYawHardwareEnv(card=card(), config=loose, reference="lab_square", homing=lqi)
+    try:
+        env.reset(seed=0, options={"initial_yaw": target})  # homes within 2 deg
+    finally:
+        env.close()
+
+
+def test_reader_task_at_the_control_rate():
+    """``sample_rate = 1/dt`` runs the reader task at the control rate: one sample a
+    period, and the checks and the watchdog reload once a period (default: 500 Hz,
+    ``dt * 500`` samples a period)."""
+    cfg = replace(HardwareConfig(), sample_rate=50.0)
+    c = card(wiring=cfg)
+    env = HalfQuadYawHardwareEnv(card=c, config=cfg, dt=0.02, reference="lab_square", episode_seconds=4.0)
+    lqi = make_baseline("lqi", params=get_profile("lab").nominal)
+    try:
+        obs, _ = env.reset(seed=0)
+        state, start, n = None, np.ones(1, dtype=bool), 0
+        while True:
+            act, state = lqi.predict(obs[None], state, start)
+            start[:] = False
+            obs, _, term, trunc, info = env.step(act[0])
+            n += 1
+            if term or trunc:
+                break
+        assert n == 200 and info["missed_deadlines"] == 0
+    finally:
+        env.close()
+    rec = c.record()
+    assert_safe(rec)
+    starts = [e for e in rec["events"] if e["event"] == "task_start"]
+    assert starts and all(e["frequency"] == 50.0 for e in starts)
+    # one sample per period: the motors' voltage changes at most once a sample
+    t = np.array(rec["samples"]["t"])
+    assert np.allclose(np.diff(t), 0.02)
+    wd = rec["watchdog"]
+    assert wd["max_reload_gap"] <= 0.1 and not wd["expired"]
+
+
 # -- exit paths ----------------------------------------------------------------------
 def test_exception_in_the_policy_leaves_the_outputs_safe():
     c = card()
