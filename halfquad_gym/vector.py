@@ -19,21 +19,13 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
+from . import task
 from .backend import Arrays
 from .metrics import SATURATION_FRACTION
 from .params import AeroParams
 from .plant import SEQUENTIAL_ROWS, SimulatedPlant
 from .references import BatchSchedule, ScheduleBatch, build_batch, build_schedule, make_reference
-from .task import (
-    ANGLE_BOUND,
-    INTEGRAL_BOUND,
-    ConfigView,
-    EnvConfig,
-    EnvKwargs,
-    observation_space,
-    real_actions,
-    reward,
-)
+from .task import ConfigView, EnvConfig, EnvKwargs
 
 __all__ = ["HalfQuadYawVectorEnv", "SEQUENTIAL_ROWS"]
 
@@ -109,7 +101,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
             self.n_steps = min(self.n_steps, int(max_episode_steps))
         self.plant = SimulatedPlant(cfg.profile, cfg.dt, num=n)
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
-        self.single_observation_space = observation_space(cfg.profile.nominal)
+        self.single_observation_space = task.observation_space(cfg.profile.nominal)
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
         self._refs = BatchSchedule(n)
@@ -194,7 +186,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         obs = np.empty((self.num_envs, 5), dtype=np.float32)
         # each column from a contiguous float64 array: a ufunc writing a strided float32
         # column directly is slower than this one cast
-        obs[:, 0] = _bound(self._r - enc, ANGLE_BOUND)
+        obs[:, 0] = _bound(self._r - enc, task.ANGLE_BOUND)
         obs[:, 1] = gyr
         obs[:, 2] = self._dr
         obs[:, 3] = self._prev_action
@@ -243,7 +235,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if not self._started:
             raise RuntimeError("step() called before reset(); call reset() first")
-        a = real_actions(actions).astype(np.float64, copy=False)
+        a = task.real_actions(actions).astype(np.float64, copy=False)
         if a.shape not in ((self.num_envs, 1), (self.num_envs,)):
             raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {a.shape}")
         a = a.reshape(self.num_envs)
@@ -269,17 +261,17 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         r_prev, self._r = self._r, self._refs.current(t)
         # the setpoint moved only where a level changed, or everywhere on a moving reference
         if self._refs.moving:
-            self._dr = _bound(self._r - r_prev, ANGLE_BOUND)
+            self._dr = _bound(self._r - r_prev, task.ANGLE_BOUND)
         elif new_level:
             rows = np.flatnonzero(changed)
             self._dr = self._no_step.copy()
-            self._dr[rows] = _bound(self._r[rows] - r_prev[rows], ANGLE_BOUND)
+            self._dr[rows] = _bound(self._r[rows] - r_prev[rows], task.ANGLE_BOUND)
         else:
             self._dr = self._no_step
         enc, _ = self.plant.measure()
-        self._integral = _bound(self._integral + (self._r - enc) * self.dt, INTEGRAL_BOUND)
+        self._integral = _bound(self._integral + (self._r - enc) * self.dt, task.INTEGRAL_BOUND)
         self._prev_action = a
-        rew = reward(self._r - self.plant.state.psi, a, np.abs(u) >= self._vsat, Arrays)
+        rew = task.reward(self._r - self.plant.state.psi, a, np.abs(u) >= self._vsat, Arrays)
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = self._k >= self.n_steps
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
