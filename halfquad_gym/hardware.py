@@ -17,7 +17,9 @@ the card paces the loop.  One control period ``dt`` is ``dt * sample_rate`` samp
 (10 at the default 50 Hz): :meth:`HardwarePlant.apply` writes the voltage, then reads
 the period's samples, reloading the watchdog and checking the safety limits at every
 sample.  The observation after ``apply`` is the last sample of the period, as in the
-simulator (voltage held over ``[t_k, t_k+1)``, sensors read at ``t_k+1``).
+simulator (voltage held over ``[t_k, t_k+1)``, sensors read at ``t_k+1``).  With
+``sample_rate = 1 / dt`` the task runs at the control rate: one sample, one check and
+one watchdog reload a period.
 
 Safety
 ------
@@ -134,7 +136,7 @@ class HardwareConfig:
     gyro_channel: int = _field(3002, "'other' input of the yaw rate, rad/s")
     gyro_sign: float = _field(1.0, "+1 when the gyro reads positive yaw rates as positive")
     voltage_limit: float = _field(24.0, "largest |u| written, V, in (0, 24]")
-    sample_rate: float = _field(500.0, "reader task rate on the hardware clock, Hz")
+    sample_rate: float = _field(500.0, "reader task rate on the hardware clock, Hz (1/dt: one sample a period)")
     watchdog_timeout: float = _field(0.1, "watchdog timeout, s, in (0, 0.1]")
     max_rate_deg: float = _field(400.0, "trip when |yaw rate| exceeds this, deg/s")
     disagreement_deg: float = _field(30.0, "encoder and gyro rates disagree beyond this, deg/s ...")
