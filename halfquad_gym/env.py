@@ -28,10 +28,6 @@ from .task import (
 __all__ = ["HalfQuadYawEnv"]
 
 
-def _clamp(x: float, bound: float) -> float:
-    return bound if x > bound else (-bound if x < -bound else x)
-
-
 class HalfQuadYawEnv(ConfigView, gym.Env):
     r"""Yaw tracking on the Quanser Aero in its half-quadrotor configuration.
 
@@ -208,8 +204,8 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         # the gyro, the action and the integral are bounded at their source
         k = self._k
         r = self._ref[k]
-        e = _clamp(r - self._meas[0], ANGLE_BOUND)
-        dr = _clamp(r - self._ref[k - 1], ANGLE_BOUND) if k else 0.0
+        e = Floats.clip(r - self._meas[0], -ANGLE_BOUND, ANGLE_BOUND)
+        dr = Floats.clip(r - self._ref[k - 1], -ANGLE_BOUND, ANGLE_BOUND) if k else 0.0
         return np.array([e, self._meas[1], dr, self._prev_action, self._integral], dtype=np.float32)
 
     def _info(self, clipped: bool = False) -> dict[str, Any]:
@@ -276,7 +272,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         self._read_plant()
         r = self._ref[k]
         integ = self._integral + (r - self._meas[0]) * self.config.dt
-        self._integral = INTEGRAL_BOUND if integ > INTEGRAL_BOUND else max(integ, -INTEGRAL_BOUND)
+        self._integral = Floats.clip(integ, -INTEGRAL_BOUND, INTEGRAL_BOUND)
         self._prev_action = x
         saturated = 1.0 if abs(u) >= self._vsat else 0.0
         rew = reward(r - self._yaw[0], x, saturated, Floats)

@@ -30,11 +30,6 @@ from .task import ConfigView, EnvConfig, EnvKwargs
 __all__ = ["HalfQuadYawVectorEnv", "SEQUENTIAL_ROWS"]
 
 
-def _bound(x: np.ndarray, bound: float, out: np.ndarray | None = None) -> np.ndarray:
-    """``clip(x, -bound, bound)``, into ``out`` if given (two ufuncs: cheaper than np.clip)."""
-    return np.minimum(np.maximum(x, -bound), bound, out=out)
-
-
 class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
     """``num_envs`` copies of :class:`~halfquad_gym.env.HalfQuadYawEnv` in lockstep.
 
@@ -186,7 +181,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         obs = np.empty((self.num_envs, 5), dtype=np.float32)
         # each column from a contiguous float64 array: a ufunc writing a strided float32
         # column directly is slower than this one cast
-        obs[:, 0] = _bound(self._r - enc, task.ANGLE_BOUND)
+        obs[:, 0] = Arrays.clip(self._r - enc, -task.ANGLE_BOUND, task.ANGLE_BOUND)
         obs[:, 1] = gyr
         obs[:, 2] = self._dr
         obs[:, 3] = self._prev_action
@@ -261,15 +256,17 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         r_prev, self._r = self._r, self._refs.current(t)
         # the setpoint moved only where a level changed, or everywhere on a moving reference
         if self._refs.moving:
-            self._dr = _bound(self._r - r_prev, task.ANGLE_BOUND)
+            self._dr = Arrays.clip(self._r - r_prev, -task.ANGLE_BOUND, task.ANGLE_BOUND)
         elif new_level:
             rows = np.flatnonzero(changed)
             self._dr = self._no_step.copy()
-            self._dr[rows] = _bound(self._r[rows] - r_prev[rows], task.ANGLE_BOUND)
+            self._dr[rows] = Arrays.clip(self._r[rows] - r_prev[rows], -task.ANGLE_BOUND, task.ANGLE_BOUND)
         else:
             self._dr = self._no_step
         enc, _ = self.plant.measure()
-        self._integral = _bound(self._integral + (self._r - enc) * self.dt, task.INTEGRAL_BOUND)
+        self._integral = Arrays.clip(
+            self._integral + (self._r - enc) * self.dt, -task.INTEGRAL_BOUND, task.INTEGRAL_BOUND
+        )
         self._prev_action = a
         rew = task.reward(self._r - self.plant.state.psi, a, np.abs(u) >= self._vsat, Arrays)
         terminated = np.zeros(self.num_envs, dtype=bool)

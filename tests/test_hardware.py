@@ -277,24 +277,17 @@ def test_reader_task_at_the_control_rate():
     c = card(wiring=cfg)
     env = HalfQuadYawHardwareEnv(card=c, config=cfg, dt=0.02, reference="lab_square", episode_seconds=4.0)
     lqi = make_baseline("lqi", params=get_profile("lab").nominal)
+    seen: list[tuple[int, int]] = []
     try:
-        obs, _ = env.reset(seed=0)
-        state, start, n = None, np.ones(1, dtype=bool), 0
-        while True:
-            act, state = lqi.predict(obs[None], state, start)
-            start[:] = False
-            obs, _, term, trunc, info = env.step(act[0])
-            n += 1
-            if term or trunc:
-                break
-        assert n == 200 and info["missed_deadlines"] == 0
+        run_episode(lqi, env, on_step=lambda k, obs, info: seen.append((k, info.get("missed_deadlines", 0))))
     finally:
         env.close()
+    assert seen[-1] == (200, 0)  # 4 s at 50 Hz, no deadline missed
     rec = c.record()
     assert_safe(rec)
     starts = [e for e in rec["events"] if e["event"] == "task_start"]
     assert starts and all(e["frequency"] == 50.0 for e in starts)
-    # one sample per period: the motors' voltage changes at most once a sample
+    # one sample per period: the card sampled every 0.02 s
     t = np.array(rec["samples"]["t"])
     assert np.allclose(np.diff(t), 0.02)
     wd = rec["watchdog"]
