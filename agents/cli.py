@@ -184,8 +184,13 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 2
+    from halfquad_gym.hardware import HardwareUnavailable
+
     try:
         return int(args.func(args) or 0)
+    except HardwareUnavailable as exc:  # Quanser's SDK missing, or its C runtime: no card was opened
+        print(f"halfquad {args.command}: error: {exc}", file=sys.stderr)
+        return 2
     except (ValueError, FileNotFoundError) as exc:
         print(f"halfquad {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -91,10 +91,23 @@ def add_profile_arg(p: argparse.ArgumentParser, role: str = "") -> None:
 
 def add_hardware_args(p: argparse.ArgumentParser) -> None:
     """``--hardware`` and the card's options."""
+    from halfquad_gym.hardware import QLABS_PORT
+
     g = p.add_argument_group("device (with --hardware)")
     g.add_argument("--hardware", action="store_true", help="run on the Aero through Quanser's HIL API")
-    g.add_argument("--card", default=None, help="HIL card type (default quanser_aero2_usb; Aero 1: quanser_aero_usb)")
+    g.add_argument(
+        "--hardware-config",
+        metavar="FILE.json",
+        help="the Aero's wiring and limits, as written by halfquad check --hardware (default: the Aero 2's)",
+    )
+    g.add_argument(
+        "--card",
+        default=None,
+        help="HIL card type (default quanser_aero2_usb; Aero 1: quanser_aero_usb), or qlabs: the QLabs virtual "
+        "Aero 2 (quanser_aero2_usb at board 0@tcpip://localhost:PORT)",
+    )
     g.add_argument("--board", default=None, help="card identifier (default 0)")
+    g.add_argument("--qlabs-port", type=int, default=None, help=f"--card qlabs: the QLabs port (default {QLABS_PORT})")
     g.add_argument(
         "--simulated-card",
         action="store_true",
@@ -107,6 +120,12 @@ def add_hardware_args(p: argparse.ArgumentParser) -> None:
         help="--simulated-card: the simulated Aero's plant (default lab)",
     )
     g.add_argument(
+        "--card-wiring",
+        metavar="FILE.json",
+        help="--simulated-card: how the simulated Aero is really wired, as a hardware config file (default the "
+        "Aero 2's); try halfquad check on a miswired Aero",
+    )
+    g.add_argument(
         "--virtual-clock",
         action="store_true",
         help="--simulated-card: a virtual clock (as fast as it computes) instead of real time",
@@ -116,15 +135,26 @@ def add_hardware_args(p: argparse.ArgumentParser) -> None:
 
 
 def hardware_config(args: argparse.Namespace, voltage_limit: float | None = None) -> Any:
-    """The :class:`~halfquad_gym.hardware.HardwareConfig` the flags ask for."""
-    from halfquad_gym.hardware import HardwareConfig
+    """The :class:`~halfquad_gym.hardware.HardwareConfig` the flags ask for.
 
-    cfg = HardwareConfig()
+    ``--hardware-config FILE`` first (the wiring check's result), then ``--card``,
+    ``--board`` and the limits on top.  ``--card qlabs`` is the QLabs virtual Aero 2:
+    card ``quanser_aero2_usb`` at board ``0@tcpip://localhost:18950`` (``--qlabs-port``).
+    """
+    from halfquad_gym.hardware import QLABS_PORT, HardwareConfig, qlabs_board
+
+    cfg = HardwareConfig.load(args.hardware_config) if args.hardware_config else HardwareConfig()
     changes: dict[str, Any] = {}
-    if args.card is not None:
-        changes["card"] = args.card
-    if args.board is not None:
-        changes["board"] = args.board
+    if args.card == "qlabs":
+        port = args.qlabs_port if args.qlabs_port is not None else QLABS_PORT
+        changes.update(card="quanser_aero2_usb", board=qlabs_board(args.board or "0", port))
+    else:
+        if args.qlabs_port is not None:
+            raise ValueError("--qlabs-port only makes sense with --card qlabs")
+        if args.card is not None:
+            changes["card"] = args.card
+        if args.board is not None:
+            changes["board"] = args.board
     if voltage_limit is not None:
         changes["voltage_limit"] = voltage_limit
     if args.max_rate_deg is not None:
@@ -134,9 +164,12 @@ def hardware_config(args: argparse.Namespace, voltage_limit: float | None = None
 
 def make_card(args: argparse.Namespace, config: Any) -> Any:
     """The card object: a :class:`~halfquad_gym.hardware.SimulatedHIL`, or ``None`` (the plant opens the real one)."""
-    sim_only = [f for f, v in (("--virtual-clock", args.virtual_clock), ("--card-log", args.card_log)) if v]
+    sim_flags = (("--virtual-clock", args.virtual_clock), ("--card-log", args.card_log),
+                 ("--card-wiring", args.card_wiring))  # fmt: skip
+    sim_only = [f for f, v in sim_flags if v]
     if not args.hardware:
         extra = [*sim_only, *(["--simulated-card"] if args.simulated_card else [])]
+        extra += [f for f, v in (("--hardware-config", args.hardware_config), ("--card", args.card)) if v]
         if extra:
             raise ValueError(f"{', '.join(extra)} only make sense with --hardware")
         return None
@@ -144,8 +177,9 @@ def make_card(args: argparse.Namespace, config: Any) -> Any:
         if sim_only:
             raise ValueError(f"{', '.join(sim_only)} only make sense with --simulated-card")
         return None
-    from halfquad_gym.hardware import SimulatedHIL
+    from halfquad_gym.hardware import HardwareConfig, SimulatedHIL
 
+    wiring = HardwareConfig.load(args.card_wiring) if args.card_wiring else None
     return SimulatedHIL(
         config.card,
         config.board,
@@ -153,4 +187,5 @@ def make_card(args: argparse.Namespace, config: Any) -> Any:
         seed=args.seed,
         realtime=not args.virtual_clock,
         record_path=args.card_log,
+        wiring=None if wiring is None else replace(wiring, card=config.card, board=config.board),
     )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from typing import Any
 
 import numpy as np
@@ -134,17 +135,27 @@ def run(args: argparse.Namespace) -> int:
     Dy = truth.Dy
     Kyp = truth.Kyp
     plant = None
-    if args.hardware and kinds:
-        from halfquad_gym.hardware import HardwarePlant
-
-        where = "the simulated card" if args.simulated_card else f"the Aero ({cfg.card}, board {cfg.board})"
-        print(f"recording on {where} at {cfg.sample_rate:g} Hz (Ctrl-C stops safely)", flush=True)
-        plant = HardwarePlant(1.0 / cfg.sample_rate, cfg, card=card, params=truth)
     try:
+        if args.hardware and kinds:
+            from halfquad_gym.hardware import HardwarePlant
+
+            where = "the simulated card" if args.simulated_card else f"the Aero ({cfg.card}, board {cfg.board})"
+            print(f"recording on {where} at {cfg.sample_rate:g} Hz (Ctrl-C stops safely)", flush=True)
+            plant = HardwarePlant(1.0 / cfg.sample_rate, cfg, card=card, params=truth)
         for kind in kinds:
             _identify(args, kind, plant, truth, measured, results, traces, Jy, Dy, Kyp)
             Dy = results[kind].get("Dy", Dy) if kind == "free-decay" else Dy
             Kyp = results[kind].get("Kyp", Kyp) if kind == "step" else Kyp
+    except Exception as exc:
+        from halfquad_gym.hardware import HardwareUnavailable, HomingError, SafetyTrip, card_error_text
+
+        if not args.hardware or isinstance(exc, (ValueError, HardwareUnavailable)):
+            raise
+        if plant is not None:
+            plant.close()
+        what = str(exc) if isinstance(exc, (SafetyTrip, HomingError)) else f"by {card_error_text(exc)}"
+        print(f"halfquad identify: stopped {what}; outputs at 0 V, amplifiers off", file=sys.stderr)
+        return 3
     finally:
         if plant is not None:
             plant.close()

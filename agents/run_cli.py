@@ -75,7 +75,7 @@ def _env(args: argparse.Namespace, dt: float, cfg: Any, card: Any) -> Any:
 def run(args: argparse.Namespace) -> int:
     """``halfquad run``."""
     from halfquad_gym.benchmark import MIN_SCORED_S, run_episode
-    from halfquad_gym.hardware import HardwareUnavailable, HomingError, SafetyTrip
+    from halfquad_gym.hardware import HardwareUnavailable, HomingError, SafetyTrip, card_error_text
     from halfquad_gym.params import get_profile
 
     from .policies import load_policy
@@ -132,8 +132,8 @@ def run(args: argparse.Namespace) -> int:
     except Exception as exc:
         if not args.hardware or isinstance(exc, ValueError):
             raise
-        # a device error (HILError) or a failing policy: the outputs are already at 0 V
-        print(f"halfquad run: stopped by {type(exc).__name__}: {exc}; outputs at 0 V, amplifiers off", file=sys.stderr)
+        # a device error (HILError, with Quanser's message) or a failing policy: the outputs are already at 0 V
+        print(f"halfquad run: stopped by {card_error_text(exc)}; outputs at 0 V, amplifiers off", file=sys.stderr)
         code = 3
     finally:
         if args.csv and rows:

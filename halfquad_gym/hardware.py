@@ -52,7 +52,6 @@ from __future__ import annotations
 import array
 import atexit
 import collections
-import contextlib
 import csv
 import io
 import json
@@ -62,7 +61,7 @@ import signal
 import threading
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Unpack
 
@@ -79,12 +78,20 @@ __all__ = [
     "HardwarePlant",
     "HalfQuadYawHardwareEnv",
     "SimulatedHIL",
+    "SimulatedHILError",
     "HomingServo",
     "HardwareUnavailable",
     "SafetyTrip",
+    "WatchdogExpired",
     "HomingError",
     "HIL_INSTALL",
     "open_card",
+    "card_error_text",
+    "qlabs_board",
+    "GYRO_CHANNELS",
+    "YAW_VELOCITY_CHANNEL",
+    "LED_CHANNELS",
+    "QLABS_PORT",
 ]
 
 #: how to get Quanser's HIL API, for the error raised when it is missing
@@ -99,6 +106,34 @@ HIL_INSTALL = (
 #: the largest voltage the Aero's amplifiers take, V
 AMPLIFIER_LIMIT = 24.0
 
+# The Aero 2's channel map, as Quanser's PAL driver (pal/products/aero2.py) and QUARC's
+# models name it.  Encoders: 0 and 1 the motors, 2 pitch, 3 yaw.
+#: 'other' inputs of the gyro, "x, y, z" in rad/s (no Quanser code says which is yaw)
+GYRO_CHANNELS = (3000, 3001, 3002)
+#: 'other' inputs of the accelerometer, m/s^2
+ACCEL_CHANNELS = (4000, 4001, 4002)
+#: 'other' inputs of the encoder velocities, counts/s: motor 0, motor 1, pitch, yaw
+VELOCITY_CHANNELS = (14000, 14001, 14002, 14003)
+#: the yaw encoder's velocity, counts/s: where Quanser's driver reads the yaw rate
+YAW_VELOCITY_CHANNEL = 14003
+#: 'other' outputs of the LED, red, green and blue (0 to 1)
+LED_CHANNELS = (11000, 11001, 11002)
+#: LED colours, as in QUARC's models: green while running, red when stopped, blue after a watchdog expiry
+LED_RUNNING, LED_STOPPED, LED_EXPIRED = (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)
+#: the TCP port of the QLabs virtual Aero 2 (Quanser's PAL driver; one student guide uses 18930)
+QLABS_PORT = 18950
+#: ``HardwareConfig.rate_source`` values
+RATE_SOURCES = ("encoder_velocity", "gyro")
+#: ``HardwareConfig.buffer_overflow`` values: auto is error on a device and wait on the virtual twin
+OVERFLOW_MODES = ("auto", "error", "wait", "overwrite")
+
+
+def qlabs_board(board: str = "0", port: int = QLABS_PORT, host: str = "localhost") -> str:
+    """The card identifier of the QLabs virtual Aero 2: ``"0@tcpip://localhost:18950"``."""
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 < port < 65536:
+        raise ValueError(f"QLabs port={port!r} is invalid; allowed: an integer in [1, 65535] (QLabs: {QLABS_PORT})")
+    return f"{board}@tcpip://{host}:{port}"
+
 
 class HardwareUnavailable(RuntimeError):
     """Quanser's HIL API is not installed (see :data:`HIL_INSTALL`)."""
@@ -108,8 +143,30 @@ class SafetyTrip(RuntimeError):
     """A safety limit tripped: the outputs are at 0 V, the amplifiers off, the log on disk."""
 
 
+class WatchdogExpired(SafetyTrip):
+    """The host did not reload the watchdog in time: the card set 0 V and the amplifiers off itself."""
+
+
 class HomingError(RuntimeError):
     """The reset could not bring the yaw to rest at the episode's initial yaw in time."""
+
+
+def card_error_text(exc: BaseException) -> str:
+    """A card error as a person reads it: Quanser's message with its code.
+
+    Quanser's ``HILError`` prints only its code (``str(exc) == "-111"``); its message
+    comes from ``get_error_message()``.  Any other exception is its type and text.
+    """
+    code = getattr(exc, "error_code", None)
+    get_message = getattr(exc, "get_error_message", None)
+    if code is not None and callable(get_message):
+        try:
+            message = str(get_message())
+        except Exception:  # the message lookup itself failed (a card that is gone)
+            message = "no message available"
+        return f"{type(exc).__name__} {code}: {message}"
+    text = str(exc)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 def _field(default: Any, doc: str) -> Any:
@@ -133,8 +190,18 @@ class HardwareConfig:
     encoder_channel: int = _field(3, "encoder input of the yaw")
     counts_per_rev: int = _field(4096, "yaw encoder counts per revolution (quadrature)")
     encoder_sign: float = _field(1.0, "+1 when the counts increase with positive yaw")
-    gyro_channel: int = _field(3002, "'other' input of the yaw rate, rad/s")
+    rate_source: str = _field(
+        "encoder_velocity",
+        "where the yaw rate comes from: encoder_velocity (other input velocity_channel, counts/s, as Quanser's "
+        "driver) or gyro (gyro_channel, rad/s); halfquad check --hardware finds the gyro axis",
+    )
+    velocity_channel: int = _field(YAW_VELOCITY_CHANNEL, "'other' input of the yaw encoder's velocity, counts/s")
+    gyro_channel: int = _field(3002, "'other' input of the gyro axis that is yaw, rad/s (one of 3000 to 3002)")
     gyro_sign: float = _field(1.0, "+1 when the gyro reads positive yaw rates as positive")
+    led_channels: tuple[int, int, int] | None = _field(LED_CHANNELS, "'other' outputs of the LED, R G B (None: none)")
+    buffer_overflow: str = _field(
+        "auto", "reader task overflow mode: auto (error on a device, wait on the QLabs twin), error, wait, overwrite"
+    )
     voltage_limit: float = _field(24.0, "largest |u| written, V, in (0, 24]")
     sample_rate: float = _field(500.0, "reader task rate on the hardware clock, Hz (1/dt: one sample a period)")
     watchdog_timeout: float = _field(0.1, "watchdog timeout, s, in (0, 0.1]")
@@ -165,9 +232,20 @@ class HardwareConfig:
             v = getattr(self, name)
             if not (isinstance(v, tuple) and len(v) == 2 and all(_is_channel(c) for c in v) and v[0] != v[1]):
                 raise bad(name, "two different non-negative integer channels")
-        for name in ("encoder_channel", "gyro_channel"):
+        for name in ("encoder_channel", "gyro_channel", "velocity_channel"):
             if not _is_channel(getattr(self, name)):
                 raise bad(name, "a non-negative integer channel")
+        if self.rate_source not in RATE_SOURCES:
+            raise bad("rate_source", " or ".join(RATE_SOURCES))
+        if self.buffer_overflow not in OVERFLOW_MODES:
+            raise bad("buffer_overflow", ", ".join(OVERFLOW_MODES))
+        if self.buffer_overflow == "wait" and not self.is_virtual:
+            raise bad("buffer_overflow", "auto, error or overwrite on a device ('wait' is for the QLabs twin only)")
+        leds = self.led_channels
+        if leds is not None and not (
+            isinstance(leds, tuple) and len(leds) == 3 and all(_is_channel(c) for c in leds) and len(set(leds)) == 3
+        ):
+            raise bad("led_channels", "three different non-negative integer channels, or None")
         if not (isinstance(self.motor_signs, tuple) and len(self.motor_signs) == 2):
             raise bad("motor_signs", "two signs, each +1.0 or -1.0")
         for name, v in (("motor_signs", self.motor_signs[0]), ("motor_signs", self.motor_signs[1]),
@@ -203,6 +281,71 @@ class HardwareConfig:
         """Each field's meaning, for help texts."""
         return {f.name: f.metadata["doc"] for f in fields(cls)}
 
+    @property
+    def is_virtual(self) -> bool:
+        """True for a card reached over TCP/IP: the QLabs virtual Aero 2 (``0@tcpip://localhost:18950``)."""
+        return "@tcpip://" in self.board
+
+    @property
+    def overflow_mode(self) -> str:
+        """The reader task's overflow mode: ``error`` on a device, ``wait`` on the QLabs twin (``auto``).
+
+        An error on a device makes a late host visible instead of silently dropping
+        samples (QUARC's choice); the virtual twin waits for the host, as Quanser's
+        PAL driver sets it.
+        """
+        if self.buffer_overflow != "auto":
+            return self.buffer_overflow
+        return "wait" if self.is_virtual else "error"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every field as plain JSON values (tuples as lists)."""
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v) for f in fields(self)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], where: str = "HardwareConfig") -> HardwareConfig:
+        """Build from :meth:`to_dict`'s mapping; unknown keys and bad values raise ``ValueError``."""
+        if not isinstance(data, dict):
+            raise ValueError(f"{where}: expected a JSON object of HardwareConfig fields, got {type(data).__name__}")
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"{where}: unknown HardwareConfig field(s) {unknown}; valid fields: {sorted(names)}")
+        values: dict[str, Any] = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
+        try:
+            return cls(**values)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{where}: {exc}") from None
+
+    def save(self, path: str | os.PathLike[str], check: dict[str, Any] | None = None) -> None:
+        """Write the configuration as JSON (``aero.json``), atomically; ``check`` is the wiring check's report."""
+        doc: dict[str, Any] = {"format": CONFIG_FORMAT, "config": self.to_dict()}
+        if check is not None:
+            doc["check"] = check
+        atomic_write_text(path, json.dumps(doc, indent=2, default=float) + "\n")
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> HardwareConfig:
+        """Read a configuration written by :meth:`save` (e.g. by ``halfquad check --hardware``)."""
+        p = os.fspath(path)
+        try:
+            with open(p, encoding="utf-8") as f:
+                data = json.load(f)
+        except FileNotFoundError:
+            raise FileNotFoundError(f"no such hardware config file: {p}") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise ValueError(f"{p}: not a JSON hardware config ({exc})") from None
+        if not isinstance(data, dict) or data.get("format") != CONFIG_FORMAT or "config" not in data:
+            raise ValueError(
+                f"{p}: not a hardware config; expected a JSON object with format {CONFIG_FORMAT!r} and 'config' "
+                "(written by halfquad check --hardware)"
+            )
+        return cls.from_dict(data["config"], where=p)
+
+
+#: the ``format`` tag of a hardware config file
+CONFIG_FORMAT = "halfquad-hardware-config-1"
+
 
 def _is_channel(c: Any) -> bool:
     return bool(isinstance(c, (int, np.integer)) and not isinstance(c, bool) and c >= 0)
@@ -218,11 +361,22 @@ def _channels(*chs: int) -> np.ndarray:
 
 
 def _quanser() -> Any:
-    """``quanser.hardware``, or :class:`HardwareUnavailable` with the install instructions."""
+    """``quanser.hardware``, or :class:`HardwareUnavailable` with the install instructions.
+
+    Two ways to be missing: the package is not installed (``ImportError``), or it is
+    but its C runtime (``quanser_runtime``, ``hil``) cannot be loaded, which cffi
+    reports as ``OSError``.  Either way no card was opened.
+    """
     try:
         import quanser.hardware as qh
     except ImportError:
         raise HardwareUnavailable(HIL_INSTALL) from None
+    except OSError as exc:
+        raise HardwareUnavailable(
+            f"Quanser's Python package is installed, but its C libraries could not be loaded ({exc}). "
+            "Install the Quanser SDK itself (it provides the quanser_runtime and hil libraries), not only its "
+            "Python wheels. " + HIL_INSTALL.split(". ", 1)[1]
+        ) from None
     return qh
 
 
@@ -232,11 +386,33 @@ def open_card(config: HardwareConfig) -> Any:
     try:
         return qh.HIL(config.card, config.board)
     except qh.HILError as exc:
-        msg = exc.get_error_message() if hasattr(exc, "get_error_message") else str(exc)
+        hint = (
+            "Is Quanser Interactive Labs running with the Aero 2 open, and is the port right?"
+            if config.is_virtual
+            else "Is the Aero connected and powered, and is the card type right (Aero 2: quanser_aero2_usb, "
+            "Aero 1: quanser_aero_usb)?"
+        )
         raise RuntimeError(
-            f"cannot open the HIL card {config.card!r} board {config.board!r}: {msg}. Is the Aero connected and "
-            "powered, and is the card type right (Aero 2: quanser_aero2_usb, Aero 1: quanser_aero_usb)?"
+            f"cannot open the HIL card {config.card!r} board {config.board!r}: {card_error_text(exc)}. {hint}"
         ) from None
+
+
+class _Constants:
+    """The HIL enumerations a plant passes to its card: Quanser's own, or the simulated card's."""
+
+    def __init__(self, card: Any) -> None:
+        if isinstance(card, SimulatedHIL):
+            src: Any = SimulatedHIL
+            self.clock0, self.infinite = src.HARDWARE_CLOCK_0, src.INFINITE
+            self.overflow = dict(src.OVERFLOW_MODES)
+            self.digital_low, self.quadrature_4x = src.DIGITAL_STATE_LOW, src.ENCODER_QUADRATURE_4X
+            return
+        qh = _quanser()
+        from quanser.hardware.enumerations import BufferOverflowMode as B
+
+        self.clock0, self.infinite = qh.Clock.HARDWARE_CLOCK_0, type(card).INFINITE
+        self.overflow = {"error": B.ERROR_ON_OVERFLOW, "wait": B.WAIT_ON_OVERFLOW, "overwrite": B.OVERWRITE_ON_OVERFLOW}
+        self.digital_low, self.quadrature_4x = qh.DigitalState.LOW, qh.EncoderQuadratureMode.X4
 
 
 # ---------------------------------------------------------------------------
@@ -326,6 +502,7 @@ class HardwarePlant:
         params: AeroParams | str | Profile | None = None,
         homing: Any = None,
         clock: Callable[[], float] = time.monotonic,
+        monitor: tuple[int, ...] = (),
     ) -> None:
         cfg = config if config is not None else HardwareConfig()
         if not isinstance(cfg, HardwareConfig):
@@ -346,9 +523,19 @@ class HardwarePlant:
         self._clock = clock
         self._q = 2.0 * math.pi / cfg.counts_per_rev
         self._ao, self._do = _channels(*cfg.motor_channels), _channels(*cfg.enable_channels)
-        self._enc, self._oth = _channels(cfg.encoder_channel), _channels(cfg.gyro_channel)
+        self._led = None if cfg.led_channels is None else _channels(*cfg.led_channels)
+        self._enc = _channels(cfg.encoder_channel)
+        # the rate channel first, then any channels a caller monitors (the wiring check reads them all)
+        if cfg.rate_source == "gyro":
+            rate_ch, self._rate_scale = cfg.gyro_channel, cfg.gyro_sign
+        else:  # counts/s -> rad/s; the velocity counts the way the encoder does
+            rate_ch, self._rate_scale = cfg.velocity_channel, cfg.encoder_sign * self._q
+        self.monitor_channels = tuple(int(c) for c in monitor if int(c) != rate_ch)
+        self._oth = _channels(rate_ch, *self.monitor_channels)
         self._enc_buf = np.zeros(1, dtype=np.int32)
-        self._oth_buf = np.zeros(1, dtype=np.float64)
+        self._oth_buf = np.zeros(self._oth.size, dtype=np.float64)
+        #: per sample while ``monitor`` is given: (card time, voltage, yaw, rate, *monitored values)
+        self.monitored: list[tuple[float, ...]] = []
         self._signs = np.array(cfg.motor_signs, dtype=np.float64)
         w = max(2, int(round(0.1 * cfg.sample_rate)))  # 0.1 s window for the encoder/gyro check
         self._win_yaw: collections.deque[float] = collections.deque(maxlen=w + 1)
@@ -359,6 +546,7 @@ class HardwarePlant:
         self._task: Any = None
         self._card: Any = None
         self._closed = False
+        self._armed = False
         self._tripped: str | None = None
         self._u = 0.0
         self._yaw = self._rate = 0.0
@@ -373,7 +561,8 @@ class HardwarePlant:
         atexit.register(self.close)
         self._install_sigterm()
         try:
-            self._card.set_encoder_counts(self._enc, 1, np.zeros(1, dtype=np.int32))
+            self._k = _Constants(self._card)
+            self._configure()
             self._arm()
         except BaseException:
             self.close()
@@ -385,11 +574,18 @@ class HardwarePlant:
         """The nominal model with the configured voltage limit and encoder."""
         return self._params
 
+    @property
+    def armed(self) -> bool:
+        """True while the watchdog runs and the amplifiers may be on; False once parked."""
+        return self._armed
+
     def reset(self, yaw0: float, rng: np.random.Generator | None = None) -> None:
         """Re-arm, wait until the yaw is still, home it to ``yaw0`` (rad) and wait again.
 
-        Raises :class:`HomingError` (outputs at 0 V) when the yaw does not come to rest
-        within ``settle_timeout`` or does not reach ``yaw0`` within ``homing_timeout``.
+        Re-arming clears any watchdog expiry first, so a reset after a host stall, a
+        trip or a park always starts cleanly.  Raises :class:`HomingError` (outputs at
+        0 V) when the yaw does not come to rest within ``settle_timeout`` or does not
+        reach ``yaw0`` within ``homing_timeout``.
         """
         self._require_open()
         self._arm()
@@ -404,6 +600,8 @@ class HardwarePlant:
         self._require_open()
         if self._tripped is not None:
             raise SafetyTrip(f"the plant tripped ({self._tripped}); call reset() to re-arm it")
+        if not self._armed:
+            raise RuntimeError("the plant is parked (0 V, amplifiers off, watchdog stopped); call reset() to re-arm it")
         v = float(voltage)
         if not math.isfinite(v):
             raise ValueError(f"voltage must be finite, got {voltage!r}")
@@ -435,17 +633,33 @@ class HardwarePlant:
         return u
 
     def measure(self) -> tuple[float, float]:
-        """Encoder yaw (rad, 0 where the plant was opened) and gyro rate (rad/s) of the last sample."""
+        """Encoder yaw (rad, 0 where opened) and yaw rate (rad/s, from ``rate_source``) of the last sample."""
         return self._yaw, self._rate
 
     def truth(self) -> None:
         """Unknown on hardware."""
         return None
 
-    def stop_motors(self) -> None:
-        """Write 0 V now (the end of an episode); the amplifiers stay enabled until close or expiry."""
-        if self._card is not None and not self._closed:
-            self._quiet_zero(disable=False)
+    def park(self) -> None:
+        """The safe state between episodes: 0 V, amplifiers off, LED red, task deleted, watchdog stopped.
+
+        Nothing reloads the watchdog between episodes (the host may write a CSV,
+        train, or wait for the user), so it is stopped rather than left to expire;
+        :meth:`reset` re-arms the card cleanly.  Idempotent; a no-op once closed.
+        """
+        if self._card is None or self._closed or not self._armed:
+            return
+        card = self._card
+        self._armed = False
+        errors: list[str] = []
+        for what, fn in self._stop_steps(card):
+            try:
+                fn()
+            except Exception as exc:
+                errors.append(f"{what}: {card_error_text(exc)}")
+        self._u = 0.0
+        if errors:
+            warnings.warn("parking the Aero: " + "; ".join(errors), RuntimeWarning, stacklevel=2)
 
     def summary(self) -> dict[str, Any]:
         """Timing of the episode so far: periods, late periods, mean and largest lateness (s)."""
@@ -459,10 +673,16 @@ class HardwarePlant:
         }
 
     def close(self) -> None:
-        """0 V, amplifiers off, stop and delete the task, stop the watchdog, close the card (idempotent)."""
+        """Quanser's stop sequence, then close the card (idempotent).
+
+        Stop the task; 0 V, amplifiers off, LED red; delete the task; stop the watchdog;
+        close.  Every step runs whatever the one before did; failures are reported in
+        one warning, each with the card's own message.
+        """
         if self._closed:
             return
         self._closed = True
+        self._armed = False
         card = self._card
         errors: list[str] = []
         interrupted: list[BaseException] = []
@@ -471,23 +691,14 @@ class HardwarePlant:
             try:
                 fn()
             except Exception as exc:  # every step runs, whatever the one before did
-                errors.append(f"{what}: {exc}")
+                errors.append(f"{what}: {card_error_text(exc)}")
             except BaseException as exc:  # a second Ctrl-C: finish closing first, then raise it
                 interrupted.append(exc)
                 errors.append(f"{what}: interrupted")
 
         if card is not None:
-            if _expired(card):  # the card already zeroed the outputs; unlock them to write the zeros ourselves
-                attempt("stop watchdog", card.watchdog_stop)
-                attempt("clear watchdog", card.watchdog_clear)
-            attempt("write 0 V", lambda: card.write_analog(self._ao, 2, np.zeros(2)))
-            attempt("disable amplifiers", lambda: card.write_digital(self._do, 2, np.zeros(2, dtype=np.int8)))
-            if self._task is not None:
-                task = self._task
-                attempt("stop task", lambda: card.task_stop(task))
-                attempt("delete task", lambda: card.task_delete(task))
-                self._task = None
-            attempt("stop watchdog", card.watchdog_stop)
+            for what, fn in self._stop_steps(card):
+                attempt(what, fn)
             attempt("close card", card.close)
         self._restore_sigterm()
         atexit.unregister(self.close)
@@ -514,25 +725,89 @@ class HardwarePlant:
         if self._closed:
             raise RuntimeError("the hardware plant is closed; make a new one")
 
+    def _led_write(self, rgb: tuple[float, float, float]) -> None:
+        if self._led is not None:
+            self._card.write_other(self._led, 3, np.array(rgb, dtype=np.float64))
+
+    def _configure(self) -> None:
+        """Quanser's start sequence, once at open (QUARC's Aero models; PAL's Aero 2 driver).
+
+        Clear any watchdog expiry left from an earlier program; set the analog output
+        range to +/-24 V and write 0 V, with 0 V as their expiration state; set the
+        digital directions (enables 0 and 1 are outputs) before anything enables the
+        amplifiers, keep them low, low on expiry; the yaw encoder in 4x quadrature,
+        counting from 0; the LED red (stopped), blue on expiry.
+        """
+        card, k = self._card, self._k
+        card.watchdog_clear()
+        lim = np.full(2, AMPLIFIER_LIMIT, dtype=np.float64)
+        card.set_analog_output_ranges(self._ao, 2, -lim, lim)
+        card.write_analog(self._ao, 2, np.zeros(2, dtype=np.float64))
+        card.set_digital_directions(None, 0, self._do, 2)
+        card.write_digital(self._do, 2, np.zeros(2, dtype=np.int8))
+        card.set_encoder_quadrature_mode(self._enc, 1, np.full(1, k.quadrature_4x, dtype=np.int32))
+        card.set_encoder_counts(self._enc, 1, np.zeros(1, dtype=np.int32))
+        self._led_write(LED_STOPPED)
+
+    def _stop_steps(self, card: Any) -> list[tuple[str, Callable[[], Any]]]:
+        """Quanser's stop sequence as named steps: stop the task; 0 V, enables low, LED red; delete; stop watchdog.
+
+        After an expiry the card refuses writes until the watchdog is cleared (it has
+        already set the expiration states), so it is stopped and cleared first.
+        """
+        steps: list[tuple[str, Callable[[], Any]]] = []
+        task = self._task
+        if task is not None:
+            steps.append(("stop task", lambda: card.task_stop(task)))
+        if _expired(card):
+            steps += [("stop watchdog", card.watchdog_stop), ("clear watchdog", card.watchdog_clear)]
+        steps += [
+            ("write 0 V", lambda: card.write_analog(self._ao, 2, np.zeros(2, dtype=np.float64))),
+            ("disable amplifiers", lambda: card.write_digital(self._do, 2, np.zeros(2, dtype=np.int8))),
+        ]
+        if self._led is not None:
+            steps.append(("LED red", lambda: self._led_write(LED_STOPPED)))
+        if task is not None:
+
+            def delete() -> None:
+                card.task_delete(task)
+                self._task = None
+
+            steps.append(("delete task", delete))
+        steps.append(("stop watchdog", card.watchdog_stop))
+        return steps
+
     def _arm(self) -> None:
-        """Known outputs, a fresh watchdog, a fresh reader task, amplifiers on, one sample read."""
-        card, c = self._card, self.config
-        card.write_analog(self._ao, 2, np.zeros(2))
+        """Re-arm from any state: clear an expiry first, known outputs, a fresh watchdog and reader task.
+
+        The order matters after an expiry: the card refuses every write until
+        ``watchdog_clear``, so the watchdog is stopped and cleared before the first
+        write.  Then 0 V and amplifiers off; the old task gone; the expiration states
+        (0 V, enables low, LED blue); the watchdog started; the reader task with its
+        overflow mode set explicitly; one sample read; the amplifiers on, the LED green.
+        """
+        card, c, k = self._card, self.config, self._k
+        card.watchdog_stop()
+        if _expired(card):
+            card.watchdog_clear()
+        card.write_analog(self._ao, 2, np.zeros(2, dtype=np.float64))
         card.write_digital(self._do, 2, np.zeros(2, dtype=np.int8))
         if self._task is not None:
             card.task_stop(self._task)
             card.task_delete(self._task)
             self._task = None
-        card.watchdog_stop()
-        if _expired(card):
-            card.watchdog_clear()
-        card.watchdog_set_analog_expiration_state(self._ao, 2, np.zeros(2))
-        # expiration states are DigitalState values (a C enum, int32): 0 = DIGITAL_STATE_LOW, amplifiers off
-        card.watchdog_set_digital_expiration_state(self._do, 2, np.zeros(2, dtype=np.int32))
+        card.watchdog_set_analog_expiration_state(self._ao, 2, np.zeros(2, dtype=np.float64))
+        # expiration states are DigitalState values (a C enum, int32): LOW = amplifiers off
+        card.watchdog_set_digital_expiration_state(self._do, 2, np.full(2, k.digital_low, dtype=np.int32))
+        if self._led is not None:
+            card.watchdog_set_other_expiration_state(self._led, 3, np.array(LED_EXPIRED, dtype=np.float64))
         card.watchdog_start(c.watchdog_timeout)
-        self._task = card.task_create_reader(int(c.sample_rate), None, 0, self._enc, 1, None, 0, self._oth, 1)
-        card.task_start(self._task, _hardware_clock_0(card), c.sample_rate, _infinite(card))
+        self._task = card.task_create_reader(int(c.sample_rate), None, 0, self._enc, 1, None, 0,
+                                             self._oth, int(self._oth.size))  # fmt: skip
+        card.task_set_buffer_overflow_mode(self._task, k.overflow[c.overflow_mode])
+        card.task_start(self._task, k.clock0, c.sample_rate, k.infinite)
         self._tripped = None
+        self._armed = True
         self._m = -1
         self._t0 = math.inf
         self._win_yaw.clear()
@@ -540,11 +815,26 @@ class HardwarePlant:
         self._disagree = 0.0
         self._sample()
         card.write_digital(self._do, 2, np.ones(2, dtype=np.int8))
+        self._led_write(LED_RUNNING)
         self._u = 0.0
 
     def _write(self, u: float) -> None:
-        self._card.write_analog(self._ao, 2, self._signs * u)
+        try:
+            self._card.write_analog(self._ao, 2, self._signs * u)
+        except Exception as exc:
+            if _expired(self._card):
+                self._expired_trip(exc)
+            raise
         self._u = u
+
+    def _expired_trip(self, exc: BaseException | None = None) -> None:
+        seen = f" ({card_error_text(exc)})" if exc is not None else ""
+        self._trip(
+            f"the watchdog expired{seen}: the host did not read the card for more than watchdog_timeout="
+            f"{self.config.watchdog_timeout:g} s, so the card set 0 V and the amplifiers off itself. Call reset() "
+            "to re-arm; avoid blocking work (file I/O, training, prints to a slow terminal) inside an episode",
+            kind=WatchdogExpired,
+        )
 
     def _sample(self) -> None:
         """Read one sample (blocking until it is due), reload the watchdog, check the limits."""
@@ -553,12 +843,15 @@ class HardwarePlant:
         now = self._clock()
         self._m += 1
         self._t0 = min(self._t0, now - self._m * self._T)
-        card.watchdog_reload()
+        if not card.watchdog_reload():
+            self._expired_trip()
         yaw = c.encoder_sign * float(self._enc_buf[0]) * self._q
-        rate = c.gyro_sign * float(self._oth_buf[0])
+        rate = self._rate_scale * float(self._oth_buf[0])
         self._t = self._m * self._T
         self._yaw, self._rate = yaw, rate
         self._recent.append((self._t, self._u, yaw, rate))
+        if self.monitor_channels:
+            self.monitored.append((self._t, self._u, yaw, rate, *(float(x) for x in self._oth_buf[1:])))
         wy, wg = self._win_yaw, self._win_gyro
         wy.append(yaw)
         wg.append(rate)
@@ -570,9 +863,10 @@ class HardwarePlant:
                 self._disagree += self._T
                 if self._disagree > c.disagreement_time:
                     self._trip(
-                        f"the encoder ({enc_rate / _DEG:.1f} deg/s) and the gyro ({gyr / _DEG:.1f} deg/s) disagreed "
-                        f"by more than {c.disagreement_deg:g} deg/s for {c.disagreement_time:g} s: check the wiring, "
-                        "encoder_sign and gyro_sign"
+                        f"the encoder ({enc_rate / _DEG:.1f} deg/s) and the {c.rate_source} rate "
+                        f"({gyr / _DEG:.1f} deg/s) disagreed by more than {c.disagreement_deg:g} deg/s for "
+                        f"{c.disagreement_time:g} s: check the wiring, encoder_sign and gyro_sign "
+                        "(halfquad check --hardware finds them)"
                     )
             else:
                 self._disagree = 0.0
@@ -580,8 +874,8 @@ class HardwarePlant:
         if fastest > c.max_rate_deg * _DEG:
             self._trip(f"the yaw rate reached {fastest / _DEG:.0f} deg/s (limit max_rate_deg={c.max_rate_deg:g})")
 
-    def _trip(self, reason: str) -> None:
-        self._quiet_zero()
+    def _trip(self, reason: str, kind: type[SafetyTrip] = SafetyTrip) -> None:
+        failed = self._quiet_zero()
         self._tripped = reason
         where = ""
         if self.config.trip_log:
@@ -594,16 +888,25 @@ class HardwarePlant:
                 where = f"; the last {len(self._recent)} samples are in {self.config.trip_log}"
             except OSError as exc:
                 where = f"; the trip log could not be written ({exc})"
-        raise SafetyTrip(f"safety trip: {reason}. Outputs set to 0 V and amplifiers off{where}")
+        outputs = "Outputs set to 0 V and amplifiers off"
+        if failed:
+            outputs = f"The card refused the safe writes ({failed}); it holds its watchdog expiration states"
+        raise kind(f"safety trip: {reason}. {outputs}{where}")
 
-    def _quiet_zero(self, disable: bool = True) -> None:
-        """0 V (and amplifiers off), whatever state the card is in."""
-        with contextlib.suppress(Exception):
-            self._card.write_analog(self._ao, 2, np.zeros(2))
+    def _quiet_zero(self, disable: bool = True) -> str:
+        """0 V (and amplifiers off), whatever state the card is in; the card's errors, if any, as text."""
+        failed: list[str] = []
+        try:
+            self._card.write_analog(self._ao, 2, np.zeros(2, dtype=np.float64))
+        except Exception as exc:
+            failed.append(card_error_text(exc))
         if disable:
-            with contextlib.suppress(Exception):
+            try:
                 self._card.write_digital(self._do, 2, np.zeros(2, dtype=np.int8))
+            except Exception as exc:
+                failed.append(card_error_text(exc))
         self._u = 0.0
+        return "; ".join(failed)
 
     def _observation(self, r: float, prev: float, integral: float) -> np.ndarray:
         """The environment's observation while homing to the fixed target ``r`` (no reference steps)."""
@@ -686,32 +989,58 @@ def _expired(card: Any) -> bool:
         return False
 
 
-def _hardware_clock_0(card: Any) -> Any:
-    if isinstance(card, SimulatedHIL):
-        return SimulatedHIL.HARDWARE_CLOCK_0
-    return _quanser().Clock.HARDWARE_CLOCK_0
-
-
-def _infinite(card: Any) -> Any:
-    return type(card).INFINITE
-
-
 # ---------------------------------------------------------------------------
 # The simulated card
 # ---------------------------------------------------------------------------
 
 
-class SimulatedHILError(RuntimeError):
-    """What the simulated card raises where the real one raises ``HILError``."""
+class SimulatedHILError(Exception):
+    """What the simulated card raises where Quanser's wrapper raises ``HILError``.
+
+    As the real one: a negative ``error_code``, the message from
+    :meth:`get_error_message`, and ``str()`` is only the code.  -431 (a write after a
+    watchdog expiry) and -111 (a reader buffer overflow after a host stall) are the
+    codes that Quanser's wrapper gave over a stand-in of its C library; the others are
+    this card's own.
+    """
+
+    def __init__(self, error_code: int, message: str) -> None:
+        super().__init__(error_code)
+        self.error_code = int(error_code)
+        self._message = message
+
+    def get_error_message(self) -> str:
+        """The error's message (Quanser: the C library's text for the code)."""
+        return self._message
+
+    def __str__(self) -> str:
+        return str(self.error_code)
+
+
+#: the simulated card's error codes
+ERR_INVALID, ERR_CLOSED, ERR_OVERFLOW, ERR_EXPIRED, ERR_NOT_OUTPUT, ERR_UNSUPPORTED, ERR_CARD = (
+    -7,
+    -13,
+    -111,
+    -431,
+    -1055,
+    -1056,
+    -1057,
+)
+
+#: buffer element types of Quanser's wrapper (``ffi.from_buffer``): memoryview format and numpy dtype
+_FORMATS = {"uint32": ("I", np.uint32), "float64": ("d", np.float64), "int32": ("i", np.int32), "int8": ("b", np.int8)}
 
 
 class SimulatedHIL:
-    """A Quanser HIL card with a simulated Aero behind it (the calls :class:`HardwarePlant` uses).
+    """A Quanser HIL card with a simulated Aero 2 behind it, as strict as Quanser's wrapper.
 
     Parameters
     ----------
     card_type, card_identifier : str
-        As for ``HIL(card_type, card_identifier)`` (recorded only).
+        As for ``HIL(card_type, card_identifier)``: ``quanser_aero2_usb`` (or the Aero 1's
+        ``quanser_aero_usb``); an identifier with ``@tcpip://`` is the QLabs virtual
+        Aero 2, which alone accepts the waiting overflow mode.
     profile : str, Profile or AeroParams
         The simulated Aero (``lab`` by default; a randomised profile draws one plant).
     seed : int
@@ -720,18 +1049,41 @@ class SimulatedHIL:
         ``True`` (default): ``task_read`` waits for the wall clock.  ``False``: a virtual
         clock; ``task_read`` returns at once and time advances one sample per read.
     wiring : HardwareConfig
-        How the Aero is wired to the card (the Aero 2 defaults).  A plant opened with
-        another configuration sees the consequences (e.g. a wrong gyro sign).
+        How the Aero is really wired (the Aero 2 defaults): which motor sign turns the
+        yaw which way, which gyro axis is yaw and its sign, the encoder's direction.  A
+        plant opened with another configuration sees the consequences.
     record_path : str, optional
         Where :meth:`close` writes the card's record as JSON (atomically).
+    faults : collection of str, optional
+        ``"dead_encoder"``: the yaw encoder never counts (nor does its velocity).
+    read_latency : float, optional
+        Seconds every sample reaches the host after it was taken (a card that stays late).
 
-    The record (:meth:`record`) holds every write with its card time, the watchdog's
-    events (start, reloads, expiry, stop, clear), the task's events and, per sample,
-    the voltage the motors saw and the true yaw.
+    Every call checks what Quanser's wrapper passes to ``ffi.from_buffer``: channel
+    arrays ``uint32``, analog and other buffers ``float64``, encoder buffers ``int32``,
+    digital buffers ``int8``, ``DigitalState`` and mode arrays ``int32``; a list raises
+    ``TypeError`` as the wrapper does, and so does a wrong dtype, which the wrapper
+    would silently reinterpret.  Channels outside the Aero 2's map, a digital write
+    before ``set_digital_directions``, a write after a watchdog expiry (until
+    ``watchdog_clear``) and a reader buffer overflow in the error mode raise
+    :class:`SimulatedHILError`, which behaves like ``HILError``.
+
+    The record (:meth:`record`) holds every write with its card time, the calls'
+    events (configuration, digital and LED writes, watchdog, task) in order and, per
+    sample, the voltage the motors saw and the true yaw.
     """
 
     INFINITE = -1
     HARDWARE_CLOCK_0 = 0
+    DIGITAL_STATE_LOW = 0
+    ENCODER_QUADRATURE_4X = 4
+    #: Quanser's BufferOverflowMode values
+    OVERFLOW_MODES = {"error": 0, "overwrite": 1, "discard": 2, "wait": 3}
+    CARD_TYPES = ("quanser_aero2_usb", "quanser_aero_usb")
+    ANALOG_OUTPUTS = ANALOG_INPUTS = DIGITAL_OUTPUTS = (0, 1)
+    ENCODERS = (0, 1, 2, 3)
+    OTHER_INPUTS = (*GYRO_CHANNELS, *ACCEL_CHANNELS, *VELOCITY_CHANNELS)
+    OTHER_OUTPUTS = LED_CHANNELS
 
     def __init__(
         self,
@@ -743,11 +1095,26 @@ class SimulatedHIL:
         realtime: bool = True,
         wiring: HardwareConfig | None = None,
         record_path: str | None = None,
+        faults: Collection[str] = (),
+        read_latency: float = 0.0,
     ) -> None:
-        self.wiring = wiring if wiring is not None else HardwareConfig()
         self.card_type, self.card_identifier = str(card_type), str(card_identifier)
+        if self.card_type not in self.CARD_TYPES:
+            raise SimulatedHILError(ERR_CARD, f"unknown card type {card_type!r}; this card is {self.CARD_TYPES}")
+        self.virtual_twin = "@tcpip://" in self.card_identifier
+        if self.virtual_twin and self.card_type != "quanser_aero2_usb":
+            raise SimulatedHILError(ERR_CARD, "QLabs has a virtual Aero 2 only: card type quanser_aero2_usb")
+        unknown = sorted(set(faults) - {"dead_encoder"})
+        if unknown:
+            raise ValueError(f"unknown faults {unknown}; allowed: ['dead_encoder']")
+        if not (0.0 <= float(read_latency) < 1.0):
+            raise ValueError(f"read_latency={read_latency!r} s; allowed [0, 1) s")
+        self.faults = frozenset(faults)
+        self.read_latency = float(read_latency)
+        self.wiring = wiring if wiring is not None else HardwareConfig()
         prof = Profile("card", profile) if isinstance(profile, AeroParams) else get_profile(profile)
         self._rng = np.random.default_rng(seed)
+        self._axes_rng = np.random.default_rng([seed, 1])  # the gyro's other axes, apart from the plant's draws
         self.params = prof.sample(self._rng)
         self.realtime = bool(realtime)
         self.record_path = record_path
@@ -755,20 +1122,26 @@ class SimulatedHIL:
         self._plant = self._new_plant(1.0 / self.wiring.sample_rate)
         self._plant.reset(0.0, self._rng)
         self._t = 0.0  # simulated time, s
+        self._lag = 0.0  # host time minus simulated time: grows while the twin waits for the host
         self._wall0 = time.monotonic()
         self._vnow = 0.0
         self.analog: dict[int, float] = {}
         self.digital: dict[int, int] = {}
+        self.other: dict[int, float] = {}
+        self._ranges: dict[int, tuple[float, float]] = {}
+        self._outputs: set[int] = set()
         self._enc_offset: dict[int, int] = {}
         self.watchdog: dict[str, Any] = dict(
             armed=False, timeout=None, last_reload=0.0, expired=False, expired_at=None, reloads=0, max_reload_gap=0.0
         )
         self._wd_analog: dict[int, float] = {}
         self._wd_digital: dict[int, int] = {}
+        self._wd_other: dict[int, float] = {}
         self._task: dict[str, Any] | None = None
-        self._queue: collections.deque[tuple[int, float]] = collections.deque()
+        self._queue: collections.deque[tuple[float, int, float, float]] = collections.deque()
         # compact (array) records: a long run holds no per-write Python objects for the GC to scan
-        self.writes: dict[str, array.array] = {"analog": array.array("d"), "digital": array.array("d")}
+        kinds = ("analog", "digital", "other")
+        self.writes: dict[str, array.array] = {k: array.array("d") for k in kinds}
         self.events: list[dict[str, Any]] = []
         self.samples: dict[str, array.array] = {k: array.array("d") for k in ("t", "voltage", "yaw")}
         self.closed = False
@@ -792,30 +1165,47 @@ class SimulatedHIL:
     def _motor_voltage(self) -> float:
         """The yaw's voltage u from the two motors' outputs and amplifier enables."""
         w = self.wiring
-        volts = [
+        return 0.5 * sum(s * v for s, v in zip(w.motor_signs, self._motor_outputs(), strict=True))
+
+    def _motor_outputs(self) -> list[float]:
+        w = self.wiring
+        return [
             self.analog.get(ch, 0.0) if self.digital.get(en, 0) else 0.0
             for ch, en in zip(w.motor_channels, w.enable_channels, strict=True)
         ]
-        return 0.5 * (w.motor_signs[0] * volts[0] + w.motor_signs[1] * volts[1])
 
     def _catch_up(self) -> None:
-        """Advance the physics to now, sample by sample, with the outputs held (and the watchdog on guard)."""
+        """Advance the physics to now, sample by sample, with the outputs held (and the watchdog on guard).
+
+        In the waiting overflow mode (the QLabs twin) the simulation stands still while
+        the reader's buffer is full, until the host reads again.
+        """
         now = self.now()
         period = self._plant.dt
-        while self._t + period <= now + 1e-12:
-            self._check_watchdog(self._t)
+        task = self._task
+        while self._t + period <= now - self._lag + 1e-12:
+            if task is not None and task["running"] and task["mode"] == "wait" and len(self._queue) >= task["buffer"]:
+                self._lag = now - self._t  # the twin waits for the host
+                break
+            self._check_watchdog(self._t + self._lag)
             u = self._motor_voltage()
             self._plant.apply(u)
             self._t += period
-            self._check_watchdog(self._t)
-            if self._task is not None and self._task["running"]:
+            self._check_watchdog(self._t + self._lag)
+            if task is not None and task["running"]:
                 self._queue.append(self._read_sensors())
-                if len(self._queue) > self._task["buffer"]:
-                    self._task["overflow"] = True
+                if len(self._queue) > task["buffer"]:
+                    if task["mode"] == "error":
+                        task["overflow"] = True
+                    elif task["mode"] == "overwrite":
+                        self._queue.popleft()
+                    elif task["mode"] == "discard":
+                        self._queue.pop()
             s = self.samples
             s["t"].append(self._t)
             s["voltage"].append(u)
             s["yaw"].append(float(self._plant.state.psi))
+        self._check_watchdog(now)
 
     def _check_watchdog(self, t: float) -> None:
         wd = self.watchdog
@@ -823,68 +1213,188 @@ class SimulatedHIL:
             wd["expired"], wd["expired_at"] = True, wd["last_reload"] + wd["timeout"]
             self.analog.update(self._wd_analog)
             self.digital.update(self._wd_digital)
-            self._event("watchdog_expired", t=wd["expired_at"], analog=dict(self.analog), digital=dict(self.digital))
+            self.other.update(self._wd_other)
+            self._event("watchdog_expired", t=wd["expired_at"], analog=dict(self.analog), digital=dict(self.digital),
+                        other=dict(self.other))  # fmt: skip
 
-    def _read_sensors(self) -> tuple[int, float]:
+    def _read_sensors(self) -> tuple[float, int, float, float]:
+        """(time, raw yaw counts, gyro yaw rate, true yaw rate) of a sample, as wired."""
         enc, gyro = self._plant.measure()
-        return int(round(enc / self._q)), float(gyro)
+        w = self.wiring
+        raw = 0 if "dead_encoder" in self.faults else int(round(w.encoder_sign * enc / self._q))
+        return self._t, raw, float(gyro), float(self._plant.state.omega)
+
+    def _encoder_counts(self, ch: int, raw: int) -> int:
+        return (raw if ch == self.wiring.encoder_channel else 0) + self._enc_offset.get(ch, 0)
+
+    def _other_value(self, ch: int, sample: tuple[float, int, float, float]) -> float:
+        """An 'other' input: the gyro (yaw on the wiring's axis and sign), accelerometer, encoder velocities."""
+        _, _, gyro, omega = sample
+        w = self.wiring
+        if ch in GYRO_CHANNELS:
+            if ch == w.gyro_channel:
+                return w.gyro_sign * gyro
+            return float(self._axes_rng.normal(0.0, self.params.gyro_noise_std))  # pitch and roll: at rest
+        if ch in ACCEL_CHANNELS:
+            return -9.81 if ch == ACCEL_CHANNELS[2] else 0.0  # level: gravity on z only
+        if ch == VELOCITY_CHANNELS[0] + w.encoder_channel:  # the yaw encoder's velocity, counts/s
+            return 0.0 if "dead_encoder" in self.faults else w.encoder_sign * omega / self._q
+        if ch in VELOCITY_CHANNELS[:2]:  # rotor speed, counts/s (2048 counts/rev): about 19 rad/s per V
+            v = self._motor_outputs()[VELOCITY_CHANNELS.index(ch)]
+            return 19.0 * v * 2048.0 / (2.0 * math.pi)
+        return 0.0  # pitch velocity: the pitch is locked
 
     def _event(self, name: str, **detail: Any) -> None:
         self.events.append({"t": detail.pop("t", self.now()), "event": name, **detail})
 
     def _require_open(self) -> None:
         if self.closed:
-            raise SimulatedHILError("the card is closed")
+            raise SimulatedHILError(ERR_CLOSED, "the card is closed")
+
+    def _buffer(self, what: str, buf: Any, kind: str, n: int, *, writable: bool = False) -> np.ndarray:
+        """``buf`` as the wrapper's ``ffi.from_buffer`` takes it, checked; a numpy view on it."""
+        fmt, dtype = _FORMATS[kind]
+        try:
+            mv = memoryview(buf)
+        except TypeError:
+            raise TypeError(
+                f"{what} must be a buffer of {kind} (numpy dtype {kind}; the wrapper passes it to ffi.from_buffer), "
+                f"got {type(buf).__name__}"
+            ) from None
+        if mv.format != fmt or mv.ndim != 1:
+            got = getattr(buf, "dtype", mv.format)
+            raise TypeError(f"{what} must be a 1-D buffer of {kind} (numpy dtype {kind}), got {got}")
+        if writable and mv.readonly:
+            raise TypeError(f"{what} must be writable")
+        size = len(mv)
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not (0 <= n <= size):
+            raise SimulatedHILError(ERR_INVALID, f"{what}: {n!r} elements asked of a buffer of {size}")
+        return np.frombuffer(mv, dtype=dtype)
+
+    def _channel_list(self, what: str, channels: Any, n: int, valid: tuple[int, ...]) -> list[int]:
+        if channels is None:
+            if n:
+                raise SimulatedHILError(ERR_INVALID, f"{what}: no channel array for {n} channels")
+            return []
+        chs = [int(c) for c in self._buffer(what, channels, "uint32", n)[:n]]
+        bad = [c for c in chs if c not in valid]
+        if bad:
+            raise SimulatedHILError(ERR_INVALID, f"{what}: invalid channel(s) {bad}; the Aero 2 has {list(valid)}")
+        return chs
+
+    # -- configuration ------------------------------------------------------------
+    def set_analog_output_ranges(self, channels: Any, num_channels: int, minimums: Any, maximums: Any) -> None:
+        """Set the analog outputs' ranges, V."""
+        self._require_open()
+        chs = self._channel_list("analog output channels", channels, num_channels, self.ANALOG_OUTPUTS)
+        lo = self._buffer("minimums", minimums, "float64", num_channels)
+        hi = self._buffer("maximums", maximums, "float64", num_channels)
+        for c, a, b in zip(chs, lo, hi, strict=False):
+            if not (-AMPLIFIER_LIMIT <= a < b <= AMPLIFIER_LIMIT):
+                raise SimulatedHILError(ERR_INVALID, f"analog output range [{a}, {b}] V; the Aero takes [-24, 24]")
+            self._ranges[c] = (float(a), float(b))
+        self._event("set_analog_output_ranges", channels=chs, ranges=[self._ranges[c] for c in chs])
+
+    def set_digital_directions(self, input_channels: Any, num_input_channels: int, output_channels: Any,
+                               num_output_channels: int) -> None:  # fmt: skip
+        """Make digital lines inputs or outputs (the amplifier enables are outputs)."""
+        self._require_open()
+        ins = self._channel_list("digital inputs", input_channels, num_input_channels, self.DIGITAL_OUTPUTS)
+        outs = self._channel_list("digital outputs", output_channels, num_output_channels, self.DIGITAL_OUTPUTS)
+        self._outputs.difference_update(ins)
+        self._outputs.update(outs)
+        self._event("set_digital_directions", inputs=ins, outputs=outs)
+
+    def set_encoder_quadrature_mode(self, channels: Any, num_channels: int, modes: Any) -> None:
+        """Set the encoders' quadrature mode (the Aero's: 4x)."""
+        self._require_open()
+        chs = self._channel_list("encoder channels", channels, num_channels, self.ENCODERS)
+        m = [int(v) for v in self._buffer("modes", modes, "int32", num_channels)[:num_channels]]
+        if any(v not in (0, 1, 2, 4) for v in m):
+            raise SimulatedHILError(ERR_INVALID, f"quadrature modes {m}; allowed 0, 1, 2, 4")
+        self._event("set_encoder_quadrature_mode", channels=chs, modes=m)
 
     # -- immediate I/O ------------------------------------------------------------
-    def _write(self, kind: str, channels: Any, n: int, buffer: Any, cast: Callable[[Any], Any]) -> None:
+    def _write(self, kind: str, channels: Any, n: int, buffer: Any) -> None:
         self._require_open()
         self._catch_up()
-        chs = [int(c) for c in np.asarray(channels)[:n]]
-        vals = [cast(v) for v in np.asarray(buffer)[:n]]
+        valid = {"analog": self.ANALOG_OUTPUTS, "digital": self.DIGITAL_OUTPUTS, "other": self.OTHER_OUTPUTS}[kind]
+        chs = self._channel_list(f"{kind} output channels", channels, n, valid)
+        raw = self._buffer(f"{kind} buffer", buffer, "int8" if kind == "digital" else "float64", n)[:n]
+        vals = [int(bool(v)) if kind == "digital" else float(v) for v in raw]
         if self.watchdog["expired"]:
             self._event("write_refused", kind=kind, channels=chs, values=vals)
-            raise SimulatedHILError("the watchdog has expired: outputs are locked until watchdog_clear()")
-        (self.analog if kind == "analog" else self.digital).update(zip(chs, vals, strict=True))
+            raise SimulatedHILError(ERR_EXPIRED, "the watchdog has expired: outputs are locked until watchdog_clear()")
+        if kind == "digital":
+            bad = [c for c in chs if c not in self._outputs]
+            if bad:
+                raise SimulatedHILError(
+                    ERR_NOT_OUTPUT, f"digital channel(s) {bad} are not outputs: call set_digital_directions first"
+                )
+        if kind == "analog":
+            for c, v in zip(chs, vals, strict=True):
+                lo, hi = self._ranges.get(c, (-AMPLIFIER_LIMIT, AMPLIFIER_LIMIT))
+                if not lo <= v <= hi:
+                    raise SimulatedHILError(ERR_INVALID, f"analog output {c}: {v} V outside its range [{lo}, {hi}]")
+        target: dict[int, Any] = {"analog": self.analog, "digital": self.digital, "other": self.other}[kind]
+        target.update(zip(chs, vals, strict=True))
         # one row per write: time, then (channel, value) per channel
         self.writes[kind].extend([self.now(), float(len(chs)), *(x for cv in zip(chs, vals, strict=True) for x in cv)])
+        if kind != "analog":
+            self._event(f"write_{kind}", channels=chs, values=vals)
 
     def write_analog(self, channels: Any, num_channels: int, buffer: Any) -> None:
-        """Set analog outputs, V."""
-        self._write("analog", channels, num_channels, buffer, float)
+        """Set analog outputs, V (float64)."""
+        self._write("analog", channels, num_channels, buffer)
 
     def write_digital(self, channels: Any, num_channels: int, buffer: Any) -> None:
-        """Set digital outputs (0 or 1)."""
-        self._write("digital", channels, num_channels, buffer, lambda v: int(bool(v)))
+        """Set digital outputs (int8, 0 or 1)."""
+        self._write("digital", channels, num_channels, buffer)
 
-    def _encoder_counts(self, ch: int, raw: int) -> int:
-        return (raw if ch == self.wiring.encoder_channel else 0) + self._enc_offset.get(ch, 0)
+    def write_other(self, channels: Any, num_channels: int, buffer: Any) -> None:
+        """Set 'other' outputs (the LED, 11000 to 11002, 0 to 1; float64)."""
+        self._write("other", channels, num_channels, buffer)
 
     def read_encoder(self, channels: Any, num_channels: int, buffer: Any) -> None:
-        """Read encoder counts now."""
+        """Read encoder counts now (int32)."""
         self._require_open()
         self._catch_up()
-        raw, _ = self._read_sensors()
-        for i, ch in enumerate(np.asarray(channels)[:num_channels]):
-            buffer[i] = self._encoder_counts(int(ch), raw)
+        chs = self._channel_list("encoder channels", channels, num_channels, self.ENCODERS)
+        out = self._buffer("encoder buffer", buffer, "int32", num_channels, writable=True)
+        sample = self._read_sensors()
+        for i, ch in enumerate(chs):
+            out[i] = self._encoder_counts(ch, sample[1])
 
     def read_other(self, channels: Any, num_channels: int, buffer: Any) -> None:
-        """Read 'other' channels now (the gyro's yaw rate, rad/s, on the wiring's channel)."""
+        """Read 'other' inputs now (float64): gyro, accelerometer, encoder velocities."""
         self._require_open()
         self._catch_up()
-        _, gyro = self._read_sensors()
-        for i, ch in enumerate(np.asarray(channels)[:num_channels]):
-            buffer[i] = gyro if int(ch) == self.wiring.gyro_channel else 0.0
+        chs = self._channel_list("other channels", channels, num_channels, self.OTHER_INPUTS)
+        out = self._buffer("other buffer", buffer, "float64", num_channels, writable=True)
+        sample = self._read_sensors()
+        for i, ch in enumerate(chs):
+            out[i] = self._other_value(ch, sample)
+
+    def read_analog(self, channels: Any, num_channels: int, buffer: Any) -> None:
+        """Read the motor currents now, A (float64): the voltage over the 8.4 ohm armature, at most 2 A."""
+        self._require_open()
+        self._catch_up()
+        chs = self._channel_list("analog input channels", channels, num_channels, self.ANALOG_INPUTS)
+        out = self._buffer("analog buffer", buffer, "float64", num_channels, writable=True)
+        volts = self._motor_outputs()
+        for i, ch in enumerate(chs):
+            out[i] = max(-2.0, min(2.0, volts[ch] / 8.4))
 
     def set_encoder_counts(self, channels: Any, num_channels: int, counts: Any) -> None:
-        """Make the encoders read ``counts`` now."""
+        """Make the encoders read ``counts`` (int32) now."""
         self._require_open()
         self._catch_up()
-        raw, _ = self._read_sensors()
-        for ch, c in zip(np.asarray(channels)[:num_channels], np.asarray(counts)[:num_channels], strict=True):
-            ch = int(ch)
+        chs = self._channel_list("encoder channels", channels, num_channels, self.ENCODERS)
+        vals = self._buffer("counts", counts, "int32", num_channels)
+        raw = self._read_sensors()[1]
+        for ch, c in zip(chs, vals, strict=False):
             self._enc_offset[ch] = int(c) - (raw if ch == self.wiring.encoder_channel else 0)
-        self._event("set_encoder_counts", channels=[int(c) for c in np.asarray(channels)[:num_channels]])
+        self._event("set_encoder_counts", channels=chs)
 
     # -- tasks ------------------------------------------------------------------
     def task_create_reader(
@@ -899,19 +1409,37 @@ class SimulatedHIL:
         other_channels: Any,
         num_other_channels: int,
     ) -> dict[str, Any]:
-        """A reader task over encoder and 'other' channels (analog and digital inputs: none on this card)."""
+        """A reader task over encoder and 'other' channels (this card's tasks read no analog or digital inputs)."""
         self._require_open()
         if num_analog_channels or num_digital_channels:
-            raise SimulatedHILError("the simulated card's reader reads encoder and other channels only")
+            raise SimulatedHILError(ERR_UNSUPPORTED, "the simulated card's reader reads encoder and other channels")
+        if isinstance(samples_in_buffer, bool) or not isinstance(samples_in_buffer, int) or samples_in_buffer < 1:
+            raise SimulatedHILError(ERR_INVALID, f"samples_in_buffer={samples_in_buffer!r}; a positive int")
         self._task = {
             "buffer": int(samples_in_buffer),
-            "encoders": [int(c) for c in np.asarray(encoder_channels)[:num_encoder_channels]],
-            "others": [int(c) for c in np.asarray(other_channels)[:num_other_channels]],
+            "encoders": self._channel_list("encoder channels", encoder_channels, num_encoder_channels, self.ENCODERS),
+            "others": self._channel_list("other channels", other_channels, num_other_channels, self.OTHER_INPUTS),
             "running": False,
             "overflow": False,
+            "mode": "error",  # Quanser's default
         }
-        self._event("task_create_reader", buffer=int(samples_in_buffer))
+        self._event("task_create_reader", buffer=int(samples_in_buffer), encoders=self._task["encoders"],
+                    others=self._task["others"])  # fmt: skip
         return self._task
+
+    def task_set_buffer_overflow_mode(self, task: Any, mode: int) -> None:
+        """Set what a full reader buffer does: error (default), overwrite, discard, or wait (simulated cards only)."""
+        self._require_open()
+        task = self._known(task)
+        names = {v: k for k, v in self.OVERFLOW_MODES.items()}
+        if mode not in names:
+            raise SimulatedHILError(ERR_INVALID, f"overflow mode {mode!r}; allowed {sorted(names)}")
+        if names[mode] == "wait" and not self.virtual_twin:
+            raise SimulatedHILError(
+                ERR_UNSUPPORTED, "WAIT_ON_OVERFLOW is not supported by hardware cards (only by the QLabs virtual twin)"
+            )
+        task["mode"] = names[mode]
+        self._event("task_set_buffer_overflow_mode", mode=names[mode])
 
     def task_start(self, task: Any, clock: Any, frequency: float, num_samples: int) -> None:
         """Start sampling at ``frequency`` Hz; the first sample is taken now."""
@@ -925,38 +1453,55 @@ class SimulatedHIL:
             self._plant.reset(0.0, rng)
             self._plant.state, self._plant.bias = state, bias
         task["running"] = True
+        task["overflow"] = False
         self._queue.clear()
         self._queue.append(self._read_sensors())
-        self._event("task_start", clock=int(clock), frequency=float(frequency))
+        self._event("task_start", clock=int(clock), frequency=float(frequency), mode=task["mode"])
 
     def task_read(self, task: Any, num_samples: int, analog_buffer: Any, encoder_buffer: Any,
                   digital_buffer: Any, other_buffer: Any) -> int:  # fmt: skip
-        """The next ``num_samples`` samples, waiting for them (the loop's pace)."""
+        """The next ``num_samples`` samples, waiting for them (the loop's pace); returns how many were read."""
         self._require_open()
         task = self._known(task)
         if not task["running"]:
-            raise SimulatedHILError("task_read on a task that is not running")
-        for k in range(int(num_samples)):
+            raise SimulatedHILError(ERR_INVALID, "task_read on a task that is not running")
+        n = int(num_samples)
+        ne, no = len(task["encoders"]), len(task["others"])
+        enc = self._buffer("encoder buffer", encoder_buffer, "int32", n * ne, writable=True) if ne else None
+        oth = self._buffer("other buffer", other_buffer, "float64", n * no, writable=True) if no else None
+        for k in range(n):
             self._catch_up()
             while not self._queue:
-                due = self._t + self._plant.dt
+                due = self._t + self._plant.dt + self._lag
                 if self.realtime:
                     time.sleep(max(0.0, due - self.now()))
                 else:
                     self._vnow = max(self._vnow, due)
                 self._catch_up()
             if task["overflow"]:
-                raise SimulatedHILError("the task's buffer overflowed: samples were not read in time")
-            raw, gyro = self._queue.popleft()
-            for i, ch in enumerate(task["encoders"]):
-                encoder_buffer[k * len(task["encoders"]) + i] = self._encoder_counts(ch, raw)
-            for i, ch in enumerate(task["others"]):
-                other_buffer[k * len(task["others"]) + i] = gyro if ch == self.wiring.gyro_channel else 0.0
-        return int(num_samples)
+                raise SimulatedHILError(
+                    ERR_OVERFLOW,
+                    f"the reader's buffer of {task['buffer']} samples overflowed: samples were not read "
+                    "in time (the host stalled)",
+                )
+            sample = self._queue.popleft()
+            if self.read_latency:
+                ready = sample[0] + self._lag + self.read_latency
+                if self.realtime:
+                    time.sleep(max(0.0, ready - self.now()))
+                else:
+                    self._vnow = max(self._vnow, ready)
+            if enc is not None:
+                for i, ch in enumerate(task["encoders"]):
+                    enc[k * ne + i] = self._encoder_counts(ch, sample[1])
+            if oth is not None:
+                for i, ch in enumerate(task["others"]):
+                    oth[k * no + i] = self._other_value(ch, sample)
+        return n
 
     def _known(self, task: Any) -> dict[str, Any]:
         if self._task is None or task is not self._task:
-            raise SimulatedHILError("unknown task (created by task_create_reader, not deleted)")
+            raise SimulatedHILError(ERR_INVALID, "unknown task (created by task_create_reader, not deleted)")
         return self._task
 
     def task_stop(self, task: Any) -> None:
@@ -976,28 +1521,44 @@ class SimulatedHIL:
 
     # -- watchdog ---------------------------------------------------------------
     def watchdog_set_analog_expiration_state(self, channels: Any, num_channels: int, voltages: Any) -> None:
-        """Analog outputs the card sets when the watchdog expires."""
+        """Analog outputs (float64, V) the card sets when the watchdog expires."""
         self._require_open()
-        chs, vals = np.asarray(channels)[:num_channels], np.asarray(voltages)[:num_channels]
-        self._wd_analog = {int(c): float(v) for c, v in zip(chs, vals, strict=True)}
+        chs = self._channel_list("analog output channels", channels, num_channels, self.ANALOG_OUTPUTS)
+        vals = self._buffer("voltages", voltages, "float64", num_channels)
+        self._wd_analog = {c: float(v) for c, v in zip(chs, vals, strict=False)}
+        self._event("watchdog_set_analog_expiration_state", values=dict(self._wd_analog))
 
     def watchdog_set_digital_expiration_state(self, channels: Any, num_channels: int, states: Any) -> None:
-        """Digital outputs the card sets when the watchdog expires."""
+        """Digital outputs the card sets when the watchdog expires (``DigitalState`` values, int32)."""
         self._require_open()
-        chs, vals = np.asarray(channels)[:num_channels], np.asarray(states)[:num_channels]
-        self._wd_digital = {int(c): int(bool(v)) for c, v in zip(chs, vals, strict=True)}
+        chs = self._channel_list("digital output channels", channels, num_channels, self.DIGITAL_OUTPUTS)
+        vals = self._buffer("states", states, "int32", num_channels)
+        if any(int(v) not in (0, 1, 2, 3) for v in vals[:num_channels]):
+            raise SimulatedHILError(ERR_INVALID, "digital expiration states are DigitalState values 0 to 3")
+        self._wd_digital = {c: int(v == 1) for c, v in zip(chs, vals, strict=False)}
+        self._event("watchdog_set_digital_expiration_state", values=dict(self._wd_digital))
+
+    def watchdog_set_other_expiration_state(self, channels: Any, num_channels: int, states: Any) -> None:
+        """'Other' outputs (float64; the LED) the card sets when the watchdog expires."""
+        self._require_open()
+        chs = self._channel_list("other output channels", channels, num_channels, self.OTHER_OUTPUTS)
+        vals = self._buffer("states", states, "float64", num_channels)
+        self._wd_other = {c: float(v) for c, v in zip(chs, vals, strict=False)}
+        self._event("watchdog_set_other_expiration_state", values=dict(self._wd_other))
 
     def watchdog_start(self, timeout: float) -> None:
         """Arm the watchdog: it expires ``timeout`` s after the last reload."""
         self._require_open()
         self._catch_up()
+        if self.watchdog["expired"]:
+            raise SimulatedHILError(ERR_EXPIRED, "the watchdog has expired: call watchdog_clear() before starting it")
         wd = self.watchdog
         wd.update(armed=True, timeout=float(timeout), last_reload=self.now(), expired=False)
         self._event("watchdog_start", timeout=float(timeout), analog=dict(self._wd_analog),
-                    digital=dict(self._wd_digital))  # fmt: skip
+                    digital=dict(self._wd_digital), other=dict(self._wd_other))  # fmt: skip
 
     def watchdog_reload(self) -> bool:
-        """Reload the watchdog; False if it had already expired."""
+        """Reload the watchdog; ``False`` if it had already expired (or is not running)."""
         self._require_open()
         self._catch_up()
         wd = self.watchdog
@@ -1010,7 +1571,7 @@ class SimulatedHIL:
         return True
 
     def watchdog_stop(self) -> None:
-        """Disarm the watchdog."""
+        """Disarm the watchdog (an expiry stays until :meth:`watchdog_clear`)."""
         self._require_open()
         self._catch_up()
         self.watchdog["armed"] = False
@@ -1051,6 +1612,7 @@ class SimulatedHIL:
             "closed": self.closed,
             "analog": {str(k): v for k, v in self.analog.items()},
             "digital": {str(k): v for k, v in self.digital.items()},
+            "other": {str(k): v for k, v in self.other.items()},
             "motor_voltage": self._motor_voltage(),
             "task": None if self._task is None else {"running": self._task["running"]},
             "watchdog": dict(self.watchdog),
@@ -1061,7 +1623,7 @@ class SimulatedHIL:
         }
 
     def write_rows(self, kind: str = "analog") -> list[dict[str, Any]]:
-        """Every ``analog`` or ``digital`` write: ``{"t", "channels", "values"}``, in order."""
+        """Every ``analog``, ``digital`` or ``other`` write: ``{"t", "channels", "values"}``, in order."""
         flat, rows, i = self.writes[kind], [], 0
         while i < len(flat):
             n = int(flat[i + 1])
@@ -1162,6 +1724,6 @@ class HalfQuadYawHardwareEnv(HalfQuadYawEnv):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         out = super().step(action)
-        if out[3]:
-            self.hardware.stop_motors()
+        if out[3]:  # between episodes the card is parked: nothing reloads the watchdog there
+            self.hardware.park()
         return out

@@ -213,7 +213,9 @@ def record(plant: Any, voltage: np.ndarray, dt: float) -> Trace:
 
     The recording of a real Aero (:class:`~halfquad_gym.hardware.HardwarePlant`) in the
     same format as :func:`simulate`.  The plant is first reset at rest where it is
-    (no homing); each value is held for ``dt``, i.e. ``dt / plant.dt`` periods.
+    (no homing); each value is held for ``dt``, i.e. ``dt / plant.dt`` periods.  A device
+    is parked afterwards (0 V, amplifiers off, watchdog stopped), so whatever the host
+    does next (writing the CSV, fitting) cannot expire the watchdog mid-program.
 
     Parameters
     ----------
@@ -241,8 +243,8 @@ def record(plant: Any, voltage: np.ndarray, dt: float) -> Trace:
             volt[k] = plant.apply(float(u))
         yaw[k + 1], gyro[k + 1] = plant.measure()
     volt[n] = volt[n - 1] if n else 0.0
-    if hasattr(plant, "stop_motors"):
-        plant.stop_motors()
+    if hasattr(plant, "park"):  # a device: 0 V, amplifiers off, watchdog stopped until the next reset
+        plant.park()
     return Trace(np.arange(n + 1) * dt, volt, yaw - yaw[0], gyro)
 
 

@@ -75,6 +75,9 @@ def test_config_defaults_are_the_aero2_wiring():
     assert c.motor_channels == (0, 1) and c.motor_signs == (-1.0, 1.0) and c.enable_channels == (0, 1)
     assert (c.encoder_channel, c.counts_per_rev, c.encoder_sign) == (3, 4096, 1.0)
     assert c.gyro_channel == 3002 and c.voltage_limit == 24.0 and c.sample_rate == 500.0
+    # the yaw rate from the encoder velocity, as Quanser's driver reads it, until the wiring check finds the gyro
+    assert (c.rate_source, c.velocity_channel) == ("encoder_velocity", 14003)
+    assert c.led_channels == (11000, 11001, 11002) and c.overflow_mode == "error"
     assert c.watchdog_timeout <= 0.1 and c.max_rate_deg == 400.0
 
 
@@ -414,9 +417,10 @@ def test_rate_trip(tmp_path):
 
 def test_encoder_gyro_disagreement_trip(tmp_path):
     c = card()
-    cfg = replace(HardwareConfig(), gyro_sign=-1.0, trip_log=str(tmp_path / "trip.csv"))  # a wiring error
+    # the gyro as the rate source, with the wrong sign: a wiring error
+    cfg = replace(HardwareConfig(), rate_source="gyro", gyro_sign=-1.0, trip_log=str(tmp_path / "trip.csv"))
     p = HardwarePlant(0.02, config=cfg, card=c)
-    with pytest.raises(SafetyTrip, match="encoder .* and the gyro .* disagreed"):
+    with pytest.raises(SafetyTrip, match="encoder .* and the gyro rate .* disagreed"):
         for _ in range(200):
             p.apply(10.0)
     assert c._motor_voltage() == 0.0 and (tmp_path / "trip.csv").exists()
