@@ -1,4 +1,4 @@
-"""The ``halfquad`` command line: design, eval, train, compare, identify, run, report, sweep and bench."""
+"""The ``halfquad`` command line: design, eval, train, compare, identify, run, check, report, sweep and bench."""
 
 from __future__ import annotations
 
@@ -172,9 +172,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _extra_parsers() -> list:
     """Subcommands kept in their own modules (identify, train)."""
-    from . import identify_cli, report, run_cli, sweep, train
+    from . import check_cli, identify_cli, report, run_cli, sweep, train
 
-    return [identify_cli.add_parser, train.add_parser, run_cli.add_parser, report.add_parser, sweep.add_parser]
+    return [
+        identify_cli.add_parser,
+        train.add_parser,
+        run_cli.add_parser,
+        check_cli.add_parser,
+        report.add_parser,
+        sweep.add_parser,
+    ]
 
 
 def main(argv: list[str] | None = None) -> int:

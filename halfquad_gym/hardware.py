@@ -575,6 +575,11 @@ class HardwarePlant:
         return self._params
 
     @property
+    def card(self) -> Any:
+        """The open card (Quanser's ``HIL`` or a :class:`SimulatedHIL`), for immediate reads."""
+        return self._card
+
+    @property
     def armed(self) -> bool:
         """True while the watchdog runs and the amplifiers may be on; False once parked."""
         return self._armed
@@ -1057,7 +1062,9 @@ class SimulatedHIL:
     faults : collection of str, optional
         ``"dead_encoder"``: the yaw encoder never counts (nor does its velocity).
     read_latency : float, optional
-        Seconds every sample reaches the host after it was taken (a card that stays late).
+        Host seconds each sample's read costs beyond waiting for it (a slow link).  Above
+        the sample period the host falls further behind at every sample: a card that
+        stays late.
 
     Every call checks what Quanser's wrapper passes to ``ffi.from_buffer``: channel
     arrays ``uint32``, analog and other buffers ``float64``, encoder buffers ``int32``,
@@ -1336,7 +1343,8 @@ class SimulatedHIL:
                 lo, hi = self._ranges.get(c, (-AMPLIFIER_LIMIT, AMPLIFIER_LIMIT))
                 if not lo <= v <= hi:
                     raise SimulatedHILError(ERR_INVALID, f"analog output {c}: {v} V outside its range [{lo}, {hi}]")
-        target: dict[int, Any] = {"analog": self.analog, "digital": self.digital, "other": self.other}[kind]
+        outputs: dict[str, dict[int, Any]] = {"analog": self.analog, "digital": self.digital, "other": self.other}
+        target = outputs[kind]
         target.update(zip(chs, vals, strict=True))
         # one row per write: time, then (channel, value) per channel
         self.writes[kind].extend([self.now(), float(len(chs)), *(x for cv in zip(chs, vals, strict=True) for x in cv)])
@@ -1485,12 +1493,11 @@ class SimulatedHIL:
                     "in time (the host stalled)",
                 )
             sample = self._queue.popleft()
-            if self.read_latency:
-                ready = sample[0] + self._lag + self.read_latency
+            if self.read_latency:  # the link's cost of this read, on top of waiting for the sample
                 if self.realtime:
-                    time.sleep(max(0.0, ready - self.now()))
+                    time.sleep(self.read_latency)
                 else:
-                    self._vnow = max(self._vnow, ready)
+                    self._vnow += self.read_latency
             if enc is not None:
                 for i, ch in enumerate(task["encoders"]):
                     enc[k * ne + i] = self._encoder_counts(ch, sample[1])

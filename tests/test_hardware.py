@@ -559,3 +559,298 @@ def test_the_benchmark_protocol_runs_on_the_hardware_env():
     assert [r["test"] for r in score.records][:2] == ["lab_square", "step_+10"] and len(score.records) == 7
     assert score.profile == "simulated-card" and score.n_passed == 7
     assert_safe(c.record())
+
+
+# -- issue 19: the defects found through Quanser's own wrapper ----------------------------
+def test_reset_after_a_watchdog_expiry_re_arms_instead_of_crashing():
+    """The host stalls mid-episode: the watchdog expires, the next period stops with
+    WatchdogExpired (naming the card's own message), and ``reset`` clears the expiry
+    before its first write, so the plant runs again."""
+    from halfquad_gym.hardware import WatchdogExpired
+
+    c = card()
+    p = HardwarePlant(0.02, card=c)
+    p.reset(0.0)
+    for _ in range(5):
+        p.apply(6.0)
+    c.advance(0.5)  # a host stall longer than the 0.1 s timeout
+    assert c.watchdog_is_expired() and c._motor_voltage() == 0.0
+    assert c.other == {11000: 0.0, 11001: 0.0, 11002: 1.0}  # the LED's expiration state: blue
+    with pytest.raises(WatchdogExpired, match=r"watchdog expired \(SimulatedHILError -431: the watchdog has expired"):
+        p.apply(6.0)
+    p.reset(0.0)  # crashed with HILError -431 before: _arm wrote before clearing
+    names = [e["event"] for e in c.events]
+    expiry = names.index("watchdog_expired")
+    cleared = names.index("watchdog_clear", expiry)
+    refused = [i for i, e in enumerate(c.events) if e["event"] == "write_refused" and i > cleared]
+    assert not refused and names.index("watchdog_start", cleared) > cleared
+    for _ in range(10):
+        assert p.apply(6.0) == 6.0
+    assert c._motor_voltage() == 6.0 and not c.watchdog_is_expired()
+    p.close()
+    assert_safe(c.record())
+
+
+def test_a_host_stall_between_episodes_is_harmless():
+    """Between episodes the card is parked (0 V, amplifiers off, LED red, watchdog
+    stopped): a stall there expires nothing, and the next reset re-arms cleanly."""
+    c = card()
+    env = gym.make("HalfQuadYawHardware-v1", card=c, reference="lab_square", episode_seconds=1.0)
+    lqi = make_baseline("lqi", params=get_profile("lab").nominal)
+    try:
+        for episode in range(2):
+            run_episode(lqi, env, seed=episode)
+            assert not env.unwrapped.hardware.armed and c._motor_voltage() == 0.0
+            assert c.digital == {0: 0, 1: 0} and c.other[11000] == 1.0  # amplifiers off, LED red
+            c.advance(2.0)  # the host writes a CSV, trains, waits for the user...
+            assert not c.watchdog_is_expired()
+    finally:
+        env.close()
+    assert not any(e["event"] == "watchdog_expired" for e in c.events)
+    assert_safe(c.record())
+
+
+def test_identify_survives_a_slow_csv_write_between_experiments(tmp_path, monkeypatch):
+    """``identify --experiment all --hardware`` crashed when writing a recording took
+    longer than the watchdog's timeout; the card is now parked while the host writes."""
+    from agents import identify_cli
+    from agents.cli import main
+    from halfquad_gym import identify as ident
+
+    c = card()
+    monkeypatch.setattr(identify_cli, "make_card", lambda args, cfg: c)
+    stalls = []
+    save = ident.save_csv
+
+    def slow_save(trace, path):
+        c.advance(0.5)  # a loaded machine: 437 ms for one CSV was seen
+        stalls.append(path)
+        save(trace, path)
+
+    monkeypatch.setattr(ident, "save_csv", slow_save)
+    args = ["identify", "--experiment", "all", "--hardware", "--simulated-card", "--virtual-clock"]
+    assert main([*args, "--csv-out", str(tmp_path / "traces")]) == 0
+    assert len(stalls) == 6  # free-decay, three steps, friction up and down
+    assert not any(e["event"] == "watchdog_expired" for e in c.events)
+    assert_safe(c.record())
+
+
+class _Stalling(SimulatedHIL):
+    """A card whose host stalls for ``stall`` s after ``after`` sample reads (a virtual clock)."""
+
+    def __init__(self, after, stall, **kw):
+        super().__init__(realtime=False, **kw)
+        self.after, self.stall = after, stall
+
+    def task_read(self, *a):
+        self.after -= 1
+        if self.after == 0:
+            self.advance(self.stall)
+        return super().task_read(*a)
+
+
+@pytest.mark.parametrize("command", ["run", "identify"])
+def test_device_errors_are_reported_with_quanser_message(command, tmp_path, monkeypatch, capsys):
+    """A host stall longer than the reader's 1 s buffer: the card's overflow error reaches
+    the user as Quanser prints it, the message with the code, not a bare '-111'."""
+    from agents import identify_cli, run_cli
+    from agents.cli import main
+
+    c = _Stalling(after=3000, stall=1.5)
+    monkeypatch.setattr(run_cli if command == "run" else identify_cli, "make_card", lambda args, cfg: c)
+    if command == "run":
+        args = ["run", "--policy", "lqi", "--csv", str(tmp_path / "r.csv")]
+    else:
+        args = ["identify", "--experiment", "step"]
+    assert main([*args, "--hardware", "--simulated-card", "--virtual-clock"]) == 3
+    err = capsys.readouterr().err
+    assert "stopped by SimulatedHILError -111: the reader's buffer of 500 samples overflowed" in err, err
+    assert "outputs at 0 V, amplifiers off" in err
+    assert_safe(c.record())
+
+
+def test_simulated_hil_error_behaves_like_quanser_hil_error():
+    from halfquad_gym.hardware import SimulatedHILError, card_error_text
+
+    c = card()
+    c.close()
+    with pytest.raises(SimulatedHILError) as err:
+        c.watchdog_reload()
+    assert str(err.value) == "-13" and err.value.error_code == -13  # as HILError: str() is only the code
+    assert err.value.get_error_message() == "the card is closed"
+    assert card_error_text(err.value) == "SimulatedHILError -13: the card is closed"
+    assert card_error_text(ValueError("x")) == "ValueError: x"
+
+
+def test_closing_on_a_dead_card_warns_with_the_card_messages():
+    c = card()
+    p = HardwarePlant(0.02, card=c)
+    c.close()  # the USB cable pulled
+    with pytest.warns(RuntimeWarning, match=r"closing the Aero: stop task: SimulatedHILError -13: the card is closed"):
+        p.close()
+
+
+@pytest.mark.parametrize("command", ["run", "identify"])
+def test_sdk_without_its_c_runtime_gives_the_instructions_and_exit_2(command, tmp_path):
+    from tests.quanser_stub import write_package_without_runtime
+
+    stub = write_package_without_runtime(tmp_path / "site")
+    if command == "run":
+        args = ["run", "--policy", "lqi", "--hardware", "--csv", str(tmp_path / "r.csv")]
+    else:
+        args = ["identify", "--experiment", "step", "--hardware"]
+    env = {**__import__("os").environ, "PYTHONPATH": f"{stub}{__import__('os').pathsep}{ROOT}"}
+    out = subprocess.run(
+        [sys.executable, "-m", "agents.cli", *args], cwd=ROOT, capture_output=True, text=True, timeout=120, env=env
+    )
+    assert out.returncode == 2, out.stderr
+    assert "C libraries could not be loaded" in out.stderr and "quanser_runtime" in out.stderr
+    assert "Quanser SDK" in out.stderr and "Traceback" not in out.stderr and "stopped by" not in out.stderr
+
+
+# -- issue 19: Quanser's calling conventions and start/stop sequence --------------------------
+def test_simulated_card_enforces_the_wrappers_buffer_types():
+    c = card()
+    chs = np.array([0, 1], dtype=np.uint32)
+    with pytest.raises(TypeError, match="numpy dtype uint32"):
+        c.write_analog([0, 1], 2, np.zeros(2))  # a list: ffi.from_buffer refuses it
+    with pytest.raises(TypeError, match="uint32.*got int64"):
+        c.write_analog(np.array([0, 1]), 2, np.zeros(2))
+    with pytest.raises(TypeError, match="float64"):
+        c.write_analog(chs, 2, np.zeros(2, dtype=np.float32))
+    with pytest.raises(TypeError, match="int8"):
+        c.write_digital(chs, 2, np.zeros(2))  # digital buffers are t_boolean (int8)
+    with pytest.raises(TypeError, match="int32"):
+        c.watchdog_set_digital_expiration_state(chs, 2, np.zeros(2, dtype=np.int8))  # DigitalState is an int32 enum
+    from halfquad_gym.hardware import SimulatedHILError
+
+    with pytest.raises(SimulatedHILError, match="^-1055$"):
+        c.write_digital(chs, 2, np.ones(2, dtype=np.int8))  # enabling before set_digital_directions
+    with pytest.raises(SimulatedHILError):
+        c.write_analog(np.array([5], dtype=np.uint32), 1, np.zeros(1))  # not an Aero channel
+
+
+def test_plant_follows_quanser_start_and_stop_sequence():
+    """Against the card's recorded events: QUARC's start (clear the watchdog, output
+    range, directions before any enable, 4x quadrature, LED), the reader's overflow mode
+    set explicitly (an error on a device), the LED green while running and red after,
+    blue as its expiration state, and Quanser's stop order."""
+    c = card()
+    with HardwarePlant(0.02, card=c) as p:
+        p.reset(0.0)
+        p.apply(3.0)
+        assert c.other == {11000: 0.0, 11001: 1.0, 11002: 0.0}  # green while running
+        n = c.task_read(c._task, 2, None, np.zeros(2, dtype=np.int32), None, np.zeros(2, dtype=np.float64))
+        assert n == 2  # task_read returns the number of samples read
+    ev = c.events
+    names = [e["event"] for e in ev]
+    assert names[:3] == ["open", "watchdog_clear", "set_analog_output_ranges"]
+    assert ev[2]["ranges"] == [(-24.0, 24.0), (-24.0, 24.0)]
+    enable = next(i for i, e in enumerate(ev) if e["event"] == "write_digital" and e["values"] == [1, 1])
+    assert names.index("set_digital_directions") < enable
+    assert next(e for e in ev if e["event"] == "set_encoder_quadrature_mode")["modes"] == [4]
+    other_exp = next(e for e in ev if e["event"] == "watchdog_set_other_expiration_state")
+    assert other_exp["values"] == {11000: 0.0, 11001: 0.0, 11002: 1.0}  # blue on expiry
+    starts = [e for e in ev if e["event"] == "task_start"]
+    assert starts and all(e["mode"] == "error" for e in starts)
+    assert names.index("task_set_buffer_overflow_mode") < names.index("task_start")
+    assert names.index("watchdog_start") < names.index("task_start")
+    # the stop sequence: stop the task; 0 V, enables low, LED red; delete the task; stop the watchdog; close
+    tail = names[names.index("task_stop", len(names) - 8) :]
+    assert tail == ["task_stop", "write_digital", "write_other", "task_delete", "watchdog_stop", "close"]
+    assert ev[-4]["values"] == [1.0, 0.0, 0.0] and c.record()["analog"] == {"0": 0.0, "1": 0.0}
+    assert_safe(c.record())
+
+
+def test_wait_mode_is_for_the_virtual_twin_only():
+    from halfquad_gym.hardware import SimulatedHILError
+
+    with pytest.raises(ValueError, match="buffer_overflow.*'wait' is for the QLabs twin only"):
+        HardwareConfig(buffer_overflow="wait")
+    c = card()
+    task = c.task_create_reader(10, None, 0, np.array([3], dtype=np.uint32), 1, None, 0, None, 0)
+    with pytest.raises(SimulatedHILError) as err:
+        c.task_set_buffer_overflow_mode(task, SimulatedHIL.OVERFLOW_MODES["wait"])
+    assert "not supported by hardware cards" in err.value.get_error_message()
+
+
+@pytest.mark.parametrize("board, mode", [("0", "error"), ("0@tcpip://localhost:18950", "wait")])
+def test_overflow_modes_on_the_device_and_on_the_virtual_twin(board, mode):
+    """A host stall of 3 s with a 1 s reader buffer: on a device the next read fails (the
+    error mode hides no lateness); the QLabs twin waits for the host instead, its
+    simulation standing still with the buffer full, and every sample is read in order."""
+    from halfquad_gym.hardware import SimulatedHILError
+
+    c = card(card_identifier=board)
+    cfg = HardwareConfig(board=board)
+    assert cfg.overflow_mode == mode
+    k = SimulatedHIL.OVERFLOW_MODES[mode]
+    task = c.task_create_reader(500, None, 0, np.array([3], dtype=np.uint32), 1, None, 0, None, 0)
+    c.task_set_buffer_overflow_mode(task, k)
+    c.task_start(task, 0, 500.0, -1)
+    c.advance(3.0)
+    enc = np.zeros(1, dtype=np.int32)
+    if mode == "error":
+        with pytest.raises(SimulatedHILError) as err:
+            c.task_read(task, 1, None, enc, None, None)
+        assert err.value.error_code == -111
+        return
+    assert len(c._queue) == 500 and c.samples["t"][-1] == pytest.approx(1.0, abs=0.003)
+    assert c.task_read(task, 500, None, np.zeros(500, dtype=np.int32), None, None) == 500
+    c.advance(0.1)  # reading made room: the twin runs again, from where it stood
+    assert c.samples["t"][-1] == pytest.approx(1.1, abs=0.003)
+
+
+def test_qlabs_card_runs_the_same_code_path(tmp_path, capsys):
+    from agents.cli import main
+
+    log = tmp_path / "card.json"
+    args = ["run", "--policy", "lqi", "--hardware", "--simulated-card", "--virtual-clock", "--card", "qlabs"]
+    assert main([*args, "--qlabs-port", "18930", "--csv", str(tmp_path / "r.csv"), "--card-log", str(log),
+                 "--json", str(tmp_path / "s.json")]) == 0  # fmt: skip
+    rec = json.load(open(log))
+    assert (rec["card"], rec["board"]) == ("quanser_aero2_usb", "0@tcpip://localhost:18930")
+    assert {e["mode"] for e in rec["events"] if e["event"] == "task_start"} == {"wait"}
+    (score,) = json.load(open(tmp_path / "s.json"))["records"]
+    assert score["passed"]
+    assert_safe(rec)
+    assert main(["run", "--policy", "lqi", "--qlabs-port", "1"]) == 2
+    assert "--qlabs-port only makes sense with --card qlabs" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("source", ["encoder_velocity", "gyro"])
+def test_the_observation_and_the_checks_use_the_chosen_rate_source(source):
+    c = card()
+    cfg = replace(HardwareConfig(), rate_source=source)
+    with HardwarePlant(0.02, config=cfg, card=c) as p:
+        p.reset(0.0)
+        for _ in range(30):
+            p.apply(8.0)
+        _, rate = p.measure()
+        sample = c._read_sensors()
+        expect = c._other_value(3002 if source == "gyro" else 14003, sample)
+        scale = 1.0 if source == "gyro" else 2 * math.pi / 4096
+        # the gyro has noise, so compare its last reading through the plant's own read of the same channel
+        assert rate == pytest.approx(expect * scale, abs=0.05 if source == "gyro" else 1e-9)
+    # a gyro on the wrong axis trips the plant only when the gyro is the rate source
+    wrong = replace(cfg, gyro_channel=3001)
+    with HardwarePlant(0.02, config=wrong, card=card()) as p:
+        if source == "gyro":
+            with pytest.raises(SafetyTrip, match="gyro rate"):
+                for _ in range(200):
+                    p.apply(10.0)
+        else:
+            for _ in range(200):
+                p.apply(10.0)
+
+
+def test_hardware_config_round_trips_and_rejects_bad_files(tmp_path):
+    cfg = replace(HardwareConfig(), rate_source="gyro", gyro_channel=3000, gyro_sign=-1.0, motor_signs=(1.0, -1.0))
+    cfg.save(tmp_path / "aero.json", check={"ok": True})
+    assert HardwareConfig.load(tmp_path / "aero.json") == cfg
+    (tmp_path / "bad.json").write_text(json.dumps({"format": "halfquad-hardware-config-1", "config": {"gyro": 1}}))
+    with pytest.raises(ValueError, match="unknown HardwareConfig field.*'gyro'"):
+        HardwareConfig.load(tmp_path / "bad.json")
+    (tmp_path / "other.json").write_text("{}")
+    with pytest.raises(ValueError, match="not a hardware config"):
+        HardwareConfig.load(tmp_path / "other.json")
