@@ -226,7 +226,8 @@ def _save_profile(path: str, base: Any, results: dict, base_name: str, source: s
     params, sources = fitted_params(base, results, source)
     if not sources:
         raise ValueError("no experiment identified a field; run free-decay, step or friction (or all)")
-    kept = {f: f"kept from '{base_name}': {d['source']}" for f, d in base.describe().items() if f not in sources}
+    described = get_profile(base_name).describe() if base == get_profile(base_name).nominal else base.describe()
+    kept = {f: f"kept from '{base_name}': {d['source']}" for f, d in described.items() if f not in sources}
     params.save(path, sources={**kept, **sources})
 
 

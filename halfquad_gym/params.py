@@ -13,6 +13,11 @@ profiles are provided:
     reproduces the final value and the missing overshoot of the guide's hardware run
     (Fig. 3.6); see ``halfquad identify --experiment calibrate`` and
     :mod:`agents.calibrate`.
+``aero2``
+    Quanser's published figures for the Aero 2 (``5_research/aero2/simulink/2dof_heli_PD/``:
+    CAD inertia, identified damping and thrust gain), its Coulomb-dominated yaw
+    friction and its rotor lag; see :data:`AERO2_SOURCES`.  The viscous damping is
+    about a tenth of the guide's, so friction, not damping, slows the yaw down.
 ``randomized``
     ``lab`` plus per-episode domain randomisation of ``Jy``, ``Dy``, ``Kyp``, the
     friction, the rotor lag (0 to 0.05 s), a dead zone (0 to 0.5 V) and the gyro bias
@@ -52,6 +57,7 @@ __all__ = [
     "RANDOMIZATION",
     "ZERO_NOMINAL_RANGES",
     "RANDOMIZATION_SOURCES",
+    "AERO2_SOURCES",
     "inertia_from_geometry",
     "get_profile",
     "is_profile_file",
@@ -316,6 +322,39 @@ _LAB = replace(
     gyro_bias_std=math.radians(0.5),  # rad/s, IIM-42652 zero-rate offset
 )
 
+#: Quanser's Aero 2, from Quanser's own published figures (every field's source in
+#: :data:`AERO2_SOURCES`).  The sensors are the Aero 2's (4096-count yaw encoder, the
+#: IIM-42652 gyro), as on ``lab``.
+_AERO2 = replace(
+    _LAB,
+    Jy=0.02381,  # kg m^2
+    Dy=0.00192,  # N m s/rad
+    Kyp=-0.00319,  # N m/V
+    coulomb_friction=0.0045,  # N m
+    static_friction=0.0088,  # N m
+    thrust_lag=0.16,  # s
+)
+
+#: Where each ``aero2`` value comes from (Quanser's public Aero 2 material; the lab reference).
+AERO2_SOURCES: dict[str, str] = {
+    "Jy": "Quanser Aero 2, CAD: 5_research/aero2/simulink/2dof_heli_PD/aero2_parameters.m (0.02381; user manual "
+    "0.0238)",
+    "Dy": "Quanser Aero 2, identified: 5_research/aero2/simulink/2dof_heli_PD/aero2_parameters_id.m",
+    "Kyp": "Quanser Aero 2, identified: aero2_parameters_id.m (cross-torque gain of the pitch rotor)",
+    "coulomb_friction": "Aero 2 yaw decay after a 20 V pulse is almost linear: about 0.004 to 0.005 N m Coulomb "
+    "(public Aero 2 identification; lab reference)",
+    "static_friction": "Aero 2 identification with static 0.0088 N m (lab reference, public Aero 2 measurements)",
+    "thrust_lag": "Aero 2 rotor speed time constant 0.152 to 0.165 s (courseware); 63 % of a 10 V step in 0.154 s "
+    "up, 0.175 s down (lab reference); thrust follows rotor speed",
+    "voltage_limit": "Aero 2 user manual: +/-24 V maximum (+/-18 V recommended)",
+    "encoder_counts": "Aero 2 user manual: yaw encoder 4096 counts/rev",
+    "gyro_noise_std": "TDK IIM-42652 (the Aero 2's IMU) plus rotor vibration: as lab (assumed)",
+    "gyro_bias_std": "TDK IIM-42652 zero-rate offset +/-0.5 deg/s: as lab",
+    "gyro_range": "TDK IIM-42652: +/-500 deg/s",
+    "thrust_rolloff": "none identified: linear thrust (0)",
+    "voltage_deadzone": "none identified (0)",
+}
+
 #: Domain randomisation of the ``randomized`` profile: each entry is a
 #: multiplicative factor drawn uniformly in ``[lo, hi]`` around the ``lab`` value
 #: at every reset.  A field whose nominal value is 0 (``lab`` has no rotor lag and no
@@ -379,6 +418,8 @@ class Profile:
     randomization: Mapping[str, tuple[float, float]] | None = None
     #: absolute ranges for randomised fields whose nominal is 0 (see :data:`ZERO_NOMINAL_RANGES`)
     zero_ranges: Mapping[str, tuple[float, float]] | None = None
+    #: per-field provenance replacing the field's default source text (e.g. :data:`AERO2_SOURCES`)
+    sources: Mapping[str, str] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.nominal, AeroParams):
@@ -389,12 +430,22 @@ class Profile:
             lo, hi = rng
             if not (0.0 < lo <= hi < math.inf):
                 raise ValueError(f"Profile.randomization[{k!r}] = {rng!r}; allowed: 0 < lo <= hi (factors)")
+        unknown = sorted(set(self.sources or {}) - _FIELD_NAMES)
+        if unknown:
+            raise ValueError(f"Profile.sources: unknown field(s) {unknown}; valid fields: {sorted(_FIELD_NAMES)}")
         for k, rng in (self.zero_ranges or {}).items():
             if k not in (self.randomization or {}):
                 raise ValueError(f"Profile.zero_ranges[{k!r}]: the field is not randomised; add it to randomization")
             lo, hi = rng
             if not (0.0 <= lo <= hi < math.inf):
                 raise ValueError(f"Profile.zero_ranges[{k!r}] = {rng!r}; allowed: 0 <= lo <= hi (absolute)")
+
+    def describe(self) -> dict[str, dict[str, Any]]:
+        """Each field's value, unit and source, with this profile's own sources where it has them."""
+        desc = self.nominal.describe()
+        for k, text in (self.sources or {}).items():
+            desc[k]["source"] = text
+        return desc
 
     @property
     def randomized(self) -> bool:
@@ -423,6 +474,7 @@ _FIELD_NAMES = frozenset(f.name for f in fields(AeroParams))
 PROFILES: dict[str, Profile] = {
     "ideal": Profile("ideal", _IDEAL),
     "lab": Profile("lab", _LAB),
+    "aero2": Profile("aero2", _AERO2, sources=AERO2_SOURCES),
     "randomized": Profile("randomized", _LAB, RANDOMIZATION, ZERO_NOMINAL_RANGES),
 }
 

@@ -53,7 +53,7 @@ def test_range_in_message():
 
 
 def test_profiles():
-    assert set(PROFILES) == {"ideal", "lab", "randomized"}
+    assert set(PROFILES) == {"ideal", "lab", "aero2", "randomized"}
     ideal = get_profile("ideal").nominal
     assert ideal.coulomb_friction == ideal.static_friction == ideal.thrust_lag == 0.0
     assert ideal.encoder_counts == 0 and ideal.gyro_noise_std == 0.0
@@ -233,3 +233,20 @@ def test_randomized_plants_have_a_rotor_lag_and_every_range_a_source():
     # a nonzero nominal keeps the factor range
     lagged = rnd.with_nominal(replace(rnd.nominal, thrust_lag=0.1)).sample(np.random.default_rng(0))
     assert 0.07 <= lagged.thrust_lag <= 0.13
+
+
+def test_aero2_profile_is_quanser_published_aero2_with_every_source():
+    """Quanser's Aero 2 figures (aero2_parameters.m, aero2_parameters_id.m) and the public
+    friction and rotor-lag figures; every field says where it comes from."""
+    from halfquad_gym.params import AERO2_SOURCES
+
+    prof = get_profile("aero2")
+    p = prof.nominal
+    assert (p.Jy, p.Dy, p.Kyp) == (0.02381, 0.00192, -0.00319)
+    assert (p.coulomb_friction, p.static_friction, p.thrust_lag) == (0.0045, 0.0088, 0.16)
+    assert p.Dy / get_profile("lab").nominal.Dy == pytest.approx(0.087, abs=0.001)  # a tenth of the guide's damping
+    desc = prof.describe()
+    assert set(AERO2_SOURCES) == set(desc)  # every field
+    assert desc["Dy"]["source"].startswith("Quanser Aero 2, identified: 5_research/aero2")
+    assert "aero2_parameters.m" in desc["Jy"]["source"]
+    assert p.tau == pytest.approx(0.02381 / 0.00192)  # 12.4 s, against the guide's 1.00 s
