@@ -41,7 +41,7 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``halfquad check``."""
-    from halfquad_gym.hardware import card_error_text
+    from halfquad_gym.hardware import HardwareUnavailable, card_error_text
     from halfquad_gym.wiring import check_wiring
 
     if not args.hardware:
@@ -56,8 +56,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         report = check_wiring(cfg, card, dt=args.dt, pulse_voltage=args.pulse_volts,
                               progress=lambda line: print(f"  {line}", flush=True))  # fmt: skip
-    except (ValueError, RuntimeError) as exc:
-        if isinstance(exc, ValueError) or type(exc).__name__ == "HardwareUnavailable":
+    except Exception as exc:  # a card error (HILError) during the check: the plant left 0 V, amplifiers off
+        if isinstance(exc, (ValueError, HardwareUnavailable)):
             raise
         print(f"halfquad check: stopped by {card_error_text(exc)}; outputs at 0 V, amplifiers off", file=sys.stderr)
         return 3

@@ -226,7 +226,7 @@ def _save_profile(path: str, base: Any, results: dict, base_name: str, source: s
     params, sources = fitted_params(base, results, source)
     if not sources:
         raise ValueError("no experiment identified a field; run free-decay, step or friction (or all)")
-    described = get_profile(base_name).describe() if base == get_profile(base_name).nominal else base.describe()
+    described = get_profile(base_name).describe()  # the profile's own sources (e.g. aero2's), base is its nominal
     kept = {f: f"kept from '{base_name}': {d['source']}" for f, d in described.items() if f not in sources}
     params.save(path, sources={**kept, **sources})
 

@@ -1,4 +1,4 @@
-"""Atomic file writes: write a temporary file beside the target, then rename it over.
+"""Atomic file writes (write a temporary file beside the target, then rename it over), and JSON reads.
 
 A reader never sees a half-written file, and an interrupted write leaves the old file
 (or none) in place.
@@ -7,12 +7,13 @@ A reader never sees a half-written file, and an interrupted write leaves the old
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_write_text", "atomic_write_bytes", "atomic_path"]
+__all__ = ["atomic_write_text", "atomic_write_bytes", "atomic_path", "read_json"]
 
 
 @contextlib.contextmanager
@@ -52,3 +53,19 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def read_json(path: str | os.PathLike[str], kind: str) -> object:
+    """The JSON document in ``path``; ``kind`` names the file in the errors (e.g. ``"profile file"``).
+
+    A missing file raises ``FileNotFoundError`` ("no such profile file: PATH"), a file
+    that is not JSON (or not UTF-8) ``ValueError`` ("PATH: not a JSON profile file (...)").
+    """
+    p = os.fspath(path)
+    try:
+        with open(p, encoding="utf-8") as f:
+            return json.load(f)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"no such {kind}: {p}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{p}: not a JSON {kind} ({exc})") from None

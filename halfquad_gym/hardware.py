@@ -68,7 +68,7 @@ from typing import Any, Unpack
 import numpy as np
 
 from .env import HalfQuadYawEnv
-from .fileio import atomic_write_text
+from .fileio import atomic_write_text, read_json
 from .params import AeroParams, Profile, get_profile, validate_dt
 from .plant import SimulatedPlant
 from .task import INTEGRAL_BOUND, OBS, OBS_NAMES, EnvKwargs, setpoint_moved
@@ -328,13 +328,7 @@ class HardwareConfig:
     def load(cls, path: str | os.PathLike[str]) -> HardwareConfig:
         """Read a configuration written by :meth:`save` (e.g. by ``halfquad check --hardware``)."""
         p = os.fspath(path)
-        try:
-            with open(p, encoding="utf-8") as f:
-                data = json.load(f)
-        except FileNotFoundError:
-            raise FileNotFoundError(f"no such hardware config file: {p}") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise ValueError(f"{p}: not a JSON hardware config ({exc})") from None
+        data: Any = read_json(p, "hardware config file")
         if not isinstance(data, dict) or data.get("format") != CONFIG_FORMAT or "config" not in data:
             raise ValueError(
                 f"{p}: not a hardware config; expected a JSON object with format {CONFIG_FORMAT!r} and 'config' "
@@ -1363,35 +1357,30 @@ class SimulatedHIL:
         """Set 'other' outputs (the LED, 11000 to 11002, 0 to 1; float64)."""
         self._write("other", channels, num_channels, buffer)
 
-    def read_encoder(self, channels: Any, num_channels: int, buffer: Any) -> None:
-        """Read encoder counts now (int32)."""
+    def _read_now(self, kind: str, channels: Any, n: int, buffer: Any, valid: tuple[int, ...], element: str,
+                  value: Callable[[int, tuple[float, int, float, float]], float]) -> None:  # fmt: skip
+        """Immediate I/O: ``value(channel, sample)`` of this instant into ``buffer``, checked as the wrapper would."""
         self._require_open()
         self._catch_up()
-        chs = self._channel_list("encoder channels", channels, num_channels, self.ENCODERS)
-        out = self._buffer("encoder buffer", buffer, "int32", num_channels, writable=True)
+        chs = self._channel_list(f"{kind} channels", channels, n, valid)
+        out = self._buffer(f"{kind} buffer", buffer, element, n, writable=True)
         sample = self._read_sensors()
         for i, ch in enumerate(chs):
-            out[i] = self._encoder_counts(ch, sample[1])
+            out[i] = value(ch, sample)
+
+    def read_encoder(self, channels: Any, num_channels: int, buffer: Any) -> None:
+        """Read encoder counts now (int32)."""
+        self._read_now("encoder", channels, num_channels, buffer, self.ENCODERS, "int32",
+                       lambda ch, sample: self._encoder_counts(ch, sample[1]))  # fmt: skip
 
     def read_other(self, channels: Any, num_channels: int, buffer: Any) -> None:
         """Read 'other' inputs now (float64): gyro, accelerometer, encoder velocities."""
-        self._require_open()
-        self._catch_up()
-        chs = self._channel_list("other channels", channels, num_channels, self.OTHER_INPUTS)
-        out = self._buffer("other buffer", buffer, "float64", num_channels, writable=True)
-        sample = self._read_sensors()
-        for i, ch in enumerate(chs):
-            out[i] = self._other_value(ch, sample)
+        self._read_now("other", channels, num_channels, buffer, self.OTHER_INPUTS, "float64", self._other_value)
 
     def read_analog(self, channels: Any, num_channels: int, buffer: Any) -> None:
         """Read the motor currents now, A (float64): the voltage over the 8.4 ohm armature, at most 2 A."""
-        self._require_open()
-        self._catch_up()
-        chs = self._channel_list("analog input channels", channels, num_channels, self.ANALOG_INPUTS)
-        out = self._buffer("analog buffer", buffer, "float64", num_channels, writable=True)
-        volts = self._motor_outputs()
-        for i, ch in enumerate(chs):
-            out[i] = max(-2.0, min(2.0, volts[ch] / 8.4))
+        self._read_now("analog input", channels, num_channels, buffer, self.ANALOG_INPUTS, "float64",
+                       lambda ch, sample: max(-2.0, min(2.0, self._motor_outputs()[ch] / 8.4)))  # fmt: skip
 
     def set_encoder_counts(self, channels: Any, num_channels: int, counts: Any) -> None:
         """Make the encoders read ``counts`` (int32) now."""

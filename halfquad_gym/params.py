@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from .fileio import atomic_write_text
+from .fileio import atomic_write_text, read_json
 
 __all__ = [
     "AeroParams",
@@ -259,13 +259,7 @@ class AeroParams:
         AeroParams
         """
         p = os.fspath(path)
-        try:
-            with open(p, encoding="utf-8") as f:
-                data = json.load(f)
-        except FileNotFoundError:
-            raise FileNotFoundError(f"no such profile file: {p}") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise ValueError(f"{p}: not a JSON profile file ({exc})") from None
+        data: Any = read_json(p, "profile file")
         if (
             not isinstance(data, dict)
             or data.get("format") != PROFILE_FORMAT

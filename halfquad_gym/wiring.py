@@ -326,9 +326,8 @@ def _analyse(report: WiringReport, rows: np.ndarray, bias: np.ndarray, cfg: Hard
 
 def _found_config(cfg: HardwareConfig, report: WiringReport) -> HardwareConfig:
     """``cfg`` with the rate source the check found: the best gyro axis that follows, else the encoder velocity."""
-    axes = [(abs(report.rates[str(c)]["correlation"]), c) for c in GYRO_CHANNELS if report.rates.get(str(c), {})
-            .get("follows")]  # fmt: skip
-    if not axes:
+    following = [c for c in GYRO_CHANNELS if report.rates.get(str(c), {}).get("follows")]
+    if not following:
         return replace(cfg, rate_source="encoder_velocity")
-    _, ch = max(axes)
+    ch = max(following, key=lambda c: abs(report.rates[str(c)]["correlation"]))
     return replace(cfg, rate_source="gyro", gyro_channel=ch, gyro_sign=report.rates[str(ch)]["sign"])

@@ -562,14 +562,14 @@ def test_the_benchmark_protocol_runs_on_the_hardware_env():
 
 
 # -- issue 19: the defects found through Quanser's own wrapper ----------------------------
-def test_reset_after_a_watchdog_expiry_re_arms_instead_of_crashing():
+def test_reset_after_a_watchdog_expiry_re_arms_instead_of_crashing(tmp_path):
     """The host stalls mid-episode: the watchdog expires, the next period stops with
     WatchdogExpired (naming the card's own message), and ``reset`` clears the expiry
     before its first write, so the plant runs again."""
     from halfquad_gym.hardware import WatchdogExpired
 
     c = card()
-    p = HardwarePlant(0.02, card=c)
+    p = HardwarePlant(0.02, config=replace(HardwareConfig(), trip_log=str(tmp_path / "trip.csv")), card=c)
     p.reset(0.0)
     for _ in range(5):
         p.apply(6.0)
@@ -819,9 +819,9 @@ def test_qlabs_card_runs_the_same_code_path(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("source", ["encoder_velocity", "gyro"])
-def test_the_observation_and_the_checks_use_the_chosen_rate_source(source):
+def test_the_observation_and_the_checks_use_the_chosen_rate_source(source, tmp_path):
     c = card()
-    cfg = replace(HardwareConfig(), rate_source=source)
+    cfg = replace(HardwareConfig(), rate_source=source, trip_log=str(tmp_path / "trip.csv"))
     with HardwarePlant(0.02, config=cfg, card=c) as p:
         p.reset(0.0)
         for _ in range(30):
@@ -854,3 +854,22 @@ def test_hardware_config_round_trips_and_rejects_bad_files(tmp_path):
     (tmp_path / "other.json").write_text("{}")
     with pytest.raises(ValueError, match="not a hardware config"):
         HardwareConfig.load(tmp_path / "other.json")
+
+
+def test_reset_recovers_after_a_card_error():
+    """After the reader's overflow error (a host stall past its 1 s buffer) the outputs are
+    at 0 V with the amplifiers off, and the next ``reset`` starts a fresh task that runs."""
+    from halfquad_gym.hardware import SimulatedHILError
+
+    c = _Stalling(after=200, stall=1.5)
+    with HardwarePlant(0.02, card=c) as p:
+        with pytest.raises(SimulatedHILError) as err:
+            for _ in range(100):
+                p.apply(6.0)
+        assert err.value.error_code == -111
+        assert c._motor_voltage() == 0.0 and set(c.digital.values()) == {0}
+        p.reset(0.0)
+        for _ in range(20):
+            assert p.apply(6.0) == 6.0
+        assert c._motor_voltage() == 6.0 and not c.watchdog_is_expired()
+    assert_safe(c.record())

@@ -94,9 +94,9 @@ def test_cli_check_writes_the_config_that_a_run_then_uses(tmp_path, capsys):
     assert rec["passed"], rec
     # the same run with the gyro where the defaults guess it: the encoder and the gyro disagree
     guess = tmp_path / "guess.json"
-    replace(cfg, gyro_channel=3002, gyro_sign=1.0).save(guess)
+    replace(cfg, gyro_channel=3002, gyro_sign=1.0, trip_log=str(tmp_path / "trip.csv")).save(guess)
     assert main([*run, "--hardware-config", str(guess)]) == 3
-    assert "disagreed" in capsys.readouterr().err
+    assert "disagreed" in capsys.readouterr().err and (tmp_path / "trip.csv").exists()
 
 
 def test_cli_check_fault_exits_1_and_writes_nothing(tmp_path, capsys):
@@ -111,3 +111,18 @@ def test_cli_check_fault_exits_1_and_writes_nothing(tmp_path, capsys):
     assert main(["check", *sim, "--motor-signs", "1", "-1", "--out", str(tmp_path / "aero.json")]) == 0
     assert HardwareConfig.load(tmp_path / "aero.json").motor_signs == (1.0, -1.0)
     assert main(["check"]) == 2 and "add --hardware" in capsys.readouterr().err
+
+
+def test_cli_check_reports_a_card_error_with_quanser_message(monkeypatch, capsys):
+    """A card error mid-check (a host stall overflows the reader): exit 3, the message with its
+    code, and the outputs left safe."""
+    from agents import check_cli
+    from agents.cli import main
+    from tests.test_hardware import _Stalling
+
+    c = _Stalling(after=400, stall=1.5)
+    monkeypatch.setattr(check_cli, "make_card", lambda args, cfg: c)
+    assert main(["check", "--hardware", "--simulated-card", "--virtual-clock"]) == 3
+    err = capsys.readouterr().err
+    assert "stopped by SimulatedHILError -111: the reader's buffer of 500 samples overflowed" in err, err
+    assert_safe(c.record())
