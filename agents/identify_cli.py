@@ -52,8 +52,17 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--save-profile",
         metavar="FILE.json",
-        help="write the identified plant as a profile file (the other fields kept from --profile)",
+        help="write the identified plant as a profile file (the other fields kept from --profile), with the "
+        "bootstrap's intervals: train --profile FILE.json then randomises every identified field within them",
     )
+    p.add_argument(
+        "--bootstrap",
+        type=int,
+        default=100,
+        metavar="N",
+        help="confidence intervals of the identified fields from N bootstrap replicates (default 100; 0: none)",
+    )
+    p.add_argument("--level", type=float, default=0.95, help="the intervals' confidence level (default 0.95)")
     add_hardware_args(p)
     p.set_defaults(func=run)
 
@@ -108,12 +117,15 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--hardware records the experiments; --csv reads recorded ones: give one of them")
     if args.experiment == "calibrate" and (args.csv or args.hardware):
         raise ValueError("--experiment calibrate fits the guide's published run; it takes no --csv or --hardware")
+    if args.bootstrap != 0 and args.bootstrap < 10:
+        raise ValueError(f"--bootstrap {args.bootstrap}: give at least 10 replicates, or 0 for no intervals")
+    if not 0.0 < args.level < 1.0:
+        raise ValueError(f"--level {args.level}: the confidence level must lie in (0, 1), e.g. 0.95")
     check_outputs({"--json": args.json, "--plot": args.plot, "--save-profile": args.save_profile,
                    "--card-log": args.card_log}, dirs={"--csv-out": args.csv_out})  # fmt: skip
     cfg = hardware_config(args)
     card = make_card(args, cfg)
     measured = bool(args.csv or args.hardware)
-    Jy = truth.Jy
     results: dict[str, dict] = {}
     kinds = list(IDENTIFICATION) if args.experiment == "all" else [args.experiment]
     if args.experiment == "calibrate":
@@ -132,8 +144,6 @@ def run(args: argparse.Namespace) -> int:
         results["calibrate"] = {"params": fitted, "lab_square": rec, "guide_free_decay": decay}
         kinds = []
     traces: dict[str, list] = {}
-    Dy = truth.Dy
-    Kyp = truth.Kyp
     plant = None
     try:
         if args.hardware and kinds:
@@ -143,9 +153,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"recording on {where} at {cfg.sample_rate:g} Hz (Ctrl-C stops safely)", flush=True)
             plant = HardwarePlant(1.0 / cfg.sample_rate, cfg, card=card, params=truth)
         for kind in kinds:
-            _identify(args, kind, plant, truth, measured, results, traces, Jy, Dy, Kyp)
-            Dy = results[kind].get("Dy", Dy) if kind == "free-decay" else Dy
-            Kyp = results[kind].get("Kyp", Kyp) if kind == "step" else Kyp
+            traces[kind] = _traces(args, kind, plant)
     except Exception as exc:
         from halfquad_gym.hardware import HardwareUnavailable, HomingError, SafetyTrip, card_error_text
 
@@ -159,10 +167,23 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if plant is not None:
             plant.close()
+    fits = ident.fit_all(traces, truth)
+    for kind, r in fits.items():
+        _print_fit(kind, r, truth, measured)
+    results.update(fits)
+    intervals = None
+    if fits and args.bootstrap:
+        results["bootstrap"] = boot = _bootstrap(traces, truth, fits, args)
+        intervals = {f: (d["lo"], d["hi"]) for f, d in boot["fields"].items()}
     if args.save_profile:
         source = "the device" if args.hardware else ("CSV" if args.csv else f"the simulator ({args.profile})")
-        _save_profile(args.save_profile, truth, results, args.profile, source)
-        print(f"wrote {args.save_profile}")
+        note = ""
+        if intervals is not None:
+            reps = results["bootstrap"]["replicates"]
+            note = (f"{100 * args.level:g} % basic bootstrap intervals, {reps} replicates (halfquad identify): "
+                    "train on this file draws each field within its interval")  # fmt: skip
+        _save_profile(args.save_profile, truth, fits, args.profile, source, intervals, note)
+        print(f"wrote {args.save_profile}" + (" (a randomised profile: the fields' intervals)" if intervals else ""))
     if args.json:
         atomic_write_text(args.json, json.dumps(results, indent=2, default=float))
         print(f"wrote {args.json}")
@@ -172,20 +193,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _identify(args: argparse.Namespace, kind: str, plant: Any, truth: Any, measured: bool, results: dict,
-              traces: dict, Jy: float, Dy: float, Kyp: float) -> None:  # fmt: skip
-    """Run (or read) one experiment, fit it, print and keep the estimates."""
-    from halfquad_gym import identify as ident
-
-    tr = _traces(args, kind, plant)
-    traces[kind] = tr
-    if kind == "free-decay":
-        r = ident.identify_free_decay(tr[0], Jy)
-    elif kind == "step":
-        r = ident.identify_step(tr, Jy, Dy)
-    else:
-        r = ident.identify_friction(tr, Jy, Dy, Kyp)
-    results[kind] = r
+def _print_fit(kind: str, r: dict, truth: Any, measured: bool) -> None:
+    """One experiment's estimates (beside the simulator's true values when it was simulated)."""
     print(f"{kind}:")
     for k, v in r.items():
         true = getattr(truth, k, None) if not measured else None
@@ -193,42 +202,58 @@ def _identify(args: argparse.Namespace, kind: str, plant: Any, truth: Any, measu
         print(f"  {k:28s} {v: .6g}{extra}")
 
 
-#: which estimate sets which AeroParams field in a saved profile: field -> (experiment, key)
-PROFILE_ESTIMATES = {
-    "Dy": ("free-decay", "Dy"),
-    "Kyp": ("step", "Kyp"),
-    "thrust_rolloff": ("step", "thrust_rolloff"),
-    "thrust_lag": ("step", "thrust_lag"),
-    "coulomb_friction": ("friction", "coulomb_friction"),
-    "static_friction": ("friction", "static_friction"),
-}
+def _bootstrap(traces: dict, truth: Any, fits: dict, args: argparse.Namespace) -> dict:
+    """The identified fields' bootstrap intervals, printed as a table (with a warning on model mismatch)."""
+    from halfquad_gym import identify as ident
+
+    n = args.bootstrap
+
+    live = sys.stdout.isatty()
+
+    def progress(done: int, total: int) -> None:
+        if done == total or (live and done % max(1, total // 20) == 0):
+            print(f"\r  {done}/{total} replicates fitted", end="\n" if done == total else "", flush=True)
+
+    print(f"bootstrap ({n} replicates of every experiment on the identified plant, {100 * args.level:g} % intervals):")
+    boot = ident.bootstrap(traces, truth, fits, n=n, level=args.level, seed=args.seed, progress=progress)
+    print(f"  {'field':18s} {'value':>12s}   {'interval':^27s}  {'half width':>10s}")
+    for f, d in boot["fields"].items():
+        v, lo, hi = d["value"], d["lo"], d["hi"]
+        half = f"{100 * (hi - lo) / 2 / abs(v):9.2f} %" if v and hi < float("inf") else "        -"
+        print(f"  {f:18s} {v: 12.5g}   [{lo: 11.5g}, {hi: 11.5g}]  {half}")
+    if boot["failed"]:
+        print(f"  {boot['failed']} of {n} replicates could not be fitted and were left out")
+    for kind in boot["model_mismatch"]:
+        ratio = boot["residual_ratio"][kind]
+        print(f"  warning: the {kind} recordings leave {ratio:.1f}x the residual that noise alone leaves on the "
+              "identified plant: the model misses part of this Aero, and the intervals are too narrow")  # fmt: skip
+    return boot
 
 
 def fitted_params(base: Any, results: dict, source: str = "the simulator") -> tuple[Any, dict[str, str]]:
-    """The identified plant: ``base`` with the fields that ``results`` estimated, and their sources."""
+    """The identified plant (:func:`~halfquad_gym.identify.fitted_plant`) and the sources of its fields."""
     import datetime
-    from dataclasses import replace
+
+    from halfquad_gym.identify import PROFILE_ESTIMATES, fitted_plant
 
     day = datetime.date.today().isoformat()
-    values, sources = {}, {}
-    for fld, (kind, key) in PROFILE_ESTIMATES.items():
-        if kind in results and key in results[kind]:
-            values[fld] = float(results[kind][key])
-            sources[fld] = f"identified: halfquad identify --experiment {kind}, on {source}, {day}"
-    if "static_friction" in values or "coulomb_friction" in values:
-        fc = values.get("coulomb_friction", base.coulomb_friction)
-        values["static_friction"] = max(values.get("static_friction", base.static_friction), fc)
-    return replace(base, **values), sources
+    sources = {
+        fld: f"identified: halfquad identify --experiment {kind}, on {source}, {day}"
+        for fld, (kind, key) in PROFILE_ESTIMATES.items()
+        if kind in results and key in results[kind]
+    }
+    return fitted_plant(base, results), sources
 
 
-def _save_profile(path: str, base: Any, results: dict, base_name: str, source: str) -> None:
-    """A profile file: the identified fields from ``results``, every other field kept from ``base``."""
+def _save_profile(path: str, base: Any, results: dict, base_name: str, source: str,
+                  intervals: dict | None = None, note: str = "") -> None:  # fmt: skip
+    """A profile file: the identified fields from ``results`` (with their intervals), the others kept from ``base``."""
     params, sources = fitted_params(base, results, source)
     if not sources:
         raise ValueError("no experiment identified a field; run free-decay, step or friction (or all)")
     described = get_profile(base_name).describe()  # the profile's own sources (e.g. aero2's), base is its nominal
     kept = {f: f"kept from '{base_name}': {d['source']}" for f, d in described.items() if f not in sources}
-    params.save(path, sources={**kept, **sources})
+    params.save(path, sources={**kept, **sources}, intervals=intervals, interval_note=note)
 
 
 def _plot(traces: dict, args: argparse.Namespace, fitted: Any) -> None:

@@ -32,7 +32,7 @@ from halfquad_gym import ENV_ID
 from halfquad_gym.benchmark import run_protocol
 from halfquad_gym.fileio import atomic_path, atomic_write_text
 from halfquad_gym.metrics import spec_text
-from halfquad_gym.params import get_profile
+from halfquad_gym.params import get_profile, is_profile_file
 
 from .config import ALGOS, NON_MODEL_KEYS, TrainConfig, algo_class, load_hyperparams
 from .device import PROFILE_HELP, profile_arg, seed_arg
@@ -219,6 +219,17 @@ def _interrupts_raise() -> Iterator[None]:
             signal.signal(s, h)
 
 
+def _print_randomization(profile: str) -> None:
+    """Say what every episode draws, for a profile file with the identification's intervals."""
+    prof = get_profile(profile)
+    if not prof.randomized or not is_profile_file(profile):
+        return
+    units = {k: d["unit"] for k, d in prof.nominal.describe().items()}
+    drawn = ", ".join(f"{k} in [{a:.4g}, {b:.4g}] {units[k]}" for k, (a, b) in prof.ranges().items())
+    print(f"every episode draws a plant within the intervals of {profile}: {drawn or 'none (all empty)'}",
+          file=sys.stderr)  # fmt: skip
+
+
 def train(
     cfg: TrainConfig,
     resume: str | None = None,
@@ -273,6 +284,7 @@ def train(
         run_dir.mkdir(parents=True, exist_ok=False)
         print(f"training {cfg.algo} on {ENV_ID} ({cfg.profile}) for {cfg.timesteps} steps -> {run_dir}",
               file=sys.stderr)  # fmt: skip
+        _print_randomization(cfg.profile)
     cfg.save(run_dir / "config.yaml")
     remaining = cfg.timesteps - model.num_timesteps
     t_start = time.time() - cfg.wall_s  # wall time continues across --resume

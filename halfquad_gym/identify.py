@@ -29,6 +29,13 @@ Experiments
 ``friction``
     A staircase of small voltage steps in both directions.  Static friction from the
     breakaway voltage, Coulomb friction from the steady rates above it.
+
+:func:`fit_all` runs the chain (free-decay, then step with its ``Dy``, then friction with
+both), :func:`fitted_plant` turns its estimates into an :class:`AeroParams`, and
+:func:`bootstrap` gives every identified field a confidence interval by measuring the
+identified plant again in simulation (``halfquad identify --bootstrap``; the intervals
+go into the profile file, which then randomises training within them).
+
 The calibration of the ``lab`` profile against the guide's hardware run (Fig. 3.6)
 needs the PD baseline, so it lives above this package, in :mod:`agents.calibrate`.
 """
@@ -37,7 +44,9 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from dataclasses import fields as dataclasses_fields
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +55,7 @@ import numpy as np
 from .env import HalfQuadYawEnv
 from .fileio import atomic_write_text
 from .params import MIN_LAG, AeroParams
+from .plant import SimulatedPlant
 
 __all__ = [
     "Trace",
@@ -62,6 +72,13 @@ __all__ = [
     "lag_step_response",
     "guide_free_decay",
     "check_trace",
+    "fit",
+    "fit_all",
+    "fitted_plant",
+    "simulate_batch",
+    "white_noise",
+    "bootstrap",
+    "PROFILE_ESTIMATES",
     "GUIDE_FREE_DECAY_TAU",
     "EXPERIMENTS",
 ]
@@ -507,10 +524,11 @@ def identify_friction(traces: list[Trace], Jy: float, Dy: float, Kyp: float) -> 
     """Static (breakaway) and Coulomb friction from staircase tests, one per direction.
 
     The breakaway voltage is midway between the last level at which the yaw stays put and
-    the first at which it moves (more than 3 encoder counts); ``Fs = 2 |Kyp| V_b``.  Above
-    it, the steady rate at each held level obeys ``Dy w = -2 Kyp V - Fc sign(V)``.
+    the first at which it moves (more than 3 encoder counts); ``Fs = 2 |Kyp| V_b``, known
+    to ``static_friction_resolution`` (half a staircase step).  Above it, the steady rate
+    at each held level obeys ``Dy w = -2 Kyp V - Fc sign(V)``.
     """
-    fs, fcs, res = [], [], []
+    fs, fcs, res, half_steps = [], [], [], []
     for tr in traces:
         check_trace(tr, "friction")
         sign = math.copysign(1.0, float(np.sum(tr.voltage)))
@@ -527,6 +545,7 @@ def identify_friction(traces: list[Trace], Jy: float, Dy: float, Kyp: float) -> 
             if vb is None and moved and abs(lv) > 0:
                 prev = levels[max(0, list(levels).index(lv) - 1)]
                 vb = 0.5 * (abs(lv) + abs(prev))
+                half_steps.append(0.5 * abs(abs(lv) - abs(prev)))
             span = tr.t[i1 - 1] - tr.t[i0]
             if vb is not None and span >= 3.0:
                 tail = slice(i1 - max(5, (i1 - i0) // 3), i1)
@@ -540,11 +559,270 @@ def identify_friction(traces: list[Trace], Jy: float, Dy: float, Kyp: float) -> 
             fc = 2 * abs(Kyp) * V - Dy * np.array(steady_w)
             fcs.append(float(np.mean(fc)))
             res.append(float(np.std(fc)))
-    out = {"static_friction": float(np.mean(fs)), "static_friction_residual": float(np.std(fs))}
+    out = {
+        "static_friction": float(np.mean(fs)),
+        "static_friction_residual": float(np.std(fs)),
+        # the breakaway lies somewhere between two levels: +/- half a step, whatever the noise
+        "static_friction_resolution": 2 * abs(Kyp) * max(half_steps),
+    }
     if fcs:
         out["coulomb_friction"] = float(np.mean(fcs))
         out["coulomb_friction_residual"] = float(np.mean(res))
     return out
+
+
+# ---------------------------------------------------------------------------
+# The chain of experiments, and its uncertainty
+# ---------------------------------------------------------------------------
+
+#: which estimate sets which :class:`AeroParams` field of an identified plant: field -> (experiment, key)
+PROFILE_ESTIMATES: dict[str, tuple[str, str]] = {
+    "Dy": ("free-decay", "Dy"),
+    "Kyp": ("step", "Kyp"),
+    "thrust_rolloff": ("step", "thrust_rolloff"),
+    "thrust_lag": ("step", "thrust_lag"),
+    "coulomb_friction": ("friction", "coulomb_friction"),
+    "static_friction": ("friction", "static_friction"),
+}
+
+
+def fit(kind: str, traces: Sequence[Trace], Jy: float, Dy: float, Kyp: float) -> dict[str, Any]:
+    """Fit one experiment: ``free-decay`` (one trace), ``step`` or ``friction`` (one or more).
+
+    ``Dy`` and ``Kyp`` are what the experiment needs from the earlier ones (see :func:`fit_all`).
+    """
+    if kind == "free-decay":
+        if len(traces) != 1:
+            raise ValueError(f"the free-decay test fits one trace, got {len(traces)}")
+        return identify_free_decay(traces[0], Jy)
+    if kind == "step":
+        return identify_step(list(traces), Jy, Dy)
+    if kind == "friction":
+        return identify_friction(list(traces), Jy, Dy, Kyp)
+    raise ValueError(f"unknown experiment {kind!r}; allowed: {list(EXPERIMENTS)}")
+
+
+def fit_all(traces: Mapping[str, Sequence[Trace]], base: AeroParams) -> dict[str, dict[str, Any]]:
+    """Fit every experiment in ``traces`` in the lab's order: free-decay, step, friction.
+
+    The step test uses the free-decay test's ``Dy``, the friction test that and the
+    step test's ``Kyp``; an experiment that was not run leaves ``base``'s value (``Jy``
+    always comes from ``base``: the geometry).
+    """
+    unknown = sorted(set(traces) - set(EXPERIMENTS))
+    if unknown:
+        raise ValueError(f"unknown experiment(s) {unknown}; allowed: {list(EXPERIMENTS)}")
+    Dy, Kyp = base.Dy, base.Kyp
+    out: dict[str, dict[str, Any]] = {}
+    for kind in EXPERIMENTS:
+        if kind in traces:
+            out[kind] = r = fit(kind, traces[kind], base.Jy, Dy, Kyp)
+            Dy = r["Dy"] if kind == "free-decay" else Dy
+            Kyp = r["Kyp"] if kind == "step" else Kyp
+    return out
+
+
+def fitted_plant(base: AeroParams, results: Mapping[str, Mapping[str, Any]]) -> AeroParams:
+    """``base`` with every field that ``results`` (of :func:`fit_all`) estimated (:data:`PROFILE_ESTIMATES`).
+
+    Static friction is kept at least the Coulomb friction, as the plant requires.
+    """
+    values: dict[str, Any] = {
+        fld: float(results[kind][key])
+        for fld, (kind, key) in PROFILE_ESTIMATES.items()
+        if kind in results and key in results[kind]
+    }
+    if "static_friction" in values or "coulomb_friction" in values:
+        fc = values.get("coulomb_friction", base.coulomb_friction)
+        values["static_friction"] = max(values.get("static_friction", base.static_friction), fc)
+    return replace(base, **values)
+
+
+def simulate_batch(voltage: np.ndarray, params: Sequence[AeroParams], dt: float = 0.002, seed: int = 0) -> list[Trace]:
+    """:func:`simulate` on ``len(params)`` plants at once (one batched plant), each with its own sensor noise."""
+    n = len(params)
+    if n < 1:
+        raise ValueError("simulate_batch needs at least one AeroParams")
+    plant = SimulatedPlant(params[0], dt, num=n)
+    plant.reset(np.zeros(n), np.random.default_rng(seed), params=list(params))
+    m = len(voltage)
+    yaw, gyro, volt = np.empty((m + 1, n)), np.empty((m + 1, n)), np.empty((m + 1, n))
+    yaw[0], gyro[0] = plant.measure()
+    for k, u in enumerate(np.asarray(voltage, dtype=float)):
+        volt[k] = plant.apply(np.full(n, u))
+        yaw[k + 1], gyro[k + 1] = plant.measure()
+    volt[m] = volt[m - 1] if m else 0.0
+    t = np.arange(m + 1) * dt
+    return [Trace(t, volt[:, i].copy(), yaw[:, i].copy(), gyro[:, i].copy()) for i in range(n)]
+
+
+def _basic_interval(x: float, q: np.ndarray, level: float) -> tuple[float, float]:
+    """The basic bootstrap interval of estimate ``x`` from replicates ``q``: ``[2 x - q_hi, 2 x - q_lo]``."""
+    lo_q, hi_q = np.quantile(q, [(1 - level) / 2, (1 + level) / 2])
+    return 2 * x - float(hi_q), 2 * x - float(lo_q)
+
+
+def _inverse(v: Any) -> Any:
+    """``1 / v``, and 0 for 0 (a roll-off voltage of 0 means linear thrust, V0 = infinity)."""
+    v = np.asarray(v, dtype=float)
+    out = np.divide(1.0, v, out=np.zeros_like(v), where=v > 0)
+    return float(out) if out.ndim == 0 else out
+
+
+def _residuals(traces: Sequence[Sequence[Trace]], plants: Sequence[AeroParams]) -> list[list[np.ndarray]]:
+    """``[i][j]``: the rate of ``traces[i][j]`` (less its rest bias) minus plant ``j``'s noise-free
+    answer to the same voltages, rad/s."""
+    clean = [replace(p, gyro_noise_std=0.0, gyro_bias_std=0.0) for p in plants]
+    out = []
+    for row in traces:
+        first = row[0]
+        sims = simulate_batch(first.voltage[:-1], clean, dt=float(np.median(np.diff(first.t))))
+        out.append([tr.rate() - _rest_bias(tr, _first_on(tr)) - sim.rate() for tr, sim in zip(row, sims, strict=True)])
+    return out
+
+
+def _rms(res: list[list[np.ndarray]], j: int) -> float:
+    """The rms of plant ``j``'s residuals over every trace."""
+    return math.sqrt(sum(float(r[j] @ r[j]) for r in res) / sum(r[j].size for r in res))
+
+
+def white_noise(residuals: Sequence[np.ndarray]) -> float:
+    """The white noise in residual series, rad/s: a robust std of their sample-to-sample changes, over sqrt 2.
+
+    The median absolute deviation (times 1.4826) ignores the few large changes where
+    the model's stick-slip events fall a sample apart from the recording's, and the
+    difference ignores slow model error; what is left is the sensor's own noise
+    (the gyro's, or the quantisation of an encoder-derived rate), moving or at rest.
+    """
+    d = np.concatenate([np.diff(r) for r in residuals])
+    return float(1.4826 * np.median(np.abs(d - np.median(d))) / math.sqrt(2.0))
+
+
+def bootstrap(
+    traces: Mapping[str, Sequence[Trace]],
+    base: AeroParams,
+    results: Mapping[str, Mapping[str, Any]] | None = None,
+    n: int = 100,
+    level: float = 0.95,
+    seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, Any]:
+    """Confidence intervals of every identified field, by a parametric bootstrap.
+
+    The identified plant (:func:`fitted_plant` of ``results``) is measured again ``n``
+    times in simulation: each recorded experiment's own voltage program, on that plant,
+    with the rate's noise measured in the recordings (:func:`white_noise` of their
+    differences from the plant's answer) and the plant's encoder.  Every replicate goes through the same chain of fits
+    (:func:`fit_all`).  A field's interval is the basic bootstrap interval
+    ``[2 x - q_hi, 2 x - q_lo]`` of its replicates ``q`` (the ``(1 -+ level) / 2``
+    quantiles), which corrects for the estimator's own bias; static friction's is
+    widened by half a staircase step, the resolution that noise does not reveal.  Each
+    end is kept within the field's allowed range.
+
+    The intervals cover the sensor noise and the estimators' bias and spread on a plant
+    of the model's form, not a plant the model cannot describe.  ``residual_ratio``
+    checks that, per experiment: the rms difference between the recordings and the
+    identified plant's noise-free answer to their voltages, over its median among the
+    replicates (each against the plant fitted to it).  Near 1 the recordings look like
+    the model plus noise; well above 1 (``model_mismatch``: above 2) they differ from
+    the model by more than noise, and the intervals are too narrow.
+
+    Parameters
+    ----------
+    traces : mapping of str to list of Trace
+        The recorded (or simulated) experiments, as :func:`fit_all` takes them.
+    base : AeroParams
+        The plant the identification started from (``Jy`` and the unidentified fields).
+    results : mapping, optional
+        :func:`fit_all`'s estimates on ``traces`` (computed if not given).
+    n : int
+        Replicates (at least 10).
+    level : float
+        Confidence level, in (0, 1).
+    seed : int
+        Seed of the replicates' sensor noise.
+    progress : callable, optional
+        ``progress(done, n)`` after each replicate's fit.
+
+    Returns
+    -------
+    dict
+        ``fields``: per identified field ``{"value", "lo", "hi", "std"}``; ``level``;
+        ``replicates`` (fits that succeeded) and ``failed``; ``gyro_noise_std`` (the
+        noise the replicates used, rad/s); ``residual_ratio`` per experiment; and
+        ``model_mismatch`` (the experiments whose ratio exceeds 2).
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 10:
+        raise ValueError(f"n must be an integer of at least 10 replicates, got {n!r}")
+    if not (isinstance(level, (int, float)) and 0.0 < level < 1.0):
+        raise ValueError(f"level must lie in (0, 1), got {level!r}")
+    results = fit_all(traces, base) if results is None else results
+    plant = fitted_plant(base, results)
+    kinds = [k for k in EXPERIMENTS if k in traces]
+    measured = {k: _residuals([[tr] for tr in traces[k]], [plant]) for k in kinds}
+    noise = white_noise([r[0] for k in kinds for r in measured[k]])
+    sim = replace(plant, gyro_noise_std=noise)
+    # every recorded trace, simulated n times on the identified plant in one batch
+    replicas: dict[str, list[list[Trace]]] = {}
+    for j, (kind, trs) in enumerate((k, traces[k]) for k in EXPERIMENTS if k in traces):
+        per_trace = []
+        for i, tr in enumerate(trs):
+            dt = float(np.median(np.diff(tr.t)))
+            sims = simulate_batch(tr.voltage[:-1], [sim] * n, dt=dt, seed=seed + 1000 * j + i)
+            if tr.gyro is None:  # the recording's rate came from its encoder: so does the replicate's
+                sims = [Trace(s.t, s.voltage, s.yaw, None) for s in sims]
+            per_trace.append(sims)
+        replicas[kind] = per_trace
+    names = [f for f, (kind, key) in PROFILE_ESTIMATES.items() if kind in results and key in results[kind]]
+    draws: list[list[float]] = []
+    refits: list[AeroParams] = []
+    kept: list[int] = []
+    failed = 0
+    for b in range(n):
+        try:
+            r = fit_all({kind: [sims[b] for sims in per] for kind, per in replicas.items()}, base)
+        except ValueError:
+            failed += 1
+        else:
+            p = fitted_plant(base, r)
+            draws.append([getattr(p, f) for f in names])
+            refits.append(p)
+            kept.append(b)
+        if progress is not None:
+            progress(b + 1, n)
+    if len(draws) < n / 2:
+        raise ValueError(
+            f"{failed} of {n} bootstrap replicates could not be fitted: the identified plant does not reproduce "
+            "the experiments it was fitted to; check the traces (halfquad identify --plot)"
+        )
+    ranges = {f.name: f.metadata["range"] for f in dataclasses_fields(AeroParams)}
+    out_fields: dict[str, dict[str, float]] = {}
+    for i, f in enumerate(names):
+        x, q = float(getattr(plant, f)), np.array([d[i] for d in draws])
+        if f == "thrust_rolloff":  # 0 means linear, an infinite V0: the interval is that of 1/V0
+            lo, hi = _basic_interval(_inverse(x), _inverse(q), level)
+            lo, hi = _inverse(max(hi, 0.0)), (_inverse(lo) if lo > 0 else math.inf)
+            lo, hi = (0.0, 0.0) if x == 0.0 else (lo, hi)
+        else:
+            lo, hi = _basic_interval(x, q, level)
+        if f == "static_friction":
+            half = float(results["friction"].get("static_friction_resolution", 0.0))
+            lo, hi = lo - half, hi + half
+        a, z = ranges[f]
+        out_fields[f] = {"value": x, "lo": min(max(lo, a), x), "hi": max(min(hi, z), x), "std": float(np.std(q))}
+    ratio = {}
+    for kind, per in replicas.items():
+        alone = _residuals([[sims[b] for b in kept] for sims in per], refits)
+        ratio[kind] = _rms(measured[kind], 0) / max(float(np.median([_rms(alone, j) for j in range(len(kept))])), 1e-12)
+    return {
+        "fields": out_fields,
+        "level": float(level),
+        "replicates": len(draws),
+        "failed": failed,
+        "gyro_noise_std": float(sim.gyro_noise_std),
+        "residual_ratio": ratio,
+        "model_mismatch": sorted(k for k, v in ratio.items() if v > 2.0),
+    }
 
 
 def guide_free_decay(params: AeroParams, seed: int = 0) -> dict[str, Any]:

@@ -32,7 +32,11 @@ Profile files
 source (e.g. the identification experiment that measured it), and
 :meth:`AeroParams.load` reads it back.  Every ``profile=`` argument (``gym.make``, the
 benchmark, the CLI's ``--profile``) also accepts the path of such a file
-(``"my_aero.json"``): a fixed plant named after the file.
+(``"my_aero.json"``): a plant named after the file.  A field may carry an
+``"interval": [lo, hi]``, the identification's confidence interval (``halfquad identify
+--save-profile`` writes them from its bootstrap); the file is then a randomised
+profile, each such field drawn uniformly within its interval at every reset
+(:func:`randomization_from_intervals`).  A file without intervals is a fixed plant.
 """
 
 from __future__ import annotations
@@ -58,6 +62,7 @@ __all__ = [
     "ZERO_NOMINAL_RANGES",
     "RANDOMIZATION_SOURCES",
     "AERO2_SOURCES",
+    "randomization_from_intervals",
     "inertia_from_geometry",
     "get_profile",
     "is_profile_file",
@@ -217,7 +222,13 @@ class AeroParams:
             raise ValueError(f"unknown AeroParams field(s) {unknown}; valid fields: {sorted(names)}")
         return cls(**data)
 
-    def save(self, path: str | os.PathLike[str], sources: Mapping[str, str] | None = None) -> None:
+    def save(
+        self,
+        path: str | os.PathLike[str],
+        sources: Mapping[str, str] | None = None,
+        intervals: Mapping[str, tuple[float, float]] | None = None,
+        interval_note: str = "",
+    ) -> None:
         """Write the plant as a profile file (JSON), atomically.
 
         Parameters
@@ -228,18 +239,33 @@ class AeroParams:
             Per-field provenance replacing the default source text, e.g.
             ``{"Dy": "identified: free-decay, 2026-12-13"}``.  Unknown field names raise
             ``ValueError``.
+        intervals : mapping of str to (float, float), optional
+            Per-field confidence intervals ``(lo, hi)`` containing the value: the file
+            becomes a randomised profile (see the module's *Profile files*).
+        interval_note : str
+            What the intervals are (level, method), kept in the file.
         """
         sources = dict(sources or {})
-        unknown = sorted(set(sources) - _FIELD_NAMES)
-        if unknown:
-            raise ValueError(f"sources: unknown AeroParams field(s) {unknown}; valid fields: {sorted(_FIELD_NAMES)}")
-        desc = self.describe()
+        intervals = dict(intervals or {})
+        for what, keys in (("sources", sources), ("intervals", intervals)):
+            unknown = sorted(set(keys) - _FIELD_NAMES)
+            if unknown:
+                raise ValueError(f"{what}: unknown AeroParams field(s) {unknown}; valid fields: {sorted(_FIELD_NAMES)}")
+        for k, iv in intervals.items():
+            _check_interval(k, iv, getattr(self, k), "intervals")
+        desc: dict[str, dict[str, Any]] = self.describe()
         for k, text in sources.items():
             desc[k]["source"] = str(text)
+        for k, (lo, hi) in intervals.items():
+            desc[k]["interval"] = [float(lo), float(hi)]
         for d in desc.values():
-            if isinstance(d["value"], float) and not math.isfinite(d["value"]):
-                d["value"] = "inf"  # JSON has no infinity (gyro_range may be unbounded)
-        atomic_write_text(path, json.dumps({"format": PROFILE_FORMAT, "fields": desc}, indent=2) + "\n")
+            d["value"] = _json_number(d["value"])  # JSON has no infinity (gyro_range may be unbounded)
+            if "interval" in d:
+                d["interval"] = [_json_number(v) for v in d["interval"]]
+        data: dict[str, Any] = {"format": PROFILE_FORMAT, "fields": desc}
+        if intervals:
+            data["intervals"] = interval_note or "confidence intervals"
+        atomic_write_text(path, json.dumps(data, indent=2) + "\n")
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> AeroParams:
@@ -258,32 +284,53 @@ class AeroParams:
         -------
         AeroParams
         """
-        p = os.fspath(path)
-        data: Any = read_json(p, "profile file")
-        if (
-            not isinstance(data, dict)
-            or data.get("format") != PROFILE_FORMAT
-            or not isinstance(data.get("fields"), dict)
-        ):
-            raise ValueError(
-                f"{p}: not a profile file; expected a JSON object with format {PROFILE_FORMAT!r} and 'fields'"
-            )
-        units = {f.name: f.metadata["unit"] for f in fields(cls)}
-        values: dict[str, Any] = {}
-        for name, entry in data["fields"].items():
-            if name not in units:
-                raise ValueError(f"{p}: unknown AeroParams field {name!r}; valid fields: {sorted(units)}")
-            if not isinstance(entry, dict) or "value" not in entry:
-                raise ValueError(f"{p}: field {name!r} must be an object with 'value' (and 'unit', 'source')")
-            unit = entry.get("unit", units[name])
-            if unit != units[name]:
-                raise ValueError(f"{p}: field {name!r} is in {unit!r}; this version expects {units[name]!r}")
-            v = entry["value"]
-            values[name] = math.inf if v == "inf" else v
-        try:
-            return cls(**values)
-        except ValueError as exc:
-            raise ValueError(f"{p}: {exc}") from None
+        return _read_profile_file(path)[0]
+
+
+def _json_number(v: Any) -> Any:
+    """``v`` for JSON: ``"inf"`` for an infinite float."""
+    return "inf" if isinstance(v, float) and math.isinf(v) and v > 0 else v
+
+
+def _check_interval(name: str, iv: Any, value: float, where: str) -> tuple[float, float]:
+    """An interval ``(lo, hi)`` of field ``name``: numbers with ``lo <= value <= hi``."""
+    shown = list(iv) if isinstance(iv, (list, tuple)) else iv
+    ends = [math.inf if v == "inf" else v for v in iv] if isinstance(iv, (list, tuple)) else []
+    if len(ends) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in ends):
+        raise ValueError(f"{where}: the interval of {name!r} must be [lo, hi] (two numbers), got {shown!r}")
+    lo, hi = float(ends[0]), float(ends[1])
+    if math.isnan(lo) or math.isnan(hi) or not (lo <= value <= hi) or math.isinf(lo):
+        raise ValueError(f"{where}: the interval of {name!r} must satisfy lo <= value <= hi, got {shown!r} "
+                         f"for the value {value!r}")  # fmt: skip
+    return lo, hi
+
+
+def _read_profile_file(path: str | os.PathLike[str]) -> tuple[AeroParams, dict[str, tuple[float, float]]]:
+    """The plant of a profile file, and its fields' intervals (see :meth:`AeroParams.load`)."""
+    p = os.fspath(path)
+    data: Any = read_json(p, "profile file")
+    if not isinstance(data, dict) or data.get("format") != PROFILE_FORMAT or not isinstance(data.get("fields"), dict):
+        raise ValueError(f"{p}: not a profile file; expected a JSON object with format {PROFILE_FORMAT!r} and 'fields'")
+    units = {f.name: f.metadata["unit"] for f in fields(AeroParams)}
+    values: dict[str, Any] = {}
+    raw: dict[str, Any] = {}
+    for name, entry in data["fields"].items():
+        if name not in units:
+            raise ValueError(f"{p}: unknown AeroParams field {name!r}; valid fields: {sorted(units)}")
+        if not isinstance(entry, dict) or "value" not in entry:
+            raise ValueError(f"{p}: field {name!r} must be an object with 'value' (and 'unit', 'source')")
+        unit = entry.get("unit", units[name])
+        if unit != units[name]:
+            raise ValueError(f"{p}: field {name!r} is in {unit!r}; this version expects {units[name]!r}")
+        v = entry["value"]
+        values[name] = math.inf if v == "inf" else v
+        if "interval" in entry:
+            raw[name] = entry["interval"]
+    try:
+        params = AeroParams(**values)
+    except ValueError as exc:
+        raise ValueError(f"{p}: {exc}") from None
+    return params, {k: _check_interval(k, iv, getattr(params, k), p) for k, iv in raw.items()}
 
 
 @functools.cache
@@ -446,6 +493,13 @@ class Profile:
         """True when every episode draws a new plant."""
         return self.randomization is not None
 
+    def ranges(self) -> dict[str, tuple[float, float]]:
+        """Each randomised field's range of draws ``(lo, hi)``, in the field's unit (before :func:`sample_params`
+        keeps static friction at least the Coulomb friction)."""
+        rand = self.randomization or {}
+        lo, hi, scale = _draw_ranges(self.nominal, rand, self.zero_ranges or {})
+        return {k: (min(a * v, b * v), max(a * v, b * v)) for k, a, b, v in zip(rand, lo, hi, scale, strict=True)}
+
     def with_nominal(self, params: AeroParams) -> Profile:
         """The same profile around other nominal parameters."""
         return replace(self, nominal=params)
@@ -496,10 +550,52 @@ def get_profile(name: str | os.PathLike[str] | Profile) -> Profile:
         return name
     if is_profile_file(name):
         path = os.fspath(name)
-        return Profile(os.path.basename(path), AeroParams.load(path))
+        params, intervals = _read_profile_file(path)
+        if not intervals:
+            return Profile(os.path.basename(path), params)
+        return Profile(os.path.basename(path), params, *randomization_from_intervals(params, intervals))
     if not isinstance(name, str) or name not in PROFILES:
         raise ValueError(f"unknown profile {name!r}; valid profiles: {sorted(PROFILES)} or a *.json profile file")
     return PROFILES[name]
+
+
+#: an interval reaching linear thrust (a roll-off voltage of infinity) is drawn up to this factor
+ROLLOFF_OPEN_FACTOR = 10.0
+#: the smallest factor drawn (an interval reaching 0 in a field that must stay positive)
+MIN_FACTOR = 1e-3
+
+
+def randomization_from_intervals(
+    nominal: AeroParams, intervals: Mapping[str, tuple[float, float]]
+) -> tuple[dict[str, tuple[float, float]], dict[str, tuple[float, float]]]:
+    """The randomisation that draws each field uniformly within its interval.
+
+    Returns ``(randomization, zero_ranges)`` for :class:`Profile`: the interval as
+    factors of the nominal value; where the nominal is 0 (e.g. no rotor lag identified,
+    up to a few ms), the interval itself as an absolute range.  A field with an empty
+    interval (``lo == hi``) is not randomised.  A roll-off interval open towards linear
+    thrust (``hi`` infinite) is drawn up to :data:`ROLLOFF_OPEN_FACTOR` times the
+    nominal, which is nearly linear over +/-24 V; a factor never goes below
+    :data:`MIN_FACTOR`.
+    """
+    rand: dict[str, tuple[float, float]] = {}
+    zero: dict[str, tuple[float, float]] = {}
+    for k, (lo, hi) in intervals.items():
+        if k not in _FIELD_NAMES:
+            raise ValueError(f"intervals: unknown field {k!r}; valid fields: {sorted(_FIELD_NAMES)}")
+        v = float(getattr(nominal, k))
+        lo, hi = _check_interval(k, (lo, hi), v, "intervals")
+        if lo == hi:
+            continue
+        if v == 0.0:
+            if math.isinf(hi):
+                continue  # a roll-off of 0 is linear already
+            rand[k], zero[k] = (1.0, 1.0), (lo, hi)
+            continue
+        hi_f = ROLLOFF_OPEN_FACTOR if math.isinf(hi) else hi / v
+        a, b = sorted((lo / v, hi_f))
+        rand[k] = (max(a, MIN_FACTOR), max(b, MIN_FACTOR))
+    return rand, zero
 
 
 def _draw_ranges(

@@ -446,21 +446,21 @@ def test_late_periods_trip(tmp_path):
 
 
 # -- identify -> design -> run ----------------------------------------------------------
+def another_aero(Jy=0.9, Dy=1.1, Kyp=1.15, friction=1.2, thrust_lag=0.02):
+    """A simulated Aero that is no profile: ``lab`` with other inertia, damping, thrust (factors), friction
+    (a factor on both) and rotor lag (s)."""
+    lab = get_profile("lab").nominal
+    fc, fs = lab.coulomb_friction * friction, lab.static_friction * friction
+    return replace(lab, Jy=lab.Jy * Jy, Dy=lab.Dy * Dy, Kyp=lab.Kyp * Kyp, thrust_lag=thrust_lag,
+                   coulomb_friction=fc, static_friction=fs)  # fmt: skip
+
+
 def test_identify_design_run_loop_meets_the_specs_on_another_plant(tmp_path, capsys):
     """The README's loop on a simulated Aero that differs from ``lab`` in inertia, damping,
     thrust, friction and rotor lag: identify it, design LQI on the result, run it there."""
     from agents.cli import main
 
-    lab = get_profile("lab").nominal
-    aero = replace(
-        lab,
-        Jy=lab.Jy * 0.9,
-        Dy=lab.Dy * 1.1,
-        Kyp=lab.Kyp * 1.15,
-        coulomb_friction=lab.coulomb_friction * 1.2,
-        static_friction=lab.static_friction * 1.2,
-        thrust_lag=0.02,
-    )
+    aero = another_aero()
     aero.save(tmp_path / "aero.json")
     card_args = ["--hardware", "--simulated-card", "--virtual-clock", "--card-profile", str(tmp_path / "aero.json")]
     prof = str(tmp_path / "p.json")
@@ -510,6 +510,45 @@ def test_identify_design_run_loop_meets_the_specs_on_another_plant(tmp_path, cap
     (rec,) = json.load(open(tmp_path / "run.json"))["records"]
     assert rec["passed"], rec
     assert (tmp_path / "run.png").stat().st_size > 10000
+
+
+def test_identify_train_run_loop_the_agent_meets_the_specs_on_another_plant(tmp_path, capsys):
+    """The learned way back to the device, on a simulated card whose Aero is no profile (Jy x0.95,
+    Dy x1.2, Kyp x1.1, friction x0.8, a 0.03 s lag): identify it with bootstrap intervals, train an
+    agent (PPO, 200 000 steps: CI-sized) on the identified profile, which draws each identified
+    field within its interval, and play its best model on the card; LQI designed on the same
+    profile runs beside it.  The best model is picked on the identified profile, never on the
+    card.  With this recipe the best model passed on the card for each of 10 seeds (see the
+    README's "Record, identify, train, run back"), so one seed here fails only when the loop does."""
+    from agents.cli import main
+
+    aero = another_aero(Jy=0.95, Dy=1.2, Kyp=1.1, friction=0.8, thrust_lag=0.03)
+    aero.save(tmp_path / "aero.json")
+    card_args = ["--hardware", "--simulated-card", "--virtual-clock", "--card-profile", str(tmp_path / "aero.json")]
+    prof = tmp_path / "my_aero.json"
+    assert main(["identify", "--experiment", "all", *card_args, "--bootstrap", "30", "--save-profile", str(prof)]) == 0
+    fields = json.loads(prof.read_text())["fields"]
+    lab = get_profile("lab").nominal
+    for name in ("Dy", "Kyp", "thrust_lag", "static_friction"):  # the card's plant, in the profile's units (lab's Jy)
+        true = getattr(aero, name) * (1.0 if name == "thrust_lag" else lab.Jy / aero.Jy)
+        lo, hi = fields[name]["interval"]
+        assert lo <= true <= hi or true == pytest.approx(fields[name]["value"], rel=1e-6), (name, lo, hi, true)
+    assert get_profile(str(prof)).randomized
+    runs = tmp_path / "runs"
+    assert main(["train", "--algo", "ppo", "--profile", str(prof), "--timesteps", "200000", "--eval-freq", "20000",
+                 "--out", str(runs), "--no-progress"]) == 0  # fmt: skip
+    assert "every episode draws a plant within the intervals of" in capsys.readouterr().err
+    (run_dir,) = runs.iterdir()
+    scores = {}
+    for policy in (str(run_dir / "best_model.zip"), "lqi"):
+        out = tmp_path / f"{Path(policy).stem}.json"
+        assert main(["run", "--policy", policy, "--profile", str(prof), *card_args, "--csv", str(out) + ".csv",
+                     "--json", str(out)]) == 0  # fmt: skip
+        (scores[policy],) = json.loads(out.read_text())["records"]
+    agent, lqi = scores.values()
+    print({k: {m: r[m] for m in ("peak_time_s", "overshoot_pct", "steady_state_error_deg")} for k, r in scores.items()})
+    assert agent["passed"], agent  # halfquad run scores the lab_square step at 10 s, on every spec
+    assert lqi["passed"], lqi
 
 
 def test_run_without_hardware_is_the_simulator_and_compare_sim_overlays(tmp_path, capsys):

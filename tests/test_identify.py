@@ -91,3 +91,126 @@ def test_thrust_lag_from_the_step_tests(lag):
     st = ident.identify_step(trs, p.Jy, p.Dy)
     assert st["thrust_lag"] == pytest.approx(lag, rel=0.05, abs=1e-3)
     assert st["Kyp"] == pytest.approx(p.Kyp, rel=0.02)
+
+
+# -- the chain of fits and its bootstrap ------------------------------------------------
+def _recordings(params, seed):
+    """Every experiment of ``halfquad identify --experiment all`` on ``params``, as the CLI runs them."""
+    from agents.identify_cli import programs
+
+    return {kind: [ident.simulate(u, params=params, dt=dt, seed=seed + 10 * i) for i, (_, u, dt) in
+                   enumerate(programs(kind))] for kind in ident.EXPERIMENTS}  # fmt: skip
+
+
+def test_simulate_batch_is_simulate_on_each_plant():
+    """Without sensor noise the batched plant and the single env give the same traces (the env's
+    gyro is its float32 observation: to 1e-7)."""
+    from dataclasses import replace
+
+    lab = replace(get_profile("lab").nominal, gyro_noise_std=0.0, gyro_bias_std=0.0)
+    plants = [lab, replace(lab, Dy=0.5 * lab.Dy, thrust_lag=0.05), replace(lab, static_friction=0.03)]
+    u = np.concatenate([ident.step_input(0.002, 9.0, T=2.0), -ident.step_input(0.002, 4.0, T=2.0)])
+    for tr, p in zip(ident.simulate_batch(u, plants, dt=0.002, seed=3), plants, strict=True):
+        ref = ident.simulate(u, params=p, dt=0.002)
+        np.testing.assert_allclose(tr.t, ref.t, rtol=1e-12)
+        np.testing.assert_allclose(tr.voltage, ref.voltage, rtol=1e-12)
+        np.testing.assert_allclose(tr.gyro, ref.gyro, rtol=1e-7, atol=1e-9)
+        assert np.abs(tr.yaw - ref.yaw).max() <= 2 * np.pi / 4096 + 1e-12  # the same count, but at an edge
+
+
+def test_fit_all_is_the_chain_of_experiments():
+    """fit_all = free-decay, then step with its Dy, then friction with both; fitted_plant takes those fields."""
+    lab = get_profile("lab").nominal
+    rec = _recordings(lab, 0)
+    res = ident.fit_all(rec, lab)
+    fd = ident.identify_free_decay(rec["free-decay"][0], lab.Jy)
+    st = ident.identify_step(rec["step"], lab.Jy, fd["Dy"])
+    fr = ident.identify_friction(rec["friction"], lab.Jy, fd["Dy"], st["Kyp"])
+    assert res == {"free-decay": fd, "step": st, "friction": fr}
+    p = ident.fitted_plant(lab, res)
+    assert (p.Dy, p.Kyp, p.coulomb_friction) == (fd["Dy"], st["Kyp"], fr["coulomb_friction"])
+    assert p.static_friction == max(fr["static_friction"], fr["coulomb_friction"]) and p.Jy == lab.Jy
+    only_step = ident.fit_all({"step": rec["step"]}, lab)  # no free-decay: the base's Dy
+    assert only_step["step"] == ident.identify_step(rec["step"], lab.Jy, lab.Dy)
+    with pytest.raises(ValueError, match=r"unknown experiment\(s\) \['sweep'\]"):
+        ident.fit_all({"sweep": []}, lab)
+
+
+def test_bootstrap_matches_the_spread_of_independent_recordings_and_covers_the_plant():
+    """The bootstrap's claim, checked on plants whose truth is known: from one recording it
+    predicts the spread that estimates show over independent recordings (within a factor of
+    2), and its 95 % intervals hold the true value in at least 6 of 9 recordings of each field
+    and 38 of the 45 in all (5 % below 95 % expected is about 3 standard deviations)."""
+    from dataclasses import replace
+
+    lab = get_profile("lab").nominal
+    true = replace(lab, Dy=0.8 * lab.Dy, Kyp=1.1 * lab.Kyp, thrust_lag=0.04, gyro_noise_std=0.03)
+    est, sd, cover = [], [], []
+    for seed in range(9):
+        rec = _recordings(true, 100 * seed)
+        boot = ident.bootstrap(rec, lab, n=30, seed=seed)
+        f = boot["fields"]
+        est.append([f[k]["value"] for k in sorted(f)])
+        sd.append([f[k]["std"] for k in sorted(f)])
+        cover.append([f[k]["lo"] <= getattr(true, k) <= f[k]["hi"] for k in sorted(f)])
+        assert boot["replicates"] == 30 and not boot["model_mismatch"], boot
+        assert boot["gyro_noise_std"] == pytest.approx(true.gyro_noise_std, rel=0.05)  # measured, not assumed
+    names = sorted(f)
+    spread = np.std(est, axis=0, ddof=1)
+    predicted = np.median(sd, axis=0)
+    for k, s, pr, c in zip(names, spread, predicted, np.sum(cover, axis=0), strict=True):
+        print(
+            f"{k:18s} spread over recordings {s:.3g}, bootstrap std {pr:.3g} (x{pr / s if s else 1:.2f}), "
+            f"true value inside {c}/9"
+        )  # pytest -s shows the figures the README quotes
+        if k == "thrust_rolloff":  # linear thrust on every recording: an empty interval at 0
+            assert s == pr == 0.0 and c == 9
+            continue
+        if k != "static_friction":  # its spread is the staircase's step, which the interval adds
+            assert 0.5 <= pr / s <= 2.0, (k, pr, s)
+        assert c >= 6, (k, c)
+    assert np.sum([c for k, c in zip(names, np.sum(cover, axis=0), strict=True) if k != "thrust_rolloff"]) >= 38
+
+
+def test_bootstrap_flags_recordings_that_the_model_cannot_describe():
+    """A 2 V dead zone, which no experiment fits, leaves a free decay several times further from
+    the identified plant than noise leaves a replicate: the intervals are then called too narrow."""
+    from dataclasses import replace
+
+    lab = get_profile("lab").nominal
+    fine = ident.bootstrap(_recordings(lab, 0), lab, n=12)
+    assert not fine["model_mismatch"] and all(0.8 < r < 1.25 for r in fine["residual_ratio"].values()), fine
+    odd = ident.bootstrap(_recordings(replace(lab, voltage_deadzone=2.0), 0), lab, n=12)
+    assert "free-decay" in odd["model_mismatch"] and odd["residual_ratio"]["free-decay"] > 4, odd
+
+
+def test_identify_cli_reports_and_saves_the_intervals(tmp_path, capsys):
+    import json
+
+    from agents.cli import main
+
+    prof, out_json = tmp_path / "p.json", tmp_path / "r.json"
+    assert main(["identify", "--experiment", "step", "--bootstrap", "20", "--json", str(out_json),
+                 "--save-profile", str(prof)]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "bootstrap (20 replicates" in out and "20/20 replicates fitted" in out and "half width" in out
+    boot = json.loads(out_json.read_text())["bootstrap"]
+    assert set(boot["fields"]) == {"Kyp", "thrust_rolloff", "thrust_lag"} and boot["replicates"] == 20
+    data = json.loads(prof.read_text())
+    kyp = data["fields"]["Kyp"]
+    assert kyp["interval"] == [boot["fields"]["Kyp"]["lo"], boot["fields"]["Kyp"]["hi"]]
+    assert kyp["interval"][0] < kyp["value"] < kyp["interval"][1]
+    assert "interval" not in data["fields"]["Dy"]  # the step test does not identify it
+    assert "95 % basic bootstrap intervals, 20 replicates" in data["intervals"]
+    prof_obj = get_profile(str(prof))
+    assert prof_obj.randomized and set(prof_obj.randomization) == {"Kyp"}  # no lag, no roll-off on lab: empty
+    assert (
+        main(["identify", "--experiment", "step", "--bootstrap", "0", "--save-profile", str(tmp_path / "q.json")]) == 0
+    )
+    assert not get_profile(str(tmp_path / "q.json")).randomized and "bootstrap" not in capsys.readouterr().out
+    for bad, needle in (
+        (["--bootstrap", "5"], "give at least 10 replicates"),
+        (["--level", "1.5"], "must lie in (0, 1)"),
+    ):
+        assert main(["identify", "--experiment", "step", *bad]) == 2
+        assert needle in capsys.readouterr().err

@@ -250,3 +250,72 @@ def test_aero2_profile_is_quanser_published_aero2_with_every_source():
     assert desc["Dy"]["source"].startswith("Quanser Aero 2, identified: 5_research/aero2")
     assert "aero2_parameters.m" in desc["Jy"]["source"]
     assert p.tau == pytest.approx(0.02381 / 0.00192)  # 12.4 s, against the guide's 1.00 s
+
+
+# -- profile files with the identification's intervals -----------------------------------
+def test_a_profile_file_with_intervals_draws_each_field_within_its_interval(tmp_path):
+    import json
+
+    import gymnasium as gym
+    import numpy as np
+
+    from halfquad_gym.params import MIN_LAG, ROLLOFF_OPEN_FACTOR
+
+    lab = get_profile("lab").nominal
+    p = replace(lab, Dy=0.025, thrust_rolloff=30.0)
+    fs = lab.static_friction
+    iv = {"Dy": (0.022, 0.03), "Kyp": (1.05 * lab.Kyp, 0.95 * lab.Kyp), "thrust_lag": (0.0, 0.04),
+          "thrust_rolloff": (20.0, math.inf), "static_friction": (fs, fs)}  # fmt: skip
+    path = tmp_path / "my_aero.json"
+    p.save(path, sources={"Dy": "identified"}, intervals=iv, interval_note="95 % bootstrap")
+    data = json.loads(path.read_text())
+    assert data["fields"]["Dy"]["interval"] == [0.022, 0.03] and data["intervals"] == "95 % bootstrap"
+    assert data["fields"]["thrust_rolloff"]["interval"] == [20.0, "inf"] and "interval" not in data["fields"]["Jy"]
+    assert AeroParams.load(path) == p  # the nominal plant
+    prof = get_profile(str(path))
+    assert prof.randomized and prof.nominal == p
+    assert "static_friction" not in prof.randomization  # an empty interval: not drawn
+    draws = prof.sample_batch(np.random.default_rng(0), 2000)
+    for name, lo, hi in (("Dy", 0.022, 0.03), ("Kyp", 1.05 * lab.Kyp, 0.95 * lab.Kyp), ("thrust_lag", 0.0, 0.04),
+                         ("thrust_rolloff", 20.0, ROLLOFF_OPEN_FACTOR * 30.0)):  # fmt: skip
+        x = np.array([getattr(d, name) for d in draws])
+        assert lo - 1e-15 <= x.min() and x.max() <= hi + 1e-15, name
+        assert x.min() < lo + 0.02 * (hi - lo) and x.max() > hi - 0.02 * (hi - lo), name  # the whole interval
+    lags = np.array([d.thrust_lag for d in draws])
+    assert np.all((lags == 0.0) | (lags >= MIN_LAG))
+    assert {d.static_friction for d in draws} == {fs} and {d.Jy for d in draws} == {lab.Jy}
+    assert prof.ranges()["Dy"] == pytest.approx((0.022, 0.03)) and prof.ranges()["thrust_lag"] == (0.0, 0.04)
+    env = gym.make("HalfQuadYaw-v1", profile=str(path))
+    seen = {env.reset(seed=s)[0].size and env.unwrapped.plant_params.Dy for s in range(5)}
+    assert len(seen) == 5 and all(0.022 <= d <= 0.03 for d in seen)
+    env.close()
+    p.save(tmp_path / "fixed.json")  # no intervals: a fixed plant
+    assert not get_profile(str(tmp_path / "fixed.json")).randomized
+
+
+@pytest.mark.parametrize(
+    "interval, needle",
+    [
+        ([0.03, 0.04], "the interval of 'Dy' must satisfy lo <= value <= hi, got [0.03, 0.04] for the value 0.022"),
+        ([0.01], "the interval of 'Dy' must be [lo, hi] (two numbers), got [0.01]"),
+        (["a", 0.03], "the interval of 'Dy' must be [lo, hi] (two numbers)"),
+        ([0.03, 0.01], "must satisfy lo <= value <= hi"),
+    ],
+)
+def test_bad_intervals_are_refused_naming_the_field_and_the_file(tmp_path, interval, needle):
+    import json
+
+    p = get_profile("lab").nominal
+    path = tmp_path / "p.json"
+    p.save(path, intervals={"Dy": (0.02, 0.025)})
+    data = json.loads(path.read_text())
+    data["fields"]["Dy"]["interval"] = interval
+    path.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match=re.escape(needle)) as err:
+        get_profile(str(path))
+    assert str(path) in str(err.value)
+    with pytest.raises(ValueError, match=re.escape(needle)):
+        p.save(tmp_path / "q.json", intervals={"Dy": tuple(interval)})
+    assert not (tmp_path / "q.json").exists()
+    with pytest.raises(ValueError, match="intervals: unknown AeroParams field"):
+        p.save(tmp_path / "q.json", intervals={"mass": (1.0, 2.0)})
