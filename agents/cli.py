@@ -11,7 +11,7 @@ import numpy as np
 
 import halfquad_gym
 
-from .device import add_profile_arg, check_outputs, seed_arg
+from .device import POLICY_HELP, add_profile_arg, check_outputs, seed_arg
 
 if TYPE_CHECKING:
     from halfquad_gym.benchmark import Scorecard
@@ -120,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.set_defaults(func=_cmd_design)
 
     e = sub.add_parser("eval", help="score a policy with the benchmark protocol")
-    e.add_argument("--policy", required=True, help="pd, lqr, lqi, kalman-lqi, or a trained agent's .zip")
+    e.add_argument("--policy", required=True, help=POLICY_HELP)
     add_profile_arg(e)
     e.add_argument(
         "--dt",

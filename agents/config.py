@@ -16,9 +16,11 @@ from halfquad_gym import ENV_ID
 from halfquad_gym.fileio import atomic_write_text
 from halfquad_gym.params import PROFILES, get_profile, is_profile_file
 
-__all__ = ["ALGOS", "HYPERPARAMS_DIR", "TrainConfig", "load_hyperparams", "algo_class"]
+__all__ = ["ALGOS", "VALIDATIONS", "HYPERPARAMS_DIR", "TrainConfig", "load_hyperparams", "algo_class"]
 
 ALGOS = ("sac", "td3", "ppo")
+#: what ranks the evaluations for best_model.zip (see TrainConfig.validation)
+VALIDATIONS = ("suite", "protocol")
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 #: keys of the zoo files that are not constructor arguments of the algorithm
 NON_MODEL_KEYS = {"n_timesteps", "policy", "n_envs", "noise_type", "noise_std", "normalize"}
@@ -76,8 +78,12 @@ class TrainConfig:
     hyperparams: dict[str, Any] = field(default_factory=dict)
     #: the environment the run trains on (configs before version 3 trained on HalfQuadYaw-v0)
     env_id: str = ENV_ID
-    #: 2: eval_freq and checkpoint_freq count environment steps (1: vector steps); 3: env_id recorded
-    version: int = 3
+    #: what ranks the periodic evaluations for best_model.zip: "suite", the validation suite, which shares no
+    #: case with the scored protocol (halfquad_gym.benchmark.run_validation); or "protocol" (runs before version 4)
+    validation: str = "suite"
+    #: 2: eval_freq and checkpoint_freq count environment steps (1: vector steps); 3: env_id recorded;
+    #: 4: validation recorded
+    version: int = 4
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field and what is allowed."""
@@ -102,6 +108,8 @@ class TrainConfig:
             raise ValueError(f"device must be cpu, cuda, cuda:N or auto, got {self.device!r}")
         if not (isinstance(self.threads, int) and self.threads >= 1):
             raise ValueError(f"threads must be a positive integer, got {self.threads!r}")
+        if self.validation not in VALIDATIONS:
+            raise ValueError(f"validation must be one of {list(VALIDATIONS)}, got {self.validation!r}")
 
     def check_device(self) -> None:
         """A CUDA device must exist (SB3 would fall back to the CPU without a word)."""
@@ -147,6 +155,9 @@ class TrainConfig:
         if data["version"] == 2:  # before env ids were recorded: every run trained on v0
             data.setdefault("env_id", "HalfQuadYaw-v0")
             data["version"] = 3
+        if data["version"] == 3:  # before the validation suite: best_model.zip was ranked on the protocol
+            data.setdefault("validation", "protocol")
+            data["version"] = 4
         cfg = cls(**data)
         cfg.validate()
         return cfg

@@ -29,6 +29,9 @@ __all__ = [
 
 PROFILE_HELP = f"plant profile: one of {sorted(PROFILES)} or a *.json profile file"
 
+#: the ``--policy`` help of every command (the names :func:`agents.policies.load_policy` takes)
+POLICY_HELP = "pd, lqr, lqi, kalman-lqi, pretrained (the shipped agent), or a trained agent's .zip"
+
 
 def profile_arg(text: str) -> str:
     """argparse type of ``--profile``: a profile name or an existing, valid ``*.json`` profile file."""

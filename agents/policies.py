@@ -8,12 +8,16 @@ from baselines import BASELINES, make_baseline
 from halfquad_gym.benchmark import Policy
 from halfquad_gym.params import AeroParams
 
-__all__ = ["load_policy", "policy_names"]
+__all__ = ["load_policy", "policy_names", "PRETRAINED"]
+
+
+#: the shipped agent (TD3 on ``lab``, see ``agents/pretrained/README.md``), installed with the package
+PRETRAINED = Path(__file__).parent / "pretrained" / "best_model.zip"
 
 
 def policy_names() -> list[str]:
-    """The baseline names ``--policy`` accepts (a path to a trained agent's .zip works too)."""
-    return sorted(BASELINES)
+    """The names ``--policy`` accepts: the baselines and ``pretrained`` (a path to a trained agent's .zip works too)."""
+    return [*sorted(BASELINES), "pretrained"]
 
 
 #: the baselines' default control period, s
@@ -26,8 +30,9 @@ def load_policy(spec: str, dt: float | None = None, params: AeroParams | None = 
     Parameters
     ----------
     spec : str
-        ``pd``, ``lqr``, ``lqi``, ``kalman-lqi``, or a path to ``model.zip`` /
-        ``best_model.zip`` inside a run directory (or a shipped pretrained agent).
+        ``pd``, ``lqr``, ``lqi``, ``kalman-lqi``, ``pretrained`` (the shipped agent,
+        :data:`PRETRAINED`), or a path to ``model.zip`` / ``best_model.zip`` inside a
+        run directory.
     dt : float, optional
         Control period for the baselines' integrators and observers, s (0.02 by
         default).  A trained agent runs at the period it was trained at; another
@@ -43,7 +48,7 @@ def load_policy(spec: str, dt: float | None = None, params: AeroParams | None = 
     if spec in BASELINES:
         step = DEFAULT_DT if dt is None else dt
         return make_baseline(spec, step, params), step
-    path = Path(spec)
+    path = PRETRAINED if spec == "pretrained" else Path(spec)
     if path.suffix == ".zip" or path.is_dir():
         from .agent import load_agent
 

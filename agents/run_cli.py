@@ -17,7 +17,16 @@ from typing import Any
 
 import numpy as np
 
-from .device import add_hardware_args, add_profile_arg, check_outputs, hardware_config, make_card, profile_arg, seed_arg
+from .device import (
+    POLICY_HELP,
+    add_hardware_args,
+    add_profile_arg,
+    check_outputs,
+    hardware_config,
+    make_card,
+    profile_arg,
+    seed_arg,
+)
 
 __all__ = ["add_parser", "run"]
 
@@ -25,7 +34,7 @@ __all__ = ["add_parser", "run"]
 def add_parser(sub: Any) -> None:
     """Add the ``run`` subcommand to the ``halfquad`` parser."""
     p = sub.add_parser("run", help="one episode of a policy on the simulator or the Aero (--hardware), scored")
-    p.add_argument("--policy", required=True, help="pd, lqr, lqi, kalman-lqi, or a trained agent's .zip")
+    p.add_argument("--policy", required=True, help=POLICY_HELP)
     add_profile_arg(p, ": the nominal model the baselines are designed on, and the simulator without --hardware")
     p.add_argument("--reference", default="lab_square", help="reference name (default lab_square)")
     p.add_argument("--seconds", type=float, default=20.0, help="episode length, s (default 20)")

@@ -38,7 +38,7 @@ __all__ = ["add_parser", "run", "parse_seeds", "parse_search", "RAY_INSTALL"]
 RAY_INSTALL = (
     'halfquad sweep runs on Ray Tune, an optional extra: pip install -e ".[sweep]" (or pip install "ray[tune]")'
 )
-#: the metric a sweep ranks trials by: tests passed, then lower mean IAE
+#: the metric a sweep ranks trials by: validation tests passed, then lower validation IAE (never the protocol)
 METRIC = "score"
 
 
@@ -125,8 +125,10 @@ def _trial(config: dict[str, Any]) -> None:
     )
 
     def report(entry: dict[str, Any]) -> None:
+        v = entry.get("validation", entry)  # trials are ranked on validation, as best_model.zip is
         tune.report({
-            METRIC: entry["passed"] - 1e-3 * min(entry["mean_iae"], 100.0),
+            METRIC: v["passed"] - 1e-3 * min(v["mean_iae"], 100.0),
+            "validation_passed": v["passed"],
             "passed": entry["passed"],
             "tests": entry["tests"],
             "mean_iae": entry["mean_iae"],

@@ -29,12 +29,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from halfquad_gym import ENV_ID
-from halfquad_gym.benchmark import run_protocol
+from halfquad_gym.benchmark import run_protocol, run_validation
 from halfquad_gym.fileio import atomic_path, atomic_write_text
 from halfquad_gym.metrics import spec_text
 from halfquad_gym.params import get_profile, is_profile_file
 
-from .config import ALGOS, NON_MODEL_KEYS, TrainConfig, algo_class, load_hyperparams
+from .config import ALGOS, NON_MODEL_KEYS, VALIDATIONS, TrainConfig, algo_class, load_hyperparams
 from .device import PROFILE_HELP, profile_arg, seed_arg
 
 if TYPE_CHECKING:
@@ -83,6 +83,12 @@ def spec_score(summary: dict[str, Any]) -> tuple[int, float]:
     return summary["passed"], -summary["mean_iae"]
 
 
+def selection_score(entry: dict[str, Any]) -> tuple[int, float]:
+    """What ranks an ``evaluations.json`` entry for ``best_model.zip``: its validation score (its protocol
+    score in runs from before the validation suite)."""
+    return spec_score(entry.get("validation", entry))
+
+
 # --------------------------------------------------------------------------- callbacks
 def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = None) -> tuple[Any, Any, Any]:
     from stable_baselines3.common.callbacks import BaseCallback
@@ -90,7 +96,8 @@ def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = N
     from .agent import TrainedAgent
 
     class SpecEval(BaseCallback):
-        """Every ``eval_freq`` environment steps: the benchmark protocol on the training profile."""
+        """Every ``eval_freq`` environment steps: the validation suite and the benchmark protocol on the
+        training profile; ``best_model.zip`` is the best on validation (``cfg.validation``)."""
 
         def __init__(self) -> None:
             super().__init__()
@@ -100,7 +107,7 @@ def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = N
             if path.exists():
                 self.history = json.loads(path.read_text())
                 if self.history:
-                    self.best = max(spec_score(h) for h in self.history)
+                    self.best = max(selection_score(h) for h in self.history)
 
         def _on_training_start(self) -> None:
             self.due = _next_multiple(self.num_timesteps, cfg.eval_freq)
@@ -116,6 +123,9 @@ def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = N
             card = run_protocol(agent, profile=cfg.profile, dt=cfg.dt, record=False)
             lab = next(r for r in card.records if r["test"] == "lab_square")
             s = card.summary()
+            val = run_validation(agent, profile=cfg.profile, dt=cfg.dt).summary() if cfg.validation == "suite" else s
+            self.logger.record("eval/validation_passed", val["passed"])
+            self.logger.record("eval/validation_mean_iae", val["mean_iae"])
             for k, key in (("t_p", "peak_time_s"), ("PO", "overshoot_pct"), ("e_ss", "steady_state_error_deg")):
                 v = lab[key]
                 self.logger.record(f"eval/lab_square_{k}", v if math.isfinite(v) else 1e3)
@@ -129,12 +139,18 @@ def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = N
                 "mean_iae": s["mean_iae"],
                 "lab_square_passed": bool(lab["passed"]),
                 "lab_square": {k: lab[k] for k in ("peak_time_s", "overshoot_pct", "steady_state_error_deg")},
+                "validation": {
+                    "suite": cfg.validation,
+                    "passed": val["passed"],
+                    "tests": val["tests"],
+                    "mean_iae": val["mean_iae"],
+                },  # fmt: skip
             }
             self.history.append(entry)
             if on_eval is not None:
                 on_eval(entry)
             atomic_write_text(run_dir / "evaluations.json", json.dumps(self.history, indent=1))
-            score = spec_score(s)
+            score = selection_score(entry)
             better = self.best is None or score > self.best
             if better:
                 self.best = score
@@ -144,7 +160,8 @@ def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = N
                 f"lab_square t_p {lab['peak_time_s']:.2f} s"
                 f"  PO {spec_text('overshoot_pct', lab['overshoot_pct'])} %"
                 f"  e_ss {lab['steady_state_error_deg']:.2f} deg  "
-                f"tests passed {s['passed']}/{s['tests']}  IAE {s['mean_iae']:.3f}{'  (best)' if better else ''}",
+                f"tests passed {s['passed']}/{s['tests']}  IAE {s['mean_iae']:.3f}  "
+                f"validation {val['passed']}/{val['tests']}, IAE {val['mean_iae']:.3f}{'  (best)' if better else ''}",
                 file=sys.stderr,
                 flush=True,
             )
@@ -289,7 +306,9 @@ def train(
     remaining = cfg.timesteps - model.num_timesteps
     t_start = time.time() - cfg.wall_s  # wall time continues across --resume
     evaluator, checkpointer, bar = _callbacks(cfg, run_dir, t_start, on_eval)
-    callbacks = [evaluator, checkpointer] + ([bar] if progress_bar else [])
+    # the bar redraws in place: only on a terminal (redirected to a file, every redraw would be a line);
+    # the evaluations are plain lines everywhere
+    callbacks = [evaluator, checkpointer] + ([bar] if progress_bar and sys.stderr.isatty() else [])
     try:
         with _interrupts_raise():
             if remaining > 0:
@@ -319,13 +338,17 @@ def report(run_dir: Path, cfg: TrainConfig, baselines: bool = True) -> None:
 
     agent = load_agent(run_dir / "best_model.zip")
     nominal = get_profile(cfg.profile).nominal
-    card = run_protocol(agent, profile=cfg.profile, dt=cfg.dt, name=f"{cfg.algo} (best_model)")
+    picked = "best on validation" if cfg.validation == "suite" else "best on the protocol"
+    card = run_protocol(agent, profile=cfg.profile, dt=cfg.dt, name=f"{cfg.algo} (best_model: {picked})")
     card.save_json(run_dir / "scorecard.json")
     card.save_markdown(run_dir / "scorecard.md")
     plot_step_response(card, run_dir / "step_response.png")
+    final = run_protocol(load_agent(run_dir / "model.zip"), profile=cfg.profile, dt=cfg.dt,
+                         name=f"{cfg.algo} (final model)", record=False)  # fmt: skip
+    final.save_json(run_dir / "scorecard_final.json")
     if not baselines:
         return
-    cards = [card] + [
+    cards = [card, final] + [
         run_protocol(make_baseline(b, cfg.dt, nominal), profile=cfg.profile, dt=cfg.dt, name=b) for b in ("pd", "lqi")
     ]
     print()
@@ -338,7 +361,7 @@ def report(run_dir: Path, cfg: TrainConfig, baselines: bool = True) -> None:
 # --------------------------------------------------------------------------- command line
 #: the flags a run's config.yaml fixes: --resume continues the run as saved
 RUN_FLAGS = ("algo", "seed", "profile", "n_envs", "hyperparams", "set", "device", "eval_freq", "checkpoint_freq",
-             "threads", "out")  # fmt: skip
+             "threads", "out", "validation")  # fmt: skip
 _DEFAULTS = TrainConfig()
 
 
@@ -367,9 +390,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="torch threads (default 1: these networks are small, and two "
         "trainings side by side on 2 cores slow each other down with more)",
     )
+    p.add_argument(
+        "--validation",
+        choices=VALIDATIONS,
+        help="what picks best_model.zip: suite (default), the validation suite, which shares no case with the "
+        "protocol that scores it; or protocol, the scored tests themselves",
+    )
     p.add_argument("--out", help="parent directory of the run directory (default runs)")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its model.zip and config.yaml")
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar (shown only on a terminal)")
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
@@ -395,6 +424,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         checkpoint_freq=given("checkpoint_freq"),
         threads=given("threads"),
         out=given("out"),
+        validation=given("validation"),
         hyperparams=hp,
     )
 

@@ -18,6 +18,14 @@ Protocol (version 1):
   seeded plants (``sample_params`` with seed 2024 + plant index).  Sensor noise is
   seeded too (``seed``), so scorecards are reproducible.
 
+Validation suite (version 1, :func:`run_validation`): what training picks checkpoints
+on, sharing no case with the protocol, so the protocol's scorecard of a picked model is
+a test score.  Steps of +/-20 and +/-60 deg from rest at 30 deg and at -120 deg, and a
+sine (30 deg, 0.05 Hz, one period in 20 s) scored by its rms tracking error
+(:func:`~halfquad_gym.metrics.tracking_metrics`), each on the profile's nominal plant and
+on 3 plants of its own seeds (7919 + index): drawn from the profile's randomisation,
+or from :data:`~halfquad_gym.params.RANDOMIZATION` around a fixed profile's plant.
+
 Each record holds the test name, the profile, the plant index, the time of the scored
 step (``step_time_s``) and its setpoint (``setpoint_deg``), the metrics of
 :func:`halfquad_gym.metrics.step_metrics` (``peak_time_s``, ``overshoot_pct``,
@@ -40,12 +48,24 @@ import gymnasium as gym
 import numpy as np
 
 from .fileio import atomic_write_text
-from .metrics import LAB_SPECS, spec_text, step_metrics
-from .params import AeroParams, Profile, get_profile
-from .references import DEG, LabSquare, Step
+from .metrics import LAB_SPECS, spec_text, step_metrics, tracking_metrics
+from .params import RANDOMIZATION, ZERO_NOMINAL_RANGES, AeroParams, Profile, get_profile
+from .references import DEG, LabSquare, Sine, Step
 from .vector import HalfQuadYawVectorEnv
 
-__all__ = ["Policy", "BenchTest", "protocol_tests", "run_protocol", "run_episode", "Scorecard", "PROTOCOL_VERSION"]
+__all__ = [
+    "Policy",
+    "BenchTest",
+    "protocol_tests",
+    "run_protocol",
+    "validation_tests",
+    "validation_plants",
+    "run_validation",
+    "run_episode",
+    "Scorecard",
+    "PROTOCOL_VERSION",
+    "VALIDATION_VERSION",
+]
 
 PROTOCOL_VERSION = 1
 DURATION = 20.0  # s
@@ -54,6 +74,15 @@ N_RANDOM_PLANTS = 20
 #: an episode's setpoint stretch shorter than this is not scored, s (the peak-time spec)
 MIN_SCORED_S = 2.0
 PLANT_SEED = 2024
+VALIDATION_VERSION = 1
+VALIDATION_STEPS_DEG = (20.0, 60.0)
+VALIDATION_START_YAWS_DEG = (30.0, -120.0)
+#: the validation sine: 30 deg at 0.05 Hz, one period in the 20 s record
+VALIDATION_SINE = Sine(amplitude=30 * DEG, frequency=0.05)
+N_VALIDATION_PLANTS = 3
+VALIDATION_PLANT_SEED = 7919
+#: the validation's sensor-noise seed (the protocol's default is 0)
+VALIDATION_SEED = 1
 
 
 class Policy(Protocol):
@@ -76,6 +105,9 @@ class BenchTest:
     r1: float
     #: end of the scored window, s, inclusive (the record's end by default)
     end_time: float = math.inf
+    #: ``"step"`` (:func:`~halfquad_gym.metrics.step_metrics`) or ``"track"``, a moving setpoint
+    #: (:func:`~halfquad_gym.metrics.tracking_metrics`)
+    kind: str = "step"
 
 
 def protocol_tests(
@@ -104,6 +136,11 @@ def protocol_tests(
             raise ValueError(f"start yaws must be finite angles in deg, got {y!r}")
     if not starts:
         raise ValueError("start_yaws_deg needs at least one start yaw (0 is the protocol's)")
+    return _steps(tests, sizes, starts)
+
+
+def _steps(tests: list[BenchTest], sizes: Sequence[float], starts: Sequence[float]) -> list[BenchTest]:
+    """``tests`` plus steps of +/- each size from rest at each start (deg), named ``step_+45`` or ``step_+45@30``."""
     for y in starts:
         for s in sizes:
             for sign in (1, -1):
@@ -111,6 +148,23 @@ def protocol_tests(
                 name = f"step_{sign * s:+g}" + ("" if y == 0.0 else f"@{y:g}")
                 tests.append(BenchTest(name, Step(final=y1, initial=y0), y0, 0.0, y0, y1))
     return tests
+
+
+def validation_tests() -> list[BenchTest]:
+    """The validation suite's tests: steps no protocol test has, and the sine (see the module doc)."""
+    tests = _steps([], VALIDATION_STEPS_DEG, VALIDATION_START_YAWS_DEG)
+    sine = VALIDATION_SINE
+    return [*tests, BenchTest("sine", sine, sine.offset, 0.0, sine.offset, sine.offset, kind="track")]
+
+
+def validation_plants(profile: str | Profile, params: AeroParams | None = None) -> list[AeroParams]:
+    """The validation's plants: the nominal, then :data:`N_VALIDATION_PLANTS` drawn with their own seeds."""
+    prof = get_profile(profile)
+    nominal = params if params is not None else prof.nominal
+    spread = prof.with_nominal(nominal) if prof.randomized else Profile("validation", nominal, RANDOMIZATION,
+                                                                        ZERO_NOMINAL_RANGES)  # fmt: skip
+    return [nominal, *(spread.sample(np.random.default_rng(VALIDATION_PLANT_SEED + i)) for i in
+                       range(N_VALIDATION_PLANTS))]  # fmt: skip
 
 
 def randomized_plants(profile: Profile, n: int = N_RANDOM_PLANTS) -> list[AeroParams]:
@@ -174,13 +228,19 @@ class Scorecard:
         ]
         for r in self.records:
             name = r["test"] + (f" #{r['plant']}" if r.get("plant") is not None else "")
-            mark = {True: "", False: " ✗"}
-            po = spec_text("overshoot_pct", r["overshoot_pct"])
+
+            def mark(check: str, r: dict[str, Any] = r) -> str:
+                return "" if r.get(f"pass_{check}", True) else " ✗"
+
+            if "rms_error_deg" in r:  # a moving setpoint: the rms error in the e_ss column
+                t_p, po, e_ss = "-", "-", f"rms {r['rms_error_deg']:.2f}{mark('tracking')}"
+            else:
+                t_p = f"{r['peak_time_s']:.2f}{mark('t_p')}"
+                po = spec_text("overshoot_pct", r["overshoot_pct"]) + mark("PO")
+                e_ss = f"{r['steady_state_error_deg']:.2f}{mark('e_ss')}"
             lines.append(
-                f"| {name} | {r['peak_time_s']:.2f}{mark[r['pass_t_p']]} | {po}{mark[r['pass_PO']]}"
-                f" | {r['steady_state_error_deg']:.2f}{mark[r['pass_e_ss']]}"
-                f" | {r['saturated_time_s']:.2f}{mark[r['pass_voltage']]} | {r['max_abs_voltage']:.1f}"
-                f" | {r['iae']:.3f} | {'pass' if r['passed'] else 'FAIL'} |"
+                f"| {name} | {t_p} | {po} | {e_ss} | {r['saturated_time_s']:.2f}{mark('voltage')}"
+                f" | {r['max_abs_voltage']:.1f} | {r['iae']:.3f} | {'pass' if r['passed'] else 'FAIL'} |"
             )
         s = self.summary()
         lines += ["", f"{s['passed']}/{s['tests']} tests pass every spec; mean IAE {s['mean_iae']:.3f} rad s."]
@@ -271,8 +331,38 @@ def run_protocol(
     nominal = params if params is not None else prof.nominal
     plants = randomized_plants(prof.with_nominal(nominal), n_plants) if prof.randomized else [nominal]
     rows = [(t, i if prof.randomized else None) for i, _ in enumerate(plants) for t in tests]
+    return _run_batch(policy, prof.name, nominal, plants, rows, dt, seed, name, record, deterministic)
+
+
+def run_validation(
+    policy: Policy,
+    profile: str | Profile = "lab",
+    dt: float = 0.02,
+    params: AeroParams | None = None,
+    seed: int = VALIDATION_SEED,
+    name: str = "policy",
+    record: bool = False,
+    deterministic: bool = True,
+) -> Scorecard:
+    """Run ``policy`` through the validation suite (see the module doc) on a profile's plants.
+
+    Training ranks checkpoints on this (``halfquad train``'s ``best_model.zip``), so that
+    the protocol's scorecard of the model it hands back is a score on unseen cases.
+    Arguments as :func:`run_protocol`'s; plant 0 is the nominal.
+    """
+    prof = get_profile(profile)
+    nominal = params if params is not None else prof.nominal
+    plants = validation_plants(prof, nominal)
+    rows = [(t, i) for i, _ in enumerate(plants) for t in validation_tests()]
+    return _run_batch(policy, prof.name, nominal, plants, rows, dt, seed, name, record, deterministic)
+
+
+def _run_batch(policy: Policy, profile: str, nominal: AeroParams, plants: list[AeroParams],
+               rows: Sequence[tuple[BenchTest, int | None]], dt: float, seed: int, name: str, record: bool,
+               deterministic: bool) -> Scorecard:  # fmt: skip
+    """Every row (a test on plant ``plants[i or 0]``) at once through the vector environment, then scored."""
     n = len(rows)
-    venv = HalfQuadYawVectorEnv(n, profile=Profile(prof.name, nominal), dt=dt, episode_seconds=DURATION)
+    venv = HalfQuadYawVectorEnv(n, profile=Profile(profile, nominal), dt=dt, episode_seconds=DURATION)
     obs, info = venv.reset(
         seed=seed,
         options={
@@ -290,7 +380,7 @@ def run_protocol(
         start = np.zeros(n, dtype=bool)
         obs, _, _, _, info = venv.step(np.asarray(action, dtype=np.float64).reshape(n, 1))
         series.record(k + 1, info, obs)
-    return _scorecard(name, prof.name, venv.dt, rows, series, nominal.voltage_limit, record)
+    return _scorecard(name, profile, venv.dt, rows, series, nominal.voltage_limit, record)
 
 
 def _play(
@@ -431,6 +521,11 @@ class _Series:
             self.volt[row, k] = self.volt[row, k - 1]
 
 
+#: the step metrics a tracking record leaves at NaN (it has no single step)
+_STEP_ONLY = ("peak_time_s", "overshoot_pct", "steady_state_error_deg", "rise_time_s", "settling_time_s",
+              "final_value_deg", "peak_value_deg")  # fmt: skip
+
+
 def _scorecard(
     name: str,
     profile: str,
@@ -445,11 +540,16 @@ def _scorecard(
     records = []
     for j, (test, plant) in enumerate(rows):
         m = (t >= test.step_time - 1e-9) & (t <= test.end_time + 1e-9)
-        sm = step_metrics(t[m] - test.step_time, series.yaw[j, m], test.r0, test.r1, u=series.volt[j, m],
-                          voltage_limit=vmax)  # fmt: skip
         rec: dict[str, Any] = {"test": test.name, "profile": profile, "plant": plant, "step_time_s": test.step_time,
                                "setpoint_deg": math.degrees(test.r1)}  # fmt: skip
-        rec.update(sm.as_dict())
+        if test.kind == "track":
+            rec["setpoint_deg"] = math.nan  # a moving setpoint
+            rec.update({k: math.nan for k in _STEP_ONLY})
+            rec.update(tracking_metrics(t[m], series.yaw[j, m], series.ref[j, m], u=series.volt[j, m],
+                                        voltage_limit=vmax).as_dict())  # fmt: skip
+        else:
+            rec.update(step_metrics(t[m] - test.step_time, series.yaw[j, m], test.r0, test.r1, u=series.volt[j, m],
+                                    voltage_limit=vmax).as_dict())  # fmt: skip
         records.append(rec)
     data = {"t": t, "yaw": series.yaw, "reference": series.ref, "gyro": series.gyro, "voltage": series.volt}
     return Scorecard(name, profile, dt, records, data if record else {}, vmax)

@@ -152,10 +152,10 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
       episode length follows ``episode_seconds / dt`` (v0 was also capped at 1000 steps
       by the registration).
     * v0 (0.1.0): initial release, with the absolute reference as entry 2 and the
-      old reward.  Since 0.2.0 the name ``HalfQuadYaw-v0`` makes the v1 task (it is the
-      project's original public name; Gymnasium warns that v1 is newer).  Agents trained
-      on 0.1.0 read the old observation: loading or resuming such a run is refused, and
-      they must be retrained.
+      old reward.  The name is no longer registered: ``gym.make("HalfQuadYaw-v0")``
+      raises Gymnasium's ``DeprecatedEnv``, naming v1.  Agents trained on 0.1.0 read
+      the old observation: loading or resuming such a run is refused, and they must be
+      retrained.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}

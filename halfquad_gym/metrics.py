@@ -26,7 +26,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["Specs", "LAB_SPECS", "StepMetrics", "step_metrics", "SATURATION_FRACTION", "spec_text"]
+__all__ = [
+    "Specs",
+    "LAB_SPECS",
+    "StepMetrics",
+    "step_metrics",
+    "TrackingMetrics",
+    "tracking_metrics",
+    "SATURATION_FRACTION",
+    "spec_text",
+]
 
 #: a voltage counts as "at the limit" from this fraction of it on (99 %), so that a
 #: policy hugging the limit (23.9 V of 24 V) is not scored as unsaturated
@@ -48,8 +57,29 @@ class Specs:
 LAB_SPECS = Specs()
 
 
+class _Scored:
+    """A record's verdicts: ``passed`` when every check of ``checks`` holds, and a flat ``as_dict``."""
+
+    @property
+    def checks(self) -> dict[str, bool]:  # pragma: no cover - each record defines its own
+        raise NotImplementedError
+
+    @property
+    def passed(self) -> bool:
+        """True when every spec is met."""
+        return all(self.checks.values())
+
+    def as_dict(self) -> dict[str, float | bool]:
+        """Flat record with the checks and ``passed`` (no ``specs``)."""
+        d = asdict(self)  # type: ignore[call-overload]  # every subclass is a dataclass
+        d.pop("specs")
+        d.update({f"pass_{k}": v for k, v in self.checks.items()})
+        d["passed"] = self.passed
+        return d
+
+
 @dataclass(frozen=True)
-class StepMetrics:
+class StepMetrics(_Scored):
     """Metrics of one step response, and their check against :class:`Specs`."""
 
     peak_time_s: float
@@ -73,22 +103,23 @@ class StepMetrics:
             "e_ss": self.steady_state_error_deg <= s.steady_state_error_deg,
             "t_p": self.peak_time_s <= s.peak_time_s + eps,
             "PO": self.overshoot_pct <= s.overshoot_pct,
-            "voltage": self.saturated_time_s <= s.saturated_time_s + eps
-            and self.max_abs_voltage <= s.voltage_limit * (1 + eps),
+            "voltage": _voltage_ok(self.saturated_time_s, self.max_abs_voltage, s),
         }
 
-    @property
-    def passed(self) -> bool:
-        """True when every spec is met."""
-        return all(self.checks.values())
 
-    def as_dict(self) -> dict[str, float | bool]:
-        """Flat record with the checks and ``passed`` (no ``specs``)."""
-        d = asdict(self)
-        d.pop("specs")
-        d.update({f"pass_{k}": v for k, v in self.checks.items()})
-        d["passed"] = self.passed
-        return d
+def _voltage_ok(saturated_time_s: float, max_abs_voltage: float, s: Specs) -> bool:
+    """The voltage spec: at most ``s.saturated_time_s`` at the limit, never beyond it."""
+    eps = 1e-9  # times are sums of sample periods: allow for their rounding
+    return saturated_time_s <= s.saturated_time_s + eps and max_abs_voltage <= s.voltage_limit * (1 + eps)
+
+
+def _saturation(t: np.ndarray, u: ArrayLike | None, voltage_limit: float) -> tuple[np.ndarray, float, float]:
+    """Each sample's period (the last repeats), the time at the limit and the largest |u| (0 without ``u``)."""
+    dt = np.diff(t, append=t[-1] + (t[-1] - t[-2]))
+    if u is None:
+        return dt, 0.0, 0.0
+    ua = np.abs(_as_1d("u", u, t.size))
+    return dt, float(np.sum(dt[ua >= SATURATION_FRACTION * voltage_limit])), float(ua.max())
 
 
 def _as_1d(name: str, x: Any, n: int | None = None) -> np.ndarray:
@@ -162,14 +193,8 @@ def step_metrics(
         settling = 0.0 if outside.size == 0 else float(tt[min(outside[-1] + 1, tt.size - 1)])
     else:  # the response went the wrong way or not at all
         overshoot, rise, settling = math.inf, math.inf, math.inf
-    dt = np.diff(t, append=t[-1] + (t[-1] - t[-2]))
+    dt, sat, umax = _saturation(t, u, voltage_limit)
     iae = float(np.sum(np.abs(r1 - y) * dt))
-    if u is not None:
-        ua = np.abs(_as_1d("u", u, t.size))
-        sat = float(np.sum(dt[ua >= SATURATION_FRACTION * voltage_limit]))
-        umax = float(ua.max())
-    else:
-        sat, umax = 0.0, 0.0
     return StepMetrics(
         peak_time_s=peak_time,
         overshoot_pct=overshoot,
@@ -180,6 +205,57 @@ def step_metrics(
         final_value_deg=math.degrees(yf),
         peak_value_deg=math.degrees(peak),
         iae=iae,
+        max_abs_voltage=umax,
+        specs=specs,
+    )
+
+
+@dataclass(frozen=True)
+class TrackingMetrics(_Scored):
+    """Scores of a moving setpoint (e.g. a sine): how closely the yaw follows it.
+
+    The lab has no tracking spec; its steady-state bound serves as one: the rms error
+    must stay within ``steady_state_error_deg``, with the voltage spec as for steps.
+    """
+
+    rms_error_deg: float
+    max_error_deg: float
+    iae: float
+    saturated_time_s: float
+    max_abs_voltage: float
+    specs: Specs = LAB_SPECS
+
+    @property
+    def checks(self) -> dict[str, bool]:
+        """Pass/fail of each spec by name."""
+        s = self.specs
+        return {
+            "tracking": self.rms_error_deg <= s.steady_state_error_deg,
+            "voltage": _voltage_ok(self.saturated_time_s, self.max_abs_voltage, s),
+        }
+
+
+def tracking_metrics(
+    t: ArrayLike,
+    y: ArrayLike,
+    r: ArrayLike,
+    u: ArrayLike | None = None,
+    voltage_limit: float = 24.0,
+    specs: Specs = LAB_SPECS,
+) -> TrackingMetrics:
+    """Score one recorded response to a moving setpoint ``r`` (rad, one per sample of ``t``)."""
+    t = _as_1d("t", t)
+    y = _as_1d("y", y, t.size)
+    r = _as_1d("r", r, t.size)
+    if t.size < 3 or np.any(np.diff(t) <= 0):
+        raise ValueError("t must hold at least 3 strictly increasing times")
+    dt, sat, umax = _saturation(t, u, voltage_limit)
+    e = np.abs(r - y)
+    return TrackingMetrics(
+        rms_error_deg=math.degrees(math.sqrt(float(np.sum(e**2 * dt)) / float(np.sum(dt)))),
+        max_error_deg=math.degrees(float(e.max())),
+        iae=float(np.sum(e * dt)),
+        saturated_time_s=sat,
         max_abs_voltage=umax,
         specs=specs,
     )

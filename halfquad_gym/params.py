@@ -683,11 +683,14 @@ def sample_params_batch(
 
 
 def validate_dt(dt: float) -> float:
-    """Check a control period, s, against :data:`DT_RANGE` and return it as float."""
-    try:
-        value = float(dt)
-    except (TypeError, ValueError):
-        raise ValueError(f"dt must be a number of seconds in {list(DT_RANGE)}, got {dt!r}") from None
+    """Check a control period, s, against :data:`DT_RANGE` and return it as float.
+
+    A string or a bool is refused, as actions are: ``dt="0.02"`` is a mistake, not a period.
+    """
+    if isinstance(dt, bool) or not isinstance(dt, (int, float, np.integer, np.floating)):
+        raise ValueError(f"dt must be a number of seconds (int or float) in {list(DT_RANGE)}, "
+                         f"got {dt!r} ({type(dt).__name__})")  # fmt: skip
+    value = float(dt)
     if not (DT_RANGE[0] <= value <= DT_RANGE[1]):
         raise ValueError(f"dt={dt!r} s is out of range; allowed [{DT_RANGE[0]}, {DT_RANGE[1]}] s")
     return value

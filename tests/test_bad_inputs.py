@@ -2,6 +2,7 @@
 
 import warnings
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -220,3 +221,13 @@ def test_a_yaw_against_the_voltage_is_a_sign_error():
     flipped = ident.Trace(step.t, step.voltage, -step.yaw, -step.gyro)
     with pytest.raises(ValueError, match=r"the yaw turns against the voltage \(-\d+ deg under \+20 V\); flip the sign"):
         ident.identify_step([flipped], AeroParams().Jy, AeroParams().Dy)
+
+
+@pytest.mark.parametrize("make", [lambda **kw: gym.make("HalfQuadYaw-v1", **kw), HalfQuadYawEnv,
+                                  lambda **kw: HalfQuadYawVectorEnv(2, **kw)])  # fmt: skip
+@pytest.mark.parametrize("key, bad", [("dt", "0.02"), ("dt", True), ("episode_seconds", "20"),
+                                      ("episode_seconds", False)])  # fmt: skip
+def test_numeric_keywords_refuse_strings_and_bools_naming_the_keyword(make, key, bad):
+    """As actions do: a string or a bool is refused, not read as a number, and the error names the keyword."""
+    with pytest.raises(ValueError, match=rf"{key} must be a (positive )?number of seconds.*got {bad!r}"):
+        make(**{key: bad})

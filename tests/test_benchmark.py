@@ -77,3 +77,32 @@ def test_randomized_uses_fixed_seeded_plants():
     assert len(card.records) == 140 and {r["plant"] for r in card.records} == set(range(20))
     again = run_protocol(make_baseline("pd"), profile="randomized", record=False)
     assert [r["iae"] for r in card.records] == [r["iae"] for r in again.records]
+
+
+def test_the_validation_suite_shares_no_case_with_the_protocol():
+    """Validation picks checkpoints: none of its (start, setpoint) steps, and none of its plants, is the protocol's."""
+    from halfquad_gym.benchmark import (
+        protocol_tests,
+        randomized_plants,
+        run_validation,
+        validation_plants,
+        validation_tests,
+    )
+
+    def case(t):
+        return (round(t.r0, 9), round(t.r1, 9), t.kind)
+
+    val, proto = validation_tests(), protocol_tests()
+    assert not {case(t) for t in val} & {case(t) for t in proto}
+    assert [t.name for t in val if t.kind == "track"] == ["sine"] and len(val) == 9
+    rand = get_profile("randomized")
+    assert not set(validation_plants(rand)[1:]) & set(randomized_plants(rand))
+    lab = validation_plants("lab")
+    assert lab[0] == get_profile("lab").nominal and len(set(lab)) == 4  # the nominal and 3 drawn around it
+    card = run_validation(make_baseline("lqi"), "lab")
+    assert card.summary()["tests"] == 36 and {r["plant"] for r in card.records} == {0, 1, 2, 3}
+    sine = [r for r in card.records if r["test"] == "sine"]
+    assert all(r["rms_error_deg"] > 0 and math.isnan(r["peak_time_s"]) for r in sine)
+    again = run_validation(make_baseline("lqi"), "lab")
+    assert again.summary() == card.summary()  # seeded: the same ranking every time
+    assert "rms " in card.to_markdown()

@@ -56,7 +56,10 @@ def test_eval_writes_json_csv_and_plot(tmp_path, capsys):
 @pytest.mark.parametrize(
     "args,needle",
     [
-        (["eval", "--policy", "mpc"], "unknown policy 'mpc'; valid names: ['kalman-lqi', 'lqi', 'lqr', 'pd']"),
+        (
+            ["eval", "--policy", "mpc"],
+            "unknown policy 'mpc'; valid names: ['kalman-lqi', 'lqi', 'lqr', 'pd', 'pretrained']",
+        ),
         (
             ["eval", "--policy", "pd", "--profile", "real"],
             "unknown profile 'real'; allowed: ['aero2', 'ideal', 'lab', 'randomized'] or a *.json",

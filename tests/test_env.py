@@ -313,16 +313,14 @@ def test_step_before_reset_says_to_reset():
         HalfQuadYawEnv().step(np.array([0.0]))
 
 
-def test_v0_names_the_current_task_and_gym_make_points_to_v1():
-    """The public name HalfQuadYaw-v0 still makes the env, now v1's task, and says v1 is newer."""
+@pytest.mark.parametrize("old, new", [("HalfQuadYaw-v0", "HalfQuadYaw-v1"),
+                                      ("HalfQuadYawHardware-v0", "HalfQuadYawHardware-v1")])  # fmt: skip
+def test_v0_is_gymnasiums_deprecated_env_naming_v1(old, new):
+    """Gymnasium's version rule: 0.1.0's task is gone, so its name is not registered and Gymnasium itself
+    answers with DeprecatedEnv, naming the current version."""
+    from gymnasium.error import DeprecatedEnv
+
+    assert old not in gym.registry and new in gym.registry
     with pytest.warns(DeprecationWarning, match="upgrading to version `v1`"):
-        old = gym.make("HalfQuadYaw-v0", profile="ideal")
-    new = gym.make("HalfQuadYaw-v1", profile="ideal")
-    assert old.observation_space == new.observation_space and old.action_space == new.action_space
-    a, b = old.reset(seed=3)[0], new.reset(seed=3)[0]
-    for _ in range(20):
-        assert np.array_equal(a, b)
-        a, ra, *_ = old.step(np.array([0.3]))
-        b, rb, *_ = new.step(np.array([0.3]))
-        assert ra == rb
-    assert gym.spec("HalfQuadYawHardware-v0").entry_point == gym.spec("HalfQuadYawHardware-v1").entry_point
+        with pytest.raises(DeprecatedEnv, match=f"Please use `{new}` instead"):
+            gym.make(old)

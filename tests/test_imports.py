@@ -106,3 +106,26 @@ def test_hardware_module_imports_without_quanser():
     code = "import sys, halfquad_gym.hardware; print('quanser' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     assert out.stdout.strip() == "False"
+
+
+def test_only_tests_and_the_cli_import_the_simulated_card():
+    """Inside halfquad_gym no module imports the simulated card (the package's __init__ only names it lazily):
+    a real run never loads it, and the plant sees every card through its HIL API alone."""
+    bad = []
+    for path in modules("halfquad_gym"):
+        rel = path.relative_to(ROOT).as_posix()
+        if rel in ("halfquad_gym/hardware/simulated.py", "halfquad_gym/hardware/__init__.py"):
+            continue
+        for name in imports_of(path, "halfquad_gym"):
+            if name.startswith("halfquad_gym.hardware.simulated") or name.endswith(
+                (".SimulatedHIL", ".SimulatedHILError")
+            ):
+                bad.append(f"{rel} imports {name}")
+    assert bad == [], "\n".join(bad)
+    code = ("import sys, gymnasium as gym, halfquad_gym.hardware, halfquad_gym.wiring; "
+            "print('halfquad_gym.hardware.simulated' in sys.modules)")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert out.stdout.strip() == "False"
+    from halfquad_gym import hardware
+
+    assert hardware.SimulatedHIL.__module__ == "halfquad_gym.hardware.simulated"  # still importable by name

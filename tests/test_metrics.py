@@ -109,3 +109,21 @@ def test_spec_text_shows_two_decimals_near_the_overshoot_limit():
     assert spec_text("overshoot_pct", 7.46) == "7.46" and spec_text("overshoot_pct", 7.54) == "7.54"
     assert spec_text("overshoot_pct", 2.63) == "2.6" and spec_text("overshoot_pct", 0.0) == "0.0"
     assert spec_text("peak_time_s", 1.996) == "2.00" and spec_text("overshoot_pct", float("nan")) == "nan"
+
+
+def test_tracking_metrics_of_a_constant_lag_and_of_the_voltage():
+    """A yaw that trails a sine by exactly 1.5 deg: rms = max = 1.5 deg, IAE = 1.5 deg x the duration."""
+    import math
+
+    from halfquad_gym.metrics import tracking_metrics
+
+    t = np.arange(1001) * 0.02
+    r = np.radians(30.0) * np.sin(2 * np.pi * 0.05 * t)
+    m = tracking_metrics(t, r - np.radians(1.5), r, u=np.where(t < 0.3, 24.0, 5.0))
+    assert m.rms_error_deg == pytest.approx(1.5, rel=1e-12) and m.max_error_deg == pytest.approx(1.5, rel=1e-12)
+    assert m.iae == pytest.approx(math.radians(1.5) * 1001 * 0.02, rel=1e-12)
+    assert m.saturated_time_s == pytest.approx(0.3) and m.passed  # 1.5 <= 2 deg, 0.3 <= 0.5 s at 24 V
+    worse = tracking_metrics(t, r - np.radians(2.5), r)
+    assert not worse.passed and worse.checks == {"tracking": False, "voltage": True}
+    with pytest.raises(ValueError, match="r must have the same length as t"):
+        tracking_metrics(t, r, r[:-1])

@@ -53,3 +53,16 @@ def test_pretrained_agent_passes_every_step_lqi_passes_from_any_yaw():
 def test_missing_agent_is_reported():
     with pytest.raises(FileNotFoundError, match="no trained agent"):
         load_agent(PRETRAINED.parent / "nope.zip")
+
+
+def test_policy_pretrained_names_the_shipped_agent(capsys):
+    """``--policy pretrained`` is the zip inside the installed package: nobody has to find it in site-packages."""
+    from agents.cli import main
+    from agents.policies import PRETRAINED as SHIPPED
+    from agents.policies import load_policy
+
+    assert SHIPPED.resolve() == PRETRAINED.resolve()
+    agent, dt = load_policy("pretrained")
+    assert dt == 0.02 and agent.config.algo == "td3"
+    assert main(["eval", "--policy", "pretrained", "--profile", "lab"]) == 0
+    assert "7/7 tests pass every spec" in capsys.readouterr().out

@@ -52,3 +52,28 @@ def test_aggregate_separates_algorithms():
     assert rows[0]["all_pass"] == 5 and rows[0]["reached_spec"] == 5 and rows[0]["iqm_time_to_spec_s"] == 22.0
     assert rows[1]["all_pass"] == 0 and rows[1]["reached_spec"] == 0 and np.isnan(rows[1]["iqm_time_to_spec_s"])
     assert rows[1]["iqm_iae_ci95"] == [0.9, 0.9]  # identical seeds: no spread
+
+
+def test_report_scores_the_final_model_the_last_evaluations_and_the_profile(runs, tmp_path, capsys):
+    from agents.report import LAST_K, performance_profile
+
+    assert main(["report", *runs, "--out", str(tmp_path / "rep")]) == 0
+    out = capsys.readouterr().out
+    assert "final model: tests passed per seed" in out and f"last {LAST_K} evaluations" in out
+    data = json.loads((tmp_path / "rep" / "report.json").read_text())
+    for r in data["runs"]:
+        evals = json.loads((__import__("pathlib").Path(r["run_dir"]) / "evaluations.json").read_text())
+        assert r["last_k_passed"] == pytest.approx(np.mean([e["passed"] for e in evals[-LAST_K:]]))
+        assert [list(c) for c in r["curve"]] == [[e["timesteps"], e["passed"]] for e in evals]
+    (row,) = data["aggregate"]
+    assert row["final_profile"] == performance_profile(row["final_passed"], 7)
+    assert (tmp_path / "rep" / "curves.png").stat().st_size > 5000
+
+
+def test_performance_profile_and_stable_spec():
+    from agents.report import performance_profile, stable_from
+
+    assert performance_profile([7, 7, 5, 0], 7) == [1.0, 0.75, 0.75, 0.75, 0.75, 0.75, 0.5, 0.5]
+    evals = [{"passed": p, "tests": 7, "timesteps": 1000 * i} for i, p in enumerate([7, 7, 7, 7, 7, 6, 7, 7, 7, 7, 7])]
+    assert stable_from(evals)["timesteps"] == 10000  # five in a row at 7/7, to the end: from the 11th on
+    assert stable_from(evals[:-1]) is None  # the last five are not all at spec... four, then the end

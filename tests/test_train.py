@@ -181,3 +181,48 @@ def test_hyperparameter_files_train_through_rl_zoo3(tmp_path):
     sac = SAC.load(model)
     assert sac.num_timesteps >= 2000 and sac.policy.net_arch == [64, 64]
     assert "Using 4 environments" in out.stdout  # n_envs from our file
+
+
+def test_best_model_is_the_best_on_validation_and_the_final_model_is_scored(tmp_path):
+    """Every evaluation records the validation and the protocol; best_model.zip is the evaluation with the best
+    validation score (re-scored here: the same summary), and the run also scores its final model."""
+    from agents.agent import load_agent
+    from agents.train import selection_score
+    from halfquad_gym.benchmark import run_validation
+
+    assert cli(["train", "--timesteps", "768", "--n-envs", "2", "--eval-freq", "256", "--checkpoint-freq", "0",
+                "--out", str(tmp_path), "--no-progress"]) == 0  # fmt: skip
+    run = only_run(tmp_path)
+    evals = json.loads((run / "evaluations.json").read_text())
+    assert len(evals) == 3 and all(e["validation"]["suite"] == "suite" and e["validation"]["tests"] == 36
+                                   and e["tests"] == 7 for e in evals)  # fmt: skip
+    best = max(evals, key=selection_score)
+    again = run_validation(load_agent(run / "best_model.zip"), profile="lab").summary()
+    want = best["validation"]
+    assert again["passed"] == want["passed"] and again["mean_iae"] == pytest.approx(want["mean_iae"], rel=1e-9)
+    final = json.loads((run / "scorecard_final.json").read_text())
+    assert final["summary"]["tests"] == 7 and "final model" in final["policy"]
+    assert TrainConfig.load(run / "config.yaml").validation == "suite"
+
+
+def test_runs_from_before_the_validation_suite_keep_their_rule(tmp_path):
+    import yaml
+
+    cfg = TrainConfig(algo="sac", timesteps=1000)
+    data = {k: v for k, v in cfg.__dict__.items() if k != "validation"} | {"version": 3}
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(data))
+    old = TrainConfig.load(tmp_path / "config.yaml")
+    assert old.validation == "protocol" and old.version == 4
+    with pytest.raises(ValueError, match=r"validation must be one of \['suite', 'protocol'\], got 'best'"):
+        TrainConfig(validation="best").validate()
+
+
+def test_progress_bar_only_on_a_terminal_and_evaluations_as_plain_lines(tmp_path):
+    """Redirected to a file, python train.py writes no progress-bar redraws, one line per evaluation."""
+    cmd = [sys.executable, "train.py", "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256",
+           "--checkpoint-freq", "0", "--out", str(tmp_path)]  # fmt: skip
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert "\r" not in res.stderr and "steps/s" not in res.stderr and "it/s" not in res.stderr
+    evals = [line for line in res.stderr.splitlines() if line.startswith("[eval ")]
+    assert len(evals) == 2 and all("validation" in line for line in evals)
