@@ -163,6 +163,43 @@ class TrainConfig:
         return cfg
 
 
+class LinearSchedule:
+    """rl-zoo3's ``lin_<value>``: a rate that falls linearly from ``value`` at the start to 0 at the end.
+
+    SB3 calls it with the progress remaining (1 at the start, 0 at the end).  A class, not
+    a closure, so that a saved model pickles it.
+    """
+
+    def __init__(self, initial: float) -> None:
+        self.initial = float(initial)
+
+    def __call__(self, progress_remaining: float) -> float:
+        return progress_remaining * self.initial
+
+    def __repr__(self) -> str:
+        return f"lin_{self.initial:g}"
+
+
+#: hyperparameters that take rl-zoo3's ``lin_<value>`` schedules
+SCHEDULED = ("learning_rate", "clip_range")
+
+
+def schedules(hp: dict[str, Any]) -> dict[str, Any]:
+    """``hp`` with every ``lin_<value>`` of :data:`SCHEDULED` turned into a :class:`LinearSchedule`."""
+    out = dict(hp)
+    for k in SCHEDULED:
+        v = out.get(k)
+        if isinstance(v, str):
+            try:
+                if not v.startswith("lin_"):
+                    raise ValueError
+                out[k] = LinearSchedule(float(v.removeprefix("lin_")))
+            except ValueError:
+                raise ValueError(f"hyperparameter {k}={v!r}: give a number or rl-zoo3's lin_<number> "
+                                 "(linear decay to 0), e.g. lin_0.001") from None  # fmt: skip
+    return out
+
+
 def algo_class(algo: str) -> Any:
     """The Stable-Baselines3 class of ``algo`` (imported on first use)."""
     from stable_baselines3 import PPO, SAC, TD3

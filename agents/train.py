@@ -34,7 +34,7 @@ from halfquad_gym.fileio import atomic_path, atomic_write_text
 from halfquad_gym.metrics import spec_text
 from halfquad_gym.params import get_profile, is_profile_file
 
-from .config import ALGOS, NON_MODEL_KEYS, VALIDATIONS, TrainConfig, algo_class, load_hyperparams
+from .config import ALGOS, NON_MODEL_KEYS, VALIDATIONS, TrainConfig, algo_class, load_hyperparams, schedules
 from .device import PROFILE_HELP, profile_arg, seed_arg
 
 if TYPE_CHECKING:
@@ -54,7 +54,7 @@ def make_env(cfg: TrainConfig, seed: int | None = None) -> HalfQuadSB3VecEnv:
 
 def make_model(cfg: TrainConfig, env: HalfQuadSB3VecEnv, run_dir: Path) -> Any:
     """A fresh SB3 model from the resolved hyperparameters."""
-    hp = copy.deepcopy(cfg.hyperparams)
+    hp = schedules(copy.deepcopy(cfg.hyperparams))
     kwargs = {k: v for k, v in hp.items() if k not in NON_MODEL_KEYS}
     if cfg.algo == "td3" and hp.get("noise_type") == "normal":
         from stable_baselines3.common.noise import NormalActionNoise

@@ -129,3 +129,20 @@ def test_only_tests_and_the_cli_import_the_simulated_card():
     from halfquad_gym import hardware
 
     assert hardware.SimulatedHIL.__module__ == "halfquad_gym.hardware.simulated"  # still importable by name
+
+
+def test_another_baselines_package_first_on_the_path_fails_naming_both(tmp_path):
+    """OpenAI Baselines installs the import name ``baselines`` too: with it first on the path, importing the
+    project's agents (the CLI) fails at once, naming the other package and what to do."""
+    import os
+
+    fake = tmp_path / "site" / "baselines"
+    fake.mkdir(parents=True)
+    (fake / "__init__.py").write_text("")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path / "site")}
+    res = subprocess.run([sys.executable, "-c", "import agents.cli"], capture_output=True, text=True, cwd=tmp_path,
+                         env=env)  # fmt: skip
+    assert res.returncode != 0
+    assert "Another package uses the same import name" in res.stderr and str(fake / "__init__.py") in res.stderr
+    ok = subprocess.run([sys.executable, "-c", "import agents.cli"], capture_output=True, text=True, cwd=ROOT)
+    assert ok.returncode == 0, ok.stderr

@@ -226,3 +226,18 @@ def test_progress_bar_only_on_a_terminal_and_evaluations_as_plain_lines(tmp_path
     assert "\r" not in res.stderr and "steps/s" not in res.stderr and "it/s" not in res.stderr
     evals = [line for line in res.stderr.splitlines() if line.startswith("[eval ")]
     assert len(evals) == 2 and all("validation" in line for line in evals)
+
+
+def test_rl_zoo_linear_schedules(tmp_path):
+    """``learning_rate=lin_0.001`` is rl-zoo3's linear decay: 1e-3 at the start, 0 at the end, and it survives a
+    save and a load; anything else that is not a number is refused, naming the key."""
+    from stable_baselines3 import SAC
+
+    assert cli(["train", "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--checkpoint-freq", "0",
+                "--set", "learning_rate=lin_0.001", "--out", str(tmp_path), "--no-progress"]) == 0  # fmt: skip
+    model = SAC.load(only_run(tmp_path) / "model.zip")
+    assert model.lr_schedule(1.0) == pytest.approx(1e-3) and model.lr_schedule(0.25) == pytest.approx(2.5e-4)
+    assert model.lr_schedule(0.0) == 0.0
+    assert cli(["train", "--timesteps", "256", "--set", "learning_rate=exp_0.1", "--out", str(tmp_path / "b"),
+                "--no-progress"]) == 2  # fmt: skip
+    assert not (tmp_path / "b").exists()
