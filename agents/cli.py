@@ -172,10 +172,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _extra_parsers() -> list:
     """Subcommands kept in their own modules (identify, train)."""
-    from . import check_cli, identify_cli, report, run_cli, sweep, train
+    from . import animate, check_cli, identify_cli, report, run_cli, sweep, train
 
     return [
         identify_cli.add_parser,
+        animate.add_parser,
         train.add_parser,
         run_cli.add_parser,
         check_cli.add_parser,

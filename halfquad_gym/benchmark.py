@@ -20,7 +20,8 @@ Protocol (version 1):
 
 Validation suite (version 1, :func:`run_validation`): what training picks checkpoints
 on, sharing no case with the protocol, so the protocol's scorecard of a picked model is
-a test score.  Steps of +/-20 and +/-60 deg from rest at 30 deg and at -120 deg, and a
+a test score.  Steps of +/-5, +/-30 and +/-100 deg (below, between and above the
+protocol's sizes) from rest at 30 deg and at -120 deg, and a
 sine (30 deg, 0.05 Hz, one period in 20 s) scored by its rms tracking error
 (:func:`~halfquad_gym.metrics.tracking_metrics`), each on the profile's nominal plant and
 on 3 plants of its own seeds (7919 + index): drawn from the profile's randomisation,
@@ -75,7 +76,8 @@ N_RANDOM_PLANTS = 20
 MIN_SCORED_S = 2.0
 PLANT_SEED = 2024
 VALIDATION_VERSION = 1
-VALIDATION_STEPS_DEG = (20.0, 60.0)
+#: below, between and above the protocol's 10, 45 and 90 deg: 100 deg asks more saturation than any protocol step
+VALIDATION_STEPS_DEG = (5.0, 30.0, 100.0)
 VALIDATION_START_YAWS_DEG = (30.0, -120.0)
 #: the validation sine: 30 deg at 0.05 Hz, one period in the 20 s record
 VALIDATION_SINE = Sine(amplitude=30 * DEG, frequency=0.05)

@@ -94,13 +94,13 @@ def test_the_validation_suite_shares_no_case_with_the_protocol():
 
     val, proto = validation_tests(), protocol_tests()
     assert not {case(t) for t in val} & {case(t) for t in proto}
-    assert [t.name for t in val if t.kind == "track"] == ["sine"] and len(val) == 9
+    assert [t.name for t in val if t.kind == "track"] == ["sine"] and len(val) == 13
     rand = get_profile("randomized")
     assert not set(validation_plants(rand)[1:]) & set(randomized_plants(rand))
     lab = validation_plants("lab")
     assert lab[0] == get_profile("lab").nominal and len(set(lab)) == 4  # the nominal and 3 drawn around it
     card = run_validation(make_baseline("lqi"), "lab")
-    assert card.summary()["tests"] == 36 and {r["plant"] for r in card.records} == {0, 1, 2, 3}
+    assert card.summary()["tests"] == 52 and {r["plant"] for r in card.records} == {0, 1, 2, 3}
     sine = [r for r in card.records if r["test"] == "sine"]
     assert all(r["rms_error_deg"] > 0 and math.isnan(r["peak_time_s"]) for r in sine)
     again = run_validation(make_baseline("lqi"), "lab")

@@ -94,3 +94,15 @@ def test_every_subcommand_has_help(command, capsys):
     with pytest.raises(SystemExit) as exc:
         main([command, "--help"])
     assert exc.value.code == 0 and "usage: halfquad" in capsys.readouterr().out
+
+
+def test_animate_writes_a_gif_of_the_policies_side_by_side(tmp_path):
+    """``halfquad animate``: one frame per 1/fps s of the window, each policy's top view side by side."""
+    from PIL import Image
+
+    out = tmp_path / "a.gif"
+    assert main(["animate", "--policies", "pd", "lqi", "--start", "9", "--end", "10", "--fps", "5",
+                 "--out", str(out)]) == 0  # fmt: skip
+    im = Image.open(out)
+    assert im.n_frames == 6 and im.size == (800, 400)  # 9.0, 9.2, ..., 10.0 s; two 400 px views
+    assert main(["animate", "--start", "5", "--end", "2", "--out", str(tmp_path / "b.gif")]) == 2

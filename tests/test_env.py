@@ -68,7 +68,7 @@ def test_make_without_import_in_fresh_process():
     code = "import gymnasium as gym; e = gym.make('halfquad_gym:HalfQuadYaw-v1'); print(e.reset(seed=0)[0].shape)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "(5,)"
-    # Gymnasium 1.x loads no plugins: the bare id needs the import (or the module prefix above), as the README says
+    # Gymnasium 1.x loads no plugins: the bare id needs the import (or the module prefix above), as the docs say
     bare = ("import gymnasium as gym\ntry:\n    gym.make('HalfQuadYaw-v1')\n"
             "except gym.error.NameNotFound:\n    print('not found')")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", bare], capture_output=True, text=True, check=True)

@@ -456,7 +456,7 @@ def another_aero(Jy=0.9, Dy=1.1, Kyp=1.15, friction=1.2, thrust_lag=0.02):
 
 
 def test_identify_design_run_loop_meets_the_specs_on_another_plant(tmp_path, capsys):
-    """The README's loop on a simulated Aero that differs from ``lab`` in inertia, damping,
+    """The documented loop (docs/hardware.md) on a simulated Aero that differs from ``lab`` in inertia, damping,
     thrust, friction and rotor lag: identify it, design LQI on the result, run it there."""
     from agents.cli import main
 
@@ -519,7 +519,7 @@ def test_identify_train_run_loop_the_agent_meets_the_specs_on_another_plant(tmp_
     field within its interval, and play its best model on the card; LQI designed on the same
     profile runs beside it.  The best model is picked on the identified profile, never on the
     card.  With this recipe the best model passed on the card for each of 10 seeds (see the
-    README's "Record, identify, train, run back"), so one seed here fails only when the loop does."""
+    docs' "Record, identify, train, run back", docs/hardware.md), so one seed here fails only when the loop does."""
     from agents.cli import main
 
     aero = another_aero(Jy=0.95, Dy=1.2, Kyp=1.1, friction=0.8, thrust_lag=0.03)

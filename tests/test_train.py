@@ -134,7 +134,8 @@ def test_signal_saves_everything_and_resume_continues(tmp_path, sig):
 
 
 def test_train_on_a_profile_file_and_run_the_agent_on_the_card(tmp_path):
-    """The README's last step: train on the identified profile, run the agent back on the (simulated) device."""
+    """The documented last step (docs/hardware.md): train on the identified profile, run the agent back on
+    the (simulated) device."""
     import dataclasses
 
     from halfquad_gym.params import get_profile
@@ -168,7 +169,7 @@ def test_resume_keeps_the_evaluation_schedule_in_environment_steps(tmp_path):
 
 
 def test_hyperparameter_files_train_through_rl_zoo3(tmp_path):
-    """The README's Zoo command on our SAC file: 2000 steps through ``python -m rl_zoo3.train``."""
+    """The documented Zoo command (docs/training.md) on our SAC file: 2000 steps through ``python -m rl_zoo3.train``."""
     pytest.importorskip("rl_zoo3", reason="rl_zoo3 is in the dev extra")
     from stable_baselines3 import SAC
 
@@ -194,7 +195,7 @@ def test_best_model_is_the_best_on_validation_and_the_final_model_is_scored(tmp_
                 "--out", str(tmp_path), "--no-progress"]) == 0  # fmt: skip
     run = only_run(tmp_path)
     evals = json.loads((run / "evaluations.json").read_text())
-    assert len(evals) == 3 and all(e["validation"]["suite"] == "suite" and e["validation"]["tests"] == 36
+    assert len(evals) == 3 and all(e["validation"]["suite"] == "suite" and e["validation"]["tests"] == 52
                                    and e["tests"] == 7 for e in evals)  # fmt: skip
     best = max(evals, key=selection_score)
     again = run_validation(load_agent(run / "best_model.zip"), profile="lab").summary()

@@ -55,6 +55,8 @@ class HardwarePlant:
         Seconds, monotonic (``time.monotonic``): the lateness of each period is measured
         on it.  A :class:`SimulatedHIL` on its virtual clock brings its own.
 
+    Notes
+    -----
     The card is opened and armed here; use the plant as a context manager, or call
     :meth:`close` (it is also called at interpreter exit).
     """

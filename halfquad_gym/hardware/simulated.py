@@ -94,6 +94,8 @@ class SimulatedHIL:
         the sample period the host falls further behind at every sample: a card that
         stays late.
 
+    Notes
+    -----
     Every call checks what Quanser's wrapper passes to ``ffi.from_buffer``: channel
     arrays ``uint32``, analog and other buffers ``float64``, encoder buffers ``int32``,
     digital buffers ``int8``, ``DigitalState`` and mode arrays ``int32``; a list raises
