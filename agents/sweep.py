@@ -108,7 +108,7 @@ def _trial(config: dict[str, Any]) -> None:
     """One Tune trial: a training run that reports every periodic evaluation."""
     from ray import tune
 
-    from .train import train
+    from .train import selection_score, train
 
     hp = load_hyperparams(config["algo"])
     hp.update(config["hyperparams"])
@@ -125,10 +125,10 @@ def _trial(config: dict[str, Any]) -> None:
     )
 
     def report(entry: dict[str, Any]) -> None:
-        v = entry.get("validation", entry)  # trials are ranked on validation, as best_model.zip is
+        passed, neg_iae = selection_score(entry)  # trials are ranked as best_model.zip is: on validation
         tune.report({
-            METRIC: v["passed"] - 1e-3 * min(v["mean_iae"], 100.0),
-            "validation_passed": v["passed"],
+            METRIC: passed - 1e-3 * min(-neg_iae, 100.0),
+            "validation_passed": passed,
             "passed": entry["passed"],
             "tests": entry["tests"],
             "mean_iae": entry["mean_iae"],

@@ -41,7 +41,7 @@ import io
 import json
 import math
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -49,8 +49,8 @@ import gymnasium as gym
 import numpy as np
 
 from .fileio import atomic_write_text
-from .metrics import LAB_SPECS, spec_text, step_metrics, tracking_metrics
-from .params import RANDOMIZATION, ZERO_NOMINAL_RANGES, AeroParams, Profile, get_profile
+from .metrics import LAB_SPECS, StepMetrics, TrackingMetrics, spec_text, step_metrics, tracking_metrics
+from .params import AeroParams, Profile, get_profile
 from .references import DEG, LabSquare, Sine, Step
 from .vector import HalfQuadYawVectorEnv
 
@@ -163,8 +163,7 @@ def validation_plants(profile: str | Profile, params: AeroParams | None = None) 
     """The validation's plants: the nominal, then :data:`N_VALIDATION_PLANTS` drawn with their own seeds."""
     prof = get_profile(profile)
     nominal = params if params is not None else prof.nominal
-    spread = prof.with_nominal(nominal) if prof.randomized else Profile("validation", nominal, RANDOMIZATION,
-                                                                        ZERO_NOMINAL_RANGES)  # fmt: skip
+    spread = (prof if prof.randomized else get_profile("randomized")).with_nominal(nominal)
     return [nominal, *(spread.sample(np.random.default_rng(VALIDATION_PLANT_SEED + i)) for i in
                        range(N_VALIDATION_PLANTS))]  # fmt: skip
 
@@ -524,8 +523,7 @@ class _Series:
 
 
 #: the step metrics a tracking record leaves at NaN (it has no single step)
-_STEP_ONLY = ("peak_time_s", "overshoot_pct", "steady_state_error_deg", "rise_time_s", "settling_time_s",
-              "final_value_deg", "peak_value_deg")  # fmt: skip
+_STEP_ONLY = tuple(f.name for f in fields(StepMetrics) if f.name not in {g.name for g in fields(TrackingMetrics)})
 
 
 def _scorecard(

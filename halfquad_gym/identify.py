@@ -46,7 +46,6 @@ import csv
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
-from dataclasses import fields as dataclasses_fields
 from pathlib import Path
 from typing import Any
 
@@ -54,7 +53,7 @@ import numpy as np
 
 from .env import HalfQuadYawEnv
 from .fileio import atomic_write_text
-from .params import MIN_LAG, AeroParams
+from .params import MIN_LAG, AeroParams, _field_checks
 from .plant import SimulatedPlant
 
 __all__ = [
@@ -764,9 +763,9 @@ def bootstrap(
     sim = replace(plant, gyro_noise_std=noise)
     # every recorded trace, simulated n times on the identified plant in one batch
     replicas: dict[str, list[list[Trace]]] = {}
-    for j, (kind, trs) in enumerate((k, traces[k]) for k in EXPERIMENTS if k in traces):
+    for j, kind in enumerate(kinds):
         per_trace = []
-        for i, tr in enumerate(trs):
+        for i, tr in enumerate(traces[kind]):
             dt = float(np.median(np.diff(tr.t)))
             sims = simulate_batch(tr.voltage[:-1], [sim] * n, dt=dt, seed=seed + 1000 * j + i)
             if tr.gyro is None:  # the recording's rate came from its encoder: so does the replicate's
@@ -774,31 +773,28 @@ def bootstrap(
             per_trace.append(sims)
         replicas[kind] = per_trace
     names = [f for f, (kind, key) in PROFILE_ESTIMATES.items() if kind in results and key in results[kind]]
-    draws: list[list[float]] = []
-    refits: list[AeroParams] = []
-    kept: list[int] = []
-    failed = 0
+    refits: list[AeroParams] = []  # the plant fitted to each replicate that could be fitted
+    kept: list[int] = []  # and which replicate it was
     for b in range(n):
         try:
             r = fit_all({kind: [sims[b] for sims in per] for kind, per in replicas.items()}, base)
         except ValueError:
-            failed += 1
+            pass
         else:
-            p = fitted_plant(base, r)
-            draws.append([getattr(p, f) for f in names])
-            refits.append(p)
+            refits.append(fitted_plant(base, r))
             kept.append(b)
         if progress is not None:
             progress(b + 1, n)
-    if len(draws) < n / 2:
+    failed = n - len(refits)
+    if len(refits) < n / 2:
         raise ValueError(
             f"{failed} of {n} bootstrap replicates could not be fitted: the identified plant does not reproduce "
             "the experiments it was fitted to; check the traces (halfquad identify --plot)"
         )
-    ranges = {f.name: f.metadata["range"] for f in dataclasses_fields(AeroParams)}
+    ranges = {name: (lo, hi) for name, lo, hi, *_ in _field_checks()}
     out_fields: dict[str, dict[str, float]] = {}
-    for i, f in enumerate(names):
-        x, q = float(getattr(plant, f)), np.array([d[i] for d in draws])
+    for f in names:
+        x, q = float(getattr(plant, f)), np.array([getattr(p, f) for p in refits])
         if f == "thrust_rolloff":  # 0 means linear, an infinite V0: the interval is that of 1/V0
             lo, hi = _basic_interval(_inverse(x), _inverse(q), level)
             lo, hi = _inverse(max(hi, 0.0)), (_inverse(lo) if lo > 0 else math.inf)
@@ -817,7 +813,7 @@ def bootstrap(
     return {
         "fields": out_fields,
         "level": float(level),
-        "replicates": len(draws),
+        "replicates": len(refits),
         "failed": failed,
         "gyro_noise_std": float(sim.gyro_noise_std),
         "residual_ratio": ratio,
