@@ -4,7 +4,14 @@ One control period of the half-quadrotor yaw axis, with the voltage held (zero-o
 hold, like the DAC), for a batch of plants at once::
 
     u_cmd --saturation--> u --dead zone, roll-off--> u_e --first-order lag--> v
-    Jy psi'' = -2 Kyp v - Dy psi' - T_f(psi', v)
+    Jy psi'' = -2 Kyp v - Dy psi' - T_f(psi', v) + T_d
+
+``T_d`` is an external disturbance torque (0 unless given; see
+:mod:`halfquad_gym.disturbances`), held over the period like the voltage.  It enters
+the equation exactly as the equivalent voltage ``-T_d / (2 Kyp)`` added to the thrust
+voltage *after* its lag, so every closed form below holds with the thrust voltage
+shifted by that constant (:func:`step`).  An angular impulse changes the rate at once
+(:func:`kick`).
 
 ``T_f`` is Coulomb friction ``Fc sign(psi')`` while the yaw moves, and static friction
 while it is at rest: the yaw stays stuck while the motor torque ``|2 Kyp v|`` does not
@@ -53,6 +60,7 @@ __all__ = [
     "saturate",
     "thrust_voltage",
     "rest_state",
+    "kick",
     "MAX_SEGMENTS",
 ]
 
@@ -143,6 +151,8 @@ class Coefficients:
     deadzone: ArrayLike  # V
     rolloff: ArrayLike  # V (0 = linear thrust)
     has_lag: ArrayLike  # bool
+    volts_per_torque: ArrayLike  # -1 / (2 Kyp), V per N m: the voltage of an external torque
+    inv_jy: ArrayLike  # 1 / Jy, 1/(kg m^2): the rate change per unit angular impulse
     # full-period coefficients of the closed-form solution
     ea: ArrayLike  # exp(-a dt)
     Ea: ArrayLike  # int_0^dt exp(-a s) ds
@@ -279,6 +289,8 @@ def plant_coefficients(params: AeroParams | Sequence[AeroParams], dt: float) -> 
         fc=col(lambda p: p.coulomb_friction / p.Jy),
         fs=col(lambda p: p.static_friction / p.Jy),
         has_lag=has_lag,
+        volts_per_torque=col(lambda p: -0.5 / p.Kyp),
+        inv_jy=col(lambda p: 1.0 / p.Jy),
         vmax=col(lambda p: p.voltage_limit),
         deadzone=col(lambda p: p.voltage_deadzone),
         rolloff=col(lambda p: p.thrust_rolloff),
@@ -350,8 +362,10 @@ def thrust_voltage(plant: Coefficients, u: ArrayLike) -> ArrayLike:
 # ---------------------------------------------------------------------------
 
 
-def step(plant: Coefficients, state: PlantState, u_cmd: ArrayLike) -> tuple[PlantState, ArrayLike]:
-    """Advance every plant by one control period with the voltage held.
+def step(
+    plant: Coefficients, state: PlantState, u_cmd: ArrayLike, torque: ArrayLike | None = None
+) -> tuple[PlantState, ArrayLike]:
+    """Advance every plant by one control period with the voltage (and any disturbance torque) held.
 
     Parameters
     ----------
@@ -362,6 +376,9 @@ def step(plant: Coefficients, state: PlantState, u_cmd: ArrayLike) -> tuple[Plan
     u_cmd : float or ndarray
         Commanded voltage, V, held over the period.  Must be finite; the caller
         validates user input.
+    torque : float or ndarray, optional
+        External torque about the yaw axis, N m, held over the period (positive turns
+        the yaw positive).  ``None`` (or 0) for none.
 
     Returns
     -------
@@ -371,12 +388,33 @@ def step(plant: Coefficients, state: PlantState, u_cmd: ArrayLike) -> tuple[Plan
         Voltage actually applied after saturation, V.
     """
     xp = plant.xp
-    psi, w, v = state
     u = _saturate(u_cmd, plant.vmax, xp)
     ue = thrust_voltage(plant, u)
+    if torque is None or not xp.any(torque != 0.0):
+        return _advance(plant, state, ue), u
+    # the torque as a constant voltage behind the lag: b (v + shift) = b v + T_d / Jy, and
+    # the lagged voltage relaxes to ue + shift as v does to ue
+    shift = torque * plant.volts_per_torque
+    psi, w, v = _advance(plant, PlantState(state.psi, state.omega, state.thrust + shift), ue + shift)
+    return PlantState(psi, w, v - shift), u
+
+
+def kick(plant: Coefficients, state: PlantState, impulse: ArrayLike) -> PlantState:
+    """The state right after an angular impulse ``impulse`` (N m s) about the yaw axis.
+
+    The rate changes at once by ``impulse / Jy``; the yaw and the thrust do not.  A yaw
+    at rest that is kicked moves off (its rate is no longer exactly 0).
+    """
+    return PlantState(state.psi, state.omega + impulse * plant.inv_jy, state.thrust)
+
+
+def _advance(plant: Coefficients, state: PlantState, ue: ArrayLike) -> PlantState:
+    """One period from ``state`` with the thrust path's output ``ue`` (V) held."""
+    xp = plant.xp
+    psi, w, v = state
     if not plant.any_lag:
         if not plant.frictionless:
-            return _step_without_lag(plant, psi, w, ue), u
+            return _step_without_lag(plant, psi, w, ue)
         v = ue
     elif not plant.all_lag:
         v = xp.where(plant.has_lag, v, ue)
@@ -388,7 +426,7 @@ def step(plant: Coefficients, state: PlantState, u_cmd: ArrayLike) -> tuple[Plan
             plant.ea * w + plant.Ea * acc + plant.Gb * d,
             ue + plant.el * d,
         )
-        return new, u
+        return new
 
     # friction with thrust lag (in some rows at least)
     s = xp.sign(w)
@@ -415,10 +453,10 @@ def step(plant: Coefficients, state: PlantState, u_cmd: ArrayLike) -> tuple[Plan
         w_T = xp.where(held, 0.0, w_T)
         ok = ok | held
     if xp.all(ok):
-        return PlantState(psi_T, w_T, v_T), u
+        return PlantState(psi_T, w_T, v_T)
     new = xp.patch(xp.not_(ok), _advance_with_events, plant.sub, (psi, w, v, ue), (psi_T, w_T, v_T),
                    SCALAR_EVENT_ROWS)  # fmt: skip
-    return PlantState(*new), u
+    return PlantState(*new)
 
 
 def _step_without_lag(plant: Coefficients, psi: ArrayLike, w: ArrayLike, ue: ArrayLike) -> PlantState:

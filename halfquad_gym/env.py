@@ -10,6 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .backend import Floats
+from .disturbances import make_disturbances
 from .metrics import SATURATION_FRACTION
 from .params import AeroParams
 from .plant import Plant, SimulatedPlant
@@ -115,7 +116,8 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
 
     ```python
     gym.make("HalfQuadYaw-v1", profile="lab", params=None, dt=0.02,
-             reference="random_steps", episode_seconds=20.0, render_mode=None, plant=None)
+             reference="random_steps", episode_seconds=20.0, render_mode=None,
+             disturbance=None, plant=None)
     ```
 
     * ``profile``: ``"lab"`` (default; friction, encoder and gyro, no thrust lag),
@@ -132,7 +134,12 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
       environment uses for resets of many sub-envs).
     * ``episode_seconds``: episode length, s.
     * ``render_mode``: ``"human"`` or ``"rgb_array"`` (a top view of the Aero).
-
+    * ``disturbance``: torques on the yaw and sensor faults of every episode
+      (:mod:`halfquad_gym.disturbances`: ``TorqueStep``, ``TorqueImpulse``,
+      ``RandomTorque``, ``GyroBiasStep``, ``EncoderGlitch``, ``EncoderDrop``, ``OneOf``;
+      a list of them, or their dict form), each seeded from the episode's seed; fields
+      given as ``(low, high)`` are drawn per episode.  ``reset(options={"disturbance":
+      ...})`` replaces it for one episode.  Simulated plants only.
     * ``plant``: a :class:`~halfquad_gym.plant.Plant` to step instead of the simulator
       built from ``profile`` and ``params`` (e.g. a real Aero); its ``dt`` must equal
       ``dt``.
@@ -140,7 +147,8 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
     ``info`` after reset and every step holds ``yaw`` and ``yaw_rate`` (the true state,
     rad, rad/s, where the plant knows it; the encoder yaw and the gyro rate on
     hardware), ``voltage`` (applied, V), ``reference`` (rad), ``time`` (s),
-    ``measured_yaw`` (encoder, rad) and ``action_clipped``.  The reward uses the same
+    ``measured_yaw`` (encoder, rad) and ``action_clipped``; with a disturbance, also
+    ``disturbance_torque`` (N m, held over the last period).  The reward uses the same
     yaw as ``info["yaw"]``.
 
     ## Version History
@@ -171,7 +179,13 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         self.config = cfg
         self.n_steps = cfg.n_steps
         self.render_mode = render_mode
-        self.plant: Plant = plant if plant is not None else SimulatedPlant(cfg.profile, cfg.dt)
+        if plant is not None and cfg.disturbance is not None:
+            raise ValueError("disturbance= acts on the simulated plant; leave it out with plant=")
+        self.plant: Plant = (
+            plant
+            if plant is not None
+            else SimulatedPlant(cfg.profile, cfg.dt, disturbance=cfg.disturbance, horizon=cfg.n_steps)
+        )
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = observation_space(self.plant.params)
         self._renderer = None
@@ -220,15 +234,27 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
             "time": self._k * self.config.dt,
             "measured_yaw": float(self._meas[0]),
             "action_clipped": bool(clipped),
+            **self._disturbance_info(),
         }
+
+    def _disturbance_info(self) -> dict[str, float]:
+        plant = self.plant
+        if isinstance(plant, SimulatedPlant) and plant.trace is not None:
+            return {"disturbance_torque": float(plant.torque)}
+        return {}
 
     # -- Gymnasium API -------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         options = dict(options or {})
-        unknown = sorted(set(options) - {"initial_yaw", "reference"})
+        unknown = sorted(set(options) - {"initial_yaw", "reference", "disturbance"})
         if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; allowed: ['initial_yaw', 'reference']")
+            raise ValueError(f"unknown reset option(s) {unknown}; allowed: ['disturbance', 'initial_yaw', 'reference']")
+        extra: dict[str, Any] = {}
+        if "disturbance" in options:
+            if not isinstance(self.plant, SimulatedPlant):
+                raise ValueError("options['disturbance'] acts on the simulated plant, not on this env's plant")
+            extra["disturbance"] = make_disturbances(options["disturbance"])
         reference = make_reference(options["reference"]) if "reference" in options else self.reference
         yaw0 = options.get("initial_yaw")
         if yaw0 is not None:
@@ -237,7 +263,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
                 raise ValueError(f"initial_yaw must be a finite angle in rad, got {options['initial_yaw']!r}")
         schedule: Schedule = build_schedule(reference, self.np_random, self.episode_seconds)
         ref, seg = schedule.sample(self.dt, self.n_steps)
-        self.plant.reset(schedule.initial_yaw if yaw0 is None else yaw0, self.np_random)
+        self.plant.reset(schedule.initial_yaw if yaw0 is None else yaw0, self.np_random, **extra)
         self._ref, self._seg = ref.tolist(), seg.tolist()
         self.schedule = schedule
         self._vmax = float(self.plant.params.voltage_limit)

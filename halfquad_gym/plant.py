@@ -32,9 +32,13 @@ import numpy as np
 
 from . import dynamics, sensors
 from .backend import Arrays, Floats
+from .disturbances import Disturbances, DisturbanceTrace, draw_seed, realize
 from .params import AeroParams, Profile, get_profile, validate_dt
 
 __all__ = ["Plant", "SimulatedPlant", "SEQUENTIAL_ROWS"]
+
+#: ``reset``'s default for ``disturbance``: the plant's own (as opposed to ``None``, none)
+DEFAULT = object()
 
 #: Resets of at most this many rows of a batch draw their plants episode by episode,
 #: in the single plant's order of random draws; larger resets draw them row-parallel
@@ -95,9 +99,22 @@ class SimulatedPlant:
         ``None`` (default) for one plant on floats, which implements :class:`Plant`;
         an integer for a batch of ``num`` plants on arrays (the vector environment),
         whose methods take and return arrays and reset rows selectively.
+    disturbance : tuple, optional
+        Disturbances of every episode (:func:`~halfquad_gym.disturbances.make_disturbances`);
+        each reset draws their realisation for ``horizon`` periods.
+    horizon : int, optional
+        Periods per episode; needed with a disturbance.  Past it a disturbance stays
+        at its last value.
     """
 
-    def __init__(self, profile: str | Profile | AeroParams, dt: float, num: int | None = None) -> None:
+    def __init__(
+        self,
+        profile: str | Profile | AeroParams,
+        dt: float,
+        num: int | None = None,
+        disturbance: Disturbances | None = None,
+        horizon: int | None = None,
+    ) -> None:
         self.profile = Profile("custom", profile) if isinstance(profile, AeroParams) else get_profile(profile)
         if num is not None and (isinstance(num, bool) or not isinstance(num, (int, np.integer)) or num < 1):
             raise ValueError(f"num must be None (one plant) or a positive integer, got {num!r}")
@@ -106,6 +123,16 @@ class SimulatedPlant:
         self.dt = validate_dt(dt)
         nominal = self.profile.nominal
         self._rng: np.random.Generator | None = None
+        if horizon is not None and (isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer))
+                                    or horizon < 1):  # fmt: skip
+            raise ValueError(f"horizon must be a positive number of periods, got {horizon!r}")
+        self.disturbance = disturbance
+        self.horizon = None if horizon is None else int(horizon)
+        if disturbance is not None and horizon is None:
+            raise ValueError("a plant with a disturbance needs horizon= (the periods per episode)")
+        #: this episode's disturbance, sample by sample (one row per plant for a batch), or None
+        self.trace: DisturbanceTrace | None = None
+        self._k: Any = 0  # the sample each row is at, for its disturbance trace
         if self.num is None:
             self._set(nominal)
             self.state = dynamics.rest_state(0.0)
@@ -146,6 +173,7 @@ class SimulatedPlant:
         rng: np.random.Generator,
         rows: np.ndarray | None = None,
         params: Sequence[AeroParams] | None = None,
+        disturbance: Any = DEFAULT,
     ) -> None:
         """Start episodes at rest at ``yaw0``.
 
@@ -160,6 +188,10 @@ class SimulatedPlant:
             Batch only: the rows to reset (all by default).
         params : sequence of AeroParams, optional
             Batch only: one plant per reset row, instead of the profile's draw.
+        disturbance : tuple or None, optional
+            This episode's disturbances instead of the plant's own (``None``: none); for a
+            batch, one for every reset row or a list of one per reset row.  Drawn after the
+            plant and the gyro bias.
         """
         self._rng = rng
         if self.num is None:
@@ -169,6 +201,9 @@ class SimulatedPlant:
                 self._set(self.profile.sample(rng))
             self.bias = sensors.draw_gyro_bias(self.params, rng)
             self.state = dynamics.rest_state(float(yaw0))
+            d = self.disturbance if disturbance is DEFAULT else disturbance
+            self.trace = None if d is None else realize(d, draw_seed(rng), self.dt, self._periods())
+            self._k = 0
             return
         idx = np.arange(self.num) if rows is None else np.asarray(rows)
         if params is not None:
@@ -192,29 +227,94 @@ class SimulatedPlant:
         psi, w, v = (np.array(x, dtype=float, copy=True) for x in self.state)
         psi[idx], w[idx], v[idx] = yaw0, 0.0, 0.0
         self.state = dynamics.PlantState(psi, w, v)
+        self._reset_traces(idx, rng, disturbance)
+
+    def _periods(self) -> int:
+        if self.horizon is None:
+            raise ValueError("a plant with a disturbance needs horizon= (the periods per episode)")
+        return self.horizon
+
+    def _reset_traces(self, idx: np.ndarray, rng: np.random.Generator, disturbance: Any) -> None:
+        """Draw the disturbance traces of rows ``idx`` (a batch), in row order."""
+        n = self.num or 1
+        if disturbance is DEFAULT:
+            per_row = [self.disturbance] * idx.size
+        elif isinstance(disturbance, list):
+            if len(disturbance) != idx.size:
+                raise ValueError(f"disturbance must be one for every reset row or a list of {idx.size}")
+            per_row = disturbance
+        else:
+            per_row = [disturbance] * idx.size
+        if self.trace is None and all(d is None for d in per_row):
+            self._k = np.zeros(n, dtype=np.int64)
+            return
+        steps = self._periods()
+        if self.trace is None:
+            z = DisturbanceTrace.zeros(steps)
+            self.trace = DisturbanceTrace(*(np.tile(x, (n, 1)) for x in z))
+        for i, d in zip(idx.tolist(), per_row, strict=True):
+            row = DisturbanceTrace.zeros(steps) if d is None else realize(d, draw_seed(rng), self.dt, steps)
+            for full, part in zip(self.trace, row, strict=True):
+                full[i] = part
+        k = np.array(self._k, dtype=np.int64) if np.ndim(self._k) else np.zeros(n, dtype=np.int64)
+        k[idx] = 0
+        self._k = k
+
+    def _now(self, x: np.ndarray) -> Any:
+        """Entry of a trace array at each row's current sample (a float for one plant)."""
+        if self.num is None:
+            return x[min(self._k, x.size - 1)].item()
+        return x[np.arange(self.num), np.minimum(self._k, x.shape[1] - 1)]
 
     def apply(self, voltage: Any) -> Any:
         """Advance one period with ``voltage`` (V) held; returns the applied voltage."""
-        self.state, u = dynamics.step(self.coef, self.state, voltage)
+        if self.trace is None:
+            self.state, u = dynamics.step(self.coef, self.state, voltage)
+            return u
+        impulse = self._now(self.trace.impulse)
+        if self.xp.any(impulse != 0.0):
+            self.state = dynamics.kick(self.coef, self.state, impulse)
+        self.state, u = dynamics.step(self.coef, self.state, voltage, torque=self._now(self.trace.torque))
+        self._k = self._k + 1
         return u
+
+    @property
+    def torque(self) -> Any:
+        """The disturbance torque held over the last period, N m (0 without a disturbance)."""
+        if self.trace is None:
+            return 0.0 if self.num is None else np.zeros(self.num)
+        if self.num is None:
+            return self.trace.torque[max(self._k - 1, 0)].item()
+        return self.trace.torque[np.arange(self.num), np.maximum(self._k - 1, 0)]
 
     def measure(self, rows: np.ndarray | None = None) -> tuple[Any, Any]:
         """Fresh sensor readings (all rows, or re-read only ``rows`` of a batch)."""
         if self._rng is None:
             raise RuntimeError("the plant has not been reset; call reset() first")
         psi, w = self.state.psi, self.state.omega
+        tr = self.trace
         if rows is None:
-            self.meas = (
-                sensors.encoder(psi, self._q, self.xp),
-                sensors.gyro(w, self.bias, self._noise, self._range, self._rng, self.xp),
-            )
+            if tr is None:
+                self.meas = (
+                    sensors.encoder(psi, self._q, self.xp),
+                    sensors.gyro(w, self.bias, self._noise, self._range, self._rng, self.xp),
+                )
+                return self.meas
+            enc = sensors.encoder(psi, self._q, self.xp) + self._now(tr.encoder_offset)
+            bias = self.bias + self._now(tr.gyro_bias)
+            gyr = sensors.gyro(w, bias, self._noise, self._range, self._rng, self.xp)
+            self.meas = (self.xp.where(self._now(tr.encoder_drop), self.meas[0], enc), gyr)
             return self.meas
 
         def sub(x: Any) -> Any:
             return x[rows] if isinstance(x, np.ndarray) else x
 
         enc = sensors.encoder(psi[rows], sub(self._q), Arrays)
-        gyr = sensors.gyro(w[rows], self.bias[rows], sub(self._noise), sub(self._range), self._rng, Arrays)
+        bias = self.bias[rows]
+        if tr is not None:  # rows just reset: the first sample of their traces (never dropped)
+            enc = enc + tr.encoder_offset[rows, 0]
+            bias = bias + tr.gyro_bias[rows, 0]
+        gyr = sensors.gyro(w[rows], bias, sub(self._noise), sub(self._range), self._rng, Arrays)
         e, g = self.meas[0].copy(), self.meas[1].copy()
         e[rows], g[rows] = enc, gyr
         self.meas = (e, g)

@@ -17,6 +17,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .backend import Backend, backend_of
+from .disturbances import Disturbances, make_disturbances
 from .params import AeroParams, Profile, get_profile, validate_dt
 from .references import make_reference
 
@@ -168,6 +169,7 @@ class EnvKwargs(TypedDict, total=False):
     reference: Any
     episode_seconds: float
     render_mode: str | None
+    disturbance: Any
 
 
 #: The default of each of :class:`EnvKwargs`.
@@ -178,6 +180,7 @@ ENV_DEFAULTS: EnvKwargs = {
     "reference": "random_steps",
     "episode_seconds": 20.0,
     "render_mode": None,
+    "disturbance": None,
 }
 
 
@@ -196,6 +199,8 @@ class EnvConfig:
     episode_seconds : float
         Episode length, s.
     render_mode : str or None
+    disturbance : tuple or None
+        Disturbances of every episode (:mod:`halfquad_gym.disturbances`), or None.
     """
 
     profile: Profile
@@ -203,6 +208,7 @@ class EnvConfig:
     reference: Any
     episode_seconds: float
     render_mode: str | None = None
+    disturbance: Disturbances | None = None
 
     @classmethod
     def make(cls, render_modes: Sequence[str] = ("human", "rgb_array"), **kwargs: Unpack[EnvKwargs]) -> EnvConfig:
@@ -216,7 +222,8 @@ class EnvConfig:
             :class:`EnvKwargs`: ``profile`` (``"lab"``, ``"ideal"``, ``"randomized"``, a
             :class:`Profile` or a ``*.json`` profile file), ``params`` (an :class:`AeroParams` replacing the profile's
             nominal values), ``dt`` (s), ``reference`` (a name or reference object),
-            ``episode_seconds`` (positive, s) and ``render_mode``.  Omitted ones take
+            ``episode_seconds`` (positive, s), ``render_mode`` and ``disturbance`` (see
+            :func:`~halfquad_gym.disturbances.make_disturbances`).  Omitted ones take
             :data:`ENV_DEFAULTS`.
 
         Returns
@@ -242,7 +249,8 @@ class EnvConfig:
         dt = validate_dt(args["dt"])
         if round(seconds / dt) < 1:
             raise ValueError(f"episode_seconds={seconds!r} s is shorter than one control period (dt={dt!r} s)")
-        return cls(prof, dt, make_reference(args["reference"]), float(seconds), render_mode)
+        disturbance = make_disturbances(args["disturbance"])
+        return cls(prof, dt, make_reference(args["reference"]), float(seconds), render_mode, disturbance)
 
     @property
     def n_steps(self) -> int:

@@ -21,6 +21,7 @@ from gymnasium.vector.utils import batch_space
 
 from . import task
 from .backend import Arrays
+from .disturbances import make_disturbances
 from .metrics import SATURATION_FRACTION
 from .params import AeroParams
 from .plant import SEQUENTIAL_ROWS, SimulatedPlant
@@ -36,7 +37,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
     Observations, actions, rewards and ``info`` entries are those of the single
     environment, batched along the first axis.  ``info`` holds arrays ``yaw``,
     ``yaw_rate``, ``voltage``, ``reference``, ``time``, ``measured_yaw`` and
-    ``action_clipped``.
+    ``action_clipped`` (and ``disturbance_torque`` with a disturbance).
 
     Parameters
     ----------
@@ -51,8 +52,8 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
     max_episode_steps : int, optional
         Truncate episodes after this many steps if that is sooner than ``episode_seconds``.
     **kwargs
-        ``profile``, ``params``, ``dt``, ``reference``, ``episode_seconds`` and
-        ``render_mode``, as for the single environment (:class:`~halfquad_gym.task.EnvKwargs`).
+        ``profile``, ``params``, ``dt``, ``reference``, ``episode_seconds``,
+        ``render_mode`` and ``disturbance``, as for the single environment (:class:`~halfquad_gym.task.EnvKwargs`).
         ``render_mode="rgb_array"`` draws sub-env 0.
 
     Notes
@@ -63,8 +64,9 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
     ``reset(seed=s)`` seeds one generator for the whole batch (as Gymnasium's
     ``CartPoleVectorEnv``).  ``reset(options=...)`` accepts ``reset_mask`` (bool array:
     reset only these), ``initial_yaw`` (array, rad), ``reference`` (one reference or
-    one per sub-env) and ``params`` (one :class:`AeroParams` per sub-env, replacing
-    the profile's for that reset).
+    one per sub-env), ``params`` (one :class:`AeroParams` per sub-env, replacing
+    the profile's for that reset) and ``disturbance`` (one spec for every reset
+    sub-env, or a list of ``num_envs`` lists or ``None``, one per sub-env).
     """
 
     metadata = {
@@ -94,7 +96,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         self.num_envs = n = int(num_envs)
         if max_episode_steps is not None:  # gym.make_vec passes the registered limit
             self.n_steps = min(self.n_steps, int(max_episode_steps))
-        self.plant = SimulatedPlant(cfg.profile, cfg.dt, num=n)
+        self.plant = SimulatedPlant(cfg.profile, cfg.dt, num=n, disturbance=cfg.disturbance, horizon=cfg.n_steps)
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.single_observation_space = task.observation_space(cfg.profile.nominal)
         self.action_space = batch_space(self.single_action_space, n)
@@ -146,8 +148,19 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
             if not np.all(np.isfinite(y)):
                 raise ValueError("options['initial_yaw'] must be finite angles in rad")
             yaw0 = y[idx]
+        extra: dict[str, Any] = {}
+        if "disturbance" in options:
+            d = options["disturbance"]
+            # one per sub-env: a list of num_envs lists (or None); anything else is every sub-env's
+            if isinstance(d, list) and d and all(isinstance(x, (list, tuple)) or x is None for x in d):
+                if len(d) != self.num_envs:
+                    raise ValueError(f"options['disturbance'] per sub-env must hold {self.num_envs} lists (or "
+                                     f"None), one per sub-env; got {len(d)}")  # fmt: skip
+                extra["disturbance"] = [make_disturbances(d[i]) for i in idx]
+            else:
+                extra["disturbance"] = make_disturbances(d)
         batch = self._draw_schedules(idx, options.get("reference", self.reference), rng)
-        self.plant.reset(batch.initial_yaw if yaw0 is None else yaw0, rng, rows=idx, params=params)
+        self.plant.reset(batch.initial_yaw if yaw0 is None else yaw0, rng, rows=idx, params=params, **extra)
         self._vsat = SATURATION_FRACTION * self.plant.voltage_limit
         self._refs.load(idx, batch)
         self._k[idx] = 0
@@ -199,6 +212,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
             "time": self._t,
             "measured_yaw": self.plant.meas[0],
             "action_clipped": clipped,
+            **({"disturbance_torque": self.plant.torque} if self.plant.trace is not None else {}),
         }
 
     # -- Gymnasium API -------------------------------------------------------
@@ -207,7 +221,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         options = dict(options or {})
-        allowed = {"reset_mask", "initial_yaw", "reference", "params"}
+        allowed = {"reset_mask", "initial_yaw", "reference", "params", "disturbance"}
         unknown = sorted(set(options) - allowed)
         if unknown:
             raise ValueError(f"unknown reset option(s) {unknown}; allowed: {sorted(allowed)}")
