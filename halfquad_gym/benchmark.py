@@ -31,12 +31,16 @@ Each record holds the test name, the profile, the plant index, the time of the s
 step (``step_time_s``) and its setpoint (``setpoint_deg``), the metrics of
 :func:`halfquad_gym.metrics.step_metrics` (``peak_time_s``, ``overshoot_pct``,
 ``steady_state_error_deg``, ``rise_time_s``, ``settling_time_s``,
-``saturated_time_s``, ``iae``, ``max_abs_voltage``) and ``passed``.
+``saturated_time_s``, ``iae``, ``max_abs_voltage``) and ``passed``, and for a step the
+time-optimal limit of its plant (``time_optimal_s``, :func:`~halfquad_gym.limits.time_optimal`)
+with the peak time's ratio to it (``peak_time_ratio``, at least 1 up to a sample for every
+controller that reaches the setpoint: physics allows no less).
 """
 
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -49,6 +53,7 @@ import gymnasium as gym
 import numpy as np
 
 from .fileio import atomic_write_text
+from .limits import time_optimal
 from .metrics import LAB_SPECS, StepMetrics, TrackingMetrics, spec_text, step_metrics, tracking_metrics
 from .params import AeroParams, Profile, get_profile
 from .references import DEG, LabSquare, Sine, Step
@@ -224,8 +229,8 @@ class Scorecard:
         """A table, one row per test, with each spec's pass or fail."""
         lines = [f"### {self.policy} on `{self.profile}`", ""] if title else []
         lines += [
-            "| test | t_p (s) | PO (%) | e_ss (deg) | t_sat (s) | max V | IAE | pass |",
-            "|---|---|---|---|---|---|---|---|",
+            "| test | t_p (s) | t_p/t* | PO (%) | e_ss (deg) | t_sat (s) | max V | IAE | pass |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for r in self.records:
             name = r["test"] + (f" #{r['plant']}" if r.get("plant") is not None else "")
@@ -234,13 +239,14 @@ class Scorecard:
                 return "" if r.get(f"pass_{check}", True) else " ✗"
 
             if "rms_error_deg" in r:  # a moving setpoint: the rms error in the e_ss column
-                t_p, po, e_ss = "-", "-", f"rms {r['rms_error_deg']:.2f}{mark('tracking')}"
+                t_p, ratio, po, e_ss = "-", "-", "-", f"rms {r['rms_error_deg']:.2f}{mark('tracking')}"
             else:
                 t_p = f"{r['peak_time_s']:.2f}{mark('t_p')}"
+                ratio = f"{r['peak_time_ratio']:.2f}"
                 po = spec_text("overshoot_pct", r["overshoot_pct"]) + mark("PO")
                 e_ss = f"{r['steady_state_error_deg']:.2f}{mark('e_ss')}"
             lines.append(
-                f"| {name} | {t_p} | {po} | {e_ss} | {r['saturated_time_s']:.2f}{mark('voltage')}"
+                f"| {name} | {t_p} | {ratio} | {po} | {e_ss} | {r['saturated_time_s']:.2f}{mark('voltage')}"
                 f" | {r['max_abs_voltage']:.1f} | {r['iae']:.3f} | {'pass' if r['passed'] else 'FAIL'} |"
             )
         s = self.summary()
@@ -381,7 +387,8 @@ def _run_batch(policy: Policy, profile: str, nominal: AeroParams, plants: list[A
         start = np.zeros(n, dtype=bool)
         obs, _, _, _, info = venv.step(np.asarray(action, dtype=np.float64).reshape(n, 1))
         series.record(k + 1, info, obs)
-    return _scorecard(name, profile, venv.dt, rows, series, nominal.voltage_limit, record)
+    per_row = [plants[i or 0] for _, i in rows]
+    return _scorecard(name, profile, venv.dt, rows, series, nominal.voltage_limit, record, per_row)
 
 
 def _play(
@@ -423,7 +430,8 @@ def _run_single_env(
                 )
     profile = getattr(base, "profile", "custom")
     rows = [(t, None) for t in tests]
-    return _scorecard(name, profile, dt, rows, series, float(base.plant.params.voltage_limit), record)
+    plant = base.plant.params
+    return _scorecard(name, profile, dt, rows, series, float(plant.voltage_limit), record, [plant] * len(rows))
 
 
 def run_episode(
@@ -499,7 +507,9 @@ def run_episode(
     series = _Series(max(len(tests), 1), steps)
     series.yaw[:], series.ref[:], series.gyro[:], series.volt[:] = yaw, r, gyro, volt
     vmax = float(base.plant.params.voltage_limit)
-    return _scorecard(name, getattr(base, "profile", "custom"), dt, [(x, None) for x in tests], series, vmax, True)
+    rows = [(x, None) for x in tests]
+    return _scorecard(name, getattr(base, "profile", "custom"), dt, rows, series, vmax, True,
+                      [base.plant.params] * len(rows))  # fmt: skip
 
 
 class _Series:
@@ -522,6 +532,12 @@ class _Series:
             self.volt[row, k] = self.volt[row, k - 1]
 
 
+@functools.lru_cache(maxsize=4096)
+def _limit(plant: AeroParams, distance: float) -> float:
+    """The time-optimal limit of a step (cached: the randomised protocol asks for the same ones again)."""
+    return time_optimal(plant, distance)
+
+
 #: the step metrics a tracking record leaves at NaN (it has no single step)
 _STEP_ONLY = tuple(f.name for f in fields(StepMetrics) if f.name not in {g.name for g in fields(TrackingMetrics)})
 
@@ -534,8 +550,10 @@ def _scorecard(
     series: _Series,
     vmax: float,
     record: bool,
+    plants: Sequence[AeroParams],
 ) -> Scorecard:
-    """Score every row's recorded response with :func:`~halfquad_gym.metrics.step_metrics`."""
+    """Score every row's recorded response with :func:`~halfquad_gym.metrics.step_metrics`, and its
+    peak time against the time-optimal limit of its plant (``plants``, one per row)."""
     t = np.arange(series.steps + 1) * dt
     records = []
     for j, (test, plant) in enumerate(rows):
@@ -550,6 +568,9 @@ def _scorecard(
         else:
             rec.update(step_metrics(t[m] - test.step_time, series.yaw[j, m], test.r0, test.r1, u=series.volt[j, m],
                                     voltage_limit=vmax).as_dict())  # fmt: skip
+        limit = _limit(plants[j], test.r1 - test.r0) if test.kind == "step" else math.nan
+        rec["time_optimal_s"] = limit
+        rec["peak_time_ratio"] = rec["peak_time_s"] / limit if limit > 0 else math.nan
         records.append(rec)
     data = {"t": t, "yaw": series.yaw, "reference": series.ref, "gyro": series.gyro, "voltage": series.volt}
     return Scorecard(name, profile, dt, records, data if record else {}, vmax)
