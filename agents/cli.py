@@ -26,6 +26,8 @@ def _cmd_design(args: argparse.Namespace) -> int:
 
     prof = halfquad_gym.params.get_profile(args.profile)
     p = prof.nominal
+    if args.controller == "mpc":
+        return _design_mpc(args, prof.name, p)
     if args.controller == "pd":
         d = design_pd(po=args.po, tp=args.tp, params=p)
         print(f"% PD design for PO = {args.po} %, tp = {args.tp} s (half_quad_pd_design.m)")
@@ -40,6 +42,27 @@ def _cmd_design(args: argparse.Namespace) -> int:
     print(f"Q = diag({', '.join(f'{v:g}' for v in np.diag(lq.Q))}), R = {lq.R[0, 0]:g}")
     print("K = [" + ", ".join(f"{k:.4f}" for k in lq.K) + "]   (u = -K x, V per unit state)")
     print("closed-loop poles: " + ", ".join(f"{complex(e):.4f}".strip("()") for e in lq.poles))
+    return 0
+
+
+def _design_mpc(args: argparse.Namespace, profile: str, p: halfquad_gym.AeroParams) -> int:
+    from baselines.lqr import LQ_R, LQI_Q
+    from baselines.mpc import HEADROOM, SATURATION_BUDGET, SOLVER_SETTINGS, design_mpc
+
+    dt = args.dt if args.dt is not None else 0.02
+    d = design_mpc(dt, p, Q=tuple(args.q) if args.q else LQI_Q, R=args.r if args.r is not None else LQ_R,
+                   horizon=args.horizon)  # fmt: skip
+    print(f"MPC on the nominal model of '{profile}', x = [int(psi - r), psi - r, psi'], ZOH at dt = {dt:g} s")
+    print(f"horizon N = {d.horizon} ({d.horizon * dt:g} s); stage cost Q dt, R dt with "
+          f"Q = diag({', '.join(f'{v:g}' for v in np.diag(d.Q))}), R = {d.R[0, 0]:g}")  # fmt: skip
+    print("terminal cost P = discrete Riccati solution; unconstrained law K = [" + ", ".join(f"{k:.4f}" for k in d.K)
+          + "]")  # fmt: skip
+    print(f"input bound |u| <= {p.voltage_limit:g} V; after {SATURATION_BUDGET:g} s at the limit per setpoint, "
+          f"|u| <= {HEADROOM * p.voltage_limit:.2f} V")  # fmt: skip
+    poles = np.linalg.eigvals(d.A - d.B @ d.K[None, :])
+    print("closed-loop poles without an active bound: " + ", ".join(f"{complex(e):.4f}".strip("()") for e in poles))
+    print("QP: " + ", ".join(f"{k}={v}" for k, v in SOLVER_SETTINGS.items() if k != "verbose")
+          + " (OSQP, warm-started; no solve where the unconstrained plan is within the bound)")  # fmt: skip
     return 0
 
 
@@ -111,11 +134,13 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     d = sub.add_parser("design", help="design a classical controller and print its gains")
-    d.add_argument("controller", choices=["pd", "lqr", "lqi"])
+    d.add_argument("controller", choices=["pd", "lqr", "lqi", "mpc"])
     d.add_argument("--po", type=float, default=7.5, help="percent overshoot spec for PD (default 7.5)")
     d.add_argument("--tp", type=_positive_float, default=1.25, help="peak time spec for PD, s (default 1.25)")
-    d.add_argument("--q", type=float, nargs="+", help="LQR/LQI state weights (diagonal of Q)")
-    d.add_argument("--r", type=_positive_float, help="LQR/LQI input weight R")
+    d.add_argument("--q", type=float, nargs="+", help="LQR/LQI/MPC state weights (diagonal of Q)")
+    d.add_argument("--r", type=_positive_float, help="LQR/LQI/MPC input weight R")
+    d.add_argument("--horizon", type=int, default=50, help="MPC prediction horizon, periods (default 50)")
+    d.add_argument("--dt", type=_positive_float, help="MPC control period, s (default 0.02)")
     add_profile_arg(d, ": its nominal Jy, Dy, Kyp")
     d.set_defaults(func=_cmd_design)
 
@@ -200,6 +225,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"halfquad {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except (ValueError, FileNotFoundError) as exc:
+        print(f"halfquad {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ImportError as exc:  # an optional extra that is not installed; the message names it
         print(f"halfquad {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -14,6 +14,7 @@ from halfquad_gym.params import AeroParams
 
 from .kalman import KalmanLQI, design_kalman
 from .lqr import LQIController, LQRController, design_lqi, design_lqr
+from .mpc import MPCController, design_mpc
 from .pd import PDController, design_pd
 
 __all__ = [
@@ -28,6 +29,8 @@ __all__ = [
     "LQIController",
     "design_kalman",
     "KalmanLQI",
+    "design_mpc",
+    "MPCController",
 ]
 
 
@@ -48,7 +51,11 @@ def _kalman_lqi(dt: float, params: AeroParams) -> KalmanLQI:
     return KalmanLQI(design_lqi(params), design_kalman(dt, params), params)
 
 
-Baseline = PDController | LQRController | LQIController | KalmanLQI
+def _mpc(dt: float, params: AeroParams) -> MPCController:
+    return MPCController(design_mpc(dt, params), params)
+
+
+Baseline = PDController | LQRController | LQIController | KalmanLQI | MPCController
 
 #: name -> factory(dt, nominal params); the names accepted by ``halfquad eval --policy``.
 BASELINES: dict[str, Callable[[float, AeroParams], Baseline]] = {
@@ -56,11 +63,13 @@ BASELINES: dict[str, Callable[[float, AeroParams], Baseline]] = {
     "lqr": _lqr,
     "lqi": _lqi,
     "kalman-lqi": _kalman_lqi,
+    "mpc": _mpc,
 }
 
 
 def make_baseline(name: str, dt: float = 0.02, params: AeroParams | None = None) -> Baseline:
-    """A ready baseline controller by name (``pd``, ``lqr``, ``lqi``, ``kalman-lqi``)."""
+    """A ready baseline controller by name (``pd``, ``lqr``, ``lqi``, ``kalman-lqi``, ``mpc``; MPC needs the
+    ``[mpc]`` extra, OSQP)."""
     if name not in BASELINES:
         raise ValueError(f"unknown baseline {name!r}; valid names: {sorted(BASELINES)}")
     return BASELINES[name](dt, params if params is not None else AeroParams())

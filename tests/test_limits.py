@@ -141,3 +141,32 @@ def test_a_bad_distance_or_voltage_fails_loudly(bad):
         time_optimal(p, bad)
     with pytest.raises(ValueError, match="voltage must be a positive number"):
         time_optimal(p, 1.0, voltage=-1.0)
+
+
+@pytest.mark.parametrize("profile", ["ideal", "lab", "randomized"])
+def test_no_policy_beats_the_time_optimal_limit_on_any_test(profile):
+    """Every baseline and the shipped agent, on every step of the protocol and of larger steps: the
+    peak comes no sooner than the limit for the distance to that peak, up to one sample (the sampled
+    peak can follow the true one by up to a period).  This fails if any policy ever beats physics."""
+    from agents.policies import load_policy
+    from halfquad_gym.benchmark import run_protocol
+
+    pytest.importorskip("osqp")
+    for name in ("pd", "lqr", "lqi", "kalman-lqi", "mpc", "pretrained"):
+        policy, dt = load_policy(name, params=get_profile(profile).nominal)
+        for steps in ((10.0, 45.0, 90.0), (120.0, 180.0)):
+            card = run_protocol(policy, profile, dt=dt, steps_deg=steps, n_plants=5, name=name)
+            for r in card.records:
+                start = -45.0 if r["test"] == "lab_square" else 0.0
+                distance = math.radians(abs(r["peak_value_deg"] - start))
+                plant = get_profile(profile).nominal if r["plant"] is None else _protocol_plant(profile, r["plant"])
+                assert r["peak_time_s"] >= time_optimal(plant, distance) - dt, (name, r["test"], r["plant"])
+                assert r["time_optimal_s"] == pytest.approx(
+                    time_optimal(plant, math.radians(r["setpoint_deg"] - start))
+                )
+
+
+def _protocol_plant(profile, index):
+    from halfquad_gym.benchmark import randomized_plants
+
+    return randomized_plants(get_profile(profile), 5)[index]
