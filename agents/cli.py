@@ -99,7 +99,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from .evaluate import compare
 
     check_outputs(dirs={"--out": args.out})
-    compare(args.policies, profile=args.profile, out=args.out, seed=args.seed, dt=args.dt)
+    compare(args.policies, profile=args.profile, out=args.out, seed=args.seed, dt=args.dt, suite=args.suite)
     return 0
 
 
@@ -182,7 +182,14 @@ def build_parser() -> argparse.ArgumentParser:
     add_profile_arg(c)
     c.add_argument("--dt", type=_positive_float, help="control period of the baselines, s (default 0.02)")
     c.add_argument("--seed", type=seed_arg, default=0)
-    c.add_argument("--out", required=True, help="directory for scorecard.md, compare.json and compare.png")
+    c.add_argument("--out", required=True, help="directory for scorecard.md, compare.json and the figures")
+    c.add_argument(
+        "--suite",
+        choices=["lab", "extended"],
+        default="lab",
+        help="lab: the protocol; extended: also the disturbance and tracking suites, t_p over the time-optimal "
+        "limit and compute time (default lab)",
+    )
     c.set_defaults(func=_cmd_compare)
 
     b = sub.add_parser("bench", help="speed benchmarks against Gymnasium's own environments")

@@ -1,19 +1,32 @@
-"""``halfquad compare``: several policies through the same protocol, one table, one overlay plot."""
+"""``halfquad compare``: several policies through the same suites, one table, figures to look at.
+
+``--suite lab`` is the protocol.  ``--suite extended`` adds the ``disturbance`` and
+``tracking`` suites, the ratio of each peak time to the time-optimal limit and each
+policy's compute time per control step: the comparison of Schafer et al. (2024) on an
+Aero 2 (rise, settling and peak time, overshoot, steady-state error, compute), with the
+physical limit beside it.
+"""
 
 from __future__ import annotations
 
 import json
+import math
+import time
 from pathlib import Path
+from typing import Any
 
-from halfquad_gym.benchmark import Scorecard, run_protocol
+import numpy as np
+
+from halfquad_gym.benchmark import Policy, Scorecard, run_protocol, run_suite
 from halfquad_gym.fileio import atomic_write_text
 from halfquad_gym.metrics import spec_text
 from halfquad_gym.params import get_profile
-from halfquad_gym.plots import plot_overlay
+from halfquad_gym.plots import plot_limit_ratio, plot_overlay, plot_suite
 
-from .policies import load_policy
+__all__ = ["compare", "summary_table", "comparison_table", "compute_time", "COMPARE_SUITES"]
 
-__all__ = ["compare", "summary_table"]
+#: what ``--suite`` accepts
+COMPARE_SUITES = ("lab", "extended")
 
 
 def summary_table(cards: list[Scorecard]) -> str:
@@ -33,23 +46,175 @@ def summary_table(cards: list[Scorecard]) -> str:
     return "\n".join(lines)
 
 
+class _Timed:
+    """A policy whose every ``predict`` call is timed."""
+
+    def __init__(self, policy: Policy) -> None:
+        self.policy = policy
+        self.times: list[float] = []
+
+    def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True) -> Any:
+        t0 = time.perf_counter()
+        out = self.policy.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+        self.times.append(time.perf_counter() - t0)
+        return out
+
+
+def compute_time(policy: Policy, dt: float, profile: str = "lab") -> dict[str, float]:
+    """Wall time of one control step, as a real-time loop calls it: ``predict`` on one observation.
+
+    The protocol's ``lab_square`` test through a single environment (1000 calls at 50 Hz).
+
+    Returns
+    -------
+    dict
+        ``median_ms`` and ``max_ms`` per call, and ``period_ms`` (the control period).
+    """
+    import gymnasium as gym
+
+    from halfquad_gym.benchmark import run_episode
+
+    timed = _Timed(policy)
+    env = gym.make("HalfQuadYaw-v1", profile=profile, dt=dt, reference="lab_square")
+    try:
+        run_episode(timed, env, seed=0, name="timing")
+    finally:
+        env.close()
+    t = np.array(timed.times[1:]) * 1e3  # the first call builds solvers and caches
+    return {"median_ms": float(np.median(t)), "max_ms": float(t.max()), "period_ms": dt * 1e3}
+
+
+def _median(records: list[dict[str, Any]], key: str, kind: str = "step") -> float:
+    keep = [r[key] for r in records if _kind(r) == kind and math.isfinite(r.get(key, math.nan))]
+    return float(np.median(keep)) if keep else math.nan
+
+
+def _kind(r: dict[str, Any]) -> str:
+    return "reject" if "recovery_time_s" in r else ("track" if "lag_s" in r else "step")
+
+
+def _fmt(x: float, digits: int = 2) -> str:
+    return "inf" if x == math.inf else ("-" if not math.isfinite(x) else f"{x:.{digits}f}")
+
+
+def comparison_table(rows: list[dict[str, Any]], extended: bool) -> str:
+    """The comparison as markdown: one row per policy (see :func:`compare`)."""
+    head = ["controller", "lab specs", "rise (s)", "settling (s)", "t_p (s)", "t_p/t*", "PO (%)", "e_ss (deg)"]
+    if extended:
+        head += ["disturbance", "max dev. (deg)", "tracking rms (deg)", "lag (s)"]
+    head += ["compute (ms/step)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [r["policy"], r["lab"], _fmt(r["rise_time_s"]), _fmt(r["settling_time_s"]), _fmt(r["peak_time_s"]),
+                 _fmt(r["peak_time_ratio"]), spec_text("overshoot_pct", r["overshoot_pct"]),
+                 _fmt(r["steady_state_error_deg"])]  # fmt: skip
+        if extended:
+            cells += [r["disturbance"], _fmt(r["max_deviation_deg"]), _fmt(r["tracking_rms_deg"]),
+                      _fmt(r["tracking_lag_s"], 3)]  # fmt: skip
+        cells.append(f"{r['compute_median_ms']:.3f} (max {r['compute_max_ms']:.2f})")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _row(name: str, cards: dict[str, Scorecard], timing: dict[str, float], stats: dict[str, Any] | None) -> dict:
+    lab = cards["lab"].records
+    s = cards["lab"].summary()
+    row: dict[str, Any] = {"policy": name, "lab": f"{s['passed']}/{s['tests']}"}
+    for key in ("rise_time_s", "settling_time_s", "peak_time_s", "peak_time_ratio", "overshoot_pct",
+                "steady_state_error_deg"):  # fmt: skip
+        row[key] = _median(lab, key)
+    if "disturbance" in cards:
+        d = cards["disturbance"]
+        row["disturbance"] = f"{d.n_passed}/{len(d.records)}"
+        row["max_deviation_deg"] = max(r["max_deviation_deg"] for r in d.records)
+        tr = cards["tracking"].records
+        row["tracking"] = f"{cards['tracking'].n_passed}/{len(tr)}"
+        row["tracking_rms_deg"] = _median(tr, "rms_error_deg", "track")
+        row["tracking_lag_s"] = _median(tr, "lag_s", "track")
+    row["compute_median_ms"], row["compute_max_ms"] = timing["median_ms"], timing["max_ms"]
+    if stats is not None:
+        row["solver"] = {k: v for k, v in stats.items() if k != "solve_times"}
+    return row
+
+
 def compare(
-    policies: list[str], profile: str = "lab", out: str | Path = ".", seed: int = 0, dt: float | None = None
+    policies: list[str],
+    profile: str = "lab",
+    out: str | Path = ".",
+    seed: int = 0,
+    dt: float | None = None,
+    suite: str = "lab",
 ) -> list[Scorecard]:
-    """Score ``policies`` on ``profile``; write ``scorecard.md``, ``compare.json`` and ``compare.png`` to ``out``."""
+    """Score ``policies`` on ``profile`` and write the comparison to ``out``.
+
+    Writes ``scorecard.md`` (the comparison table, then every scorecard), ``compare.json``
+    (the rows of the table and every scorecard's records) and ``compare.png`` (the
+    ``lab_square`` responses overlaid); with ``suite="extended"`` also
+    ``limit_ratio.png`` (peak time over the time-optimal limit, per step test),
+    ``disturbance.png`` and ``tracking.png`` (every test of those suites).  In the table,
+    times and errors are medians over the step tests (and plants), ``max dev.`` the largest
+    deviation of any disturbance test, tracking figures medians over its tests; ``compute`` is the
+    median (and worst) wall time of one ``predict`` call on one observation.
+
+    Returns
+    -------
+    list of Scorecard
+        Every scorecard, in the order of ``policies`` (lab, then disturbance and tracking).
+    """
+    from .policies import load_policy
+
+    if suite not in COMPARE_SUITES:
+        raise ValueError(f"unknown suite {suite!r}; allowed: {list(COMPARE_SUITES)}")
+    extended = suite == "extended"
     out = Path(out)
-    cards = []
     nominal = get_profile(profile).nominal
+    rows: list[dict[str, Any]] = []
+    every: list[Scorecard] = []
+    by_suite: dict[str, list[Scorecard]] = {"lab": [], "disturbance": [], "tracking": []}
     for spec in policies:
         policy, pdt = load_policy(spec, dt=dt, params=nominal)
         name = Path(spec).parent.name + "/" + Path(spec).name if spec.endswith(".zip") else spec
-        cards.append(run_protocol(policy, profile=profile, dt=pdt, seed=seed, name=name))
-    table = summary_table(cards)
+        cards = {"lab": run_protocol(policy, profile=profile, dt=pdt, seed=seed, name=name)}
+        if extended:
+            for s in ("disturbance", "tracking"):
+                cards[s] = run_suite(policy, s, profile=profile, dt=pdt, seed=seed, name=name)
+        stats = getattr(policy, "stats", None)
+        stats = dict(stats) if isinstance(stats, dict) else None
+        timing = compute_time(load_policy(spec, dt=dt, params=nominal)[0], pdt, profile=profile)
+        rows.append(_row(name, cards, timing, stats))
+        for s, c in cards.items():
+            by_suite[s].append(c)
+            every.append(c)
+        print(f"scored {name}", flush=True)
+    table = comparison_table(rows, extended)
+    notes = [f"- {r['policy']}: {r['solver']['solves']} QP solves over {r['solver']['steps']} planned steps, "
+             f"{r['solver']['fallbacks']} fallbacks" for r in rows if "solver" in r]  # fmt: skip
     print(table)
+    for n in notes:
+        print(n)
     out.mkdir(parents=True, exist_ok=True)
-    details = "\n\n".join(c.to_markdown() for c in cards)
-    atomic_write_text(out / "scorecard.md", f"{table}\n\n{details}\n")
-    atomic_write_text(out / "compare.json", json.dumps([json.loads(c.to_json()) for c in cards], indent=2))
-    plot_overlay(cards, out / "compare.png")
-    print(f"wrote {out / 'scorecard.md'}, {out / 'compare.json'}, {out / 'compare.png'}")
-    return cards
+    details = "\n\n".join(c.to_markdown() for c in every)
+    atomic_write_text(out / "scorecard.md", "\n".join([table, "", *notes, "", details, ""]))
+    data = {"suite": suite, "profile": profile, "rows": [_finite(r) for r in rows],
+            "scorecards": [json.loads(c.to_json()) for c in every]}  # fmt: skip
+    atomic_write_text(out / "compare.json", json.dumps(data, indent=2, default=_json_default))
+    written = [out / "scorecard.md", out / "compare.json", out / "compare.png"]
+    plot_overlay(by_suite["lab"], out / "compare.png")
+    if extended:
+        plot_limit_ratio(by_suite["lab"], out / "limit_ratio.png")
+        plot_suite(by_suite["disturbance"], out / "disturbance.png")
+        plot_suite(by_suite["tracking"], out / "tracking.png")
+        written += [out / "limit_ratio.png", out / "disturbance.png", out / "tracking.png"]
+    print("wrote " + ", ".join(str(p) for p in written))
+    return every
+
+
+def _finite(row: dict[str, Any]) -> dict[str, Any]:
+    """A row for JSON: inf and NaN become None (JSON has neither)."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()}
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")

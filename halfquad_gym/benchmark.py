@@ -54,9 +54,17 @@ import numpy as np
 
 from .fileio import atomic_write_text
 from .limits import time_optimal
-from .metrics import LAB_SPECS, StepMetrics, TrackingMetrics, spec_text, step_metrics, tracking_metrics
+from .metrics import (
+    LAB_SPECS,
+    StepMetrics,
+    TrackingMetrics,
+    rejection_metrics,
+    spec_text,
+    step_metrics,
+    tracking_metrics,
+)
 from .params import AeroParams, Profile, get_profile
-from .references import DEG, LabSquare, Sine, Step
+from .references import DEG, LabSquare, Ramp, Sine, Step
 from .vector import HalfQuadYawVectorEnv
 
 __all__ = [
@@ -67,6 +75,10 @@ __all__ = [
     "validation_tests",
     "validation_plants",
     "run_validation",
+    "disturbance_tests",
+    "tracking_tests",
+    "run_suite",
+    "SUITES",
     "run_episode",
     "Scorecard",
     "PROTOCOL_VERSION",
@@ -112,9 +124,16 @@ class BenchTest:
     r1: float
     #: end of the scored window, s, inclusive (the record's end by default)
     end_time: float = math.inf
-    #: ``"step"`` (:func:`~halfquad_gym.metrics.step_metrics`) or ``"track"``, a moving setpoint
-    #: (:func:`~halfquad_gym.metrics.tracking_metrics`)
+    #: ``"step"`` (:func:`~halfquad_gym.metrics.step_metrics`), ``"track"``, a moving setpoint
+    #: (:func:`~halfquad_gym.metrics.tracking_metrics`) or ``"reject"``, a setpoint held through a
+    #: disturbance (:func:`~halfquad_gym.metrics.rejection_metrics`, scored from ``step_time``, its onset)
     kind: str = "step"
+    #: the test's disturbances (:func:`~halfquad_gym.disturbances.make_disturbances`), or None
+    disturbance: Any = None
+    #: ``"reject"``: when the recovery is timed from, s
+    recover_from: float = math.nan
+    #: ``"reject"``: the largest deviation allowed, deg
+    deviation_bound_deg: float = math.nan
 
 
 def protocol_tests(
@@ -162,6 +181,75 @@ def validation_tests() -> list[BenchTest]:
     tests = _steps([], VALIDATION_STEPS_DEG, VALIDATION_START_YAWS_DEG)
     sine = VALIDATION_SINE
     return [*tests, BenchTest("sine", sine, sine.offset, 0.0, sine.offset, sine.offset, kind="track")]
+
+
+#: when the disturbance suite's disturbances start, s (the setpoint is held from rest before)
+DISTURBANCE_ONSET = 5.0
+#: how long its lasting disturbances (random torque, encoder faults) last, s
+DISTURBANCE_SPAN = 10.0
+#: the largest deviation the suite allows, deg: a torque may push the yaw off by up to the protocol's
+#: smallest step (10 deg); a sensor fault must not move it out of the lab's 2 deg steady-state band
+TORQUE_DEVIATION_DEG = 10.0
+SENSOR_DEVIATION_DEG = 2.0
+
+
+def disturbance_tests() -> list[BenchTest]:
+    """The ``disturbance`` suite: hold 0 deg from rest, and at 5 s meet one disturbance of each kind.
+
+    Sizes, against the lab plant's scales (full thrust 0.13 N m at 24 V, Coulomb friction
+    0.011 N m, gyro zero-rate offset +/-0.5 deg/s):
+
+    * ``torque_step``: 0.03 N m from 5 s to the end (a quarter of the motors' authority);
+    * ``torque_impulse``: 0.005 N m s at 5 s (the rate jumps by 13 deg/s);
+    * ``random_torque``: std 0.01 N m, 1 Hz bandwidth, for 10 s;
+    * ``gyro_bias_step``: +10 deg/s at 5 s (20 times the gyro's specified offset: a stress
+      test, where an observer that estimates the bias pays off);
+    * ``encoder_glitch``: 5 % of the samples read 5 deg off, for 10 s;
+    * ``encoder_drop``: half the samples are not refreshed for 10 s, while the yaw recovers
+      from the ``torque_impulse`` knock (at rest, a dropped sample repeats the same angle).
+
+    The recovery is timed from the onset, or from the end of a disturbance that lasts 10 s.
+    """
+    from .disturbances import EncoderDrop, EncoderGlitch, GyroBiasStep, RandomTorque, TorqueImpulse, TorqueStep
+
+    t0, span = DISTURBANCE_ONSET, DISTURBANCE_SPAN
+    cases = [
+        ("torque_step", TorqueStep(0.03, start=t0), t0, TORQUE_DEVIATION_DEG),
+        ("torque_impulse", TorqueImpulse(0.005, time=t0), t0, TORQUE_DEVIATION_DEG),
+        ("random_torque", RandomTorque(0.01, 1.0, start=t0, duration=span), t0 + span, TORQUE_DEVIATION_DEG),
+        ("gyro_bias_step", GyroBiasStep(math.radians(10.0), start=t0), t0, SENSOR_DEVIATION_DEG),
+        ("encoder_glitch", EncoderGlitch(0.05, size=math.radians(5.0), start=t0, duration=span), t0 + span,
+         SENSOR_DEVIATION_DEG),
+        ("encoder_drop", (EncoderDrop(0.5, start=t0, duration=span), TorqueImpulse(0.005, time=t0)), t0 + span,
+         TORQUE_DEVIATION_DEG),
+    ]  # fmt: skip
+    hold = Step(final=0.0, initial=0.0)
+    return [BenchTest(name, hold, 0.0, t0, 0.0, 0.0, kind="reject", disturbance=d if isinstance(d, tuple) else (d,),
+                      recover_from=rec, deviation_bound_deg=bound) for name, d, rec, bound in cases]  # fmt: skip
+
+
+#: the tracking suite's sines: 20 deg at these frequencies, Hz
+TRACKING_FREQUENCIES_HZ = (0.05, 0.1, 0.2, 0.5)
+TRACKING_AMPLITUDE = 20 * DEG
+#: the tracking suite's ramp, rad/s
+TRACKING_RAMP = 20 * DEG
+#: tracking is scored from this time on, s (after the start's transient; the peak-time spec)
+TRACKING_FROM = 2.0
+
+
+def tracking_tests() -> list[BenchTest]:
+    """The ``tracking`` suite: sines of 20 deg at 0.05, 0.1, 0.2 and 0.5 Hz and a 20 deg/s ramp, each
+    from rest at its start, scored from 2 s by rms error and lag (:func:`~halfquad_gym.metrics.tracking_metrics`)."""
+    tests = [BenchTest(f"sine_{f:g}Hz", Sine(amplitude=TRACKING_AMPLITUDE, frequency=f), 0.0, TRACKING_FROM, 0.0, 0.0,
+                       kind="track") for f in TRACKING_FREQUENCIES_HZ]  # fmt: skip
+    ramp = Ramp(rate=TRACKING_RAMP)
+    tests.append(BenchTest(f"ramp_{math.degrees(TRACKING_RAMP):g}dps", ramp, 0.0, TRACKING_FROM, 0.0, 0.0,
+                           kind="track"))  # fmt: skip
+    return tests
+
+
+#: the suites :func:`run_suite` runs: the protocol, and the two beyond the lab's specs
+SUITES = ("lab", "disturbance", "tracking")
 
 
 def validation_plants(profile: str | Profile, params: AeroParams | None = None) -> list[AeroParams]:
@@ -226,32 +314,53 @@ class Scorecard:
         atomic_write_text(path, self.to_json())
 
     def to_markdown(self, title: bool = True) -> str:
-        """A table, one row per test, with each spec's pass or fail."""
+        """A table, one row per test, with each spec's pass or fail (the columns of the suite's kind)."""
         lines = [f"### {self.policy} on `{self.profile}`", ""] if title else []
-        lines += [
-            "| test | t_p (s) | t_p/t* | PO (%) | e_ss (deg) | t_sat (s) | max V | IAE | pass |",
-            "|---|---|---|---|---|---|---|---|---|",
-        ]
+        if self.records and all("recovery_time_s" in r for r in self.records):
+            lines += self._table(
+                "| test | max deviation (deg) | recovery (s) | t_sat (s) | max V | IAE | pass |",
+                lambda r, mark: (
+                    f"{r['max_deviation_deg']:.2f}{mark('deviation')} (<= {r['deviation_bound_deg']:g}) | "
+                    f"{r['recovery_time_s']:.2f}{mark('recovery')}"
+                ),
+            )
+        elif self.records and all("lag_s" in r for r in self.records):
+            lines += self._table(
+                "| test | rms error (deg) | max error (deg) | lag (s) | t_sat (s) | max V | IAE | pass |",
+                lambda r, mark: (
+                    f"{r['rms_error_deg']:.2f}{mark('tracking')} | {r['max_error_deg']:.2f} | {r['lag_s']:.3f}"
+                ),
+            )
+        else:
+            lines += self._step_table()
+        s = self.summary()
+        lines += ["", f"{s['passed']}/{s['tests']} tests pass every spec; mean IAE {s['mean_iae']:.3f} rad s."]
+        return "\n".join(lines)
+
+    def _table(self, header: str, cells: Any) -> list[str]:
+        """Rows of ``header``'s table: the test, ``cells(record, mark)``, then the voltage, IAE and verdict."""
+        lines = [header, "|" + "---|" * header.count(" | ") + "---|"]
         for r in self.records:
             name = r["test"] + (f" #{r['plant']}" if r.get("plant") is not None else "")
 
             def mark(check: str, r: dict[str, Any] = r) -> str:
                 return "" if r.get(f"pass_{check}", True) else " ✗"
 
-            if "rms_error_deg" in r:  # a moving setpoint: the rms error in the e_ss column
-                t_p, ratio, po, e_ss = "-", "-", "-", f"rms {r['rms_error_deg']:.2f}{mark('tracking')}"
-            else:
-                t_p = f"{r['peak_time_s']:.2f}{mark('t_p')}"
-                ratio = f"{r['peak_time_ratio']:.2f}"
-                po = spec_text("overshoot_pct", r["overshoot_pct"]) + mark("PO")
-                e_ss = f"{r['steady_state_error_deg']:.2f}{mark('e_ss')}"
             lines.append(
-                f"| {name} | {t_p} | {ratio} | {po} | {e_ss} | {r['saturated_time_s']:.2f}{mark('voltage')}"
-                f" | {r['max_abs_voltage']:.1f} | {r['iae']:.3f} | {'pass' if r['passed'] else 'FAIL'} |"
+                f"| {name} | {cells(r, mark)} | {r['saturated_time_s']:.2f}{mark('voltage')} | "
+                f"{r['max_abs_voltage']:.1f} | {r['iae']:.3f} | {'pass' if r['passed'] else 'FAIL'} |"
             )
-        s = self.summary()
-        lines += ["", f"{s['passed']}/{s['tests']} tests pass every spec; mean IAE {s['mean_iae']:.3f} rad s."]
-        return "\n".join(lines)
+        return lines
+
+    def _step_table(self) -> list[str]:
+        def cells(r: dict[str, Any], mark: Any) -> str:
+            if "rms_error_deg" in r:  # a moving setpoint: the rms error in the e_ss column
+                return f"- | - | - | rms {r['rms_error_deg']:.2f}{mark('tracking')}"
+            po = spec_text("overshoot_pct", r["overshoot_pct"]) + mark("PO")
+            return (f"{r['peak_time_s']:.2f}{mark('t_p')} | {r['peak_time_ratio']:.2f} | {po} | "
+                    f"{r['steady_state_error_deg']:.2f}{mark('e_ss')}")  # fmt: skip
+
+        return self._table("| test | t_p (s) | t_p/t* | PO (%) | e_ss (deg) | t_sat (s) | max V | IAE | pass |", cells)
 
     def save_markdown(self, path: str | Path) -> None:
         """Write :meth:`to_markdown`, atomically."""
@@ -364,20 +473,52 @@ def run_validation(
     return _run_batch(policy, prof.name, nominal, plants, rows, dt, seed, name, record, deterministic)
 
 
+def run_suite(
+    policy: Policy,
+    suite: str = "lab",
+    profile: str | Profile = "lab",
+    dt: float = 0.02,
+    params: AeroParams | None = None,
+    n_plants: int = N_RANDOM_PLANTS,
+    seed: int = 0,
+    name: str = "policy",
+    record: bool = True,
+    deterministic: bool = True,
+) -> Scorecard:
+    """Run ``policy`` through one suite of :data:`SUITES` on a profile's plants.
+
+    ``"lab"`` is the protocol (:func:`run_protocol`); ``"disturbance"`` holds a setpoint
+    through each disturbance kind (:func:`disturbance_tests`); ``"tracking"`` follows
+    sines and a ramp (:func:`tracking_tests`).  A randomised profile runs each test on the
+    protocol's seeded plants.  Other arguments as :func:`run_protocol`'s.
+    """
+    if suite == "lab":
+        return run_protocol(policy, profile, dt, params, n_plants=n_plants, seed=seed, name=name, record=record,
+                            deterministic=deterministic)  # fmt: skip
+    if suite not in SUITES:
+        raise ValueError(f"unknown suite {suite!r}; allowed: {list(SUITES)}")
+    tests = disturbance_tests() if suite == "disturbance" else tracking_tests()
+    prof = get_profile(profile)
+    nominal = params if params is not None else prof.nominal
+    plants = randomized_plants(prof.with_nominal(nominal), n_plants) if prof.randomized else [nominal]
+    rows = [(t, i if prof.randomized else None) for i, _ in enumerate(plants) for t in tests]
+    return _run_batch(policy, prof.name, nominal, plants, rows, dt, seed, name, record, deterministic)
+
+
 def _run_batch(policy: Policy, profile: str, nominal: AeroParams, plants: list[AeroParams],
                rows: Sequence[tuple[BenchTest, int | None]], dt: float, seed: int, name: str, record: bool,
                deterministic: bool) -> Scorecard:  # fmt: skip
     """Every row (a test on plant ``plants[i or 0]``) at once through the vector environment, then scored."""
     n = len(rows)
     venv = HalfQuadYawVectorEnv(n, profile=Profile(profile, nominal), dt=dt, episode_seconds=DURATION)
-    obs, info = venv.reset(
-        seed=seed,
-        options={
-            "reference": [t.reference for t, _ in rows],
-            "initial_yaw": np.array([t.initial_yaw for t, _ in rows]),
-            "params": [plants[i or 0] for _, i in rows],
-        },
-    )
+    options: dict[str, Any] = {
+        "reference": [t.reference for t, _ in rows],
+        "initial_yaw": np.array([t.initial_yaw for t, _ in rows]),
+        "params": [plants[i or 0] for _, i in rows],
+    }
+    if any(t.disturbance is not None for t, _ in rows):
+        options["disturbance"] = [None if t.disturbance is None else list(t.disturbance) for t, _ in rows]
+    obs, info = venv.reset(seed=seed, options=options)
     series = _Series(n, venv.n_steps)
     series.record(0, info, obs)
     state = None
@@ -419,6 +560,8 @@ def _run_single_env(
     series = _Series(len(tests), steps)
     for j, test in enumerate(tests):
         options = {"reference": test.reference, "initial_yaw": test.initial_yaw}
+        if test.disturbance is not None:
+            options["disturbance"] = list(test.disturbance)
         for k, (obs, info, done) in enumerate(_play(policy, env, seed + j, options, deterministic)):
             series.record(k, info, obs, j)
             if k == steps:
@@ -565,6 +708,11 @@ def _scorecard(
             rec.update({k: math.nan for k in _STEP_ONLY})
             rec.update(tracking_metrics(t[m], series.yaw[j, m], series.ref[j, m], u=series.volt[j, m],
                                         voltage_limit=vmax).as_dict())  # fmt: skip
+        elif test.kind == "reject":
+            rec.update({k: math.nan for k in _STEP_ONLY})
+            rec.update(rejection_metrics(t[m], series.yaw[j, m], test.r1, test.recover_from,
+                                         test.deviation_bound_deg, u=series.volt[j, m],
+                                         voltage_limit=vmax).as_dict())  # fmt: skip
         else:
             rec.update(step_metrics(t[m] - test.step_time, series.yaw[j, m], test.r0, test.r1, u=series.volt[j, m],
                                     voltage_limit=vmax).as_dict())  # fmt: skip

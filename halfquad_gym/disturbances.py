@@ -45,7 +45,6 @@ from dataclasses import dataclass, fields
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
-import scipy.signal
 
 __all__ = [
     "TorqueStep",
@@ -363,6 +362,8 @@ def realize(disturbances: Disturbances | None, rng: np.random.Generator, dt: flo
             x[0] = std * noise[0]
             # x[k+1] = c x[k] + std sqrt(1 - c^2) n[k+1], as a first-order recursive filter
             gain = std * math.sqrt(-math.expm1(2.0 * math.log(c))) if c > 0.0 else std
+            import scipy.signal  # here: the core import stays free of scipy
+
             x[1:] = scipy.signal.lfilter([gain], [1.0, -c], noise[1:], zi=[c * x[0]])[0]
             tr.torque[on] += x[on]
         elif isinstance(d, GyroBiasStep):

@@ -127,7 +127,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
       ``*.json`` profile file.
     * ``params``: an :class:`~halfquad_gym.AeroParams` replacing the profile's values.
     * ``dt``: control period, s, in [0.001, 0.1].
-    * ``reference``: ``"random_steps"``, ``"step"``, ``"sine"``, ``"lab_square"``, an
+    * ``reference``: ``"random_steps"``, ``"step"``, ``"sine"``, ``"lab_square"``, ``"ramp"``, an
       object from :mod:`halfquad_gym.references`, or your own object with
       ``build(rng, duration) -> Schedule`` (and optionally
       ``build_batch(rng, duration, n) -> ScheduleBatch``, which the vector

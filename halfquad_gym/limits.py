@@ -31,8 +31,6 @@ from __future__ import annotations
 
 import math
 
-import scipy.optimize
-
 from . import dynamics
 from .metrics import SATURATION_FRACTION
 from .params import AeroParams
@@ -95,6 +93,8 @@ def switch_time(params: AeroParams, distance: float, voltage: float | None = Non
     def reach(t1: float) -> float:
         w1 = c1 * _E(a, t1)
         return c1 * _F(a, t1) + _brake(a, w1, c2)[1] - D
+
+    import scipy.optimize  # here: the core import stays free of scipy
 
     hi = 0.1
     while reach(hi) < 0.0:

@@ -33,6 +33,8 @@ __all__ = [
     "step_metrics",
     "TrackingMetrics",
     "tracking_metrics",
+    "RejectionMetrics",
+    "rejection_metrics",
     "SATURATION_FRACTION",
     "spec_text",
 ]
@@ -220,6 +222,8 @@ class TrackingMetrics(_Scored):
 
     rms_error_deg: float
     max_error_deg: float
+    #: the time shift of the reference that best matches the yaw, s (positive: the yaw lags)
+    lag_s: float
     iae: float
     saturated_time_s: float
     max_abs_voltage: float
@@ -243,7 +247,13 @@ def tracking_metrics(
     voltage_limit: float = 24.0,
     specs: Specs = LAB_SPECS,
 ) -> TrackingMetrics:
-    """Score one recorded response to a moving setpoint ``r`` (rad, one per sample of ``t``)."""
+    """Score one recorded response to a moving setpoint ``r`` (rad, one per sample of ``t``).
+
+    ``lag_s`` is the shift ``tau`` in ``[-0.25, 2]`` s that minimises the rms of
+    ``y(t) - r(t - tau)`` (``r`` interpolated linearly) over the samples from 1 s on, on a
+    grid of a tenth of the sample period: a ramp's lag is its steady error over its rate,
+    a sine's its phase lag over its angular frequency.
+    """
     t = _as_1d("t", t)
     y = _as_1d("y", y, t.size)
     r = _as_1d("r", r, t.size)
@@ -254,6 +264,100 @@ def tracking_metrics(
     return TrackingMetrics(
         rms_error_deg=math.degrees(math.sqrt(float(np.sum(e**2 * dt)) / float(np.sum(dt)))),
         max_error_deg=math.degrees(float(e.max())),
+        lag_s=_lag(t, y, r),
+        iae=float(np.sum(e * dt)),
+        saturated_time_s=sat,
+        max_abs_voltage=umax,
+        specs=specs,
+    )
+
+
+LAG_RANGE_S = (-0.25, 2.0)
+
+
+def _lag(t: np.ndarray, y: np.ndarray, r: np.ndarray) -> float:
+    """The reference shift that best matches ``y`` (see :func:`tracking_metrics`); NaN on too short a record."""
+    lo, hi = LAG_RANGE_S
+    keep = t >= t[0] + 1.0
+    if keep.sum() < 3:
+        return math.nan
+    step = float(np.median(np.diff(t))) / 10.0
+    taus = np.arange(lo, hi + step / 2, step)
+    shifted = np.interp(t[keep][None, :] - taus[:, None], t, r)  # r(t - tau), held at its ends
+    cost = np.mean((y[keep][None, :] - shifted) ** 2, axis=1)
+    return float(taus[int(np.argmin(cost))])
+
+
+@dataclass(frozen=True)
+class RejectionMetrics(_Scored):
+    """Scores of holding a setpoint through a disturbance.
+
+    The yaw must come back within the lab's steady-state band (``steady_state_error_deg``,
+    2 deg) within its peak-time spec (2 s) of ``recover_from`` (the disturbance's onset, or
+    its end for one that lasts a while) and stay there, never leave the setpoint by more
+    than ``deviation_bound_deg``, and keep the voltage spec.
+    """
+
+    max_deviation_deg: float
+    #: from ``recover_from`` until the yaw is back within the band for good, s (inf: never)
+    recovery_time_s: float
+    deviation_bound_deg: float
+    iae: float
+    saturated_time_s: float
+    max_abs_voltage: float
+    specs: Specs = LAB_SPECS
+
+    @property
+    def checks(self) -> dict[str, bool]:
+        """Pass/fail of each spec by name."""
+        s = self.specs
+        return {
+            "deviation": self.max_deviation_deg <= self.deviation_bound_deg,
+            "recovery": self.recovery_time_s <= s.peak_time_s + 1e-9,
+            "voltage": _voltage_ok(self.saturated_time_s, self.max_abs_voltage, s),
+        }
+
+
+def rejection_metrics(
+    t: ArrayLike,
+    y: ArrayLike,
+    r: float,
+    recover_from: float,
+    deviation_bound_deg: float,
+    u: ArrayLike | None = None,
+    voltage_limit: float = 24.0,
+    specs: Specs = LAB_SPECS,
+) -> RejectionMetrics:
+    """Score one record of holding the setpoint ``r`` (rad) from the disturbance's onset (``t[0]``) on.
+
+    Parameters
+    ----------
+    t, y : array_like
+        Times (s) from the onset, and the yaw (rad).
+    r : float
+        The setpoint held, rad.
+    recover_from : float
+        Time (s, on the scale of ``t``) from which the recovery is timed.
+    deviation_bound_deg : float
+        The largest deviation allowed, deg.
+    """
+    t = _as_1d("t", t)
+    y = _as_1d("y", y, t.size)
+    if t.size < 3 or np.any(np.diff(t) <= 0):
+        raise ValueError("t must hold at least 3 strictly increasing times")
+    dt, sat, umax = _saturation(t, u, voltage_limit)
+    e = np.abs(y - r)
+    out = np.flatnonzero((e > math.radians(specs.steady_state_error_deg)) & (t >= recover_from - 1e-9))
+    if out.size == 0:
+        recovery = 0.0
+    elif out[-1] == t.size - 1:
+        recovery = math.inf  # outside the band at the end of the record
+    else:
+        recovery = max(float(t[out[-1] + 1]) - recover_from, 0.0)
+    return RejectionMetrics(
+        max_deviation_deg=math.degrees(float(e.max())),
+        recovery_time_s=recovery,
+        deviation_bound_deg=float(deviation_bound_deg),
         iae=float(np.sum(e * dt)),
         saturated_time_s=sat,
         max_abs_voltage=umax,

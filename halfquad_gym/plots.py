@@ -7,6 +7,7 @@ files are written atomically.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -17,7 +18,7 @@ from .benchmark import Scorecard
 from .fileio import atomic_path
 from .metrics import LAB_SPECS, spec_text
 
-__all__ = ["plot_step_response", "plot_overlay"]
+__all__ = ["plot_step_response", "plot_overlay", "plot_suite", "plot_limit_ratio"]
 
 
 def _pyplot() -> Any:
@@ -175,3 +176,71 @@ def plot_overlay(cards: Sequence[Scorecard], path: str | Path, test: str = "lab_
     ax1.legend(fontsize=7, loc="lower right")
     ax2.legend(fontsize=7, loc="lower left", ncol=3)
     _finish(plt, fig, ax1, ax2, path)
+
+
+def plot_suite(cards: Sequence[Scorecard], path: str | Path, plant: int | None = None) -> None:
+    """Every test of a suite (one panel each) with every policy's yaw on it (``halfquad compare --suite extended``).
+
+    The reference is dashed black; on a disturbance test the grey band is the lab's
+    +/-2 deg and the dotted line the disturbance's onset.  ``plant`` picks one plant of a
+    randomised profile (the first by default).
+    """
+    if not cards or not all(c.series for c in cards):
+        raise ValueError("plot_suite needs scorecards with time series (record=True)")
+    tests = list(dict.fromkeys(r["test"] for r in cards[0].records))
+    plt = _pyplot()
+    cols = 3
+    rows = -(-len(tests) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False)
+    e = LAB_SPECS.steady_state_error_deg
+    for ax, test in zip(axes.ravel(), tests, strict=False):
+        for k, card in enumerate(cards):
+            j = _row(card, test, plant)
+            s, rec = card.series, card.records[j]
+            if k == 0:
+                ax.plot(s["t"], np.degrees(s["reference"][j]), "k--", lw=1.0, label="reference")
+                if "recovery_time_s" in rec:
+                    ax.axhspan(-e, e, color="0.5", alpha=0.18, lw=0)
+                    ax.axvline(rec["step_time_s"], color="k", ls=":", lw=0.8)
+            verdict = "pass" if rec["passed"] else "FAIL"
+            ax.plot(s["t"], np.degrees(s["yaw"][j]), ls=STYLES[k % len(STYLES)], lw=1.2,
+                    label=f"{card.policy} ({verdict})")  # fmt: skip
+        ax.set_title(test, fontsize=10)
+        ax.set_xlabel("time (s)", fontsize=8)
+        ax.set_ylabel("yaw (deg)", fontsize=8)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=6)
+    for ax in axes.ravel()[len(tests) :]:
+        ax.axis("off")
+    fig.suptitle(f"on '{cards[0].profile}'", fontsize=11)
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+
+
+def plot_limit_ratio(cards: Sequence[Scorecard], path: str | Path) -> None:
+    """Each policy's peak time over the time-optimal limit on every step test (median over plants), as bars.
+
+    1 is physics: no controller reaches the setpoint sooner (:mod:`halfquad_gym.limits`).
+    """
+    plt = _pyplot()
+    tests = list(
+        dict.fromkeys(r["test"] for r in cards[0].records if math.isfinite(r.get("peak_time_ratio", math.nan)))
+    )
+    width = 0.8 / max(len(cards), 1)
+    fig, ax = plt.subplots(figsize=(9.0, 4.0))
+    x = np.arange(len(tests))
+    for k, card in enumerate(cards):
+        vals = [float(np.median([r["peak_time_ratio"] for r in card.records if r["test"] == t])) for t in tests]
+        ax.bar(x + (k - (len(cards) - 1) / 2) * width, vals, width, label=card.policy)
+    ax.axhline(1.0, color="k", lw=1.0, label="time-optimal limit")
+    ax.set_xticks(x, tests, fontsize=8)
+    ax.set_ylabel("t_p / time-optimal limit")
+    ax.set_title(f"How close to physics: peak time over the bang-bang limit, on '{cards[0].profile}'", fontsize=10)
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(fontsize=7, ncol=3)
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)

@@ -29,6 +29,7 @@ __all__ = [
     "LabSquare",
     "RandomSteps",
     "Sine",
+    "Ramp",
     "REFERENCES",
     "make_reference",
 ]
@@ -50,6 +51,8 @@ class Schedule:
         Sine added to the levels: rad, Hz, rad.
     initial_yaw : float
         Yaw at which the plant starts at rest, rad.
+    slope : float
+        Ramp added to the levels, ``slope * t``, rad/s.
     """
 
     times: np.ndarray
@@ -58,6 +61,7 @@ class Schedule:
     frequency: float = 0.0
     phase: float = 0.0
     initial_yaw: float = 0.0
+    slope: float = 0.0
 
     def __post_init__(self) -> None:
         t = np.asarray(self.times, dtype=float)
@@ -66,7 +70,8 @@ class Schedule:
             raise ValueError("Schedule needs 1-D times and levels of the same, nonzero length")
         if t[0] != 0.0 or np.any(np.diff(t) <= 0.0):
             raise ValueError("Schedule.times must start at 0 and increase strictly")
-        if not (np.all(np.isfinite(lv)) and np.isfinite(self.amplitude) and np.isfinite(self.initial_yaw)):
+        if not (np.all(np.isfinite(lv)) and np.isfinite(self.amplitude) and np.isfinite(self.initial_yaw)
+                and np.isfinite(self.slope)):  # fmt: skip
             raise ValueError("Schedule values must be finite")
         object.__setattr__(self, "times", t)
         object.__setattr__(self, "levels", lv)
@@ -81,6 +86,8 @@ class Schedule:
         r = self.levels[np.maximum(self.segment(t), 0)]
         if self.amplitude != 0.0:
             r = r + self.amplitude * np.sin(2.0 * math.pi * self.frequency * t + self.phase)
+        if self.slope != 0.0:
+            r = r + self.slope * t
         return r
 
     def sample(self, dt: float, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
@@ -91,6 +98,8 @@ class Schedule:
         r = self.levels[seg]
         if self.amplitude != 0.0:
             r = r + self.amplitude * np.sin(2.0 * math.pi * self.frequency * t + self.phase)
+        if self.slope != 0.0:
+            r = r + self.slope * t
         return r, seg
 
 
@@ -105,8 +114,8 @@ class ScheduleBatch:
         padded with ``inf``.
     levels : ndarray, shape (n, K)
         Levels, rad; each row padded with its last level.
-    amplitude, frequency, phase, initial_yaw : ndarray, shape (n,)
-        As in :class:`Schedule`.
+    amplitude, frequency, phase, initial_yaw, slope : ndarray, shape (n,)
+        As in :class:`Schedule` (``slope`` 0 if omitted).
     """
 
     times: np.ndarray
@@ -115,13 +124,16 @@ class ScheduleBatch:
     frequency: np.ndarray
     phase: np.ndarray
     initial_yaw: np.ndarray
+    slope: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         t, lv = np.asarray(self.times, dtype=float), np.asarray(self.levels, dtype=float)
         if t.ndim != 2 or t.shape != lv.shape or t.shape[1] == 0:
             raise ValueError(f"ScheduleBatch needs 2-D times and levels of one shape, got {t.shape} and {lv.shape}")
         n = t.shape[0]
-        names = ("amplitude", "frequency", "phase", "initial_yaw")
+        if self.slope is None:
+            object.__setattr__(self, "slope", np.zeros(n))
+        names = ("amplitude", "frequency", "phase", "initial_yaw", "slope")
         cols = {k: np.asarray(getattr(self, k), dtype=float) for k in names}
         for k, v in cols.items():
             if v.shape != (n,) or not np.all(np.isfinite(v)):
@@ -156,7 +168,7 @@ class ScheduleBatch:
         def col(name):
             return np.array([getattr(s, name) for s in schedules], dtype=float)
 
-        return cls(times, levels, col("amplitude"), col("frequency"), col("phase"), col("initial_yaw"))
+        return cls(times, levels, col("amplitude"), col("frequency"), col("phase"), col("initial_yaw"), col("slope"))
 
     @classmethod
     def repeat(cls, s: Schedule, n: int) -> ScheduleBatch:
@@ -166,13 +178,15 @@ class ScheduleBatch:
             return np.full(n, float(x))
 
         return cls(np.tile(s.times, (n, 1)), np.tile(s.levels, (n, 1)), full(s.amplitude), full(s.frequency),
-                   full(s.phase), full(s.initial_yaw))  # fmt: skip
+                   full(s.phase), full(s.initial_yaw), full(s.slope))  # fmt: skip
 
     def row(self, i: int) -> Schedule:
         """Row ``i`` as a :class:`Schedule`."""
         m = int(np.sum(np.isfinite(self.times[i])))
+        slope = self.slope if self.slope is not None else np.zeros(len(self))
         return Schedule(self.times[i, :m].copy(), self.levels[i, :m].copy(), float(self.amplitude[i]),
-                        float(self.frequency[i]), float(self.phase[i]), float(self.initial_yaw[i]))  # fmt: skip
+                        float(self.frequency[i]), float(self.phase[i]), float(self.initial_yaw[i]),
+                        float(slope[i]))  # fmt: skip
 
 
 def build_schedule(reference: Any, rng: np.random.Generator, duration: float) -> Schedule:
@@ -217,8 +231,10 @@ class BatchSchedule:
         self.amplitude = np.zeros(n)
         self.frequency = np.zeros(n)
         self.phase = np.zeros(n)
+        self.slope = np.zeros(n)
         self._rows = np.arange(n)
         self._sine = False
+        self._ramp = False
         #: current level index and constant part of the reference of each row
         self.seg = np.zeros(n, dtype=np.int64)
         self.level = np.zeros(n)
@@ -253,7 +269,9 @@ class BatchSchedule:
         self.levels[idx] = batch.levels[:, -1:]
         self.levels[idx, :k] = batch.levels
         self.amplitude[idx], self.frequency[idx], self.phase[idx] = batch.amplitude, batch.frequency, batch.phase
+        self.slope[idx] = batch.slope
         self._sine = bool(np.any(self.amplitude != 0.0))
+        self._ramp = bool(np.any(self.slope != 0.0))
 
     def segment(self, t: np.ndarray, dt: float) -> np.ndarray:
         """Level index of each row at its time ``t`` (times on the ``dt`` grid)."""
@@ -264,8 +282,11 @@ class BatchSchedule:
         return self._add_sine(self.levels[self._rows, seg], t)
 
     def _add_sine(self, r: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """The levels plus each row's sine and ramp."""
         if self._sine:
             r = r + self.amplitude * np.sin(2.0 * math.pi * self.frequency * t + self.phase)
+        if self._ramp:
+            r = r + self.slope * t
         return r
 
     def _track(self, idx: np.ndarray, seg: np.ndarray, dt: float) -> None:
@@ -280,8 +301,8 @@ class BatchSchedule:
 
     @property
     def moving(self) -> bool:
-        """Whether some row's reference moves between level changes (a sine)."""
-        return self._sine
+        """Whether some row's reference moves between level changes (a sine or a ramp)."""
+        return self._sine or self._ramp
 
     def tick(self, t: np.ndarray, dt: float) -> np.ndarray:
         """Move every row to time ``t``, one grid step on; levels last longer than ``dt``.
@@ -299,7 +320,7 @@ class BatchSchedule:
 
     def current(self, t: np.ndarray) -> np.ndarray:
         """Reference of each row at its time ``t`` (its tracked level plus any sine), rad."""
-        return self._add_sine(self.level, t) if self._sine else self.level.copy()
+        return self._add_sine(self.level, t) if self.moving else self.level.copy()
 
 
 def _num(default: float, lo: float | str = -math.inf, open_lo: bool = False) -> Any:
@@ -438,7 +459,22 @@ class Sine(_Checked):
         return ScheduleBatch.repeat(self.build(rng, duration), n)
 
 
-Reference = Step | LabSquare | RandomSteps | Sine
+@dataclass(frozen=True)
+class Ramp(_Checked):
+    """A ramp ``offset + rate t`` (rad, rad/s), starting at rest at ``offset``: the yaw axis has no
+    end stop, so any rate can be held for the whole episode."""
+
+    rate: float = _num(20 * DEG)
+    offset: float = _num(0.0)
+
+    def build(self, rng: np.random.Generator, duration: float) -> Schedule:
+        return Schedule(np.array([0.0]), np.array([self.offset]), initial_yaw=self.offset, slope=self.rate)
+
+    def build_batch(self, rng: np.random.Generator, duration: float, n: int) -> ScheduleBatch:
+        return ScheduleBatch.repeat(self.build(rng, duration), n)
+
+
+Reference = Step | LabSquare | RandomSteps | Sine | Ramp
 
 #: Reference names accepted by the environments.
 REFERENCES: dict[str, type] = {
@@ -446,6 +482,7 @@ REFERENCES: dict[str, type] = {
     "step": Step,
     "sine": Sine,
     "lab_square": LabSquare,
+    "ramp": Ramp,
 }
 
 

@@ -146,8 +146,8 @@ def test_kalman_lqi_is_stateful_per_env():
 
 
 def test_unknown_baseline():
-    with pytest.raises(ValueError, match="unknown baseline 'mpc'.*kalman-lqi"):
-        make_baseline("mpc")
+    with pytest.raises(ValueError, match="unknown baseline 'hinf'.*kalman-lqi.*mpc"):
+        make_baseline("hinf")
 
 
 def test_baselines_use_the_nominal_model_only():

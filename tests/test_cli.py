@@ -57,8 +57,8 @@ def test_eval_writes_json_csv_and_plot(tmp_path, capsys):
     "args,needle",
     [
         (
-            ["eval", "--policy", "mpc"],
-            "unknown policy 'mpc'; valid names: ['kalman-lqi', 'lqi', 'lqr', 'pd', 'pretrained']",
+            ["eval", "--policy", "hinf"],
+            "unknown policy 'hinf'; valid names: ['kalman-lqi', 'lqi', 'lqr', 'mpc', 'pd', 'pretrained']",
         ),
         (
             ["eval", "--policy", "pd", "--profile", "real"],
@@ -77,8 +77,42 @@ def test_bad_input_exits_nonzero_naming_what_is_allowed(args, needle):
 def test_compare_writes_table_and_overlay(tmp_path):
     assert main(["compare", "--policies", "pd", "lqi", "--profile", "lab", "--out", str(tmp_path)]) == 0
     md = (tmp_path / "scorecard.md").read_text()
-    assert "| pd | lab |" in md and "| lqi | lab |" in md
-    assert (tmp_path / "compare.png").exists() and json.loads((tmp_path / "compare.json").read_text())
+    assert "| pd | 2/7 |" in md and "| lqi | 7/7 |" in md
+    data = json.loads((tmp_path / "compare.json").read_text())
+    assert (tmp_path / "compare.png").exists() and data["suite"] == "lab" and len(data["scorecards"]) == 2
+
+
+def test_compare_extended_table_is_the_scorecards_summarised(tmp_path):
+    import numpy as np
+
+    from halfquad_gym.benchmark import run_protocol, run_suite
+
+    assert main(["compare", "--policies", "lqi", "mpc", "--suite", "extended", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "compare.json").read_text())
+    assert [r["policy"] for r in data["rows"]] == ["lqi", "mpc"] and len(data["scorecards"]) == 6
+    for name in ("limit_ratio.png", "disturbance.png", "tracking.png", "compare.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+    lqi = data["rows"][0]
+    from baselines import make_baseline
+
+    lab = run_protocol(make_baseline("lqi"), "lab")
+    assert lqi["lab"] == f"{lab.n_passed}/7"
+    assert lqi["peak_time_ratio"] == pytest.approx(np.median([r["peak_time_ratio"] for r in lab.records]))
+    dist = run_suite(make_baseline("lqi"), "disturbance", "lab")
+    assert lqi["disturbance"] == f"{dist.n_passed}/6"
+    assert lqi["max_deviation_deg"] == pytest.approx(max(r["max_deviation_deg"] for r in dist.records))
+    track = run_suite(make_baseline("lqi"), "tracking", "lab")
+    assert lqi["tracking_rms_deg"] == pytest.approx(np.median([r["rms_error_deg"] for r in track.records]))
+    assert 0 < lqi["compute_median_ms"] <= lqi["compute_max_ms"]
+    assert data["rows"][1]["solver"]["fallbacks"] == 0
+    md = (tmp_path / "scorecard.md").read_text()
+    assert "| lqi | 7/7 |" in md and "max dev. (deg)" in md and "QP solves" in md
+
+
+def test_compare_refuses_an_unknown_suite(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["compare", "--policies", "lqi", "--suite", "wide", "--out", str(tmp_path)])
+    assert "invalid choice: 'wide'" in capsys.readouterr().err
 
 
 def test_identify_json(tmp_path):

@@ -245,10 +245,24 @@ def test_the_vector_env_takes_one_disturbance_per_sub_env_and_matches_the_single
 
 
 def test_scorecards_without_a_disturbance_are_those_from_before_disturbances_existed():
-    """Every baseline and the shipped agent on the three profiles, against the records of commit c910b5f."""
+    """Every baseline and the shipped agent on the three profiles, against the records of commit c910b5f.
+
+    The records were made with one torch thread: the agent's float32 network answers differ in
+    their last bits with the thread count (about 1e-7 on one e_ss), whatever the physics does."""
+    torch = pytest.importorskip("torch")
+
     from agents.policies import load_policy
     from halfquad_gym.benchmark import run_protocol
 
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        _compare_with_records(load_policy, run_protocol)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _compare_with_records(load_policy, run_protocol):
     ref = json.loads((Path(__file__).parent / "data" / "scorecards_before_disturbances.json").read_text())
     for key, records in ref.items():
         profile, name = key.split("/")
