@@ -177,6 +177,53 @@ def run_protocol_bench(args: argparse.Namespace) -> None:
         print(f"  {k:24s} {v:6.2f} s")
 
 
+def mpc(rounds: int = 3) -> dict[str, Any]:
+    """MPC's solve time per control step and the protocol's wall time beside LQI's."""
+    from baselines import make_baseline
+    from baselines.mpc import MPCController, design_mpc
+    from halfquad_gym.benchmark import run_protocol
+
+    from .evaluate import compute_time
+
+    res: dict[str, Any] = {}
+    steps = (10.0, 45.0, 90.0, 120.0, 180.0)
+    for label, always in (("qp_when_bound_active", False), ("qp_every_step", True)):
+        ctl = MPCController(design_mpc(0.02), always_solve=always)
+        run_protocol(ctl, "lab", steps_deg=steps, name="mpc")
+        t = np.array(ctl.stats["solve_times"]) * 1e3
+        res[label] = {"solves": int(t.size), "steps": ctl.stats["steps"], "median_ms": float(np.median(t)),
+                      "p99_ms": float(np.percentile(t, 99)), "max_ms": float(t.max()),
+                      "max_iterations": ctl.stats["max_iterations"], "fallbacks": ctl.stats["fallbacks"]}  # fmt: skip
+    res["predict"] = {name: compute_time(make_baseline(name), 0.02) for name in ("lqi", "mpc")}
+    for profile in ("lab", "randomized"):
+        for name in ("lqi", "mpc"):
+            best = math.inf
+            for _ in range(rounds):
+                t0 = time.perf_counter()
+                run_protocol(make_baseline(name), profile=profile, name=name)
+                best = min(best, time.perf_counter() - t0)
+            res[f"protocol/{name}/{profile}"] = best
+    return res
+
+
+def run_mpc_bench(args: argparse.Namespace) -> None:
+    res = mpc()
+    period = 20.0
+    print("MPC (OSQP) per control step at 50 Hz, on the lab protocol plus the +/-120 and +/-180 deg steps")
+    for label in ("qp_when_bound_active", "qp_every_step"):
+        r = res[label]
+        print(f"  {label:22s} {r['solves']:6d} QP solves in {r['steps']} steps: median {r['median_ms']:.3f} ms, "
+              f"p99 {r['p99_ms']:.3f} ms, worst {r['max_ms']:.3f} ms = {r['max_ms'] / period:.3f} of the "
+              f"{period:g} ms period; most iterations {r['max_iterations']}, fallbacks {r['fallbacks']}")  # fmt: skip
+    for name, r in res["predict"].items():
+        print(f"  predict, one observation, {name:4s}: median {r['median_ms']:.3f} ms, worst {r['max_ms']:.3f} ms "
+              f"({r['max_ms'] / r['period_ms']:.3f} of the period)")  # fmt: skip
+    print("protocol wall time, best of 3 (lab: 7 tests; randomized: x 20 plants)")
+    for profile in ("lab", "randomized"):
+        a, b = res[f"protocol/lqi/{profile}"], res[f"protocol/mpc/{profile}"]
+        print(f"  {profile:10s} lqi {a:6.2f} s   mpc {b:6.2f} s   mpc/lqi {b / a:5.2f}")
+
+
 def sb3_adapter(timesteps: int = 16384, n_envs: int = 16) -> dict[str, float]:
     """PPO training throughput with the native adapter against ``DummyVecEnv`` of single envs."""
     from stable_baselines3 import PPO
@@ -257,6 +304,7 @@ BENCHMARKS: dict[str, Callable] = {
     "single": run_single,
     "vector": run_vector,
     "protocol": run_protocol_bench,
+    "mpc": run_mpc_bench,
     "sb3": run_sb3,
 }
 

@@ -23,10 +23,10 @@ The QP in its condensed form has the ``N`` inputs as variables, Hessian
 ``H = G' Qbar G + Rbar`` and linear term ``F x0``.  Where the unconstrained optimum
 ``-H^-1 F x0`` already lies within the bound it *is* the constrained optimum, and no solver
 runs (this is exact, not a heuristic); otherwise OSQP (``osqp``) solves it, warm-started
-from the previous plan shifted by one period, with ``eps_abs = eps_rel = 1e-7``,
-polishing on and at most 4000 iterations.  A solve that does not report success falls
-back to the LQ law clipped to the bound (what LQI would apply) and is counted in
-:attr:`MPCController.stats`, never hidden.
+from the previous plan shifted by one period, with ``eps_abs = eps_rel = 1e-8``, at most
+4000 iterations and polishing off (OSQP prints a line whenever there is nothing to
+polish).  A solve that does not report success falls back to the LQ law clipped to the
+bound (what LQI would apply) and is counted in :attr:`MPCController.stats`, never hidden.
 
 Needs the optional extra: ``pip install "halfquad_gym[mpc]"``.
 """
@@ -54,7 +54,7 @@ SATURATION_BUDGET = 0.4
 #: the bound once the budget is spent, as a fraction of the limit (below SATURATION_FRACTION)
 HEADROOM = 0.985
 #: OSQP's settings (``osqp.OSQP.setup``)
-SOLVER_SETTINGS: dict[str, Any] = {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 4000, "polishing": True,
+SOLVER_SETTINGS: dict[str, Any] = {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 4000, "polishing": False,
                                    "verbose": False}  # fmt: skip
 #: a solve counts as a success with these OSQP statuses (solved; solved inaccurate is a fallback)
 _SOLVED = 1
@@ -134,6 +134,8 @@ class MPCController:
     ``state`` is an ``(n, 2)`` array per environment of ``[z, t_sat]``: the integrator
     and the time spent at 99 % of the limit or beyond since the last setpoint change.
     The solvers (one per row, for its warm start) live in the controller.
+    ``always_solve=True`` runs OSQP at every step, even where the unconstrained plan is
+    the answer (to measure the solver, ``benchmarks/bench_mpc.py``).
 
     Attributes
     ----------
@@ -151,6 +153,7 @@ class MPCController:
         band: float = INTEGRAL_BAND,
         saturation_budget: float | None = SATURATION_BUDGET,
         settings: dict[str, Any] | None = None,
+        always_solve: bool = False,
     ) -> None:
         self.osqp = _osqp()
         if not band > 0:
@@ -163,6 +166,7 @@ class MPCController:
         self.budget = saturation_budget
         self.voltage_limit = (params or AeroParams()).voltage_limit
         self.settings = {**SOLVER_SETTINGS, **(settings or {})}
+        self.always_solve = bool(always_solve)
         self._solvers: dict[int, Any] = {}
         self._plans: dict[int, np.ndarray] = {}
         self.stats: dict[str, Any] = {}
@@ -194,7 +198,7 @@ class MPCController:
         u0 = U[:, 0].copy()
         n = x0.shape[0]
         self.stats["steps"] += n
-        active = np.flatnonzero(np.abs(U).max(axis=1) > bound)
+        active = np.arange(n) if self.always_solve else np.flatnonzero(np.abs(U).max(axis=1) > bound)
         self.stats["unconstrained"] += n - active.size
         for i in active.tolist():
             q = d.F @ x0[i]
