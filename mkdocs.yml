@@ -14,6 +14,7 @@ nav:
   - Getting started: getting-started.md
   - The environment: environment.md
   - Baselines and the scorecard: baselines.md
+  - "Beyond the lab's specs": comparison.md
   - Training: training.md
   - Identification and calibration: identification.md
   - On the real Aero: hardware.md
@@ -22,6 +23,7 @@ nav:
   - API reference: api.md
   - Changelog: changelog.md
 not_in_nav: |
+  /compare/
   /aero2/
   /ideal/
   /lab/

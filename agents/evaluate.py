@@ -99,7 +99,8 @@ def _fmt(x: float, digits: int = 2) -> str:
 
 def comparison_table(rows: list[dict[str, Any]], extended: bool) -> str:
     """The comparison as markdown: one row per policy (see :func:`compare`)."""
-    head = ["controller", "lab specs", "rise (s)", "settling (s)", "t_p (s)", "t_p/t*", "PO (%)", "e_ss (deg)"]
+    head = ["controller", "lab specs", "rise (s)", "settling (s)", "t_p (s)", "t_p/t*", "PO (%)", "e_ss (deg)",
+            "mean IAE (rad s)"]  # fmt: skip
     if extended:
         head += ["disturbance", "max dev. (deg)", "tracking rms (deg)", "lag (s)"]
     head += ["compute (ms/step)"]
@@ -107,7 +108,7 @@ def comparison_table(rows: list[dict[str, Any]], extended: bool) -> str:
     for r in rows:
         cells = [r["policy"], r["lab"], _fmt(r["rise_time_s"]), _fmt(r["settling_time_s"]), _fmt(r["peak_time_s"]),
                  _fmt(r["peak_time_ratio"]), spec_text("overshoot_pct", r["overshoot_pct"]),
-                 _fmt(r["steady_state_error_deg"])]  # fmt: skip
+                 _fmt(r["steady_state_error_deg"]), _fmt(r["mean_iae"], 3)]  # fmt: skip
         if extended:
             cells += [r["disturbance"], _fmt(r["max_deviation_deg"]), _fmt(r["tracking_rms_deg"]),
                       _fmt(r["tracking_lag_s"], 3)]  # fmt: skip
@@ -119,7 +120,7 @@ def comparison_table(rows: list[dict[str, Any]], extended: bool) -> str:
 def _row(name: str, cards: dict[str, Scorecard], timing: dict[str, float], stats: dict[str, Any] | None) -> dict:
     lab = cards["lab"].records
     s = cards["lab"].summary()
-    row: dict[str, Any] = {"policy": name, "lab": f"{s['passed']}/{s['tests']}"}
+    row: dict[str, Any] = {"policy": name, "lab": f"{s['passed']}/{s['tests']}", "mean_iae": s["mean_iae"]}
     for key in ("rise_time_s", "settling_time_s", "peak_time_s", "peak_time_ratio", "overshoot_pct",
                 "steady_state_error_deg"):  # fmt: skip
         row[key] = _median(lab, key)
@@ -152,7 +153,8 @@ def compare(
     ``lab_square`` responses overlaid); with ``suite="extended"`` also
     ``limit_ratio.png`` (peak time over the time-optimal limit, per step test),
     ``disturbance.png`` and ``tracking.png`` (every test of those suites).  In the table,
-    times and errors are medians over the step tests (and plants), ``max dev.`` the largest
+    times and errors are medians over the step tests (and plants), the IAE the mean over the
+    lab suite's tests (as the scorecard's summary), ``max dev.`` the largest
     deviation of any disturbance test, tracking figures medians over its tests; ``compute`` is the
     median (and worst) wall time of one ``predict`` call on one observation.
 

@@ -6,9 +6,8 @@ Protocol (version 1):
   with a 10 s half period, the plant starts at rest at -45 deg, and the +90 deg step
   at t = 10 s is scored over 10 s <= t < 20 s.
 * ``step_+10`` ... ``step_-90``: steps from rest at 0 deg to +/-10, +/-45 and +/-90 deg
-  at t = 0, scored over 20 s.  (+/-180 deg steps are available with ``steps_deg``
-  but are not in the default set: no controller can reach a 180 deg peak within the
-  2 s spec while staying at the 24 V limit for at most 0.5 s; see the README.)
+  at t = 0, scored over 20 s.  (Larger steps are available with ``steps_deg``; the
+  default set is the lab's.)
 * Every test runs for 20 s at the policy's control period (50 Hz by default) through
   the vector environment, so a whole profile is one batched pass over the physics.
   With ``env=`` the tests run one after another through that single environment

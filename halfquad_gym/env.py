@@ -200,6 +200,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         self._integral = 0.0
         self._voltage = 0.0
         self._vmax = self._vsat = 0.0
+        self._disturbed = False  # this episode has a disturbance trace (info then holds its torque)
         self._meas = (0.0, 0.0)
         #: yaw and rate for reward, info and frames: true where the plant knows them, measured otherwise
         self._yaw: tuple[float, float] = (0.0, 0.0)
@@ -226,7 +227,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
 
     def _info(self, clipped: bool = False) -> dict[str, Any]:
         psi, w = self._yaw
-        return {
+        info = {
             "yaw": float(psi),
             "yaw_rate": float(w),
             "voltage": float(self._voltage),
@@ -234,14 +235,10 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
             "time": self._k * self.config.dt,
             "measured_yaw": float(self._meas[0]),
             "action_clipped": bool(clipped),
-            **self._disturbance_info(),
         }
-
-    def _disturbance_info(self) -> dict[str, float]:
-        plant = self.plant
-        if isinstance(plant, SimulatedPlant) and plant.trace is not None:
-            return {"disturbance_torque": float(plant.torque)}
-        return {}
+        if self._disturbed:
+            info["disturbance_torque"] = float(self.plant.torque)  # type: ignore[attr-defined]  # a SimulatedPlant
+        return info
 
     # -- Gymnasium API -------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
@@ -264,6 +261,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         schedule: Schedule = build_schedule(reference, self.np_random, self.episode_seconds)
         ref, seg = schedule.sample(self.dt, self.n_steps)
         self.plant.reset(schedule.initial_yaw if yaw0 is None else yaw0, self.np_random, **extra)
+        self._disturbed = isinstance(self.plant, SimulatedPlant) and self.plant.trace is not None
         self._ref, self._seg = ref.tolist(), seg.tolist()
         self.schedule = schedule
         self._vmax = float(self.plant.params.voltage_limit)
