@@ -7,7 +7,7 @@ from typing import Any
 
 from .config import TrainConfig, algo_class
 
-__all__ = ["load_agent", "TrainedAgent"]
+__all__ = ["load_agent", "TrainedAgent", "export_for_inference"]
 
 
 class TrainedAgent:
@@ -45,3 +45,31 @@ def load_agent(path: str | Path) -> TrainedAgent:
     cfg = TrainConfig.load(cfg_path)
     model = algo_class(cfg.algo).load(path, device="cpu")
     return TrainedAgent(model, cfg.dt, cfg)
+
+
+def export_for_inference(src: str | Path, dst: str | Path) -> Path:
+    """Write a copy of a trained agent's ``.zip`` without its optimizers' state, for shipping.
+
+    ``predict`` needs only the policy's weights; the optimizers' moment estimates (Adam's
+    two per weight) matter only to go on training.  SB3's loader needs an optimizer in the
+    file, so each one is saved fresh (its settings, no state): the copy loads and predicts
+    exactly like the original, at about half its size.  Keep the original to resume
+    training.  Written atomically.
+
+    Parameters
+    ----------
+    src, dst : str or Path
+        The trained agent's ``.zip`` (with its ``config.yaml`` beside it), and the copy.
+    """
+    from halfquad_gym.fileio import atomic_path
+
+    model = load_agent(src).model
+    for name in ("actor", "critic", "policy"):
+        part = getattr(model, name, None)
+        opt = getattr(part, "optimizer", None)
+        if opt is not None:
+            opt.state.clear()  # the moment estimates; the settings (param_groups) stay
+    dst = Path(dst)
+    with atomic_path(dst, suffix=".zip") as tmp:
+        model.save(tmp)
+    return dst

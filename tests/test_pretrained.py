@@ -66,3 +66,41 @@ def test_policy_pretrained_names_the_shipped_agent(capsys):
     assert dt == 0.02 and agent.config.algo == "td3"
     assert main(["eval", "--policy", "pretrained", "--profile", "lab"]) == 0
     assert "7/7 tests pass every spec" in capsys.readouterr().out
+
+
+def test_the_shipped_agent_carries_no_optimizer_state_and_an_export_predicts_the_same(tmp_path):
+    """The shipped zip is what predict needs (agents.agent.export_for_inference): the optimizers keep
+    their settings but no moment estimates; exporting a trained run's zip changes no prediction."""
+    import shutil
+    import zipfile
+
+    import numpy as np
+    import torch
+
+    from agents.agent import export_for_inference, load_agent
+    from agents.policies import PRETRAINED
+
+    with zipfile.ZipFile(PRETRAINED) as z:
+        for name in ("actor.optimizer.pth", "critic.optimizer.pth"):
+            with z.open(name) as f:
+                assert torch.load(f, weights_only=False)["state"] == {}
+    assert PRETRAINED.stat().st_size < 2_000_000
+    # a run with optimizer state: the shipped agent after one Adam step on each of its optimizers
+    run = tmp_path / "run"
+    run.mkdir()
+    shutil.copy(PRETRAINED.parent / "config.yaml", run / "config.yaml")
+    model = load_agent(PRETRAINED).model
+    for part in (model.actor, model.critic):
+        part.optimizer.zero_grad()
+        sum((p**2).sum() for p in part.parameters()).backward()
+        part.optimizer.step()
+        assert part.optimizer.state  # Adam's moment estimates, one pair per weight
+    model.save(run / "model.zip")
+    full = zipfile.ZipFile(run / "model.zip").getinfo("critic.optimizer.pth").file_size
+    out = export_for_inference(run / "model.zip", run / "slim.zip")
+    slim = zipfile.ZipFile(out).getinfo("critic.optimizer.pth").file_size
+    assert slim < full / 100
+    obs = np.random.default_rng(0).uniform(-1, 1, size=(64, 5)).astype(np.float32)
+    a, _ = load_agent(run / "model.zip").predict(obs)
+    b, _ = load_agent(out).predict(obs)
+    np.testing.assert_array_equal(a, b)
