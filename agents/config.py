@@ -13,6 +13,7 @@ from typing import Any
 import yaml
 
 from halfquad_gym import ENV_ID
+from halfquad_gym.disturbances import make_disturbances
 from halfquad_gym.fileio import atomic_write_text
 from halfquad_gym.params import PROFILES, get_profile, is_profile_file
 
@@ -81,6 +82,8 @@ class TrainConfig:
     #: what ranks the periodic evaluations for best_model.zip: "suite", the validation suite, which shares no
     #: case with the scored protocol (halfquad_gym.benchmark.run_validation); or "protocol" (runs before version 4)
     validation: str = "suite"
+    #: disturbances of every training episode, in their dict form (halfquad_gym.disturbances), or None
+    disturbance: list[dict[str, Any]] | None = None
     #: 2: eval_freq and checkpoint_freq count environment steps (1: vector steps); 3: env_id recorded;
     #: 4: validation recorded
     version: int = 4
@@ -110,6 +113,7 @@ class TrainConfig:
             raise ValueError(f"threads must be a positive integer, got {self.threads!r}")
         if self.validation not in VALIDATIONS:
             raise ValueError(f"validation must be one of {list(VALIDATIONS)}, got {self.validation!r}")
+        make_disturbances(self.disturbance)  # names what is wrong
 
     def check_device(self) -> None:
         """A CUDA device must exist (SB3 would fall back to the CPU without a word)."""

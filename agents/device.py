@@ -30,7 +30,9 @@ __all__ = [
 PROFILE_HELP = f"plant profile: one of {sorted(PROFILES)} or a *.json profile file"
 
 #: the ``--policy`` help of every command (the names :func:`agents.policies.load_policy` takes)
-POLICY_HELP = "pd, lqr, lqi, kalman-lqi, pretrained (the shipped agent), or a trained agent's .zip"
+POLICY_HELP = (
+    "pd, lqr, lqi, kalman-lqi, mpc (needs the [mpc] extra), pretrained (the shipped agent), or a trained agent's .zip"
+)
 
 
 def profile_arg(text: str) -> str:

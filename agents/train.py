@@ -49,7 +49,7 @@ def make_env(cfg: TrainConfig, seed: int | None = None) -> HalfQuadSB3VecEnv:
     from .vec_adapter import HalfQuadSB3VecEnv
 
     return HalfQuadSB3VecEnv(cfg.n_envs, seed=cfg.seed if seed is None else seed, profile=cfg.profile,
-                             dt=cfg.dt, reference=cfg.reference)  # fmt: skip
+                             dt=cfg.dt, reference=cfg.reference, disturbance=cfg.disturbance)  # fmt: skip
 
 
 def make_model(cfg: TrainConfig, env: HalfQuadSB3VecEnv, run_dir: Path) -> Any:
@@ -302,6 +302,10 @@ def train(
         print(f"training {cfg.algo} on {ENV_ID} ({cfg.profile}) for {cfg.timesteps} steps -> {run_dir}",
               file=sys.stderr)  # fmt: skip
         _print_randomization(cfg.profile)
+        if cfg.disturbance:
+            from halfquad_gym.disturbances import describe, make_disturbances
+
+            print(f"every training episode meets: {describe(make_disturbances(cfg.disturbance))}", file=sys.stderr)
     cfg.save(run_dir / "config.yaml")
     remaining = cfg.timesteps - model.num_timesteps
     t_start = time.time() - cfg.wall_s  # wall time continues across --resume
@@ -361,7 +365,7 @@ def report(run_dir: Path, cfg: TrainConfig, baselines: bool = True) -> None:
 # --------------------------------------------------------------------------- command line
 #: the flags a run's config.yaml fixes: --resume continues the run as saved
 RUN_FLAGS = ("algo", "seed", "profile", "n_envs", "hyperparams", "set", "device", "eval_freq", "checkpoint_freq",
-             "threads", "out", "validation")  # fmt: skip
+             "threads", "out", "validation", "disturbance")  # fmt: skip
 _DEFAULTS = TrainConfig()
 
 
@@ -396,6 +400,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="what picks best_model.zip: suite (default), the validation suite, which shares no case with the "
         "protocol that scores it; or protocol, the scored tests themselves",
     )
+    p.add_argument(
+        "--disturbance",
+        metavar="JSON",
+        help="disturbances of every training episode: a JSON list of their dict forms, or a .json file holding "
+        'one, e.g. \'[{"kind": "torque_step", "torque": [-0.03, 0.03], "start": [2, 18]}]\' (ranges are drawn '
+        "per episode; see halfquad_gym.disturbances)",
+    )
     p.add_argument("--out", help="parent directory of the run directory (default runs)")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its model.zip and config.yaml")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar (shown only on a terminal)")
@@ -425,8 +436,26 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         threads=given("threads"),
         out=given("out"),
         validation=given("validation"),
+        disturbance=_disturbance_arg(args.disturbance),
         hyperparams=hp,
     )
+
+
+def _disturbance_arg(text: str | None) -> list[dict[str, Any]] | None:
+    """``--disturbance``: JSON text or a ``.json`` file, checked, in the dict form that config.yaml keeps."""
+    if text is None:
+        return None
+    import json
+
+    from halfquad_gym.disturbances import make_disturbances
+
+    source = Path(text).read_text() if text.endswith(".json") else text
+    try:
+        spec = json.loads(source)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"--disturbance must be JSON (or a .json file): {exc}") from None
+    parsed = make_disturbances(spec)
+    return None if parsed is None else [d.to_dict() for d in parsed]
 
 
 def run_cli(args: argparse.Namespace) -> int:

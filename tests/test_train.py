@@ -242,3 +242,32 @@ def test_rl_zoo_linear_schedules(tmp_path):
     assert cli(["train", "--timesteps", "256", "--set", "learning_rate=exp_0.1", "--out", str(tmp_path / "b"),
                 "--no-progress"]) == 2  # fmt: skip
     assert not (tmp_path / "b").exists()
+
+
+def test_training_with_disturbances_keeps_them_in_its_config_and_its_envs(tmp_path, capsys):
+    from agents.train import make_env
+    from halfquad_gym.disturbances import TorqueStep, make_disturbances
+
+    spec = '[{"kind": "torque_step", "torque": [-0.03, 0.03], "start": [2, 18]}]'
+    args = ["train", "--algo", "ppo", "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--set",
+            "n_steps=128", "--set", "batch_size=64", "--out", str(tmp_path), "--disturbance", spec]  # fmt: skip
+    assert cli(args) == 0
+    assert "every training episode meets" in capsys.readouterr().err
+    (run,) = tmp_path.iterdir()
+    cfg = TrainConfig.load(run / "config.yaml")
+    assert make_disturbances(cfg.disturbance) == (TorqueStep((-0.03, 0.03), start=(2, 18)),)
+    env = make_env(cfg)
+    env.reset()
+    trace = env.venv.plant.trace
+    levels = trace.torque.max(axis=1) + trace.torque.min(axis=1)  # one nonzero level per plant
+    assert trace is not None and all(0 < abs(x) <= 0.03 for x in levels)
+    env.close()
+
+
+@pytest.mark.parametrize(
+    ("spec", "needle"),
+    [("{not json", "--disturbance must be JSON"), ('{"kind": "wind"}', "'kind' must be one of")],
+)
+def test_a_bad_training_disturbance_fails_before_training(spec, needle, tmp_path, capsys):
+    assert cli(["train", "--timesteps", "100", "--out", str(tmp_path), "--disturbance", spec]) == 2
+    assert needle in capsys.readouterr().err and not any(tmp_path.iterdir())
