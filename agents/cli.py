@@ -83,6 +83,10 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     card = run_protocol(policy, profile=args.profile, dt=dt, seed=args.seed, name=args.policy,
                         steps_deg=args.steps_deg, start_yaws_deg=args.start_yaw_deg)  # fmt: skip
     _print_card(card)
+    stats = getattr(policy, "stats", None)
+    if isinstance(stats, dict) and "fallbacks" in stats:  # MPC: every failed solve is counted, never hidden
+        print(f"{args.policy}: {stats['solves']} QP solves over {stats['steps']} planned steps, "
+              f"{stats['fallbacks']} fallbacks to the clipped LQ law")  # fmt: skip
     if args.json:
         card.save_json(args.json)
         print(f"wrote {args.json}")

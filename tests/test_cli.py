@@ -140,3 +140,10 @@ def test_animate_writes_a_gif_of_the_policies_side_by_side(tmp_path):
     im = Image.open(out)
     assert im.n_frames == 6 and im.size == (800, 400)  # 9.0, 9.2, ..., 10.0 s; two 400 px views
     assert main(["animate", "--start", "5", "--end", "2", "--out", str(tmp_path / "b.gif")]) == 2
+
+
+def test_eval_of_mpc_reports_its_solves_and_fallbacks(capsys):
+    pytest.importorskip("osqp")
+    assert main(["eval", "--policy", "mpc", "--profile", "lab"]) == 0
+    out = capsys.readouterr().out
+    assert "7/7 tests pass" in out and "QP solves over 7000 planned steps, 0 fallbacks" in out
