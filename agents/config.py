@@ -16,13 +16,26 @@ from halfquad_gym import ENV_ID
 from halfquad_gym.disturbances import make_disturbances
 from halfquad_gym.fileio import atomic_write_text
 from halfquad_gym.params import PROFILES, get_profile, is_profile_file
+from halfquad_gym.task import RewardWeights
 
-__all__ = ["ALGOS", "VALIDATIONS", "HYPERPARAMS_DIR", "TrainConfig", "load_hyperparams", "algo_class"]
+__all__ = [
+    "ALGOS",
+    "VALIDATIONS",
+    "TRAINING_REWARD_WEIGHTS",
+    "HYPERPARAMS_DIR",
+    "TrainConfig",
+    "load_hyperparams",
+    "algo_class",
+]
 
 ALGOS = ("sac", "td3", "ppo")
 #: what ranks the evaluations for best_model.zip (see TrainConfig.validation)
 VALIDATIONS = ("suite", "protocol")
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
+#: the reward weights that training uses unless told otherwise (``--reward-weights``): effort is paid again
+#: where the precision bonus is, so that the policy lets go of the voltage once it has arrived instead of
+#: creeping on through the static friction, which moves its peak to the end of the record
+TRAINING_REWARD_WEIGHTS = {"hold": 0.25}
 #: keys of the zoo files that are not constructor arguments of the algorithm
 NON_MODEL_KEYS = {"n_timesteps", "policy", "n_envs", "noise_type", "noise_std", "normalize"}
 
@@ -84,9 +97,13 @@ class TrainConfig:
     validation: str = "suite"
     #: disturbances of every training episode, in their dict form (halfquad_gym.disturbances), or None
     disturbance: list[dict[str, Any]] | None = None
+    #: reward weights of the training environment that differ from the task's (halfquad_gym.task.RewardWeights),
+    #: or None: the task's own.  The default pays effort again near the setpoint (TRAINING_REWARD_WEIGHTS).
+    #: Scores never use the reward, so they stay comparable.
+    reward_weights: dict[str, float] | None = field(default_factory=lambda: dict(TRAINING_REWARD_WEIGHTS))
     #: 2: eval_freq and checkpoint_freq count environment steps (1: vector steps); 3: env_id recorded;
-    #: 4: validation recorded
-    version: int = 4
+    #: 4: validation recorded; 5: reward weights recorded
+    version: int = 5
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field and what is allowed."""
@@ -114,6 +131,7 @@ class TrainConfig:
         if self.validation not in VALIDATIONS:
             raise ValueError(f"validation must be one of {list(VALIDATIONS)}, got {self.validation!r}")
         make_disturbances(self.disturbance)  # names what is wrong
+        RewardWeights.make(self.reward_weights)
 
     def check_device(self) -> None:
         """A CUDA device must exist (SB3 would fall back to the CPU without a word)."""
@@ -162,9 +180,42 @@ class TrainConfig:
         if data["version"] == 3:  # before the validation suite: best_model.zip was ranked on the protocol
             data.setdefault("validation", "protocol")
             data["version"] = 4
+        if data["version"] == 4:  # before reward shaping: every run trained on the task's reward
+            data.setdefault("reward_weights", None)
+            data["version"] = 5
         cfg = cls(**data)
         cfg.validate()
         return cfg
+
+
+def reward_weights_arg(text: str | None) -> dict[str, float] | None:
+    """``--reward-weights``: a JSON object, checked, kept as the weights that differ from the task's.
+
+    None (the flag not given) is :data:`TRAINING_REWARD_WEIGHTS`; ``'{}'`` is the task's reward.
+    """
+    if text is None:
+        return dict(TRAINING_REWARD_WEIGHTS)
+    import json
+
+    try:
+        spec = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"--reward-weights must be a JSON object such as '{{\"hold\": 0.25}}': {exc}") from None
+    return RewardWeights.make(spec).changed() or None
+
+
+def add_reward_weights_arg(p: Any) -> None:
+    """``--reward-weights JSON`` of ``train`` and ``sweep``."""
+    import json
+
+    p.add_argument(
+        "--reward-weights",
+        metavar="JSON",
+        help="reward shaping for training: a JSON object of the weights that differ from the task's (keys: "
+        "effort, saturation, precision, hold; see halfquad_gym.task.RewardWeights); default "
+        f"{json.dumps(TRAINING_REWARD_WEIGHTS)}, while '{{}}' trains on the task's own reward. No score uses "
+        "the reward",
+    )
 
 
 class LinearSchedule:

@@ -30,7 +30,7 @@ import yaml
 from halfquad_gym import ENV_ID
 from halfquad_gym.fileio import atomic_write_text
 
-from .config import ALGOS, TrainConfig, load_hyperparams
+from .config import ALGOS, TrainConfig, add_reward_weights_arg, load_hyperparams, reward_weights_arg
 from .device import check_outputs, profile_arg
 
 __all__ = ["add_parser", "run", "parse_seeds", "parse_search", "RAY_INSTALL"]
@@ -122,6 +122,7 @@ def _trial(config: dict[str, Any]) -> None:
         checkpoint_freq=0,
         out=str(Path(config["runs"]) / tune.get_context().get_trial_name()),  # one folder per trial
         hyperparams=hp,
+        reward_weights=config["reward_weights"],
     )
 
     def report(entry: dict[str, Any]) -> None:
@@ -153,6 +154,7 @@ def add_parser(sub: Any) -> None:
                    help="sample hyperparameters (uniform, loguniform, randint LOW:HIGH; choice A,B,...); "
                         "turns on ASHA early stopping")  # fmt: skip
     p.add_argument("--num-samples", type=int, default=1, help="samples of the --search space (default 1)")
+    add_reward_weights_arg(p)
     p.add_argument("--address", help="join this Ray cluster (default: start Ray locally)")
     p.add_argument("--out", required=True, help="sweep directory (runs/, the Tune experiment, the tables)")
     p.set_defaults(func=run)
@@ -168,6 +170,7 @@ def run(args: argparse.Namespace) -> int:
     if args.eval_freq <= 0:
         raise ValueError("--eval-freq must be positive: the trials report their evaluations to Tune")
     search = parse_search(args.search)
+    weights = reward_weights_arg(args.reward_weights)
     for algo in args.algos:  # every searched key must be a hyperparameter of every algorithm
         TrainConfig(algo=algo, hyperparams={**load_hyperparams(algo), **{k: 0 for k in search}}).check_hyperparams()
     try:
@@ -187,6 +190,7 @@ def run(args: argparse.Namespace) -> int:
         "timesteps": args.timesteps,
         "profile": str(Path(args.profile).resolve()) if args.profile.endswith(".json") else args.profile,
         "eval_freq": args.eval_freq,
+        "reward_weights": weights,
         "runs": str(out / "runs"),
     }
     scheduler = None

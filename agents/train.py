@@ -33,8 +33,19 @@ from halfquad_gym.benchmark import run_protocol, run_validation
 from halfquad_gym.fileio import atomic_path, atomic_write_text
 from halfquad_gym.metrics import spec_text
 from halfquad_gym.params import get_profile, is_profile_file
+from halfquad_gym.task import REWARD_WEIGHTS
 
-from .config import ALGOS, NON_MODEL_KEYS, VALIDATIONS, TrainConfig, algo_class, load_hyperparams, schedules
+from .config import (
+    ALGOS,
+    NON_MODEL_KEYS,
+    VALIDATIONS,
+    TrainConfig,
+    add_reward_weights_arg,
+    algo_class,
+    load_hyperparams,
+    reward_weights_arg,
+    schedules,
+)
 from .device import PROFILE_HELP, profile_arg, seed_arg
 
 if TYPE_CHECKING:
@@ -49,7 +60,8 @@ def make_env(cfg: TrainConfig, seed: int | None = None) -> HalfQuadSB3VecEnv:
     from .vec_adapter import HalfQuadSB3VecEnv
 
     return HalfQuadSB3VecEnv(cfg.n_envs, seed=cfg.seed if seed is None else seed, profile=cfg.profile,
-                             dt=cfg.dt, reference=cfg.reference, disturbance=cfg.disturbance)  # fmt: skip
+                             dt=cfg.dt, reference=cfg.reference, disturbance=cfg.disturbance,
+                             reward_weights=cfg.reward_weights)  # fmt: skip
 
 
 def make_model(cfg: TrainConfig, env: HalfQuadSB3VecEnv, run_dir: Path) -> Any:
@@ -306,6 +318,8 @@ def train(
             from halfquad_gym.disturbances import describe, make_disturbances
 
             print(f"every training episode meets: {describe(make_disturbances(cfg.disturbance))}", file=sys.stderr)
+        if cfg.reward_weights:
+            print(f"reward shaped for training: {cfg.reward_weights} (the task's: {REWARD_WEIGHTS})", file=sys.stderr)
     cfg.save(run_dir / "config.yaml")
     remaining = cfg.timesteps - model.num_timesteps
     t_start = time.time() - cfg.wall_s  # wall time continues across --resume
@@ -365,7 +379,7 @@ def report(run_dir: Path, cfg: TrainConfig, baselines: bool = True) -> None:
 # --------------------------------------------------------------------------- command line
 #: the flags a run's config.yaml fixes: --resume continues the run as saved
 RUN_FLAGS = ("algo", "seed", "profile", "n_envs", "hyperparams", "set", "device", "eval_freq", "checkpoint_freq",
-             "threads", "out", "validation", "disturbance")  # fmt: skip
+             "threads", "out", "validation", "disturbance", "reward_weights")  # fmt: skip
 _DEFAULTS = TrainConfig()
 
 
@@ -407,6 +421,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         'one, e.g. \'[{"kind": "torque_step", "torque": [-0.03, 0.03], "start": [2, 18]}]\' (ranges are drawn '
         "per episode; see halfquad_gym.disturbances)",
     )
+    add_reward_weights_arg(p)
     p.add_argument("--out", help="parent directory of the run directory (default runs)")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its model.zip and config.yaml")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar (shown only on a terminal)")
@@ -437,6 +452,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         out=given("out"),
         validation=given("validation"),
         disturbance=_disturbance_arg(args.disturbance),
+        reward_weights=reward_weights_arg(args.reward_weights),
         hyperparams=hp,
     )
 

@@ -301,7 +301,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         self._integral = Floats.clip(integ, -INTEGRAL_BOUND, INTEGRAL_BOUND)
         self._prev_action = x
         saturated = 1.0 if abs(u) >= self._vsat else 0.0
-        rew = reward(r - self._yaw[0], x, saturated, Floats)
+        rew = reward(r - self._yaw[0], x, saturated, Floats, self.config.reward_weights)
         truncated = k >= self.n_steps
         if self.render_mode == "human":
             self.render()

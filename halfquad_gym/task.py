@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any, TypedDict, Unpack
 
 import numpy as np
@@ -27,6 +27,8 @@ __all__ = [
     "ANGLE_BOUND",
     "INTEGRAL_BOUND",
     "REWARD_WEIGHTS",
+    "RewardWeights",
+    "TASK_WEIGHTS",
     "PRECISION_SCALE",
     "PRECISION_BAND",
     "observation_space",
@@ -51,13 +53,13 @@ OBS = {name: i for i, name in enumerate(OBS_NAMES)}
 #: Bounds of the observation entries that are not set by the sensors themselves.
 ANGLE_BOUND = 4.0 * math.pi  # rad
 INTEGRAL_BOUND = 0.5  # rad s
-#: Weights of the reward terms (see :func:`reward`).
-REWARD_WEIGHTS = {"effort": 0.05, "saturation": 0.1, "precision": 0.25}
+#: Weights of the reward terms (see :func:`reward`): ``HalfQuadYaw-v1``'s task.  ``hold``
+#: is 0 in the task; training may shape with it (``reward_weights=``).
+REWARD_WEIGHTS = {"effort": 0.05, "saturation": 0.1, "precision": 0.25, "hold": 0.0}
 PRECISION_SCALE = math.radians(2.0)  # rad; the lab's e_ss spec
 #: Within this error the precision bonus is full: nothing is paid for the last fraction
 #: of a degree, which the plant reaches only by creeping through its static friction.
 PRECISION_BAND = math.radians(0.5)  # rad
-_W_EFFORT, _W_SATURATION, _W_PRECISION = (REWARD_WEIGHTS[k] for k in ("effort", "saturation", "precision"))
 #: gyro bound used where a plant's gyro has no finite range, rad/s
 _UNBOUNDED_GYRO = 100.0
 
@@ -120,7 +122,8 @@ def real_actions(action: Any) -> np.ndarray:
     return a
 
 
-def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None) -> Any:
+def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None,
+           weights: RewardWeights | None = None) -> Any:  # fmt: skip
     """Per-step reward; floats or arrays.
 
     ``-min(|e|, pi)/pi - 0.05 |a| - 0.1 [saturated] + 0.25 exp(-(max(|e| - 0.5 deg, 0) / 2 deg)^2)``
@@ -142,11 +145,15 @@ def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None) -
         count it).
     xp : backend, optional
         Found from ``error`` if omitted.
+    weights : RewardWeights, optional
+        The terms' weights; the task's (:data:`REWARD_WEIGHTS`) if omitted.  A ``hold``
+        weight adds ``- hold |a| exp(...)``: effort paid again where the precision bonus
+        is paid, so that a policy that has arrived lets go of the voltage.
 
     Returns
     -------
     float or ndarray
-        In ``[-1.15, 0.25]``.
+        In ``[-1.15, 0.25]`` with the task's weights.
     """
     xp = xp or backend_of(error)
     ae = xp.minimum(xp.abs(error), math.pi)
@@ -154,8 +161,63 @@ def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None) -
     # exp(-x^2) < 1e-26 beyond x^2 = 60, where it no longer changes the sum (the first
     # term is then below -0.08); the cut keeps exp off arguments that underflow
     bonus = xp.exp(-xp.minimum(x * x, 60.0))
+    w = weights or TASK_WEIGHTS
+    effort = xp.abs(action)
     # ae / -pi is -(ae / pi) to the bit, one pass fewer on a batch
-    return ae / -math.pi - _W_EFFORT * xp.abs(action) - _W_SATURATION * saturated + _W_PRECISION * bonus
+    r = ae / -math.pi - w.effort * effort - w.saturation * saturated + w.precision * bonus
+    return r - w.hold * effort * bonus if w.hold else r
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the terms of :func:`reward`; the defaults are the task's (:data:`REWARD_WEIGHTS`).
+
+    Attributes
+    ----------
+    effort : float
+        Per unit of ``|a|`` (the voltage as a fraction of the limit).
+    saturation : float
+        Per step at the voltage limit.
+    precision : float
+        Of the precision bonus (full within 0.5 deg, falling off over 2 deg).
+    hold : float
+        Effort paid again inside the precision bonus, ``hold |a| bonus``: a shaping term
+        for training, 0 in the task.
+    """
+
+    effort: float = REWARD_WEIGHTS["effort"]
+    saturation: float = REWARD_WEIGHTS["saturation"]
+    precision: float = REWARD_WEIGHTS["precision"]
+    hold: float = REWARD_WEIGHTS["hold"]
+
+    def __post_init__(self) -> None:
+        for k, v in asdict(self).items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0.0 <= v < math.inf):
+                raise ValueError(f"reward weight {k!r} must be a finite number >= 0, got {v!r}")
+            object.__setattr__(self, k, float(v))
+
+    @classmethod
+    def make(cls, spec: Any) -> RewardWeights:
+        """From None (the task's), a :class:`RewardWeights`, or a dict of some of its fields."""
+        if spec is None:
+            return TASK_WEIGHTS
+        if isinstance(spec, cls):
+            return spec
+        if not isinstance(spec, dict):
+            raise ValueError(f"reward_weights must be None, a RewardWeights or a dict of {sorted(REWARD_WEIGHTS)}, "
+                             f"got {type(spec).__name__}")  # fmt: skip
+        unknown = sorted(set(spec) - set(REWARD_WEIGHTS))
+        if unknown:
+            raise ValueError(f"unknown reward weight(s) {unknown}; allowed: {sorted(REWARD_WEIGHTS)}")
+        return cls(**spec)
+
+    def changed(self) -> dict[str, float]:
+        """The weights that differ from the task's (the dict form that configs keep)."""
+        return {k: v for k, v in asdict(self).items() if v != REWARD_WEIGHTS[k]}
+
+
+#: The task's weights.
+TASK_WEIGHTS = RewardWeights()
 
 
 class EnvKwargs(TypedDict, total=False):
@@ -170,6 +232,7 @@ class EnvKwargs(TypedDict, total=False):
     episode_seconds: float
     render_mode: str | None
     disturbance: Any
+    reward_weights: Any
 
 
 #: The default of each of :class:`EnvKwargs`.
@@ -181,6 +244,7 @@ ENV_DEFAULTS: EnvKwargs = {
     "episode_seconds": 20.0,
     "render_mode": None,
     "disturbance": None,
+    "reward_weights": None,
 }
 
 
@@ -201,6 +265,8 @@ class EnvConfig:
     render_mode : str or None
     disturbance : tuple or None
         Disturbances of every episode (:mod:`halfquad_gym.disturbances`), or None.
+    reward_weights : RewardWeights
+        The reward's weights (the task's unless shaped for training).
     """
 
     profile: Profile
@@ -209,6 +275,7 @@ class EnvConfig:
     episode_seconds: float
     render_mode: str | None = None
     disturbance: Disturbances | None = None
+    reward_weights: RewardWeights = field(default_factory=lambda: TASK_WEIGHTS)
 
     @classmethod
     def make(cls, render_modes: Sequence[str] = ("human", "rgb_array"), **kwargs: Unpack[EnvKwargs]) -> EnvConfig:
@@ -222,8 +289,10 @@ class EnvConfig:
             :class:`EnvKwargs`: ``profile`` (``"lab"``, ``"ideal"``, ``"randomized"``, a
             :class:`Profile` or a ``*.json`` profile file), ``params`` (an :class:`AeroParams` replacing the profile's
             nominal values), ``dt`` (s), ``reference`` (a name or reference object),
-            ``episode_seconds`` (positive, s), ``render_mode`` and ``disturbance`` (see
-            :func:`~halfquad_gym.disturbances.make_disturbances`).  Omitted ones take
+            ``episode_seconds`` (positive, s), ``render_mode``, ``disturbance`` (see
+            :func:`~halfquad_gym.disturbances.make_disturbances`) and ``reward_weights``
+            (a dict of some of :data:`REWARD_WEIGHTS`, for shaping in training; see
+            :class:`RewardWeights`).  Omitted ones take
             :data:`ENV_DEFAULTS`.
 
         Returns
@@ -250,7 +319,8 @@ class EnvConfig:
         if round(seconds / dt) < 1:
             raise ValueError(f"episode_seconds={seconds!r} s is shorter than one control period (dt={dt!r} s)")
         disturbance = make_disturbances(args["disturbance"])
-        return cls(prof, dt, make_reference(args["reference"]), float(seconds), render_mode, disturbance)
+        weights = RewardWeights.make(args["reward_weights"])
+        return cls(prof, dt, make_reference(args["reference"]), float(seconds), render_mode, disturbance, weights)
 
     @property
     def n_steps(self) -> int:

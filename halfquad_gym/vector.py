@@ -282,7 +282,8 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
             self._integral + (self._r - enc) * self.dt, -task.INTEGRAL_BOUND, task.INTEGRAL_BOUND
         )
         self._prev_action = a
-        rew = task.reward(self._r - self.plant.state.psi, a, np.abs(u) >= self._vsat, Arrays)
+        err = self._r - self.plant.state.psi
+        rew = task.reward(err, a, np.abs(u) >= self._vsat, Arrays, self.config.reward_weights)
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = self._k >= self.n_steps
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:

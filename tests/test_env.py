@@ -329,3 +329,57 @@ def test_v0_is_gymnasiums_deprecated_env_naming_v1(old, new):
     with pytest.warns(DeprecationWarning, match="upgrading to version `v1`"):
         with pytest.raises(DeprecatedEnv, match=f"Please use `{new}` instead"):
             gym.make(old)
+
+
+def test_reward_weights_shape_the_terms_and_leave_the_task_alone():
+    """The hold term is ``hold |a| bonus``: ``hold |a|`` within half a degree, ``hold |a| / e`` one scale beyond."""
+    from halfquad_gym.task import PRECISION_BAND, PRECISION_SCALE, RewardWeights, reward
+
+    w = RewardWeights(hold=0.3)
+    for e in (0.0, math.radians(0.4), -math.radians(0.2)):
+        assert reward(e, 0.5, 0.0, weights=w) - reward(e, 0.5, 0.0) == pytest.approx(-0.15, abs=1e-15)
+    far = PRECISION_BAND + PRECISION_SCALE  # bonus exp(-1)
+    assert reward(far, -0.5, 0.0, weights=w) - reward(far, -0.5, 0.0) == pytest.approx(-0.15 / math.e, abs=1e-15)
+    assert reward(math.pi, 1.0, 1.0, weights=w) == pytest.approx(reward(math.pi, 1.0, 1.0), abs=1e-26)
+    # every other weight scales its own term; the defaults are the task's to the bit
+    x = RewardWeights(effort=0.2, saturation=0.0, precision=1.0)
+    assert reward(0.0, -0.5, 1.0, weights=x) == pytest.approx(1.0 - 0.1, abs=1e-15)
+    rng = np.random.default_rng(1)
+    e, a, s = rng.normal(0, 0.1, 500), rng.uniform(-1, 1, 500), rng.random(500) < 0.5
+    np.testing.assert_array_equal(reward(e, a, s, weights=RewardWeights()), reward(e, a, s))
+
+
+def test_shaped_env_pays_the_hold_term_and_keeps_its_physics():
+    """Same plant, same observations; the reward differs by exactly the hold term."""
+    from halfquad_gym.task import PRECISION_BAND, PRECISION_SCALE
+
+    plain = HalfQuadYawEnv(reference="lab_square")
+    shaped = HalfQuadYawEnv(reference="lab_square", reward_weights={"hold": 0.5})
+    o1, _ = plain.reset(seed=3)
+    o2, _ = shaped.reset(seed=3)
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        a = rng.uniform(-0.3, 0.3, 1)
+        o1, r1, *_, i1 = plain.step(a)
+        o2, r2, *_, i2 = shaped.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        x = max(abs(i1["reference"] - i1["yaw"]) - PRECISION_BAND, 0.0) / PRECISION_SCALE
+        assert r2 - r1 == pytest.approx(-0.5 * abs(float(a[0])) * math.exp(-(x**2)), abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("bad", "match"),
+    [({"hod": 0.1}, r"unknown reward weight\(s\) \['hod'\]; allowed: \['effort', 'hold', 'precision', 'saturation'\]"),
+     ({"hold": -0.1}, "'hold' must be a finite number >= 0, got -0.1"),
+     ({"hold": "0.1"}, "'hold' must be a finite number >= 0, got '0.1'"),
+     ({"effort": True}, "'effort' must be a finite number >= 0, got True"),
+     ({"precision": math.inf}, "'precision' must be a finite number >= 0"),
+     ([("hold", 0.1)], "reward_weights must be None, a RewardWeights or a dict")],
+)  # fmt: skip
+def test_bad_reward_weights_are_refused_with_what_is_allowed(bad, match):
+    from halfquad_gym.vector import HalfQuadYawVectorEnv
+
+    with pytest.raises(ValueError, match=match):
+        HalfQuadYawEnv(reward_weights=bad)
+    with pytest.raises(ValueError, match=match):
+        HalfQuadYawVectorEnv(2, reward_weights=bad)

@@ -210,10 +210,11 @@ def test_runs_from_before_the_validation_suite_keep_their_rule(tmp_path):
     import yaml
 
     cfg = TrainConfig(algo="sac", timesteps=1000)
-    data = {k: v for k, v in cfg.__dict__.items() if k != "validation"} | {"version": 3}
+    data = {k: v for k, v in cfg.__dict__.items() if k not in ("validation", "reward_weights")} | {"version": 3}
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(data))
     old = TrainConfig.load(tmp_path / "config.yaml")
-    assert old.validation == "protocol" and old.version == 4
+    # and on the task's reward: runs before version 5 were not shaped, and resume so
+    assert old.validation == "protocol" and old.reward_weights is None and old.version == 5
     with pytest.raises(ValueError, match=r"validation must be one of \['suite', 'protocol'\], got 'best'"):
         TrainConfig(validation="best").validate()
 
@@ -270,4 +271,44 @@ def test_training_with_disturbances_keeps_them_in_its_config_and_its_envs(tmp_pa
 )
 def test_a_bad_training_disturbance_fails_before_training(spec, needle, tmp_path, capsys):
     assert cli(["train", "--timesteps", "100", "--out", str(tmp_path), "--disturbance", spec]) == 2
+    assert needle in capsys.readouterr().err and not any(tmp_path.iterdir())
+
+
+def test_shaped_training_keeps_its_weights_in_config_and_env_and_resumes_with_them(tmp_path, capsys):
+    from agents.train import make_env
+    from halfquad_gym.task import RewardWeights
+
+    args = ["train", "--algo", "ppo", "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--set",
+            "n_steps=128", "--set", "batch_size=64", "--out", str(tmp_path), "--reward-weights",
+            '{"hold": 0.25, "effort": 0.05}']  # fmt: skip
+    assert cli(args) == 0
+    assert "reward shaped for training: {'hold': 0.25}" in capsys.readouterr().err
+    (run,) = tmp_path.iterdir()
+    cfg = TrainConfig.load(run / "config.yaml")
+    assert cfg.reward_weights == {"hold": 0.25}  # only what differs from the task is kept
+    env = make_env(cfg)
+    assert env.venv.config.reward_weights == RewardWeights(hold=0.25)
+    env.close()
+    # --resume continues with the saved weights and refuses to change them
+    assert cli(["train", "--resume", str(run), "--reward-weights", '{"hold": 1}']) == 2
+    assert "--reward-weights" in capsys.readouterr().err
+
+
+def test_training_shapes_by_default_and_empty_weights_train_on_the_task_reward():
+    from agents.config import TRAINING_REWARD_WEIGHTS, reward_weights_arg
+    from halfquad_gym.task import REWARD_WEIGHTS, RewardWeights
+
+    assert TrainConfig().reward_weights == TRAINING_REWARD_WEIGHTS == reward_weights_arg(None)
+    assert reward_weights_arg("{}") is None and reward_weights_arg(json.dumps(REWARD_WEIGHTS)) is None
+    assert RewardWeights.make(None) == RewardWeights.make({}) == RewardWeights()
+    assert TrainConfig().reward_weights is not TrainConfig().reward_weights  # no shared default
+
+
+@pytest.mark.parametrize(
+    ("spec", "needle"),
+    [("{hold: 1}", "--reward-weights must be a JSON object"), ('{"hold": -1}', "'hold' must be a finite number >= 0"),
+     ('{"speed": 1}', "unknown reward weight(s) ['speed']")],
+)  # fmt: skip
+def test_bad_reward_weights_fail_before_training(spec, needle, tmp_path, capsys):
+    assert cli(["train", "--timesteps", "100", "--out", str(tmp_path), "--reward-weights", spec]) == 2
     assert needle in capsys.readouterr().err and not any(tmp_path.iterdir())
