@@ -101,6 +101,9 @@ class TrainConfig:
     #: or None: the task's own.  The default pays effort again near the setpoint (TRAINING_REWARD_WEIGHTS).
     #: Scores never use the reward, so they stay comparable.
     reward_weights: dict[str, float] | None = field(default_factory=lambda: dict(TRAINING_REWARD_WEIGHTS))
+    #: horizon, in environment steps, of an exponential moving average of the policy's weights (Polyak
+    #: averaging), which the evaluations, best_model.zip and the final model.zip then hold; 0: off
+    average_steps: int = 0
     #: 2: eval_freq and checkpoint_freq count environment steps (1: vector steps); 3: env_id recorded;
     #: 4: validation recorded; 5: reward weights recorded
     version: int = 5
@@ -126,6 +129,10 @@ class TrainConfig:
             raise ValueError("eval_freq and checkpoint_freq must be >= 0 (0 disables)")
         if self.device not in ("cpu", "cuda", "auto") and not self.device.startswith("cuda:"):
             raise ValueError(f"device must be cpu, cuda, cuda:N or auto, got {self.device!r}")
+        if isinstance(self.average_steps, bool) or not (
+            isinstance(self.average_steps, int) and self.average_steps >= 0
+        ):
+            raise ValueError(f"average_steps must be an integer >= 0 (0: off), got {self.average_steps!r}")
         if not (isinstance(self.threads, int) and self.threads >= 1):
             raise ValueError(f"threads must be a positive integer, got {self.threads!r}")
         if self.validation not in VALIDATIONS:

@@ -123,6 +123,7 @@ def _trial(config: dict[str, Any]) -> None:
         out=str(Path(config["runs"]) / tune.get_context().get_trial_name()),  # one folder per trial
         hyperparams=hp,
         reward_weights=config["reward_weights"],
+        average_steps=int(config["average_steps"]),
     )
 
     def report(entry: dict[str, Any]) -> None:
@@ -155,6 +156,9 @@ def add_parser(sub: Any) -> None:
                         "turns on ASHA early stopping")  # fmt: skip
     p.add_argument("--num-samples", type=int, default=1, help="samples of the --search space (default 1)")
     add_reward_weights_arg(p)
+    p.add_argument("--average-steps", type=int, default=TrainConfig.average_steps, metavar="N",
+                   help="Polyak-average the policy's weights over about N environment steps for the evaluations "
+                        f"and the models handed back (default {TrainConfig.average_steps}; 0: off)")  # fmt: skip
     p.add_argument("--address", help="join this Ray cluster (default: start Ray locally)")
     p.add_argument("--out", required=True, help="sweep directory (runs/, the Tune experiment, the tables)")
     p.set_defaults(func=run)
@@ -171,6 +175,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--eval-freq must be positive: the trials report their evaluations to Tune")
     search = parse_search(args.search)
     weights = reward_weights_arg(args.reward_weights)
+    TrainConfig(average_steps=args.average_steps).validate()
     for algo in args.algos:  # every searched key must be a hyperparameter of every algorithm
         TrainConfig(algo=algo, hyperparams={**load_hyperparams(algo), **{k: 0 for k in search}}).check_hyperparams()
     try:
@@ -191,6 +196,7 @@ def run(args: argparse.Namespace) -> int:
         "profile": str(Path(args.profile).resolve()) if args.profile.endswith(".json") else args.profile,
         "eval_freq": args.eval_freq,
         "reward_weights": weights,
+        "average_steps": args.average_steps,
         "runs": str(out / "runs"),
     }
     scheduler = None

@@ -101,8 +101,78 @@ def selection_score(entry: dict[str, Any]) -> tuple[int, float]:
     return spec_score(entry.get("validation", entry))
 
 
+# --------------------------------------------------------------------------- weight averaging
+class PolicyAverage:
+    """An exponential moving average of the weights that ``predict`` uses (Polyak averaging).
+
+    SAC and TD3 act with their actor, PPO with its whole policy.  :meth:`update` after every
+    vector step folds the current weights in with ``1 - exp(-n_envs / horizon)``; inside
+    :meth:`swapped` the model holds the average, and the training weights come back after.
+    :meth:`state` and :meth:`load` keep both across ``--resume``.
+    """
+
+    def __init__(self, model: Any, horizon: int, n_envs: int) -> None:
+        import torch
+
+        self.module = model.actor if hasattr(model, "actor") else model.policy
+        self.keep = math.exp(-n_envs / horizon)
+        with torch.no_grad():
+            self.average = [p.detach().clone() for p in self.module.parameters()]
+
+    def update(self) -> None:
+        import torch
+
+        with torch.no_grad():
+            params = [p.detach() for p in self.module.parameters()]
+            torch._foreach_mul_(self.average, self.keep)
+            torch._foreach_add_(self.average, params, alpha=1.0 - self.keep)
+
+    @contextlib.contextmanager
+    def swapped(self) -> Iterator[None]:
+        """The model with the averaged weights inside the block, its training weights after it."""
+        import torch
+
+        params = list(self.module.parameters())
+        with torch.no_grad():
+            training = [p.detach().clone() for p in params]
+            for p, a in zip(params, self.average, strict=True):
+                p.copy_(a)
+        try:
+            yield
+        finally:
+            with torch.no_grad():
+                for p, w in zip(params, training, strict=True):
+                    p.copy_(w)
+
+    def state(self) -> dict[str, Any]:
+        return {"training": [p.detach().clone() for p in self.module.parameters()], "average": self.average}
+
+    def load(self, state: dict[str, Any]) -> None:
+        """Restore the training weights and the average saved by :meth:`state`."""
+        import torch
+
+        params = list(self.module.parameters())
+        if len(state["average"]) != len(params) or any(
+            a.shape != p.shape for a, p in zip(state["average"], params, strict=True)
+        ):
+            raise ValueError("average.pt does not match the model's policy: it belongs to another run")
+        with torch.no_grad():
+            for p, w in zip(params, state["training"], strict=True):
+                p.copy_(w)
+        self.average = [a.clone() for a in state["average"]]
+
+
+def save_average(average: PolicyAverage, path: Path) -> None:
+    """The training weights and their average, atomically (what ``--resume`` needs besides model.zip)."""
+    import torch
+
+    with atomic_path(path, suffix=".pt") as tmp:
+        torch.save(average.state(), tmp)
+
+
 # --------------------------------------------------------------------------- callbacks
-def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = None) -> tuple[Any, Any, Any]:
+def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = None,
+               average: PolicyAverage | None = None) -> tuple[Any, Any, Any, Any]:  # fmt: skip
     from stable_baselines3.common.callbacks import BaseCallback
 
     from .agent import TrainedAgent
@@ -131,6 +201,10 @@ def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = N
             return True
 
         def evaluate(self) -> None:
+            with average.swapped() if average else contextlib.nullcontext():
+                self._evaluate()
+
+        def _evaluate(self) -> None:
             agent = TrainedAgent(self.model, cfg.dt, cfg)
             card = run_protocol(agent, profile=cfg.profile, dt=cfg.dt, record=False)
             lab = next(r for r in card.records if r["test"] == "lab_square")
@@ -186,7 +260,7 @@ def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = N
 
         def _on_step(self) -> bool:
             if cfg.checkpoint_freq and self.num_timesteps >= self.due:
-                save_run(self.model, cfg, run_dir, t_start)
+                save_run(self.model, cfg, run_dir, t_start, average)
                 self.due = _next_multiple(self.num_timesteps, cfg.checkpoint_freq)
             return True
 
@@ -207,7 +281,15 @@ def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = N
         def _on_training_end(self) -> None:
             self.bar.close()
 
-    return SpecEval(), Checkpoint(), Progress()
+    class Average(BaseCallback):
+        """Folds the weights into their average after every vector step (before the evaluations see it)."""
+
+        def _on_step(self) -> bool:
+            if average is not None:
+                average.update()
+            return True
+
+    return Average(), SpecEval(), Checkpoint(), Progress()
 
 
 def _next_multiple(steps: int, every: int) -> int:
@@ -215,15 +297,26 @@ def _next_multiple(steps: int, every: int) -> int:
     return (steps // every + 1) * every if every else 2**62
 
 
-def save_run(model: Any, cfg: TrainConfig, run_dir: Path, t_start: float) -> None:
-    """Checkpoint: model, replay buffer, and the config with the wall time so far (each atomically)."""
-    save_model(model, run_dir / "model.zip")
+def save_run(model: Any, cfg: TrainConfig, run_dir: Path, t_start: float, average: PolicyAverage | None = None) -> None:
+    """Checkpoint: model, replay buffer, and the config with the wall time so far (each atomically).
+
+    With weight averaging, ``model.zip`` holds the averaged weights (the final model) and
+    ``average.pt`` the training weights with their average, for ``--resume``.
+    """
+    if average is not None:
+        save_average(average, run_dir / "average.pt")
+    with average.swapped() if average else contextlib.nullcontext():
+        save_model(model, run_dir / "model.zip")
     save_replay_buffer(model, run_dir / "replay_buffer.pkl")
     cfg.wall_s = time.time() - t_start
     cfg.save(run_dir / "config.yaml")
 
 
 # --------------------------------------------------------------------------- main flow
+def _average(model: Any, cfg: TrainConfig) -> PolicyAverage | None:
+    return PolicyAverage(model, cfg.average_steps, cfg.n_envs) if cfg.average_steps else None
+
+
 def _run_dir(cfg: TrainConfig) -> Path:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     return Path(cfg.out) / f"{ENV_ID}__{cfg.algo}__{cfg.seed}__{stamp}"
@@ -303,6 +396,12 @@ def train(
         model = algo_class(cfg.algo).load(run_dir / "model.zip", env=env, device=cfg.device)
         if (run_dir / "replay_buffer.pkl").exists() and hasattr(model, "load_replay_buffer"):
             model.load_replay_buffer(run_dir / "replay_buffer.pkl")
+        average = _average(model, cfg)
+        if average is not None:
+            if not (run_dir / "average.pt").exists():
+                env.close()
+                raise FileNotFoundError(f"{run_dir} averages its weights but holds no average.pt to resume from")
+            average.load(torch.load(run_dir / "average.pt", weights_only=True))
         print(f"resuming {run_dir} at {model.num_timesteps} of {cfg.timesteps} steps", file=sys.stderr)
     else:
         try:  # SB3 checks the values; fail before the run directory exists
@@ -310,6 +409,7 @@ def train(
         except (ValueError, TypeError, AssertionError) as exc:
             env.close()
             raise ValueError(f"{cfg.algo} rejects the hyperparameters {cfg.hyperparams}: {exc}") from None
+        average = _average(model, cfg)
         run_dir.mkdir(parents=True, exist_ok=False)
         print(f"training {cfg.algo} on {ENV_ID} ({cfg.profile}) for {cfg.timesteps} steps -> {run_dir}",
               file=sys.stderr)  # fmt: skip
@@ -323,25 +423,26 @@ def train(
     cfg.save(run_dir / "config.yaml")
     remaining = cfg.timesteps - model.num_timesteps
     t_start = time.time() - cfg.wall_s  # wall time continues across --resume
-    evaluator, checkpointer, bar = _callbacks(cfg, run_dir, t_start, on_eval)
+    averager, evaluator, checkpointer, bar = _callbacks(cfg, run_dir, t_start, on_eval, average)
     # the bar redraws in place: only on a terminal (redirected to a file, every redraw would be a line);
     # the evaluations are plain lines everywhere
-    callbacks = [evaluator, checkpointer] + ([bar] if progress_bar and sys.stderr.isatty() else [])
+    callbacks = [averager, evaluator, checkpointer] + ([bar] if progress_bar and sys.stderr.isatty() else [])
     try:
         with _interrupts_raise():
             if remaining > 0:
                 model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=not resume,
                             tb_log_name="tb")  # fmt: skip
     except KeyboardInterrupt:
-        save_run(model, cfg, run_dir, t_start)
+        save_run(model, cfg, run_dir, t_start, average)
         print(f"\ninterrupted at {model.num_timesteps} steps; saved model, replay buffer and config in {run_dir}"
               f"\nresume with: python train.py --resume {run_dir}", file=sys.stderr)  # fmt: skip
         raise
     finally:
         env.close()
-    save_run(model, cfg, run_dir, t_start)
+    save_run(model, cfg, run_dir, t_start, average)
     if not (run_dir / "best_model.zip").exists():
-        save_model(model, run_dir / "best_model.zip")
+        with average.swapped() if average else contextlib.nullcontext():
+            save_model(model, run_dir / "best_model.zip")
     report(run_dir, cfg, baselines)
     return run_dir
 
@@ -379,7 +480,7 @@ def report(run_dir: Path, cfg: TrainConfig, baselines: bool = True) -> None:
 # --------------------------------------------------------------------------- command line
 #: the flags a run's config.yaml fixes: --resume continues the run as saved
 RUN_FLAGS = ("algo", "seed", "profile", "n_envs", "hyperparams", "set", "device", "eval_freq", "checkpoint_freq",
-             "threads", "out", "validation", "disturbance", "reward_weights")  # fmt: skip
+             "threads", "out", "validation", "disturbance", "reward_weights", "average_steps")  # fmt: skip
 _DEFAULTS = TrainConfig()
 
 
@@ -422,6 +523,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "per episode; see halfquad_gym.disturbances)",
     )
     add_reward_weights_arg(p)
+    p.add_argument(
+        "--average-steps",
+        type=int,
+        metavar="N",
+        help="evaluate, pick and hand back an exponential moving average of the policy's weights over about N "
+        "environment steps (Polyak averaging; default 0: the weights as trained)",
+    )
     p.add_argument("--out", help="parent directory of the run directory (default runs)")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its model.zip and config.yaml")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar (shown only on a terminal)")
@@ -453,6 +561,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         validation=given("validation"),
         disturbance=_disturbance_arg(args.disturbance),
         reward_weights=reward_weights_arg(args.reward_weights),
+        average_steps=given("average_steps"),
         hyperparams=hp,
     )
 

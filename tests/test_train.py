@@ -1,10 +1,12 @@
 import json
+import math
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from agents.cli import main as cli
@@ -312,3 +314,66 @@ def test_training_shapes_by_default_and_empty_weights_train_on_the_task_reward()
 def test_bad_reward_weights_fail_before_training(spec, needle, tmp_path, capsys):
     assert cli(["train", "--timesteps", "100", "--out", str(tmp_path), "--reward-weights", spec]) == 2
     assert needle in capsys.readouterr().err and not any(tmp_path.iterdir())
+
+
+def test_policy_average_is_the_exponential_average_and_swaps_back_exactly():
+    import torch
+
+    from agents.train import PolicyAverage, make_env, make_model
+
+    cfg = TrainConfig(algo="sac", timesteps=100, n_envs=2, hyperparams={"learning_starts": 10})
+    env = make_env(cfg)
+    model = make_model(cfg, env, Path("unused"))
+    avg = PolicyAverage(model, horizon=40, n_envs=2)
+    keep = math.exp(-2 / 40)
+    start = [p.detach().clone() for p in model.actor.parameters()]
+    with torch.no_grad():
+        for p in model.actor.parameters():
+            p.mul_(-0.5)
+    trained = [p.detach().clone() for p in model.actor.parameters()]
+    for _ in range(7):
+        avg.update()
+    for a, p0, p1 in zip(avg.average, start, trained, strict=True):  # p1 + (p0 - p1) keep^7
+        torch.testing.assert_close(a, p1 + (p0 - p1) * keep**7, rtol=1e-6, atol=1e-7)
+    obs = np.random.default_rng(0).normal(0, 0.5, (1, 5)).astype(np.float32)
+    with avg.swapped():
+        inside = model.predict(obs, deterministic=True)[0]
+        assert all(torch.equal(p, a) for p, a in zip(model.actor.parameters(), avg.average, strict=True))
+    assert all(torch.equal(p, w) for p, w in zip(model.actor.parameters(), trained, strict=True))  # to the bit
+    assert not np.array_equal(inside, model.predict(obs, deterministic=True)[0])
+    env.close()
+
+
+def test_averaged_run_hands_back_the_average_and_resumes_from_its_training_weights(tmp_path):
+    import torch
+
+    from agents.agent import load_agent
+    from halfquad_gym.benchmark import run_protocol
+
+    args = ["train", "--algo", "ppo", "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256", "--set",
+            "n_steps=128", "--set", "batch_size=64", "--average-steps", "300", "--out", str(tmp_path),
+            "--no-progress"]  # fmt: skip
+    assert cli(args) == 0
+    (run,) = tmp_path.iterdir()
+    cfg = TrainConfig.load(run / "config.yaml")
+    assert cfg.average_steps == 300
+    state = torch.load(run / "average.pt", weights_only=True)
+    final = load_agent(run / "model.zip").model.policy
+    # model.zip holds the average, not the training weights
+    for p, a in zip(final.parameters(), state["average"], strict=True):
+        assert torch.equal(p.detach(), a)
+    assert any(not torch.equal(a, w) for a, w in zip(state["average"], state["training"], strict=True))
+    card = run_protocol(load_agent(run / "model.zip"), profile="lab", record=False)
+    saved = json.loads((run / "scorecard_final.json").read_text())
+    assert saved["summary"]["mean_iae"] == pytest.approx(card.summary()["mean_iae"], rel=1e-12)
+    # --resume goes on from the training weights and the average
+    assert cli(["train", "--resume", str(run), "--timesteps", "768", "--no-progress"]) == 0
+    (run / "average.pt").unlink()
+    assert cli(["train", "--resume", str(run), "--timesteps", "1024", "--no-progress"]) == 2
+
+
+def test_bad_average_steps_are_refused():
+    with pytest.raises(ValueError, match=r"average_steps must be an integer >= 0 \(0: off\), got -5"):
+        TrainConfig(average_steps=-5).validate()
+    with pytest.raises(ValueError, match="average_steps must be an integer >= 0"):
+        TrainConfig(average_steps=True).validate()
