@@ -36,6 +36,9 @@ HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 #: where the precision bonus is, so that the policy lets go of the voltage once it has arrived instead of
 #: creeping on through the static friction, which moves its peak to the end of the record
 TRAINING_REWARD_WEIGHTS = {"hold": 0.25}
+#: the horizon of the policy-weight average that training evaluates and hands back unless told otherwise
+#: (``--average-steps``), environment steps: about 4 evaluations
+AVERAGE_STEPS = 20000
 #: keys of the zoo files that are not constructor arguments of the algorithm
 NON_MODEL_KEYS = {"n_timesteps", "policy", "n_envs", "noise_type", "noise_std", "normalize"}
 
@@ -103,7 +106,7 @@ class TrainConfig:
     reward_weights: dict[str, float] | None = field(default_factory=lambda: dict(TRAINING_REWARD_WEIGHTS))
     #: horizon, in environment steps, of an exponential moving average of the policy's weights (Polyak
     #: averaging), which the evaluations, best_model.zip and the final model.zip then hold; 0: off
-    average_steps: int = 0
+    average_steps: int = AVERAGE_STEPS
     #: 2: eval_freq and checkpoint_freq count environment steps (1: vector steps); 3: env_id recorded;
     #: 4: validation recorded; 5: reward weights recorded
     version: int = 5
@@ -189,6 +192,7 @@ class TrainConfig:
             data["version"] = 4
         if data["version"] == 4:  # before reward shaping: every run trained on the task's reward
             data.setdefault("reward_weights", None)
+            data.setdefault("average_steps", 0)  # nor averaged
             data["version"] = 5
         cfg = cls(**data)
         cfg.validate()

@@ -528,7 +528,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=int,
         metavar="N",
         help="evaluate, pick and hand back an exponential moving average of the policy's weights over about N "
-        "environment steps (Polyak averaging; default 0: the weights as trained)",
+        f"environment steps (Polyak averaging; default {_DEFAULTS.average_steps}; 0: the weights as trained)",
     )
     p.add_argument("--out", help="parent directory of the run directory (default runs)")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its model.zip and config.yaml")
