@@ -247,8 +247,12 @@ def test_the_vector_env_takes_one_disturbance_per_sub_env_and_matches_the_single
 def test_scorecards_without_a_disturbance_are_those_from_before_disturbances_existed():
     """Every baseline and the shipped agent on the three profiles, against the records of commit c910b5f.
 
-    The records were made with one torch thread: the agent's float32 network answers differ in
-    their last bits with the thread count (about 1e-7 on one e_ss), whatever the physics does."""
+    The baselines (float64 numpy) match to 1e-9.  The agent's float32 network answers differ in
+    their last bits with torch's thread count and with the CPU's kernels (AVX2 or AVX-512), and
+    its closed loop carries them on: on a CPU other than the recording one its metrics moved by
+    up to 6e-4 relative (an e_ss on ``ideal``), and no pass or fail changed.  So the agent's
+    floats are held to 2e-3 (or 1e-3 absolute) and its every pass flag exactly; the records
+    were made with one torch thread."""
     torch = pytest.importorskip("torch")
 
     from agents.policies import load_policy
@@ -269,10 +273,11 @@ def _compare_with_records(load_policy, run_protocol):
         policy, dt = load_policy(name, params=get_profile(profile).nominal)
         card = run_protocol(policy, profile=profile, dt=dt, name=name, record=False)
         assert len(card.records) == len(records)
+        rel, abs_ = (2e-3, 1e-3) if name == "pretrained" else (1e-9, 1e-12)  # float32 network vs float64 designs
         for got, want in zip(card.records, records, strict=True):
             for field, value in want.items():
                 if isinstance(value, float):
-                    assert got[field] == pytest.approx(value, rel=1e-9, abs=1e-12), (key, got["test"], field)
+                    assert got[field] == pytest.approx(value, rel=rel, abs=abs_), (key, got["test"], field)
                 elif value is None:  # the plant index of a fixed profile, or a metric that is NaN
                     assert got[field] is None or math.isnan(got[field]), (key, got["test"], field)
                 else:
