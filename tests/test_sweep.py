@@ -43,6 +43,7 @@ def test_two_trial_sweep_on_local_ray(tmp_path, capsys):
     pytest.importorskip("ray", reason="ray is the sweep extra (in dev)")
     from agents.cli import main
     from agents.config import load_hyperparams
+    from agents.train import selection_score
 
     out = tmp_path / "sweep"
     args = ["sweep", "--algos", "sac", "--seeds", "0-1", "--timesteps", "512", "--eval-freq", "256", "--out", str(out)]
@@ -59,7 +60,7 @@ def test_two_trial_sweep_on_local_ray(tmp_path, capsys):
         evals = json.loads((__import__("pathlib").Path(r["run_dir"]) / "evaluations.json").read_text())
         assert [e["timesteps"] for e in evals] == [256, 512]
         # trials.md: the best evaluation (what best_model.zip holds, as train ranks them) and the last
-        best = max(evals, key=lambda e: (e["passed"], -e["mean_iae"]))
+        best = max(evals, key=selection_score)
         row = rows[r["seed"]]
         assert int(row["best passed"]) == best["passed"] and int(row["best at steps"]) == best["timesteps"]
         assert float(row["best mean_iae"]) == pytest.approx(best["mean_iae"], rel=1e-12)
