@@ -215,8 +215,8 @@ def reward_weights_arg(text: str | None) -> dict[str, float] | None:
     return RewardWeights.make(spec).changed() or None
 
 
-def add_reward_weights_arg(p: Any) -> None:
-    """``--reward-weights JSON`` of ``train`` and ``sweep``."""
+def add_shaping_args(p: Any) -> None:
+    """``--reward-weights JSON`` and ``--average-steps N`` of ``train`` and ``sweep`` (None when not given)."""
     import json
 
     p.add_argument(
@@ -226,6 +226,13 @@ def add_reward_weights_arg(p: Any) -> None:
         "effort, saturation, precision, hold; see halfquad_gym.task.RewardWeights); default "
         f"{json.dumps(TRAINING_REWARD_WEIGHTS)}, while '{{}}' trains on the task's own reward. No score uses "
         "the reward",
+    )
+    p.add_argument(
+        "--average-steps",
+        type=int,
+        metavar="N",
+        help="evaluate, pick and hand back an exponential moving average of the policy's weights over about N "
+        f"environment steps (Polyak averaging; default {AVERAGE_STEPS}; 0: the weights as trained)",
     )
 
 

@@ -30,7 +30,7 @@ import yaml
 from halfquad_gym import ENV_ID
 from halfquad_gym.fileio import atomic_write_text
 
-from .config import ALGOS, TrainConfig, add_reward_weights_arg, load_hyperparams, reward_weights_arg
+from .config import ALGOS, TrainConfig, add_shaping_args, load_hyperparams, reward_weights_arg
 from .device import check_outputs, profile_arg
 
 __all__ = ["add_parser", "run", "parse_seeds", "parse_search", "RAY_INSTALL"]
@@ -155,10 +155,7 @@ def add_parser(sub: Any) -> None:
                    help="sample hyperparameters (uniform, loguniform, randint LOW:HIGH; choice A,B,...); "
                         "turns on ASHA early stopping")  # fmt: skip
     p.add_argument("--num-samples", type=int, default=1, help="samples of the --search space (default 1)")
-    add_reward_weights_arg(p)
-    p.add_argument("--average-steps", type=int, default=TrainConfig.average_steps, metavar="N",
-                   help="Polyak-average the policy's weights over about N environment steps for the evaluations "
-                        f"and the models handed back (default {TrainConfig.average_steps}; 0: off)")  # fmt: skip
+    add_shaping_args(p)
     p.add_argument("--address", help="join this Ray cluster (default: start Ray locally)")
     p.add_argument("--out", required=True, help="sweep directory (runs/, the Tune experiment, the tables)")
     p.set_defaults(func=run)
@@ -175,7 +172,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--eval-freq must be positive: the trials report their evaluations to Tune")
     search = parse_search(args.search)
     weights = reward_weights_arg(args.reward_weights)
-    TrainConfig(average_steps=args.average_steps).validate()
+    average_steps = TrainConfig.average_steps if args.average_steps is None else args.average_steps
+    TrainConfig(average_steps=average_steps).validate()
     for algo in args.algos:  # every searched key must be a hyperparameter of every algorithm
         TrainConfig(algo=algo, hyperparams={**load_hyperparams(algo), **{k: 0 for k in search}}).check_hyperparams()
     try:
@@ -196,7 +194,7 @@ def run(args: argparse.Namespace) -> int:
         "profile": str(Path(args.profile).resolve()) if args.profile.endswith(".json") else args.profile,
         "eval_freq": args.eval_freq,
         "reward_weights": weights,
-        "average_steps": args.average_steps,
+        "average_steps": average_steps,
         "runs": str(out / "runs"),
     }
     scheduler = None

@@ -40,7 +40,7 @@ from .config import (
     NON_MODEL_KEYS,
     VALIDATIONS,
     TrainConfig,
-    add_reward_weights_arg,
+    add_shaping_args,
     algo_class,
     load_hyperparams,
     reward_weights_arg,
@@ -130,36 +130,38 @@ class PolicyAverage:
     @contextlib.contextmanager
     def swapped(self) -> Iterator[None]:
         """The model with the averaged weights inside the block, its training weights after it."""
-        import torch
-
-        params = list(self.module.parameters())
-        with torch.no_grad():
-            training = [p.detach().clone() for p in params]
-            for p, a in zip(params, self.average, strict=True):
-                p.copy_(a)
+        training = [p.detach().clone() for p in self.module.parameters()]
+        self._assign(self.average)
         try:
             yield
         finally:
-            with torch.no_grad():
-                for p, w in zip(params, training, strict=True):
-                    p.copy_(w)
+            self._assign(training)
+
+    def _assign(self, values: list[Any]) -> None:
+        """Copy ``values`` into the module's parameters, in place."""
+        import torch
+
+        with torch.no_grad():
+            for p, v in zip(self.module.parameters(), values, strict=True):
+                p.copy_(v)
 
     def state(self) -> dict[str, Any]:
         return {"training": [p.detach().clone() for p in self.module.parameters()], "average": self.average}
 
     def load(self, state: dict[str, Any]) -> None:
         """Restore the training weights and the average saved by :meth:`state`."""
-        import torch
-
         params = list(self.module.parameters())
         if len(state["average"]) != len(params) or any(
             a.shape != p.shape for a, p in zip(state["average"], params, strict=True)
         ):
             raise ValueError("average.pt does not match the model's policy: it belongs to another run")
-        with torch.no_grad():
-            for p, w in zip(params, state["training"], strict=True):
-                p.copy_(w)
+        self._assign(state["training"])
         self.average = [a.clone() for a in state["average"]]
+
+
+def averaged(average: PolicyAverage | None) -> contextlib.AbstractContextManager[None]:
+    """The averaged weights inside the block where the run averages them; the model as it is otherwise."""
+    return average.swapped() if average else contextlib.nullcontext()
 
 
 def save_average(average: PolicyAverage, path: Path) -> None:
@@ -201,7 +203,7 @@ def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = N
             return True
 
         def evaluate(self) -> None:
-            with average.swapped() if average else contextlib.nullcontext():
+            with averaged(average):
                 self._evaluate()
 
         def _evaluate(self) -> None:
@@ -305,7 +307,7 @@ def save_run(model: Any, cfg: TrainConfig, run_dir: Path, t_start: float, averag
     """
     if average is not None:
         save_average(average, run_dir / "average.pt")
-    with average.swapped() if average else contextlib.nullcontext():
+    with averaged(average):
         save_model(model, run_dir / "model.zip")
     save_replay_buffer(model, run_dir / "replay_buffer.pkl")
     cfg.wall_s = time.time() - t_start
@@ -441,7 +443,7 @@ def train(
         env.close()
     save_run(model, cfg, run_dir, t_start, average)
     if not (run_dir / "best_model.zip").exists():
-        with average.swapped() if average else contextlib.nullcontext():
+        with averaged(average):
             save_model(model, run_dir / "best_model.zip")
     report(run_dir, cfg, baselines)
     return run_dir
@@ -522,14 +524,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         'one, e.g. \'[{"kind": "torque_step", "torque": [-0.03, 0.03], "start": [2, 18]}]\' (ranges are drawn '
         "per episode; see halfquad_gym.disturbances)",
     )
-    add_reward_weights_arg(p)
-    p.add_argument(
-        "--average-steps",
-        type=int,
-        metavar="N",
-        help="evaluate, pick and hand back an exponential moving average of the policy's weights over about N "
-        f"environment steps (Polyak averaging; default {_DEFAULTS.average_steps}; 0: the weights as trained)",
-    )
+    add_shaping_args(p)
     p.add_argument("--out", help="parent directory of the run directory (default runs)")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its model.zip and config.yaml")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar (shown only on a terminal)")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Any, TypedDict, Unpack
 
 import numpy as np
@@ -275,7 +275,7 @@ class EnvConfig:
     episode_seconds: float
     render_mode: str | None = None
     disturbance: Disturbances | None = None
-    reward_weights: RewardWeights = field(default_factory=lambda: TASK_WEIGHTS)
+    reward_weights: RewardWeights = TASK_WEIGHTS
 
     @classmethod
     def make(cls, render_modes: Sequence[str] = ("human", "rgb_array"), **kwargs: Unpack[EnvKwargs]) -> EnvConfig:
