@@ -223,7 +223,7 @@ def add_shaping_args(p: Any) -> None:
         "--reward-weights",
         metavar="JSON",
         help="reward shaping for training: a JSON object of the weights that differ from the task's (keys: "
-        "effort, saturation, precision, hold; see halfquad_gym.task.RewardWeights); default "
+        "effort, saturation, precision, hold, overshoot; see halfquad_gym.task.RewardWeights); default "
         f"{json.dumps(TRAINING_REWARD_WEIGHTS)}, while '{{}}' trains on the task's own reward. No score uses "
         "the reward",
     )

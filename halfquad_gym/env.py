@@ -21,6 +21,7 @@ from .task import (
     ConfigView,
     EnvConfig,
     EnvKwargs,
+    approach_side,
     observation_space,
     real_actions,
     reward,
@@ -198,6 +199,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         self._seg: list[int] = []
         self._prev_action = 0.0
         self._integral = 0.0
+        self._approach = 0.0  # the side of the setpoint the yaw approaches it from (reward's overshoot term)
         self._voltage = 0.0
         self._vmax = self._vsat = 0.0
         self._disturbed = False  # this episode has a disturbance trace (info then holds its torque)
@@ -271,6 +273,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         self._integral = 0.0
         self._voltage = 0.0
         self._read_plant()
+        self._approach = approach_side(self._ref[0] - self._yaw[0], Floats)
         if self.render_mode == "human":
             self.render()
         return self._obs(), self._info()
@@ -293,15 +296,18 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         self._voltage = u
         self._k += 1
         k = self._k
-        if self._seg[k] != self._seg[k - 1]:
+        new_setpoint = self._seg[k] != self._seg[k - 1]
+        if new_setpoint:
             self._integral = 0.0
         self._read_plant()
         r = self._ref[k]
+        if new_setpoint:
+            self._approach = approach_side(r - self._yaw[0], Floats)
         integ = self._integral + (r - self._meas[0]) * self.config.dt
         self._integral = Floats.clip(integ, -INTEGRAL_BOUND, INTEGRAL_BOUND)
         self._prev_action = x
         saturated = 1.0 if abs(u) >= self._vsat else 0.0
-        rew = reward(r - self._yaw[0], x, saturated, Floats, self.config.reward_weights)
+        rew = reward(r - self._yaw[0], x, saturated, Floats, self.config.reward_weights, self._approach)
         truncated = k >= self.n_steps
         if self.render_mode == "human":
             self.render()

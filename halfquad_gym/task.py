@@ -34,6 +34,7 @@ __all__ = [
     "observation_space",
     "setpoint_moved",
     "reward",
+    "approach_side",
     "real_actions",
     "ACTION_FORMS",
     "EnvConfig",
@@ -54,8 +55,8 @@ OBS = {name: i for i, name in enumerate(OBS_NAMES)}
 ANGLE_BOUND = 4.0 * math.pi  # rad
 INTEGRAL_BOUND = 0.5  # rad s
 #: Weights of the reward terms (see :func:`reward`): ``HalfQuadYaw-v1``'s task.  ``hold``
-#: is 0 in the task; training may shape with it (``reward_weights=``).
-REWARD_WEIGHTS = {"effort": 0.05, "saturation": 0.1, "precision": 0.25, "hold": 0.0}
+#: and ``overshoot`` are 0 in the task; training may shape with them (``reward_weights=``).
+REWARD_WEIGHTS = {"effort": 0.05, "saturation": 0.1, "precision": 0.25, "hold": 0.0, "overshoot": 0.0}
 PRECISION_SCALE = math.radians(2.0)  # rad; the lab's e_ss spec
 #: Within this error the precision bonus is full: nothing is paid for the last fraction
 #: of a degree, which the plant reaches only by creeping through its static friction.
@@ -123,7 +124,7 @@ def real_actions(action: Any) -> np.ndarray:
 
 
 def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None,
-           weights: RewardWeights | None = None) -> Any:  # fmt: skip
+           weights: RewardWeights | None = None, approach: Any = 0.0) -> Any:  # fmt: skip
     """Per-step reward; floats or arrays.
 
     ``-min(|e|, pi)/pi - 0.05 |a| - 0.1 [saturated] + 0.25 exp(-(max(|e| - 0.5 deg, 0) / 2 deg)^2)``
@@ -148,7 +149,13 @@ def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None,
     weights : RewardWeights, optional
         The terms' weights; the task's (:data:`REWARD_WEIGHTS`) if omitted.  A ``hold``
         weight adds ``- hold |a| exp(...)``: effort paid again where the precision bonus
-        is paid, so that a policy that has arrived lets go of the voltage.
+        is paid, so that a policy that has arrived lets go of the voltage.  An
+        ``overshoot`` weight adds ``- overshoot min(past / 2 deg, 1)``, where ``past``
+        is how far the yaw is beyond the setpoint on the far side from ``approach``:
+        the lab's PO spec counts that side only, and the task's terms are symmetric.
+    approach : float or ndarray
+        The side the yaw approaches the setpoint from: the sign of the error when the
+        setpoint last changed (:func:`approach_side`); 0 pays no overshoot.
 
     Returns
     -------
@@ -165,7 +172,20 @@ def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None,
     effort = xp.abs(action)
     # ae / -pi is -(ae / pi) to the bit, one pass fewer on a batch
     r = ae / -math.pi - w.effort * effort - w.saturation * saturated + w.precision * bonus
-    return r - w.hold * effort * bonus if w.hold else r
+    if w.hold:
+        r = r - w.hold * effort * bonus
+    if w.overshoot:
+        past = xp.maximum(-(approach * error), 0.0)
+        r = r - w.overshoot * xp.minimum(past / PRECISION_SCALE, 1.0)
+    return r
+
+
+def approach_side(error: Any, xp: Backend | None = None) -> Any:
+    """The side a new setpoint is approached from (1, -1, or 0 on it): the sign of the
+    error ``r - psi`` when the setpoint changes, which the ``overshoot`` term of
+    :func:`reward` pays against until the next change."""
+    xp = xp or backend_of(error)
+    return xp.sign(error)
 
 
 @dataclass(frozen=True)
@@ -183,12 +203,16 @@ class RewardWeights:
     hold : float
         Effort paid again inside the precision bonus, ``hold |a| bonus``: a shaping term
         for training, 0 in the task.
+    overshoot : float
+        Per step beyond the setpoint on the far side from the approach, full from 2 deg
+        past it: a shaping term for training, 0 in the task.
     """
 
     effort: float = REWARD_WEIGHTS["effort"]
     saturation: float = REWARD_WEIGHTS["saturation"]
     precision: float = REWARD_WEIGHTS["precision"]
     hold: float = REWARD_WEIGHTS["hold"]
+    overshoot: float = REWARD_WEIGHTS["overshoot"]
 
     def __post_init__(self) -> None:
         for k, v in asdict(self).items():

@@ -109,6 +109,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         self._no_step = np.zeros(n)  # _dr where no setpoint moved (never written in place)
         self._prev_action: np.ndarray = np.zeros(n)
         self._integral: np.ndarray = np.zeros(n)
+        self._approach: np.ndarray = np.zeros(n)  # the side each setpoint is approached from (overshoot term)
         self._voltage: np.ndarray = np.zeros(n)
         self._done = np.zeros(n, dtype=bool)
         self._started = False
@@ -175,6 +176,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         self._r = self._refs.current(self._t)
         self._dr = self._dr.copy()
         self._dr[idx] = 0.0
+        self._approach[idx] = task.approach_side(self._r[idx] - self.plant.state.psi[idx], Arrays)
 
     def _draw_schedules(self, idx: np.ndarray, refs: Any, rng: np.random.Generator) -> ScheduleBatch:
         """The reference schedules of sub-envs ``idx`` for this reset."""
@@ -283,7 +285,9 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         )
         self._prev_action = a
         err = self._r - self.plant.state.psi
-        rew = task.reward(err, a, np.abs(u) >= self._vsat, Arrays, self.config.reward_weights)
+        if new_level:
+            self._approach[changed] = task.approach_side(err[changed], Arrays)
+        rew = task.reward(err, a, np.abs(u) >= self._vsat, Arrays, self.config.reward_weights, self._approach)
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = self._k >= self.n_steps
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:

@@ -367,9 +367,57 @@ def test_shaped_env_pays_the_hold_term_and_keeps_its_physics():
         assert r2 - r1 == pytest.approx(-0.5 * abs(float(a[0])) * math.exp(-(x**2)), abs=1e-12)
 
 
+def test_the_overshoot_term_pays_beyond_the_setpoint_on_the_far_side_only():
+    """``- overshoot min(past / 2 deg, 1)``: nothing on the approach side or without a side,
+    linear for the first 2 deg past the setpoint, then flat."""
+    from halfquad_gym.task import PRECISION_SCALE, RewardWeights, approach_side, reward
+
+    w = RewardWeights(overshoot=0.4)
+    one = math.radians(1.0)
+    for side in (1.0, -1.0):
+        e_short, e_past = side * one, -side * one  # error r - psi: short of it keeps the approach's sign
+        assert reward(e_short, 0.2, 0.0, weights=w, approach=side) == reward(e_short, 0.2, 0.0)
+        assert reward(e_past, 0.2, 0.0, weights=w, approach=side) - reward(e_past, 0.2, 0.0) == pytest.approx(
+            -0.4 * one / PRECISION_SCALE, abs=1e-15)  # fmt: skip
+        far = -side * math.radians(5.0)
+        assert reward(far, 0.0, 0.0, weights=w, approach=side) - reward(far, 0.0, 0.0) == pytest.approx(-0.4, abs=1e-15)
+        assert reward(e_past, 0.2, 0.0, weights=w, approach=0.0) == reward(e_past, 0.2, 0.0)
+    assert approach_side(0.3) == 1.0 and approach_side(-0.3) == -1.0 and approach_side(0.0) == 0.0
+    e = np.array([-0.1, -0.01, 0.0, 0.01, 0.1])
+    side = np.array([1.0, 1.0, 1.0, -1.0, -1.0])
+    got = reward(e, np.zeros(5), np.zeros(5), weights=w, approach=side) - reward(e, np.zeros(5), np.zeros(5))
+    np.testing.assert_allclose(got, -0.4 * np.minimum(np.abs(e) / PRECISION_SCALE, 1.0) * (e != 0), atol=1e-15)
+
+
+def test_shaped_env_pays_overshoot_against_the_side_each_step_is_approached_from():
+    """On lab_square (+45 deg from -45, then back), the shaped reward differs from the task's by the
+    overshoot term, with the side taken from the error at each new setpoint."""
+    from halfquad_gym.task import PRECISION_SCALE
+
+    plain = HalfQuadYawEnv(reference="lab_square")
+    shaped = HalfQuadYawEnv(reference="lab_square", reward_weights={"overshoot": 0.3})
+    plain.reset(seed=5)
+    _, info = shaped.reset(seed=5)
+    side = math.copysign(1.0, info["reference"] - info["yaw"]) if info["reference"] != info["yaw"] else 0.0
+    ref, paid, e = info["reference"], 0, info["reference"] - info["yaw"]
+    rng = np.random.default_rng(5)
+    for _ in range(plain.n_steps):
+        a = np.clip([3.0 * e + rng.normal(0, 0.2)], -1, 1)  # a high gain without damping: it overshoots
+        _, r1, *_, i1 = plain.step(a)
+        _, r2, *_, i2 = shaped.step(a)
+        e = i2["reference"] - i2["yaw"]
+        if i2["reference"] != ref:
+            ref, side = i2["reference"], math.copysign(1.0, e)
+        want = -0.3 * min(max(-side * e, 0.0) / PRECISION_SCALE, 1.0)
+        assert r2 - r1 == pytest.approx(want, abs=1e-12)
+        paid += want < 0
+    assert paid > 100
+
+
 @pytest.mark.parametrize(
     ("bad", "match"),
-    [({"hod": 0.1}, r"unknown reward weight\(s\) \['hod'\]; allowed: \['effort', 'hold', 'precision', 'saturation'\]"),
+    [({"hod": 0.1}, r"unknown reward weight\(s\) \['hod'\]; allowed: \['effort', 'hold', 'overshoot', 'precision', "
+                    r"'saturation'\]"),
      ({"hold": -0.1}, "'hold' must be a finite number >= 0, got -0.1"),
      ({"hold": "0.1"}, "'hold' must be a finite number >= 0, got '0.1'"),
      ({"effort": True}, "'effort' must be a finite number >= 0, got True"),

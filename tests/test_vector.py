@@ -24,13 +24,15 @@ def test_make_vec_and_spaces():
 
 
 @pytest.mark.parametrize(
-    ("profile", "weights"), [("ideal", None), ("lab", None), ("lab", {"hold": 0.3, "effort": 0.1})]
-)
-def test_equivalent_to_single_env(profile, weights):
+    ("profile", "weights", "reference"),
+    [("ideal", None, "lab_square"), ("lab", None, "lab_square"), ("lab", {"hold": 0.3, "effort": 0.1}, "lab_square"),
+     ("lab", {"hold": 0.25, "overshoot": 0.2}, "lab_square"), ("ideal", {"overshoot": 0.2}, "sine")],
+)  # fmt: skip
+def test_equivalent_to_single_env(profile, weights, reference):
     """Same physics: each sub-env's true trajectory equals a single env's, deterministic setting."""
     n = 5
-    v = make(n, profile=profile, reference="lab_square", reward_weights=weights)
-    singles = [HalfQuadYawEnv(profile=profile, reference="lab_square", reward_weights=weights) for _ in range(n)]
+    v = make(n, profile=profile, reference=reference, reward_weights=weights)
+    singles = [HalfQuadYawEnv(profile=profile, reference=reference, reward_weights=weights) for _ in range(n)]
     yaw0 = np.linspace(-1.0, 1.0, n)
     v.reset(seed=0, options={"initial_yaw": yaw0})
     for e, y in zip(singles, yaw0, strict=True):
