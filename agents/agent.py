@@ -64,9 +64,8 @@ def export_for_inference(src: str | Path, dst: str | Path) -> Path:
     from halfquad_gym.fileio import atomic_path
 
     model = load_agent(src).model
-    for name in ("actor", "critic", "policy"):
-        part = getattr(model, name, None)
-        opt = getattr(part, "optimizer", None)
+    parts = [getattr(getattr(model, name, None), "optimizer", None) for name in ("actor", "critic", "policy")]
+    for opt in [*parts, getattr(model, "ent_coef_optimizer", None)]:  # SAC tunes its entropy weight too
         if opt is not None:
             opt.state.clear()  # the moment estimates; the settings (param_groups) stay
     dst = Path(dst)

@@ -61,7 +61,7 @@ def calibrate(
         static/Coulomb ratio and a thrust roll-off voltage fitted to all three numbers.
         It matches t_p = 1.9 s too, but only by a plant so slow that the PD sits at the
         24 V limit for about 1 s, which contradicts the guide's "short instant" and
-        leaves no controller able to meet the 0.5 s saturation spec on 90 deg steps.
+        leaves the linear designs unable to meet the 0.5 s saturation spec on 90 deg steps.
         Every mechanism we tried that delays the peak (lag, roll-off, dead zone) does
         the same, so ``lab`` keeps the friction fit; see the README.
     maxiter : int

@@ -11,7 +11,7 @@ from halfquad_gym.params import AeroParams
 __all__ = ["load_policy", "policy_names", "PRETRAINED"]
 
 
-#: the shipped agent (TD3 on ``lab``, see ``agents/pretrained/README.md``), installed with the package
+#: the shipped agent (SAC on ``lab``, see ``agents/pretrained/README.md``), installed with the package
 PRETRAINED = Path(__file__).parent / "pretrained" / "best_model.zip"
 
 

@@ -89,7 +89,7 @@ def main_bench() -> None:
         print("| policy | t_p (s) | PO (%) | e_ss (deg) | t_sat (s) | specs |")
         print("|---|---|---|---|---|---|")
         print(row("LQI designed on the identified profile", recs["lqi"]))
-        print(row("shipped TD3 agent (trained on lab)", recs["shipped"]))
+        print(row("shipped agent (trained on lab)", recs["shipped"]))
         print("\n".join(lines))
         for kind in ("best_model", "model"):
             n = sum(recs[f"{kind} seed {s}"]["passed"] for s in args.seeds)

@@ -63,7 +63,7 @@ def test_policy_pretrained_names_the_shipped_agent(capsys):
 
     assert SHIPPED.resolve() == PRETRAINED.resolve()
     agent, dt = load_policy("pretrained")
-    assert dt == 0.02 and agent.config.algo == "td3"
+    assert dt == 0.02 and agent.config.algo == "sac"
     assert main(["eval", "--policy", "pretrained", "--profile", "lab"]) == 0
     assert "7/7 tests pass every spec" in capsys.readouterr().out
 
@@ -81,7 +81,7 @@ def test_the_shipped_agent_carries_no_optimizer_state_and_an_export_predicts_the
     from agents.policies import PRETRAINED
 
     with zipfile.ZipFile(PRETRAINED) as z:
-        for name in ("actor.optimizer.pth", "critic.optimizer.pth"):
+        for name in ("actor.optimizer.pth", "critic.optimizer.pth", "ent_coef_optimizer.pth"):
             with z.open(name) as f:
                 assert torch.load(f, weights_only=False)["state"] == {}
     assert PRETRAINED.stat().st_size < 2_000_000
@@ -90,16 +90,22 @@ def test_the_shipped_agent_carries_no_optimizer_state_and_an_export_predicts_the
     run.mkdir()
     shutil.copy(PRETRAINED.parent / "config.yaml", run / "config.yaml")
     model = load_agent(PRETRAINED).model
-    for part in (model.actor, model.critic):
-        part.optimizer.zero_grad()
-        sum((p**2).sum() for p in part.parameters()).backward()
-        part.optimizer.step()
-        assert part.optimizer.state  # Adam's moment estimates, one pair per weight
+    steps = [(model.actor.optimizer, list(model.actor.parameters())),
+             (model.critic.optimizer, list(model.critic.parameters())),
+             (model.ent_coef_optimizer, [model.log_ent_coef])]  # fmt: skip
+    for opt, params in steps:
+        opt.zero_grad()
+        sum((p**2).sum() for p in params).backward()
+        opt.step()
+        assert opt.state  # Adam's moment estimates, one pair per weight
     model.save(run / "model.zip")
     full = zipfile.ZipFile(run / "model.zip").getinfo("critic.optimizer.pth").file_size
     out = export_for_inference(run / "model.zip", run / "slim.zip")
     slim = zipfile.ZipFile(out).getinfo("critic.optimizer.pth").file_size
-    assert slim < full / 100
+    moments = 2 * 4 * sum(p.numel() for p in model.critic.parameters())  # two float32 estimates per weight
+    assert full - slim >= moments and slim < 4096
+    with zipfile.ZipFile(out) as z, z.open("ent_coef_optimizer.pth") as f:
+        assert torch.load(f, weights_only=False)["state"] == {}
     obs = np.random.default_rng(0).uniform(-1, 1, size=(64, 5)).astype(np.float32)
     a, _ = load_agent(run / "model.zip").predict(obs)
     b, _ = load_agent(out).predict(obs)

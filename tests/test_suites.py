@@ -98,9 +98,10 @@ def test_the_shipped_agent_tracks_with_about_half_of_lqis_rms_error():
     a = run_suite(agent, "tracking", "lab", dt=dt)
     b = run_suite(make_baseline("lqi"), "tracking", "lab")
     ratio = {x["test"]: x["rms_error_deg"] / y["rms_error_deg"] for x, y in zip(a.records, b.records, strict=True)}
-    # measured: 0.62, 0.50, 0.49, 0.82 on the sines of 0.05 to 0.5 Hz and 0.41 on the ramp
-    assert all(ratio[t] < 0.65 for t in ("sine_0.05Hz", "sine_0.1Hz", "sine_0.2Hz", "ramp_20dps")), ratio
-    assert ratio["sine_0.5Hz"] < 0.9, ratio
+    # measured (the SAC agent shipped since 0.3): 0.52, 0.48, 0.49, 0.57 on the sines of 0.05 to 0.5 Hz
+    # and 0.70 on the ramp, which it follows with half of LQI's lag
+    assert all(ratio[t] < 0.65 for t in ("sine_0.05Hz", "sine_0.1Hz", "sine_0.2Hz", "sine_0.5Hz")), ratio
+    assert ratio["ramp_20dps"] < 0.8, ratio
     lags = {x["test"]: (x["lag_s"], y["lag_s"]) for x, y in zip(a.records, b.records, strict=True)}
     assert all(la < lb for la, lb in lags.values()), lags
 

@@ -1,6 +1,6 @@
-algo: td3
-timesteps: 200000
-seed: 4
+algo: sac
+timesteps: 300000
+seed: 1
 profile: lab
 n_envs: 4
 dt: 0.02
@@ -9,11 +9,11 @@ device: cpu
 eval_freq: 5000
 checkpoint_freq: 0
 threads: 1
-wall_s: 280.76167011260986
+wall_s: 353.088721036911
 out: runs
 run_dir: ""
 hyperparams:
-  n_timesteps: 200000
+  n_timesteps: 300000
   policy: MlpPolicy
   n_envs: 4
   learning_rate: 0.001
@@ -24,11 +24,15 @@ hyperparams:
   gamma: 0.98
   train_freq: 4
   gradient_steps: 2
-  noise_type: normal
-  noise_std: 0.1
+  ent_coef: auto
   policy_kwargs:
     net_arch:
-    - 256
-    - 256
+    - 64
+    - 64
 env_id: HalfQuadYaw-v1
-version: 3
+validation: suite
+disturbance: null
+reward_weights:
+  hold: 0.25
+average_steps: 20000
+version: 5
