@@ -34,8 +34,9 @@ VALIDATIONS = ("suite", "protocol")
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 #: the reward weights that training uses unless told otherwise (``--reward-weights``): effort is paid again
 #: where the precision bonus is, so that the policy lets go of the voltage once it has arrived instead of
-#: creeping on through the static friction, which moves its peak to the end of the record
-TRAINING_REWARD_WEIGHTS = {"hold": 0.25}
+#: creeping on through the static friction, which moves its peak to the end of the record; and the yaw past
+#: the setpoint is paid for, which the PO spec counts and the task's symmetric terms hardly do
+TRAINING_REWARD_WEIGHTS = {"hold": 0.25, "overshoot": 0.1}
 #: the horizon of the policy-weight average that training evaluates and hands back unless told otherwise
 #: (``--average-steps``), environment steps: about 4 evaluations
 AVERAGE_STEPS = 20000
@@ -101,7 +102,8 @@ class TrainConfig:
     #: disturbances of every training episode, in their dict form (halfquad_gym.disturbances), or None
     disturbance: list[dict[str, Any]] | None = None
     #: reward weights of the training environment that differ from the task's (halfquad_gym.task.RewardWeights),
-    #: or None: the task's own.  The default pays effort again near the setpoint (TRAINING_REWARD_WEIGHTS).
+    #: or None: the task's own.  The default pays effort again near the setpoint and the yaw past it
+    #: (TRAINING_REWARD_WEIGHTS).
     #: Scores never use the reward, so they stay comparable.
     reward_weights: dict[str, float] | None = field(default_factory=lambda: dict(TRAINING_REWARD_WEIGHTS))
     #: horizon, in environment steps, of an exponential moving average of the policy's weights (Polyak

@@ -277,6 +277,7 @@ def plot_curves(results: list[RunResult], path: str | Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
 
     algos = sorted({r.algo for r in results})
     fig, axes = plt.subplots(1, len(algos), figsize=(4.5 * len(algos), 3.4), squeeze=False, sharey=True)
@@ -293,7 +294,8 @@ def plot_curves(results: list[RunResult], path: str | Path) -> None:
             ax.fill_between(steps, q1, q3, color="k", alpha=0.15, label="interquartile band")
             ax.plot(steps, med, color="k", lw=1.8, label="median")
         ax.set_title(a)
-        ax.set_xlabel("environment steps")
+        ax.set_xlabel("environment steps (thousands)")
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}"))  # 6-digit labels collide
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=6, ncol=2)
     top = max(r.tests for r in results)
