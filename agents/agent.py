@@ -53,8 +53,9 @@ def export_for_inference(src: str | Path, dst: str | Path) -> Path:
     ``predict`` needs only the policy's weights; the optimizers' moment estimates (Adam's
     two per weight) matter only to go on training.  SB3's loader needs an optimizer in the
     file, so each one is saved fresh (its settings, no state): the copy loads and predicts
-    exactly like the original, at about half its size.  Keep the original to resume
-    training.  Written atomically.
+    exactly like the original, at about half its size.  The training machine's
+    TensorBoard folder is dropped too.  Keep the original to resume training.  Written
+    atomically.
 
     Parameters
     ----------
@@ -68,6 +69,7 @@ def export_for_inference(src: str | Path, dst: str | Path) -> Path:
     for opt in [*parts, getattr(model, "ent_coef_optimizer", None)]:  # SAC tunes its entropy weight too
         if opt is not None:
             opt.state.clear()  # the moment estimates; the settings (param_groups) stay
+    model.tensorboard_log = None  # the training machine's log folder
     dst = Path(dst)
     with atomic_path(dst, suffix=".zip") as tmp:
         model.save(tmp)

@@ -71,6 +71,7 @@ def test_policy_pretrained_names_the_shipped_agent(capsys):
 def test_the_shipped_agent_carries_no_optimizer_state_and_an_export_predicts_the_same(tmp_path):
     """The shipped zip is what predict needs (agents.agent.export_for_inference): the optimizers keep
     their settings but no moment estimates; exporting a trained run's zip changes no prediction."""
+    import json
     import shutil
     import zipfile
 
@@ -106,6 +107,9 @@ def test_the_shipped_agent_carries_no_optimizer_state_and_an_export_predicts_the
     assert full - slim >= moments and slim < 4096
     with zipfile.ZipFile(out) as z, z.open("ent_coef_optimizer.pth") as f:
         assert torch.load(f, weights_only=False)["state"] == {}
+    # it names no folder of the machine that trained it
+    for path in (out, PRETRAINED):
+        assert json.loads(zipfile.ZipFile(path).read("data"))["tensorboard_log"] is None
     obs = np.random.default_rng(0).uniform(-1, 1, size=(64, 5)).astype(np.float32)
     a, _ = load_agent(run / "model.zip").predict(obs)
     b, _ = load_agent(out).predict(obs)
