@@ -47,6 +47,9 @@ markdown_extensions:
   - admonition
   - toc:
       permalink: true
+  - pymdownx.snippets:  # the tables of the generated scorecards (docs/regenerate.sh), included where quoted
+      base_path: [docs]
+      check_paths: true
 validation:
   links:
     not_found: warn

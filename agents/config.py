@@ -196,7 +196,8 @@ class TrainConfig:
         import inspect
 
         params = inspect.signature(algo_class(self.algo).__init__).parameters
-        allowed = sorted((set(params) - {"self", "policy", "env"}) | NON_MODEL_KEYS)
+        public = {k for k in params if not k.startswith("_")}  # SB3's _init_setup_model is not a hyperparameter
+        allowed = sorted((public - {"self", "policy", "env"}) | NON_MODEL_KEYS)
         unknown = sorted(set(self.hyperparams) - set(allowed))
         if unknown:
             raise ValueError(f"unknown {self.algo} hyperparameter(s) {unknown}; allowed: {allowed}")

@@ -168,6 +168,11 @@ def hardware_config(args: argparse.Namespace, voltage_limit: float | None = None
     return replace(cfg, **changes)
 
 
+def _make(flags: list[str]) -> str:
+    """The verb for a list of flags: "--card only makes sense", "--card, --virtual-clock only make sense"."""
+    return "makes" if len(flags) == 1 else "make"
+
+
 def make_card(args: argparse.Namespace, config: Any) -> Any:
     """The card object: a :class:`~halfquad_gym.hardware.SimulatedHIL`, or ``None`` (the plant opens the real one)."""
     sim_flags = (("--virtual-clock", args.virtual_clock), ("--card-log", args.card_log),
@@ -177,11 +182,11 @@ def make_card(args: argparse.Namespace, config: Any) -> Any:
         extra = [*sim_only, *(["--simulated-card"] if args.simulated_card else [])]
         extra += [f for f, v in (("--hardware-config", args.hardware_config), ("--card", args.card)) if v]
         if extra:
-            raise ValueError(f"{', '.join(extra)} only make sense with --hardware")
+            raise ValueError(f"{', '.join(extra)} only {_make(extra)} sense with --hardware")
         return None
     if not args.simulated_card:
         if sim_only:
-            raise ValueError(f"{', '.join(sim_only)} only make sense with --simulated-card")
+            raise ValueError(f"{', '.join(sim_only)} only {_make(sim_only)} sense with --simulated-card")
         return None
     from halfquad_gym.hardware import HardwareConfig, SimulatedHIL, SimulatedHILError
     from halfquad_gym.hardware.card import open_error

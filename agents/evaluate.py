@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from halfquad_gym.benchmark import Policy, Scorecard, run_protocol, run_suite
-from halfquad_gym.fileio import atomic_write_text
+from halfquad_gym.fileio import atomic_write_text, to_json
 from halfquad_gym.metrics import spec_text
 from halfquad_gym.params import get_profile
 from halfquad_gym.plots import plot_limit_ratio, plot_overlay, plot_suite
@@ -27,6 +27,8 @@ __all__ = ["compare", "summary_table", "comparison_table", "compute_time", "COMP
 
 #: what ``--suite`` accepts
 COMPARE_SUITES = ("lab", "extended")
+#: what ``compare --out`` writes; a rerun removes the ones it does not write again
+COMPARE_FILES = ("scorecard.md", "compare.json", "compare.png", "limit_ratio.png", "disturbance.png", "tracking.png")
 
 
 def summary_table(cards: list[Scorecard]) -> str:
@@ -197,9 +199,8 @@ def compare(
     out.mkdir(parents=True, exist_ok=True)
     details = "\n\n".join(c.to_markdown() for c in every)
     atomic_write_text(out / "scorecard.md", "\n".join([table, "", *notes, "", details, ""]))
-    data = {"suite": suite, "profile": profile, "rows": [_finite(r) for r in rows],
-            "scorecards": [json.loads(c.to_json()) for c in every]}  # fmt: skip
-    atomic_write_text(out / "compare.json", json.dumps(data, indent=2, default=_json_default))
+    data = {"suite": suite, "profile": profile, "rows": rows, "scorecards": [json.loads(c.to_json()) for c in every]}
+    atomic_write_text(out / "compare.json", to_json(data))
     written = [out / "scorecard.md", out / "compare.json", out / "compare.png"]
     plot_overlay(by_suite["lab"], out / "compare.png")
     if extended:
@@ -207,16 +208,7 @@ def compare(
         plot_suite(by_suite["disturbance"], out / "disturbance.png")
         plot_suite(by_suite["tracking"], out / "tracking.png")
         written += [out / "limit_ratio.png", out / "disturbance.png", out / "tracking.png"]
+    for stale in sorted(set(COMPARE_FILES) - {p.name for p in written}):  # a previous run's, not this one's
+        (out / stale).unlink(missing_ok=True)
     print("wrote " + ", ".join(str(p) for p in written))
     return every
-
-
-def _finite(row: dict[str, Any]) -> dict[str, Any]:
-    """A row for JSON: inf and NaN become None (JSON has neither)."""
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()}
-
-
-def _json_default(x: Any) -> Any:
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    raise TypeError(f"not JSON serialisable: {type(x).__name__}")

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from typing import Any
 
 import numpy as np
 
-from halfquad_gym.fileio import atomic_write_text
+from halfquad_gym.fileio import atomic_write_text, to_json
 from halfquad_gym.identify import EXPERIMENTS as IDENTIFICATION
 from halfquad_gym.params import get_profile
 
@@ -211,8 +210,11 @@ def run(args: argparse.Namespace) -> int:
             raise
         if plant is not None:
             plant.close()
-        what = str(exc) if isinstance(exc, (SafetyTrip, HomingError)) else f"by {card_error_text(exc)}"
-        print(f"halfquad identify: stopped {what}; outputs at 0 V, amplifiers off", file=sys.stderr)
+        if isinstance(exc, SafetyTrip):  # its message says what the outputs are (or that the card refused)
+            print(f"halfquad identify: stopped by a {exc}", file=sys.stderr)
+        else:
+            what = str(exc) if isinstance(exc, HomingError) else f"by {card_error_text(exc)}"
+            print(f"halfquad identify: stopped {what}; outputs at 0 V, amplifiers off", file=sys.stderr)
         return 3
     finally:
         if plant is not None:
@@ -226,7 +228,10 @@ def run(args: argparse.Namespace) -> int:
         results["bootstrap"] = boot = _bootstrap(traces, truth, fits, args)
         intervals = {f: (d["lo"], d["hi"]) for f, d in boot["fields"].items()}
     if args.save_profile:
-        source = "the device" if args.hardware else ("CSV" if args.csv else f"the simulator ({args.profile})")
+        if args.hardware:
+            source = f"a simulated card ({args.card_profile})" if args.simulated_card else "the device"
+        else:
+            source = "CSV" if args.csv else f"the simulator ({args.profile})"
         note = ""
         if intervals is not None:
             reps = results["bootstrap"]["replicates"]
@@ -235,7 +240,7 @@ def run(args: argparse.Namespace) -> int:
         _save_profile(args.save_profile, truth, fits, args.profile, source, intervals, note)
         print(f"wrote {args.save_profile}" + (" (a randomised profile: the fields' intervals)" if intervals else ""))
     if args.json:
-        atomic_write_text(args.json, json.dumps(results, indent=2, default=float))
+        atomic_write_text(args.json, to_json(results))
         print(f"wrote {args.json}")
     if args.plot and traces:
         _plot(traces, args, fitted_params(truth, results)[0])
@@ -273,6 +278,8 @@ def _bootstrap(traces: dict, truth: Any, fits: dict, args: argparse.Namespace) -
         print(f"  {f:18s} {v: 12.5g}   [{lo: 11.5g}, {hi: 11.5g}]  {half}")
     if boot["failed"]:
         print(f"  {boot['failed']} of {n} replicates could not be fitted and were left out")
+    ratios = ", ".join(f"{kind} {r:.2f}" for kind, r in boot["residual_ratio"].items())
+    print(f"  residual_ratio (recordings against the identified plant, over noise alone; about 1 is right): {ratios}")
     for kind in boot["model_mismatch"]:
         ratio = boot["residual_ratio"][kind]
         print(f"  warning: the {kind} recordings leave {ratio:.1f}x the residual that noise alone leaves on the "

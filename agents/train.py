@@ -485,11 +485,11 @@ def train(
     if not (run_dir / "best_model.zip").exists():
         with averaged(average):
             save_model(model, run_dir / "best_model.zip")
-    report(run_dir, cfg, baselines)
+    score_run(run_dir, cfg, baselines)
     return run_dir
 
 
-def report(run_dir: Path, cfg: TrainConfig, baselines: bool = True) -> None:
+def score_run(run_dir: Path, cfg: TrainConfig, baselines: bool = True) -> None:
     """Score ``best_model.zip`` with the protocol; write the scorecard and plot; print it beside PD and LQI."""
     from baselines import make_baseline
     from halfquad_gym.plots import plot_step_response
@@ -499,7 +499,10 @@ def report(run_dir: Path, cfg: TrainConfig, baselines: bool = True) -> None:
 
     agent = load_agent(run_dir / "best_model.zip")
     nominal = get_profile(cfg.profile).nominal
-    picked = "best on validation" if cfg.validation == "suite" else "best on the protocol"
+    if not cfg.eval_freq:  # no evaluation ran: the best model is the final one
+        picked = "the final model, no evaluations"
+    else:
+        picked = "best on validation" if cfg.validation == "suite" else "best on the protocol"
     card = run_protocol(agent, profile=cfg.profile, dt=cfg.dt, name=f"{cfg.algo} (best_model: {picked})")
     card.save_json(run_dir / "scorecard.json")
     card.save_markdown(run_dir / "scorecard.md")

@@ -15,7 +15,7 @@ from gymnasium.envs.registration import register, registry
 from . import model
 from .params import PROFILES, AeroParams
 
-__version__ = "0.2.0"
+__version__ = "0.3.0.dev0"  # PEP 440; pyproject.toml reads it from here
 __all__ = ["AeroParams", "PROFILES", "model", "register_envs", "ENV_ID", "HARDWARE_ENV_ID", "__version__"]
 
 ENV_ID = "HalfQuadYaw-v1"

@@ -36,12 +36,20 @@ class Floats:
     expm1 = staticmethod(math.expm1)
     log = staticmethod(math.log)
     log1p = staticmethod(math.log1p)
+    sqrt = staticmethod(math.sqrt)
+    cos = staticmethod(math.cos)
+    u64_to_float = staticmethod(float)
     tanh = staticmethod(math.tanh)
     copysign = staticmethod(math.copysign)
     isfinite = staticmethod(math.isfinite)
     abs = staticmethod(abs)
     minimum = staticmethod(min)
     maximum = staticmethod(max)
+
+    @staticmethod
+    def u64(x: int) -> int:
+        """``x`` modulo 2**64 (unsigned 64-bit arithmetic on Python ints)."""
+        return x & 0xFFFFFFFFFFFFFFFF
 
     @staticmethod
     def rint(x: float) -> float:
@@ -121,6 +129,16 @@ class Arrays:
         np.isfinite, np.abs, np.minimum, np.maximum, np.rint, np.where, np.sign,
     )  # fmt: skip
     not_ = np.logical_not
+    sqrt, cos = np.sqrt, np.cos
+
+    @staticmethod
+    def u64(x: np.ndarray) -> np.ndarray:
+        """``x`` modulo 2**64: uint64 arrays wrap by themselves."""
+        return x
+
+    @staticmethod
+    def u64_to_float(x: np.ndarray) -> np.ndarray:
+        return x.astype(np.float64)
 
     # (a float shared by a batch stays a float, so these also take Python scalars;
     # the array methods skip np.any's argument handling)

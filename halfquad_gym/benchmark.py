@@ -1,6 +1,6 @@
 """The fixed benchmark protocol: every policy with ``predict`` is scored the same way.
 
-Protocol (version 1):
+Protocol (version 2):
 
 * ``lab_square``: the lab guide's test.  The reference is the +/-45 deg square wave
   with a 10 s half period, the plant starts at rest at -45 deg, and the +90 deg step
@@ -12,12 +12,17 @@ Protocol (version 1):
   the vector environment, so a whole profile is one batched pass over the physics.
   With ``env=`` the tests run one after another through that single environment
   instead, whatever plant it steps (a simulator, or a real Aero); on the same plant
-  the two paths agree to 1e-9.
+  the two paths agree to a few ulp.
 * ``ideal`` and ``lab`` run each test once; ``randomized`` runs each on the same 20
-  seeded plants (``sample_params`` with seed 2024 + plant index).  Sensor noise is
-  seeded too (``seed``), so scorecards are reproducible.
+  seeded plants (``sample_params`` with seed 2024 + plant index).
+* Every episode draws its sensor noise, gyro bias and disturbances from streams of its
+  own, keyed by the run's ``seed``, the test's name and the plant's index
+  (:func:`~halfquad_gym.streams.episode_seed`).  So a record is one function of
+  (policy, profile, test, plant, seed): a test scores the same alone, in the protocol,
+  in a larger grid, batched or through a single env.  (Version 1 drew the noise of a
+  whole batch from one generator, so a test's noise depended on its row.)
 
-Validation suite (version 1, :func:`run_validation`): what training picks checkpoints
+Validation suite (version 2, :func:`run_validation`): what training picks checkpoints
 on, sharing no case with the protocol, so the protocol's scorecard of a picked model is
 a test score.  Steps of +/-5, +/-30 and +/-100 deg (below, between and above the
 protocol's sizes) from rest at 30 deg and at -120 deg, and a
@@ -41,7 +46,6 @@ from __future__ import annotations
 import csv
 import functools
 import io
-import json
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, fields
@@ -51,7 +55,7 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
-from .fileio import atomic_write_text
+from .fileio import atomic_write_text, to_json
 from .limits import time_optimal
 from .metrics import (
     LAB_SPECS,
@@ -64,6 +68,7 @@ from .metrics import (
 )
 from .params import AeroParams, Profile, get_profile
 from .references import DEG, LabSquare, Ramp, Sine, Step
+from .streams import episode_seed
 from .vector import HalfQuadYawVectorEnv
 
 __all__ = [
@@ -84,7 +89,7 @@ __all__ = [
     "VALIDATION_VERSION",
 ]
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 DURATION = 20.0  # s
 DEFAULT_STEPS_DEG = (10.0, 45.0, 90.0)
 N_RANDOM_PLANTS = 20
@@ -296,11 +301,6 @@ class Scorecard:
         }
 
     def to_json(self) -> str:
-        def clean(v: Any) -> Any:
-            if isinstance(v, float) and not math.isfinite(v):
-                return None
-            return v
-
         data = {
             "protocol_version": PROTOCOL_VERSION,
             "policy": self.policy,
@@ -308,9 +308,9 @@ class Scorecard:
             "dt": self.dt,
             "specs": LAB_SPECS.__dict__,
             "summary": self.summary(),
-            "records": [{k: clean(v) for k, v in r.items()} for r in self.records],
+            "records": self.records,
         }
-        return json.dumps(data, indent=2)
+        return to_json(data)
 
     def save_json(self, path: str | Path) -> None:
         """Write the scorecard as JSON, atomically."""
@@ -406,6 +406,7 @@ def run_protocol(
     record: bool = True,
     deterministic: bool = True,
     env: gym.Env | None = None,
+    plant: int | None = None,
 ) -> Scorecard:
     """Run ``policy`` through the protocol on one profile, or through one environment.
 
@@ -438,6 +439,10 @@ def run_protocol(
         A single ``HalfQuadYaw`` environment on any plant: the tests run through it one
         by one (a batch of one row each), instead of the batched simulator.  Its
         episodes must last the protocol's 20 s.
+    plant : int, optional
+        With ``env``: the index of the env's plant among a randomised profile's seeded
+        plants (:func:`randomized_plants`), so that its episodes draw what the batched
+        pass draws on that plant; ``None`` (default): a profile's one plant.
 
     Returns
     -------
@@ -445,7 +450,9 @@ def run_protocol(
     """
     tests = protocol_tests(steps_deg, start_yaws_deg)
     if env is not None:
-        return _run_single_env(policy, env, tests, seed, name, record, deterministic)
+        return _run_single_env(policy, env, tests, seed, name, record, deterministic, plant)
+    if plant is not None:
+        raise ValueError("plant= names the plant of env=; without env the protocol runs every plant")
     prof = get_profile(profile)
     nominal = params if params is not None else prof.nominal
     plants = randomized_plants(prof.with_nominal(nominal), n_plants) if prof.randomized else [nominal]
@@ -521,7 +528,7 @@ def _run_batch(policy: Policy, profile: str, nominal: AeroParams, plants: list[A
     }
     if any(t.disturbance is not None for t, _ in rows):
         options["disturbance"] = [None if t.disturbance is None else list(t.disturbance) for t, _ in rows]
-    obs, info = venv.reset(seed=seed, options=options)
+    obs, info = venv.reset(seed=[episode_seed(seed, t.name, _plant_key(i)) for t, i in rows], options=options)
     series = _Series(n, venv.n_steps)
     series.record(0, info, obs)
     state = None
@@ -533,6 +540,11 @@ def _run_batch(policy: Policy, profile: str, nominal: AeroParams, plants: list[A
         series.record(k + 1, info, obs)
     per_row = [plants[i or 0] for _, i in rows]
     return _scorecard(name, profile, venv.dt, rows, series, nominal.voltage_limit, record, per_row)
+
+
+def _plant_key(index: int | None) -> int:
+    """The plant's part of an episode's key: 0 for a profile's one plant, ``1 + i`` for plant ``i`` of a set."""
+    return 0 if index is None else 1 + index
 
 
 def _play(
@@ -554,7 +566,14 @@ def _play(
 
 
 def _run_single_env(
-    policy: Policy, env: gym.Env, tests: list[BenchTest], seed: int, name: str, record: bool, deterministic: bool
+    policy: Policy,
+    env: gym.Env,
+    tests: list[BenchTest],
+    seed: int,
+    name: str,
+    record: bool,
+    deterministic: bool,
+    plant_index: int | None = None,
 ) -> Scorecard:
     """The protocol through one single environment, test by test (see :func:`run_protocol`)."""
     base: Any = env.unwrapped
@@ -565,7 +584,8 @@ def _run_single_env(
         options = {"reference": test.reference, "initial_yaw": test.initial_yaw}
         if test.disturbance is not None:
             options["disturbance"] = list(test.disturbance)
-        for k, (obs, info, done) in enumerate(_play(policy, env, seed + j, options, deterministic)):
+        episode = episode_seed(seed, test.name, _plant_key(plant_index))
+        for k, (obs, info, done) in enumerate(_play(policy, env, episode, options, deterministic)):
             series.record(k, info, obs, j)
             if k == steps:
                 break
@@ -575,7 +595,7 @@ def _run_single_env(
                     f"(make it with episode_seconds={DURATION:g} and max_episode_steps={steps})"
                 )
     profile = getattr(base, "profile", "custom")
-    rows = [(t, None) for t in tests]
+    rows = [(t, plant_index) for t in tests]
     plant = base.plant.params
     return _scorecard(name, profile, dt, rows, series, float(plant.voltage_limit), record, [plant] * len(rows))
 

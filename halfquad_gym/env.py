@@ -14,7 +14,8 @@ from .disturbances import make_disturbances
 from .metrics import SATURATION_FRACTION
 from .params import AeroParams
 from .plant import Plant, SimulatedPlant
-from .references import Schedule, build_schedule, make_reference
+from .references import Schedule, draw_schedules, make_reference
+from .streams import Episodes, check_seeds, following_seed, next_seed
 from .task import (
     ANGLE_BOUND,
     INTEGRAL_BOUND,
@@ -102,6 +103,12 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
     uniform in ``[-180, 180] deg`` for ``random_steps``.  ``reset(options={"initial_yaw":
     rad})`` overrides it, and ``options={"reference": name_or_object}`` replaces the
     reference for that episode.
+
+    ``reset(seed=s)`` runs the episode of seed ``s``: its plant draw, gyro bias,
+    reference, disturbances and sensor noise each come from a stream of its own,
+    derived from ``s`` (:mod:`halfquad_gym.streams`), so sub-env ``i`` of a vector env
+    reset with ``seed=s`` is this env reset with ``seed=s + i``.  A reset without a
+    seed runs the episode whose seed the env's generator draws next.
 
     ## Episode End
 
@@ -196,6 +203,8 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
 
             self._renderer = Renderer(render_mode, self.metadata["render_fps"])
         self._k = 0
+        self._seed_key: int | None = None  # the last reset's seed, and the unseeded episodes run since
+        self._count = 0
         self._ref: list[float] = []
         self._seg: list[int] = []
         self._prev_action = 0.0
@@ -261,9 +270,10 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
             yaw0 = float(yaw0)
             if not math.isfinite(yaw0):
                 raise ValueError(f"initial_yaw must be a finite angle in rad, got {options['initial_yaw']!r}")
-        schedule: Schedule = build_schedule(reference, self.np_random, self.episode_seconds)
+        episode = Episodes.of(self._next_episode(seed))
+        schedule: Schedule = draw_schedules(reference, episode, self.episode_seconds).row(0)
         ref, seg = schedule.sample(self.dt, self.n_steps)
-        self.plant.reset(schedule.initial_yaw if yaw0 is None else yaw0, self.np_random, **extra)
+        self.plant.reset(schedule.initial_yaw if yaw0 is None else yaw0, episode, **extra)
         self._disturbed = isinstance(self.plant, SimulatedPlant) and self.plant.trace is not None
         self._ref, self._seg = ref.tolist(), seg.tolist()
         self.schedule = schedule
@@ -278,6 +288,19 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         if self.render_mode == "human":
             self.render()
         return self._obs(), self._info()
+
+    def _next_episode(self, seed: int | None) -> int:
+        """This reset's episode seed: ``seed``, or the next one after the last seed (an env never
+        seeded seeds itself from its generator), as each sub-env of the vector env does."""
+        if seed is not None:
+            self._seed_key, self._count = int(check_seeds(seed)[0]), 0
+            return self._seed_key
+        if self._seed_key is None:
+            self._seed_key, self._count = next_seed(self.np_random), 0
+            return self._seed_key
+        episode = following_seed(self._seed_key, self._count, Floats)
+        self._count += 1
+        return int(episode)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = real_actions(action)

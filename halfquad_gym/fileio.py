@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
-__all__ = ["atomic_write_text", "atomic_write_bytes", "atomic_path", "read_json"]
+__all__ = ["atomic_write_text", "atomic_write_bytes", "atomic_path", "read_json", "to_json", "json_ready"]
 
 
 @contextlib.contextmanager
@@ -69,3 +71,22 @@ def read_json(path: str | os.PathLike[str], kind: str) -> object:
         raise FileNotFoundError(f"no such {kind}: {p}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"{p}: not a JSON {kind} ({exc})") from None
+
+
+def json_ready(obj: Any) -> Any:
+    """``obj`` with every inf and NaN as ``None`` and numpy scalars and arrays as Python values
+    (JSON has no inf or NaN; Python's ``json`` would write ``Infinity``, which no other reader takes)."""
+    if isinstance(obj, dict):
+        return {k: json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_ready(v) for v in obj]
+    if hasattr(obj, "tolist") and not isinstance(obj, (str, bytes)):  # numpy scalars and arrays
+        return json_ready(obj.tolist())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def to_json(obj: Any, indent: int | None = 2) -> str:
+    """Strict JSON text of ``obj`` (see :func:`json_ready`)."""
+    return json.dumps(json_ready(obj), indent=indent, allow_nan=False)

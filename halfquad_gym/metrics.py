@@ -193,8 +193,8 @@ def step_metrics(
         rise = float(tt[above90[0]] - tt[above10[0]]) if above90.size and above10.size else math.inf
         outside = np.flatnonzero(np.abs(y - yf) > 0.02 * abs(amp))
         settling = 0.0 if outside.size == 0 else float(tt[min(outside[-1] + 1, tt.size - 1)])
-    else:  # the response went the wrong way or not at all
-        overshoot, rise, settling = math.inf, math.inf, math.inf
+    else:  # the response went the wrong way or not at all: PO, rise and settling are undefined
+        overshoot, rise, settling = math.nan, math.nan, math.nan  # (as control.step_info leaves them)
     dt, sat, umax = _saturation(t, u, voltage_limit)
     iae = float(np.sum(np.abs(r1 - y) * dt))
     return StepMetrics(
@@ -368,8 +368,8 @@ def rejection_metrics(
 def spec_text(key: str, value: float, specs: Specs = LAB_SPECS) -> str:
     """A metric as reports print it: overshoot with one decimal, or two within 10 % of its bound
     (so 7.46 % does not read as the limit itself); times and angles with two."""
-    if not math.isfinite(value):
-        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if not math.isfinite(value):  # undefined (a response that never moved): "-"
+        return "-" if math.isnan(value) else ("inf" if value > 0 else "-inf")
     if key == "overshoot_pct":
         near = abs(value - specs.overshoot_pct) <= 0.1 * specs.overshoot_pct
         return f"{value:.2f}" if near else f"{value:.1f}"

@@ -59,6 +59,7 @@ from typing import Any
 import numpy as np
 
 from .fileio import atomic_write_text, read_json
+from .streams import RowDraws
 
 __all__ = [
     "AeroParams",
@@ -548,7 +549,7 @@ class Profile:
             return self.nominal
         return sample_params(self.nominal, rng, self.randomization, self.zero_ranges or {})
 
-    def sample_batch(self, rng: np.random.Generator, n: int) -> list[AeroParams]:
+    def sample_batch(self, rng: np.random.Generator | RowDraws, n: int) -> list[AeroParams]:
         """``n`` plants with one call to ``rng`` (see :func:`sample_params_batch`)."""
         if self.randomization is None:
             return [self.nominal] * n
@@ -703,24 +704,19 @@ def sample_params(
     -------
     AeroParams
     """
-    lo, hi, scale = _draw_ranges(nominal, randomization, zero_ranges)
-    values = [s * rng.uniform(a, b) for a, b, s in zip(lo.tolist(), hi.tolist(), scale.tolist(), strict=True)]
-    draws = _legal(dict(zip(randomization, values, strict=True)), nominal)
-    fields_: dict[str, Any] = {k: float(v) for k, v in draws.items()}
-    return replace(nominal, **fields_)
+    return sample_params_batch(nominal, rng, 1, randomization, zero_ranges)[0]
 
 
 def sample_params_batch(
     nominal: AeroParams,
-    rng: np.random.Generator,
+    rng: np.random.Generator | RowDraws,
     n: int,
     randomization: Mapping[str, tuple[float, float]] = RANDOMIZATION,
     zero_ranges: Mapping[str, tuple[float, float]] = ZERO_NOMINAL_RANGES,
 ) -> list[AeroParams]:
-    """``n`` randomized plants around ``nominal``, drawn with one call to ``rng``.
-
-    Each plant has the law of :func:`sample_params` (the draws come from the stream in
-    another order, so the plants differ from ``n`` calls of it).
+    """``n`` randomized plants around ``nominal``, drawn with one call to ``rng`` (row ``i``'s draws
+    first by row: with :class:`~halfquad_gym.streams.RowDraws`, plant ``i`` comes from episode ``i``'s
+    stream alone).  :func:`sample_params` is this with ``n = 1``.
     """
     lo, hi, scale = _draw_ranges(nominal, randomization, zero_ranges)
     values = rng.uniform(lo, hi, size=(n, len(randomization))) * scale

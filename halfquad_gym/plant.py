@@ -3,10 +3,10 @@
 An environment never touches the physics or the sensors directly; it steps a
 :class:`Plant`, built for one control period ``dt``:
 
-``reset(yaw0, rng)``
-    Start an episode at rest at yaw ``yaw0`` (rad).  ``rng`` is the environment's
-    generator; a simulated plant draws its randomised parameters, gyro bias and
-    sensor noise from it.
+``reset(yaw0, seed)``
+    Start an episode at rest at yaw ``yaw0`` (rad).  ``seed`` is the episode's seed
+    (:mod:`~halfquad_gym.streams`); a simulated plant draws its randomised parameters,
+    gyro bias, disturbances and sensor noise from the episode's streams.
 ``apply(voltage) -> applied``
     Hold ``voltage`` (V) for one period (zero-order hold) and return what was
     actually applied after saturation.
@@ -32,18 +32,14 @@ import numpy as np
 
 from . import dynamics, sensors
 from .backend import Arrays, Floats
-from .disturbances import Disturbances, DisturbanceTrace, draw_seed, realize
+from .disturbances import Disturbances, DisturbanceTrace, realize
 from .params import AeroParams, Profile, get_profile, validate_dt
+from .streams import Episodes, normal_at
 
-__all__ = ["Plant", "SimulatedPlant", "SEQUENTIAL_ROWS"]
+__all__ = ["Plant", "SimulatedPlant"]
 
 #: ``reset``'s default for ``disturbance``: the plant's own (as opposed to ``None``, none)
 DEFAULT = object()
-
-#: Resets of at most this many rows of a batch draw their plants episode by episode,
-#: in the single plant's order of random draws; larger resets draw them row-parallel
-#: (``Profile.sample_batch``), the same laws at a fraction of the cost.
-SEQUENTIAL_ROWS = 64
 
 
 @runtime_checkable
@@ -59,8 +55,8 @@ class Plant(Protocol):
         configured ones on hardware): voltage limit and sensor ranges."""
         ...
 
-    def reset(self, yaw0: float, rng: np.random.Generator) -> None:
-        """Start an episode at rest at ``yaw0``, rad."""
+    def reset(self, yaw0: float, seed: Any) -> None:
+        """Start an episode at rest at ``yaw0``, rad; ``seed`` is the episode's (:mod:`~halfquad_gym.streams`)."""
         ...
 
     def apply(self, voltage: float) -> float:
@@ -122,7 +118,8 @@ class SimulatedPlant:
         self.xp = Floats if num is None else Arrays
         self.dt = validate_dt(dt)
         nominal = self.profile.nominal
-        self._rng: np.random.Generator | None = None
+        self._key: Any = None  # each row's key of its episode's noise stream (None before a reset)
+        self._z: list[float] = []  # one plant: its episode's standard-normal noise, sample by sample
         if horizon is not None and (isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer))
                                     or horizon < 1):  # fmt: skip
             raise ValueError(f"horizon must be a positive number of periods, got {horizon!r}")
@@ -132,7 +129,7 @@ class SimulatedPlant:
             raise ValueError("a plant with a disturbance needs horizon= (the periods per episode)")
         #: this episode's disturbance, sample by sample (one row per plant for a batch), or None
         self.trace: DisturbanceTrace | None = None
-        self._k: Any = 0  # the sample each row is at, for its disturbance trace
+        self._k: Any = 0  # the sample each row is at: of its noise stream and its disturbance trace
         if self.num is None:
             self._set(nominal)
             self.state = dynamics.rest_state(0.0)
@@ -170,7 +167,7 @@ class SimulatedPlant:
     def reset(
         self,
         yaw0: Any,
-        rng: np.random.Generator,
+        seed: Any,
         rows: np.ndarray | None = None,
         params: Sequence[AeroParams] | None = None,
         disturbance: Any = DEFAULT,
@@ -181,61 +178,73 @@ class SimulatedPlant:
         ----------
         yaw0 : float or ndarray
             Initial yaw, rad (one per reset row for a batch).
-        rng : numpy.random.Generator
-            Source of the randomised plant, the gyro bias and, until the next reset,
-            the sensor noise.
+        seed : int, sequence of int, Episodes or numpy.random.Generator
+            The episode's seed (one per reset row for a batch; :mod:`~halfquad_gym.streams`),
+            or a generator to draw the seeds from.  The episode's randomised plant, gyro
+            bias, disturbances and sensor noise come from its streams.
         rows : ndarray of int, optional
             Batch only: the rows to reset (all by default).
         params : sequence of AeroParams, optional
             Batch only: one plant per reset row, instead of the profile's draw.
         disturbance : tuple or None, optional
             This episode's disturbances instead of the plant's own (``None``: none); for a
-            batch, one for every reset row or a list of one per reset row.  Drawn after the
-            plant and the gyro bias.
+            batch, one for every reset row or a list of one per reset row.
         """
-        self._rng = rng
         if self.num is None:
             if rows is not None or params is not None:
                 raise ValueError("rows and params are for a batch of plants (num=N)")
+            eps = Episodes.coerce(seed, 1)
             if self.profile.randomized:
-                self._set(self.profile.sample(rng))
-            self.bias = sensors.draw_gyro_bias(self.params, rng)
+                self._set(self.profile.sample_batch(eps.draws("plant"), 1)[0])
+            self.bias = float(self._bias(eps, [self.params])[0])
             self.state = dynamics.rest_state(float(yaw0))
             d = self.disturbance if disturbance is DEFAULT else disturbance
-            self.trace = None if d is None else realize(d, draw_seed(rng), self.dt, self._periods())
+            self.trace = None if d is None else realize(d, eps.generator(0, "disturbance"), self.dt, self._periods())
+            self._key = int(eps.key("noise")[0])
+            self._z = []  # this episode's noise, drawn for its whole horizon at the first reading
             self._k = 0
             return
         idx = np.arange(self.num) if rows is None else np.asarray(rows)
+        eps = Episodes.coerce(seed, idx.size)
         if params is not None:
             if len(params) != idx.size or not all(isinstance(p, AeroParams) for p in params):
                 raise ValueError(f"params must hold one AeroParams per reset row ({idx.size})")
             new = list(params)
         elif not self.profile.randomized:
             new = None
-        elif idx.size <= SEQUENTIAL_ROWS:
-            new = [self.profile.sample(rng) for _ in idx]
         else:
-            new = self.profile.sample_batch(rng, idx.size)
+            new = self.profile.sample_batch(eps.draws("plant"), idx.size)
         if new is not None:
             plants = list(self.plants)
             for i, p in zip(idx.tolist(), new, strict=True):
                 plants[i] = p
             self._set(plants)
         bias = self.bias.copy()
-        bias[idx] = sensors.draw_gyro_bias([self.plants[i] for i in idx], rng)
+        bias[idx] = self._bias(eps, [self.plants[i] for i in idx])
         self.bias = bias
         psi, w, v = (np.array(x, dtype=float, copy=True) for x in self.state)
         psi[idx], w[idx], v[idx] = yaw0, 0.0, 0.0
         self.state = dynamics.PlantState(psi, w, v)
-        self._reset_traces(idx, rng, disturbance)
+        key = np.array(self._key, dtype=np.uint64) if np.ndim(self._key) else np.zeros(self.num, dtype=np.uint64)
+        key[idx] = eps.key("noise")
+        self._key = key
+        k = np.array(self._k, dtype=np.int64) if np.ndim(self._k) else np.zeros(self.num, dtype=np.int64)
+        k[idx] = 0
+        self._k = k
+        self._reset_traces(idx, eps, disturbance)
+
+    @staticmethod
+    def _bias(eps: Episodes, plants: Sequence[AeroParams]) -> np.ndarray:
+        """Each reset row's gyro bias, rad/s, from its episode's bias stream."""
+        return sensors.gyro_bias(plants, eps.draws("bias").standard_normal())
 
     def _periods(self) -> int:
         if self.horizon is None:
             raise ValueError("a plant with a disturbance needs horizon= (the periods per episode)")
         return self.horizon
 
-    def _reset_traces(self, idx: np.ndarray, rng: np.random.Generator, disturbance: Any) -> None:
-        """Draw the disturbance traces of rows ``idx`` (a batch), in row order."""
+    def _reset_traces(self, idx: np.ndarray, eps: Episodes, disturbance: Any) -> None:
+        """Draw the disturbance traces of rows ``idx`` (a batch), each from its episode's stream."""
         n = self.num or 1
         if disturbance is DEFAULT:
             per_row = [self.disturbance] * idx.size
@@ -246,36 +255,33 @@ class SimulatedPlant:
         else:
             per_row = [disturbance] * idx.size
         if self.trace is None and all(d is None for d in per_row):
-            self._k = np.zeros(n, dtype=np.int64)
             return
         steps = self._periods()
         if self.trace is None:
             z = DisturbanceTrace.zeros(steps)
             self.trace = DisturbanceTrace(*(np.tile(x, (n, 1)) for x in z))
-        for i, d in zip(idx.tolist(), per_row, strict=True):
-            row = DisturbanceTrace.zeros(steps) if d is None else realize(d, draw_seed(rng), self.dt, steps)
+        for j, (i, d) in enumerate(zip(idx.tolist(), per_row, strict=True)):
+            row = DisturbanceTrace.zeros(steps) if d is None else realize(d, eps.generator(j, "disturbance"), self.dt,
+                                                                          steps)  # fmt: skip
             for full, part in zip(self.trace, row, strict=True):
                 full[i] = part
-        k = np.array(self._k, dtype=np.int64) if np.ndim(self._k) else np.zeros(n, dtype=np.int64)
-        k[idx] = 0
-        self._k = k
 
-    def _now(self, x: np.ndarray) -> Any:
-        """Entry of a trace array at each row's current sample (a float for one plant)."""
+    def _now(self, x: np.ndarray, lag: int = 0) -> Any:
+        """Entry of a trace array at each row's current sample (``lag`` samples before; a float for one plant)."""
         if self.num is None:
-            return x[min(self._k, x.size - 1)].item()
-        return x[np.arange(self.num), np.minimum(self._k, x.shape[1] - 1)]
+            return x[min(self._k + lag, x.size - 1)].item()
+        return x[np.arange(self.num), np.minimum(self._k + lag, x.shape[1] - 1)]
 
     def apply(self, voltage: Any) -> Any:
         """Advance one period with ``voltage`` (V) held; returns the applied voltage."""
+        self._k = self._k + 1
         if self.trace is None:
             self.state, u = dynamics.step(self.coef, self.state, voltage)
             return u
-        impulse = self._now(self.trace.impulse)
+        impulse = self._now(self.trace.impulse, -1)
         if self.xp.any(impulse != 0.0):
             self.state = dynamics.kick(self.coef, self.state, impulse)
-        self.state, u = dynamics.step(self.coef, self.state, voltage, torque=self._now(self.trace.torque))
-        self._k = self._k + 1
+        self.state, u = dynamics.step(self.coef, self.state, voltage, torque=self._now(self.trace.torque, -1))
         return u
 
     @property
@@ -289,7 +295,7 @@ class SimulatedPlant:
 
     def measure(self, rows: np.ndarray | None = None) -> tuple[Any, Any]:
         """Fresh sensor readings (all rows, or re-read only ``rows`` of a batch)."""
-        if self._rng is None:
+        if self._key is None:
             raise RuntimeError("the plant has not been reset; call reset() first")
         psi, w = self.state.psi, self.state.omega
         tr = self.trace
@@ -297,12 +303,12 @@ class SimulatedPlant:
             if tr is None:
                 self.meas = (
                     sensors.encoder(psi, self._q, self.xp),
-                    sensors.gyro(w, self.bias, self._noise, self._range, self._rng, self.xp),
+                    sensors.gyro(w, self.bias, self._noise, self._range, self._normal(), self.xp),
                 )
                 return self.meas
             enc = sensors.encoder(psi, self._q, self.xp) + self._now(tr.encoder_offset)
             bias = self.bias + self._now(tr.gyro_bias)
-            gyr = sensors.gyro(w, bias, self._noise, self._range, self._rng, self.xp)
+            gyr = sensors.gyro(w, bias, self._noise, self._range, self._normal(), self.xp)
             self.meas = (self.xp.where(self._now(tr.encoder_drop), self.meas[0], enc), gyr)
             return self.meas
 
@@ -314,11 +320,24 @@ class SimulatedPlant:
         if tr is not None:  # rows just reset: the first sample of their traces (never dropped)
             enc = enc + tr.encoder_offset[rows, 0]
             bias = bias + tr.gyro_bias[rows, 0]
-        gyr = sensors.gyro(w[rows], bias, sub(self._noise), sub(self._range), self._rng, Arrays)
+        gyr = sensors.gyro(w[rows], bias, sub(self._noise), sub(self._range), self._normal(rows), Arrays)
         e, g = self.meas[0].copy(), self.meas[1].copy()
         e[rows], g[rows] = enc, gyr
         self.meas = (e, g)
         return self.meas
+
+    def _normal(self, rows: np.ndarray | None = None) -> Any:
+        """Each row's standard-normal noise of its current sample (0.0 where no gyro is noisy)."""
+        if not self.xp.any(self._noise > 0.0):
+            return 0.0
+        if self.num is None:  # one plant: the episode's draws in one array call, then looked up
+            if self._k >= len(self._z):
+                n = max(self.horizon or 0, 1023) + 1
+                k = np.arange(len(self._z), len(self._z) + n, dtype=np.uint64)
+                self._z += normal_at(np.full(n, self._key, dtype=np.uint64), k, Arrays).tolist()
+            return self._z[self._k]
+        key, k = (self._key, self._k) if rows is None else (self._key[rows], self._k[rows])
+        return normal_at(key, k.astype(np.uint64), Arrays)
 
     def truth(self) -> tuple[Any, Any]:
         """The true yaw (rad) and yaw rate (rad/s)."""

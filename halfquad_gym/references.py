@@ -1,9 +1,10 @@
 """Yaw setpoints: steps, the lab's square wave, random step sequences and sines.
 
 A reference object is a frozen description; :meth:`build` turns it, with a seeded
-generator, into a :class:`Schedule` for one episode, and :func:`build_batch` into a
-:class:`ScheduleBatch` for many episodes at once (the vector environment; the built-in
-references draw a whole batch with a few numpy calls).  Every schedule has the same
+generator, into a :class:`Schedule` for one episode, and :func:`draw_schedules` into a
+:class:`ScheduleBatch` for many episodes at once, each from its own random stream
+(:mod:`halfquad_gym.streams`; the built-in references draw a whole batch with a few
+numpy calls, and a single environment draws its episode as a batch of one).  Every schedule has the same
 form, a piecewise-constant level plus a sine::
 
     r(t) = levels[k] + amplitude * sin(2 pi frequency t + phase),  times[k] <= t < times[k+1]
@@ -20,10 +21,12 @@ from typing import Any
 
 import numpy as np
 
+from .streams import Episodes
+
 __all__ = [
     "Schedule",
     "ScheduleBatch",
-    "build_batch",
+    "draw_schedules",
     "BatchSchedule",
     "Step",
     "LabSquare",
@@ -200,21 +203,24 @@ def build_schedule(reference: Any, rng: np.random.Generator, duration: float) ->
     return s
 
 
-def build_batch(reference: Any, rng: np.random.Generator, duration: float, n: int) -> ScheduleBatch:
-    """``n`` episodes' schedules of one reference object.
+def draw_schedules(reference: Any, episodes: Episodes, duration: float) -> ScheduleBatch:
+    """One schedule of ``reference`` per episode of ``episodes``, each from its own reference stream.
 
     Uses the reference's own ``build_batch(rng, duration, n)`` where it has one (all
-    built-in references do) and otherwise calls its ``build`` ``n`` times.
+    built-in references do), with row-parallel draws (:class:`~halfquad_gym.streams.RowDraws`),
+    and otherwise calls its ``build`` once per episode with that episode's generator.
+    A single environment draws its episode's schedule the same way, as a batch of one.
     """
+    n = len(episodes)
     if hasattr(reference, "build_batch"):
-        b = reference.build_batch(rng, duration, n)
+        b = reference.build_batch(episodes.draws("reference"), duration, n)
         if not isinstance(b, ScheduleBatch) or len(b) != n:
             raise ValueError(
                 f"{type(reference).__name__}.build_batch(rng, duration, {n}) must return a ScheduleBatch of {n} rows, "
                 f"got {type(b).__name__}"
             )
         return b
-    return ScheduleBatch.of([build_schedule(reference, rng, duration) for _ in range(n)])
+    return ScheduleBatch.of([build_schedule(reference, episodes.generator(i, "reference"), duration) for i in range(n)])
 
 
 class BatchSchedule:
@@ -409,21 +415,10 @@ class RandomSteps(_Checked):
         return (2.0 * span - y if y > span else y) - self.max_angle
 
     def build(self, rng: np.random.Generator, duration: float) -> Schedule:
-        yaw0 = rng.uniform(-self.max_angle, self.max_angle)
-        times, levels = [0.0], []
-        level = yaw0
-        while True:
-            step = rng.uniform(self.min_step, self.max_step) * rng.choice([-1.0, 1.0])
-            level = self._reflect(level + step)
-            levels.append(level)
-            nxt = times[-1] + rng.uniform(self.min_hold, self.max_hold)
-            if nxt >= duration:
-                break
-            times.append(nxt)
-        return Schedule(np.array(times), np.array(levels), initial_yaw=yaw0)
+        return self.build_batch(rng, duration, 1).row(0)
 
     def build_batch(self, rng: np.random.Generator, duration: float, n: int) -> ScheduleBatch:
-        """The same process as :meth:`build` for ``n`` episodes, drawn row-parallel."""
+        """:meth:`build`'s process for ``n`` episodes, drawn row-parallel (each row's draws first by row)."""
         yaw0 = rng.uniform(-self.max_angle, self.max_angle, n)
         k = int(math.ceil(duration / self.min_hold)) + 1  # holds last >= min_hold
         steps = rng.uniform(self.min_step, self.max_step, (n, k)) * np.where(rng.random((n, k)) < 0.5, -1.0, 1.0)

@@ -24,11 +24,12 @@ from .backend import Arrays
 from .disturbances import make_disturbances
 from .metrics import SATURATION_FRACTION
 from .params import AeroParams
-from .plant import SEQUENTIAL_ROWS, SimulatedPlant
-from .references import BatchSchedule, ScheduleBatch, build_batch, build_schedule, make_reference
+from .plant import SimulatedPlant
+from .references import BatchSchedule, ScheduleBatch, draw_schedules, make_reference
+from .streams import Episodes, check_seeds, following_seed
 from .task import ConfigView, EnvConfig, EnvKwargs
 
-__all__ = ["HalfQuadYawVectorEnv", "SEQUENTIAL_ROWS"]
+__all__ = ["HalfQuadYawVectorEnv"]
 
 
 class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
@@ -61,8 +62,12 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
     The plants are one batched :class:`~halfquad_gym.plant.SimulatedPlant`, the same
     code as the single environment's plant.
 
-    ``reset(seed=s)`` seeds one generator for the whole batch (as Gymnasium's
-    ``CartPoleVectorEnv``).  ``reset(options=...)`` accepts ``reset_mask`` (bool array:
+    ``reset(seed=s)`` runs sub-env ``i``'s episode of seed ``s + i``, and
+    ``reset(seed=[s0, s1, ...])`` one seed per sub-env (``None``: its next), as
+    Gymnasium's ``SyncVectorEnv`` seeds its sub-envs.  Each sub-env then draws its
+    next episodes' seeds from a generator of its own, so sub-env ``i`` runs exactly the
+    episodes of a single env reset with ``seed=s + i`` and then without a seed
+    (:mod:`halfquad_gym.streams`).  ``reset(options=...)`` accepts ``reset_mask`` (bool array:
     reset only these), ``initial_yaw`` (array, rad), ``reference`` (one reference or
     one per sub-env), ``params`` (one :class:`AeroParams` per sub-env, replacing
     the profile's for that reset) and ``disturbance`` (one spec for every reset
@@ -112,6 +117,10 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         self._approach: np.ndarray = np.zeros(n)  # the side each setpoint is approached from (overshoot term)
         self._voltage: np.ndarray = np.zeros(n)
         self._done = np.zeros(n, dtype=bool)
+        # each sub-env's last seed, the unseeded episodes it has run since, and whether it has one
+        self._seed_key = np.zeros(n, dtype=np.uint64)
+        self._count = np.zeros(n, dtype=np.uint64)
+        self._keyed = np.zeros(n, dtype=bool)
         self._started = False
         self._vsat: Any = 0.0
         self._renderer = None
@@ -126,11 +135,11 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         return self.plant.plants
 
     # -- internals -----------------------------------------------------------
-    def _reset_idx(self, idx: np.ndarray, options: dict[str, Any]) -> None:
-        """Reset sub-environments ``idx`` in place (state, plant, reference, sensors)."""
+    def _reset_idx(self, idx: np.ndarray, options: dict[str, Any], seeds: list[int | None] | None = None) -> None:
+        """Reset sub-environments ``idx`` in place (state, plant, reference, sensors), with their
+        episodes of ``seeds`` (one per sub-env, ``None``: the sub-env's next)."""
         if idx.size == 0:
             return
-        rng = self.np_random
         # everything that can fail is checked and built before any state changes
         params = options.get("params")
         if params is not None:
@@ -160,8 +169,10 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
                 extra["disturbance"] = [make_disturbances(d[i]) for i in idx]
             else:
                 extra["disturbance"] = make_disturbances(d)
-        batch = self._draw_schedules(idx, options.get("reference", self.reference), rng)
-        self.plant.reset(batch.initial_yaw if yaw0 is None else yaw0, rng, rows=idx, params=params, **extra)
+        episodes, seed_state = self._episodes(idx, seeds)
+        batch = self._draw_schedules(idx, options.get("reference", self.reference), episodes)
+        self.plant.reset(batch.initial_yaw if yaw0 is None else yaw0, episodes, rows=idx, params=params, **extra)
+        self._seed_key, self._count, self._keyed = seed_state
         self._vsat = SATURATION_FRACTION * self.plant.voltage_limit
         self._refs.load(idx, batch)
         self._k[idx] = 0
@@ -178,18 +189,34 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         self._dr[idx] = 0.0
         self._approach[idx] = task.approach_side(self._r[idx] - self.plant.state.psi[idx], Arrays)
 
-    def _draw_schedules(self, idx: np.ndarray, refs: Any, rng: np.random.Generator) -> ScheduleBatch:
-        """The reference schedules of sub-envs ``idx`` for this reset."""
+    def _episodes(self, idx: np.ndarray, seeds: list[int | None] | None) -> tuple[Episodes, tuple[np.ndarray, ...]]:
+        """The episodes of sub-envs ``idx`` at this reset, and each sub-env's seed and count of
+        unseeded episodes after it (committed by the caller once the reset cannot fail)."""
+        key, count, keyed = self._seed_key.copy(), self._count.copy(), self._keyed.copy()
+        given = np.array([seeds is not None and seeds[i] is not None for i in idx.tolist()], dtype=bool)
+        if given.any():
+            assert seeds is not None
+            key[idx[given]] = check_seeds([seeds[i] for i in idx[given].tolist()])
+        fresh = idx[~given & ~keyed[idx]]  # never seeded: as if seeded from the env's generator
+        key[fresh] = self.np_random.integers(2**63, size=fresh.size, dtype=np.uint64)
+        count[idx[given]] = count[fresh] = 0
+        follow = idx[~given & keyed[idx]]
+        episode = key[idx].copy()
+        episode[~given & keyed[idx]] = following_seed(key[follow], count[follow])
+        count[follow] += 1
+        keyed[idx] = True
+        return Episodes.of(episode), (key, count, keyed)
+
+    def _draw_schedules(self, idx: np.ndarray, refs: Any, episodes: Episodes) -> ScheduleBatch:
+        """The reference schedules of sub-envs ``idx`` for this reset, each from its own episode's stream."""
         if isinstance(refs, (list, tuple)):
             if len(refs) != self.num_envs:
                 raise ValueError(f"options['reference'] must be one reference or {self.num_envs} of them")
             every = [make_reference(r) for r in refs]  # all checked, as a reset of all would
-            per_env = [every[i] for i in idx]
-        elif idx.size <= SEQUENTIAL_ROWS:
-            per_env = [make_reference(refs)] * idx.size
-        else:
-            return build_batch(make_reference(refs), rng, self.episode_seconds, idx.size)
-        return ScheduleBatch.of([build_schedule(r, rng, self.episode_seconds) for r in per_env])
+            return ScheduleBatch.of(
+                [draw_schedules(every[i], episodes.row(j), self.episode_seconds).row(0) for j, i in enumerate(idx)]
+            )
+        return draw_schedules(make_reference(refs), episodes, self.episode_seconds)
 
     def _obs(self) -> np.ndarray:
         enc, gyr = self.plant.meas
@@ -219,9 +246,10 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
 
     # -- Gymnasium API -------------------------------------------------------
     def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
+        seeds = self._seeds(seed)
+        super().reset(seed=int(seed) if isinstance(seed, (int, np.integer)) else None)
         options = dict(options or {})
         allowed = {"reset_mask", "initial_yaw", "reference", "params", "disturbance"}
         unknown = sorted(set(options) - allowed)
@@ -237,11 +265,33 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
             if not self._started and not mask.all():
                 raise RuntimeError("the first reset() must reset every sub-environment (no reset_mask)")
             idx = np.flatnonzero(mask)
-        self._reset_idx(idx, options)
+        self._reset_idx(idx, options, seeds)
         self._started = True
         self._done[idx] = False
         self.plant.measure()
         return self._obs(), self._info(np.zeros(self.num_envs, dtype=bool))
+
+    def _seeds(self, seed: Any) -> list[int | None] | None:
+        """One seed per sub-env (or None) from ``reset``'s ``seed``: an int ``s`` gives ``s + i``."""
+        if seed is None:
+            return None
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            if seed < 0:
+                raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+            return [int(seed) + i for i in range(self.num_envs)]
+        seq = list(seed) if isinstance(seed, (list, tuple)) else None
+        if (
+            seq is None
+            or len(seq) != self.num_envs
+            or not all(
+                s is None or (isinstance(s, (int, np.integer)) and not isinstance(s, bool) and s >= 0) for s in seq
+            )
+        ):
+            raise ValueError(
+                f"seed must be None, a non-negative integer, or a list of {self.num_envs} of them (or None, "
+                f"one per sub-env); got {seed!r}"
+            )
+        return [None if s is None else int(s) for s in seq]
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if not self._started:

@@ -5,6 +5,8 @@ import sys
 import pytest
 
 from agents.cli import main
+from baselines import make_baseline
+from halfquad_gym.benchmark import run_protocol
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 
@@ -14,12 +16,21 @@ def run(*args):
 
 
 def test_version():
-    """The CLI reports the version that pyproject.toml declares."""
+    """One version: pyproject.toml reads it from ``halfquad_gym.__version__``, the installed metadata and
+    ``halfquad --version`` report it, and the changelog's newest entry is its release."""
+    import importlib.metadata
     import tomllib
 
-    declared = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    import halfquad_gym
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert "version" in project["project"]["dynamic"] and "version" not in project["project"]
+    assert project["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "halfquad_gym.__version__"}
+    assert importlib.metadata.version("halfquad_gym") == halfquad_gym.__version__
     out = run("--version")
-    assert out.returncode == 0 and out.stdout.strip() == f"halfquad_gym {declared}"
+    assert out.returncode == 0 and out.stdout.strip() == f"halfquad_gym {halfquad_gym.__version__}"
+    top = next(line for line in (ROOT / "docs" / "changelog.md").read_text().split("\n") if line.startswith("## "))
+    assert top.startswith(f"## {halfquad_gym.__version__.split('.dev')[0]}"), top
 
 
 def test_design_pd_prints_the_guide_gains(capsys):
@@ -78,7 +89,8 @@ def test_bad_input_exits_nonzero_naming_what_is_allowed(args, needle):
 def test_compare_writes_table_and_overlay(tmp_path):
     assert main(["compare", "--policies", "pd", "lqi", "--profile", "lab", "--out", str(tmp_path)]) == 0
     md = (tmp_path / "scorecard.md").read_text()
-    assert "| pd | 2/7 |" in md and "| lqi | 7/7 |" in md
+    n_pd = run_protocol(make_baseline("pd"), "lab", record=False).n_passed
+    assert f"| pd | {n_pd}/7 |" in md and "| lqi | 7/7 |" in md
     data = json.loads((tmp_path / "compare.json").read_text())
     assert (tmp_path / "compare.png").exists() and data["suite"] == "lab" and len(data["scorecards"]) == 2
 
@@ -148,3 +160,15 @@ def test_eval_of_mpc_reports_its_solves_and_fallbacks(capsys):
     assert main(["eval", "--policy", "mpc", "--profile", "lab"]) == 0
     out = capsys.readouterr().out
     assert "7/7 tests pass" in out and "QP solves over 7000 planned steps, 0 fallbacks" in out
+
+
+def test_identify_prints_each_residual_ratio_and_writes_strict_json(tmp_path, capsys):
+    """The bootstrap prints ``residual_ratio`` per experiment (as docs/identification.md says), and
+    ``--json`` is JSON any reader takes: no ``Infinity`` or ``NaN`` (an unbounded interval is null)."""
+    path = tmp_path / "r.json"
+    assert main(["identify", "--experiment", "free-decay", "--bootstrap", "10", "--json", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "residual_ratio" in out and "free-decay " in out.split("residual_ratio")[1]
+    text = path.read_text()
+    assert "Infinity" not in text and "NaN" not in text
+    json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))

@@ -244,15 +244,17 @@ def test_the_vector_env_takes_one_disturbance_per_sub_env_and_matches_the_single
         venv.reset(options={"disturbance": [None, None]})
 
 
-def test_scorecards_without_a_disturbance_are_those_from_before_disturbances_existed():
-    """Every baseline and the shipped agent on the three profiles, against the records of commit c910b5f.
+def test_scorecards_are_the_records_of_their_protocol_version():
+    """Every baseline and the shipped agent on the three profiles, against ``data/scorecards.json``
+    (written by ``data/make_records.py`` for the protocol's current version).
 
-    The baselines (float64 numpy) match to 1e-9.  The agent's float32 network answers differ in
-    their last bits with torch's thread count and with the CPU's kernels (AVX2 or AVX-512), and
-    its closed loop carries them on: on a CPU other than the recording one its metrics moved by
-    up to 6e-4 relative (an e_ss on ``ideal``), and no pass or fail changed.  So the agent's
-    floats are held to 2e-3 (or 1e-3 absolute) and its every pass flag exactly; the records
-    were made with one torch thread."""
+    Adding disturbances, the Aero 2's lag-aware designs and the other features since left these
+    unchanged.  The baselines (float64 numpy) match to 1e-9.  The agent's float32 network answers
+    differ in their last bits with torch's thread count and with the CPU's kernels (AVX2 or
+    AVX-512), and its closed loop carries them on: on a CPU other than the recording one its
+    metrics moved by up to 6e-4 relative (an e_ss on ``ideal``), and no pass or fail changed.  So
+    the agent's floats are held to 2e-3 (or 1e-3 absolute) and its every pass flag exactly; the
+    records were made with one torch thread."""
     torch = pytest.importorskip("torch")
 
     from agents.policies import load_policy
@@ -267,7 +269,10 @@ def test_scorecards_without_a_disturbance_are_those_from_before_disturbances_exi
 
 
 def _compare_with_records(load_policy, run_protocol):
-    ref = json.loads((Path(__file__).parent / "data" / "scorecards_before_disturbances.json").read_text())
+    from halfquad_gym.benchmark import PROTOCOL_VERSION
+
+    ref = json.loads((Path(__file__).parent / "data" / "scorecards.json").read_text())
+    assert ref.pop("protocol_version") == PROTOCOL_VERSION, "regenerate the records: tests/data/make_records.py"
     for key, records in ref.items():
         profile, name = key.split("/")
         policy, dt = load_policy(name, params=get_profile(profile).nominal)

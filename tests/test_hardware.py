@@ -175,10 +175,13 @@ def test_run_csv_equals_the_voltages_the_card_was_sent(tmp_path):
 def test_virtual_clock_run_matches_eval_on_the_same_plant(tmp_path):
     """``halfquad run --hardware --simulated-card --virtual-clock`` against ``halfquad eval`` on ``lab``.
 
-    PO, e_ss, saturated time and IAE agree within 1 % (of the spec's bound, or of the
-    IAE).  t_p is read off the encoder on the device, whose count at the peak holds for
-    a few samples while the true yaw creeps through its last fraction of a count, so it
-    agrees within 3 samples (0.06 s).
+    PO and saturated time agree within 1 % of the spec's bound.  t_p is read off the
+    encoder on the device, whose count at the peak holds for a few samples while the
+    true yaw creeps through its last fraction of a count, so it agrees within 3 samples
+    (0.06 s).  The card's sensor noise is its own, not the episode's of ``eval``, and
+    e_ss and IAE depend on it: they must lie within what ``eval`` gives over eight
+    seeds, widened by one encoder count (the device reads e_ss off the encoder) and by
+    1 % of the IAE.
     """
     from agents.cli import main
 
@@ -205,10 +208,14 @@ def test_virtual_clock_run_matches_eval_on_the_same_plant(tmp_path):
     assert len(hw) == 1 and hw[0]["step_time_s"] == sim["step_time_s"] == 10.0
     h = hw[0]
     assert abs(h["overshoot_pct"] - sim["overshoot_pct"]) <= 0.01 * LAB_SPECS.overshoot_pct
-    assert abs(h["steady_state_error_deg"] - sim["steady_state_error_deg"]) <= 0.01 * LAB_SPECS.steady_state_error_deg
     assert abs(h["saturated_time_s"] - sim["saturated_time_s"]) <= 0.01 * LAB_SPECS.saturated_time_s
-    assert h["iae"] == pytest.approx(sim["iae"], rel=0.01)
     assert abs(h["peak_time_s"] - sim["peak_time_s"]) <= 3 * 0.02 + 1e-9
+    seeds = [run_protocol(make_baseline("lqi"), "lab", seed=s, record=False).records[0] for s in range(8)]
+    count = math.degrees(get_profile("lab").nominal.encoder_resolution)
+    ess = [r["steady_state_error_deg"] for r in seeds]
+    assert min(ess) - count <= h["steady_state_error_deg"] <= max(ess) + count
+    iae = [r["iae"] for r in seeds]
+    assert 0.99 * min(iae) <= h["iae"] <= 1.01 * max(iae)
     assert h["passed"] == sim["passed"]
 
 
@@ -602,7 +609,9 @@ def test_card_flags_need_hardware(flag, capsys):
     from agents.cli import main
 
     assert main(["run", "--policy", "lqi", flag]) == 2
-    assert "only make sense with --hardware" in capsys.readouterr().err
+    assert f"{flag} only makes sense with --hardware" in capsys.readouterr().err
+    assert main(["run", "--policy", "lqi", "--simulated-card", "--virtual-clock"]) == 2
+    assert "--virtual-clock, --simulated-card only make sense with --hardware" in capsys.readouterr().err
 
 
 def test_the_benchmark_protocol_runs_on_the_hardware_env():
@@ -930,3 +939,12 @@ def test_reset_recovers_after_a_card_error():
             assert p.apply(6.0) == 6.0
         assert c._motor_voltage() == 6.0 and not c.watchdog_is_expired()
     assert_safe(c.record())
+
+
+def test_hardware_env_names_its_own_keywords_when_one_is_wrong():
+    """A misspelt keyword fails before any card opens, and the message lists card, board,
+    voltage_limit, config and homing beside the task's keywords."""
+    with pytest.raises(TypeError, match=r"unknown keyword argument\(s\) \['bogus'\]") as err:
+        gym.make("HalfQuadYawHardware-v1", bogus=1)
+    for word in ("card", "board", "voltage_limit", "config", "homing", "profile", "reference"):
+        assert f"'{word}'" in str(err.value)

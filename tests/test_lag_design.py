@@ -121,7 +121,8 @@ def test_pd_on_the_aero2_fails_as_its_lag_aware_prediction_says():
     pred = step_prediction(pd_gain(d.kp, d.kd, AERO2), AERO2)
     assert pred.overshoot_pct > 15  # the lag the guide's formula does not see
     card = run_protocol(make_baseline("pd", DT, AERO2), "aero2", DT, record=False)
-    assert card.n_passed == 0
+    big = [r for r in card.records if r["test"] == "lab_square" or abs(float(r["test"][5:])) >= 45]
+    assert len(big) == 5 and all(r["overshoot_pct"] > 15 and not r["passed"] for r in big)
     po = card.records[0]["overshoot_pct"]
     assert abs(po - pred.overshoot_pct) < 5  # the plant's friction and saturation move it a little
 

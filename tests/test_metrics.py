@@ -108,7 +108,22 @@ def test_spec_text_shows_two_decimals_near_the_overshoot_limit():
 
     assert spec_text("overshoot_pct", 7.46) == "7.46" and spec_text("overshoot_pct", 7.54) == "7.54"
     assert spec_text("overshoot_pct", 2.63) == "2.6" and spec_text("overshoot_pct", 0.0) == "0.0"
-    assert spec_text("peak_time_s", 1.996) == "2.00" and spec_text("overshoot_pct", float("nan")) == "nan"
+    assert spec_text("peak_time_s", 1.996) == "2.00" and spec_text("overshoot_pct", float("nan")) == "-"
+
+
+def test_a_response_that_never_moves_has_no_overshoot_rise_or_settling():
+    """PO, rise and settling are undefined for a yaw that stays put (as control.step_info leaves them):
+    NaN, printed "-", and the PO spec fails rather than reading "PO inf"."""
+    import math
+
+    import numpy as np
+
+    from halfquad_gym.metrics import step_metrics
+
+    t = np.arange(0, 20.02, 0.02)
+    m = step_metrics(t, np.zeros_like(t), 0.0, math.radians(45))
+    assert math.isnan(m.overshoot_pct) and math.isnan(m.rise_time_s) and math.isnan(m.settling_time_s)
+    assert not m.checks["PO"] and m.steady_state_error_deg == pytest.approx(45.0)
 
 
 def test_tracking_metrics_of_a_constant_lag_and_of_the_voltage():

@@ -12,9 +12,10 @@ from halfquad_gym.references import (
     ScheduleBatch,
     Sine,
     Step,
-    build_batch,
+    draw_schedules,
     make_reference,
 )
+from halfquad_gym.streams import Episodes
 
 
 def test_lab_square_is_the_guide_test():
@@ -80,32 +81,45 @@ def test_bad_references():
         RandomSteps(min_hold=5.0, max_hold=1.0)
 
 
-def test_random_steps_batch_is_the_same_process():
-    """build_batch draws row-parallel; its episodes must have the law of build's."""
-    ref, duration, n = RandomSteps(), 20.0, 3000
+def test_random_steps_law():
+    """The row-parallel draws have the documented law: a uniform start, uniform holds, and
+    steps of uniform size and either sign (here without reflection)."""
+    ref, duration, n = RandomSteps(max_angle=1e6), 20.0, 3000
     batch = ref.build_batch(np.random.default_rng(0), duration, n)
-    rng = np.random.default_rng(1)
-    singles = [ref.build(rng, duration) for _ in range(n)]
     rows = [batch.row(i) for i in range(n)]  # each row is a valid Schedule
+    holds, moves = [], []
     for s in rows:
-        assert s.times[-1] < duration and np.all(np.abs(s.levels) <= ref.max_angle + 1e-12)
-        holds = np.diff(s.times)
-        assert np.all((holds >= ref.min_hold) & (holds <= ref.max_hold))
+        assert s.times[-1] < duration
+        holds.extend(np.diff(s.times)[:2])  # the first two always end within 20 s (later ones: only the short)
+        moves.extend(np.diff(np.concatenate([[s.initial_yaw], s.levels])))
+    holds_, moves_ = np.array(holds), np.array(moves)
+    assert np.all((holds_ >= ref.min_hold) & (holds_ <= ref.max_hold))
+    assert stats.kstest(holds_, stats.uniform(ref.min_hold, ref.max_hold - ref.min_hold).cdf).pvalue > 1e-3
+    size = stats.uniform(ref.min_step, ref.max_step - ref.min_step).cdf
+    assert stats.kstest(np.abs(moves_), size).pvalue > 1e-3
+    assert stats.binomtest(int((moves_ > 0).sum()), moves_.size).pvalue > 1e-3
+    starts = np.array([s.initial_yaw for s in rows])
+    assert stats.kstest(starts, stats.uniform(-1e6, 2e6).cdf).pvalue > 1e-3
+    wrapped = RandomSteps().build_batch(np.random.default_rng(1), duration, n)
+    assert np.all(np.abs(wrapped.levels) <= RandomSteps().max_angle + 1e-12)
 
-    def feature(schedules, f):
-        return np.array([f(s) for s in schedules])
 
-    features = {
-        "initial yaw": lambda s: s.initial_yaw,
-        "levels": lambda s: len(s.levels),
-        "first level": lambda s: s.levels[0],
-        "last level": lambda s: s.levels[-1],
-        "last start": lambda s: s.times[-1],
-        "first move": lambda s: abs(s.levels[0] - s.initial_yaw),
-    }
-    for name, f in features.items():
-        p = stats.ks_2samp(feature(rows, f), feature(singles, f)).pvalue
-        assert p > 1e-3, f"{name}: KS p = {p}"
+def test_each_episode_draws_its_schedule_alone():
+    """Row i of a batch is the schedule of episode i alone, whatever the other rows are."""
+    seeds = [11, 12, 13]
+    for ref in (RandomSteps(), Custom()):
+        batch = draw_schedules(ref, Episodes.of(seeds), 20.0)
+        for i, s in enumerate(seeds):
+            alone = draw_schedules(ref, Episodes.of(s), 20.0).row(0)
+            assert np.array_equal(batch.row(i).times, alone.times)
+            assert np.array_equal(batch.row(i).levels, alone.levels)
+            assert batch.row(i).initial_yaw == alone.initial_yaw
+    assert not np.array_equal(batch.row(0).levels, batch.row(1).levels)
+
+
+class Custom:  # a user reference with build() only
+    def build(self, rng, duration):
+        return Schedule(np.array([0.0, 1.0]), np.array([0.1, rng.uniform()]))
 
 
 def test_schedule_batch_round_trip_and_fallback():
@@ -117,13 +131,9 @@ def test_schedule_batch_round_trip_and_fallback():
         assert np.array_equal(r.times, s.times) and np.array_equal(r.levels, s.levels)
         assert (r.amplitude, r.frequency, r.phase, r.initial_yaw) == (s.amplitude, s.frequency, s.phase, s.initial_yaw)
 
-    class Custom:  # a user reference with build() only
-        def build(self, rng, duration):
-            return Schedule(np.array([0.0, 1.0]), np.array([0.1, rng.uniform()]))
-
-    b = build_batch(Custom(), np.random.default_rng(0), 5.0, 3)
+    b = draw_schedules(Custom(), Episodes.of([0, 1, 2]), 5.0)
     assert b.times.shape == (3, 2) and len(set(b.levels[:, 1])) == 3
-    lab = build_batch(LabSquare(), np.random.default_rng(0), 20.0, 2)
+    lab = draw_schedules(LabSquare(), Episodes.of([0, 1]), 20.0)
     assert np.array_equal(lab.row(1).levels, LabSquare().build(np.random.default_rng(0), 20.0).levels)
 
 

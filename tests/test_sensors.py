@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 
 from halfquad_gym import sensors
+from halfquad_gym.backend import Floats
 from halfquad_gym.params import get_profile
+from halfquad_gym.streams import normal_at
 
 
 def test_encoder_quantises_to_nearest_count():
@@ -22,25 +24,24 @@ def test_encoder_quantises_to_nearest_count():
 
 
 def test_gyro_bias_and_noise_statistics():
-    rng = np.random.default_rng(1)
+    """The gyro adds the bias and std times the episode's standard-normal draws."""
     w = np.zeros(200000)
-    g = sensors.gyro(w, 0.01, 0.005, 8.0, rng)
+    z = normal_at(np.full(w.size, 12345, dtype=np.uint64), np.arange(w.size, dtype=np.uint64))
+    g = sensors.gyro(w, 0.01, 0.005, 8.0, z)
     assert g.mean() == pytest.approx(0.01, abs=1e-4)
     assert g.std() == pytest.approx(0.005, rel=0.02)
-    single = [sensors.gyro(0.0, 0.01, 0.005, 8.0, rng) for _ in range(20000)]
-    assert np.std(single) == pytest.approx(0.005, rel=0.05)
+    np.testing.assert_array_equal(g, 0.01 + 0.005 * z)
+    single = [sensors.gyro(0.0, 0.01, 0.005, 8.0, normal_at(12345, k, Floats)) for k in range(2000)]
+    np.testing.assert_array_max_ulp(np.array(single), g[:2000], maxulp=4)
 
 
 def test_gyro_saturates_at_full_scale():
-    rng = np.random.default_rng(0)
     fs = math.radians(500)
-    assert sensors.gyro(20.0, 0.0, 0.0, fs, rng) == fs
-    assert np.all(sensors.gyro(np.array([-20.0, 20.0]), 0.0, 0.01, fs, rng) == [-fs, fs])
+    assert sensors.gyro(20.0, 0.0, 0.0, fs, 0.0) == fs
+    assert np.all(sensors.gyro(np.array([-20.0, 20.0]), 0.0, 0.01, fs, np.array([0.5, -0.5])) == [-fs, fs])
 
 
-def test_bias_draws_are_seeded():
-    lab = get_profile("lab").nominal
-    a = sensors.draw_gyro_bias(lab, np.random.default_rng(5))
-    b = sensors.draw_gyro_bias(lab, np.random.default_rng(5))
-    assert a == b != 0.0
-    assert sensors.draw_gyro_bias(get_profile("ideal").nominal, np.random.default_rng(5)) == 0.0
+def test_bias_is_std_times_the_draw():
+    lab, ideal = get_profile("lab").nominal, get_profile("ideal").nominal
+    b = sensors.gyro_bias([lab, ideal], np.array([1.5, 2.0]))
+    assert b[0] == 1.5 * lab.gyro_bias_std != 0.0 and b[1] == 0.0

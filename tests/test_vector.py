@@ -163,36 +163,45 @@ def test_bad_reset_options_change_nothing():
     assert np.all(info["time"] == pytest.approx(0.12))
 
 
-@pytest.mark.parametrize("profile", ["lab", "randomized"])
-def test_small_batch_draws_the_single_env_episodes(profile):
-    """A reset of few sub-envs draws plants, references, bias and noise in the single
-    env's order: one sub-env, seeded alike, is the single env (to a few ulp: the float
-    and the array path may round numpy's and libm's exp differently)."""
-    v = HalfQuadYawVectorEnv(1, profile=profile, reference="random_steps")
-    e = HalfQuadYawEnv(profile=profile, reference="random_steps")
-    ov, _ = v.reset(seed=3)
-    oe, _ = e.reset(seed=3)
-    np.testing.assert_array_max_ulp(ov[0], oe, maxulp=2)
-    assert v._params[0] == e.plant_params
+@pytest.mark.parametrize("profile", ["lab", "randomized", "aero2-randomized"])
+def test_sub_env_i_is_the_single_env_seeded_s_plus_i(profile):
+    """Each sub-env draws its own episodes: sub-env ``i`` of a vector env reset with
+    ``seed=s`` is a single env reset with ``seed=s + i``, and its next episode (an
+    autoreset) is the single env's next reset without a seed.  Plants, references, bias
+    and noise alike, to a few ulp (the float and the array path may round numpy's and
+    libm's exp differently).  Batches of 3 and 70 rows give the same rows."""
+    kw = dict(profile=profile, reference="random_steps", episode_seconds=1.0)
     rng = np.random.default_rng(0)
-    for _ in range(300):
-        a = rng.uniform(-1, 1, (1, 1)).astype(np.float32)
-        ov, rv, _, _, iv = v.step(a)
-        oe, re, _, _, ie = e.step(a[0])
-        np.testing.assert_array_max_ulp(ov[0], oe, maxulp=2)
-        assert rv[0] == pytest.approx(re, rel=1e-12, abs=1e-15)
-        assert iv["yaw"][0] == pytest.approx(ie["yaw"], rel=1e-12, abs=1e-15)
+    acts = rng.uniform(-1, 1, (2 * 50 + 1, 70, 1))
+    for n in (3, 70):
+        v = HalfQuadYawVectorEnv(n, autoreset_mode="SameStep", **kw)
+        ov, _ = v.reset(seed=40)
+        rows = [ov]
+        for k in range(2 * 50):
+            ov, *_ = v.step(acts[k, :n])
+            rows.append(ov)
+        for i in (0, 2):
+            e = HalfQuadYawEnv(**kw)
+            oe, _ = e.reset(seed=40 + i)
+            np.testing.assert_array_max_ulp(rows[0][i], oe, maxulp=4)
+            for k in range(2 * 50):
+                oe, _, _, trunc, _ = e.step(acts[k, i])
+                if trunc:
+                    oe, _ = e.reset()
+                np.testing.assert_array_max_ulp(rows[k + 1][i], oe, maxulp=4)
+    assert not np.array_equal(rows[0][0], rows[0][1])
 
 
-def test_large_batch_draws_row_parallel():
-    from halfquad_gym.vector import SEQUENTIAL_ROWS
-
-    n = SEQUENTIAL_ROWS + 1
-    v = HalfQuadYawVectorEnv(n, profile="randomized", reference="random_steps")
-    _, info = v.reset(seed=0)
-    assert len({p.Jy for p in v._params}) == n  # one plant each
-    assert len(set(np.round(info["reference"], 12))) > n // 2
-    assert np.all(np.abs(info["reference"]) <= np.pi + 1e-12)
+def test_reset_with_one_seed_per_sub_env():
+    v = HalfQuadYawVectorEnv(3, profile="lab")
+    o1, _ = v.reset(seed=[7, 8, 9])
+    o2, _ = v.reset(seed=7)
+    np.testing.assert_array_equal(o1, o2)
+    o3, _ = v.reset(seed=[None, 8, None])
+    np.testing.assert_array_equal(o3[1], o1[1])
+    for bad in ([1, 2], [1, -2, 3], [1, 2.5, 3], "0", -1):
+        with pytest.raises(ValueError, match="seed must be"):
+            v.reset(seed=bad)
 
 
 def test_vector_refuses_what_the_single_env_refuses_and_needs_a_reset():

@@ -8,7 +8,7 @@ from typing import Any, Unpack
 import numpy as np
 
 from ..env import HalfQuadYawEnv
-from ..task import EnvKwargs
+from ..task import ENV_DEFAULTS, EnvKwargs
 from .config import HardwareConfig
 from .plant import HardwarePlant
 
@@ -65,6 +65,10 @@ class HalfQuadYawHardwareEnv(HalfQuadYawEnv):
         homing: Any = None,
         **kwargs: Unpack[EnvKwargs],
     ) -> None:
+        own = {"card", "board", "voltage_limit", "config", "homing"}
+        unknown = sorted(set(kwargs) - set(ENV_DEFAULTS))
+        if unknown:  # before the card opens, naming this env's keywords as well as the task's
+            raise TypeError(f"unknown keyword argument(s) {unknown}; allowed: {sorted(own | set(ENV_DEFAULTS))}")
         if kwargs.get("params") is not None:
             raise ValueError("params is for the simulator; on hardware pass profile (the nominal model) instead")
         cfg = config if config is not None else HardwareConfig()

@@ -157,7 +157,7 @@ class HardwarePlant:
         """True while the watchdog runs and the amplifiers may be on; False once parked."""
         return self._armed
 
-    def reset(self, yaw0: float | None, rng: np.random.Generator | None = None) -> None:
+    def reset(self, yaw0: float | None, seed: Any = None) -> None:
         """Re-arm, wait until the yaw is still, home it to ``yaw0`` (rad) and wait again.
 
         Re-arming clears any watchdog expiry first, so a reset after a host stall, a

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Regenerate the scorecards and figures under docs/ that the pages quote.
+#   bash docs/regenerate.sh
+# Run it after a change of the protocol (halfquad_gym.benchmark.PROTOCOL_VERSION), then update the
+# figures the pages quote from the scorecard.md files it writes.
+set -euo pipefail
+export OMP_NUM_THREADS=1
+base=(pd lqr lqi kalman-lqi mpc pretrained)
+for p in ideal lab randomized; do
+  halfquad compare --policies "${base[@]}" --profile "$p" --out "docs/$p"
+done
+halfquad compare --policies "${base[@]}" pretrained-aero2 --profile aero2 --out docs/aero2
+halfquad compare --policies "${base[@]}" --profile lab --suite extended --out docs/compare/lab
+halfquad compare --policies "${base[@]}" --profile randomized --suite extended --out docs/compare/randomized
