@@ -259,7 +259,6 @@ def _print_fit(kind: str, r: dict, truth: Any, measured: bool) -> None:
 
 def _bootstrap(traces: dict, truth: Any, fits: dict, args: argparse.Namespace) -> dict:
     """The identified fields' bootstrap intervals, printed as a table (with a warning on model mismatch)."""
-    from halfquad_gym import identify as ident
 
     n = args.bootstrap
 
@@ -270,7 +269,9 @@ def _bootstrap(traces: dict, truth: Any, fits: dict, args: argparse.Namespace) -
             print(f"\r  {done}/{total} replicates fitted", end="\n" if done == total else "", flush=True)
 
     print(f"bootstrap ({n} replicates of every experiment on the identified plant, {100 * args.level:g} % intervals):")
-    boot = ident.bootstrap(traces, truth, fits, n=n, level=args.level, seed=args.seed, progress=progress)
+    from halfquad_gym.bootstrap import bootstrap
+
+    boot = bootstrap(traces, truth, fits, n=n, level=args.level, seed=args.seed, progress=progress)
     print(f"  {'field':18s} {'value':>12s}   {'interval':^27s}  {'half width':>10s}")
     for f, d in boot["fields"].items():
         v, lo, hi = d["value"], d["lo"], d["hi"]

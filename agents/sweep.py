@@ -108,7 +108,8 @@ def _trial(config: dict[str, Any]) -> None:
     """One Tune trial: a training run that reports every periodic evaluation."""
     from ray import tune
 
-    from .train import selection_score, train
+    from .checkpoints import selection_score
+    from .train import train
 
     hp = load_hyperparams(config["algo"])
     hp.update(config["hyperparams"])

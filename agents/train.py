@@ -17,7 +17,6 @@ import argparse
 import contextlib
 import copy
 import json
-import math
 import signal
 import sys
 import threading
@@ -29,12 +28,16 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from halfquad_gym import ENV_ID
-from halfquad_gym.benchmark import run_protocol, run_validation
-from halfquad_gym.fileio import atomic_path, atomic_write_text
-from halfquad_gym.metrics import spec_text
+from halfquad_gym.benchmark import run_protocol
 from halfquad_gym.params import get_profile, is_profile_file
 from halfquad_gym.task import REWARD_WEIGHTS
 
+from .checkpoints import (
+    PolicyAverage,
+    averaged,
+    save_model,
+    save_run,
+)
 from .config import (
     ALGOS,
     LAG_RECIPE,
@@ -106,241 +109,13 @@ def _load_init(model: Any, cfg: TrainConfig) -> None:
                          "file (net_arch)") from None  # fmt: skip
 
 
-def save_model(model: Any, path: Path) -> None:
-    """Save an SB3 model atomically (``model.save`` to a temporary file, then rename)."""
-    with atomic_path(path, suffix=".zip") as tmp:
-        model.save(tmp)
-
-
-def save_replay_buffer(model: Any, path: Path) -> None:
-    """Save an off-policy model's replay buffer atomically (PPO has none)."""
-    if hasattr(model, "replay_buffer") and model.replay_buffer is not None:
-        with atomic_path(path, suffix=".pkl") as tmp:
-            model.save_replay_buffer(tmp)
-
-
-def spec_score(summary: dict[str, Any]) -> tuple[int, float]:
-    """Ranking of an evaluation summary: tests passing every spec, then lower mean IAE."""
-    return summary["passed"], -summary["mean_iae"]
-
-
-def selection_score(entry: dict[str, Any]) -> tuple[int, float]:
-    """What ranks an ``evaluations.json`` entry for ``best_model.zip``: its validation score (its protocol
-    score in runs from before the validation suite)."""
-    return spec_score(entry.get("validation", entry))
-
-
-# --------------------------------------------------------------------------- weight averaging
-class PolicyAverage:
-    """An exponential moving average of the weights that ``predict`` uses (Polyak averaging).
-
-    SAC and TD3 act with their actor, PPO with its whole policy.  :meth:`update` after every
-    vector step folds the current weights in with ``1 - exp(-n_envs / horizon)``; inside
-    :meth:`swapped` the model holds the average, and the training weights come back after.
-    :meth:`state` and :meth:`load` keep both across ``--resume``.
-    """
-
-    def __init__(self, model: Any, horizon: int, n_envs: int) -> None:
-        import torch
-
-        self.module = model.actor if hasattr(model, "actor") else model.policy
-        self.keep = math.exp(-n_envs / horizon)
-        with torch.no_grad():
-            self.average = [p.detach().clone() for p in self.module.parameters()]
-
-    def update(self) -> None:
-        import torch
-
-        with torch.no_grad():
-            params = [p.detach() for p in self.module.parameters()]
-            torch._foreach_mul_(self.average, self.keep)
-            torch._foreach_add_(self.average, params, alpha=1.0 - self.keep)
-
-    @contextlib.contextmanager
-    def swapped(self) -> Iterator[None]:
-        """The model with the averaged weights inside the block, its training weights after it."""
-        training = [p.detach().clone() for p in self.module.parameters()]
-        self._assign(self.average)
-        try:
-            yield
-        finally:
-            self._assign(training)
-
-    def _assign(self, values: list[Any]) -> None:
-        """Copy ``values`` into the module's parameters, in place."""
-        import torch
-
-        with torch.no_grad():
-            for p, v in zip(self.module.parameters(), values, strict=True):
-                p.copy_(v)
-
-    def state(self) -> dict[str, Any]:
-        return {"training": [p.detach().clone() for p in self.module.parameters()], "average": self.average}
-
-    def load(self, state: dict[str, Any]) -> None:
-        """Restore the training weights and the average saved by :meth:`state`."""
-        params = list(self.module.parameters())
-        if len(state["average"]) != len(params) or any(
-            a.shape != p.shape for a, p in zip(state["average"], params, strict=True)
-        ):
-            raise ValueError("average.pt does not match the model's policy: it belongs to another run")
-        self._assign(state["training"])
-        self.average = [a.clone() for a in state["average"]]
-
-
-def averaged(average: PolicyAverage | None) -> contextlib.AbstractContextManager[None]:
-    """The averaged weights inside the block where the run averages them; the model as it is otherwise."""
-    return average.swapped() if average else contextlib.nullcontext()
-
-
-def save_average(average: PolicyAverage, path: Path) -> None:
-    """The training weights and their average, atomically (what ``--resume`` needs besides model.zip)."""
-    import torch
-
-    with atomic_path(path, suffix=".pt") as tmp:
-        torch.save(average.state(), tmp)
-
-
-# --------------------------------------------------------------------------- callbacks
 def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = None,
                average: PolicyAverage | None = None) -> tuple[Any, Any, Any, Any]:  # fmt: skip
-    from stable_baselines3.common.callbacks import BaseCallback
+    """The run's SB3 callbacks, in the order they act on a step (:mod:`agents.callbacks`)."""
+    from .callbacks import Average, Checkpoint, Progress, SpecEval
 
-    from .agent import TrainedAgent
-
-    class SpecEval(BaseCallback):
-        """Every ``eval_freq`` environment steps: the validation suite and the benchmark protocol on the
-        training profile; ``best_model.zip`` is the best on validation (``cfg.validation``)."""
-
-        def __init__(self) -> None:
-            super().__init__()
-            self.best: tuple[int, float] | None = None
-            self.history: list[dict[str, Any]] = []
-            path = run_dir / "evaluations.json"
-            if path.exists():
-                self.history = json.loads(path.read_text())
-                if self.history:
-                    self.best = max(selection_score(h) for h in self.history)
-
-        def _on_training_start(self) -> None:
-            self.due = _next_multiple(self.num_timesteps, cfg.eval_freq)
-
-        def _on_step(self) -> bool:
-            if cfg.eval_freq and self.num_timesteps >= self.due:
-                self.evaluate()
-                self.due = _next_multiple(self.num_timesteps, cfg.eval_freq)
-            return True
-
-        def evaluate(self) -> None:
-            with averaged(average):
-                self._evaluate()
-
-        def _evaluate(self) -> None:
-            agent = TrainedAgent(self.model, cfg.dt, cfg)
-            card = run_protocol(agent, profile=cfg.profile, dt=cfg.dt, record=False)
-            lab = next(r for r in card.records if r["test"] == "lab_square")
-            s = card.summary()
-            val = run_validation(agent, profile=cfg.profile, dt=cfg.dt).summary() if cfg.validation == "suite" else s
-            self.logger.record("eval/validation_passed", val["passed"])
-            self.logger.record("eval/validation_mean_iae", val["mean_iae"])
-            for k, key in (("t_p", "peak_time_s"), ("PO", "overshoot_pct"), ("e_ss", "steady_state_error_deg")):
-                v = lab[key]
-                self.logger.record(f"eval/lab_square_{k}", v if math.isfinite(v) else 1e3)
-            self.logger.record("eval/tests_passed", s["passed"])
-            self.logger.record("eval/mean_iae", s["mean_iae"])
-            entry = {
-                "timesteps": int(self.num_timesteps),
-                "wall_s": time.time() - t_start,
-                "passed": s["passed"],
-                "tests": s["tests"],
-                "mean_iae": s["mean_iae"],
-                "lab_square_passed": bool(lab["passed"]),
-                "lab_square": {k: lab[k] for k in ("peak_time_s", "overshoot_pct", "steady_state_error_deg")},
-                "validation": {
-                    "suite": cfg.validation,
-                    "passed": val["passed"],
-                    "tests": val["tests"],
-                    "mean_iae": val["mean_iae"],
-                },  # fmt: skip
-            }
-            self.history.append(entry)
-            if on_eval is not None:
-                on_eval(entry)
-            atomic_write_text(run_dir / "evaluations.json", json.dumps(self.history, indent=1))
-            score = selection_score(entry)
-            better = self.best is None or score > self.best
-            if better:
-                self.best = score
-                save_model(self.model, run_dir / "best_model.zip")
-            print(
-                f"[eval {self.num_timesteps:>7d} steps, {entry['wall_s']:6.0f} s] "
-                f"lab_square t_p {lab['peak_time_s']:.2f} s"
-                f"  PO {spec_text('overshoot_pct', lab['overshoot_pct'])} %"
-                f"  e_ss {lab['steady_state_error_deg']:.2f} deg  "
-                f"tests passed {s['passed']}/{s['tests']}  IAE {s['mean_iae']:.3f}  "
-                f"validation {val['passed']}/{val['tests']}, IAE {val['mean_iae']:.3f}{'  (best)' if better else ''}",
-                file=sys.stderr,
-                flush=True,
-            )
-
-    class Checkpoint(BaseCallback):
-        """Every ``checkpoint_freq`` environment steps: model, replay buffer, config (atomically)."""
-
-        def _on_training_start(self) -> None:
-            self.due = _next_multiple(self.num_timesteps, cfg.checkpoint_freq)
-
-        def _on_step(self) -> bool:
-            if cfg.checkpoint_freq and self.num_timesteps >= self.due:
-                save_run(self.model, cfg, run_dir, t_start, average)
-                self.due = _next_multiple(self.num_timesteps, cfg.checkpoint_freq)
-            return True
-
-    class Progress(BaseCallback):
-        """A progress bar over the run's whole step count (a resumed run starts where it stopped)."""
-
-        def _on_training_start(self) -> None:
-            from tqdm.auto import tqdm
-
-            self.bar = tqdm(total=cfg.timesteps, initial=self.num_timesteps, unit="steps", smoothing=0.05)
-            self.last = self.num_timesteps
-
-        def _on_step(self) -> bool:
-            self.bar.update(self.num_timesteps - self.last)
-            self.last = self.num_timesteps
-            return True
-
-        def _on_training_end(self) -> None:
-            self.bar.close()
-
-    class Average(BaseCallback):
-        """Folds the weights into their average after every vector step (before the evaluations see it)."""
-
-        def _on_step(self) -> bool:
-            if average is not None:
-                average.update()
-            return True
-
-    return Average(), SpecEval(), Checkpoint(), Progress()
-
-
-def _next_multiple(steps: int, every: int) -> int:
-    """The first multiple of ``every`` after ``steps`` (never, for ``every = 0``)."""
-    return (steps // every + 1) * every if every else 2**62
-
-
-def save_run(model: Any, cfg: TrainConfig, run_dir: Path, t_start: float, average: PolicyAverage | None = None) -> None:
-    """Checkpoint: model, replay buffer, and the config with the wall time so far (each atomically).
-
-    With weight averaging, ``model.zip`` holds the averaged weights (the final model) and
-    ``average.pt`` the training weights with their average, for ``--resume``.
-    """
-    if average is not None:
-        save_average(average, run_dir / "average.pt")
-    with averaged(average):
-        save_model(model, run_dir / "model.zip")
-    save_replay_buffer(model, run_dir / "replay_buffer.pkl")
-    cfg.wall_s = time.time() - t_start
-    cfg.save(run_dir / "config.yaml")
+    return (Average(average), SpecEval(cfg, run_dir, t_start, on_eval, average),
+            Checkpoint(cfg, run_dir, t_start, average), Progress(cfg.timesteps))  # fmt: skip
 
 
 # --------------------------------------------------------------------------- main flow
@@ -637,7 +412,6 @@ def _disturbance_arg(text: str | None) -> list[dict[str, Any]] | None:
     """``--disturbance``: JSON text or a ``.json`` file, checked, in the dict form that config.yaml keeps."""
     if text is None:
         return None
-    import json
 
     from halfquad_gym.disturbances import make_disturbances
 

@@ -2,8 +2,10 @@
 
 Every controller follows Stable-Baselines3's predictor protocol,
 ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)``,
-reads only the environment's observation (encoder error, gyro rate, reference, previous
-action) and is designed on the nominal linear model of :mod:`halfquad_gym.model`.
+reads only the environment's observation (the encoder's tracking error, the gyro rate, the
+setpoint's change over the last period, the previous action and the error's integral) and
+is designed on the nominal model of :mod:`halfquad_gym.model`, with the rotor lag where
+the plant has one.
 """
 
 from __future__ import annotations
@@ -69,7 +71,15 @@ BASELINES: dict[str, Callable[[float, AeroParams], Baseline]] = {
 
 def make_baseline(name: str, dt: float = 0.02, params: AeroParams | None = None) -> Baseline:
     """A ready baseline controller by name (``pd``, ``lqr``, ``lqi``, ``kalman-lqi``, ``mpc``; MPC needs the
-    ``[mpc]`` extra, OSQP)."""
+    ``[mpc]`` extra, OSQP).
+
+    Every one is a policy with SB3's ``predict``, on a batch of observations:
+
+    >>> import numpy as np
+    >>> action, state = make_baseline("lqi").predict(np.zeros((2, 5), dtype=np.float32))
+    >>> action.shape
+    (2, 1)
+    """
     if name not in BASELINES:
         raise ValueError(f"unknown baseline {name!r}; valid names: {sorted(BASELINES)}")
     return BASELINES[name](dt, params if params is not None else AeroParams())

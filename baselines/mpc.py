@@ -44,8 +44,8 @@ import control
 import numpy as np
 
 from halfquad_gym import model
-from halfquad_gym.metrics import SATURATION_FRACTION
 from halfquad_gym.params import AeroParams, validate_dt
+from halfquad_gym.specs import SATURATION_FRACTION
 
 from .common import OBS, new_setpoint, stateful_inputs, to_action
 from .lqr import INTEGRAL_BAND, DriveEstimate, check_weights, default_weights, lqi_system

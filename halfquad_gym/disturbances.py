@@ -1,6 +1,6 @@
 """Disturbances: what a yaw controller on a real vehicle also meets, seeded and with units.
 
-Five kinds, after safe-control-gym's (torques on the dynamics, faults in the sensors):
+Six kinds, after safe-control-gym's (torques on the dynamics, faults in the sensors):
 
 =================  ==============================================  ===========================
 kind               what it does                                    acts in
@@ -27,9 +27,8 @@ Any numeric field may be a ``(lo, hi)`` pair instead of a number: each episode t
 draws it uniformly in that range (domain randomisation), and :class:`OneOf` draws one of
 several disturbances per episode.  Times are seconds from the episode's start, on the
 control grid: an event at time ``t`` acts from the first sample at or after ``t``.  Each
-episode's disturbance is drawn from one integer of the environment's generator, drawn
-only where a disturbance is set, so an environment without one draws exactly what it
-did before disturbances existed.
+episode's disturbance is drawn from its own stream (:mod:`halfquad_gym.streams`), so
+setting one changes nothing else the episode draws.
 
 Pass them as ``gym.make("HalfQuadYaw-v1", disturbance=TorqueStep(0.03, start=5.0))``,
 a list of them, or in their dict form ``{"kind": "torque_step", "torque": 0.03}``
@@ -60,7 +59,6 @@ __all__ = [
     "make_disturbances",
     "DisturbanceTrace",
     "realize",
-    "draw_seed",
     "describe",
 ]
 
@@ -95,11 +93,20 @@ def _draw(value: Number, rng: np.random.Generator) -> float:
 
 
 class _Kind:
-    """What every disturbance kind shares: its name, validation and dict form."""
+    """What every disturbance kind shares: its name, validation, dict form and its one place in
+    :func:`realize` (:meth:`add_to`).  Defining a subclass registers it in :data:`DISTURBANCE_KINDS`."""
 
     kind: ClassVar[str]
     #: field -> (low, high, unit, low bound open)
     _bounds: ClassVar[dict[str, tuple[float, float, str, bool]]]
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        DISTURBANCE_KINDS[cls.kind] = cls
+
+    def add_to(self, tr: DisturbanceTrace, t: np.ndarray, dt: float, rng: np.random.Generator) -> None:
+        """Add this episode's draw of the disturbance to ``tr`` (samples at times ``t``)."""
+        raise NotImplementedError  # pragma: no cover - every kind defines it
 
     def __post_init__(self) -> None:
         for f in fields(self):  # type: ignore[arg-type]  # every kind is a dataclass
@@ -117,6 +124,9 @@ class _Kind:
             d[f.name] = list(v) if isinstance(v, tuple) else v
         return d
 
+
+#: kind name -> class, for the dict form (filled as the kinds below are defined)
+DISTURBANCE_KINDS: dict[str, type] = {}
 
 _TIME = (0.0, math.inf, "s", False)
 _DURATION = (0.0, math.inf, "s", True)
@@ -137,6 +147,9 @@ class TorqueStep(_Kind):
     kind: ClassVar[str] = "torque_step"
     _bounds: ClassVar = {"torque": (-10.0, 10.0, "N m", False), "start": _TIME, "duration": _DURATION}
 
+    def add_to(self, tr: DisturbanceTrace, t: np.ndarray, dt: float, rng: np.random.Generator) -> None:
+        tr.torque[_window(self.start, self.duration, rng, t)] += _draw(self.torque, rng)
+
 
 @dataclass(frozen=True)
 class TorqueImpulse(_Kind):
@@ -146,6 +159,11 @@ class TorqueImpulse(_Kind):
     time: Number = 0.0
     kind: ClassVar[str] = "torque_impulse"
     _bounds: ClassVar = {"impulse": (-10.0, 10.0, "N m s", False), "time": _TIME}
+
+    def add_to(self, tr: DisturbanceTrace, t: np.ndarray, dt: float, rng: np.random.Generator) -> None:
+        k = int(math.ceil(_draw(self.time, rng) / dt - 1e-9))
+        if k < t.size - 1:
+            tr.impulse[k] += _draw(self.impulse, rng)
 
 
 @dataclass(frozen=True)
@@ -166,6 +184,19 @@ class RandomTorque(_Kind):
     _bounds: ClassVar = {"std": (0.0, 10.0, "N m", False), "bandwidth": (0.0, 1e6, "Hz", True), "start": _TIME,
                          "duration": _DURATION}  # fmt: skip
 
+    def add_to(self, tr: DisturbanceTrace, t: np.ndarray, dt: float, rng: np.random.Generator) -> None:
+        on = _window(self.start, self.duration, rng, t)
+        std, c = _draw(self.std, rng), math.exp(-2.0 * math.pi * _draw(self.bandwidth, rng) * dt)
+        noise = rng.standard_normal(t.size)
+        x = np.empty(t.size)
+        x[0] = std * noise[0]
+        # x[k+1] = c x[k] + std sqrt(1 - c^2) n[k+1], as a first-order recursive filter
+        gain = std * math.sqrt(-math.expm1(2.0 * math.log(c))) if c > 0.0 else std
+        import scipy.signal  # here: the core import stays free of scipy
+
+        x[1:] = scipy.signal.lfilter([gain], [1.0, -c], noise[1:], zi=[c * x[0]])[0]
+        tr.torque[on] += x[on]
+
 
 @dataclass(frozen=True)
 class GyroBiasStep(_Kind):
@@ -175,6 +206,9 @@ class GyroBiasStep(_Kind):
     start: Number = 0.0
     kind: ClassVar[str] = "gyro_bias_step"
     _bounds: ClassVar = {"bias": (-10.0, 10.0, "rad/s", False), "start": _TIME}
+
+    def add_to(self, tr: DisturbanceTrace, t: np.ndarray, dt: float, rng: np.random.Generator) -> None:
+        tr.gyro_bias[t >= _draw(self.start, rng) - 1e-9] += _draw(self.bias, rng)
 
 
 @dataclass(frozen=True)
@@ -190,6 +224,12 @@ class EncoderGlitch(_Kind):
     _bounds: ClassVar = {"probability": _PROBABILITY, "size": (0.0, 4 * math.pi, "rad", False), "start": _TIME,
                          "duration": _DURATION}  # fmt: skip
 
+    def add_to(self, tr: DisturbanceTrace, t: np.ndarray, dt: float, rng: np.random.Generator) -> None:
+        on = _window(self.start, self.duration, rng, t)
+        p, size = _draw(self.probability, rng), _draw(self.size, rng)
+        hit = on & (rng.random(t.size) < p)
+        tr.encoder_offset[hit] += size * rng.choice((-1.0, 1.0), size=int(hit.sum()))
+
 
 @dataclass(frozen=True)
 class EncoderDrop(_Kind):
@@ -202,13 +242,12 @@ class EncoderDrop(_Kind):
     kind: ClassVar[str] = "encoder_drop"
     _bounds: ClassVar = {"probability": _PROBABILITY, "start": _TIME, "duration": _DURATION}
 
+    def add_to(self, tr: DisturbanceTrace, t: np.ndarray, dt: float, rng: np.random.Generator) -> None:
+        on = _window(self.start, self.duration, rng, t)
+        tr.encoder_drop[on & (rng.random(t.size) < _draw(self.probability, rng))] = True
+
 
 Disturbance = TorqueStep | TorqueImpulse | RandomTorque | GyroBiasStep | EncoderGlitch | EncoderDrop
-
-#: kind name -> class, for the dict form
-DISTURBANCE_KINDS: dict[str, type] = {
-    c.kind: c for c in (TorqueStep, TorqueImpulse, RandomTorque, GyroBiasStep, EncoderGlitch, EncoderDrop)
-}
 
 
 @dataclass(frozen=True)
@@ -244,9 +283,8 @@ class OneOf:
 #: what ``disturbance=`` takes: a tuple of these (see :func:`make_disturbances`)
 Disturbances = tuple[Disturbance | OneOf, ...]
 _FORMS = (
-    "None, a disturbance (TorqueStep, TorqueImpulse, RandomTorque, GyroBiasStep, EncoderGlitch, EncoderDrop, "
-    f"OneOf), its dict form {{'kind': ...}} with kind one of {sorted([*DISTURBANCE_KINDS, 'one_of'])}, or a list "
-    "of them"
+    f"None, a disturbance ({', '.join(c.__name__ for c in DISTURBANCE_KINDS.values())}, OneOf), its dict form "
+    f"{{'kind': ...}} with kind one of {sorted([*DISTURBANCE_KINDS, 'one_of'])}, or a list of them"
 )
 
 
@@ -348,43 +386,12 @@ def realize(disturbances: Disturbances | None, rng: np.random.Generator, dt: flo
             pick = d.choices[int(rng.choice(len(d.choices), p=w))]
             if pick is not None:
                 todo.insert(0, pick)
-        elif isinstance(d, TorqueStep):
-            tr.torque[_window(d.start, d.duration, rng, t)] += _draw(d.torque, rng)
-        elif isinstance(d, TorqueImpulse):
-            k = int(math.ceil(_draw(d.time, rng) / dt - 1e-9))
-            if k < steps:
-                tr.impulse[k] += _draw(d.impulse, rng)
-        elif isinstance(d, RandomTorque):
-            on = _window(d.start, d.duration, rng, t)
-            std, c = _draw(d.std, rng), math.exp(-2.0 * math.pi * _draw(d.bandwidth, rng) * dt)
-            noise = rng.standard_normal(steps + 1)
-            x = np.empty(steps + 1)
-            x[0] = std * noise[0]
-            # x[k+1] = c x[k] + std sqrt(1 - c^2) n[k+1], as a first-order recursive filter
-            gain = std * math.sqrt(-math.expm1(2.0 * math.log(c))) if c > 0.0 else std
-            import scipy.signal  # here: the core import stays free of scipy
-
-            x[1:] = scipy.signal.lfilter([gain], [1.0, -c], noise[1:], zi=[c * x[0]])[0]
-            tr.torque[on] += x[on]
-        elif isinstance(d, GyroBiasStep):
-            tr.gyro_bias[t >= _draw(d.start, rng) - 1e-9] += _draw(d.bias, rng)
-        elif isinstance(d, EncoderGlitch):
-            on = _window(d.start, d.duration, rng, t)
-            p, size = _draw(d.probability, rng), _draw(d.size, rng)
-            hit = on & (rng.random(steps + 1) < p)
-            tr.encoder_offset[hit] += size * rng.choice((-1.0, 1.0), size=int(hit.sum()))
-        elif isinstance(d, EncoderDrop):
-            on = _window(d.start, d.duration, rng, t)
-            tr.encoder_drop[on & (rng.random(steps + 1) < _draw(d.probability, rng))] = True
+        elif isinstance(d, _Kind):
+            d.add_to(tr, t, dt, rng)
         else:  # pragma: no cover - make_disturbances admits only the kinds above
             raise TypeError(f"not a disturbance: {d!r}")
     tr.encoder_drop[0] = False  # the first reading of an episode is always fresh
     return tr
-
-
-def draw_seed(rng: np.random.Generator) -> np.random.Generator:
-    """The generator of one episode's disturbances: seeded by one draw from the environment's ``rng``."""
-    return np.random.default_rng(int(rng.integers(2**63)))
 
 
 def describe(disturbances: Sequence[Any] | None) -> str:

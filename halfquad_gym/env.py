@@ -11,10 +11,10 @@ from gymnasium import spaces
 
 from .backend import Floats
 from .disturbances import make_disturbances
-from .metrics import SATURATION_FRACTION
 from .params import AeroParams
 from .plant import Plant, SimulatedPlant
 from .references import Schedule, draw_schedules, make_reference
+from .specs import SATURATION_FRACTION
 from .streams import Episodes, check_seeds, following_seed, next_seed
 from .task import (
     ANGLE_BOUND,
@@ -125,7 +125,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
     ```python
     gym.make("HalfQuadYaw-v1", profile="lab", params=None, dt=0.02,
              reference="random_steps", episode_seconds=20.0, render_mode=None,
-             disturbance=None, plant=None)
+             disturbance=None, reward_weights=None, plant=None)
     ```
 
     * ``profile``: ``"lab"`` (default; friction, encoder and gyro, no thrust lag),
@@ -139,8 +139,8 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
     * ``reference``: ``"random_steps"``, ``"step"``, ``"sine"``, ``"lab_square"``, ``"ramp"``, an
       object from :mod:`halfquad_gym.references`, or your own object with
       ``build(rng, duration) -> Schedule`` (and optionally
-      ``build_batch(rng, duration, n) -> ScheduleBatch``, which the vector
-      environment uses for resets of many sub-envs).
+      ``build_batch(rng, duration, n) -> ScheduleBatch``, which both environments use,
+      with row-parallel draws of each episode's own stream; a single env draws a batch of one).
     * ``episode_seconds``: episode length, s.
     * ``render_mode``: ``"human"`` or ``"rgb_array"`` (a top view of the Aero).
     * ``disturbance``: torques on the yaw and sensor faults of every episode
@@ -149,6 +149,9 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
       a list of them, or their dict form), each seeded from the episode's seed; fields
       given as ``(low, high)`` are drawn per episode.  ``reset(options={"disturbance":
       ...})`` replaces it for one episode.  Simulated plants only.
+    * ``reward_weights``: a dict of some of ``effort``, ``saturation``, ``precision``,
+      ``hold`` and ``overshoot`` (:class:`~halfquad_gym.task.RewardWeights`) to shape the
+      reward for training; ``None`` (default) is the task's own reward.
     * ``plant``: a :class:`~halfquad_gym.plant.Plant` to step instead of the simulator
       built from ``profile`` and ``params`` (e.g. a real Aero); its ``dt`` must equal
       ``dt``.

@@ -43,19 +43,17 @@ needs the PD baseline, so it lives above this package, in :mod:`agents.calibrate
 from __future__ import annotations
 
 import contextlib
-import csv
 import math
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
-from pathlib import Path
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from .env import HalfQuadYawEnv
-from .fileio import atomic_write_text
-from .params import MIN_LAG, AeroParams, _field_checks
+from .params import MIN_LAG, AeroParams
 from .plant import SimulatedPlant
+from .traces import Trace, load_csv, save_csv
 
 __all__ = [
     "Trace",
@@ -77,8 +75,6 @@ __all__ = [
     "fit_all",
     "fitted_plant",
     "simulate_batch",
-    "white_noise",
-    "bootstrap",
     "PROFILE_ESTIMATES",
     "FALLBACK_ESTIMATES",
     "estimated_fields",
@@ -90,94 +86,6 @@ __all__ = [
 GUIDE_FREE_DECAY_TAU = (1.00, 0.1)
 #: the pulse (V, s) that makes the simulated Aero coast from about the guide's 0.56 rad/s
 GUIDE_PULSE = (8.0, 0.5)
-
-
-@dataclass
-class Trace:
-    """A recorded or simulated experiment: time (s), voltage (V), yaw (rad), gyro (rad/s)."""
-
-    t: np.ndarray
-    voltage: np.ndarray
-    yaw: np.ndarray
-    gyro: np.ndarray | None = None
-    reference: np.ndarray | None = None
-
-    def rate(self) -> np.ndarray:
-        """The yaw rate: the gyro if recorded, else the central difference of the yaw."""
-        if self.gyro is not None:
-            return self.gyro
-        return np.gradient(self.yaw, self.t)
-
-
-REQUIRED = ("t", "voltage", "yaw")
-
-
-def load_csv(path: str | Path, yaw_unit: str = "rad") -> Trace:
-    """Read a recorded experiment; a malformed file raises ``ValueError`` naming the problem.
-
-    ``yaw_unit="deg"`` reads the yaw (and the gyro, and the reference) in degrees
-    (and deg/s) and converts them to radians.
-    """
-    if yaw_unit not in ("rad", "deg"):
-        raise ValueError(f"yaw_unit must be 'rad' or 'deg', got {yaw_unit!r}")
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"no such CSV file: {path}")
-    with open(path, newline="") as f:
-        reader = csv.reader(f)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise ValueError(f"{path}: empty file; expected a header with columns {list(REQUIRED)} (+ gyro)") from None
-        rows = list(reader)
-    missing = [c for c in REQUIRED if c not in header]
-    if missing:
-        raise ValueError(f"{path}: missing column(s) {missing}; required {list(REQUIRED)}, optional ['gyro']")
-    cols: dict[str, np.ndarray] = {}
-    for name in (*REQUIRED, "gyro", "reference"):
-        if name not in header:
-            continue
-        j = header.index(name)
-        vals = []
-        for i, row in enumerate(rows, start=2):
-            try:
-                vals.append(float(row[j]))
-            except (ValueError, IndexError):
-                raise ValueError(f"{path}: line {i}, column {name!r}: not a number ({row[j : j + 1]})") from None
-        a = np.array(vals)
-        if not np.all(np.isfinite(a)):
-            bad = int(np.flatnonzero(~np.isfinite(a))[0]) + 2
-            raise ValueError(f"{path}: column {name!r} has NaN or inf (line {bad})")
-        cols[name] = a
-    if cols["t"].size < 10:
-        raise ValueError(f"{path}: needs at least 10 samples, got {cols['t'].size}")
-    if np.any(np.diff(cols["t"]) <= 0):
-        bad = int(np.flatnonzero(np.diff(cols["t"]) <= 0)[0]) + 3
-        raise ValueError(f"{path}: column 't' must increase strictly (line {bad})")
-    if yaw_unit == "deg":
-        for k in ("yaw", "gyro", "reference"):
-            if k in cols:
-                cols[k] = np.radians(cols[k])
-    return Trace(cols["t"], cols["voltage"], cols["yaw"], cols.get("gyro"), cols.get("reference"))
-
-
-def save_csv(trace: Trace, path: str | Path) -> None:
-    """Write a trace in the documented CSV format, atomically."""
-    lines = ["t,voltage,yaw" + (",gyro" if trace.gyro is not None else "")
-             + (",reference" if trace.reference is not None else "")]  # fmt: skip
-    for k in range(trace.t.size):
-        row = f"{trace.t[k]:.6f},{trace.voltage[k]:.17g},{trace.yaw[k]:.17g}"
-        if trace.gyro is not None:
-            row += f",{trace.gyro[k]:.17g}"
-        if trace.reference is not None:
-            row += f",{trace.reference[k]:.17g}"
-        lines.append(row)
-    atomic_write_text(path, "\n".join(lines) + "\n")
-
-
-# ---------------------------------------------------------------------------
-# Experiments on the simulator
-# ---------------------------------------------------------------------------
 
 
 def free_decay_input(
@@ -301,13 +209,13 @@ def voltage_in_effect(writes: Sequence[tuple[float, float]], times: np.ndarray) 
 # ---------------------------------------------------------------------------
 
 
-def _rest_bias(trace: Trace, t_on: float) -> float:
+def rest_bias(trace: Trace, t_on: float) -> float:
     """Gyro offset measured while the plant rests before the first voltage."""
     rest = trace.t < t_on - 1e-9
     return float(np.mean(trace.rate()[rest])) if rest.sum() >= 5 else 0.0
 
 
-def _first_on(trace: Trace) -> float:
+def first_on(trace: Trace) -> float:
     on = np.flatnonzero(np.abs(trace.voltage) > 1e-9)
     if on.size == 0:
         raise ValueError("the trace has no nonzero voltage: not an identification experiment")
@@ -384,8 +292,8 @@ def identify_free_decay(trace: Trace, Jy: float) -> dict[str, Any]:
         Coulomb friction ``coulomb_friction`` seen by the fit.
     """
     check_trace(trace, "free-decay")
-    t_on = _first_on(trace)
-    w = trace.rate() - _rest_bias(trace, t_on)
+    t_on = first_on(trace)
+    w = trace.rate() - rest_bias(trace, t_on)
     on = np.abs(trace.voltage) > 1e-9
     last_on = int(np.flatnonzero(on)[-1])
     coast = np.arange(last_on + 1, trace.t.size)
@@ -458,9 +366,9 @@ def identify_step(traces: list[Trace], Jy: float, Dy: float, window: float = 4.0
     guide = None
     for tr in traces:
         check_trace(tr, "step")
-        t_on = _first_on(tr)
+        t_on = first_on(tr)
         V = float(np.median(tr.voltage[tr.t >= t_on]))
-        w = tr.rate() - _rest_bias(tr, t_on)
+        w = tr.rate() - rest_bias(tr, t_on)
         if guide is None:
             # the guide's formula, Jy dw/dt + Dy dw = -2 Kyp V, read at the end of the window
             t1 = t_on + min(window, float(tr.t[-1]) - t_on)  # a step sized shorter for a fast Aero: its end
@@ -563,7 +471,7 @@ def identify_friction(traces: list[Trace], Jy: float, Dy: float, Kyp: float) -> 
     for tr in traces:
         check_trace(tr, "friction")
         sign = math.copysign(1.0, float(np.sum(tr.voltage)))
-        w = tr.rate() - _rest_bias(tr, _first_on(tr))
+        w = tr.rate() - rest_bias(tr, first_on(tr))
         levels, starts = np.unique(np.round(tr.voltage, 9), return_index=True)
         order = np.argsort(starts)
         levels, starts = levels[order], starts[order]
@@ -701,172 +609,6 @@ def simulate_batch(voltage: np.ndarray, params: Sequence[AeroParams], dt: float 
     volt[m] = volt[m - 1] if m else 0.0
     t = np.arange(m + 1) * dt
     return [Trace(t, volt[:, i].copy(), yaw[:, i].copy(), gyro[:, i].copy()) for i in range(n)]
-
-
-def _basic_interval(x: float, q: np.ndarray, level: float) -> tuple[float, float]:
-    """The basic bootstrap interval of estimate ``x`` from replicates ``q``: ``[2 x - q_hi, 2 x - q_lo]``."""
-    lo_q, hi_q = np.quantile(q, [(1 - level) / 2, (1 + level) / 2])
-    return 2 * x - float(hi_q), 2 * x - float(lo_q)
-
-
-def _inverse(v: Any) -> Any:
-    """``1 / v``, and 0 for 0 (a roll-off voltage of 0 means linear thrust, V0 = infinity)."""
-    v = np.asarray(v, dtype=float)
-    out = np.divide(1.0, v, out=np.zeros_like(v), where=v > 0)
-    return float(out) if out.ndim == 0 else out
-
-
-def _residuals(traces: Sequence[Sequence[Trace]], plants: Sequence[AeroParams]) -> list[list[np.ndarray]]:
-    """``[i][j]``: the rate of ``traces[i][j]`` (less its rest bias) minus plant ``j``'s noise-free
-    answer to the same voltages, rad/s."""
-    clean = [replace(p, gyro_noise_std=0.0, gyro_bias_std=0.0) for p in plants]
-    out = []
-    for row in traces:
-        first = row[0]
-        sims = simulate_batch(first.voltage[:-1], clean, dt=float(np.median(np.diff(first.t))))
-        out.append([tr.rate() - _rest_bias(tr, _first_on(tr)) - sim.rate() for tr, sim in zip(row, sims, strict=True)])
-    return out
-
-
-def _rms(res: list[list[np.ndarray]], j: int) -> float:
-    """The rms of plant ``j``'s residuals over every trace."""
-    return math.sqrt(sum(float(r[j] @ r[j]) for r in res) / sum(r[j].size for r in res))
-
-
-def white_noise(residuals: Sequence[np.ndarray]) -> float:
-    """The white noise in residual series, rad/s: a robust std of their sample-to-sample changes, over sqrt 2.
-
-    The median absolute deviation (times 1.4826) ignores the few large changes where
-    the model's stick-slip events fall a sample apart from the recording's, and the
-    difference ignores slow model error; what is left is the sensor's own noise
-    (the gyro's, or the quantisation of an encoder-derived rate), moving or at rest.
-    """
-    d = np.concatenate([np.diff(r) for r in residuals])
-    return float(1.4826 * np.median(np.abs(d - np.median(d))) / math.sqrt(2.0))
-
-
-def bootstrap(
-    traces: Mapping[str, Sequence[Trace]],
-    base: AeroParams,
-    results: Mapping[str, Mapping[str, Any]] | None = None,
-    n: int = 100,
-    level: float = 0.95,
-    seed: int = 0,
-    progress: Callable[[int, int], None] | None = None,
-) -> dict[str, Any]:
-    """Confidence intervals of every identified field, by a parametric bootstrap.
-
-    The identified plant (:func:`fitted_plant` of ``results``) is measured again ``n``
-    times in simulation: each recorded experiment's own voltage program, on that plant,
-    with the rate's noise measured in the recordings (:func:`white_noise` of their
-    differences from the plant's answer) and the plant's encoder.  Every replicate goes through the same chain of fits
-    (:func:`fit_all`).  A field's interval is the basic bootstrap interval
-    ``[2 x - q_hi, 2 x - q_lo]`` of its replicates ``q`` (the ``(1 -+ level) / 2``
-    quantiles), which corrects for the estimator's own bias; static friction's is
-    widened by half a staircase step, the resolution that noise does not reveal.  Each
-    end is kept within the field's allowed range.
-
-    The intervals cover the sensor noise and the estimators' bias and spread on a plant
-    of the model's form, not a plant the model cannot describe.  ``residual_ratio``
-    checks that, per experiment: the rms difference between the recordings and the
-    identified plant's noise-free answer to their voltages, over its median among the
-    replicates (each against the plant fitted to it).  Near 1 the recordings look like
-    the model plus noise; well above 1 (``model_mismatch``: above 2) they differ from
-    the model by more than noise, and the intervals are too narrow.
-
-    Parameters
-    ----------
-    traces : mapping of str to list of Trace
-        The recorded (or simulated) experiments, as :func:`fit_all` takes them.
-    base : AeroParams
-        The plant the identification started from (``Jy`` and the unidentified fields).
-    results : mapping, optional
-        :func:`fit_all`'s estimates on ``traces`` (computed if not given).
-    n : int
-        Replicates (at least 10).
-    level : float
-        Confidence level, in (0, 1).
-    seed : int
-        Seed of the replicates' sensor noise.
-    progress : callable, optional
-        ``progress(done, n)`` after each replicate's fit.
-
-    Returns
-    -------
-    dict
-        ``fields``: per identified field ``{"value", "lo", "hi", "std"}``; ``level``;
-        ``replicates`` (fits that succeeded) and ``failed``; ``gyro_noise_std`` (the
-        noise the replicates used, rad/s); ``residual_ratio`` per experiment; and
-        ``model_mismatch`` (the experiments whose ratio exceeds 2).
-    """
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 10:
-        raise ValueError(f"n must be an integer of at least 10 replicates, got {n!r}")
-    if not (isinstance(level, (int, float)) and 0.0 < level < 1.0):
-        raise ValueError(f"level must lie in (0, 1), got {level!r}")
-    results = fit_all(traces, base) if results is None else results
-    plant = fitted_plant(base, results)
-    kinds = [k for k in EXPERIMENTS if k in traces]
-    measured = {k: _residuals([[tr] for tr in traces[k]], [plant]) for k in kinds}
-    noise = white_noise([r[0] for k in kinds for r in measured[k]])
-    sim = replace(plant, gyro_noise_std=noise)
-    # every recorded trace, simulated n times on the identified plant in one batch
-    replicas: dict[str, list[list[Trace]]] = {}
-    for j, kind in enumerate(kinds):
-        per_trace = []
-        for i, tr in enumerate(traces[kind]):
-            dt = float(np.median(np.diff(tr.t)))
-            sims = simulate_batch(tr.voltage[:-1], [sim] * n, dt=dt, seed=seed + 1000 * j + i)
-            if tr.gyro is None:  # the recording's rate came from its encoder: so does the replicate's
-                sims = [Trace(s.t, s.voltage, s.yaw, None) for s in sims]
-            per_trace.append(sims)
-        replicas[kind] = per_trace
-    names = list(estimated_fields(results))
-    refits: list[AeroParams] = []  # the plant fitted to each replicate that could be fitted
-    kept: list[int] = []  # and which replicate it was
-    for b in range(n):
-        try:
-            r = fit_all({kind: [sims[b] for sims in per] for kind, per in replicas.items()}, base)
-        except ValueError:
-            pass
-        else:
-            refits.append(fitted_plant(base, r))
-            kept.append(b)
-        if progress is not None:
-            progress(b + 1, n)
-    failed = n - len(refits)
-    if len(refits) < n / 2:
-        raise ValueError(
-            f"{failed} of {n} bootstrap replicates could not be fitted: the identified plant does not reproduce "
-            "the experiments it was fitted to; check the traces (halfquad identify --plot)"
-        )
-    ranges = {name: (lo, hi) for name, lo, hi, *_ in _field_checks()}
-    out_fields: dict[str, dict[str, float]] = {}
-    for f in names:
-        x, q = float(getattr(plant, f)), np.array([getattr(p, f) for p in refits])
-        if f == "thrust_rolloff":  # 0 means linear, an infinite V0: the interval is that of 1/V0
-            lo, hi = _basic_interval(_inverse(x), _inverse(q), level)
-            lo, hi = _inverse(max(hi, 0.0)), (_inverse(lo) if lo > 0 else math.inf)
-            lo, hi = (0.0, 0.0) if x == 0.0 else (lo, hi)
-        else:
-            lo, hi = _basic_interval(x, q, level)
-        if f == "static_friction":
-            half = float(results["friction"].get("static_friction_resolution", 0.0))
-            lo, hi = lo - half, hi + half
-        a, z = ranges[f]
-        out_fields[f] = {"value": x, "lo": min(max(lo, a), x), "hi": max(min(hi, z), x), "std": float(np.std(q))}
-    ratio = {}
-    for kind, per in replicas.items():
-        alone = _residuals([[sims[b] for b in kept] for sims in per], refits)
-        ratio[kind] = _rms(measured[kind], 0) / max(float(np.median([_rms(alone, j) for j in range(len(kept))])), 1e-12)
-    return {
-        "fields": out_fields,
-        "level": float(level),
-        "replicates": len(refits),
-        "failed": failed,
-        "gyro_noise_std": float(sim.gyro_noise_std),
-        "residual_ratio": ratio,
-        "model_mismatch": sorted(k for k, v in ratio.items() if v > 2.0),
-    }
 
 
 def guide_free_decay(params: AeroParams, seed: int = 0) -> dict[str, Any]:

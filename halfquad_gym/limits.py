@@ -32,8 +32,8 @@ from __future__ import annotations
 import math
 
 from . import dynamics
-from .metrics import SATURATION_FRACTION
 from .params import AeroParams
+from .specs import SATURATION_FRACTION
 
 __all__ = ["time_optimal", "budget_limits", "switch_time"]
 

@@ -26,6 +26,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .specs import LAB_SPECS, SATURATION_FRACTION, Specs
+
 __all__ = [
     "Specs",
     "LAB_SPECS",
@@ -39,32 +41,25 @@ __all__ = [
     "spec_text",
 ]
 
-#: a voltage counts as "at the limit" from this fraction of it on (99 %), so that a
-#: policy hugging the limit (23.9 V of 24 V) is not scored as unsaturated
-SATURATION_FRACTION = 0.99
 
-
-@dataclass(frozen=True)
-class Specs:
-    """Bounds of the lab's closed-loop specifications (guide, section 3.2)."""
-
-    steady_state_error_deg: float = 2.0
-    peak_time_s: float = 2.0
-    overshoot_pct: float = 7.5
-    voltage_limit: float = 24.0
-    #: the guide accepts saturation "only for a short instant"
-    saturated_time_s: float = 0.5
-
-
-LAB_SPECS = Specs()
-
-
+@dataclass(frozen=True, kw_only=True)
 class _Scored:
-    """A record's verdicts: ``passed`` when every check of ``checks`` holds, and a flat ``as_dict``."""
+    """What every record holds besides its own metrics (the IAE and the voltage spec's two figures),
+    its verdicts (``passed`` when every check of ``checks`` holds) and a flat ``as_dict``."""
+
+    iae: float
+    saturated_time_s: float
+    max_abs_voltage: float
+    specs: Specs = LAB_SPECS
+
+    def _own_checks(self, s: Specs) -> dict[str, bool]:  # pragma: no cover - each record defines its own
+        raise NotImplementedError
 
     @property
-    def checks(self) -> dict[str, bool]:  # pragma: no cover - each record defines its own
-        raise NotImplementedError
+    def checks(self) -> dict[str, bool]:
+        """Pass/fail of each spec by name: the record's own, then the voltage spec."""
+        voltage = _voltage_ok(self.saturated_time_s, self.max_abs_voltage, self.specs)
+        return {**self._own_checks(self.specs), "voltage": voltage}
 
     @property
     def passed(self) -> bool:
@@ -73,7 +68,7 @@ class _Scored:
 
     def as_dict(self) -> dict[str, float | bool]:
         """Flat record with the checks and ``passed`` (no ``specs``)."""
-        d = asdict(self)  # type: ignore[call-overload]  # every subclass is a dataclass
+        d = asdict(self)
         d.pop("specs")
         d.update({f"pass_{k}": v for k, v in self.checks.items()})
         d["passed"] = self.passed
@@ -89,23 +84,15 @@ class StepMetrics(_Scored):
     steady_state_error_deg: float
     rise_time_s: float
     settling_time_s: float
-    saturated_time_s: float
     final_value_deg: float
     peak_value_deg: float
-    iae: float
-    max_abs_voltage: float
-    specs: Specs = LAB_SPECS
 
-    @property
-    def checks(self) -> dict[str, bool]:
-        """Pass/fail of each spec by name."""
-        s = self.specs
+    def _own_checks(self, s: Specs) -> dict[str, bool]:
         eps = 1e-9  # times are sums of sample periods: allow for their rounding
         return {
             "e_ss": self.steady_state_error_deg <= s.steady_state_error_deg,
             "t_p": self.peak_time_s <= s.peak_time_s + eps,
             "PO": self.overshoot_pct <= s.overshoot_pct,
-            "voltage": _voltage_ok(self.saturated_time_s, self.max_abs_voltage, s),
         }
 
 
@@ -163,6 +150,17 @@ def step_metrics(
         Bounds to check against; the lab's by default.
     final_window : float
         Length of the tail, s, averaged for the final value.
+
+    Examples
+    --------
+    A yaw that jumps to the setpoint and overshoots it by 10 % for the first second:
+
+    >>> import numpy as np
+    >>> t = np.arange(0.0, 10.0, 0.02)
+    >>> y = np.where(t < 1.0, 1.1, 1.0)
+    >>> m = step_metrics(t, y, 0.0, 1.0)
+    >>> round(m.overshoot_pct, 6), m.steady_state_error_deg, m.checks["PO"]
+    (10.0, 0.0, False)
 
     Returns
     -------
@@ -224,18 +222,10 @@ class TrackingMetrics(_Scored):
     max_error_deg: float
     #: the time shift of the reference that best matches the yaw, s (positive: the yaw lags)
     lag_s: float
-    iae: float
-    saturated_time_s: float
-    max_abs_voltage: float
-    specs: Specs = LAB_SPECS
 
-    @property
-    def checks(self) -> dict[str, bool]:
-        """Pass/fail of each spec by name."""
-        s = self.specs
+    def _own_checks(self, s: Specs) -> dict[str, bool]:
         return {
             "tracking": self.rms_error_deg <= s.steady_state_error_deg,
-            "voltage": _voltage_ok(self.saturated_time_s, self.max_abs_voltage, s),
         }
 
 
@@ -302,19 +292,11 @@ class RejectionMetrics(_Scored):
     #: from ``recover_from`` until the yaw is back within the band for good, s (inf: never)
     recovery_time_s: float
     deviation_bound_deg: float
-    iae: float
-    saturated_time_s: float
-    max_abs_voltage: float
-    specs: Specs = LAB_SPECS
 
-    @property
-    def checks(self) -> dict[str, bool]:
-        """Pass/fail of each spec by name."""
-        s = self.specs
+    def _own_checks(self, s: Specs) -> dict[str, bool]:
         return {
             "deviation": self.max_deviation_deg <= self.deviation_bound_deg,
             "recovery": self.recovery_time_s <= s.peak_time_s + 1e-9,
-            "voltage": _voltage_ok(self.saturated_time_s, self.max_abs_voltage, s),
         }
 
 

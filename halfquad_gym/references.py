@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from .streams import Episodes
+from .units import DEG
 
 __all__ = [
     "Schedule",
@@ -36,8 +37,6 @@ __all__ = [
     "REFERENCES",
     "make_reference",
 ]
-
-DEG = math.pi / 180.0
 
 
 @dataclass(frozen=True)

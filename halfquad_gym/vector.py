@@ -22,10 +22,10 @@ from gymnasium.vector.utils import batch_space
 from . import task
 from .backend import Arrays
 from .disturbances import make_disturbances
-from .metrics import SATURATION_FRACTION
 from .params import AeroParams
 from .plant import SimulatedPlant
 from .references import BatchSchedule, ScheduleBatch, draw_schedules, make_reference
+from .specs import SATURATION_FRACTION
 from .streams import Episodes, check_seeds, following_seed
 from .task import ConfigView, EnvConfig, EnvKwargs
 

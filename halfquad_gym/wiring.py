@@ -42,6 +42,7 @@ from .hardware import (
     HardwarePlant,
     SafetyTrip,
 )
+from .units import DEG
 
 __all__ = ["WiringReport", "check_wiring", "MAX_PULSE_VOLTAGE"]
 
@@ -51,7 +52,6 @@ MAX_PULSE_VOLTAGE = 3.0
 MIN_CORRELATION = 0.9
 #: ... and its gain is within this factor of 1
 GAIN_TOLERANCE = 0.3
-_DEG = math.pi / 180.0
 
 
 @dataclass
@@ -190,9 +190,9 @@ def check_wiring(
         rest = np.array(plant.monitored)
         moved = float(np.ptp(rest[:, 2]))
         fastest = float(np.max(np.abs(rest[:, 3])))
-        if moved > 2.5 * plant.params.encoder_resolution or fastest > cfg.still_rate_deg * _DEG:
+        if moved > 2.5 * plant.params.encoder_resolution or fastest > cfg.still_rate_deg * DEG:
             report.faults.append(
-                f"the yaw is moving ({fastest / _DEG:.1f} deg/s, {moved / _DEG:.2f} deg in {still_seconds:g} s): hold "
+                f"the yaw is moving ({fastest / DEG:.1f} deg/s, {moved / DEG:.2f} deg in {still_seconds:g} s): hold "
                 "the Aero still, or let it come to rest, and run the check again"
             )
             return report
@@ -262,19 +262,19 @@ def _analyse(report: WiringReport, rows: np.ndarray, bias: np.ndarray, cfg: Hard
     up, down = float(yaw[first][-1] - yaw[0]), float(yaw[second][-1] - yaw[second][0])
     report.pulses = {
         "volts": volts,
-        "+moved_deg": up / _DEG,
-        "-moved_deg": down / _DEG,
-        "+peak_rate_deg": float(enc_rate[first][np.argmax(np.abs(enc_rate[first]))]) / _DEG,
-        "-peak_rate_deg": float(enc_rate[second][np.argmax(np.abs(enc_rate[second]))]) / _DEG,
+        "+moved_deg": up / DEG,
+        "-moved_deg": down / DEG,
+        "+peak_rate_deg": float(enc_rate[first][np.argmax(np.abs(enc_rate[first]))]) / DEG,
+        "-peak_rate_deg": float(enc_rate[second][np.argmax(np.abs(enc_rate[second]))]) / DEG,
     }
     q = 2.0 * math.pi / cfg.counts_per_rev
     gyro_peak = float(np.max(np.abs(gyro))) if gyro.size else 0.0
     encoder_moved = max(abs(up), abs(down)) > 3 * q or float(np.ptp(yaw)) > 3 * q
     if not encoder_moved:
-        if gyro_peak > 5.0 * _DEG:
+        if gyro_peak > 5.0 * DEG:
             report.faults.append(
                 f"the yaw encoder (channel {cfg.encoder_channel}) did not count while the gyro saw the yaw turn (up to "
-                f"{gyro_peak / _DEG:.0f} deg/s): check the yaw encoder's cable and encoder_channel"
+                f"{gyro_peak / DEG:.0f} deg/s): check the yaw encoder's cable and encoder_channel"
             )
         else:
             report.faults.append(
@@ -291,10 +291,10 @@ def _analyse(report: WiringReport, rows: np.ndarray, bias: np.ndarray, cfg: Hard
         )
     elif not (up > 0 and down < 0):
         report.faults.append(
-            f"the yaw turned the same way under +{volts:g} V and -{volts:g} V ({up / _DEG:+.2f} and {down / _DEG:+.2f} "
+            f"the yaw turned the same way under +{volts:g} V and -{volts:g} V ({up / DEG:+.2f} and {down / DEG:+.2f} "
             "deg): one motor may be disconnected or its sign reversed; check motor_signs and the motor cables"
         )
-    moving = np.abs(enc_rate) > 2.0 * _DEG
+    moving = np.abs(enc_rate) > 2.0 * DEG
     if int(moving.sum()) < 10:
         report.notes.append("the yaw moved too slowly to identify the rate channels; they keep the configured values")
         return

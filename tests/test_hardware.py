@@ -836,7 +836,7 @@ def test_wait_mode_is_for_the_virtual_twin_only():
     c = card()
     task = c.task_create_reader(10, None, 0, np.array([3], dtype=np.uint32), 1, None, 0, None, 0)
     with pytest.raises(SimulatedHILError) as err:
-        c.task_set_buffer_overflow_mode(task, SimulatedHIL.OVERFLOW_MODES["wait"])
+        c.task_set_buffer_overflow_mode(task, SimulatedHIL.OVERFLOW_CODES["wait"])
     assert "not supported by hardware cards" in err.value.get_error_message()
 
 
@@ -850,7 +850,7 @@ def test_overflow_modes_on_the_device_and_on_the_virtual_twin(board, mode):
     c = card(card_identifier=board)
     cfg = HardwareConfig(board=board)
     assert cfg.overflow_mode == mode
-    k = SimulatedHIL.OVERFLOW_MODES[mode]
+    k = SimulatedHIL.OVERFLOW_CODES[mode]
     task = c.task_create_reader(500, None, 0, np.array([3], dtype=np.uint32), 1, None, 0, None, 0)
     c.task_set_buffer_overflow_mode(task, k)
     c.task_start(task, 0, 500.0, -1)

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from halfquad_gym import identify as ident
+from halfquad_gym.bootstrap import bootstrap
 from halfquad_gym.params import get_profile
 
 
@@ -152,7 +153,7 @@ def test_bootstrap_matches_the_spread_of_independent_recordings_and_covers_the_p
     est, sd, cover = [], [], []
     for seed in range(n_rec):
         rec = _recordings(true, 100 * seed)
-        boot = ident.bootstrap(rec, lab, n=30, seed=seed)
+        boot = bootstrap(rec, lab, n=30, seed=seed)
         f = boot["fields"]
         est.append([f[k]["value"] for k in sorted(f)])
         sd.append([f[k]["std"] for k in sorted(f)])
@@ -183,9 +184,9 @@ def test_bootstrap_flags_recordings_that_the_model_cannot_describe():
     from dataclasses import replace
 
     lab = get_profile("lab").nominal
-    fine = ident.bootstrap(_recordings(lab, 0), lab, n=12)
+    fine = bootstrap(_recordings(lab, 0), lab, n=12)
     assert not fine["model_mismatch"] and all(0.8 < r < 1.25 for r in fine["residual_ratio"].values()), fine
-    odd = ident.bootstrap(_recordings(replace(lab, voltage_deadzone=2.0), 0), lab, n=12)
+    odd = bootstrap(_recordings(replace(lab, voltage_deadzone=2.0), 0), lab, n=12)
     assert "free-decay" in odd["model_mismatch"] and odd["residual_ratio"]["free-decay"] > 4, odd
 
 

@@ -9,16 +9,10 @@ import numpy as np
 import pytest
 
 from baselines import make_baseline
-from halfquad_gym.benchmark import (
-    DISTURBANCE_ONSET,
-    SUITES,
-    TRACKING_FROM,
-    disturbance_tests,
-    run_suite,
-    tracking_tests,
-)
+from halfquad_gym.benchmark import run_suite
 from halfquad_gym.metrics import rejection_metrics, tracking_metrics
 from halfquad_gym.params import get_profile
+from halfquad_gym.suites import DISTURBANCE_ONSET, SUITES, TRACKING_FROM, disturbance_tests, tracking_tests
 
 DT = 0.02
 

@@ -190,7 +190,7 @@ def test_best_model_is_the_best_on_validation_and_the_final_model_is_scored(tmp_
     """Every evaluation records the validation and the protocol; best_model.zip is the evaluation with the best
     validation score (re-scored here: the same summary), and the run also scores its final model."""
     from agents.agent import load_agent
-    from agents.train import selection_score
+    from agents.checkpoints import selection_score
     from halfquad_gym.benchmark import run_validation
 
     assert cli(["train", "--timesteps", "768", "--n-envs", "2", "--eval-freq", "256", "--checkpoint-freq", "0",
@@ -322,7 +322,8 @@ def test_bad_reward_weights_fail_before_training(spec, needle, tmp_path, capsys)
 def test_policy_average_is_the_exponential_average_and_swaps_back_exactly():
     import torch
 
-    from agents.train import PolicyAverage, make_env, make_model
+    from agents.checkpoints import PolicyAverage
+    from agents.train import make_env, make_model
 
     cfg = TrainConfig(algo="sac", timesteps=100, n_envs=2, hyperparams={"learning_starts": 10})
     env = make_env(cfg)

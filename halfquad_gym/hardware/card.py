@@ -62,7 +62,7 @@ def open_error(config: HardwareConfig, exc: BaseException) -> CardUnavailable:
     )
 
 
-class _Constants:
+class HILConstants:
     """The HIL enumerations a plant passes to its card: Quanser's own, or those a stand-in card brings.
 
     A stand-in (the simulated card) has ``hil_enumerations``, a mapping of these same

@@ -244,5 +244,6 @@ def _is_channel(c: Any) -> bool:
     return bool(isinstance(c, (int, np.integer)) and not isinstance(c, bool) and c >= 0)
 
 
-def _channels(*chs: int) -> np.ndarray:
+def channels(*chs: int) -> np.ndarray:
+    """Channel numbers as the uint32 array that Quanser's HIL calls take."""
     return np.array(chs, dtype=np.uint32)

@@ -21,16 +21,15 @@ import numpy as np
 from ..fileio import atomic_write_text
 from ..params import AeroParams, Profile, get_profile, validate_dt
 from ..task import INTEGRAL_BOUND, OBS, OBS_NAMES
-from .card import _Constants, open_card
-from .config import AMPLIFIER_LIMIT, ARMATURE_OHMS, LED_EXPIRED, LED_RUNNING, LED_STOPPED, HardwareConfig, _channels
+from ..units import DEG
+from .card import HILConstants, open_card
+from .config import AMPLIFIER_LIMIT, ARMATURE_OHMS, LED_EXPIRED, LED_RUNNING, LED_STOPPED, HardwareConfig, channels
 from .errors import HomingError, SafetyTrip, WatchdogExpired, card_error_text, is_not_supported
 from .homing import HomingServo
 
 # ---------------------------------------------------------------------------
 # The plant
 # ---------------------------------------------------------------------------
-
-_DEG = math.pi / 180.0
 
 
 class HardwarePlant:
@@ -90,16 +89,16 @@ class HardwarePlant:
         self.homing = homing
         self._clock = clock
         self._q = 2.0 * math.pi / cfg.counts_per_rev
-        self._ao, self._do = _channels(*cfg.motor_channels), _channels(*cfg.enable_channels)
-        self._led = None if cfg.led_channels is None else _channels(*cfg.led_channels)
-        self._enc = _channels(cfg.encoder_channel)
+        self._ao, self._do = channels(*cfg.motor_channels), channels(*cfg.enable_channels)
+        self._led = None if cfg.led_channels is None else channels(*cfg.led_channels)
+        self._enc = channels(cfg.encoder_channel)
         # the rate channel first, then any channels a caller monitors (the wiring check reads them all)
         if cfg.rate_source == "gyro":
             rate_ch, self._rate_scale = cfg.gyro_channel, cfg.gyro_sign
         else:  # counts/s -> rad/s; the velocity counts the way the encoder does
             rate_ch, self._rate_scale = cfg.velocity_channel, cfg.encoder_sign * self._q
         self.monitor_channels = tuple(int(c) for c in monitor if int(c) != rate_ch)
-        self._oth = _channels(rate_ch, *self.monitor_channels)
+        self._oth = channels(rate_ch, *self.monitor_channels)
         self._enc_buf = np.zeros(1, dtype=np.int32)
         self._oth_buf = np.zeros(self._oth.size, dtype=np.float64)
         #: per sample while ``monitor`` is given: (card time, voltage, yaw, rate, *monitored values)
@@ -134,7 +133,7 @@ class HardwarePlant:
         atexit.register(self.close)
         self._install_sigterm()
         try:
-            self._k = _Constants(self._card)
+            self._k = HILConstants(self._card)
             self._configure()
             self._arm()
         except BaseException:
@@ -170,7 +169,7 @@ class HardwarePlant:
         self._require_open()
         self._arm()
         self._wait_still()
-        if yaw0 is not None and abs(self._yaw - yaw0) > self.config.homing_tolerance_deg * _DEG:
+        if yaw0 is not None and abs(self._yaw - yaw0) > self.config.homing_tolerance_deg * DEG:
             self._home(float(yaw0))
             self._wait_still()
         self._reset_counters()
@@ -512,20 +511,20 @@ class HardwarePlant:
         if len(wy) == wy.maxlen:
             enc_rate = (wy[-1] - wy[0]) / ((len(wy) - 1) * self._T)
             gyr = sum(wg) / len(wg)
-            if abs(enc_rate - gyr) > c.disagreement_deg * _DEG:
+            if abs(enc_rate - gyr) > c.disagreement_deg * DEG:
                 self._disagree += self._T
                 if self._disagree > c.disagreement_time:
                     self._trip(
-                        f"the encoder ({enc_rate / _DEG:.1f} deg/s) and the {c.rate_source} rate "
-                        f"({gyr / _DEG:.1f} deg/s) disagreed by more than {c.disagreement_deg:g} deg/s for "
+                        f"the encoder ({enc_rate / DEG:.1f} deg/s) and the {c.rate_source} rate "
+                        f"({gyr / DEG:.1f} deg/s) disagreed by more than {c.disagreement_deg:g} deg/s for "
                         f"{c.disagreement_time:g} s: check the wiring, encoder_sign and gyro_sign "
                         "(halfquad check --hardware finds them)"
                     )
             else:
                 self._disagree = 0.0
         fastest = max(abs(rate), abs(enc_rate) if enc_rate is not None else 0.0)
-        if fastest > c.max_rate_deg * _DEG:
-            self._trip(f"the yaw rate reached {fastest / _DEG:.0f} deg/s (limit max_rate_deg={c.max_rate_deg:g})")
+        if fastest > c.max_rate_deg * DEG:
+            self._trip(f"the yaw rate reached {fastest / DEG:.0f} deg/s (limit max_rate_deg={c.max_rate_deg:g})")
 
     def _trip(self, reason: str, kind: type[SafetyTrip] = SafetyTrip) -> None:
         failed = self._quiet_zero()
@@ -582,7 +581,7 @@ class HardwarePlant:
         while held < c.still_time:
             self.apply(0.0)
             t += self.dt
-            if abs(self._rate) < c.still_rate_deg * _DEG and abs(self._yaw - anchor) <= 3 * self._q:
+            if abs(self._rate) < c.still_rate_deg * DEG and abs(self._yaw - anchor) <= 3 * self._q:
                 held += self.dt
             else:
                 held, anchor = 0.0, self._yaw
@@ -590,7 +589,7 @@ class HardwarePlant:
                 self._quiet_zero()
                 raise HomingError(
                     f"the yaw did not come to rest within settle_timeout={c.settle_timeout:g} s "
-                    f"(rate {self._rate / _DEG:.1f} deg/s); outputs set to 0 V"
+                    f"(rate {self._rate / DEG:.1f} deg/s); outputs set to 0 V"
                 )
 
     def _home(self, target: float) -> None:
@@ -611,7 +610,7 @@ class HardwarePlant:
             e = target - self._yaw
             integral = max(-INTEGRAL_BOUND, min(INTEGRAL_BOUND, integral + e * self.dt))
             t += self.dt
-            near = abs(e) <= c.homing_tolerance_deg * _DEG and abs(self._rate) < c.still_rate_deg * _DEG
+            near = abs(e) <= c.homing_tolerance_deg * DEG and abs(self._rate) < c.still_rate_deg * DEG
             held = held + self.dt if near else 0.0
             if t > c.homing_timeout:
                 self._quiet_zero()

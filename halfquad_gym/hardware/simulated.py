@@ -1,7 +1,6 @@
 """:class:`SimulatedHIL`: a Quanser HIL card with a simulated Aero 2 behind it, as strict as Quanser's wrapper.
 
-Only the tests and the CLI's ``--simulated-card`` import it; the rest of the package sees a card through its
-HIL API alone."""
+Only the tests and the CLI's ``--simulated-card`` import it; the package sees a card through its HIL API alone."""
 
 from __future__ import annotations
 
@@ -30,82 +29,25 @@ from .config import (
     VELOCITY_CHANNELS,
     HardwareConfig,
 )
-
-# ---------------------------------------------------------------------------
-# The simulated card
-# ---------------------------------------------------------------------------
-
-
-class SimulatedHILError(Exception):
-    """What the simulated card raises where Quanser's wrapper raises ``HILError``.
-
-    As the real one: a negative ``error_code``, the message from
-    :meth:`get_error_message`, and ``str()`` is only the code.  -431 (a write after a
-    watchdog expiry) and -111 (a reader buffer overflow after a host stall) are the
-    codes that Quanser's wrapper gave over a stand-in of its C library; the others are
-    this card's own.
-    """
-
-    def __init__(self, error_code: int, message: str) -> None:
-        super().__init__(error_code)
-        self.error_code = int(error_code)
-        self._message = message
-
-    def get_error_message(self) -> str:
-        """The error's message (Quanser: the C library's text for the code)."""
-        return self._message
-
-    def __str__(self) -> str:
-        return str(self.error_code)
-
-
-#: the simulated card's error codes
-ERR_INVALID, ERR_CLOSED, ERR_OVERFLOW, ERR_EXPIRED, ERR_NOT_OUTPUT, ERR_UNSUPPORTED, ERR_CARD = (
-    -7,
-    -13,
-    -111,
-    -431,
-    -1055,
-    -1056,
-    -1057,
+from .wrapper_rules import (
+    ERR_CARD,
+    ERR_CLOSED,
+    ERR_EXPIRED,
+    ERR_INVALID,
+    ERR_NOT_OUTPUT,
+    ERR_OVERFLOW,
+    ERR_UNSUPPORTED,
+    UNSUPPORTED_CODES,
+    SimulatedHILError,
+    check_buffer,
+    check_channels,
+    hold_board,
 )
 
-#: Quanser's codes for "not supported by this particular card" (``quanser.common.ErrorCode``, negated) of the
-#: optional configuration calls a card may refuse (``SimulatedHIL(unsupported=...)``)
-UNSUPPORTED_CODES = {"set_analog_output_ranges": -461, "set_encoder_quadrature_mode": -467}
+__all__ = ["SimulatedHIL", "SimulatedHILError", "UNSUPPORTED_CODES", "VELOCITY_WINDOW"]
+
 #: a window for the simulated encoder velocity's count difference, s (``SimulatedHIL(velocity_window=...)``)
 VELOCITY_WINDOW = 0.02
-#: Quanser's BOARD_IN_USE, negated: a card another process holds
-ERR_BOARD_IN_USE = -109
-
-
-def _hold_board(card_type: str, identifier: str) -> Any:
-    """Hold the simulated board as a driver holds a card, against every other process and card object.
-
-    An exclusive lock on a file named for the board in the temporary folder: a second
-    ``SimulatedHIL(..., exclusive=True)`` on the same board, in this process or another,
-    gets Quanser's -109 until the first closes.  Where ``fcntl`` is missing (Windows) no
-    lock is taken.
-    """
-    try:
-        import fcntl
-    except ImportError:
-        return None
-    import tempfile
-
-    safe = "".join(c if c.isalnum() else "_" for c in f"{card_type}-{identifier}")
-    f = open(os.path.join(tempfile.gettempdir(), f"halfquad-simulated-card-{safe}.lock"), "a")  # noqa: SIM115
-    try:
-        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        f.close()
-        raise SimulatedHILError(ERR_BOARD_IN_USE, "The board is in use by another process and the board-specific "
-                                "driver does not support multi-process access to the card.") from None  # fmt: skip
-    return f
-
-
-#: buffer element types of Quanser's wrapper (``ffi.from_buffer``): memoryview format and numpy dtype
-_FORMATS = {"uint32": ("I", np.uint32), "float64": ("d", np.float64), "int32": ("i", np.int32), "int8": ("b", np.int8)}
 
 
 class SimulatedHIL:
@@ -174,7 +116,7 @@ class SimulatedHIL:
     DIGITAL_STATE_LOW = 0
     ENCODER_QUADRATURE_4X = 4
     #: Quanser's BufferOverflowMode values
-    OVERFLOW_MODES = {"error": 0, "overwrite": 1, "discard": 2, "wait": 3}
+    OVERFLOW_CODES = {"error": 0, "overwrite": 1, "discard": 2, "wait": 3}
     CARD_TYPES = ("quanser_aero2_usb", "quanser_aero_usb")
     ANALOG_OUTPUTS = ANALOG_INPUTS = DIGITAL_OUTPUTS = (0, 1)
     ENCODERS = (0, 1, 2, 3)
@@ -214,7 +156,7 @@ class SimulatedHIL:
         if bad:
             raise ValueError(f"unsupported={bad}: the optional calls a card may refuse are {sorted(UNSUPPORTED_CODES)}")
         self.unsupported = frozenset(unsupported)
-        self._lock: Any = _hold_board(self.card_type, self.card_identifier) if exclusive else None
+        self._lock: Any = hold_board(self.card_type, self.card_identifier) if exclusive else None
         self.faults = frozenset(faults)
         self.read_latency = float(read_latency)
         self.wiring = wiring if wiring is not None else HardwareConfig()
@@ -269,7 +211,7 @@ class SimulatedHIL:
     @property
     def hil_enumerations(self) -> dict[str, Any]:
         """This card's HIL enumerations, which a plant passes back to it in place of Quanser's."""
-        return {"clock0": self.HARDWARE_CLOCK_0, "infinite": self.INFINITE, "overflow": dict(self.OVERFLOW_MODES),
+        return {"clock0": self.HARDWARE_CLOCK_0, "infinite": self.INFINITE, "overflow": dict(self.OVERFLOW_CODES),
                 "digital_low": self.DIGITAL_STATE_LOW, "quadrature_4x": self.ENCODER_QUADRATURE_4X}  # fmt: skip
 
     @property
@@ -394,37 +336,6 @@ class SimulatedHIL:
         if self.closed:
             raise SimulatedHILError(ERR_CLOSED, "the card is closed")
 
-    def _buffer(self, what: str, buf: Any, kind: str, n: int, *, writable: bool = False) -> np.ndarray:
-        """``buf`` as the wrapper's ``ffi.from_buffer`` takes it, checked; a numpy view on it."""
-        fmt, dtype = _FORMATS[kind]
-        try:
-            mv = memoryview(buf)
-        except TypeError:
-            raise TypeError(
-                f"{what} must be a buffer of {kind} (numpy dtype {kind}; the wrapper passes it to ffi.from_buffer), "
-                f"got {type(buf).__name__}"
-            ) from None
-        if mv.format != fmt or mv.ndim != 1:
-            got = getattr(buf, "dtype", mv.format)
-            raise TypeError(f"{what} must be a 1-D buffer of {kind} (numpy dtype {kind}), got {got}")
-        if writable and mv.readonly:
-            raise TypeError(f"{what} must be writable")
-        size = len(mv)
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not (0 <= n <= size):
-            raise SimulatedHILError(ERR_INVALID, f"{what}: {n!r} elements asked of a buffer of {size}")
-        return np.frombuffer(mv, dtype=dtype)
-
-    def _channel_list(self, what: str, channels: Any, n: int, valid: tuple[int, ...]) -> list[int]:
-        if channels is None:
-            if n:
-                raise SimulatedHILError(ERR_INVALID, f"{what}: no channel array for {n} channels")
-            return []
-        chs = [int(c) for c in self._buffer(what, channels, "uint32", n)[:n]]
-        bad = [c for c in chs if c not in valid]
-        if bad:
-            raise SimulatedHILError(ERR_INVALID, f"{what}: invalid channel(s) {bad}; the Aero 2 has {list(valid)}")
-        return chs
-
     # -- configuration ------------------------------------------------------------
     def _refuse_if_unsupported(self, name: str) -> None:
         if name in self.unsupported:
@@ -435,9 +346,9 @@ class SimulatedHIL:
         """Set the analog outputs' ranges, V."""
         self._require_open()
         self._refuse_if_unsupported("set_analog_output_ranges")
-        chs = self._channel_list("analog output channels", channels, num_channels, self.ANALOG_OUTPUTS)
-        lo = self._buffer("minimums", minimums, "float64", num_channels)
-        hi = self._buffer("maximums", maximums, "float64", num_channels)
+        chs = check_channels("analog output channels", channels, num_channels, self.ANALOG_OUTPUTS)
+        lo = check_buffer("minimums", minimums, "float64", num_channels)
+        hi = check_buffer("maximums", maximums, "float64", num_channels)
         for c, a, b in zip(chs, lo, hi, strict=False):
             if not (-AMPLIFIER_LIMIT <= a < b <= AMPLIFIER_LIMIT):
                 raise SimulatedHILError(ERR_INVALID, f"analog output range [{a}, {b}] V; the Aero takes [-24, 24]")
@@ -448,8 +359,8 @@ class SimulatedHIL:
                                num_output_channels: int) -> None:  # fmt: skip
         """Make digital lines inputs or outputs (the amplifier enables are outputs)."""
         self._require_open()
-        ins = self._channel_list("digital inputs", input_channels, num_input_channels, self.DIGITAL_OUTPUTS)
-        outs = self._channel_list("digital outputs", output_channels, num_output_channels, self.DIGITAL_OUTPUTS)
+        ins = check_channels("digital inputs", input_channels, num_input_channels, self.DIGITAL_OUTPUTS)
+        outs = check_channels("digital outputs", output_channels, num_output_channels, self.DIGITAL_OUTPUTS)
         self._outputs.difference_update(ins)
         self._outputs.update(outs)
         self._event("set_digital_directions", inputs=ins, outputs=outs)
@@ -458,8 +369,8 @@ class SimulatedHIL:
         """Set the encoders' quadrature mode (the Aero's: 4x)."""
         self._require_open()
         self._refuse_if_unsupported("set_encoder_quadrature_mode")
-        chs = self._channel_list("encoder channels", channels, num_channels, self.ENCODERS)
-        m = [int(v) for v in self._buffer("modes", modes, "int32", num_channels)[:num_channels]]
+        chs = check_channels("encoder channels", channels, num_channels, self.ENCODERS)
+        m = [int(v) for v in check_buffer("modes", modes, "int32", num_channels)[:num_channels]]
         if any(v not in (0, 1, 2, 4) for v in m):
             raise SimulatedHILError(ERR_INVALID, f"quadrature modes {m}; allowed 0, 1, 2, 4")
         self._event("set_encoder_quadrature_mode", channels=chs, modes=m)
@@ -469,8 +380,8 @@ class SimulatedHIL:
         self._require_open()
         self._catch_up()
         valid = {"analog": self.ANALOG_OUTPUTS, "digital": self.DIGITAL_OUTPUTS, "other": self.OTHER_OUTPUTS}[kind]
-        chs = self._channel_list(f"{kind} output channels", channels, n, valid)
-        raw = self._buffer(f"{kind} buffer", buffer, "int8" if kind == "digital" else "float64", n)[:n]
+        chs = check_channels(f"{kind} output channels", channels, n, valid)
+        raw = check_buffer(f"{kind} buffer", buffer, "int8" if kind == "digital" else "float64", n)[:n]
         vals = [int(bool(v)) if kind == "digital" else float(v) for v in raw]
         if self.watchdog["expired"]:
             self._event("write_refused", kind=kind, channels=chs, values=vals)
@@ -511,8 +422,8 @@ class SimulatedHIL:
         """Immediate I/O: ``value(channel, sample)`` of this instant into ``buffer``, checked as the wrapper would."""
         self._require_open()
         self._catch_up()
-        chs = self._channel_list(f"{kind} channels", channels, n, valid)
-        out = self._buffer(f"{kind} buffer", buffer, element, n, writable=True)
+        chs = check_channels(f"{kind} channels", channels, n, valid)
+        out = check_buffer(f"{kind} buffer", buffer, element, n, writable=True)
         sample = self._read_sensors()
         for i, ch in enumerate(chs):
             out[i] = value(ch, sample)
@@ -535,8 +446,8 @@ class SimulatedHIL:
         """Make the encoders read ``counts`` (int32) now."""
         self._require_open()
         self._catch_up()
-        chs = self._channel_list("encoder channels", channels, num_channels, self.ENCODERS)
-        vals = self._buffer("counts", counts, "int32", num_channels)
+        chs = check_channels("encoder channels", channels, num_channels, self.ENCODERS)
+        vals = check_buffer("counts", counts, "int32", num_channels)
         raw = self._read_sensors()[1]
         for ch, c in zip(chs, vals, strict=False):
             self._enc_offset[ch] = int(c) - (raw if ch == self.wiring.encoder_channel else 0)
@@ -563,8 +474,8 @@ class SimulatedHIL:
             raise SimulatedHILError(ERR_INVALID, f"samples_in_buffer={samples_in_buffer!r}; a positive int")
         self._task = {
             "buffer": int(samples_in_buffer),
-            "encoders": self._channel_list("encoder channels", encoder_channels, num_encoder_channels, self.ENCODERS),
-            "others": self._channel_list("other channels", other_channels, num_other_channels, self.OTHER_INPUTS),
+            "encoders": check_channels("encoder channels", encoder_channels, num_encoder_channels, self.ENCODERS),
+            "others": check_channels("other channels", other_channels, num_other_channels, self.OTHER_INPUTS),
             "running": False,
             "overflow": False,
             "mode": "error",  # Quanser's default
@@ -577,7 +488,7 @@ class SimulatedHIL:
         """Set what a full reader buffer does: error (default), overwrite, discard, or wait (simulated cards only)."""
         self._require_open()
         task = self._known(task)
-        names = {v: k for k, v in self.OVERFLOW_MODES.items()}
+        names = {v: k for k, v in self.OVERFLOW_CODES.items()}
         if mode not in names:
             raise SimulatedHILError(ERR_INVALID, f"overflow mode {mode!r}; allowed {sorted(names)}")
         if names[mode] == "wait" and not self.virtual_twin:
@@ -613,8 +524,8 @@ class SimulatedHIL:
             raise SimulatedHILError(ERR_INVALID, "task_read on a task that is not running")
         n = int(num_samples)
         ne, no = len(task["encoders"]), len(task["others"])
-        enc = self._buffer("encoder buffer", encoder_buffer, "int32", n * ne, writable=True) if ne else None
-        oth = self._buffer("other buffer", other_buffer, "float64", n * no, writable=True) if no else None
+        enc = check_buffer("encoder buffer", encoder_buffer, "int32", n * ne, writable=True) if ne else None
+        oth = check_buffer("other buffer", other_buffer, "float64", n * no, writable=True) if no else None
         for k in range(n):
             self._catch_up()
             while not self._queue:
@@ -665,19 +576,24 @@ class SimulatedHIL:
         self._event("task_delete")
 
     # -- watchdog ---------------------------------------------------------------
+    def _expiration(self, what: str, channels: Any, num_channels: int, values: Any, name: str, dtype: str,
+                    outputs: Any) -> tuple[list[int], Any]:  # fmt: skip
+        """The checked channels and values of a ``watchdog_set_*_expiration_state`` call."""
+        self._require_open()
+        chs = check_channels(f"{what} output channels", channels, num_channels, outputs)
+        return chs, check_buffer(name, values, dtype, num_channels)
+
     def watchdog_set_analog_expiration_state(self, channels: Any, num_channels: int, voltages: Any) -> None:
         """Analog outputs (float64, V) the card sets when the watchdog expires."""
-        self._require_open()
-        chs = self._channel_list("analog output channels", channels, num_channels, self.ANALOG_OUTPUTS)
-        vals = self._buffer("voltages", voltages, "float64", num_channels)
+        chs, vals = self._expiration("analog", channels, num_channels, voltages, "voltages", "float64",
+                                     self.ANALOG_OUTPUTS)  # fmt: skip
         self._wd_analog = {c: float(v) for c, v in zip(chs, vals, strict=False)}
         self._event("watchdog_set_analog_expiration_state", values=dict(self._wd_analog))
 
     def watchdog_set_digital_expiration_state(self, channels: Any, num_channels: int, states: Any) -> None:
         """Digital outputs the card sets when the watchdog expires (``DigitalState`` values, int32)."""
-        self._require_open()
-        chs = self._channel_list("digital output channels", channels, num_channels, self.DIGITAL_OUTPUTS)
-        vals = self._buffer("states", states, "int32", num_channels)
+        chs, vals = self._expiration("digital", channels, num_channels, states, "states", "int32",
+                                     self.DIGITAL_OUTPUTS)  # fmt: skip
         if any(int(v) not in (0, 1, 2, 3) for v in vals[:num_channels]):
             raise SimulatedHILError(ERR_INVALID, "digital expiration states are DigitalState values 0 to 3")
         self._wd_digital = {c: int(v == 1) for c, v in zip(chs, vals, strict=False)}
@@ -685,9 +601,8 @@ class SimulatedHIL:
 
     def watchdog_set_other_expiration_state(self, channels: Any, num_channels: int, states: Any) -> None:
         """'Other' outputs (float64; the LED) the card sets when the watchdog expires."""
-        self._require_open()
-        chs = self._channel_list("other output channels", channels, num_channels, self.OTHER_OUTPUTS)
-        vals = self._buffer("states", states, "float64", num_channels)
+        chs, vals = self._expiration("other", channels, num_channels, states, "states", "float64",
+                                     self.OTHER_OUTPUTS)  # fmt: skip
         self._wd_other = {c: float(v) for c, v in zip(chs, vals, strict=False)}
         self._event("watchdog_set_other_expiration_state", values=dict(self._wd_other))
 

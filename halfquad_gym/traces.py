@@ -1,0 +1,106 @@
+"""Recorded and simulated experiments: a :class:`Trace`, and its CSV form.
+
+The CSV has the columns ``t`` (s), ``voltage`` (V) and ``yaw`` (rad, or degrees with
+``yaw_unit="deg"``), and optionally ``gyro`` (rad/s) and ``reference``.
+:mod:`halfquad_gym.identify` fits traces; ``halfquad identify --csv`` reads them.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .fileio import atomic_write_text
+
+__all__ = ["Trace", "REQUIRED", "load_csv", "save_csv"]
+
+
+@dataclass
+class Trace:
+    """A recorded or simulated experiment: time (s), voltage (V), yaw (rad), gyro (rad/s)."""
+
+    t: np.ndarray
+    voltage: np.ndarray
+    yaw: np.ndarray
+    gyro: np.ndarray | None = None
+    reference: np.ndarray | None = None
+
+    def rate(self) -> np.ndarray:
+        """The yaw rate: the gyro if recorded, else the central difference of the yaw."""
+        if self.gyro is not None:
+            return self.gyro
+        return np.gradient(self.yaw, self.t)
+
+
+REQUIRED = ("t", "voltage", "yaw")
+
+
+def load_csv(path: str | Path, yaw_unit: str = "rad") -> Trace:
+    """Read a recorded experiment; a malformed file raises ``ValueError`` naming the problem.
+
+    ``yaw_unit="deg"`` reads the yaw (and the gyro, and the reference) in degrees
+    (and deg/s) and converts them to radians.
+    """
+    if yaw_unit not in ("rad", "deg"):
+        raise ValueError(f"yaw_unit must be 'rad' or 'deg', got {yaw_unit!r}")
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no such CSV file: {path}")
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        try:
+            header = [h.strip() for h in next(reader)]
+        except StopIteration:
+            raise ValueError(f"{path}: empty file; expected a header with columns {list(REQUIRED)} (+ gyro)") from None
+        rows = list(reader)
+    missing = [c for c in REQUIRED if c not in header]
+    if missing:
+        raise ValueError(f"{path}: missing column(s) {missing}; required {list(REQUIRED)}, optional ['gyro']")
+    cols: dict[str, np.ndarray] = {}
+    for name in (*REQUIRED, "gyro", "reference"):
+        if name not in header:
+            continue
+        j = header.index(name)
+        vals = []
+        for i, row in enumerate(rows, start=2):
+            try:
+                vals.append(float(row[j]))
+            except (ValueError, IndexError):
+                raise ValueError(f"{path}: line {i}, column {name!r}: not a number ({row[j : j + 1]})") from None
+        a = np.array(vals)
+        if not np.all(np.isfinite(a)):
+            bad = int(np.flatnonzero(~np.isfinite(a))[0]) + 2
+            raise ValueError(f"{path}: column {name!r} has NaN or inf (line {bad})")
+        cols[name] = a
+    if cols["t"].size < 10:
+        raise ValueError(f"{path}: needs at least 10 samples, got {cols['t'].size}")
+    if np.any(np.diff(cols["t"]) <= 0):
+        bad = int(np.flatnonzero(np.diff(cols["t"]) <= 0)[0]) + 3
+        raise ValueError(f"{path}: column 't' must increase strictly (line {bad})")
+    if yaw_unit == "deg":
+        for k in ("yaw", "gyro", "reference"):
+            if k in cols:
+                cols[k] = np.radians(cols[k])
+    return Trace(cols["t"], cols["voltage"], cols["yaw"], cols.get("gyro"), cols.get("reference"))
+
+
+def save_csv(trace: Trace, path: str | Path) -> None:
+    """Write a trace in the documented CSV format, atomically."""
+    lines = ["t,voltage,yaw" + (",gyro" if trace.gyro is not None else "")
+             + (",reference" if trace.reference is not None else "")]  # fmt: skip
+    for k in range(trace.t.size):
+        row = f"{trace.t[k]:.6f},{trace.voltage[k]:.17g},{trace.yaw[k]:.17g}"
+        if trace.gyro is not None:
+            row += f",{trace.gyro[k]:.17g}"
+        if trace.reference is not None:
+            row += f",{trace.reference[k]:.17g}"
+        lines.append(row)
+    atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+# ---------------------------------------------------------------------------
+# Experiments on the simulator
+# ---------------------------------------------------------------------------
