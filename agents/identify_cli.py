@@ -15,10 +15,11 @@ from halfquad_gym.params import get_profile
 
 from .device import add_hardware_args, add_profile_arg, check_outputs, hardware_config, make_card, seed_arg
 
-__all__ = ["add_parser", "run", "EXPERIMENTS"]
+__all__ = ["add_parser", "run", "EXPERIMENT_CHOICES"]
 
 #: the experiments of :mod:`halfquad_gym.identify`, the calibration, and all identification experiments
-EXPERIMENTS = (*IDENTIFICATION, "calibrate", "all")
+#: what ``--experiment`` takes: the identification experiments, the lab fit, and all of them
+EXPERIMENT_CHOICES = (*IDENTIFICATION, "calibrate", "all")
 
 
 def add_parser(sub: Any) -> None:
@@ -27,7 +28,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--experiment",
         required=True,
-        choices=EXPERIMENTS,
+        choices=EXPERIMENT_CHOICES,
         help="all = free-decay, step and friction (not calibrate, which fits the guide's published run)",
     )
     add_profile_arg(p, ": the simulator without --csv or --hardware, and the fields --save-profile keeps")
