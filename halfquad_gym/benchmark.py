@@ -76,6 +76,7 @@ __all__ = [
     "randomized_plants",
     "run_episode",
     "Scorecard",
+    "RunSettings",
     "PROTOCOL_VERSION",
     "VALIDATION_VERSION",
 ]
@@ -211,6 +212,39 @@ class Scorecard:
         atomic_write_text(path, buf.getvalue())
 
 
+@dataclass(frozen=True)
+class RunSettings:
+    """How a suite runs, whatever its tests: the name on the scorecard, the run's seed (of every
+    episode's streams, :func:`~halfquad_gym.streams.episode_seed`), whether the scorecard keeps the
+    time series, and whether ``predict`` is deterministic."""
+
+    name: str = "policy"
+    seed: int = 0
+    record: bool = True
+    deterministic: bool = True
+
+
+@dataclass(frozen=True)
+class _Batch:
+    """What one batched pass runs: each row a test on plant ``plants[i or 0]``, at the period ``dt``."""
+
+    profile: str
+    nominal: AeroParams
+    plants: list[AeroParams]
+    rows: list[tuple[BenchTest, int | None]]
+    dt: float
+
+    @classmethod
+    def on(cls, profile: str | Profile, params: AeroParams | None, tests: list[BenchTest], dt: float,
+           n_plants: int = N_RANDOM_PLANTS) -> _Batch:  # fmt: skip
+        """``tests`` on a profile's plants: its one plant, or its seeded set when it is randomised."""
+        prof = get_profile(profile)
+        nominal = params if params is not None else prof.nominal
+        plants = randomized_plants(prof.with_nominal(nominal), n_plants) if prof.randomized else [nominal]
+        rows = [(t, i if prof.randomized else None) for i, _ in enumerate(plants) for t in tests]
+        return cls(prof.name, nominal, plants, rows, dt)
+
+
 def run_protocol(
     policy: Policy,
     profile: str | Profile = "lab",
@@ -267,15 +301,12 @@ def run_protocol(
     Scorecard
     """
     tests = protocol_tests(steps_deg, start_yaws_deg)
+    run = RunSettings(name, seed, record, deterministic)
     if env is not None:
-        return _run_single_env(policy, env, tests, seed, name, record, deterministic, plant)
+        return _run_single_env(policy, env, tests, run, plant)
     if plant is not None:
         raise ValueError("plant= names the plant of env=; without env the protocol runs every plant")
-    prof = get_profile(profile)
-    nominal = params if params is not None else prof.nominal
-    plants = randomized_plants(prof.with_nominal(nominal), n_plants) if prof.randomized else [nominal]
-    rows = [(t, i if prof.randomized else None) for i, _ in enumerate(plants) for t in tests]
-    return _run_batch(policy, prof.name, nominal, plants, rows, dt, seed, name, record, deterministic)
+    return _run_batch(policy, _Batch.on(profile, params, tests, dt, n_plants), run)
 
 
 def run_validation(
@@ -297,8 +328,10 @@ def run_validation(
     prof = get_profile(profile)
     nominal = params if params is not None else prof.nominal
     plants = validation_plants(prof, nominal)
-    rows = [(t, i) for i, _ in enumerate(plants) for t in validation_tests()]
-    return _run_batch(policy, prof.name, nominal, plants, rows, dt, seed, name, record, deterministic)
+    rows: list[tuple[BenchTest, int | None]] = [(t, i) for i, _ in enumerate(plants) for t in validation_tests()]
+    return _run_batch(
+        policy, _Batch(prof.name, nominal, plants, rows, dt), RunSettings(name, seed, record, deterministic)
+    )
 
 
 def run_suite(
@@ -326,38 +359,34 @@ def run_suite(
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; allowed: {list(SUITES)}")
     tests = disturbance_tests() if suite == "disturbance" else tracking_tests()
-    prof = get_profile(profile)
-    nominal = params if params is not None else prof.nominal
-    plants = randomized_plants(prof.with_nominal(nominal), n_plants) if prof.randomized else [nominal]
-    rows = [(t, i if prof.randomized else None) for i, _ in enumerate(plants) for t in tests]
-    return _run_batch(policy, prof.name, nominal, plants, rows, dt, seed, name, record, deterministic)
+    return _run_batch(
+        policy, _Batch.on(profile, params, tests, dt, n_plants), RunSettings(name, seed, record, deterministic)
+    )
 
 
-def _run_batch(policy: Policy, profile: str, nominal: AeroParams, plants: list[AeroParams],
-               rows: Sequence[tuple[BenchTest, int | None]], dt: float, seed: int, name: str, record: bool,
-               deterministic: bool) -> Scorecard:  # fmt: skip
-    """Every row (a test on plant ``plants[i or 0]``) at once through the vector environment, then scored."""
-    n = len(rows)
-    venv = HalfQuadYawVectorEnv(n, profile=Profile(profile, nominal), dt=dt, episode_seconds=DURATION)
+def _run_batch(policy: Policy, batch: _Batch, run: RunSettings) -> Scorecard:
+    """Every row of ``batch`` at once through the vector environment, then scored."""
+    rows, n = batch.rows, len(batch.rows)
+    venv = HalfQuadYawVectorEnv(n, profile=Profile(batch.profile, batch.nominal), dt=batch.dt, episode_seconds=DURATION)
     options: dict[str, Any] = {
         "reference": [t.reference for t, _ in rows],
         "initial_yaw": np.array([t.initial_yaw for t, _ in rows]),
-        "params": [plants[i or 0] for _, i in rows],
+        "params": [batch.plants[i or 0] for _, i in rows],
     }
     if any(t.disturbance is not None for t, _ in rows):
         options["disturbance"] = [None if t.disturbance is None else list(t.disturbance) for t, _ in rows]
-    obs, info = venv.reset(seed=[episode_seed(seed, t.name, _plant_key(i)) for t, i in rows], options=options)
+    obs, info = venv.reset(seed=[episode_seed(run.seed, t.name, _plant_key(i)) for t, i in rows], options=options)
     series = _Series(n, venv.n_steps)
     series.record(0, info, obs)
     state = None
     start = np.ones(n, dtype=bool)
     for k in range(venv.n_steps):
-        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=deterministic)
+        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=run.deterministic)
         start = np.zeros(n, dtype=bool)
         obs, _, _, _, info = venv.step(np.asarray(action, dtype=np.float64).reshape(n, 1))
         series.record(k + 1, info, obs)
-    per_row = [plants[i or 0] for _, i in rows]
-    return _scorecard(name, profile, venv.dt, rows, series, nominal.voltage_limit, record, per_row)
+    per_row = [batch.plants[i or 0] for _, i in rows]
+    return _scorecard(run, batch.profile, venv.dt, rows, series, batch.nominal.voltage_limit, per_row)
 
 
 def _plant_key(index: int | None) -> int:
@@ -384,14 +413,7 @@ def _play(
 
 
 def _run_single_env(
-    policy: Policy,
-    env: gym.Env,
-    tests: list[BenchTest],
-    seed: int,
-    name: str,
-    record: bool,
-    deterministic: bool,
-    plant_index: int | None = None,
+    policy: Policy, env: gym.Env, tests: list[BenchTest], run: RunSettings, plant_index: int | None = None
 ) -> Scorecard:
     """The protocol through one single environment, test by test (see :func:`run_protocol`)."""
     base: Any = env.unwrapped
@@ -402,8 +424,8 @@ def _run_single_env(
         options = {"reference": test.reference, "initial_yaw": test.initial_yaw}
         if test.disturbance is not None:
             options["disturbance"] = list(test.disturbance)
-        episode = episode_seed(seed, test.name, _plant_key(plant_index))
-        for k, (obs, info, done) in enumerate(_play(policy, env, episode, options, deterministic)):
+        episode = episode_seed(run.seed, test.name, _plant_key(plant_index))
+        for k, (obs, info, done) in enumerate(_play(policy, env, episode, options, run.deterministic)):
             series.record(k, info, obs, j)
             if k == steps:
                 break
@@ -415,7 +437,7 @@ def _run_single_env(
     profile = getattr(base, "profile", "custom")
     rows = [(t, plant_index) for t in tests]
     plant = base.plant.params
-    return _scorecard(name, profile, dt, rows, series, float(plant.voltage_limit), record, [plant] * len(rows))
+    return _scorecard(run, profile, dt, rows, series, float(plant.voltage_limit), [plant] * len(rows))
 
 
 def run_episode(
@@ -492,8 +514,8 @@ def run_episode(
     series.yaw[:], series.ref[:], series.gyro[:], series.volt[:] = yaw, r, gyro, volt
     vmax = float(base.plant.params.voltage_limit)
     rows = [(x, None) for x in tests]
-    return _scorecard(name, getattr(base, "profile", "custom"), dt, rows, series, vmax, True,
-                      [base.plant.params] * len(rows))  # fmt: skip
+    return _scorecard(RunSettings(name, seed, True, deterministic), getattr(base, "profile", "custom"), dt, rows,
+                      series, vmax, [base.plant.params] * len(rows))  # fmt: skip
 
 
 class _Series:
@@ -527,13 +549,12 @@ _STEP_ONLY = tuple(f.name for f in fields(StepMetrics) if f.name not in {g.name 
 
 
 def _scorecard(
-    name: str,
+    run: RunSettings,
     profile: str,
     dt: float,
     rows: Sequence[tuple[BenchTest, int | None]],
     series: _Series,
     vmax: float,
-    record: bool,
     plants: Sequence[AeroParams],
 ) -> Scorecard:
     """Score every row's recorded response with :func:`~halfquad_gym.metrics.step_metrics`, and its
@@ -562,4 +583,4 @@ def _scorecard(
         rec["peak_time_ratio"] = rec["peak_time_s"] / limit if limit > 0 else math.nan
         records.append(rec)
     data = {"t": t, "yaw": series.yaw, "reference": series.ref, "gyro": series.gyro, "voltage": series.volt}
-    return Scorecard(name, profile, dt, records, data if record else {}, vmax)
+    return Scorecard(run.name, profile, dt, records, data if run.record else {}, vmax)
