@@ -221,8 +221,10 @@ def to_markdown(rows: list[dict[str, Any]]) -> str:
     for r in rows:
         n = len(r["seeds"])
         last = ", ".join("-" if not math.isfinite(x) else f"{x:.1f}" for x in r["last_k_passed"])
+        iqm = r["iqm_last_k_passed"]  # NaN where no run evaluated (--eval-freq 0)
+        last += f" ({iqm:.2f})" if math.isfinite(iqm) else " (no evaluations)"
         lines.append(
-            f"| {r['algo']} | {last} ({r['iqm_last_k_passed']:.2f}) | {r['reached_spec']}/{n} "
+            f"| {r['algo']} | {last} | {r['reached_spec']}/{n} "
             f"| {_when(r['iqm_time_to_spec_s'], r['iqm_steps_to_spec'])} | {r['reached_stable']}/{n} "
             f"| {_when(r['iqm_time_to_stable_s'], r['iqm_steps_to_stable'])} |"
         )

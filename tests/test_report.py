@@ -77,3 +77,14 @@ def test_performance_profile_and_stable_spec():
     evals = [{"passed": p, "tests": 7, "timesteps": 1000 * i} for i, p in enumerate([7, 7, 7, 7, 7, 6, 7, 7, 7, 7, 7])]
     assert stable_from(evals)["timesteps"] == 10000  # five in a row at 7/7, to the end: from the 11th on
     assert stable_from(evals[:-1]) is None  # the last five are not all at spec... four, then the end
+
+
+def test_a_report_of_runs_without_evaluations_says_so():
+    """Runs with ``--eval-freq 0`` have no last evaluations: the table says "no evaluations",
+    not "- (nan)"."""
+    from agents.report import RunResult, to_markdown
+
+    rows = aggregate([RunResult("a", "sac", s, "lab", 7, 7, 0.6, float("nan"), float("nan")) for s in range(2)])
+    text = to_markdown(rows)
+    assert "(nan)" not in text and "nan" not in text.split("mean pass count")[1]
+    assert "(no evaluations)" in text
