@@ -15,7 +15,7 @@ from .params import AeroParams
 from .plant import Plant, SimulatedPlant
 from .references import Schedule, draw_schedules, make_reference
 from .specs import SATURATION_FRACTION
-from .streams import Episodes, check_seeds, following_seed, next_seed
+from .streams import EpisodeSeeds
 from .task import (
     ANGLE_BOUND,
     INTEGRAL_BOUND,
@@ -108,7 +108,8 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
     reference, disturbances and sensor noise each come from a stream of its own,
     derived from ``s`` (:mod:`halfquad_gym.streams`), so sub-env ``i`` of a vector env
     reset with ``seed=s`` is this env reset with ``seed=s + i``.  A reset without a
-    seed runs the episode whose seed the env's generator draws next.
+    seed runs the episode that follows the last seed (:func:`~halfquad_gym.streams.following_seed`);
+    an env never seeded first seeds itself from its generator.
 
     ## Episode End
 
@@ -206,8 +207,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
 
             self._renderer = Renderer(render_mode, self.metadata["render_fps"])
         self._k = 0
-        self._seed_key: int | None = None  # the last reset's seed, and the unseeded episodes run since
-        self._count = 0
+        self._seeds = EpisodeSeeds.start(1)  # the last seed, and the episodes run since without one
         self._ref: list[float] = []
         self._seg: list[int] = []
         self._prev_action = 0.0
@@ -273,10 +273,12 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
             yaw0 = float(yaw0)
             if not math.isfinite(yaw0):
                 raise ValueError(f"initial_yaw must be a finite angle in rad, got {options['initial_yaw']!r}")
-        episode = Episodes.of(self._next_episode(seed))
+        episode, seeds_after = self._seeds.draw(np.zeros(1, dtype=np.int64), None if seed is None else [seed],
+                                                self.np_random)  # fmt: skip
         schedule: Schedule = draw_schedules(reference, episode, self.episode_seconds).row(0)
         ref, seg = schedule.sample(self.dt, self.n_steps)
         self.plant.reset(schedule.initial_yaw if yaw0 is None else yaw0, episode, **extra)
+        self._seeds = seeds_after
         self._disturbed = isinstance(self.plant, SimulatedPlant) and self.plant.trace is not None
         self._ref, self._seg = ref.tolist(), seg.tolist()
         self.schedule = schedule
@@ -291,19 +293,6 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         if self.render_mode == "human":
             self.render()
         return self._obs(), self._info()
-
-    def _next_episode(self, seed: int | None) -> int:
-        """This reset's episode seed: ``seed``, or the next one after the last seed (an env never
-        seeded seeds itself from its generator), as each sub-env of the vector env does."""
-        if seed is not None:
-            self._seed_key, self._count = int(check_seeds(seed)[0]), 0
-            return self._seed_key
-        if self._seed_key is None:
-            self._seed_key, self._count = next_seed(self.np_random), 0
-            return self._seed_key
-        episode = following_seed(self._seed_key, self._count, Floats)
-        self._count += 1
-        return int(episode)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = real_actions(action)

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,7 +42,16 @@ import numpy as np
 
 from .backend import Arrays, Backend
 
-__all__ = ["STREAMS", "Episodes", "RowDraws", "episode_seed", "next_seed", "normal_at", "uniform_at"]
+__all__ = [
+    "STREAMS",
+    "Episodes",
+    "EpisodeSeeds",
+    "RowDraws",
+    "episode_seed",
+    "following_seed",
+    "normal_at",
+    "uniform_at",
+]
 
 #: the streams of an episode, in the order of their keys
 STREAMS = ("plant", "bias", "reference", "disturbance", "noise")
@@ -77,11 +87,6 @@ def episode_seed(seed: int, *key: int | str) -> int:
     return int(np.random.SeedSequence(words).generate_state(1, np.uint64)[0])
 
 
-def next_seed(rng: np.random.Generator) -> int:
-    """A fresh episode seed drawn from ``rng`` (an environment that was never seeded)."""
-    return int(rng.integers(2**63))
-
-
 def check_seeds(seeds: Any) -> np.ndarray:
     """Episode seeds as uint64, refusing what is not a non-negative integer below 2**64."""
     seq = [seeds] if isinstance(seeds, (int, np.integer)) else list(seeds)
@@ -107,6 +112,46 @@ def following_seed(seed: Any, count: Any, xp: Backend = Arrays) -> Any:
     """The seed of the ``count``-th episode (0 first) that an environment reset with ``seed`` runs
     after it without a seed: draw ``len(STREAMS) + count`` of the seed's own stream."""
     return _bits(_mix(seed, xp), count + len(STREAMS), xp)
+
+
+@dataclass(frozen=True)
+class EpisodeSeeds:
+    """Where each of a number of environments is in its run of episodes: its last seed, the
+    episodes it ran since without one, and whether it has been seeded at all.
+
+    A reset with a seed runs that seed's episode; one without runs the next
+    :func:`following_seed`; an environment never seeded first seeds itself from its
+    generator.  The single env keeps one row, the vector env one per sub-env, so both run
+    the same episodes.  :meth:`draw` returns the state after the reset instead of changing
+    this one, so a reset that fails leaves it as it was.
+    """
+
+    key: np.ndarray
+    count: np.ndarray
+    keyed: np.ndarray
+
+    @classmethod
+    def start(cls, n: int) -> EpisodeSeeds:
+        return cls(np.zeros(n, dtype=np.uint64), np.zeros(n, dtype=np.uint64), np.zeros(n, dtype=bool))
+
+    def draw(
+        self, rows: np.ndarray, seeds: Sequence[int | None] | None, rng: np.random.Generator
+    ) -> tuple[Episodes, EpisodeSeeds]:
+        """The episodes of ``rows`` (``seeds``: one per environment, ``None`` for its next), and the state after."""
+        key, count, keyed = self.key.copy(), self.count.copy(), self.keyed.copy()
+        given = np.array([seeds is not None and seeds[i] is not None for i in rows.tolist()], dtype=bool)
+        if given.any():
+            assert seeds is not None
+            key[rows[given]] = check_seeds([seeds[i] for i in rows[given].tolist()])
+        fresh = rows[~given & ~keyed[rows]]  # never seeded: as if seeded from the generator
+        key[fresh] = rng.integers(2**63, size=fresh.size, dtype=np.uint64)
+        count[rows[given]] = count[fresh] = 0
+        follow = ~given & keyed[rows]
+        episode = key[rows].copy()
+        episode[follow] = following_seed(key[rows[follow]], count[rows[follow]])
+        count[rows[follow]] += 1
+        keyed[rows] = True
+        return Episodes.of(episode), EpisodeSeeds(key, count, keyed)
 
 
 @dataclass(frozen=True)

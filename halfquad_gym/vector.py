@@ -26,7 +26,7 @@ from .params import AeroParams
 from .plant import SimulatedPlant
 from .references import BatchSchedule, ScheduleBatch, draw_schedules, make_reference
 from .specs import SATURATION_FRACTION
-from .streams import Episodes, check_seeds, following_seed
+from .streams import Episodes, EpisodeSeeds
 from .task import ConfigView, EnvConfig, EnvKwargs
 
 __all__ = ["HalfQuadYawVectorEnv"]
@@ -118,9 +118,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         self._voltage: np.ndarray = np.zeros(n)
         self._done = np.zeros(n, dtype=bool)
         # each sub-env's last seed, the unseeded episodes it has run since, and whether it has one
-        self._seed_key = np.zeros(n, dtype=np.uint64)
-        self._count = np.zeros(n, dtype=np.uint64)
-        self._keyed = np.zeros(n, dtype=bool)
+        self._seeds_state = EpisodeSeeds.start(n)
         self._started = False
         self._vsat: Any = 0.0
         self._renderer = None
@@ -169,10 +167,10 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
                 extra["disturbance"] = [make_disturbances(d[i]) for i in idx]
             else:
                 extra["disturbance"] = make_disturbances(d)
-        episodes, seed_state = self._episodes(idx, seeds)
+        episodes, seeds_after = self._seeds_state.draw(idx, seeds, self.np_random)
         batch = self._draw_schedules(idx, options.get("reference", self.reference), episodes)
         self.plant.reset(batch.initial_yaw if yaw0 is None else yaw0, episodes, rows=idx, params=params, **extra)
-        self._seed_key, self._count, self._keyed = seed_state
+        self._seeds_state = seeds_after
         self._vsat = SATURATION_FRACTION * self.plant.voltage_limit
         self._refs.load(idx, batch)
         self._k[idx] = 0
@@ -188,24 +186,6 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         self._dr = self._dr.copy()
         self._dr[idx] = 0.0
         self._approach[idx] = task.approach_side(self._r[idx] - self.plant.state.psi[idx], Arrays)
-
-    def _episodes(self, idx: np.ndarray, seeds: list[int | None] | None) -> tuple[Episodes, tuple[np.ndarray, ...]]:
-        """The episodes of sub-envs ``idx`` at this reset, and each sub-env's seed and count of
-        unseeded episodes after it (committed by the caller once the reset cannot fail)."""
-        key, count, keyed = self._seed_key.copy(), self._count.copy(), self._keyed.copy()
-        given = np.array([seeds is not None and seeds[i] is not None for i in idx.tolist()], dtype=bool)
-        if given.any():
-            assert seeds is not None
-            key[idx[given]] = check_seeds([seeds[i] for i in idx[given].tolist()])
-        fresh = idx[~given & ~keyed[idx]]  # never seeded: as if seeded from the env's generator
-        key[fresh] = self.np_random.integers(2**63, size=fresh.size, dtype=np.uint64)
-        count[idx[given]] = count[fresh] = 0
-        follow = idx[~given & keyed[idx]]
-        episode = key[idx].copy()
-        episode[~given & keyed[idx]] = following_seed(key[follow], count[follow])
-        count[follow] += 1
-        keyed[idx] = True
-        return Episodes.of(episode), (key, count, keyed)
 
     def _draw_schedules(self, idx: np.ndarray, refs: Any, episodes: Episodes) -> ScheduleBatch:
         """The reference schedules of sub-envs ``idx`` for this reset, each from its own episode's stream."""
