@@ -10,7 +10,8 @@ operations below, and runs on either backend:
   plants.
 
 Besides elementwise operations, both backends know how to run a function on *some*
-rows only (:meth:`Arrays.on_rows`, :meth:`Arrays.patch`, :meth:`Arrays.retire`): the
+rows only (:meth:`Arrays.on_rows`, :meth:`Arrays.patch`), and to iterate until every row is done
+(:meth:`Arrays.solve`): the
 event solvers of the dynamics need it, and on floats it is a plain ``if``.
 
 The two backends agree to a few ulp, not bit for bit: numpy's SIMD kernels
@@ -50,6 +51,11 @@ class Floats:
     def u64(x: int) -> int:
         """``x`` modulo 2**64 (unsigned 64-bit arithmetic on Python ints)."""
         return x & 0xFFFFFFFFFFFFFFFF
+
+    @staticmethod
+    def word(c: int) -> int:
+        """A 64-bit constant, as this backend's unsigned words take it."""
+        return c
 
     @staticmethod
     def rint(x: float) -> float:
@@ -99,10 +105,6 @@ class Floats:
     def zeros_like(x: Any) -> float:
         return 0.0
 
-    @staticmethod
-    def row_ids(x: Any) -> None:
-        return None
-
     # -- running a function on some rows: on floats, an ``if`` ----------------------
     @staticmethod
     def on_rows(mask: Any, fn: Callable[..., Any], P: Any, args: Sequence[Any], base: Any) -> Any:
@@ -115,9 +117,16 @@ class Floats:
         return fn(P, *args, Floats) if mask else base
 
     @staticmethod
-    def retire(done: Any, outs: tuple, rows: Any, vals: tuple) -> tuple[tuple, Any, Any, bool]:
-        """A finished iteration: the values are the result, and nothing is left."""
-        return vals, None, None, False
+    def solve(body: Callable[..., Any], P: Any, args: tuple, state: tuple, bound: int, failure: str) -> tuple:
+        """Run ``state, done, result = body(P, args, state, Floats)`` until done; returns the result.
+
+        Raises ``RuntimeError(failure)`` if it is not done after ``bound`` passes.
+        """
+        for _ in range(bound):
+            state, done, result = body(P, args, state, Floats)
+            if done:
+                return result
+        raise RuntimeError(failure)
 
 
 class Arrays:
@@ -135,6 +144,11 @@ class Arrays:
     def u64(x: np.ndarray) -> np.ndarray:
         """``x`` modulo 2**64: uint64 arrays wrap by themselves."""
         return x
+
+    @staticmethod
+    def word(c: int) -> np.uint64:
+        """A 64-bit constant, as this backend's unsigned words take it."""
+        return np.uint64(c)
 
     @staticmethod
     def u64_to_float(x: np.ndarray) -> np.ndarray:
@@ -173,10 +187,6 @@ class Arrays:
     def zeros_like(x: np.ndarray) -> np.ndarray:
         return np.zeros(np.shape(x))
 
-    @staticmethod
-    def row_ids(x: np.ndarray) -> np.ndarray:
-        return np.arange(np.size(x))
-
     # -- running a function on some rows ------------------------------------------
     @staticmethod
     def on_rows(mask: np.ndarray, fn: Callable[..., Any], P: Any, args: Sequence[Any], base: Any) -> np.ndarray:
@@ -211,16 +221,31 @@ class Arrays:
         return base
 
     @staticmethod
-    def retire(
-        done: np.ndarray, outs: tuple, rows: np.ndarray, vals: tuple
-    ) -> tuple[tuple, np.ndarray, np.ndarray, bool]:
-        """Store the finished rows of an iteration; returns the outputs, the rows still
-        running, the mask that selects them, and whether any are left."""
-        fin = rows[done]
-        for o, v in zip(outs, vals, strict=True):
-            o[fin] = v[done]
-        keep = ~done
-        return outs, rows[keep], keep, bool(keep.any())
+    def solve(body: Callable[..., Any], P: Any, args: tuple, state: tuple, bound: int, failure: str) -> tuple:
+        """Iterate ``state, done, result = body(P, args, state, Arrays)`` row by row until every row is done.
+
+        A row that is done leaves the batch with its ``result``: the next passes run on the
+        rows still going (their coefficients ``P.take``, their ``args`` and ``state``).
+        Raises ``RuntimeError(failure)`` if some row is not done after ``bound`` passes.
+        """
+        outs: tuple | None = None
+        rows = np.arange(np.size(state[0]))
+        for _ in range(bound):
+            state, done, result = body(P, args, state, Arrays)
+            if outs is None:
+                outs = tuple(np.empty(rows.size) for _ in result)
+            if done.any():
+                fin = rows[done]
+                for o, r in zip(outs, result, strict=True):
+                    o[fin] = r[done]
+                keep = ~done
+                if not keep.any():
+                    return outs
+                rows = rows[keep]
+                P = P.take(keep)
+                args = tuple(a[keep] if isinstance(a, np.ndarray) else a for a in args)
+                state = tuple(x[keep] for x in state)
+        raise RuntimeError(failure)
 
 
 #: :class:`Floats` or :class:`Arrays`.  Their operations take and return floats or arrays

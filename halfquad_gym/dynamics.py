@@ -587,6 +587,8 @@ def _stop_time(
     f_hi = xp.where(in_first, s * w_e, s * w_end)
     # size of the terms of w(t): the rounding level of the root's residual
     scale = xp.abs(w) + (xp.abs(P.b * ue) + P.fc) * t_max + xp.abs(P.b * (v - ue)) * t_max
+    # an empty bracket where no stop is sought: done at once on a backend that runs every row
+    lo = xp.where(found, lo, hi)
     return xp.on_rows(found, _newton, P, (s, w, v, ue, c, lo, hi, f_lo, f_hi, scale, t_max), xp.inf)
 
 
@@ -611,31 +613,32 @@ def _newton(
     back to bisection whenever a step leaves the bracket.  A row stops when its
     residual reaches the rounding level of the rate's terms, its Newton step falls
     below 1e-9 of the period (quadratic convergence: the step taken leaves an error
-    of order 1e-18 of the period) or its bracket below 1e-14; converged rows leave
-    the batch.
+    of order 1e-18 of the period) or its bracket below 1e-14; converged rows are
+    done (:meth:`~halfquad_gym.backend.Arrays.solve`).
     """
-    out, rows = (xp.copy(hi),), xp.row_ids(hi)
     den = f_lo - f_hi
     x = xp.where(den > 0.0, lo + (hi - lo) * xp.div(f_lo, xp.where(den > 0.0, den, 1.0)), hi)
-    for _ in range(100):
-        f, fp = _rate(P, w, v, ue, c, x, xp)
-        f, fp = s * f, s * fp
-        lo = xp.where(f > 0.0, x, lo)
-        hi = xp.where(f > 0.0, hi, x)
-        xn = x - xp.div(f, fp)
-        bad = xp.not_(xp.isfinite(xn)) | (xn < lo) | (xn > hi)
-        xn = xp.where(bad, 0.5 * (lo + hi), xn)
-        # a Newton step of 1e-9 of the period leaves an error of order its square
-        converged = xp.abs(f) <= 4e-16 * scale
-        done = converged | (xp.abs(xn - x) <= 1e-9 * t_max) | (hi - lo <= 1e-14 * t_max)
-        x = xp.where(converged, x, xn)
-        if xp.any(done):
-            out, rows, keep, left = xp.retire(done, out, rows, (xp.clip(x, 0.0, t_max),))
-            if not left:
-                return out[0]
-            P = P.take(keep)
-            s, w, v, ue, c, lo, hi, t_max, x, scale = (y[keep] for y in (s, w, v, ue, c, lo, hi, t_max, x, scale))
-    raise RuntimeError("friction event root search did not converge")
+    (t,) = xp.solve(_newton_pass, P, (s, w, v, ue, c, scale, t_max), (lo, hi, x), 100,
+                    "friction event root search did not converge")  # fmt: skip
+    return t
+
+
+def _newton_pass(P: _Sub, args: tuple, state: tuple, xp: Backend) -> tuple[tuple, ArrayLike, tuple]:
+    """One pass of :func:`_newton`: the new bracket and iterate, which rows are done, and their root."""
+    s, w, v, ue, c, scale, t_max = args
+    lo, hi, x = state
+    f, fp = _rate(P, w, v, ue, c, x, xp)
+    f, fp = s * f, s * fp
+    lo = xp.where(f > 0.0, x, lo)
+    hi = xp.where(f > 0.0, hi, x)
+    xn = x - xp.div(f, fp)
+    bad = xp.not_(xp.isfinite(xn)) | (xn < lo) | (xn > hi)
+    xn = xp.where(bad, 0.5 * (lo + hi), xn)
+    # a Newton step of 1e-9 of the period leaves an error of order its square
+    converged = xp.abs(f) <= 4e-16 * scale
+    done = converged | (xp.abs(xn - x) <= 1e-9 * t_max) | (hi - lo <= 1e-14 * t_max)
+    x = xp.where(converged, x, xn)
+    return (lo, hi, x), done, (xp.clip(x, 0.0, t_max),)
 
 
 def _breakaway_time(P: _Sub, v: ArrayLike, ue: ArrayLike, xp: Backend) -> ArrayLike:
@@ -655,35 +658,34 @@ def _advance_with_events(
 ) -> tuple[ArrayLike, ArrayLike, ArrayLike]:
     """Advance plants across one period, segment by segment, event by event.
 
-    Each pass moves every remaining plant to its next event (stop, breakaway) or to
-    the end of the period; plants that reach the end drop out of the batch.
+    Each pass (:func:`_event_pass`) moves every remaining plant to its next event
+    (stop, breakaway) or to the end of the period; plants that reach the end are done
+    (:meth:`~halfquad_gym.backend.Arrays.solve`).
     """
-    out, rows = (xp.copy(psi), xp.copy(w), xp.copy(v)), xp.row_ids(psi)
     t_rem = P.dt + 0.0 * psi
     forced = 0.0 * psi  # direction imposed by a breakaway at the segment start
-    for _ in range(MAX_SEGMENTS):
-        drive = P.b * v
-        breaks = xp.where(xp.abs(drive) > P.fs, xp.sign(drive), 0.0)
-        s = xp.where(w == 0.0, xp.where(forced != 0.0, forced, breaks), xp.sign(w))
-        stuck = s == 0.0
-        # each row needs only one of the two event searches
-        t_ev = xp.on_rows(stuck, _breakaway_time, P, (v, ue), xp.inf)
-        t_ev = xp.on_rows(xp.not_(stuck), _stop_time, P, (s, w, v, ue, t_rem), t_ev)
-        hit = t_ev <= t_rem
-        seg = xp.minimum(t_ev, t_rem)
-        p1, w1, v1 = _propagate(P, psi, w, v, ue, P.fc * s, seg, xp)
-        psi = xp.where(stuck, psi, p1)
-        w = xp.where(stuck | hit, 0.0, w1)
-        v = v1
-        forced = xp.where(hit & stuck, xp.sign(P.b * ue), 0.0)
-        t_rem = xp.where(hit, t_rem - seg, 0.0)
-        live = t_rem > 0.0
-        if not xp.all(live):
-            out, rows, keep, left = xp.retire(xp.not_(live), out, rows, (psi, w, v))
-            if not left:
-                return out
-            P = P.take(keep)
-            psi, w, v, ue, t_rem, forced = (x[keep] for x in (psi, w, v, ue, t_rem, forced))
-    raise RuntimeError(
-        f"more than {MAX_SEGMENTS} friction events in one period of {P.dt} s; check the friction and lag parameters"
-    )
+    failure = (f"more than {MAX_SEGMENTS} friction events in one period of {P.dt} s; check the friction and lag "
+               "parameters")  # fmt: skip
+    return xp.solve(_event_pass, P, (ue,), (psi, w, v, t_rem, forced), MAX_SEGMENTS, failure)
+
+
+def _event_pass(P: _Sub, args: tuple, state: tuple, xp: Backend) -> tuple[tuple, ArrayLike, tuple]:
+    """One segment of :func:`_advance_with_events`: every row to its next event or to the period's end."""
+    (ue,) = args
+    psi, w, v, t_rem, forced = state
+    drive = P.b * v
+    breaks = xp.where(xp.abs(drive) > P.fs, xp.sign(drive), 0.0)
+    s = xp.where(w == 0.0, xp.where(forced != 0.0, forced, breaks), xp.sign(w))
+    stuck = s == 0.0
+    # each row needs only one of the two event searches
+    t_ev = xp.on_rows(stuck, _breakaway_time, P, (v, ue), xp.inf)
+    t_ev = xp.on_rows(xp.not_(stuck), _stop_time, P, (s, w, v, ue, t_rem), t_ev)
+    hit = t_ev <= t_rem
+    seg = xp.minimum(t_ev, t_rem)
+    p1, w1, v1 = _propagate(P, psi, w, v, ue, P.fc * s, seg, xp)
+    psi = xp.where(stuck, psi, p1)
+    w = xp.where(stuck | hit, 0.0, w1)
+    v = v1
+    forced = xp.where(hit & stuck, xp.sign(P.b * ue), 0.0)
+    t_rem = xp.where(hit, t_rem - seg, 0.0)
+    return (psi, w, v, t_rem, forced), xp.not_(t_rem > 0.0), (psi, w, v)

@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from . import core
 from .backend import Floats
 from .disturbances import make_disturbances
 from .params import AeroParams
@@ -16,17 +17,7 @@ from .plant import Plant, SimulatedPlant
 from .references import Schedule, draw_schedules, make_reference
 from .specs import SATURATION_FRACTION
 from .streams import EpisodeSeeds
-from .task import (
-    ANGLE_BOUND,
-    INTEGRAL_BOUND,
-    ConfigView,
-    EnvConfig,
-    EnvKwargs,
-    approach_side,
-    observation_space,
-    real_actions,
-    reward,
-)
+from .task import ConfigView, EnvConfig, EnvKwargs, observation_space, real_actions
 
 __all__ = ["HalfQuadYawEnv"]
 
@@ -210,9 +201,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         self._seeds = EpisodeSeeds.start(1)  # the last seed, and the episodes run since without one
         self._ref: list[float] = []
         self._seg: list[int] = []
-        self._prev_action = 0.0
-        self._integral = 0.0
-        self._approach = 0.0  # the side of the setpoint the yaw approaches it from (reward's overshoot term)
+        self._track = core.begin(0.0, 0.0, Floats)  # the task's bookkeeping (functional core)
         self._voltage = 0.0
         self._vmax = self._vsat = 0.0
         self._disturbed = False  # this episode has a disturbance trace (info then holds its torque)
@@ -233,12 +222,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         self._yaw = meas if truth is None else truth
 
     def _obs(self) -> np.ndarray:
-        # the gyro, the action and the integral are bounded at their source
-        k = self._k
-        r = self._ref[k]
-        e = Floats.clip(r - self._meas[0], -ANGLE_BOUND, ANGLE_BOUND)
-        dr = Floats.clip(r - self._ref[k - 1], -ANGLE_BOUND, ANGLE_BOUND) if k else 0.0
-        return np.array([e, self._meas[1], dr, self._prev_action, self._integral], dtype=np.float32)
+        return np.array(core.observation(self._track, *self._meas, Floats), dtype=np.float32)
 
     def _info(self, clipped: bool = False) -> dict[str, Any]:
         psi, w = self._yaw
@@ -285,11 +269,9 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         self._vmax = float(self.plant.params.voltage_limit)
         self._vsat = SATURATION_FRACTION * self._vmax  # as the metrics count it
         self._k = 0
-        self._prev_action = 0.0
-        self._integral = 0.0
         self._voltage = 0.0
         self._read_plant()
-        self._approach = approach_side(self._ref[0] - self._yaw[0], Floats)
+        self._track = core.begin(self._ref[0], self._yaw[0], Floats)
         if self.render_mode == "human":
             self.render()
         return self._obs(), self._info()
@@ -312,18 +294,11 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         self._voltage = u
         self._k += 1
         k = self._k
-        new_setpoint = self._seg[k] != self._seg[k - 1]
-        if new_setpoint:
-            self._integral = 0.0
         self._read_plant()
-        r = self._ref[k]
-        if new_setpoint:
-            self._approach = approach_side(r - self._yaw[0], Floats)
-        integ = self._integral + (r - self._meas[0]) * self.config.dt
-        self._integral = Floats.clip(integ, -INTEGRAL_BOUND, INTEGRAL_BOUND)
-        self._prev_action = x
         saturated = 1.0 if abs(u) >= self._vsat else 0.0
-        rew = reward(r - self._yaw[0], x, saturated, Floats, self.config.reward_weights, self._approach)
+        self._track, rew = core.advance(self._track, self._ref[k], self._seg[k] != self._seg[k - 1], x,
+                                        self._meas[0], self._yaw[0], saturated, self.config.dt,
+                                        self.config.reward_weights, Floats)  # fmt: skip
         truncated = k >= self.n_steps
         if self.render_mode == "human":
             self.render()

@@ -300,27 +300,19 @@ class SimulatedPlant:
         psi, w = self.state.psi, self.state.omega
         tr = self.trace
         if rows is None:
-            if tr is None:
-                self.meas = (
-                    sensors.encoder(psi, self._q, self.xp),
-                    sensors.gyro(w, self.bias, self._noise, self._range, self._normal(), self.xp),
-                )
-                return self.meas
-            enc = sensors.encoder(psi, self._q, self.xp) + self._now(tr.encoder_offset)
-            bias = self.bias + self._now(tr.gyro_bias)
-            gyr = sensors.gyro(w, bias, self._noise, self._range, self._normal(), self.xp)
-            self.meas = (self.xp.where(self._now(tr.encoder_drop), self.meas[0], enc), gyr)
+            faults = {} if tr is None else dict(offset=self._now(tr.encoder_offset), bias_step=self._now(tr.gyro_bias),
+                                                drop=self._now(tr.encoder_drop), held=self.meas[0])  # fmt: skip
+            self.meas = sensors.read(psi, w, self._q, self.bias, self._noise, self._range, self._normal(), self.xp,
+                                     **faults)  # fmt: skip
             return self.meas
 
         def sub(x: Any) -> Any:
             return x[rows] if isinstance(x, np.ndarray) else x
 
-        enc = sensors.encoder(psi[rows], sub(self._q), Arrays)
-        bias = self.bias[rows]
-        if tr is not None:  # rows just reset: the first sample of their traces (never dropped)
-            enc = enc + tr.encoder_offset[rows, 0]
-            bias = bias + tr.gyro_bias[rows, 0]
-        gyr = sensors.gyro(w[rows], bias, sub(self._noise), sub(self._range), self._normal(rows), Arrays)
+        # rows just reset: the first sample of their traces (never dropped)
+        first = {} if tr is None else dict(offset=tr.encoder_offset[rows, 0], bias_step=tr.gyro_bias[rows, 0])
+        enc, gyr = sensors.read(psi[rows], w[rows], sub(self._q), self.bias[rows], sub(self._noise), sub(self._range),
+                                self._normal(rows), Arrays, **first)  # fmt: skip
         e, g = self.meas[0].copy(), self.meas[1].copy()
         e[rows], g[rows] = enc, gyr
         self.meas = (e, g)

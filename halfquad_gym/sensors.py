@@ -15,7 +15,7 @@ import numpy as np
 from .backend import Backend, backend_of
 from .params import AeroParams
 
-__all__ = ["encoder", "gyro", "gyro_bias"]
+__all__ = ["encoder", "gyro", "gyro_bias", "read"]
 
 
 def encoder(psi: Any, resolution: Any, xp: Backend | None = None) -> Any:
@@ -74,3 +74,37 @@ def gyro_bias(params: Sequence[AeroParams], normal: np.ndarray) -> np.ndarray:
     """Gyro biases, constant over an episode, rad/s: ``N(0, gyro_bias_std)`` per plant, from one
     standard-normal draw per plant."""
     return np.asarray(normal, dtype=float) * np.array([p.gyro_bias_std for p in params])
+
+
+def read(
+    psi: Any,
+    omega: Any,
+    resolution: Any,
+    bias: Any,
+    noise_std: Any,
+    full_scale: Any,
+    normal: Any,
+    xp: Backend,
+    offset: Any = None,
+    bias_step: Any = None,
+    drop: Any = None,
+    held: Any = None,
+) -> tuple[Any, Any]:
+    """Both sensors' readings, with the sensor faults of a disturbance where there are any.
+
+    ``offset`` (rad) is added to the encoder's reading and ``bias_step`` (rad/s) to the
+    gyro's bias; where ``drop`` is true the encoder holds its last reading ``held``.
+    The other arguments are those of :func:`encoder` and :func:`gyro`.
+
+    Returns
+    -------
+    encoder_yaw, gyro_rate : float or array
+    """
+    enc = encoder(psi, resolution, xp)
+    if offset is not None:
+        enc = enc + offset
+    if bias_step is not None:
+        bias = bias + bias_step
+    if drop is not None:
+        enc = xp.where(drop, held, enc)
+    return enc, gyro(omega, bias, noise_std, full_scale, normal, xp)

@@ -98,14 +98,14 @@ def check_seeds(seeds: Any) -> np.ndarray:
 
 def _mix(z: Any, xp: Backend) -> Any:
     """SplitMix64's finaliser: a bijection of 64-bit words that scatters every input bit."""
-    z = xp.u64((z ^ (z >> 30)) * _M1)
-    z = xp.u64((z ^ (z >> 27)) * _M2)
+    z = xp.u64((z ^ (z >> 30)) * xp.word(_M1))
+    z = xp.u64((z ^ (z >> 27)) * xp.word(_M2))
     return z ^ (z >> 31)
 
 
 def _bits(key: Any, counter: Any, xp: Backend) -> Any:
     """SplitMix64's output ``counter`` from state ``key``: 64 random bits (ints, or uint64 arrays)."""
-    return _mix(xp.u64(key + (counter + 1) * _GAMMA), xp)
+    return _mix(xp.u64(key + (counter + 1) * xp.word(_GAMMA)), xp)
 
 
 def following_seed(seed: Any, count: Any, xp: Backend = Arrays) -> Any:

@@ -19,7 +19,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from . import task
+from . import core, task
 from .backend import Arrays
 from .disturbances import make_disturbances
 from .params import AeroParams
@@ -109,12 +109,8 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         self._refs = BatchSchedule(n)
         self._k = np.zeros(n, dtype=np.int64)
         self._t: np.ndarray = np.zeros(n)
-        self._r: np.ndarray = np.zeros(n)
-        self._dr: np.ndarray = np.zeros(n)  # the setpoint's change over the last period, bounded
-        self._no_step = np.zeros(n)  # _dr where no setpoint moved (never written in place)
-        self._prev_action: np.ndarray = np.zeros(n)
-        self._integral: np.ndarray = np.zeros(n)
-        self._approach: np.ndarray = np.zeros(n)  # the side each setpoint is approached from (overshoot term)
+        #: the task's bookkeeping of every sub-env (functional core); its arrays are replaced, never written in place
+        self._track = core.begin(np.zeros(n), np.zeros(n), Arrays)
         self._voltage: np.ndarray = np.zeros(n)
         self._done = np.zeros(n, dtype=bool)
         # each sub-env's last seed, the unseeded episodes it has run since, and whether it has one
@@ -174,18 +170,18 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         self._vsat = SATURATION_FRACTION * self.plant.voltage_limit
         self._refs.load(idx, batch)
         self._k[idx] = 0
-        # copies: the previous action may be the caller's array, the voltage is in info
-        self._prev_action = self._prev_action.copy()
-        self._prev_action[idx] = 0.0
-        self._integral[idx] = 0.0
+        # a copy: the voltage is in info
         self._voltage = self._voltage.copy()
         self._voltage[idx] = 0.0
         self._t = self._k * self.dt
         self._refs.restart(idx, self._t, self.dt)
-        self._r = self._refs.current(self._t)
-        self._dr = self._dr.copy()
-        self._dr[idx] = 0.0
-        self._approach[idx] = task.approach_side(self._r[idx] - self.plant.state.psi[idx], Arrays)
+        r = self._refs.current(self._t)
+        fresh = core.begin(r[idx], self.plant.state.psi[idx], Arrays)
+        track = [np.array(x, dtype=float, copy=True) for x in self._track]  # the old ones may be in info or obs
+        for full, part in zip(track, fresh, strict=True):
+            full[idx] = part
+        track[0] = r  # the setpoint of every sub-env, at its own time
+        self._track = core.Track(*track)
 
     def _draw_schedules(self, idx: np.ndarray, refs: Any, episodes: Episodes) -> ScheduleBatch:
         """The reference schedules of sub-envs ``idx`` for this reset, each from its own episode's stream."""
@@ -199,15 +195,11 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         return draw_schedules(make_reference(refs), episodes, self.episode_seconds)
 
     def _obs(self) -> np.ndarray:
-        enc, gyr = self.plant.meas
         obs = np.empty((self.num_envs, 5), dtype=np.float32)
         # each column from a contiguous float64 array: a ufunc writing a strided float32
         # column directly is slower than this one cast
-        obs[:, 0] = Arrays.clip(self._r - enc, -task.ANGLE_BOUND, task.ANGLE_BOUND)
-        obs[:, 1] = gyr
-        obs[:, 2] = self._dr
-        obs[:, 3] = self._prev_action
-        obs[:, 4] = self._integral
+        for j, col in enumerate(core.observation(self._track, *self.plant.meas, Arrays)):
+            obs[:, j] = col
         return obs
 
     def _info(self, clipped: np.ndarray) -> dict[str, np.ndarray]:
@@ -217,7 +209,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
             "yaw": psi,
             "yaw_rate": w,
             "voltage": self._voltage,
-            "reference": self._r,
+            "reference": self._track.reference,
             "time": self._t,
             "measured_yaw": self.plant.meas[0],
             "action_clipped": clipped,
@@ -296,28 +288,10 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         self._k += 1
         self._t = t = self._k * self.dt
         changed = self._refs.tick(t, self.dt)
-        new_level = bool(changed.any())
-        if new_level:
-            self._integral[changed] = 0.0
-        r_prev, self._r = self._r, self._refs.current(t)
-        # the setpoint moved only where a level changed, or everywhere on a moving reference
-        if self._refs.moving:
-            self._dr = Arrays.clip(self._r - r_prev, -task.ANGLE_BOUND, task.ANGLE_BOUND)
-        elif new_level:
-            rows = np.flatnonzero(changed)
-            self._dr = self._no_step.copy()
-            self._dr[rows] = Arrays.clip(self._r[rows] - r_prev[rows], -task.ANGLE_BOUND, task.ANGLE_BOUND)
-        else:
-            self._dr = self._no_step
         enc, _ = self.plant.measure()
-        self._integral = Arrays.clip(
-            self._integral + (self._r - enc) * self.dt, -task.INTEGRAL_BOUND, task.INTEGRAL_BOUND
-        )
-        self._prev_action = a
-        err = self._r - self.plant.state.psi
-        if new_level:
-            self._approach[changed] = task.approach_side(err[changed], Arrays)
-        rew = task.reward(err, a, np.abs(u) >= self._vsat, Arrays, self.config.reward_weights, self._approach)
+        self._track, rew = core.advance(self._track, self._refs.current(t), changed, a, enc, self.plant.state.psi,
+                                        np.abs(u) >= self._vsat, self.dt, self.config.reward_weights,
+                                        Arrays)  # fmt: skip
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = self._k >= self.n_steps
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
@@ -350,7 +324,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
             return None
         return self._renderer.draw(
             yaw=float(self.plant.state.psi[0]),
-            reference=float(self._r[0]),
+            reference=float(self._track.reference[0]),
             voltage=float(self._voltage[0]),
             voltage_limit=self._params[0].voltage_limit,
             time=float(self._k[0] * self.dt),

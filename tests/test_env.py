@@ -100,14 +100,14 @@ def test_non_finite_action_raises_and_keeps_state():
     env.reset(seed=0)
     for _ in range(10):
         env.step(np.array([0.7], dtype=np.float32))
-    before = (env.plant.state, env._k, env._integral, env._prev_action, env._meas)
+    before = (env.plant.state, env._k, env._track, env._meas)
     rng_state = env.np_random.bit_generator.state
     for bad in (np.nan, np.inf, -np.inf):
         with pytest.raises(ValueError, match="finite"):
             env.step(np.array([bad], dtype=np.float32))
     with pytest.raises(ValueError, match=r"shape \(1,\)"):
         env.step(np.array([0.1, 0.2]))
-    assert (env.plant.state, env._k, env._integral, env._prev_action, env._meas) == before
+    assert (env.plant.state, env._k, env._track, env._meas) == before
     assert env.np_random.bit_generator.state == rng_state
 
 
@@ -299,10 +299,10 @@ def test_actions_of_the_wrong_type_are_refused_and_change_nothing(bad):
     env = HalfQuadYawEnv()
     env.reset(seed=0)
     env.step(np.array([0.3]))
-    before = (env.plant.state, env._k, env._integral, env._meas)
+    before = (env.plant.state, env._k, env._track, env._meas)
     with pytest.raises(ValueError, match="real number or a real array"):
         env.step(bad)
-    assert (env.plant.state, env._k, env._integral, env._meas) == before
+    assert (env.plant.state, env._k, env._track, env._meas) == before
 
 
 @pytest.mark.parametrize("good", [0.5, 1, np.float32(0.5), [0.5], (0.5,), np.array([[0.5]]), np.int64(0)])

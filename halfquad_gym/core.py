@@ -1,0 +1,125 @@
+"""The task's step, written once: pure functions over an explicit state, on any backend.
+
+This is the functional core of ``HalfQuadYaw-v1`` (the pattern of Gymnasium's
+``FuncEnv`` and its ``phys2d`` environments).  What the task adds to the plant is
+bookkeeping: the setpoint and its change, the previous action, the error integral
+since the last setpoint change, and the side the yaw approaches the setpoint from.
+It lives in a :class:`Track`, started by :func:`begin` and moved on by
+:func:`advance`, which also pays the step's reward; :func:`observation` reads the
+observation off it and the sensors.
+
+Every function takes its backend (:mod:`halfquad_gym.backend`) and works on one
+plant (floats), a batch (numpy arrays) or a traced batch (``jax.numpy``):
+
+* the single environment (:class:`~halfquad_gym.env.HalfQuadYawEnv`, and the hardware
+  environment built on it) on floats;
+* the vector environment (:class:`~halfquad_gym.vector.HalfQuadYawVectorEnv`) on arrays;
+* the JAX environment (:mod:`halfquad_gym.jax_env`), under ``jit`` and ``vmap``.
+
+So a new stateful reward term is a change here, in one place.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+from .backend import Backend
+from .task import ANGLE_BOUND, INTEGRAL_BOUND, RewardWeights, approach_side, reward
+
+__all__ = ["Track", "begin", "advance", "observation"]
+
+
+class Track(NamedTuple):
+    """The task's own state beside the plant's (floats, or one entry per plant).
+
+    Attributes
+    ----------
+    reference : float or array
+        The setpoint now, rad.
+    reference_step : float or array
+        Its change over the last period, bounded by :data:`~halfquad_gym.task.ANGLE_BOUND`
+        (0 at reset, and between changes of a stepped reference).
+    prev_action : float or array
+        The last applied action, in [-1, 1].
+    integral : float or array
+        Integral of the measured error since the last setpoint change, rad s, clamped to
+        :data:`~halfquad_gym.task.INTEGRAL_BOUND`.
+    approach : float or array
+        The side the yaw approaches the setpoint from (the reward's overshoot term):
+        the sign of the error when the setpoint last changed.
+    """
+
+    reference: Any
+    reference_step: Any
+    prev_action: Any
+    integral: Any
+    approach: Any
+
+
+def begin(reference: Any, yaw: Any, xp: Backend) -> Track:
+    """The track at reset: setpoint ``reference`` (rad), the yaw at ``yaw`` (rad), nothing done yet."""
+    zero = xp.zeros_like(reference)
+    return Track(reference, zero, zero, zero, approach_side(reference - yaw, xp))
+
+
+def advance(
+    track: Track,
+    reference: Any,
+    moved: Any,
+    action: Any,
+    encoder: Any,
+    yaw: Any,
+    saturated: Any,
+    dt: float,
+    weights: RewardWeights,
+    xp: Backend,
+) -> tuple[Track, Any]:
+    """The track after one period, and the period's reward.
+
+    Parameters
+    ----------
+    track : Track
+        Before the period.
+    reference : float or array
+        The setpoint at the period's end, rad.
+    moved : bool or array of bool
+        Whether the setpoint moved to a new level at the period's end: the integral
+        restarts there, and the approach side is taken anew.
+    action : float or array
+        The action applied over the period, in [-1, 1].
+    encoder : float or array
+        The encoder's yaw at the period's end, rad (what the integral sums).
+    yaw : float or array
+        The yaw the reward scores, rad: the true one where the plant knows it.
+    saturated : float, bool or array
+        Whether the applied voltage reached the saturation budget's level.
+    dt : float
+        Control period, s.
+    weights : RewardWeights
+        The reward's weights.
+    xp : backend
+
+    Returns
+    -------
+    track : Track
+    reward : float or array
+    """
+    dr = xp.clip(reference - track.reference, -ANGLE_BOUND, ANGLE_BOUND)
+    err = reference - yaw
+    integral, approach = track.integral, track.approach
+    if xp.any(moved):  # a shortcut only: both are unchanged where nothing moved
+        integral = xp.where(moved, 0.0, integral)
+        approach = xp.where(moved, approach_side(err, xp), approach)
+    integral = xp.clip(integral + (reference - encoder) * dt, -INTEGRAL_BOUND, INTEGRAL_BOUND)
+    rew = reward(err, action, saturated, xp, weights, approach)
+    return Track(reference, dr, action, integral, approach), rew
+
+
+def observation(track: Track, encoder: Any, gyro: Any, xp: Backend) -> tuple[Any, Any, Any, Any, Any]:
+    """The observation's entries, in the order of :data:`~halfquad_gym.task.OBS_NAMES`.
+
+    The gyro, the action and the integral are bounded at their source; the error is
+    clipped to :data:`~halfquad_gym.task.ANGLE_BOUND`.
+    """
+    error = xp.clip(track.reference - encoder, -ANGLE_BOUND, ANGLE_BOUND)
+    return error, gyro, track.reference_step, track.prev_action, track.integral
