@@ -7,11 +7,25 @@ from typing import Any
 
 from .config import TrainConfig, algo_class
 
-__all__ = ["load_agent", "TrainedAgent", "export_for_inference"]
+__all__ = ["load_agent", "TrainedAgent", "export_for_inference", "model_file", "MODEL_SUFFIXES"]
+
+#: the files a run directory keeps its models in: SB3's ``.zip``, the JAX engine's ``.npz`` (agents.mlp_policy)
+MODEL_SUFFIXES = (".zip", ".npz")
+
+
+def model_file(run_dir: str | Path, name: str = "best_model") -> Path:
+    """A run directory's model ``name`` (``best_model`` or ``model``): its ``.zip`` (SB3) or ``.npz`` (the
+    JAX engine), whichever it holds (the ``.zip`` path where it holds neither)."""
+    run_dir = Path(run_dir)
+    for suffix in MODEL_SUFFIXES:
+        if (run_dir / f"{name}{suffix}").exists():
+            return run_dir / f"{name}{suffix}"
+    return run_dir / f"{name}.zip"
 
 
 class TrainedAgent:
-    """A trained SB3 model with ``predict`` and the control period ``dt`` it was trained at.
+    """A trained model with ``predict`` and the control period ``dt`` it was trained at: an SB3 model, or
+    the JAX engine's :class:`~agents.mlp_policy.MlpPolicy`.
 
     An agent trained with an action history (``config.action_history = K``) keeps it in
     SB3's ``state``, an ``(n, K)`` array of its past commands, and sees the task's
@@ -42,23 +56,29 @@ class TrainedAgent:
 
 
 def load_agent(path: str | Path) -> TrainedAgent:
-    """Load ``model.zip`` / ``best_model.zip`` and the ``config.yaml`` beside it.
+    """Load ``model.zip`` / ``best_model.zip`` (or the JAX engine's ``.npz``) and the ``config.yaml`` beside it.
 
     Parameters
     ----------
     path : str or Path
-        The ``.zip`` file, or a run directory (then its ``best_model.zip``).
+        The model file, or a run directory (then its best model).
     """
 
     path = Path(path)
     if path.is_dir():
-        path = path / "best_model.zip"
+        path = model_file(path, "best_model")
+    if path.suffix not in MODEL_SUFFIXES:
+        raise ValueError(f"{path}: a trained agent is a {' or '.join(MODEL_SUFFIXES)} file, or its run directory")
     if not path.exists():
         raise FileNotFoundError(f"no trained agent at {path}")
     cfg_path = path.parent / "config.yaml"
     if not cfg_path.exists():
         raise FileNotFoundError(f"{path} has no config.yaml beside it; it is needed to rebuild the environment")
     cfg = TrainConfig.load(cfg_path)
+    if path.suffix == ".npz":
+        from .mlp_policy import load_mlp
+
+        return TrainedAgent(load_mlp(path), cfg.dt, cfg)
     model = algo_class(cfg.algo).load(path, device="cpu")
     return TrainedAgent(model, cfg.dt, cfg)
 

@@ -77,6 +77,7 @@ class SpecEval(BaseCallback):
         entry = {
             "timesteps": int(self.num_timesteps),
             "wall_s": time.time() - self.t_start,
+            "clock": time.time(),  # the epoch time it was scored: a benchmark's cold-start clock reads it
             "passed": s["passed"],
             "tests": s["tests"],
             "mean_iae": s["mean_iae"],

@@ -25,6 +25,7 @@ __all__ = [
     "TRAINING_REWARD_WEIGHTS",
     "HYPERPARAMS_DIR",
     "TrainConfig",
+    "ENGINES",
     "default_action_history",
     "LAG_RECIPE",
     "load_hyperparams",
@@ -32,6 +33,8 @@ __all__ = [
 ]
 
 ALGOS = ("sac", "td3", "ppo")
+#: what trains: SB3 in PyTorch, or rejax under jit (agents.jax_train)
+ENGINES = ("sb3", "jax")
 #: what ranks the evaluations for best_model.zip (see TrainConfig.validation)
 VALIDATIONS = ("suite", "protocol")
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
@@ -142,9 +145,13 @@ class TrainConfig:
     #: the trained agent whose policy weights the run starts from (a .zip path, or a shipped agent's name:
     #: pretrained, pretrained-aero2), or None: a fresh policy (transfer to a user's own Aero)
     init: str | None = None
+    #: what trains: "sb3" (Stable-Baselines3 in PyTorch) or "jax" (rejax under jit, agents.jax_train; its
+    #: models are .npz files that predict with numpy)
+    engine: str = "sb3"
     #: 2: eval_freq and checkpoint_freq count environment steps (1: vector steps); 3: env_id recorded;
-    #: 4: validation recorded; 5: reward weights recorded; 6: action history recorded; 7: init recorded
-    version: int = 7
+    #: 4: validation recorded; 5: reward weights recorded; 6: action history recorded; 7: init recorded;
+    #: 8: engine recorded
+    version: int = 8
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field and what is allowed."""
@@ -173,6 +180,8 @@ class TrainConfig:
             raise ValueError(f"average_steps must be an integer >= 0 (0: off), got {self.average_steps!r}")
         if not (isinstance(self.threads, int) and self.threads >= 1):
             raise ValueError(f"threads must be a positive integer, got {self.threads!r}")
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine must be one of {list(ENGINES)}, got {self.engine!r}")
         if self.validation not in VALIDATIONS:
             raise ValueError(f"validation must be one of {list(VALIDATIONS)}, got {self.validation!r}")
         from .history import MAX_HISTORY
@@ -241,6 +250,9 @@ class TrainConfig:
         if data["version"] == 6:  # before --init: every run started from a fresh policy
             data.setdefault("init", None)
             data["version"] = 7
+        if data["version"] == 7:  # before the JAX engine: every run trained with SB3
+            data.setdefault("engine", "sb3")
+            data["version"] = 8
         cfg = cls(**data)
         cfg.validate()
         return cfg

@@ -177,7 +177,7 @@ def compare(
     by_suite: dict[str, list[Scorecard]] = {"lab": [], "disturbance": [], "tracking": []}
     for spec in policies:
         policy, pdt = load_policy(spec, dt=dt, params=nominal)
-        name = Path(spec).parent.name + "/" + Path(spec).name if spec.endswith(".zip") else spec
+        name = Path(spec).parent.name + "/" + Path(spec).name if spec.endswith((".zip", ".npz")) else spec
         cards = {"lab": run_protocol(policy, profile=profile, dt=pdt, seed=seed, name=name)}
         if extended:
             for s in ("disturbance", "tracking"):

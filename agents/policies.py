@@ -60,7 +60,7 @@ def load_policy(spec: str, dt: float | None = None, params: AeroParams | None = 
         step = DEFAULT_DT if dt is None else dt
         return make_baseline(spec, step, params), step
     path = agent_path(spec)
-    if path.suffix == ".zip" or path.is_dir():
+    if path.suffix in (".zip", ".npz") or path.is_dir():
         from .agent import load_agent
 
         agent = load_agent(path)

@@ -85,23 +85,24 @@ def iqm(x: Any, axis: int = -1) -> Any:
 
 
 def collect(run_dirs: list[str]) -> list[RunResult]:
-    """Score each run directory's ``best_model.zip`` with the protocol and read its evaluations."""
+    """Score each run directory's best model (``best_model.zip``, or ``.npz`` from the JAX engine) with the
+    protocol and read its evaluations."""
     from halfquad_gym.benchmark import run_protocol
 
-    from .agent import load_agent
+    from .agent import load_agent, model_file
 
     out = []
     for d in run_dirs:
         path = Path(d)
-        best = path / "best_model.zip"
+        best = model_file(path, "best_model")
         if not best.exists():
-            raise FileNotFoundError(f"{d}: no best_model.zip (is it a run directory of halfquad train?)")
+            raise FileNotFoundError(f"{d}: no best_model.zip or .npz (is it a run directory of halfquad train?)")
         agent = load_agent(best)
         cfg = agent.config
         s = run_protocol(agent, profile=cfg.profile, dt=agent.dt, record=False, name=str(path)).summary()
-        final_zip = path / "model.zip"
-        f = (run_protocol(load_agent(final_zip), profile=cfg.profile, dt=agent.dt, record=False).summary()
-             if final_zip.exists() else {"passed": 0, "mean_iae": math.nan})  # fmt: skip
+        final_model = model_file(path, "model")
+        f = (run_protocol(load_agent(final_model), profile=cfg.profile, dt=agent.dt, record=False).summary()
+             if final_model.exists() else {"passed": 0, "mean_iae": math.nan})  # fmt: skip
         evals = json.loads((path / "evaluations.json").read_text()) if (path / "evaluations.json").exists() else []
         first = next((e for e in evals if e["passed"] == e["tests"]), None)
         stable = stable_from(evals)

@@ -40,6 +40,7 @@ from .checkpoints import (
 )
 from .config import (
     ALGOS,
+    ENGINES,
     LAG_RECIPE,
     NON_MODEL_KEYS,
     VALIDATIONS,
@@ -177,6 +178,9 @@ def train(
 
     if resume:
         run_dir = Path(resume)
+        if (run_dir / "config.yaml").exists() and TrainConfig.load(run_dir / "config.yaml").engine != "sb3":
+            raise ValueError(f"{run_dir} was trained by the JAX engine, whose training state lives in its compiled "
+                             "program: it cannot be resumed; train again (its model.npz is kept)")  # fmt: skip
         if not (run_dir / "config.yaml").exists() or not (run_dir / "model.zip").exists():
             raise FileNotFoundError(f"{run_dir} holds no checkpoint (needs config.yaml and model.zip) to resume")
         saved = TrainConfig.load(run_dir / "config.yaml")
@@ -269,10 +273,10 @@ def score_run(run_dir: Path, cfg: TrainConfig, baselines: bool = True) -> None:
     from baselines import make_baseline
     from halfquad_gym.plots import plot_step_response
 
-    from .agent import load_agent
+    from .agent import load_agent, model_file
     from .evaluate import summary_table
 
-    agent = load_agent(run_dir / "best_model.zip")
+    agent = load_agent(model_file(run_dir, "best_model"))
     nominal = get_profile(cfg.profile).nominal
     if not cfg.eval_freq:  # no evaluation ran: the best model is the final one
         picked = "the final model, no evaluations"
@@ -282,7 +286,7 @@ def score_run(run_dir: Path, cfg: TrainConfig, baselines: bool = True) -> None:
     card.save_json(run_dir / "scorecard.json")
     card.save_markdown(run_dir / "scorecard.md")
     plot_step_response(card, run_dir / "step_response.png")
-    final = run_protocol(load_agent(run_dir / "model.zip"), profile=cfg.profile, dt=cfg.dt,
+    final = run_protocol(load_agent(model_file(run_dir, "model")), profile=cfg.profile, dt=cfg.dt,
                          name=f"{cfg.algo} (final model)", record=False)  # fmt: skip
     final.save_json(run_dir / "scorecard_final.json")
     if not baselines:
@@ -299,13 +303,24 @@ def score_run(run_dir: Path, cfg: TrainConfig, baselines: bool = True) -> None:
 
 # --------------------------------------------------------------------------- command line
 #: the flags a run's config.yaml fixes: --resume continues the run as saved
-RUN_FLAGS = ("algo", "seed", "profile", "n_envs", "hyperparams", "set", "device", "eval_freq", "checkpoint_freq",
-             "threads", "out", "validation", "disturbance", "reward_weights", "average_steps",
+RUN_FLAGS = ("algo", "seed", "seeds", "engine", "profile", "n_envs", "hyperparams", "set", "device", "eval_freq",
+             "checkpoint_freq", "threads", "out", "validation", "disturbance", "reward_weights", "average_steps",
              "action_history", "init")  # fmt: skip
 _DEFAULTS = TrainConfig()
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        help="what trains: sb3 (default; Stable-Baselines3 in PyTorch) or jax (rejax under jit, on the JAX "
+        "environment: the jax-train extra; its recipes are agents/hyperparams/jax.yml, PPO by default)",
+    )
+    p.add_argument(
+        "--seeds",
+        metavar="A-B|LIST",
+        help="--engine jax: several seeds in one compiled program, e.g. 0-4 or 0,3,7 (one run directory each)",
+    )
     p.add_argument(
         "--algo",
         choices=ALGOS,
@@ -365,6 +380,11 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         raise ValueError(f"--timesteps must be a positive integer, got {args.timesteps}")
     if args.n_envs is not None and args.n_envs <= 0:
         raise ValueError(f"--n-envs must be a positive integer, got {args.n_envs}")
+    if (args.engine or "sb3") == "jax":
+        return _jax_config(args)
+    if args.seeds is not None:
+        raise ValueError("--seeds runs several seeds in one compiled program: it is for --engine jax (with SB3, "
+                         "halfquad sweep trains several seeds)")  # fmt: skip
     lagged = has_lag(args.profile or _DEFAULTS.profile)
     algo = args.algo or (str(LAG_RECIPE["algo"]) if lagged else _DEFAULTS.algo)
     hp = load_hyperparams(algo, args.hyperparams, args.set or [])
@@ -392,6 +412,49 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         average_steps=given("average_steps"),
         action_history=_history_arg(args),
         init=args.init,
+        hyperparams=hp,
+    )
+
+
+def _jax_config(args: argparse.Namespace) -> TrainConfig:
+    """The config of ``--engine jax``: the recipe of agents/hyperparams/jax.yml, with the flags that apply."""
+    from .jax_train import load_jax_hyperparams
+
+    for flag in ("hyperparams", "device", "checkpoint_freq", "threads", "average_steps", "init", "validation"):
+        if getattr(args, flag, None) is not None:
+            raise ValueError(f"--{flag.replace('_', '-')} is for --engine sb3; the JAX engine takes its recipe from "
+                             "agents/hyperparams/jax.yml (change it with --set key=value)")  # fmt: skip
+    from .jax_train import check_jax_hyperparams
+
+    algo = args.algo or "ppo"
+    hp = load_jax_hyperparams(algo, args.set or [])
+    if args.timesteps is not None:
+        hp["n_timesteps"] = int(args.timesteps)
+    if args.eval_freq is not None:
+        if args.eval_freq <= 0:
+            raise ValueError(f"--eval-freq must be a positive number of steps with --engine jax (it scores and "
+                             f"picks between compiled chunks), got {args.eval_freq}")  # fmt: skip
+        hp["eval_freq"] = int(args.eval_freq)
+    if args.n_envs is not None:
+        hp["num_envs"] = int(args.n_envs)
+    check_jax_hyperparams(algo, hp)
+    history = args.action_history or 0
+    if history:
+        raise ValueError(f"--action-history {history}: the JAX engine trains on the task's observation alone; "
+                         "use --engine sb3 for an action history")  # fmt: skip
+    return TrainConfig(
+        algo=algo,
+        engine="jax",
+        timesteps=int(hp["n_timesteps"]),
+        seed=_DEFAULTS.seed if args.seed is None else args.seed,
+        profile=args.profile or _DEFAULTS.profile,
+        n_envs=int(hp.get("num_envs", 1)),
+        eval_freq=int(hp["eval_freq"]),
+        checkpoint_freq=0,
+        out=args.out or _DEFAULTS.out,
+        disturbance=_disturbance_arg(args.disturbance),
+        reward_weights=reward_weights_arg(args.reward_weights),
+        average_steps=0,
         hyperparams=hp,
     )
 
@@ -436,7 +499,15 @@ def run_cli(args: argparse.Namespace) -> int:
     else:
         cfg = config_from_args(args)
     try:
-        train(cfg, resume=args.resume, progress_bar=not args.no_progress)
+        if cfg.engine == "jax":
+            from .jax_train import parse_seeds, train_jax
+
+            if args.seeds is not None and args.seed is not None:
+                raise ValueError("give --seed S (one seed) or --seeds A-B (several), not both")
+            cfg.validate()
+            train_jax(cfg, parse_seeds(args.seeds) if args.seeds is not None else [cfg.seed])
+        else:
+            train(cfg, resume=args.resume, progress_bar=not args.no_progress)
     except KeyboardInterrupt:
         return 130
     return 0

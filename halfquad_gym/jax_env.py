@@ -146,7 +146,7 @@ class EpisodeBank:
         )
         high = np.asarray(task_observation_space(cfg.profile.nominal).high, dtype=np.float64)
         env.close()
-        return cls(np.asarray(given, dtype=np.int64), cfg.dt, steps, coef, cfg.reward_weights, arrays, high)
+        return cls(np.asarray(given, dtype=np.uint64), cfg.dt, steps, coef, cfg.reward_weights, arrays, high)
 
     def __len__(self) -> int:
         return len(self.seeds)

@@ -213,15 +213,17 @@ def test_runs_from_before_the_validation_suite_keep_their_rule(tmp_path):
 
     cfg = TrainConfig(algo="sac", timesteps=1000)
     data = {k: v for k, v in cfg.__dict__.items()
-            if k not in ("validation", "reward_weights", "average_steps", "action_history")}  # fmt: skip
+            if k not in ("validation", "reward_weights", "average_steps", "action_history", "engine")}  # fmt: skip
     data["version"] = 3
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(data))
     old = TrainConfig.load(tmp_path / "config.yaml")
-    # and on the task's reward, unaveraged, without a history: runs before versions 5 and 6 were neither
+    # and on the task's reward, unaveraged, without a history, by SB3: runs before versions 5, 6 and 8 were neither
     assert old.validation == "protocol" and old.reward_weights is None and old.average_steps == 0
-    assert old.action_history == 0 and old.init is None and old.version == 7
+    assert old.action_history == 0 and old.init is None and old.engine == "sb3" and old.version == 8
     with pytest.raises(ValueError, match=r"validation must be one of \['suite', 'protocol'\], got 'best'"):
         TrainConfig(validation="best").validate()
+    with pytest.raises(ValueError, match=r"engine must be one of \['sb3', 'jax'\], got 'torch'"):
+        TrainConfig(engine="torch").validate()
 
 
 def test_progress_bar_only_on_a_terminal_and_evaluations_as_plain_lines(tmp_path):

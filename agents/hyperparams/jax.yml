@@ -1,0 +1,54 @@
+# The JAX engine's recipes (halfquad train --engine jax): rejax's fields, one section per algorithm.
+# n_timesteps and eval_freq count environment steps; eval_freq is also the length of one compiled chunk.
+# PPO keeps SB3's recipe (agents/hyperparams/ppo.yml: rollouts of 256 steps, minibatches of 512, 10 epochs,
+# SB3's tanh MLP and gradient clip) with 32 envs instead of 16 and 983 040 steps instead of 400 000 (40
+# chunks of 3 iterations of 8 192): chosen on the validation suite over seeds 100 to 104
+# (benchmarks/tune_jax_recipe.py; docs/training.md), where SB3's own recipe left seeds below spec.
+ppo:
+  n_timesteps: 983040
+  eval_freq: 24576
+  num_envs: 32
+  num_steps: 256
+  num_minibatches: 16
+  num_epochs: 10
+  learning_rate: 0.0003
+  gamma: 0.98
+  gae_lambda: 0.95
+  clip_eps: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  agent_kwargs: {hidden_layer_sizes: [64, 64], activation: tanh}
+# SAC and TD3 mirror sac.yml and td3.yml where rejax has the same knob.  A rejax iteration steps num_envs
+# envs once and then takes num_epochs gradient steps: 16 envs and 2 epochs is SB3's 4 envs, train_freq 4 and
+# gradient_steps 2 (2 updates per 16 environment steps).  The replay buffer holds 20 000 transitions, not
+# SB3's 100 000: rejax samples a minibatch without replacement over the whole buffer (jax.random.choice with
+# weights), whose cost grows with its size; on 2 CPU cores SAC ran 494 steps/s with 100 000 and 2 040 with
+# 20 000 (docs/training.md).  rejax's TD3 networks are 64 x 64 (its create_agent fixes them).
+sac:
+  n_timesteps: 200000
+  eval_freq: 20000
+  num_envs: 16
+  num_epochs: 2
+  learning_rate: 0.001
+  buffer_size: 20000
+  fill_buffer: 2000
+  batch_size: 256
+  polyak: 0.98
+  gamma: 0.98
+  hidden_layer_sizes: [64, 64]
+  agent_kwargs: {activation: relu}
+td3:
+  n_timesteps: 200000
+  eval_freq: 20000
+  num_envs: 16
+  num_epochs: 2
+  learning_rate: 0.001
+  buffer_size: 20000
+  fill_buffer: 2000
+  batch_size: 256
+  polyak: 0.98
+  gamma: 0.98
+  exploration_noise: 0.1
+  actor_kwargs: {activation: relu}
+  critic_kwargs: {activation: relu}

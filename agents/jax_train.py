@@ -1,0 +1,303 @@
+"""Training under ``jit``: ``halfquad train --engine jax`` (rejax's PPO, SAC and TD3 on the JAX environment).
+
+Reads top to bottom:
+
+1. the training episodes are drawn into an :class:`~halfquad_gym.jax_env.EpisodeBank`
+   (the same episodes the numpy environments run for those seeds), and the task on it
+   is a gymnax environment (:func:`~halfquad_gym.jax_env.gymnax_env`);
+2. rejax's algorithm is built from the recipe (``agents/hyperparams/jax.yml``, with
+   ``--set`` overrides) and its training state is initialised for every seed at once
+   (``jax.vmap``);
+3. training runs as compiled chunks of ``eval_freq`` environment steps, all seeds in
+   one call.  Between chunks the host holds each seed's policy: it is exported to
+   numpy (:class:`~agents.mlp_policy.MlpPolicy`) and scored with the numpy protocol and
+   the validation suite while the next chunk runs, so ``best_model.npz`` is chosen on
+   validation as for SB3, and Ctrl-C keeps the last chunk's model;
+4. each seed gets a run directory laid out as SB3's (``config.yaml``,
+   ``evaluations.json``, ``model.npz``, ``best_model.npz``, the scorecards and the
+   step-response plot), so ``halfquad eval``, ``compare``, ``report`` and
+   ``run --hardware`` take it, without JAX.
+
+Needs the ``jax-train`` extra (``pip install "halfquad_gym[jax-train]"``).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from halfquad_gym import ENV_ID
+from halfquad_gym.benchmark import run_protocol, run_validation
+from halfquad_gym.fileio import atomic_write_text
+from halfquad_gym.metrics import spec_text
+from halfquad_gym.streams import episode_seed
+
+from .checkpoints import selection_score
+from .config import ALGOS, HYPERPARAMS_DIR, TrainConfig
+from .mlp_policy import MlpPolicy, save_mlp
+
+__all__ = [
+    "JAX_HYPERPARAMS",
+    "load_jax_hyperparams",
+    "train_jax",
+    "export_actor",
+    "parse_seeds",
+    "BANK_EPISODES",
+    "actor_activation",
+    "check_jax_hyperparams",
+]
+
+#: the JAX engine's recipes, one section per algorithm (rejax's field names)
+JAX_HYPERPARAMS = HYPERPARAMS_DIR / "jax.yml"
+#: episodes in the training bank: more than a run of the default recipe plays (about 400)
+BANK_EPISODES = 1024
+#: keys of a recipe that are not rejax fields
+_RUN_KEYS = {"n_timesteps", "eval_freq"}
+#: the algorithms the engine cannot train, and why
+UNAVAILABLE = {
+    "td3": "rejax 0.1.3's TD3 adds its exploration noise in float64 to float32 actions under jax_enable_x64 "
+    "(which the physics' float64 needs), and its lax.cond refuses the mix; train TD3 with --engine sb3",
+}
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``--seeds``: ``A-B`` (inclusive), or a comma-separated list, of integers in [0, 2**32)."""
+    try:
+        if "-" in text.strip("-"):
+            a, b = text.split("-", 1)
+            seeds = list(range(int(a), int(b) + 1))
+        else:
+            seeds = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ValueError(
+            f"--seeds takes A-B or a comma-separated list of integers, e.g. 0-4 or 0,3,7; got {text!r}"
+        ) from None
+    if not seeds or any(not 0 <= s < 2**32 for s in seeds) or len(set(seeds)) != len(seeds):
+        raise ValueError(f"--seeds must name distinct integers in [0, 2**32), at least one; got {text!r}")
+    return seeds
+
+
+def load_jax_hyperparams(algo: str, overrides: list[str] | None = None) -> dict[str, Any]:
+    """The recipe of ``algo`` from :data:`JAX_HYPERPARAMS`, with ``key=value`` overrides (values in YAML)."""
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algorithm {algo!r}; valid: {list(ALGOS)}")
+    data = yaml.safe_load(JAX_HYPERPARAMS.read_text())
+    hp = dict(data[algo])
+    for item in overrides or []:
+        if "=" not in item:
+            raise ValueError(f"--set takes key=value, got {item!r}")
+        k, v = item.split("=", 1)
+        hp[k.strip()] = yaml.safe_load(v)
+    return hp
+
+
+def _algo_class(algo: str) -> Any:
+    import rejax
+
+    return {"ppo": rejax.PPO, "sac": rejax.SAC, "td3": rejax.TD3}[algo]
+
+
+def check_jax_hyperparams(algo: str, hp: dict[str, Any]) -> None:
+    """Every key is a field of rejax's algorithm (or a run key): name the unknown ones and what is allowed."""
+    import dataclasses
+
+    if algo in UNAVAILABLE:
+        raise ValueError(f"--engine jax --algo {algo}: {UNAVAILABLE[algo]}")
+    cls = _algo_class(algo)
+    fields = {f.name for f in dataclasses.fields(cls)} - {"env", "env_params", "eval_callback", "actor", "critic"}
+    allowed = fields | _RUN_KEYS | {"agent_kwargs", "actor_kwargs", "critic_kwargs", "hidden_layer_sizes"}
+    unknown = sorted(set(hp) - allowed)
+    if unknown:
+        raise ValueError(f"unknown {algo} hyperparameter(s) {unknown} for the JAX engine; allowed: {sorted(allowed)}")
+    for k in ("n_timesteps", "eval_freq"):
+        v = hp.get(k)
+        if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
+            raise ValueError(f"{k} must be a positive integer number of environment steps, got {v!r}")
+
+
+# --------------------------------------------------------------------------- export
+def export_actor(algo: str, params: Any, dt: float, activation: str, obs_rms: Any = None) -> MlpPolicy:
+    """A trained rejax actor as a numpy :class:`MlpPolicy` (deterministic: the mean, or its tanh).
+
+    ``obs_rms`` (rejax's observation statistics, where the run normalised them) is folded
+    into the first layer: ``W (x - m) / s + b = (W / s) x + (b - W m / s)``.
+    """
+    p = params["params"]
+    if algo == "td3":  # DeterministicPolicy: Dense_0 .. Dense_n, tanh on the last
+        names = sorted(p, key=lambda k: int(k.split("_")[1]))
+        layers = [p[k] for k in names]
+        log_std = np.zeros(layers[-1]["bias"].shape)
+    else:  # Gaussian (PPO) or squashed Gaussian (SAC): an MLP of features, then the mean
+        feats = p["features"]
+        layers = [feats[k] for k in sorted(feats, key=lambda k: int(k.split("_")[1]))] + [p["action_mean"]]
+        log_std = np.asarray(p["action_log_std"]) if algo == "ppo" else np.zeros(layers[-1]["bias"].shape)
+    weights = [np.asarray(x["kernel"], dtype=np.float64) for x in layers]
+    biases = [np.asarray(x["bias"], dtype=np.float64) for x in layers]
+    if obs_rms is not None:
+        m = np.asarray(obs_rms.mean, dtype=np.float64)
+        s = np.sqrt(np.asarray(obs_rms.var, dtype=np.float64) + 1e-8)
+        biases[0] = biases[0] - (m / s) @ weights[0]
+        weights[0] = weights[0] / s[:, None]
+    return MlpPolicy(weights, biases, activation, log_std, dt, squash=algo != "ppo")
+
+
+def actor_activation(algo: str, hp: dict[str, Any]) -> str:
+    """The actor's hidden activation in a recipe (rejax's defaults: swish for PPO and TD3, relu for SAC)."""
+    kw = hp.get("actor_kwargs" if algo == "td3" else "agent_kwargs", {})
+    return str(kw.get("activation", "relu" if algo == "sac" else "swish"))
+
+
+# --------------------------------------------------------------------------- the run
+def _build(cfg: TrainConfig, hp: dict[str, Any]) -> tuple[Any, Any]:
+    """rejax's algorithm on the training bank, training ``eval_freq`` steps per call."""
+    from halfquad_gym.jax_env import EpisodeBank, gymnax_env
+
+    seeds = [episode_seed(0, "jax-train", cfg.profile, i) for i in range(BANK_EPISODES)]
+    bank = EpisodeBank.draw(seeds, profile=cfg.profile, dt=cfg.dt, reference=cfg.reference,
+                            disturbance=cfg.disturbance, reward_weights=cfg.reward_weights)  # fmt: skip
+    env = gymnax_env(bank)
+    model = {k: v for k, v in hp.items() if k not in _RUN_KEYS}
+    for k in ("agent_kwargs", "actor_kwargs", "critic_kwargs"):
+        if k in model:
+            model[k] = dict(model[k])
+            if "hidden_layer_sizes" in model[k]:
+                model[k]["hidden_layer_sizes"] = tuple(model[k]["hidden_layer_sizes"])
+    algo = _algo_class(cfg.algo).create(env=env, env_params=env.default_params, total_timesteps=hp["eval_freq"],
+                                        eval_freq=hp["eval_freq"], skip_initial_evaluation=True, **model)  # fmt: skip
+    # the host scores the policies between calls: nothing to evaluate inside
+    return algo.replace(eval_callback=lambda algo, ts, rng: ()), bank
+
+
+def _chunk_steps(algo: str, hp: dict[str, Any]) -> int:
+    """Environment steps of one compiled chunk: ``eval_freq`` rounded up to whole iterations (PPO's is
+    ``num_envs * num_steps``, SAC's ``num_envs``), as rejax's training loop rounds it."""
+    per_iteration = int(hp.get("num_envs", 1)) * (int(hp.get("num_steps", 64)) if algo == "ppo" else 1)
+    return -(-int(hp["eval_freq"]) // per_iteration) * per_iteration
+
+
+def _score(policy: MlpPolicy, cfg: TrainConfig) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """The protocol's summary, its lab_square record, and the validation summary."""
+    card = run_protocol(policy, profile=cfg.profile, dt=cfg.dt, record=False)
+    lab = next(r for r in card.records if r["test"] == "lab_square")
+    return card.summary(), lab, run_validation(policy, profile=cfg.profile, dt=cfg.dt).summary()
+
+
+def _run_dir(cfg: TrainConfig, stamp: str) -> Path:
+    return Path(cfg.out) / f"{ENV_ID}__{cfg.algo}__{cfg.seed}__{stamp}__jax"
+
+
+def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> list[Path]:
+    """Train ``base.algo`` for every seed of ``seeds`` in one compiled program; returns the run directories.
+
+    Ctrl-C between chunks keeps each seed's last model (``model.npz``) and its
+    evaluations, and re-raises.  A JAX run has no ``--resume``: its training state lives
+    in the compiled program.
+    """
+    t_start = time.time()
+    from halfquad_gym.backend_jax import jax, jnp
+
+    from .train import score_run
+
+    hp = dict(base.hyperparams)
+    check_jax_hyperparams(base.algo, hp)
+    if base.action_history:
+        raise ValueError(f"the JAX engine trains on the task's observation alone; --action-history "
+                         f"{base.action_history} is for --engine sb3 (pass --action-history 0)")  # fmt: skip
+    if base.init:
+        raise ValueError("--init starts from an SB3 agent's weights: it is for --engine sb3")
+    algo, _ = _build(base, hp)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    total = -(-int(hp["n_timesteps"]) // _chunk_steps(base.algo, hp)) * _chunk_steps(base.algo, hp)
+    cfgs = [replace(base, seed=s, engine="jax", average_steps=0, n_envs=int(hp.get("num_envs", 1)),
+                    timesteps=total, eval_freq=_chunk_steps(base.algo, hp)) for s in seeds]  # fmt: skip
+    dirs = [_run_dir(c, stamp) for c in cfgs]
+    for c, d in zip(cfgs, dirs, strict=True):
+        c.run_dir = str(d)
+        d.mkdir(parents=True, exist_ok=False)
+        c.save(d / "config.yaml")
+    chunk_steps = _chunk_steps(base.algo, hp)
+    n_chunks = -(-int(hp["n_timesteps"]) // chunk_steps)
+    if chunk_steps != hp["eval_freq"] or n_chunks * chunk_steps != hp["n_timesteps"]:
+        print(f"note: a chunk is a whole number of {base.algo} iterations: {chunk_steps} steps (eval_freq "
+              f"{hp['eval_freq']}), so the run trains {n_chunks * chunk_steps} steps", file=sys.stderr)  # fmt: skip
+    print(f"training {base.algo} on {ENV_ID} ({base.profile}) with JAX: seeds {seeds} in one compiled program, "
+          f"{n_chunks} chunks of {chunk_steps} steps -> {dirs[0].parent}", file=sys.stderr)  # fmt: skip
+
+    init = jax.jit(jax.vmap(algo.init_state))
+    ts = init(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
+    t_compile = time.time()
+    chunk = jax.jit(jax.vmap(lambda ts: algo.train(train_state=ts)[0])).lower(ts).compile()
+    print(f"compiled in {time.time() - t_compile:.1f} s ({time.time() - t_start:.1f} s since the start)",
+          file=sys.stderr)  # fmt: skip
+    history: list[list[dict[str, Any]]] = [[] for _ in seeds]
+    best: list[Any] = [None] * len(seeds)
+    last: list[MlpPolicy | None] = [None] * len(seeds)
+    pending = chunk(ts)  # dispatched: runs while the host scores the chunk before it
+    try:
+        for i in range(n_chunks):
+            done = pending
+            steps = int(np.asarray(jax.device_get(done.global_step))[0])
+            if i + 1 < n_chunks:
+                pending = chunk(done)
+            actors = jax.device_get(done.actor_ts.params)
+            rms = jax.device_get(getattr(done, "obs_rms_state", None)) if hp.get("normalize_observations") else None
+            for j, cfg in enumerate(cfgs):
+                pick = jax.tree_util.tree_map(lambda x, j=j: x[j], actors)
+                stats = None if rms is None else jax.tree_util.tree_map(lambda x, j=j: x[j], rms)
+                policy = export_actor(cfg.algo, pick, cfg.dt, actor_activation(cfg.algo, hp), stats)
+                last[j] = policy
+                best[j] = _evaluate(policy, cfg, dirs[j], steps, t_start, history[j], best[j])
+    except KeyboardInterrupt:
+        for d, kept in zip(dirs, last, strict=True):
+            if kept is not None:
+                save_mlp(kept, d / "model.npz")
+        print(f"\ninterrupted; saved each seed's last model and evaluations in {dirs[0].parent}", file=sys.stderr)
+        raise
+    wall = time.time() - t_start
+    for cfg, d, final in zip(cfgs, dirs, last, strict=True):
+        assert final is not None  # n_chunks >= 1
+        save_mlp(final, d / "model.npz")
+        if not (d / "best_model.npz").exists():
+            save_mlp(final, d / "best_model.npz")
+        cfg.wall_s = wall
+        cfg.save(d / "config.yaml")
+    print(f"trained {len(seeds)} seed(s) in {wall:.1f} s, compile and evaluations included", file=sys.stderr)
+    for cfg, d in zip(cfgs, dirs, strict=True):
+        score_run(d, cfg, baselines)
+    return dirs
+
+
+def _evaluate(policy: MlpPolicy, cfg: TrainConfig, run_dir: Path, steps: int, t_start: float,
+              history: list[dict[str, Any]], best: Any) -> Any:  # fmt: skip
+    """Score one checkpoint, append it to ``evaluations.json``, keep ``best_model.npz``; returns the best score."""
+    s, lab, val = _score(policy, cfg)
+    entry = {
+        "timesteps": steps,
+        "wall_s": time.time() - t_start,
+        "clock": time.time(),  # the epoch time it was scored: a benchmark's cold-start clock reads it
+        "passed": s["passed"],
+        "tests": s["tests"],
+        "mean_iae": s["mean_iae"],
+        "lab_square_passed": bool(lab["passed"]),
+        "lab_square": {k: lab[k] for k in ("peak_time_s", "overshoot_pct", "steady_state_error_deg")},
+        "validation": {"suite": "suite", "passed": val["passed"], "tests": val["tests"], "mean_iae": val["mean_iae"]},
+    }
+    history.append(entry)
+    atomic_write_text(run_dir / "evaluations.json", json.dumps(history, indent=1))
+    score = selection_score(entry)
+    better = best is None or score > best
+    if better:
+        save_mlp(policy, run_dir / "best_model.npz")
+    print(f"[seed {cfg.seed} eval {steps:>7d} steps, {entry['wall_s']:6.1f} s] "
+          f"lab_square t_p {lab['peak_time_s']:.2f} s  PO {spec_text('overshoot_pct', lab['overshoot_pct'])} %  "
+          f"e_ss {lab['steady_state_error_deg']:.2f} deg  tests passed {s['passed']}/{s['tests']}  "
+          f"IAE {s['mean_iae']:.3f}  validation {val['passed']}/{val['tests']}{'  (best)' if better else ''}",
+          file=sys.stderr, flush=True)  # fmt: skip
+    return score if better else best

@@ -1,0 +1,100 @@
+"""How the JAX engine's default recipe was chosen: candidates ranked on the validation suite, on tuning seeds.
+
+Each candidate (overrides of ``agents/hyperparams/jax.yml``) trains seeds 100 to 104 in one
+compiled program (``agents.jax_train.train_jax``).  A candidate is ranked by its *final*
+models on the validation suite (:func:`halfquad_gym.benchmark.run_validation`, which shares
+no case with the protocol): the fewest validation tests passed over the seeds, then the
+mean.  The protocol's own figures are printed beside them but rank nothing, and the seeds
+the README reports (0 to 4) are not used here.
+
+python benchmarks/tune_jax_recipe.py [--algo ppo] [--seeds 100-104] [--out runs/tune_jax]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+#: the candidates: name -> --set overrides of the recipe
+CANDIDATES: dict[str, dict[str, list[str]]] = {
+    "ppo": {
+        "16 envs x 256, 400k (SB3's recipe)": [
+            "num_envs=16",
+            "num_minibatches=8",
+            "n_timesteps=409600",
+            "eval_freq=20480",
+        ],
+        "16 envs x 256, 800k": ["num_envs=16", "num_minibatches=8", "n_timesteps=819200", "eval_freq=20480"],
+        # (the chunks of 20 480 steps round up to 3 iterations of 32 x 256: 40 chunks of 24 576, 983 040 steps)
+        "32 envs x 256, 983k": ["num_envs=32", "num_minibatches=16", "n_timesteps=983040", "eval_freq=24576"],
+        "64 envs x 64, 400k": [
+            "num_envs=64",
+            "num_steps=64",
+            "num_minibatches=8",
+            "n_timesteps=409600",
+            "eval_freq=20480",
+        ],
+        "64 envs x 64, 800k": [
+            "num_envs=64",
+            "num_steps=64",
+            "num_minibatches=8",
+            "n_timesteps=819200",
+            "eval_freq=20480",
+        ],
+    },
+    # rejax's observation normalisation cannot run here: its running statistics are float32 and jax_enable_x64
+    # (the physics' float64) makes their update float64, which its scan refuses
+    "sac": {"recipe": []},
+    "td3": {"recipe": []},
+}
+
+
+def main() -> None:
+    from agents.config import TrainConfig
+    from agents.jax_train import load_jax_hyperparams, parse_seeds, train_jax
+
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--algo", default="ppo", choices=sorted(CANDIDATES))
+    p.add_argument("--seeds", default="100-104")
+    p.add_argument("--out", default="runs/tune_jax")
+    p.add_argument("--only", nargs="*", help="candidate names to run (default: all)")
+    args = p.parse_args()
+    seeds = parse_seeds(args.seeds)
+    rows = []
+    for name, sets in CANDIDATES[args.algo].items():
+        if args.only and name not in args.only:
+            continue
+        hp = load_jax_hyperparams(args.algo, sets)
+        out = Path(args.out) / "".join(c if c.isalnum() else "_" for c in name)
+        cfg = TrainConfig(algo=args.algo, engine="jax", timesteps=int(hp["n_timesteps"]),
+                          eval_freq=int(hp["eval_freq"]), checkpoint_freq=0, average_steps=0, out=str(out),
+                          hyperparams=hp)  # fmt: skip
+        t0 = time.time()
+        try:
+            dirs = train_jax(cfg, seeds, baselines=False)
+        except Exception as exc:  # one candidate that cannot run does not lose the others
+            print(f"candidate {name!r} failed: {type(exc).__name__}: {str(exc)[:300]}")
+            continue
+        wall = time.time() - t0
+        final_val, final_prot, stable = [], [], 0
+        for d in dirs:
+            evals = json.loads((d / "evaluations.json").read_text())
+            final_val.append(evals[-1]["validation"]["passed"])
+            final_prot.append(evals[-1]["passed"])
+            stable += all(e["passed"] == e["tests"] for e in evals[-3:])
+        rows.append((min(final_val), sum(final_val) / len(final_val), name, final_val, final_prot, stable, wall))
+    rows.sort(key=lambda r: (r[0], r[1]), reverse=True)
+    print(f"\n{args.algo} candidates on seeds {seeds}, ranked by the final models' validation (min, then mean; of 52)")
+    print("| candidate | validation min | mean | per seed | protocol per seed (not ranked) | last 3 all 7/7 | wall s |")
+    print("|---|---|---|---|---|---|---|")
+    for lo, mean, name, val, prot, stable, wall in rows:
+        print(f"| {name} | {lo} | {mean:.1f} | {val} | {prot} | {stable}/{len(seeds)} | {wall:.0f} |")
+
+
+if __name__ == "__main__":
+    main()

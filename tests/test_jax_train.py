@@ -1,0 +1,155 @@
+"""Training under jit (``halfquad train --engine jax``): the export, the run directories, the CLI's checks.
+
+A small training of two seeds in one compiled call runs in CI; the learning figures
+themselves are benchmarks (``benchmarks/bench_jax_train.py``), not tests.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rejax", reason="needs the jax-train extra")
+
+from agents.config import TrainConfig  # noqa: E402
+from agents.jax_train import (  # noqa: E402
+    actor_activation,
+    check_jax_hyperparams,
+    export_actor,
+    load_jax_hyperparams,
+    parse_seeds,
+)
+from agents.mlp_policy import MlpPolicy, load_mlp, save_mlp  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _algo(name: str, **extra: object) -> object:
+    import rejax
+
+    from halfquad_gym.jax_env import EpisodeBank, gymnax_env
+
+    env = gymnax_env(EpisodeBank.draw(range(2), profile="lab", episode_seconds=0.2))
+    hp = load_jax_hyperparams(name)
+    model = {k: v for k, v in hp.items() if k not in ("n_timesteps", "eval_freq")} | extra
+    cls = {"ppo": rejax.PPO, "sac": rejax.SAC, "td3": rejax.TD3}[name]
+    return cls.create(env=env, env_params=env.default_params, **model), hp
+
+
+@pytest.mark.parametrize("name", ["ppo", "sac", "td3"])  # td3: rejax's init and actor run; its training does not
+def test_exported_actor_predicts_what_rejax_acts(name: str) -> None:
+    """The numpy MLP gives rejax's deterministic action: the Gaussian's mean clipped (PPO), its tanh (SAC), the
+    deterministic actor (TD3); observations normalised by the run's statistics are folded into the first layer."""
+    import jax
+    import jax.numpy as jnp
+
+    algo, hp = _algo(name, normalize_observations=True)
+    ts = algo.init_state(jax.random.PRNGKey(3))
+    rng = np.random.default_rng(0)
+    rms = ts.obs_rms_state.replace(mean=jnp.asarray(rng.normal(size=5), jnp.float32),
+                                   var=jnp.asarray(rng.uniform(0.5, 2.0, 5), jnp.float32))  # fmt: skip
+    obs = rng.normal(size=(64, 5)).astype(np.float32) * 2.0
+    x = algo.normalize_obs(rms, jnp.asarray(obs))
+    params = ts.actor_ts.params
+    if name == "ppo":
+        want = jnp.clip(algo.actor.apply(params, x, method="_action_dist").mean(), -1, 1)
+    elif name == "sac":
+        want = jnp.tanh(algo.actor.apply(params, x, method="_action_dist").mean())
+    else:
+        want = algo.actor.apply(params, x)
+    policy = export_actor(name, jax.device_get(params), 0.02, actor_activation(name, hp), jax.device_get(rms))
+    got, state = policy.predict(obs)
+    assert state is None and got.dtype == np.float32 and got.shape == (64, 1)
+    np.testing.assert_allclose(got, np.asarray(want), rtol=0, atol=2e-5)
+
+
+def test_mlp_file_round_trip_and_bad_files(tmp_path: Path) -> None:
+    rng = np.random.default_rng(1)
+    p = MlpPolicy([rng.normal(size=(5, 8)), rng.normal(size=(8, 1))], [rng.normal(size=8), rng.normal(size=1)],
+                  "tanh", np.array([-0.5]), 0.02)  # fmt: skip
+    path = save_mlp(p, tmp_path / "m.npz")
+    q = load_mlp(path)
+    obs = rng.normal(size=(10, 5))
+    assert np.array_equal(p.predict(obs)[0], q.predict(obs)[0]) and q.dt == 0.02 and q.activation == "tanh"
+    assert p.predict(obs[0])[0].shape == (1,)
+    np.savez(tmp_path / "other.npz", w0=np.zeros((5, 1)))
+    with pytest.raises(ValueError, match="not an exported policy"):
+        load_mlp(tmp_path / "other.npz")
+    with pytest.raises(FileNotFoundError, match="no exported policy"):
+        load_mlp(tmp_path / "missing.npz")
+    with pytest.raises(ValueError, match="unknown activation 'gelu'; allowed"):
+        MlpPolicy(p.weights, p.biases, "gelu", p.log_std, 0.02)
+    with pytest.raises(ValueError, match="do not chain"):
+        MlpPolicy([np.zeros((5, 8)), np.zeros((7, 1))], [np.zeros(8), np.zeros(1)], "tanh", p.log_std, 0.02)
+
+
+def test_seeds_and_recipe_checks() -> None:
+    assert parse_seeds("0-4") == [0, 1, 2, 3, 4] and parse_seeds("3,7") == [3, 7] and parse_seeds("5") == [5]
+    for bad in ("a-b", "4-2", "1,1", "-3", ""):
+        with pytest.raises(ValueError, match="--seeds"):
+            parse_seeds(bad)
+    with pytest.raises(ValueError, match=r"unknown ppo hyperparameter\(s\) \['n_steps'\] for the JAX engine"):
+        check_jax_hyperparams("ppo", {**load_jax_hyperparams("ppo"), "n_steps": 256})
+    with pytest.raises(ValueError, match="eval_freq must be a positive integer"):
+        check_jax_hyperparams("ppo", load_jax_hyperparams("ppo", ["eval_freq=0"]))
+    with pytest.raises(ValueError, match="unknown algorithm 'a2c'"):
+        load_jax_hyperparams("a2c")
+
+
+def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+    return subprocess.run([sys.executable, "-m", "agents.cli", *args], cwd=cwd, capture_output=True, text=True,
+                          env=env, timeout=600)  # fmt: skip
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--engine", "jax", "--device", "cpu"], "--device is for --engine sb3"),
+    (["--engine", "jax", "--action-history", "8"], "--action-history 8: the JAX engine"),
+    (["--engine", "jax", "--eval-freq", "0"], "--eval-freq must be a positive number"),
+    (["--engine", "jax", "--seed", "1", "--seeds", "0-2"], "not both"),
+    (["--seeds", "0-2"], "it is for --engine jax"),
+    (["--engine", "jax", "--algo", "td3"], "--engine jax --algo td3: rejax 0.1.3's TD3"),
+])  # fmt: skip
+def test_cli_refuses_what_the_engine_does_not_take(tmp_path: Path, args: list[str], message: str) -> None:
+    r = _cli("train", *args, "--out", str(tmp_path), cwd=tmp_path)
+    assert r.returncode != 0 and message in r.stderr, r.stderr[-2000:]
+    assert not any(tmp_path.iterdir())  # nothing written
+
+
+def test_two_seeds_in_one_call_give_run_directories_that_every_command_takes(tmp_path: Path) -> None:
+    # one PPO iteration of the recipe is 32 envs x 256 steps: two chunks of one iteration each
+    r = _cli("train", "--engine", "jax", "--seeds", "0-1", "--timesteps", "16384", "--eval-freq", "8192",
+             "--out", str(tmp_path / "runs"), cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    dirs = sorted((tmp_path / "runs").iterdir())
+    assert [d.name.split("__")[2] for d in dirs] == ["0", "1"] and all(d.name.endswith("__jax") for d in dirs)
+    for seed, d in enumerate(dirs):
+        cfg = TrainConfig.load(d / "config.yaml")
+        assert (cfg.engine, cfg.algo, cfg.seed, cfg.timesteps) == ("jax", "ppo", seed, 16384)
+        evals = json.loads((d / "evaluations.json").read_text())
+        assert [e["timesteps"] for e in evals] == [8192, 16384]
+        assert all(e["tests"] == 7 and e["validation"]["tests"] == 52 for e in evals)
+        for f in ("model.npz", "best_model.npz", "scorecard.json", "scorecard_final.json", "step_response.png"):
+            assert (d / f).exists(), f
+        card = json.loads((d / "scorecard.json").read_text())
+        assert card["summary"]["tests"] == 7
+    # the exported model predicts with numpy alone: jax cannot be imported in this process
+    code = ("import sys; sys.modules['jax'] = None; sys.modules['rejax'] = None\n"
+            "from agents.policies import load_policy\n"
+            "from halfquad_gym.benchmark import run_protocol\n"
+            f"p, dt = load_policy({str(dirs[0] / 'best_model.npz')!r})\n"
+            "print(run_protocol(p, profile='lab', dt=dt, record=False).summary()['tests'], dt)")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert out.returncode == 0 and out.stdout.split() == ["7", "0.02"], out.stderr[-2000:]
+    r = _cli("eval", "--policy", str(dirs[1]), cwd=tmp_path)
+    assert r.returncode == 0 and "lab_square" in r.stdout, r.stderr[-2000:]
+    r = _cli("report", *map(str, dirs), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = _cli("train", "--resume", str(dirs[0]), cwd=tmp_path)
+    assert r.returncode != 0 and "cannot be resumed" in r.stderr
