@@ -10,19 +10,26 @@ from __future__ import annotations
 import json
 import math
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from halfquad_gym.benchmark import run_protocol, run_validation
 from halfquad_gym.fileio import atomic_write_text
-from halfquad_gym.metrics import spec_text
 
 from .agent import TrainedAgent
-from .checkpoints import PolicyAverage, averaged, next_multiple, save_model, save_run, selection_score
+from .checkpoints import (
+    PolicyAverage,
+    averaged,
+    evaluation_entry,
+    evaluation_line,
+    next_multiple,
+    save_model,
+    save_run,
+    score_policy,
+    selection_score,
+)
 from .config import TrainConfig
 
 __all__ = ["SpecEval", "Checkpoint", "Progress", "Average"]
@@ -63,10 +70,7 @@ class SpecEval(BaseCallback):
     def _evaluate(self) -> None:
         cfg = self.cfg
         agent = TrainedAgent(self.model, cfg.dt, cfg)
-        card = run_protocol(agent, profile=cfg.profile, dt=cfg.dt, record=False)
-        lab = next(r for r in card.records if r["test"] == "lab_square")
-        s = card.summary()
-        val = run_validation(agent, profile=cfg.profile, dt=cfg.dt).summary() if cfg.validation == "suite" else s
+        s, lab, val = score_policy(agent, cfg)
         self.logger.record("eval/validation_passed", val["passed"])
         self.logger.record("eval/validation_mean_iae", val["mean_iae"])
         for k, key in (("t_p", "peak_time_s"), ("PO", "overshoot_pct"), ("e_ss", "steady_state_error_deg")):
@@ -74,22 +78,7 @@ class SpecEval(BaseCallback):
             self.logger.record(f"eval/lab_square_{k}", v if math.isfinite(v) else 1e3)
         self.logger.record("eval/tests_passed", s["passed"])
         self.logger.record("eval/mean_iae", s["mean_iae"])
-        entry = {
-            "timesteps": int(self.num_timesteps),
-            "wall_s": time.time() - self.t_start,
-            "clock": time.time(),  # the epoch time it was scored: a benchmark's cold-start clock reads it
-            "passed": s["passed"],
-            "tests": s["tests"],
-            "mean_iae": s["mean_iae"],
-            "lab_square_passed": bool(lab["passed"]),
-            "lab_square": {k: lab[k] for k in ("peak_time_s", "overshoot_pct", "steady_state_error_deg")},
-            "validation": {
-                "suite": cfg.validation,
-                "passed": val["passed"],
-                "tests": val["tests"],
-                "mean_iae": val["mean_iae"],
-            },  # fmt: skip
-        }
+        entry = evaluation_entry(self.num_timesteps, self.t_start, s, lab, val, cfg.validation)
         self.history.append(entry)
         if self.on_eval is not None:
             self.on_eval(entry)
@@ -99,16 +88,7 @@ class SpecEval(BaseCallback):
         if better:
             self.best = score
             save_model(self.model, self.run_dir / "best_model.zip")
-        print(
-            f"[eval {self.num_timesteps:>7d} steps, {entry['wall_s']:6.0f} s] "
-            f"lab_square t_p {lab['peak_time_s']:.2f} s"
-            f"  PO {spec_text('overshoot_pct', lab['overshoot_pct'])} %"
-            f"  e_ss {lab['steady_state_error_deg']:.2f} deg  "
-            f"tests passed {s['passed']}/{s['tests']}  IAE {s['mean_iae']:.3f}  "
-            f"validation {val['passed']}/{val['tests']}, IAE {val['mean_iae']:.3f}{'  (best)' if better else ''}",
-            file=sys.stderr,
-            flush=True,
-        )
+        print(evaluation_line(entry, better), file=sys.stderr, flush=True)
 
 
 class Checkpoint(BaseCallback):

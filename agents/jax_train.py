@@ -34,12 +34,10 @@ import numpy as np
 import yaml
 
 from halfquad_gym import ENV_ID
-from halfquad_gym.benchmark import run_protocol, run_validation
 from halfquad_gym.fileio import atomic_write_text
-from halfquad_gym.metrics import spec_text
 from halfquad_gym.streams import episode_seed
 
-from .checkpoints import selection_score
+from .checkpoints import evaluation_entry, evaluation_line, score_policy, score_run, selection_score
 from .config import ALGOS, HYPERPARAMS_DIR, TrainConfig
 from .mlp_policy import MlpPolicy, save_mlp
 
@@ -182,13 +180,6 @@ def _chunk_steps(algo: str, hp: dict[str, Any]) -> int:
     return -(-int(hp["eval_freq"]) // per_iteration) * per_iteration
 
 
-def _score(policy: MlpPolicy, cfg: TrainConfig) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
-    """The protocol's summary, its lab_square record, and the validation summary."""
-    card = run_protocol(policy, profile=cfg.profile, dt=cfg.dt, record=False)
-    lab = next(r for r in card.records if r["test"] == "lab_square")
-    return card.summary(), lab, run_validation(policy, profile=cfg.profile, dt=cfg.dt).summary()
-
-
 def _run_dir(cfg: TrainConfig, stamp: str) -> Path:
     return Path(cfg.out) / f"{ENV_ID}__{cfg.algo}__{cfg.seed}__{stamp}__jax"
 
@@ -202,8 +193,6 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
     """
     t_start = time.time()
     from halfquad_gym.backend_jax import jax, jnp
-
-    from .train import score_run
 
     hp = dict(base.hyperparams)
     check_jax_hyperparams(base.algo, hp)
@@ -277,27 +266,13 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
 def _evaluate(policy: MlpPolicy, cfg: TrainConfig, run_dir: Path, steps: int, t_start: float,
               history: list[dict[str, Any]], best: Any) -> Any:  # fmt: skip
     """Score one checkpoint, append it to ``evaluations.json``, keep ``best_model.npz``; returns the best score."""
-    s, lab, val = _score(policy, cfg)
-    entry = {
-        "timesteps": steps,
-        "wall_s": time.time() - t_start,
-        "clock": time.time(),  # the epoch time it was scored: a benchmark's cold-start clock reads it
-        "passed": s["passed"],
-        "tests": s["tests"],
-        "mean_iae": s["mean_iae"],
-        "lab_square_passed": bool(lab["passed"]),
-        "lab_square": {k: lab[k] for k in ("peak_time_s", "overshoot_pct", "steady_state_error_deg")},
-        "validation": {"suite": "suite", "passed": val["passed"], "tests": val["tests"], "mean_iae": val["mean_iae"]},
-    }
+    s, lab, val = score_policy(policy, cfg)
+    entry = evaluation_entry(steps, t_start, s, lab, val, cfg.validation)
     history.append(entry)
     atomic_write_text(run_dir / "evaluations.json", json.dumps(history, indent=1))
     score = selection_score(entry)
     better = best is None or score > best
     if better:
         save_mlp(policy, run_dir / "best_model.npz")
-    print(f"[seed {cfg.seed} eval {steps:>7d} steps, {entry['wall_s']:6.1f} s] "
-          f"lab_square t_p {lab['peak_time_s']:.2f} s  PO {spec_text('overshoot_pct', lab['overshoot_pct'])} %  "
-          f"e_ss {lab['steady_state_error_deg']:.2f} deg  tests passed {s['passed']}/{s['tests']}  "
-          f"IAE {s['mean_iae']:.3f}  validation {val['passed']}/{val['tests']}{'  (best)' if better else ''}",
-          file=sys.stderr, flush=True)  # fmt: skip
+    print(evaluation_line(entry, better, prefix=f"seed {cfg.seed} "), file=sys.stderr, flush=True)
     return score if better else best

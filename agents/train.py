@@ -28,7 +28,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from halfquad_gym import ENV_ID
-from halfquad_gym.benchmark import run_protocol
 from halfquad_gym.params import get_profile, is_profile_file
 from halfquad_gym.task import REWARD_WEIGHTS
 
@@ -37,6 +36,7 @@ from .checkpoints import (
     averaged,
     save_model,
     save_run,
+    score_run,
 )
 from .config import (
     ALGOS,
@@ -266,39 +266,6 @@ def train(
             save_model(model, run_dir / "best_model.zip")
     score_run(run_dir, cfg, baselines)
     return run_dir
-
-
-def score_run(run_dir: Path, cfg: TrainConfig, baselines: bool = True) -> None:
-    """Score ``best_model.zip`` with the protocol; write the scorecard and plot; print it beside PD and LQI."""
-    from baselines import make_baseline
-    from halfquad_gym.plots import plot_step_response
-
-    from .agent import load_agent, model_file
-    from .evaluate import summary_table
-
-    agent = load_agent(model_file(run_dir, "best_model"))
-    nominal = get_profile(cfg.profile).nominal
-    if not cfg.eval_freq:  # no evaluation ran: the best model is the final one
-        picked = "the final model, no evaluations"
-    else:
-        picked = "best on validation" if cfg.validation == "suite" else "best on the protocol"
-    card = run_protocol(agent, profile=cfg.profile, dt=cfg.dt, name=f"{cfg.algo} (best_model: {picked})")
-    card.save_json(run_dir / "scorecard.json")
-    card.save_markdown(run_dir / "scorecard.md")
-    plot_step_response(card, run_dir / "step_response.png")
-    final = run_protocol(load_agent(model_file(run_dir, "model")), profile=cfg.profile, dt=cfg.dt,
-                         name=f"{cfg.algo} (final model)", record=False)  # fmt: skip
-    final.save_json(run_dir / "scorecard_final.json")
-    if not baselines:
-        return
-    cards = [card, final] + [
-        run_protocol(make_baseline(b, cfg.dt, nominal), profile=cfg.profile, dt=cfg.dt, name=b) for b in ("pd", "lqi")
-    ]
-    print()
-    print(card.to_markdown())
-    print()
-    print(summary_table(cards))
-    print(f"\nrun directory: {run_dir}")
 
 
 # --------------------------------------------------------------------------- command line
