@@ -89,6 +89,8 @@ class EpisodeBank:
         The reward's weights.
     arrays : BankArrays
         Everything else, one row per episode, as numpy arrays.
+    observation_high : ndarray
+        The observation space's upper bounds (those of the profile's nominal sensors).
     """
 
     seeds: np.ndarray
