@@ -151,5 +151,13 @@ def test_two_seeds_in_one_call_give_run_directories_that_every_command_takes(tmp
     assert r.returncode == 0 and "lab_square" in r.stdout, r.stderr[-2000:]
     r = _cli("report", *map(str, dirs), cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
+    r = _cli("compare", "--policies", str(dirs[0] / "best_model.npz"), "lqi", "--out", str(tmp_path / "cmp"),
+             cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0 and (tmp_path / "cmp" / "compare.json").exists(), r.stderr[-2000:]
+    # on the simulated card: a policy this short-trained may bang between the limits, which the run stops (3)
+    r = _cli("run", "--policy", str(dirs[0] / "best_model.npz"), "--hardware", "--simulated-card", "--virtual-clock",
+             "--csv", str(tmp_path / "run.csv"), cwd=tmp_path)  # fmt: skip
+    assert r.returncode in (0, 3) and (tmp_path / "run.csv").exists(), r.stderr[-2000:]
+    assert r.returncode == 0 or "banging between the limits" in r.stderr
     r = _cli("train", "--resume", str(dirs[0]), cwd=tmp_path)
     assert r.returncode != 0 and "cannot be resumed" in r.stderr
