@@ -1,4 +1,4 @@
-"""Training under ``jit``: ``halfquad train --engine jax`` (rejax's PPO, SAC and TD3 on the JAX environment).
+"""Training under ``jit``: ``halfquad train --engine jax`` (rejax's PPO and SAC on the JAX environment).
 
 Reads top to bottom:
 
@@ -54,7 +54,8 @@ __all__ = [
 
 #: the JAX engine's recipes, one section per algorithm (rejax's field names)
 JAX_HYPERPARAMS = HYPERPARAMS_DIR / "jax.yml"
-#: episodes in the training bank: more than a run of the default recipe plays (about 400)
+#: episodes in the training bank, each reset picking one at random: about as many as one seed of the default
+#: recipe plays (983 episodes of 1000 steps; drawn with replacement, a run meets about 60 % of them)
 BANK_EPISODES = 1024
 #: keys of a recipe that are not rejax fields
 _RUN_KEYS = {"n_timesteps", "eval_freq"}
