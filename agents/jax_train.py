@@ -109,6 +109,10 @@ def check_jax_hyperparams(algo: str, hp: dict[str, Any]) -> None:
 
     if algo in UNAVAILABLE:
         raise ValueError(f"--engine jax --algo {algo}: {UNAVAILABLE[algo]}")
+    if hp.get("normalize_observations"):
+        raise ValueError("normalize_observations cannot run in the JAX engine: rejax 0.1.3 keeps its running "
+                         "statistics in float32 and updates them in float64 under jax_enable_x64 (the physics' "
+                         "float64), which its scan refuses")  # fmt: skip
     cls = _algo_class(algo)
     fields = {f.name for f in dataclasses.fields(cls)} - {"env", "env_params", "eval_callback", "actor", "critic"}
     allowed = fields | _RUN_KEYS | {"agent_kwargs", "actor_kwargs", "critic_kwargs", "hidden_layer_sizes"}
@@ -154,7 +158,7 @@ def actor_activation(algo: str, hp: dict[str, Any]) -> str:
 
 
 # --------------------------------------------------------------------------- the run
-def _build(cfg: TrainConfig, hp: dict[str, Any]) -> tuple[Any, Any]:
+def _build(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
     """rejax's algorithm on the training bank, training ``eval_freq`` steps per call."""
     from halfquad_gym.jax_env import EpisodeBank, gymnax_env
 
@@ -171,7 +175,7 @@ def _build(cfg: TrainConfig, hp: dict[str, Any]) -> tuple[Any, Any]:
     algo = _algo_class(cfg.algo).create(env=env, env_params=env.default_params, total_timesteps=hp["eval_freq"],
                                         eval_freq=hp["eval_freq"], skip_initial_evaluation=True, **model)  # fmt: skip
     # the host scores the policies between calls: nothing to evaluate inside
-    return algo.replace(eval_callback=lambda algo, ts, rng: ()), bank
+    return algo.replace(eval_callback=lambda algo, ts, rng: ())
 
 
 def _chunk_steps(algo: str, hp: dict[str, Any]) -> int:
@@ -202,30 +206,28 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
                          f"{base.action_history} is for --engine sb3 (pass --action-history 0)")  # fmt: skip
     if base.init:
         raise ValueError("--init starts from an SB3 agent's weights: it is for --engine sb3")
-    algo, _ = _build(base, hp)
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    total = -(-int(hp["n_timesteps"]) // _chunk_steps(base.algo, hp)) * _chunk_steps(base.algo, hp)
-    cfgs = [replace(base, seed=s, engine="jax", average_steps=0, n_envs=int(hp.get("num_envs", 1)),
-                    timesteps=total, eval_freq=_chunk_steps(base.algo, hp)) for s in seeds]  # fmt: skip
-    dirs = [_run_dir(c, stamp) for c in cfgs]
-    for c, d in zip(cfgs, dirs, strict=True):
-        c.run_dir = str(d)
-        d.mkdir(parents=True, exist_ok=False)
-        c.save(d / "config.yaml")
+    algo = _build(base, hp)
     chunk_steps = _chunk_steps(base.algo, hp)
     n_chunks = -(-int(hp["n_timesteps"]) // chunk_steps)
     if chunk_steps != hp["eval_freq"] or n_chunks * chunk_steps != hp["n_timesteps"]:
         print(f"note: a chunk is a whole number of {base.algo} iterations: {chunk_steps} steps (eval_freq "
               f"{hp['eval_freq']}), so the run trains {n_chunks * chunk_steps} steps", file=sys.stderr)  # fmt: skip
-    print(f"training {base.algo} on {ENV_ID} ({base.profile}) with JAX: seeds {seeds} in one compiled program, "
-          f"{n_chunks} chunks of {chunk_steps} steps -> {dirs[0].parent}", file=sys.stderr)  # fmt: skip
-
-    init = jax.jit(jax.vmap(algo.init_state))
-    ts = init(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
+    ts = jax.jit(jax.vmap(algo.init_state))(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
     t_compile = time.time()
     chunk = jax.jit(jax.vmap(lambda ts: algo.train(train_state=ts)[0])).lower(ts).compile()
     print(f"compiled in {time.time() - t_compile:.1f} s ({time.time() - t_start:.1f} s since the start)",
           file=sys.stderr)  # fmt: skip
+    # the run directories only once the program exists: a recipe that cannot compile leaves nothing behind
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    cfgs = [replace(base, seed=s, engine="jax", average_steps=0, n_envs=int(hp.get("num_envs", 1)),
+                    timesteps=n_chunks * chunk_steps, eval_freq=chunk_steps) for s in seeds]  # fmt: skip
+    dirs = [_run_dir(c, stamp) for c in cfgs]
+    for c, d in zip(cfgs, dirs, strict=True):
+        c.run_dir = str(d)
+        d.mkdir(parents=True, exist_ok=False)
+        c.save(d / "config.yaml")
+    print(f"training {base.algo} on {ENV_ID} ({base.profile}) with JAX: seeds {seeds} in one compiled program, "
+          f"{n_chunks} chunks of {chunk_steps} steps -> {dirs[0].parent}", file=sys.stderr)  # fmt: skip
     history: list[list[dict[str, Any]]] = [[] for _ in seeds]
     best: list[Any] = [None] * len(seeds)
     last: list[MlpPolicy | None] = [None] * len(seeds)
@@ -237,11 +239,9 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
             if i + 1 < n_chunks:
                 pending = chunk(done)
             actors = jax.device_get(done.actor_ts.params)
-            rms = jax.device_get(getattr(done, "obs_rms_state", None)) if hp.get("normalize_observations") else None
             for j, cfg in enumerate(cfgs):
                 pick = jax.tree_util.tree_map(lambda x, j=j: x[j], actors)
-                stats = None if rms is None else jax.tree_util.tree_map(lambda x, j=j: x[j], rms)
-                policy = export_actor(cfg.algo, pick, cfg.dt, actor_activation(cfg.algo, hp), stats)
+                policy = export_actor(cfg.algo, pick, cfg.dt, actor_activation(cfg.algo, hp))
                 last[j] = policy
                 best[j] = _evaluate(policy, cfg, dirs[j], steps, t_start, history[j], best[j])
     except KeyboardInterrupt:

@@ -391,8 +391,6 @@ def _jax_config(args: argparse.Namespace) -> TrainConfig:
         if getattr(args, flag, None) is not None:
             raise ValueError(f"--{flag.replace('_', '-')} is for --engine sb3; the JAX engine takes its recipe from "
                              "agents/hyperparams/jax.yml (change it with --set key=value)")  # fmt: skip
-    from .jax_train import check_jax_hyperparams
-
     algo = args.algo or "ppo"
     hp = load_jax_hyperparams(algo, args.set or [])
     if args.timesteps is not None:
@@ -404,7 +402,6 @@ def _jax_config(args: argparse.Namespace) -> TrainConfig:
         hp["eval_freq"] = int(args.eval_freq)
     if args.n_envs is not None:
         hp["num_envs"] = int(args.n_envs)
-    check_jax_hyperparams(algo, hp)
     history = args.action_history or 0
     if history:
         raise ValueError(f"--action-history {history}: the JAX engine trains on the task's observation alone; "

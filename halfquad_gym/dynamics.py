@@ -44,7 +44,7 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -62,6 +62,7 @@ __all__ = [
     "rest_state",
     "kick",
     "MAX_SEGMENTS",
+    "COLUMNS",
 ]
 
 #: Upper bound on friction events (stop, stick, breakaway, reversal) in one period.
@@ -168,6 +169,25 @@ class Coefficients:
     all_lag: bool
     any_deadzone: bool
     any_rolloff: bool
+
+    @property
+    def uniform(self) -> bool:
+        """Whether every plant shares the same coefficients (floats, not per-plant columns)."""
+        return self.xp is Floats or self.sub.uniform
+
+    def columns(self) -> dict[str, ArrayLike]:
+        """The per-plant coefficients by name (:data:`COLUMNS`)."""
+        return {k: getattr(self, k) for k in COLUMNS}
+
+    def with_columns(self, columns: dict[str, ArrayLike], xp: Backend) -> Coefficients:
+        """These coefficients with the per-plant ``columns`` replaced (e.g. gathered rows), on backend ``xp``."""
+        return replace(self, xp=xp, sub=_Sub(self.dt, *(columns[k] for k in _SOLVER)), **columns)
+
+
+#: the per-plant fields of :class:`Coefficients`, and those of them the event solvers read (``_Sub``'s order)
+COLUMNS = ("a", "b", "lam", "fc", "fs", "has_lag", "volts_per_torque", "inv_jy", "vmax", "deadzone", "rolloff",
+           "ea", "Ea", "Fa", "el", "Gb", "Hb")  # fmt: skip
+_SOLVER = ("a", "b", "lam", "fc", "fs", "has_lag", "Ea", "Fa")
 
 
 # ---------------------------------------------------------------------------
@@ -311,15 +331,14 @@ def plant_coefficients(params: AeroParams | Sequence[AeroParams], dt: float) -> 
         any_rolloff=bool(np.any(values["rolloff"] > 0.0)),
     )
     first = {k: v[0].item() for k, v in values.items()}
-    solver = ("a", "b", "lam", "fc", "fs", "has_lag", "Ea", "Fa")
     if not batched:
-        return Coefficients(dt=dt, xp=Floats, sub=_Sub(dt, *(first[k] for k in solver)), **first, **flags)
+        return Coefficients(dt=dt, xp=Floats, sub=_Sub(dt, *(first[k] for k in _SOLVER)), **first, **flags)
     if all(p == plist[0] for p in plist):
         # identical plants share floats, which broadcast against the state arrays: the
         # same products as a column of equal values, without reading the column
-        sub = _Sub(dt, *(first[k] for k in solver))._replace(uniform=True)
+        sub = _Sub(dt, *(first[k] for k in _SOLVER))._replace(uniform=True)
         return Coefficients(dt=dt, xp=Arrays, sub=sub, **first, **flags)
-    sub = _Sub(dt, *(values[k] for k in solver))
+    sub = _Sub(dt, *(values[k] for k in _SOLVER))
     return Coefficients(dt=dt, xp=Arrays, sub=sub, **values, **flags)
 
 

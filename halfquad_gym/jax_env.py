@@ -31,6 +31,8 @@ from dataclasses import dataclass, replace
 from typing import Any, NamedTuple, Unpack
 
 import numpy as np
+from gymnasium import spaces
+from gymnasium.experimental.functional import FuncEnv
 
 from . import core, dynamics, sensors
 from .backend_jax import Jax, jax, jnp
@@ -41,12 +43,6 @@ from .task import observation_space as task_observation_space
 from .vector import HalfQuadYawVectorEnv
 
 __all__ = ["EpisodeBank", "JaxState", "JaxYaw", "HalfQuadYawFuncEnv", "gymnax_env"]
-
-#: the array coefficients of a plant (:class:`~halfquad_gym.dynamics.Coefficients`), gathered per row
-_COEFS = ("a", "b", "lam", "fc", "fs", "vmax", "deadzone", "rolloff", "has_lag", "volts_per_torque", "inv_jy",
-          "ea", "Ea", "Fa", "el", "Gb", "Hb")  # fmt: skip
-#: the fields of the event solvers' coefficients (``dynamics._Sub``), in order
-_SUB = ("a", "b", "lam", "fc", "fs", "has_lag", "Ea", "Fa")
 
 
 class BankArrays(NamedTuple):
@@ -116,29 +112,27 @@ class EpisodeBank:
         env.reset(seed=given)
         plant, cfg = env.plant, env.config
         n, steps = len(given), cfg.n_steps
-        coef = dynamics.plant_coefficients(plant.plants, cfg.dt)
-        if coef.sub.uniform:
-            cols: dict = {}
-        else:
-            cols = {k: np.asarray(getattr(coef, k)) for k in _COEFS}
+        coef = plant.coef
+        cols = {} if coef.uniform else {k: np.asarray(v) for k, v in coef.columns().items()}
+        resolution, noise_std, full_scale = plant.sensor_constants
 
         def per_row(x: Any) -> np.ndarray:
             return np.broadcast_to(np.asarray(x, dtype=float), (n,)).copy()
 
         # each sample's level and setpoint, as the vector env's schedules give them at t_k = k dt
         times = [np.full(n, k * cfg.dt) for k in range(steps + 1)]
-        segs = [env._refs.segment(t, cfg.dt) for t in times]
+        segs = [env.schedules.segment(t, cfg.dt) for t in times]
         segment = np.stack(segs, axis=1)
-        reference = np.stack([env._refs.value(t, seg) for t, seg in zip(times, segs, strict=True)], axis=1)
+        reference = np.stack([env.schedules.value(t, seg) for t, seg in zip(times, segs, strict=True)], axis=1)
         arrays = BankArrays(
             coefficients=cols,
-            resolution=per_row(plant._q),
-            noise_std=per_row(plant._noise),
-            full_scale=per_row(plant._range),
+            resolution=per_row(resolution),
+            noise_std=per_row(noise_std),
+            full_scale=per_row(full_scale),
             bias=per_row(plant.bias),
             # each episode's noise, sample by sample, drawn as the numpy plants draw it
             noise=normal_at(
-                np.repeat(np.asarray(plant._key, dtype=np.uint64)[:, None], steps + 1, axis=1),
+                np.repeat(np.asarray(plant.noise_keys, dtype=np.uint64)[:, None], steps + 1, axis=1),
                 np.broadcast_to(np.arange(steps + 1, dtype=np.uint64), (n, steps + 1)),
             ),
             yaw0=np.asarray(plant.state.psi, dtype=float).copy(),
@@ -208,9 +202,7 @@ class JaxYaw:
         """The plant coefficients of each row's episode (shared floats where every episode has the same plant)."""
         if not params.coefficients:
             return self._coef
-        cols = {k: params.coefficients[k][episode] for k in _COEFS}
-        sub = self._coef.sub._replace(**{k: cols[k] for k in _SUB}, uniform=False)
-        return replace(self._coef, sub=sub, **cols)
+        return self._coef.with_columns({k: v[episode] for k, v in params.coefficients.items()}, Jax)
 
     def _read(self, params: BankArrays, episode: Any, k: Any, plant: dynamics.PlantState, held: Any) -> tuple:
         """The sensors' readings at sample ``k`` of each row's episode; an encoder drop holds ``held``
@@ -285,13 +277,7 @@ class JaxYaw:
         return jnp.stack([jnp.broadcast_to(x, shape) for x in entries], axis=-1).astype(jnp.float32)
 
 
-def _func_env_base() -> type:
-    from gymnasium.experimental.functional import FuncEnv
-
-    return FuncEnv
-
-
-class HalfQuadYawFuncEnv(_func_env_base()):  # type: ignore[misc]
+class HalfQuadYawFuncEnv(FuncEnv):
     """``HalfQuadYaw-v1`` as a Gymnasium ``FuncEnv`` (the ``phys2d`` pattern), on an episode bank.
 
     Wrap it with ``gymnasium.envs.functional_jax_env.FunctionalJaxEnv`` (one env) or
@@ -306,8 +292,6 @@ class HalfQuadYawFuncEnv(_func_env_base()):  # type: ignore[misc]
     """
 
     def __init__(self, bank: EpisodeBank) -> None:
-        from gymnasium import spaces
-
         self.core = JaxYaw(bank)
         self.observation_space = observation_space_of(bank)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
@@ -357,9 +341,7 @@ def unpack(packed: Any) -> JaxState:
 
 
 def observation_space_of(bank: EpisodeBank) -> Any:
-    """The observation space of the bank's episodes (that of the first episode's sensors)."""
-    from gymnasium import spaces
-
+    """The observation space of the bank's episodes (that of the profile's nominal sensors)."""
     high = bank.observation_high.astype(np.float32)
     return spaces.Box(-high, high, shape=(len(OBS_NAMES),), dtype=np.float32)
 
@@ -371,7 +353,8 @@ def gymnax_env(bank: EpisodeBank) -> Any:
     Needs ``gymnax`` (the ``jax-train`` extra).  Its ``done`` is the truncation after
     ``bank.n_steps`` periods: the task has no terminal state.
     """
-    from gymnax.environments import environment, spaces
+    from gymnax.environments import environment
+    from gymnax.environments import spaces as gymnax_spaces
 
     yaw = JaxYaw(bank)
     high = np.asarray(bank.observation_high, dtype=np.float32)
@@ -410,9 +393,9 @@ def gymnax_env(bank: EpisodeBank) -> Any:
             return 1
 
         def action_space(self, params: BankArrays | None = None) -> Any:
-            return spaces.Box(-1.0, 1.0, (1,), jnp.float32)
+            return gymnax_spaces.Box(-1.0, 1.0, (1,), jnp.float32)
 
         def observation_space(self, params: BankArrays | None = None) -> Any:
-            return spaces.Box(-high, high, (len(OBS_NAMES),), jnp.float32)
+            return gymnax_spaces.Box(-high, high, (len(OBS_NAMES),), jnp.float32)
 
     return HalfQuadYawGymnax()

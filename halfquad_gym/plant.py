@@ -163,6 +163,18 @@ class SimulatedPlant:
         """This episode's parameters (of row 0 for a batch)."""
         return self.plants[0]
 
+    @property
+    def sensor_constants(self) -> tuple[Any, Any, Any]:
+        """Encoder resolution (rad), gyro noise standard deviation and gyro range (rad/s): a float
+        shared by every plant, or one per plant."""
+        return self._q, self._noise, self._range
+
+    @property
+    def noise_keys(self) -> Any:
+        """Each row's key of its episode's noise stream (:func:`~halfquad_gym.streams.normal_at`; None
+        before a reset): sample ``k``'s noise is ``normal_at(key, k)``."""
+        return self._key
+
     # -- the Plant protocol ------------------------------------------------------
     def reset(
         self,

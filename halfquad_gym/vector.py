@@ -124,6 +124,11 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
             self._renderer = Renderer(render_mode, self.metadata["render_fps"])
 
     @property
+    def schedules(self) -> BatchSchedule:
+        """Every sub-env's reference schedule in this episode (read it; :meth:`reset` loads it)."""
+        return self._refs
+
+    @property
     def _params(self) -> list[AeroParams]:
         """The plant of each sub-env in this episode."""
         return self.plant.plants

@@ -96,6 +96,8 @@ def test_seeds_and_recipe_checks() -> None:
             parse_seeds(bad)
     with pytest.raises(ValueError, match=r"unknown ppo hyperparameter\(s\) \['n_steps'\] for the JAX engine"):
         check_jax_hyperparams("ppo", {**load_jax_hyperparams("ppo"), "n_steps": 256})
+    with pytest.raises(ValueError, match="normalize_observations cannot run in the JAX engine"):
+        check_jax_hyperparams("ppo", load_jax_hyperparams("ppo", ["normalize_observations=true"]))
     with pytest.raises(ValueError, match="eval_freq must be a positive integer"):
         check_jax_hyperparams("ppo", load_jax_hyperparams("ppo", ["eval_freq=0"]))
     with pytest.raises(ValueError, match="unknown algorithm 'a2c'"):
