@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from .device import POLICY_HELP, add_profile_arg, check_outputs
+from .device import add_deprecated_alias, add_profile_arg, check_outputs
+from .policies import POLICY_HELP
 
 __all__ = ["add_parser", "run", "frames_of"]
 
@@ -52,7 +53,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--end", type=float, default=14.0, help="last frame, s (default 14)")
     p.add_argument("--fps", type=float, default=10.0, help="frames a second of episode time and of the GIF")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True, help="the GIF to write")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--gif", metavar="FILE.gif", help="the GIF to write")
+    add_deprecated_alias(g, "--out", "--gif", "gif")
     p.set_defaults(func=run)
 
 
@@ -68,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--start {args.start} / --end {args.end}: need 0 <= start < end <= 120 s")
     if not 0.5 <= args.fps <= 50.0:
         raise ValueError(f"--fps {args.fps}: allowed 0.5 to 50 frames a second")
-    check_outputs({"--out": args.out})
+    check_outputs({"--gif": args.gif})
     columns = []
     for spec in args.policies:
         policy, dt = load_policy(spec)
@@ -83,8 +86,8 @@ def run(args: argparse.Namespace) -> int:
         for j, (spec, f) in enumerate(columns):
             draw.text((j * f[i].shape[1] + 10, f[i].shape[0] - 20), spec.split("/")[-1], fill=(20, 20, 20))
         images.append(row.convert("P", palette=Image.Palette.ADAPTIVE, colors=64))
-    with atomic_path(args.out, suffix=".gif") as tmp:
+    with atomic_path(args.gif, suffix=".gif") as tmp:
         images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / args.fps),
                        loop=0)  # fmt: skip
-    print(f"wrote {args.out} ({n} frames, {len(columns)} policies)")
+    print(f"wrote {args.gif} ({n} frames, {len(columns)} policies)")
     return 0

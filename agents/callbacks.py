@@ -37,7 +37,7 @@ __all__ = ["SpecEval", "Checkpoint", "Progress", "Average"]
 
 class SpecEval(BaseCallback):
     """Every ``eval_freq`` environment steps: the validation suite and the benchmark protocol on the
-    training profile; ``best_model.zip`` is the best on validation (``cfg.validation``).  Each
+    training profile; ``best_model.zip`` is the best on validation (``cfg.select_on``).  Each
     evaluation is appended to ``evaluations.json`` and passed to ``on_eval``."""
 
     def __init__(self, cfg: TrainConfig, run_dir: Path, t_start: float,
@@ -78,7 +78,7 @@ class SpecEval(BaseCallback):
             self.logger.record(f"eval/lab_square_{k}", v if math.isfinite(v) else 1e3)
         self.logger.record("eval/tests_passed", s["passed"])
         self.logger.record("eval/mean_iae", s["mean_iae"])
-        entry = evaluation_entry(self.num_timesteps, self.t_start, s, lab, val, cfg.validation)
+        entry = evaluation_entry(self.num_timesteps, self.t_start, s, lab, val, cfg.select_on)
         self.history.append(entry)
         if self.on_eval is not None:
             self.on_eval(entry)

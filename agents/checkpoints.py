@@ -25,13 +25,13 @@ __all__ = ["save_model", "save_replay_buffer", "save_average", "save_run", "spec
 def score_policy(policy: Any, cfg: TrainConfig) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
     """One periodic evaluation of ``policy`` on the training profile: the protocol's summary, its
     ``lab_square`` record, and the summary that ranks it (the validation suite's, or the protocol's
-    where ``cfg.validation`` says so)."""
+    where ``cfg.select_on`` says so)."""
     from halfquad_gym.benchmark import run_protocol, run_validation
 
     card = run_protocol(policy, profile=cfg.profile, dt=cfg.dt, record=False)
     lab = next(r for r in card.records if r["test"] == "lab_square")
     s = card.summary()
-    val = run_validation(policy, profile=cfg.profile, dt=cfg.dt).summary() if cfg.validation == "suite" else s
+    val = run_validation(policy, profile=cfg.profile, dt=cfg.dt).summary() if cfg.select_on == "validation" else s
     return s, lab, val
 
 
@@ -196,7 +196,7 @@ def score_run(run_dir: Path, cfg: TrainConfig, baselines: bool = True) -> None:
     if not cfg.eval_freq:  # no evaluation ran: the best model is the final one
         picked = "the final model, no evaluations"
     else:
-        picked = "best on validation" if cfg.validation == "suite" else "best on the protocol"
+        picked = "best on validation" if cfg.select_on == "validation" else "best on the protocol"
     card = run_protocol(agent, profile=cfg.profile, dt=cfg.dt, name=f"{cfg.algo} (best_model: {picked})")
     card.save_json(run_dir / "scorecard.json")
     card.save_markdown(run_dir / "scorecard.md")

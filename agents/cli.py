@@ -10,8 +10,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 import halfquad_gym
+from baselines import BASELINES
 
-from .device import POLICY_HELP, add_profile_arg, check_outputs, seed_arg
+from .device import add_deprecated_alias, add_profile_arg, check_outputs, seed_arg
+from .policies import POLICY_HELP
 
 if TYPE_CHECKING:
     from halfquad_gym.benchmark import Scorecard
@@ -129,7 +131,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from .evaluate import compare
 
     check_outputs(dirs={"--out": args.out})
-    compare(args.policies, profile=args.profile, out=args.out, seed=args.seed, dt=args.dt, suite=args.suite)
+    compare(args.policies, profile=args.profile, out=args.out, seed=args.seed, dt=args.dt, extended=args.extended)
     return 0
 
 
@@ -164,7 +166,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     d = sub.add_parser("design", help="design a classical controller and print its gains")
-    d.add_argument("controller", choices=["pd", "lqr", "lqi", "mpc"],
+    d.add_argument("controller", choices=[name for name, entry in BASELINES.items() if entry.designable],
                    help="what to design; each prints its gains, its loop margins on the lag-aware model and, but "
                    "MPC, the step the linear model predicts")  # fmt: skip
     d.add_argument("--po", type=float, default=7.5, help="percent overshoot spec for PD (default 7.5)")
@@ -215,13 +217,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--dt", type=_positive_float, help="control period of the baselines, s (default 0.02)")
     c.add_argument("--seed", type=seed_arg, default=0)
     c.add_argument("--out", required=True, help="directory for scorecard.md, compare.json and the figures")
-    c.add_argument(
-        "--suite",
-        choices=["lab", "extended"],
-        default="lab",
-        help="lab: the protocol; extended: also the disturbance and tracking suites, t_p over the time-optimal "
-        "limit and compute time (default lab)",
-    )
+    c.add_argument("--extended", action="store_true",
+                   help="also the disturbance and tracking suites, t_p over the time-optimal limit and compute time "
+                   "(default: the lab suite, the protocol, alone)")  # fmt: skip
+    add_deprecated_alias(c, "--suite", "--extended", "extended", values={"lab": False, "extended": True})
     c.set_defaults(func=_cmd_compare)
 
     b = sub.add_parser("bench", help="speed benchmarks against Gymnasium's own environments")
@@ -236,14 +235,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _extra_parsers() -> list:
     """Subcommands kept in their own modules (identify, train)."""
-    from . import animate, check_cli, identify_cli, report, run_cli, sweep, train
+    from . import animate, check, identify, report, run, sweep, train
 
     return [
-        identify_cli.add_parser,
+        identify.add_parser,
         animate.add_parser,
         train.add_parser,
-        run_cli.add_parser,
-        check_cli.add_parser,
+        run.add_parser,
+        check.add_parser,
         report.add_parser,
         sweep.add_parser,
     ]

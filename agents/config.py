@@ -21,7 +21,7 @@ from halfquad_gym.task import RewardWeights
 
 __all__ = [
     "ALGOS",
-    "VALIDATIONS",
+    "SELECT_ON",
     "TRAINING_REWARD_WEIGHTS",
     "HYPERPARAMS_DIR",
     "TrainConfig",
@@ -35,8 +35,8 @@ __all__ = [
 ALGOS = ("sac", "td3", "ppo")
 #: what trains: SB3 in PyTorch, or rejax under jit (agents.jax_train)
 ENGINES = ("sb3", "jax")
-#: what ranks the evaluations for best_model.zip (see TrainConfig.validation)
-VALIDATIONS = ("suite", "protocol")
+#: the suites that can rank the evaluations for best_model.zip (see TrainConfig.select_on)
+SELECT_ON = ("validation", "lab")
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 #: the reward weights that training uses unless told otherwise (``--reward-weights``): effort is paid again
 #: where the precision bonus is, so that the policy lets go of the voltage once it has arrived instead of
@@ -126,9 +126,10 @@ class TrainConfig:
     hyperparams: dict[str, Any] = field(default_factory=dict)
     #: the environment the run trains on (configs before version 3 trained on HalfQuadYaw-v0)
     env_id: str = ENV_ID
-    #: what ranks the periodic evaluations for best_model.zip: "suite", the validation suite, which shares no
-    #: case with the scored protocol (halfquad_gym.benchmark.run_validation); or "protocol" (runs before version 4)
-    validation: str = "suite"
+    #: the suite that ranks the periodic evaluations for best_model.zip: "validation", which shares no case
+    #: with the scored protocol (halfquad_gym.benchmark.run_validation); or "lab", the protocol itself (runs
+    #: before version 4)
+    select_on: str = "validation"
     #: disturbances of every training episode, in their dict form (halfquad_gym.disturbances), or None
     disturbance: list[dict[str, Any]] | None = None
     #: reward weights of the training environment that differ from the task's (halfquad_gym.task.RewardWeights),
@@ -150,8 +151,8 @@ class TrainConfig:
     engine: str = "sb3"
     #: 2: eval_freq and checkpoint_freq count environment steps (1: vector steps); 3: env_id recorded;
     #: 4: validation recorded; 5: reward weights recorded; 6: action history recorded; 7: init recorded;
-    #: 8: engine recorded
-    version: int = 8
+    #: 8: engine recorded; 9: select_on names a suite (was validation: suite | protocol)
+    version: int = 9
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field and what is allowed."""
@@ -182,8 +183,8 @@ class TrainConfig:
             raise ValueError(f"threads must be a positive integer, got {self.threads!r}")
         if self.engine not in ENGINES:
             raise ValueError(f"engine must be one of {list(ENGINES)}, got {self.engine!r}")
-        if self.validation not in VALIDATIONS:
-            raise ValueError(f"validation must be one of {list(VALIDATIONS)}, got {self.validation!r}")
+        if self.select_on not in SELECT_ON:
+            raise ValueError(f"select_on must be one of {list(SELECT_ON)}, got {self.select_on!r}")
         from .history import MAX_HISTORY
 
         h = self.action_history
@@ -224,7 +225,7 @@ class TrainConfig:
             raise ValueError(f"{path}: not a valid config.yaml ({type(exc).__name__}: {exc})") from None
         if not isinstance(data, dict):
             raise ValueError(f"{path}: not a training config (a YAML mapping of TrainConfig fields)")
-        known = set(cls.__dataclass_fields__)
+        known = set(cls.__dataclass_fields__) | ({"validation"} if data.get("version", 1) < 9 else set())
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(f"{path}: unknown config key(s) {unknown}")
@@ -253,6 +254,10 @@ class TrainConfig:
         if data["version"] == 7:  # before the JAX engine: every run trained with SB3
             data.setdefault("engine", "sb3")
             data["version"] = 8
+        if data["version"] == 8:  # the field that names the suite ranking best_model.zip was validation: suite|protocol
+            old = data.pop("validation", "suite")
+            data["select_on"] = {"suite": "validation", "protocol": "lab"}.get(old, old)
+            data["version"] = 9
         cfg = cls(**data)
         cfg.validate()
         return cfg

@@ -11,12 +11,15 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from dataclasses import replace
 from typing import Any
 
+from halfquad_gym.deprecation import deprecation_text
 from halfquad_gym.params import PROFILES, get_profile, is_profile_file
 
 __all__ = [
+    "add_deprecated_alias",
     "profile_arg",
     "add_profile_arg",
     "seed_arg",
@@ -27,13 +30,42 @@ __all__ = [
     "PROFILE_HELP",
 ]
 
-PROFILE_HELP = f"plant profile: one of {sorted(PROFILES)} or a *.json profile file"
 
-#: the ``--policy`` help of every command (the names :func:`agents.policies.load_policy` takes)
-POLICY_HELP = (
-    "pd, lqr, lqi, kalman-lqi, mpc (needs the [mpc] extra), pretrained (the shipped agent, trained on lab), "
-    "pretrained-aero2 (the shipped Aero 2 agent), or a trained agent's .zip"
-)
+class _DeprecatedAlias(argparse.Action):
+    """An old flag that still works for one release: it warns on stderr, and stores into the new flag's dest."""
+
+    def __init__(self, option_strings: list[str], dest: str, new: str = "", values: dict[str, Any] | None = None,
+                 **kwargs: Any) -> None:  # fmt: skip
+        self.new, self.values = new, values or {}
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:  # fmt: skip
+        print(f"warning: {deprecation_text(str(option_string), self.new)}", file=sys.stderr)
+        if self.nargs == 0:
+            values = True
+        elif isinstance(values, str):
+            values = self.values.get(values, values)
+        setattr(namespace, self.dest, values)
+
+
+def add_deprecated_alias(parser: Any, old: str, new: str, dest: str, *, flag: bool = False,
+                         values: dict[str, Any] | None = None, **kwargs: Any) -> None:  # fmt: skip
+    """``old`` as a deprecated alias of the flag ``new`` (whose ``dest`` it sets), kept for one release.
+
+    ``flag``: ``new`` is an on/off flag, so ``old`` takes no value.  ``values`` maps the old
+    flag's values to the new flag's (its keys are the old flag's choices).  Other keywords
+    (``nargs``, ``type``, ``metavar``) as for ``add_argument``.
+    """
+    if flag:
+        kwargs["nargs"] = 0
+    if values:
+        kwargs["choices"] = sorted(values)
+    parser.add_argument(old, dest=dest, action=_DeprecatedAlias, new=new, values=values, default=argparse.SUPPRESS,
+                        help=f"deprecated alias of {new} (goes in the next release)", **kwargs)  # fmt: skip
+
+
+PROFILE_HELP = f"plant profile: one of {sorted(PROFILES)} or a *.json profile file"
 
 
 def profile_arg(text: str) -> str:
@@ -97,7 +129,7 @@ def add_profile_arg(p: argparse.ArgumentParser, role: str = "") -> None:
 
 def add_hardware_args(p: argparse.ArgumentParser) -> None:
     """``--hardware`` and the card's options."""
-    from halfquad_gym.hardware import QLABS_PORT
+    from halfquad_gym.hardware import AERO2, QLABS_PORT, card_types
 
     g = p.add_argument_group("device (with --hardware)")
     g.add_argument("--hardware", action="store_true", help="run on the Aero through Quanser's HIL API")
@@ -109,8 +141,8 @@ def add_hardware_args(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--card",
         default=None,
-        help="HIL card type (default quanser_aero2_usb; Aero 1: quanser_aero_usb), or qlabs: the QLabs virtual "
-        "Aero 2 (quanser_aero2_usb at board 0@tcpip://localhost:PORT)",
+        help=f"HIL card type, one of {card_types()} (default {AERO2.card_type}), or qlabs: the QLabs virtual "
+        f"{AERO2.device} ({AERO2.card_type} at board 0@tcpip://localhost:PORT)",
     )
     g.add_argument("--board", default=None, help="card identifier (default 0)")
     g.add_argument("--qlabs-port", type=int, default=None, help=f"--card qlabs: the QLabs port (default {QLABS_PORT})")
@@ -147,13 +179,13 @@ def hardware_config(args: argparse.Namespace, voltage_limit: float | None = None
     ``--board`` and the limits on top.  ``--card qlabs`` is the QLabs virtual Aero 2:
     card ``quanser_aero2_usb`` at board ``0@tcpip://localhost:18950`` (``--qlabs-port``).
     """
-    from halfquad_gym.hardware import QLABS_PORT, HardwareConfig, qlabs_board
+    from halfquad_gym.hardware import AERO2, QLABS_PORT, HardwareConfig, qlabs_board
 
     cfg = HardwareConfig.load(args.hardware_config) if args.hardware_config else HardwareConfig()
     changes: dict[str, Any] = {}
     if args.card == "qlabs":
         port = args.qlabs_port if args.qlabs_port is not None else QLABS_PORT
-        changes.update(card="quanser_aero2_usb", board=qlabs_board(args.board or "0", port))
+        changes.update(card=AERO2.card_type, board=qlabs_board(args.board or "0", port))
     else:
         if args.qlabs_port is not None:
             raise ValueError("--qlabs-port only makes sense with --card qlabs")
@@ -198,8 +230,8 @@ def make_card(args: argparse.Namespace, config: Any) -> Any:
             config.board,
             profile=args.card_profile,
             seed=args.seed,
-            realtime=not args.virtual_clock,
-            record_path=args.card_log,
+            virtual_clock=args.virtual_clock,
+            card_log=args.card_log,
             wiring=None if wiring is None else replace(wiring, card=config.card, board=config.board),
             exclusive=True,  # held against other processes, as a driver holds a card
         )

@@ -1,6 +1,6 @@
 """``halfquad compare``: several policies through the same suites, one table, figures to look at.
 
-``--suite lab`` is the protocol.  ``--suite extended`` adds the ``disturbance`` and
+By default it runs the ``lab`` suite, the protocol.  ``--extended`` adds the ``disturbance`` and
 ``tracking`` suites, the ratio of each peak time to the time-optimal limit and each
 policy's compute time per control step: the comparison of Schafer et al. (2024) on an
 Aero 2 (rise, settling and peak time, overshoot, steady-state error, compute), with the
@@ -18,15 +18,13 @@ from typing import Any
 import numpy as np
 
 from halfquad_gym.benchmark import Policy, Scorecard, run_protocol, run_suite
+from halfquad_gym.deprecation import renamed
 from halfquad_gym.fileio import atomic_write_text, to_json
 from halfquad_gym.metrics import spec_text
 from halfquad_gym.params import get_profile
 from halfquad_gym.plots import plot_limit_ratio, plot_overlay, plot_suite
 
-__all__ = ["compare", "summary_table", "comparison_table", "compute_time", "COMPARE_SUITES"]
-
-#: what ``--suite`` accepts
-COMPARE_SUITES = ("lab", "extended")
+__all__ = ["compare", "summary_table", "comparison_table", "compute_time"]
 #: what ``compare --out`` writes; a rerun removes the ones it does not write again
 COMPARE_FILES = ("scorecard.md", "compare.json", "compare.png", "limit_ratio.png", "disturbance.png", "tracking.png")
 
@@ -146,13 +144,14 @@ def compare(
     out: str | Path = ".",
     seed: int = 0,
     dt: float | None = None,
-    suite: str = "lab",
+    extended: bool = False,
+    suite: str | None = None,
 ) -> list[Scorecard]:
     """Score ``policies`` on ``profile`` and write the comparison to ``out``.
 
     Writes ``scorecard.md`` (the comparison table, then every scorecard), ``compare.json``
     (the rows of the table and every scorecard's records) and ``compare.png`` (the
-    ``lab_square`` responses overlaid); with ``suite="extended"`` also
+    ``lab_square`` responses overlaid); with ``extended`` also
     ``limit_ratio.png`` (peak time over the time-optimal limit, per step test),
     ``disturbance.png`` and ``tracking.png`` (every test of those suites).  In the table,
     times and errors are medians over the step tests (and plants), the IAE the mean over the
@@ -167,9 +166,11 @@ def compare(
     """
     from .policies import load_policy
 
-    if suite not in COMPARE_SUITES:
-        raise ValueError(f"unknown suite {suite!r}; allowed: {list(COMPARE_SUITES)}")
-    extended = suite == "extended"
+    if suite is not None:  # the name before "suite" meant only a set of tests
+        renamed("compare(suite=)", 'extended=(suite == "extended")', suite)
+        if suite not in ("lab", "extended"):
+            raise ValueError(f"unknown suite {suite!r}; allowed: ['lab', 'extended']")
+        extended = suite == "extended"
     out = Path(out)
     nominal = get_profile(profile).nominal
     rows: list[dict[str, Any]] = []
@@ -199,7 +200,12 @@ def compare(
     out.mkdir(parents=True, exist_ok=True)
     details = "\n\n".join(c.to_markdown() for c in every)
     atomic_write_text(out / "scorecard.md", "\n".join([table, "", *notes, "", details, ""]))
-    data = {"suite": suite, "profile": profile, "rows": rows, "scorecards": [json.loads(c.to_json()) for c in every]}
+    data = {
+        "extended": extended,
+        "profile": profile,
+        "rows": rows,
+        "scorecards": [json.loads(c.to_json()) for c in every],
+    }
     atomic_write_text(out / "compare.json", to_json(data))
     written = [out / "scorecard.md", out / "compare.json", out / "compare.png"]
     plot_overlay(by_suite["lab"], out / "compare.png")

@@ -268,7 +268,7 @@ def _evaluate(policy: MlpPolicy, cfg: TrainConfig, run_dir: Path, steps: int, t_
               history: list[dict[str, Any]], best: Any) -> Any:  # fmt: skip
     """Score one checkpoint, append it to ``evaluations.json``, keep ``best_model.npz``; returns the best score."""
     s, lab, val = score_policy(policy, cfg)
-    entry = evaluation_entry(steps, t_start, s, lab, val, cfg.validation)
+    entry = evaluation_entry(steps, t_start, s, lab, val, cfg.select_on)
     history.append(entry)
     atomic_write_text(run_dir / "evaluations.json", json.dumps(history, indent=1))
     score = selection_score(entry)

@@ -8,7 +8,7 @@ from baselines import BASELINES, make_baseline
 from halfquad_gym.benchmark import Policy
 from halfquad_gym.params import AeroParams
 
-__all__ = ["load_policy", "policy_names", "agent_path", "PRETRAINED", "PRETRAINED_AERO2", "SHIPPED"]
+__all__ = ["load_policy", "policy_names", "agent_path", "PRETRAINED", "PRETRAINED_AERO2", "SHIPPED", "POLICY_HELP"]
 
 
 #: the shipped agent (SAC on ``lab``, see ``agents/pretrained/README.md``), installed with the package
@@ -17,6 +17,8 @@ PRETRAINED = Path(__file__).parent / "pretrained" / "best_model.zip"
 PRETRAINED_AERO2 = Path(__file__).parent / "pretrained_aero2" / "best_model.zip"
 #: the shipped agents by policy name
 SHIPPED = {"pretrained": PRETRAINED, "pretrained-aero2": PRETRAINED_AERO2}
+#: what ``--policy``'s help says of each shipped agent
+_SHIPPED_HELP = {"pretrained": "the shipped agent, trained on lab", "pretrained-aero2": "the shipped Aero 2 agent"}
 
 
 def policy_names() -> list[str]:
@@ -28,6 +30,15 @@ def policy_names() -> list[str]:
 def agent_path(spec: str | Path) -> Path:
     """A trained agent's file: a shipped agent by name (:data:`SHIPPED`), or the path as given."""
     return SHIPPED.get(str(spec), Path(spec))
+
+
+#: the ``--policy`` help of every command: the names :func:`load_policy` takes, from :data:`baselines.BASELINES`
+#: and :data:`SHIPPED`
+POLICY_HELP = (
+    ", ".join([*(f"{name} ({entry.help})" for name, entry in BASELINES.items()),
+               *(f"{name} ({_SHIPPED_HELP[name]})" for name in SHIPPED)])
+    + ", or a trained agent's .zip (or a JAX run's .npz)"
+)  # fmt: skip
 
 
 #: the baselines' default control period, s

@@ -43,7 +43,7 @@ from .config import (
     ENGINES,
     LAG_RECIPE,
     NON_MODEL_KEYS,
-    VALIDATIONS,
+    SELECT_ON,
     TrainConfig,
     add_shaping_args,
     algo_class,
@@ -53,7 +53,7 @@ from .config import (
     reward_weights_arg,
     schedules,
 )
-from .device import PROFILE_HELP, profile_arg, seed_arg
+from .device import PROFILE_HELP, add_deprecated_alias, profile_arg, seed_arg
 
 if TYPE_CHECKING:
     from .vec_adapter import HalfQuadSB3VecEnv
@@ -271,7 +271,7 @@ def train(
 # --------------------------------------------------------------------------- command line
 #: the flags a run's config.yaml fixes: --resume continues the run as saved
 RUN_FLAGS = ("algo", "seed", "seeds", "engine", "profile", "n_envs", "hyperparams", "set", "device", "eval_freq",
-             "checkpoint_freq", "threads", "out", "validation", "disturbance", "reward_weights", "average_steps",
+             "checkpoint_freq", "threads", "out", "select_on", "disturbance", "reward_weights", "average_steps",
              "action_history", "init")  # fmt: skip
 _DEFAULTS = TrainConfig()
 
@@ -318,10 +318,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "trainings side by side on 2 cores slow each other down with more)",
     )
     p.add_argument(
-        "--validation",
-        choices=VALIDATIONS,
-        help="what picks best_model.zip: suite (default), the validation suite, which shares no case with the "
-        "protocol that scores it; or protocol, the scored tests themselves",
+        "--select-on",
+        choices=SELECT_ON,
+        help="the suite that picks best_model.zip: validation (default), which shares no case with the "
+        "protocol that scores it; or lab, the protocol's scored tests themselves",
+    )
+    add_deprecated_alias(
+        p, "--validation", "--select-on", "select_on", values={"suite": "validation", "protocol": "lab"}
     )
     p.add_argument(
         "--disturbance",
@@ -373,7 +376,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         checkpoint_freq=given("checkpoint_freq"),
         threads=given("threads"),
         out=given("out"),
-        validation=given("validation"),
+        select_on=given("select_on"),
         disturbance=_disturbance_arg(args.disturbance),
         reward_weights=reward_weights_arg(args.reward_weights),
         average_steps=given("average_steps"),
@@ -387,7 +390,7 @@ def _jax_config(args: argparse.Namespace) -> TrainConfig:
     """The config of ``--engine jax``: the recipe of agents/hyperparams/jax.yml, with the flags that apply."""
     from .jax_train import load_jax_hyperparams
 
-    for flag in ("hyperparams", "device", "checkpoint_freq", "threads", "average_steps", "init", "validation"):
+    for flag in ("hyperparams", "device", "checkpoint_freq", "threads", "average_steps", "init", "select_on"):
         if getattr(args, flag, None) is not None:
             raise ValueError(f"--{flag.replace('_', '-')} is for --engine sb3; the JAX engine takes its recipe from "
                              "agents/hyperparams/jax.yml (change it with --set key=value)")  # fmt: skip
@@ -451,7 +454,7 @@ def _disturbance_arg(text: str | None) -> list[dict[str, Any]] | None:
     return None if parsed is None else [d.to_dict() for d in parsed]
 
 
-def run_cli(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     if args.resume:
         fixed = [f"--{k.replace('_', '-')}" for k in RUN_FLAGS if getattr(args, k) not in (None, [])]
         if fixed:
@@ -481,4 +484,4 @@ def add_parser(sub: Any) -> None:
     """Add the ``train`` subcommand to the ``halfquad`` parser."""
     p = sub.add_parser("train", help="train an SB3 agent and score it (same as python train.py)")
     add_arguments(p)
-    p.set_defaults(func=run_cli)
+    p.set_defaults(func=run)

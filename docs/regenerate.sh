@@ -10,5 +10,5 @@ for p in ideal lab randomized; do
   halfquad compare --policies "${base[@]}" --profile "$p" --out "docs/$p"
 done
 halfquad compare --policies "${base[@]}" pretrained-aero2 --profile aero2 --out docs/aero2
-halfquad compare --policies "${base[@]}" --profile lab --suite extended --out docs/compare/lab
-halfquad compare --policies "${base[@]}" --profile randomized --suite extended --out docs/compare/randomized
+halfquad compare --policies "${base[@]}" --profile lab --extended --out docs/compare/lab
+halfquad compare --policies "${base[@]}" --profile randomized --extended --out docs/compare/randomized

@@ -260,53 +260,12 @@ def run_protocol(
     env: gym.Env | None = None,
     plant: int | None = None,
 ) -> Scorecard:
-    """Run ``policy`` through the protocol on one profile, or through one environment.
+    """Run ``policy`` through the protocol: ``run_suite(policy, "lab", ...)``.
 
-    Parameters
-    ----------
-    policy : Policy
-        Anything with SB3's ``predict``.  It gets a batch of observations, one row
-        per test (and plant), and ``episode_start`` on the first step.
-    profile : str or Profile
-        ``"ideal"``, ``"lab"`` or ``"randomized"`` (ignored with ``env``).
-    dt : float
-        Control period, s (with ``env``, the env's own).
-    params : AeroParams, optional
-        Nominal plant replacing the profile's values.
-    steps_deg : sequence of float
-        Step sizes of the step tests, deg.
-    start_yaws_deg : sequence of float
-        Yaws the step tests start from, deg (the protocol's: 0).
-    n_plants : int
-        Number of seeded plants on a randomised profile.
-    seed : int
-        Seed of the sensor noise and gyro bias.
-    name : str
-        Policy name for the scorecard.
-    record : bool
-        Keep the time series (for CSV and plots).
-    deterministic : bool
-        Passed to ``predict``.
-    env : gymnasium.Env, optional
-        A single ``HalfQuadYaw`` environment on any plant: the tests run through it one
-        by one (a batch of one row each), instead of the batched simulator.  Its
-        episodes must last the protocol's 20 s.
-    plant : int, optional
-        With ``env``: the index of the env's plant among a randomised profile's seeded
-        plants (:func:`randomized_plants`), so that its episodes draw what the batched
-        pass draws on that plant; ``None`` (default): a profile's one plant.
-
-    Returns
-    -------
-    Scorecard
+    Arguments as :func:`run_suite`'s, with the profile second.
     """
-    tests = protocol_tests(steps_deg, start_yaws_deg)
-    run = RunSettings(name, seed, record, deterministic)
-    if env is not None:
-        return _run_single_env(policy, env, tests, run, plant)
-    if plant is not None:
-        raise ValueError("plant= names the plant of env=; without env the protocol runs every plant")
-    return _run_batch(policy, _Batch.on(profile, params, tests, dt, n_plants), run)
+    return run_suite(policy, "lab", profile, dt, params, n_plants, seed, name, record, deterministic,
+                     steps_deg=steps_deg, start_yaws_deg=start_yaws_deg, env=env, plant=plant)  # fmt: skip
 
 
 def run_validation(
@@ -345,23 +304,74 @@ def run_suite(
     name: str = "policy",
     record: bool = True,
     deterministic: bool = True,
+    *,
+    steps_deg: Sequence[float] = DEFAULT_STEPS_DEG,
+    start_yaws_deg: Sequence[float] = (0.0,),
+    env: gym.Env | None = None,
+    plant: int | None = None,
 ) -> Scorecard:
-    """Run ``policy`` through one suite of :data:`SUITES` on a profile's plants.
+    """Run ``policy`` through one suite of :data:`SUITES` on a profile's plants, or through one environment.
 
-    ``"lab"`` is the protocol (:func:`run_protocol`); ``"disturbance"`` holds a setpoint
-    through each disturbance kind (:func:`disturbance_tests`); ``"tracking"`` follows
-    sines and a ramp (:func:`tracking_tests`).  A randomised profile runs each test on the
-    protocol's seeded plants.  Other arguments as :func:`run_protocol`'s.
+    ``"lab"`` is the protocol (:func:`~halfquad_gym.suites.protocol_tests`);
+    ``"disturbance"`` holds a setpoint through each disturbance kind
+    (:func:`disturbance_tests`); ``"tracking"`` follows sines and a ramp
+    (:func:`tracking_tests`).  A randomised profile runs each test on its seeded plants.
+
+    Parameters
+    ----------
+    policy : Policy
+        Anything with SB3's ``predict``.  It gets a batch of observations, one row
+        per test (and plant), and ``episode_start`` on the first step.
+    suite : str
+        One of :data:`SUITES`.
+    profile : str or Profile
+        A profile name (:data:`~halfquad_gym.params.PROFILES`) or a Profile (ignored with ``env``).
+    dt : float
+        Control period, s (with ``env``, the env's own).
+    params : AeroParams, optional
+        Nominal plant replacing the profile's values.
+    n_plants : int
+        Number of seeded plants on a randomised profile.
+    seed : int
+        The run's seed, from which each episode's streams are keyed
+        (:func:`~halfquad_gym.streams.episode_seed`).
+    name : str
+        Policy name for the scorecard.
+    record : bool
+        Keep the time series (for CSV and plots).
+    deterministic : bool
+        Passed to ``predict``.
+    steps_deg : sequence of float
+        ``"lab"`` only: the step sizes of the step tests, deg.
+    start_yaws_deg : sequence of float
+        ``"lab"`` only: the yaws the step tests start from, deg (the protocol's: 0).
+    env : gymnasium.Env, optional
+        A single ``HalfQuadYaw`` environment on any plant: the tests run through it one
+        by one (a batch of one row each), instead of the batched simulator.  Its
+        episodes must last the suites' 20 s.
+    plant : int, optional
+        With ``env``: the index of the env's plant among a randomised profile's seeded
+        plants (:func:`randomized_plants`), so that its episodes draw what the batched
+        pass draws on that plant; ``None`` (default): a profile's one plant.
+
+    Returns
+    -------
+    Scorecard
     """
-    if suite == "lab":
-        return run_protocol(policy, profile, dt, params, n_plants=n_plants, seed=seed, name=name, record=record,
-                            deterministic=deterministic)  # fmt: skip
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; allowed: {list(SUITES)}")
-    tests = disturbance_tests() if suite == "disturbance" else tracking_tests()
-    return _run_batch(
-        policy, _Batch.on(profile, params, tests, dt, n_plants), RunSettings(name, seed, record, deterministic)
-    )
+    if suite == "lab":
+        tests = protocol_tests(steps_deg, start_yaws_deg)
+    elif (tuple(steps_deg), tuple(start_yaws_deg)) != (tuple(DEFAULT_STEPS_DEG), (0.0,)):
+        raise ValueError(f"steps_deg and start_yaws_deg shape the lab suite's steps; the {suite} suite has none")
+    else:
+        tests = disturbance_tests() if suite == "disturbance" else tracking_tests()
+    run = RunSettings(name, seed, record, deterministic)
+    if env is not None:
+        return _run_single_env(policy, env, tests, run, plant)
+    if plant is not None:
+        raise ValueError("plant= names the plant of env=; without env the suite runs every plant")
+    return _run_batch(policy, _Batch.on(profile, params, tests, dt, n_plants), run)
 
 
 def _run_batch(policy: Policy, batch: _Batch, run: RunSettings) -> Scorecard:
@@ -415,7 +425,7 @@ def _play(
 def _run_single_env(
     policy: Policy, env: gym.Env, tests: list[BenchTest], run: RunSettings, plant_index: int | None = None
 ) -> Scorecard:
-    """The protocol through one single environment, test by test (see :func:`run_protocol`)."""
+    """A suite's ``tests`` through one single environment, test by test (see :func:`run_suite`)."""
     base: Any = env.unwrapped
     dt = float(base.dt)
     steps = int(round(DURATION / dt))
@@ -431,7 +441,7 @@ def _run_single_env(
                 break
             if done:
                 raise ValueError(
-                    f"the environment's episode ended after {k * dt:g} s; the protocol needs {DURATION:g} s "
+                    f"the environment's episode ended after {k * dt:g} s; every suite needs {DURATION:g} s "
                     f"(make it with episode_seconds={DURATION:g} and max_episode_steps={steps})"
                 )
     profile = getattr(base, "profile", "custom")

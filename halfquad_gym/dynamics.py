@@ -190,9 +190,7 @@ COLUMNS = ("a", "b", "lam", "fc", "fs", "has_lag", "volts_per_torque", "inv_jy",
 _SOLVER = ("a", "b", "lam", "fc", "fs", "has_lag", "Ea", "Fa")
 
 
-# ---------------------------------------------------------------------------
-# Numerically stable building blocks (``xp`` is the backend)
-# ---------------------------------------------------------------------------
+# --- Numerically stable building blocks (``xp`` is the backend) ---
 
 
 def _phi1(z: ArrayLike, xp: Backend) -> ArrayLike:
@@ -342,9 +340,7 @@ def plant_coefficients(params: AeroParams | Sequence[AeroParams], dt: float) -> 
     return Coefficients(dt=dt, xp=Arrays, sub=sub, **values, **flags)
 
 
-# ---------------------------------------------------------------------------
-# The thrust path
-# ---------------------------------------------------------------------------
+# --- The thrust path ---
 
 
 def _saturate(u: ArrayLike, limit: ArrayLike, xp: Backend) -> ArrayLike:
@@ -376,9 +372,7 @@ def thrust_voltage(plant: Coefficients, u: ArrayLike) -> ArrayLike:
     return u
 
 
-# ---------------------------------------------------------------------------
-# One period
-# ---------------------------------------------------------------------------
+# --- One period ---
 
 
 def step(
@@ -440,12 +434,11 @@ def _advance(plant: Coefficients, state: PlantState, ue: ArrayLike) -> PlantStat
     d = v - ue
     if plant.frictionless:
         acc = plant.b * ue
-        new = PlantState(
+        return PlantState(
             psi + plant.Ea * w + plant.Fa * acc + plant.Hb * d,
             plant.ea * w + plant.Ea * acc + plant.Gb * d,
             ue + plant.el * d,
         )
-        return new
 
     # friction with thrust lag (in some rows at least)
     s = xp.sign(w)
@@ -611,21 +604,9 @@ def _stop_time(
     return xp.on_rows(found, _newton, P, (s, w, v, ue, c, lo, hi, f_lo, f_hi, scale, t_max), xp.inf)
 
 
-def _newton(
-    P: _Sub,
-    s: ArrayLike,
-    w: ArrayLike,
-    v: ArrayLike,
-    ue: ArrayLike,
-    c: ArrayLike,
-    lo: ArrayLike,
-    hi: ArrayLike,
-    f_lo: ArrayLike,
-    f_hi: ArrayLike,
-    scale: ArrayLike,
-    t_max: ArrayLike,
-    xp: Backend,
-) -> ArrayLike:
+def _newton(P: _Sub, s: ArrayLike, w: ArrayLike, v: ArrayLike, ue: ArrayLike, c: ArrayLike, lo: ArrayLike,
+            hi: ArrayLike, f_lo: ArrayLike, f_hi: ArrayLike, scale: ArrayLike, t_max: ArrayLike,
+            xp: Backend) -> ArrayLike:  # fmt: skip
     """Root of ``s*w`` in a monotone bracket ``[lo, hi]`` with ``f_lo >= 0 >= f_hi``.
 
     Starts from the secant (regula falsi) point and polishes with Newton, falling

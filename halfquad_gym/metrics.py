@@ -122,6 +122,23 @@ def _as_1d(name: str, x: Any, n: int | None = None) -> np.ndarray:
     return a
 
 
+def _record(
+    t: ArrayLike, y: ArrayLike, u: ArrayLike | None, voltage_limit: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
+    """A record checked as every metric needs it: ``t``, ``y``, each sample's period, the time at the
+    voltage limit and the largest ``|u|`` (:func:`_saturation`)."""
+    t = _as_1d("t", t)
+    y = _as_1d("y", y, t.size)
+    if t.size < 3 or np.any(np.diff(t) <= 0):
+        raise ValueError("t must hold at least 3 strictly increasing times")
+    return (t, y, *_saturation(t, u, voltage_limit))
+
+
+def _effort(error: np.ndarray, dt: np.ndarray, sat: float, umax: float, specs: Specs) -> dict[str, Any]:
+    """The fields every score shares (:class:`_Scored`): the IAE of ``|error|`` and the voltage's."""
+    return {"iae": float(np.sum(error * dt)), "saturated_time_s": sat, "max_abs_voltage": umax, "specs": specs}
+
+
 def step_metrics(
     t: ArrayLike,
     y: ArrayLike,
@@ -166,10 +183,7 @@ def step_metrics(
     -------
     StepMetrics
     """
-    t = _as_1d("t", t)
-    y = _as_1d("y", y, t.size)
-    if t.size < 3 or np.any(np.diff(t) <= 0):
-        raise ValueError("t must hold at least 3 strictly increasing times")
+    t, y, dt, sat, umax = _record(t, y, u, voltage_limit)
     if not (math.isfinite(r0) and math.isfinite(r1)) or r0 == r1:
         raise ValueError(f"r0 and r1 must be finite and differ, got r0={r0!r}, r1={r1!r}")
     if not 0 < final_window < t[-1] - t[0]:
@@ -193,20 +207,15 @@ def step_metrics(
         settling = 0.0 if outside.size == 0 else float(tt[min(outside[-1] + 1, tt.size - 1)])
     else:  # the response went the wrong way or not at all: PO, rise and settling are undefined
         overshoot, rise, settling = math.nan, math.nan, math.nan  # (as control.step_info leaves them)
-    dt, sat, umax = _saturation(t, u, voltage_limit)
-    iae = float(np.sum(np.abs(r1 - y) * dt))
     return StepMetrics(
         peak_time_s=peak_time,
         overshoot_pct=overshoot,
         steady_state_error_deg=math.degrees(abs(r1 - yf)),
         rise_time_s=rise,
         settling_time_s=settling,
-        saturated_time_s=sat,
         final_value_deg=math.degrees(yf),
         peak_value_deg=math.degrees(peak),
-        iae=iae,
-        max_abs_voltage=umax,
-        specs=specs,
+        **_effort(np.abs(r1 - y), dt, sat, umax, specs),
     )
 
 
@@ -224,9 +233,7 @@ class TrackingMetrics(_Scored):
     lag_s: float
 
     def _own_checks(self, s: Specs) -> dict[str, bool]:
-        return {
-            "tracking": self.rms_error_deg <= s.steady_state_error_deg,
-        }
+        return {"tracking": self.rms_error_deg <= s.steady_state_error_deg}
 
 
 def tracking_metrics(
@@ -244,21 +251,14 @@ def tracking_metrics(
     grid of a tenth of the sample period: a ramp's lag is its steady error over its rate,
     a sine's its phase lag over its angular frequency.
     """
-    t = _as_1d("t", t)
-    y = _as_1d("y", y, t.size)
+    t, y, dt, sat, umax = _record(t, y, u, voltage_limit)
     r = _as_1d("r", r, t.size)
-    if t.size < 3 or np.any(np.diff(t) <= 0):
-        raise ValueError("t must hold at least 3 strictly increasing times")
-    dt, sat, umax = _saturation(t, u, voltage_limit)
     e = np.abs(r - y)
     return TrackingMetrics(
         rms_error_deg=math.degrees(math.sqrt(float(np.sum(e**2 * dt)) / float(np.sum(dt)))),
         max_error_deg=math.degrees(float(e.max())),
         lag_s=_lag(t, y, r),
-        iae=float(np.sum(e * dt)),
-        saturated_time_s=sat,
-        max_abs_voltage=umax,
-        specs=specs,
+        **_effort(e, dt, sat, umax, specs),
     )
 
 
@@ -323,11 +323,7 @@ def rejection_metrics(
     deviation_bound_deg : float
         The largest deviation allowed, deg.
     """
-    t = _as_1d("t", t)
-    y = _as_1d("y", y, t.size)
-    if t.size < 3 or np.any(np.diff(t) <= 0):
-        raise ValueError("t must hold at least 3 strictly increasing times")
-    dt, sat, umax = _saturation(t, u, voltage_limit)
+    t, y, dt, sat, umax = _record(t, y, u, voltage_limit)
     e = np.abs(y - r)
     out = np.flatnonzero((e > math.radians(specs.steady_state_error_deg)) & (t >= recover_from - 1e-9))
     if out.size == 0:
@@ -340,10 +336,7 @@ def rejection_metrics(
         max_deviation_deg=math.degrees(float(e.max())),
         recovery_time_s=recovery,
         deviation_bound_deg=float(deviation_bound_deg),
-        iae=float(np.sum(e * dt)),
-        saturated_time_s=sat,
-        max_abs_voltage=umax,
-        specs=specs,
+        **_effort(e, dt, sat, umax, specs),
     )
 
 

@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def card(**kw):
-    kw.setdefault("realtime", False)
+    kw.setdefault("virtual_clock", True)
     return SimulatedHIL(**kw)
 
 
@@ -157,7 +157,7 @@ def test_a_refused_call_that_is_not_optional_stays_fatal():
         def watchdog_set_analog_expiration_state(self, *a):
             raise SimulatedHILError(-94, "The function is not supported.")
 
-    c = NoWatchdog(profile="lab", realtime=False)
+    c = NoWatchdog(profile="lab", virtual_clock=True)
     with pytest.raises(SimulatedHILError):
         HardwarePlant(0.02, card=c)
     assert safe(c.record())
@@ -166,11 +166,11 @@ def test_a_refused_call_that_is_not_optional_stays_fatal():
 
 
 def test_a_second_run_on_a_held_board_is_a_setup_error_and_the_first_goes_on(tmp_path):
-    held = SimulatedHIL(realtime=False, exclusive=True)
+    held = SimulatedHIL(virtual_clock=True, exclusive=True)
     with pytest.raises(SimulatedHILError) as e:
-        SimulatedHIL(realtime=False, exclusive=True)
+        SimulatedHIL(virtual_clock=True, exclusive=True)
     assert e.value.error_code == -109
-    SimulatedHIL(realtime=False, card_identifier="1", exclusive=True).close()  # another board is free
+    SimulatedHIL(virtual_clock=True, card_identifier="1", exclusive=True).close()  # another board is free
     out = subprocess.run([sys.executable, "-m", "agents.cli", "run", "--policy", "lqi", "--hardware",
                           "--simulated-card", "--virtual-clock", "--csv", str(tmp_path / "r.csv")],
                          cwd=ROOT, capture_output=True, text=True, timeout=120)  # fmt: skip
@@ -184,4 +184,4 @@ def test_a_second_run_on_a_held_board_is_a_setup_error_and_the_first_goes_on(tmp
         for _ in range(50):
             p.apply(5.0)
     assert safe(held.record())
-    SimulatedHIL(realtime=False, exclusive=True).close()  # released
+    SimulatedHIL(virtual_clock=True, exclusive=True).close()  # released

@@ -101,7 +101,7 @@ def test_yaw_in_degrees_is_flagged_and_read_with_yaw_unit_deg(tmp_path, free_dec
     "args, needle",
     [
         (["--experiment", "step"], "not a step trace"),
-        (["--experiment", "calibrate"], "--experiment calibrate fits the guide's published run; it takes no --csv"),
+        (["--experiment", "calibrate"], "--experiment calibrate fits the guide's published run; it takes no --traces"),
     ],
 )
 def test_identify_cli_refuses_what_it_cannot_fit(tmp_path, capsys, free_decay, args, needle):
@@ -111,7 +111,7 @@ def test_identify_cli_refuses_what_it_cannot_fit(tmp_path, capsys, free_decay, a
     ident.save_csv(free_decay, path)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no RuntimeWarning reaches the user
-        assert main(["identify", *args, "--csv", str(path)]) == 2
+        assert main(["identify", *args, "--traces", str(path)]) == 2
     err = capsys.readouterr().err
     assert needle in err and "inf" not in err.replace("info", "")
 

@@ -1,11 +1,15 @@
 import math
+import subprocess
+import sys
 
 import control
 import numpy as np
 import pytest
 import scipy.linalg
 
+import baselines
 from baselines import (
+    BASELINES,
     KalmanLQI,
     LQIController,
     PDController,
@@ -148,6 +152,32 @@ def test_kalman_lqi_is_stateful_per_env():
 def test_unknown_baseline():
     with pytest.raises(ValueError, match="unknown baseline 'hinf'.*kalman-lqi.*mpc"):
         make_baseline("hinf")
+
+
+def test_the_catalogue_loads_without_the_design_libraries():
+    """Reading BASELINES (the command line's help) imports no python-control; a controller loads its module."""
+    code = (
+        "import sys; from baselines import BASELINES; assert 'control' not in sys.modules, 'control imported'; "
+        "import baselines; assert baselines.design_lqr.__module__ == 'baselines.lqr'; "
+        "assert 'control' in sys.modules; print(sorted(BASELINES))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == str(sorted(BASELINES))
+    with pytest.raises(AttributeError, match="has no attribute 'hinf'"):
+        baselines.hinf  # noqa: B018
+    assert {"design_mpc", "Baseline", "BASELINES"} <= set(dir(baselines))
+
+
+def test_the_help_and_the_design_choices_come_from_the_catalogue():
+    from agents.cli import build_parser
+    from agents.policies import POLICY_HELP, policy_names
+
+    for name in policy_names():
+        assert f"{name} (" in POLICY_HELP, name
+    assert "mpc (" in POLICY_HELP and "needs the [mpc] extra" in POLICY_HELP
+    design = next(a for a in build_parser()._subparsers._group_actions[0].choices["design"]._actions
+                  if a.dest == "controller")  # fmt: skip
+    assert list(design.choices) == [n for n, e in BASELINES.items() if e.designable] == ["pd", "lqr", "lqi", "mpc"]
 
 
 def test_baselines_use_the_nominal_model_only():

@@ -77,7 +77,7 @@ def test_eval_writes_json_csv_and_plot(tmp_path, capsys):
             "unknown profile 'real'; allowed: ['aero2', 'aero2-randomized', 'ideal', 'lab', 'randomized'] or a *.json",
         ),
         (["design", "pd", "--po", "120"], "po must be"),
-        (["identify", "--experiment", "step", "--csv", "missing.csv"], "no such CSV file"),
+        (["identify", "--experiment", "step", "--traces", "missing.csv"], "no such CSV file"),
     ],
 )
 def test_bad_input_exits_nonzero_naming_what_is_allowed(args, needle):
@@ -92,7 +92,7 @@ def test_compare_writes_table_and_overlay(tmp_path):
     n_pd = run_protocol(make_baseline("pd"), "lab", record=False).n_passed
     assert f"| pd | {n_pd}/7 |" in md and "| lqi | 7/7 |" in md
     data = json.loads((tmp_path / "compare.json").read_text())
-    assert (tmp_path / "compare.png").exists() and data["suite"] == "lab" and len(data["scorecards"]) == 2
+    assert (tmp_path / "compare.png").exists() and data["extended"] is False and len(data["scorecards"]) == 2
 
 
 def test_compare_extended_table_is_the_scorecards_summarised(tmp_path):
@@ -152,7 +152,7 @@ def test_animate_writes_a_gif_of_the_policies_side_by_side(tmp_path):
                  "--out", str(out)]) == 0  # fmt: skip
     im = Image.open(out)
     assert im.n_frames == 6 and im.size == (800, 400)  # 9.0, 9.2, ..., 10.0 s; two 400 px views
-    assert main(["animate", "--start", "5", "--end", "2", "--out", str(tmp_path / "b.gif")]) == 2
+    assert main(["animate", "--start", "5", "--end", "2", "--gif", str(tmp_path / "b.gif")]) == 2
 
 
 def test_eval_of_mpc_reports_its_solves_and_fallbacks(capsys):
@@ -172,3 +172,48 @@ def test_identify_prints_each_residual_ratio_and_writes_strict_json(tmp_path, ca
     text = path.read_text()
     assert "Infinity" not in text and "NaN" not in text
     json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))
+
+
+@pytest.mark.parametrize(
+    "old, new, dest, value, warning",
+    [
+        (["train", "--validation", "protocol"], ["train", "--select-on", "lab"], "select_on", "lab",
+         "--validation is deprecated and goes in the next release; use --select-on"),
+        (["train", "--validation", "suite"], ["train", "--select-on", "validation"], "select_on", "validation",
+         "--validation is deprecated and goes in the next release; use --select-on"),
+        (["compare", "--policies", "pd", "--out", "d", "--suite", "extended"],
+         ["compare", "--policies", "pd", "--out", "d", "--extended"], "extended", True,
+         "--suite is deprecated and goes in the next release; use --extended"),
+        (["compare", "--policies", "pd", "--out", "d", "--suite", "lab"],
+         ["compare", "--policies", "pd", "--out", "d"], "extended", False,
+         "--suite is deprecated and goes in the next release; use --extended"),
+        (["identify", "--experiment", "step", "--csv", "a.csv", "b.csv"],
+         ["identify", "--experiment", "step", "--traces", "a.csv", "b.csv"], "traces", ["a.csv", "b.csv"],
+         "--csv is deprecated and goes in the next release; use --traces"),
+        (["identify", "--experiment", "step", "--csv-out", "d"],
+         ["identify", "--experiment", "step", "--traces-out", "d"], "traces_out", "d",
+         "--csv-out is deprecated and goes in the next release; use --traces-out"),
+        (["animate", "--out", "a.gif"], ["animate", "--gif", "a.gif"], "gif", "a.gif",
+         "--out is deprecated and goes in the next release; use --gif"),
+        (["check", "--out", "x.json"], ["check", "--write-config", "x.json"], "write_config", "x.json",
+         "--out is deprecated and goes in the next release; use --write-config"),
+    ],
+)  # fmt: skip
+def test_renamed_flags_keep_their_old_names_for_one_release(old, new, dest, value, warning, capsys):
+    """One word per idea: --out is a directory, --csv an output file, a suite a set of tests.  The old
+    spellings still parse to the same value, with a warning that names the new flag."""
+    from agents.cli import build_parser
+
+    parser = build_parser()
+    assert getattr(parser.parse_args(new), dest) == value
+    assert capsys.readouterr().err == ""
+    assert getattr(parser.parse_args(old), dest) == value
+    assert capsys.readouterr().err == f"warning: {warning}\n"
+
+
+def test_the_old_and_the_new_flag_together_are_refused(capsys):
+    from agents.cli import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["animate", "--out", "a.gif", "--gif", "b.gif"])
+    assert "not allowed with argument" in capsys.readouterr().err

@@ -52,7 +52,7 @@ def _identify_on_card(tmp_path, card_profile, base="aero2"):
     log, prof = tmp_path / "card.json", tmp_path / "my_aero.json"
     code = main(["identify", "--experiment", "all", "--hardware", "--simulated-card", "--virtual-clock",
                  "--card-profile", str(card_profile), "--profile", base, "--bootstrap", "20",
-                 "--card-log", str(log), "--save-profile", str(prof), "--csv-out", str(tmp_path)])  # fmt: skip
+                 "--card-log", str(log), "--save-profile", str(prof), "--traces-out", str(tmp_path)])  # fmt: skip
     return code, json.loads(log.read_text()), prof
 
 
@@ -113,7 +113,7 @@ class _LateHost(SimulatedHIL):
     """A real-time card whose host falls behind now and then: every ``every``-th read costs ``stall`` s."""
 
     def __init__(self, every=25, stall=0.008, **kw):
-        super().__init__(realtime=True, **kw)
+        super().__init__(virtual_clock=False, **kw)
         self.every, self.stall, self.reads = every, stall, 0
 
     def task_read(self, *a):

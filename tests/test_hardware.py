@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def card(**kw):
-    kw.setdefault("realtime", False)
+    kw.setdefault("virtual_clock", True)
     return SimulatedHIL(**kw)
 
 
@@ -77,7 +77,7 @@ def test_config_defaults_are_the_aero2_wiring():
     assert c.gyro_channel == 3002 and c.voltage_limit == 24.0 and c.sample_rate == 500.0
     # the yaw rate from the encoder velocity, as Quanser's driver reads it, until the wiring check finds the gyro
     assert (c.rate_source, c.velocity_channel) == ("encoder_velocity", 14003)
-    assert c.led_channels == (11000, 11001, 11002) and c.overflow_mode == "error"
+    assert c.led_channels == (11000, 11001, 11002) and c.resolved_buffer_overflow == "error"
     assert c.watchdog_timeout <= 0.1 and c.max_rate_deg == 400.0
 
 
@@ -372,7 +372,7 @@ def test_uncaught_exception_without_close_is_made_safe_at_exit(tmp_path):
     code = f"""
 import gymnasium as gym, numpy as np, halfquad_gym
 from halfquad_gym.hardware import SimulatedHIL
-env = gym.make("HalfQuadYawHardware-v1", card=SimulatedHIL(realtime=False, record_path={str(log)!r}))
+env = gym.make("HalfQuadYawHardware-v1", card=SimulatedHIL(virtual_clock=True, card_log={str(log)!r}))
 env.reset(seed=0)
 env.step(np.ones(1, dtype=np.float32))
 raise RuntimeError("user code failed mid-episode")
@@ -401,7 +401,7 @@ def test_expired_watchdog_zeroes_the_outputs():
 
 
 def test_watchdog_expires_in_real_time_too():
-    c = card(realtime=True)
+    c = card(virtual_clock=False)
     p = HardwarePlant(0.02, card=c)
     p.apply(6.0)
     time.sleep(0.25)
@@ -448,7 +448,7 @@ class Slow:
 
 
 def test_late_periods_trip(tmp_path):
-    c = card(realtime=True, profile="ideal")
+    c = card(virtual_clock=False, profile="ideal")
     cfg = replace(HardwareConfig(), trip_log=str(tmp_path / "trip.csv"))
     env = HalfQuadYawHardwareEnv(card=c, config=cfg, reference="step", episode_seconds=5.0)
     with pytest.raises(SafetyTrip, match="periods were late"):
@@ -486,7 +486,7 @@ def test_identify_design_run_loop_meets_the_specs_on_another_plant(tmp_path, cap
                 *card_args,
                 "--save-profile",
                 prof,
-                "--csv-out",
+                "--traces-out",
                 str(tmp_path / "traces"),
             ]
         )
@@ -679,12 +679,12 @@ def test_a_host_stall_between_episodes_is_harmless():
 def test_identify_survives_a_slow_csv_write_between_experiments(tmp_path, monkeypatch):
     """``identify --experiment all --hardware`` crashed when writing a recording took
     longer than the watchdog's timeout; the card is now parked while the host writes."""
-    from agents import identify_cli
+    from agents import identify as identify_command
     from agents.cli import main
     from halfquad_gym import identify as ident
 
     c = card()
-    monkeypatch.setattr(identify_cli, "make_card", lambda args, cfg: c)
+    monkeypatch.setattr(identify_command, "make_card", lambda args, cfg: c)
     stalls = []
     save = ident.save_csv
 
@@ -695,7 +695,7 @@ def test_identify_survives_a_slow_csv_write_between_experiments(tmp_path, monkey
 
     monkeypatch.setattr(ident, "save_csv", slow_save)
     args = ["identify", "--experiment", "all", "--hardware", "--simulated-card", "--virtual-clock"]
-    assert main([*args, "--csv-out", str(tmp_path / "traces")]) == 0
+    assert main([*args, "--traces-out", str(tmp_path / "traces")]) == 0
     assert len(stalls) == 7  # the probe, free-decay, three steps, friction up and down
     assert not any(e["event"] == "watchdog_expired" for e in c.events)
     assert_safe(c.record())
@@ -705,7 +705,7 @@ class _Stalling(SimulatedHIL):
     """A card whose host stalls for ``stall`` s after ``after`` sample reads (a virtual clock)."""
 
     def __init__(self, after, stall, **kw):
-        super().__init__(realtime=False, **kw)
+        super().__init__(virtual_clock=True, **kw)
         self.after, self.stall = after, stall
 
     def task_read(self, *a):
@@ -719,11 +719,12 @@ class _Stalling(SimulatedHIL):
 def test_device_errors_are_reported_with_quanser_message(command, tmp_path, monkeypatch, capsys):
     """A host stall longer than the reader's 1 s buffer: the card's overflow error reaches
     the user as Quanser prints it, the message with the code, not a bare '-111'."""
-    from agents import identify_cli, run_cli
+    from agents import identify as identify_command
+    from agents import run as run_command
     from agents.cli import main
 
     c = _Stalling(after=3000, stall=1.5)
-    monkeypatch.setattr(run_cli if command == "run" else identify_cli, "make_card", lambda args, cfg: c)
+    monkeypatch.setattr(run_command if command == "run" else identify_command, "make_card", lambda args, cfg: c)
     if command == "run":
         args = ["run", "--policy", "lqi", "--csv", str(tmp_path / "r.csv")]
     else:
@@ -849,7 +850,7 @@ def test_overflow_modes_on_the_device_and_on_the_virtual_twin(board, mode):
 
     c = card(card_identifier=board)
     cfg = HardwareConfig(board=board)
-    assert cfg.overflow_mode == mode
+    assert cfg.resolved_buffer_overflow == mode
     k = SimulatedHIL.OVERFLOW_CODES[mode]
     task = c.task_create_reader(500, None, 0, np.array([3], dtype=np.uint32), 1, None, 0, None, 0)
     c.task_set_buffer_overflow_mode(task, k)
@@ -948,3 +949,61 @@ def test_hardware_env_names_its_own_keywords_when_one_is_wrong():
         gym.make("HalfQuadYawHardware-v1", bogus=1)
     for word in ("card", "board", "voltage_limit", "config", "homing", "profile", "reference"):
         assert f"'{word}'" in str(err.value)
+
+
+# -- one description per device, and the renamed keywords ----------------------------------
+def test_one_card_description_per_device_feeds_the_config_and_the_simulated_card(monkeypatch):
+    from halfquad_gym.hardware import AERO2, CARDS, CardDescription, SimulatedHILError, card_description
+    from halfquad_gym.hardware.config import channels
+
+    cfg = HardwareConfig()
+    assert (cfg.card, cfg.motor_channels, cfg.enable_channels, cfg.encoder_channel, cfg.counts_per_rev) == (
+        AERO2.card_type,
+        AERO2.analog_outputs,
+        AERO2.digital_outputs,
+        AERO2.yaw_encoder,
+        AERO2.yaw_counts_per_rev,
+    )
+    assert (cfg.velocity_channel, cfg.led_channels, cfg.gyro_channel in AERO2.gyro) == (
+        AERO2.yaw_velocity, AERO2.led, True)  # fmt: skip
+    assert SimulatedHIL.CARD_TYPES == ("quanser_aero2_usb", "quanser_aero_usb")
+    for d in CARDS.values():
+        c = card(card_type=d.card_type)
+        out = np.zeros(len(d.other_inputs))
+        c.read_other(channels(*d.other_inputs), len(d.other_inputs), out)
+        assert c.map is card_description(d.card_type) and out[d.other_inputs.index(d.accelerometer[2])] == -9.81
+        c.close()
+    with pytest.raises(SimulatedHILError) as exc:
+        card(card_type="quanser_qube")
+    assert exc.value.get_error_message() == ("unknown card type 'quanser_qube'; this card is quanser_aero2_usb "
+                                             "(Aero 2), quanser_aero_usb (Aero 1)")  # fmt: skip
+    with pytest.raises(SimulatedHILError) as exc:
+        card(card_type="quanser_aero_usb", card_identifier="0@tcpip://localhost:18950")
+    assert exc.value.get_error_message() == "QLabs has no virtual Aero 1: card type ['quanser_aero2_usb (Aero 2)']"
+    with pytest.raises(ValueError, match=r"unknown card type 'x'; known: quanser_aero2_usb \(Aero 2\)"):
+        card_description("x")
+    # a new device is one more entry: its own channels, no other change
+    narrow = CardDescription("Aero 3", "quanser_aero3_usb", encoders=(0, 3), led=None)
+    monkeypatch.setitem(CARDS, "aero3", narrow)
+    monkeypatch.setattr(SimulatedHIL, "CARD_TYPES", (*SimulatedHIL.CARD_TYPES, narrow.card_type))
+    c = card(card_type="quanser_aero3_usb")
+    with pytest.raises(SimulatedHILError) as exc:
+        c.read_encoder(channels(1), 1, np.zeros(1, dtype=np.int32))
+    assert "encoder channels" in exc.value.get_error_message()
+    assert c.map.other_outputs == ()
+    c.close()
+
+
+def test_renamed_keywords_warn_and_keep_working(tmp_path):
+    log = tmp_path / "card.json"
+    with pytest.warns(DeprecationWarning, match=r"SimulatedHIL\(realtime=\) is deprecated .* use virtual_clock="):
+        c = SimulatedHIL(realtime=False)
+    assert c.virtual_clock and c.own_clock is not None
+    c.close()
+    with pytest.warns(DeprecationWarning, match=r"record_path=\) is deprecated .* use card_log="):
+        c = SimulatedHIL(virtual_clock=True, record_path=str(log))
+    c.close()
+    assert json.loads(log.read_text())["closed"] is True
+    assert SimulatedHIL().own_clock is None  # the wall clock
+    with pytest.warns(DeprecationWarning, match="use resolved_buffer_overflow"):
+        assert HardwareConfig().overflow_mode == "error" == HardwareConfig().resolved_buffer_overflow

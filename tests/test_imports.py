@@ -146,3 +146,13 @@ def test_another_baselines_package_first_on_the_path_fails_naming_both(tmp_path)
     assert "Another package uses the same import name" in res.stderr and str(fake / "__init__.py") in res.stderr
     ok = subprocess.run([sys.executable, "-c", "import agents.cli"], capture_output=True, text=True, cwd=ROOT)
     assert ok.returncode == 0, ok.stderr
+
+
+#: the most lines one module of the environment package may hold: a room that holds one thing
+MAX_MODULE_LINES = 700
+
+
+def test_no_environment_module_over_the_line_budget():
+    long = [f"{p.relative_to(ROOT)}: {n} lines" for p in modules("halfquad_gym")
+            if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES]  # fmt: skip
+    assert long == [], f"split these modules (at most {MAX_MODULE_LINES} lines each):\n" + "\n".join(long)

@@ -112,7 +112,7 @@ def test_protocol_through_a_single_env_agrees_with_the_batched_pass(name):
 
 def test_protocol_through_a_wrapped_env_needs_twenty_second_episodes():
     short = gym.make("HalfQuadYaw-v1", profile="ideal", dt=0.01, max_episode_steps=1000)  # 10 s
-    with pytest.raises(ValueError, match=r"ended after 10 s; the protocol needs 20 s"):
+    with pytest.raises(ValueError, match=r"ended after 10 s; every suite needs 20 s"):
         run_protocol(make_baseline("pd", 0.01), env=short)
     ok = gym.make("HalfQuadYaw-v1", profile="ideal", dt=0.01)  # 20 s at any dt
     card = run_protocol(make_baseline("pd", 0.01), env=ok, steps_deg=(45.0,))

@@ -119,6 +119,21 @@ def test_single_env_equals_the_batched_pass_on_randomized_plants():
         run_protocol(make_baseline("lqi"), "randomized", plant=0)
 
 
+def test_every_suite_runs_through_a_single_env_as_batched():
+    """run_protocol is run_suite("lab"), and the single-env path serves the other suites too."""
+    lqi = make_baseline("lqi")
+    assert run_protocol(lqi, "lab").records == run_suite(lqi, "lab", "lab").records
+    for suite in ("disturbance", "tracking"):
+        batched = run_suite(make_baseline("lqi"), suite, "lab")
+        single = run_suite(make_baseline("lqi"), suite, env=HalfQuadYawEnv(profile="lab", episode_seconds=20.0))
+        assert _same_records(single, batched) == len(batched.records) > 0
+        np.testing.assert_array_max_ulp(single.series["yaw"], batched.series["yaw"], maxulp=8)
+    with pytest.raises(ValueError, match="shape the lab suite's steps; the tracking suite has none"):
+        run_suite(lqi, "tracking", steps_deg=(30,))
+    with pytest.raises(ValueError, match=r"unknown suite 'validation'; allowed: \['lab', 'disturbance', 'tracking'\]"):
+        run_suite(lqi, "validation")
+
+
 def test_suites_and_validation_key_their_own_episodes():
     """The disturbance suite's noise does not depend on its row either, and validation
     records are reproducible run to run."""

@@ -197,7 +197,7 @@ def test_best_model_is_the_best_on_validation_and_the_final_model_is_scored(tmp_
                 "--out", str(tmp_path), "--no-progress"]) == 0  # fmt: skip
     run = only_run(tmp_path)
     evals = json.loads((run / "evaluations.json").read_text())
-    assert len(evals) == 3 and all(e["validation"]["suite"] == "suite" and e["validation"]["tests"] == 52
+    assert len(evals) == 3 and all(e["validation"]["suite"] == "validation" and e["validation"]["tests"] == 52
                                    and e["tests"] == 7 for e in evals)  # fmt: skip
     best = max(evals, key=selection_score)
     again = run_validation(load_agent(run / "best_model.zip"), profile="lab").summary()
@@ -205,7 +205,7 @@ def test_best_model_is_the_best_on_validation_and_the_final_model_is_scored(tmp_
     assert again["passed"] == want["passed"] and again["mean_iae"] == pytest.approx(want["mean_iae"], rel=1e-9)
     final = json.loads((run / "scorecard_final.json").read_text())
     assert final["summary"]["tests"] == 7 and "final model" in final["policy"]
-    assert TrainConfig.load(run / "config.yaml").validation == "suite"
+    assert TrainConfig.load(run / "config.yaml").select_on == "validation"
 
 
 def test_runs_from_before_the_validation_suite_keep_their_rule(tmp_path):
@@ -213,15 +213,24 @@ def test_runs_from_before_the_validation_suite_keep_their_rule(tmp_path):
 
     cfg = TrainConfig(algo="sac", timesteps=1000)
     data = {k: v for k, v in cfg.__dict__.items()
-            if k not in ("validation", "reward_weights", "average_steps", "action_history", "engine")}  # fmt: skip
+            if k not in ("select_on", "reward_weights", "average_steps", "action_history", "engine")}  # fmt: skip
     data["version"] = 3
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(data))
     old = TrainConfig.load(tmp_path / "config.yaml")
     # and on the task's reward, unaveraged, without a history, by SB3: runs before versions 5, 6 and 8 were neither
-    assert old.validation == "protocol" and old.reward_weights is None and old.average_steps == 0
-    assert old.action_history == 0 and old.init is None and old.engine == "sb3" and old.version == 8
-    with pytest.raises(ValueError, match=r"validation must be one of \['suite', 'protocol'\], got 'best'"):
-        TrainConfig(validation="best").validate()
+    assert old.select_on == "lab" and old.reward_weights is None and old.average_steps == 0
+    assert old.action_history == 0 and old.init is None and old.engine == "sb3" and old.version == 9
+    with pytest.raises(ValueError, match=r"select_on must be one of \['validation', 'lab'\], got 'best'"):
+        TrainConfig(select_on="best").validate()
+    # version 8 named the ranking suite "validation: suite | protocol"
+    for before, after in (("suite", "validation"), ("protocol", "lab")):
+        data = {**{k: v for k, v in cfg.__dict__.items() if k != "select_on"}, "version": 8, "validation": before}
+        (tmp_path / "config.yaml").write_text(yaml.safe_dump(data))
+        assert TrainConfig.load(tmp_path / "config.yaml").select_on == after
+    data["version"] = 9  # a current config has no such key
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(data))
+    with pytest.raises(ValueError, match=r"unknown config key\(s\) \['validation'\]"):
+        TrainConfig.load(tmp_path / "config.yaml")
     with pytest.raises(ValueError, match=r"engine must be one of \['sb3', 'jax'\], got 'torch'"):
         TrainConfig(engine="torch").validate()
 

@@ -13,7 +13,7 @@ AERO2 = HardwareConfig()
 
 
 def card(**kw):
-    return SimulatedHIL(realtime=False, **kw)
+    return SimulatedHIL(virtual_clock=True, **kw)
 
 
 def test_a_correct_aero_passes_and_the_gyro_axis_is_found():
@@ -82,7 +82,7 @@ def test_cli_check_writes_the_config_that_a_run_then_uses(tmp_path, capsys):
     replace(AERO2, gyro_channel=3000, gyro_sign=-1.0).save(wiring)
     sim = ["--hardware", "--simulated-card", "--virtual-clock", "--card-wiring", str(wiring)]
     out = tmp_path / "aero.json"
-    assert main(["check", *sim, "--out", str(out), "--json", str(tmp_path / "report.json")]) == 0
+    assert main(["check", *sim, "--write-config", str(out), "--json", str(tmp_path / "report.json")]) == 0
     printed = capsys.readouterr().out
     assert "| 3000 | -1.0" in printed and "wrote" in printed
     cfg = HardwareConfig.load(out)
@@ -105,10 +105,10 @@ def test_cli_check_fault_exits_1_and_writes_nothing(tmp_path, capsys):
     wiring = tmp_path / "wiring.json"
     replace(AERO2, motor_signs=(1.0, -1.0)).save(wiring)
     sim = ["--hardware", "--simulated-card", "--virtual-clock", "--card-wiring", str(wiring)]
-    assert main(["check", *sim, "--out", str(tmp_path / "aero.json")]) == 1
+    assert main(["check", *sim, "--write-config", str(tmp_path / "aero.json")]) == 1
     assert "set motor_signs to (+1, -1) or swap the leads" in capsys.readouterr().err
     assert not (tmp_path / "aero.json").exists()
-    assert main(["check", *sim, "--motor-signs", "1", "-1", "--out", str(tmp_path / "aero.json")]) == 0
+    assert main(["check", *sim, "--motor-signs", "1", "-1", "--write-config", str(tmp_path / "aero.json")]) == 0
     assert HardwareConfig.load(tmp_path / "aero.json").motor_signs == (1.0, -1.0)
     assert main(["check"]) == 2 and "add --hardware" in capsys.readouterr().err
 
@@ -116,12 +116,12 @@ def test_cli_check_fault_exits_1_and_writes_nothing(tmp_path, capsys):
 def test_cli_check_reports_a_card_error_with_quanser_message(monkeypatch, capsys):
     """A card error mid-check (a host stall overflows the reader): exit 3, the message with its
     code, and the outputs left safe."""
-    from agents import check_cli
+    from agents import check as check_command
     from agents.cli import main
     from tests.test_hardware import _Stalling
 
     c = _Stalling(after=400, stall=1.5)
-    monkeypatch.setattr(check_cli, "make_card", lambda args, cfg: c)
+    monkeypatch.setattr(check_command, "make_card", lambda args, cfg: c)
     assert main(["check", "--hardware", "--simulated-card", "--virtual-clock"]) == 3
     err = capsys.readouterr().err
     assert "stopped by SimulatedHILError -111: the reader's buffer of 500 samples overflowed" in err, err

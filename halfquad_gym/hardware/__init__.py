@@ -70,7 +70,9 @@ from typing import TYPE_CHECKING, Any
 from .card import open_card
 from .config import (
     ACCEL_CHANNELS,
+    AERO2,
     AMPLIFIER_LIMIT,
+    CARDS,
     CONFIG_FORMAT,
     GYRO_CHANNELS,
     HIL_INSTALL,
@@ -80,7 +82,10 @@ from .config import (
     RATE_SOURCES,
     VELOCITY_CHANNELS,
     YAW_VELOCITY_CHANNEL,
+    CardDescription,
     HardwareConfig,
+    card_description,
+    card_types,
     qlabs_board,
 )
 from .env import HalfQuadYawHardwareEnv
@@ -93,6 +98,11 @@ if TYPE_CHECKING:  # the type checker sees them; at run time __getattr__ imports
 
 __all__ = [
     "HardwareConfig",
+    "CardDescription",
+    "CARDS",
+    "AERO2",
+    "card_description",
+    "card_types",
     "HardwarePlant",
     "HalfQuadYawHardwareEnv",
     "SimulatedHIL",

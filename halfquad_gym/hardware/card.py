@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .config import HIL_INSTALL, HardwareConfig
+from .config import HIL_INSTALL, HardwareConfig, card_types
 from .errors import BOARD_IN_USE, CardUnavailable, HardwareUnavailable, card_error_text
 
 # ---------------------------------------------------------------------------
@@ -55,8 +55,7 @@ def open_error(config: HardwareConfig, exc: BaseException) -> CardUnavailable:
     elif config.is_virtual:
         hint = "Is Quanser Interactive Labs running with the Aero 2 open, and is the port right?"
     else:
-        hint = ("Is the Aero connected and powered, and is the card type right (Aero 2: quanser_aero2_usb, "
-                "Aero 1: quanser_aero_usb)?")  # fmt: skip
+        hint = f"Is the Aero connected and powered, and is the card type right ({card_types()})?"
     return CardUnavailable(
         f"cannot open the HIL card {config.card!r} board {config.board!r}: {card_error_text(exc).rstrip('.')}. {hint}"
     )

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from ..deprecation import renamed
 from ..fileio import atomic_write_text, read_json
 
 #: how to get Quanser's HIL API, for the error raised when it is missing
@@ -40,6 +41,64 @@ YAW_VELOCITY_CHANNEL = 14003
 LED_CHANNELS = (11000, 11001, 11002)
 #: LED colours, as in QUARC's models: green while running, red when stopped, blue after a watchdog expiry
 LED_RUNNING, LED_STOPPED, LED_EXPIRED = (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class CardDescription:
+    """One Quanser device as its HIL card shows it: the card type and the channel map.
+
+    One per device in :data:`CARDS`; :class:`HardwareConfig`'s defaults, the simulated card's
+    channels and the command line's ``--card`` choices all read them.  A new device is one
+    more entry.
+    """
+
+    device: str  # what a user calls it
+    card_type: str  # HIL(card_type, ...)
+    analog_outputs: tuple[int, int] = (0, 1)  # the motors' voltages
+    digital_outputs: tuple[int, int] = (0, 1)  # the amplifiers' enables
+    encoders: tuple[int, ...] = (0, 1, 2, 3)  # motor 0, motor 1, pitch, yaw
+    yaw_encoder: int = 3
+    yaw_counts_per_rev: int = 4096
+    gyro: tuple[int, ...] = GYRO_CHANNELS
+    accelerometer: tuple[int, ...] = ACCEL_CHANNELS
+    velocities: tuple[int, ...] = VELOCITY_CHANNELS
+    yaw_velocity: int = YAW_VELOCITY_CHANNEL
+    led: tuple[int, int, int] | None = LED_CHANNELS
+    #: whether Quanser Interactive Labs has a virtual one (reached at ``N@tcpip://host:port``)
+    qlabs_twin: bool = False
+
+    @property
+    def other_inputs(self) -> tuple[int, ...]:
+        return (*self.gyro, *self.accelerometer, *self.velocities)
+
+    @property
+    def other_outputs(self) -> tuple[int, ...]:
+        return self.led or ()
+
+
+#: the devices by name; both Aeros share one channel map (Quanser's HIL API documentation), and QLabs has an
+#: Aero 2 only
+CARDS = {
+    "aero2": CardDescription("Aero 2", "quanser_aero2_usb", qlabs_twin=True),
+    "aero1": CardDescription("Aero 1", "quanser_aero_usb"),
+}
+#: the device the defaults describe
+AERO2 = CARDS["aero2"]
+
+
+def card_description(card_type: str) -> CardDescription:
+    """The :class:`CardDescription` of a HIL card type; ``ValueError`` names the known ones."""
+    for c in CARDS.values():
+        if c.card_type == card_type:
+            return c
+    raise ValueError(f"unknown card type {card_type!r}; known: {card_types()}")
+
+
+def card_types() -> str:
+    """The known card types with their devices: ``"quanser_aero2_usb (Aero 2), quanser_aero_usb (Aero 1)"``."""
+    return ", ".join(f"{c.card_type} ({c.device})" for c in CARDS.values())
+
+
 #: the TCP port of the QLabs virtual Aero 2 (Quanser's PAL driver; one student guide uses 18930)
 QLABS_PORT = 18950
 #: ``HardwareConfig.rate_source`` values
@@ -68,23 +127,23 @@ class HardwareConfig:
     ``card="quanser_aero_usb"``.
     """
 
-    card: str = _field("quanser_aero2_usb", "HIL card type (Aero 1: quanser_aero_usb)")
+    card: str = _field(AERO2.card_type, "HIL card type, one of CARDS' (Aero 1: quanser_aero_usb)")
     board: str = _field("0", "card identifier")
-    motor_channels: tuple[int, int] = _field((0, 1), "analog outputs of the two motors")
+    motor_channels: tuple[int, int] = _field(AERO2.analog_outputs, "analog outputs of the two motors")
     motor_signs: tuple[float, float] = _field((-1.0, 1.0), "each motor's voltage is sign * u")
-    enable_channels: tuple[int, int] = _field((0, 1), "digital outputs enabling the two amplifiers")
-    encoder_channel: int = _field(3, "encoder input of the yaw")
-    counts_per_rev: int = _field(4096, "yaw encoder counts per revolution (quadrature)")
+    enable_channels: tuple[int, int] = _field(AERO2.digital_outputs, "digital outputs enabling the two amplifiers")
+    encoder_channel: int = _field(AERO2.yaw_encoder, "encoder input of the yaw")
+    counts_per_rev: int = _field(AERO2.yaw_counts_per_rev, "yaw encoder counts per revolution (quadrature)")
     encoder_sign: float = _field(1.0, "+1 when the counts increase with positive yaw")
     rate_source: str = _field(
         "encoder_velocity",
         "where the yaw rate comes from: encoder_velocity (other input velocity_channel, counts/s, as Quanser's "
         "driver) or gyro (gyro_channel, rad/s); halfquad check --hardware finds the gyro axis",
     )
-    velocity_channel: int = _field(YAW_VELOCITY_CHANNEL, "'other' input of the yaw encoder's velocity, counts/s")
-    gyro_channel: int = _field(3002, "'other' input of the gyro axis that is yaw, rad/s (one of 3000 to 3002)")
+    velocity_channel: int = _field(AERO2.yaw_velocity, "'other' input of the yaw encoder's velocity, counts/s")
+    gyro_channel: int = _field(AERO2.gyro[2], "'other' input of the gyro axis that is yaw, rad/s (one of 3000 to 3002)")
     gyro_sign: float = _field(1.0, "+1 when the gyro reads positive yaw rates as positive")
-    led_channels: tuple[int, int, int] | None = _field(LED_CHANNELS, "'other' outputs of the LED, R G B (None: none)")
+    led_channels: tuple[int, int, int] | None = _field(AERO2.led, "'other' outputs of the LED, R G B (None: none)")
     buffer_overflow: str = _field(
         "auto", "reader task overflow mode: auto (error on a device, wait on the QLabs twin), error, wait, overwrite"
     )
@@ -187,7 +246,13 @@ class HardwareConfig:
 
     @property
     def overflow_mode(self) -> str:
-        """The reader task's overflow mode: ``error`` on a device, ``wait`` on the QLabs twin (``auto``).
+        """Deprecated name of :attr:`resolved_buffer_overflow`; it goes in the next release."""
+        return renamed("HardwareConfig.overflow_mode", "resolved_buffer_overflow", self.resolved_buffer_overflow)
+
+    @property
+    def resolved_buffer_overflow(self) -> str:
+        """The reader task's buffer overflow mode that :attr:`buffer_overflow` resolves to: ``auto`` is ``error``
+        on a device and ``wait`` on the QLabs twin.
 
         An error on a device makes a late host visible instead of silently dropping
         samples (QUARC's choice); the virtual twin waits for the host, as Quanser's

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..env import HalfQuadYawEnv
 from ..task import ENV_DEFAULTS, EnvKwargs
-from .config import HardwareConfig
+from .config import AERO2, HardwareConfig
 from .plant import HardwarePlant
 
 # ---------------------------------------------------------------------------
@@ -58,7 +58,7 @@ class HalfQuadYawHardwareEnv(HalfQuadYawEnv):
 
     def __init__(
         self,
-        card: Any = "quanser_aero2_usb",
+        card: Any = AERO2.card_type,
         board: str = "0",
         voltage_limit: float | None = None,
         config: HardwareConfig | None = None,

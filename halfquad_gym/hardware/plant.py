@@ -127,7 +127,7 @@ class HardwarePlant:
         self._writes: list[tuple[float, float]] | None = None  # the write log inside open_loop()
         self._closed_loop = True  # late periods trip (not in open_loop(), nor while waiting at 0 V)
         self._card = card if card is not None else open_card(cfg)
-        virtual = getattr(self._card, "virtual_clock", None)  # a stand-in card on its own, virtual clock
+        virtual = getattr(self._card, "own_clock", None)  # a stand-in card on its own, virtual clock
         if virtual is not None:
             self._clock = virtual  # the host is never late on it
         atexit.register(self.close)
@@ -456,7 +456,7 @@ class HardwarePlant:
         card.watchdog_start(c.watchdog_timeout)
         self._task = card.task_create_reader(int(c.sample_rate), None, 0, self._enc, 1, None, 0,
                                              self._oth, int(self._oth.size))  # fmt: skip
-        card.task_set_buffer_overflow_mode(self._task, k.overflow[c.overflow_mode])
+        card.task_set_buffer_overflow_mode(self._task, k.overflow[c.resolved_buffer_overflow])
         card.task_start(self._task, k.clock0, c.sample_rate, k.infinite)
         self._tripped = None
         self._armed = True

@@ -4,11 +4,8 @@ Only the tests and the CLI's ``--simulated-card`` import it; the package sees a 
 
 from __future__ import annotations
 
-import array
 import collections
-import json
 import math
-import os
 import time
 from collections.abc import Callable, Collection
 from dataclasses import replace
@@ -17,18 +14,11 @@ from typing import Any
 import numpy as np
 
 from .. import sensors
-from ..fileio import atomic_write_text
+from ..deprecation import renamed
 from ..params import AeroParams, Profile, get_profile
 from ..plant import SimulatedPlant
-from .config import (
-    ACCEL_CHANNELS,
-    AMPLIFIER_LIMIT,
-    ARMATURE_OHMS,
-    GYRO_CHANNELS,
-    LED_CHANNELS,
-    VELOCITY_CHANNELS,
-    HardwareConfig,
-)
+from .card_record import CardRecord
+from .config import AERO2, AMPLIFIER_LIMIT, ARMATURE_OHMS, CARDS, HardwareConfig, card_description, card_types
 from .wrapper_rules import (
     ERR_CARD,
     ERR_CLOSED,
@@ -50,7 +40,7 @@ __all__ = ["SimulatedHIL", "SimulatedHILError", "UNSUPPORTED_CODES", "VELOCITY_W
 VELOCITY_WINDOW = 0.02
 
 
-class SimulatedHIL:
+class SimulatedHIL(CardRecord):
     """A Quanser HIL card with a simulated Aero 2 behind it, as strict as Quanser's wrapper.
 
     Parameters
@@ -63,21 +53,25 @@ class SimulatedHIL:
         The simulated Aero (``lab`` by default; a randomised profile draws one plant).
     seed : int
         Seed of that draw and of the gyro's bias and noise.
-    realtime : bool
-        ``True`` (default): ``task_read`` waits for the wall clock.  ``False``: a virtual
-        clock; ``task_read`` returns at once and time advances one sample per read.
+    virtual_clock : bool
+        ``False`` (default): ``task_read`` waits for the wall clock.  ``True``: a virtual
+        clock; ``task_read`` returns at once and time advances one sample per read (the
+        command line's ``--virtual-clock``).
     wiring : HardwareConfig
         How the Aero is really wired (the Aero 2 defaults): which motor sign turns the
         yaw which way, which gyro axis is yaw and its sign, the encoder's direction.  A
         plant opened with another configuration sees the consequences.
-    record_path : str, optional
-        Where :meth:`close` writes the card's record as JSON (atomically).
+    card_log : str, optional
+        Where :meth:`close` writes the card's record as JSON (atomically; the command
+        line's ``--card-log``).
     faults : collection of str, optional
         ``"dead_encoder"``: the yaw encoder never counts (nor does its velocity).
     unsupported : collection of str, optional
         Optional configuration calls this card refuses as "not supported by this
         particular card" (Quanser's codes, :data:`UNSUPPORTED_CODES`):
         ``set_analog_output_ranges``, ``set_encoder_quadrature_mode``.
+    realtime, record_path
+        Deprecated names of ``not virtual_clock`` and ``card_log`` (for one release).
     velocity_window : float, optional
         The window of the encoder velocity's count difference, s (e.g.
         :data:`VELOCITY_WINDOW`, 20 ms): the yaw encoder's velocity channel then reads the
@@ -117,34 +111,40 @@ class SimulatedHIL:
     ENCODER_QUADRATURE_4X = 4
     #: Quanser's BufferOverflowMode values
     OVERFLOW_CODES = {"error": 0, "overwrite": 1, "discard": 2, "wait": 3}
-    CARD_TYPES = ("quanser_aero2_usb", "quanser_aero_usb")
-    ANALOG_OUTPUTS = ANALOG_INPUTS = DIGITAL_OUTPUTS = (0, 1)
-    ENCODERS = (0, 1, 2, 3)
-    OTHER_INPUTS = (*GYRO_CHANNELS, *ACCEL_CHANNELS, *VELOCITY_CHANNELS)
-    OTHER_OUTPUTS = LED_CHANNELS
+    #: the card types it stands in for (:data:`~halfquad_gym.hardware.config.CARDS`)
+    CARD_TYPES = tuple(c.card_type for c in CARDS.values())
 
     def __init__(
         self,
-        card_type: str = "quanser_aero2_usb",
+        card_type: str = AERO2.card_type,
         card_identifier: str = "0",
         *,
         profile: str | Profile | AeroParams = "lab",
         seed: int = 0,
-        realtime: bool = True,
+        virtual_clock: bool = False,
         wiring: HardwareConfig | None = None,
-        record_path: str | None = None,
+        card_log: str | None = None,
         faults: Collection[str] = (),
         read_latency: float = 0.0,
         unsupported: Collection[str] = (),
         exclusive: bool = False,
         velocity_window: float | None = None,
+        realtime: bool | None = None,
+        record_path: str | None = None,
     ) -> None:
+        if realtime is not None:
+            virtual_clock = not renamed("SimulatedHIL(realtime=)", "virtual_clock=not realtime", realtime)
+        if record_path is not None:
+            card_log = renamed("SimulatedHIL(record_path=)", "card_log=", record_path)
         self.card_type, self.card_identifier = str(card_type), str(card_identifier)
         if self.card_type not in self.CARD_TYPES:
-            raise SimulatedHILError(ERR_CARD, f"unknown card type {card_type!r}; this card is {self.CARD_TYPES}")
+            raise SimulatedHILError(ERR_CARD, f"unknown card type {card_type!r}; this card is {card_types()}")
+        #: the device's card type and channel map
+        self.map = card_description(self.card_type)
         self.virtual_twin = "@tcpip://" in self.card_identifier
-        if self.virtual_twin and self.card_type != "quanser_aero2_usb":
-            raise SimulatedHILError(ERR_CARD, "QLabs has a virtual Aero 2 only: card type quanser_aero2_usb")
+        if self.virtual_twin and not self.map.qlabs_twin:
+            twins = [f"{c.card_type} ({c.device})" for c in CARDS.values() if c.qlabs_twin]
+            raise SimulatedHILError(ERR_CARD, f"QLabs has no virtual {self.map.device}: card type {twins}")
         unknown = sorted(set(faults) - {"dead_encoder"})
         if unknown:
             raise ValueError(f"unknown faults {unknown}; allowed: ['dead_encoder']")
@@ -164,8 +164,10 @@ class SimulatedHIL:
         self._rng = np.random.default_rng(seed)
         self._axes_rng = np.random.default_rng([seed, 1])  # the gyro's other axes, apart from the plant's draws
         self.params = prof.sample(self._rng)
-        self.realtime = bool(realtime)
-        self.record_path = record_path
+        #: whether the card runs on a virtual clock (else the wall clock)
+        self.virtual_clock = bool(virtual_clock)
+        #: where :meth:`close` writes the card's record, if anywhere
+        self.card_log = card_log
         self._q = 2.0 * math.pi / self.wiring.counts_per_rev
         self._plant = self._new_plant(1.0 / self.wiring.sample_rate)
         self._plant.reset(0.0, self._rng)
@@ -193,11 +195,7 @@ class SimulatedHIL:
         self._wd_other: dict[int, float] = {}
         self._task: dict[str, Any] | None = None
         self._queue: collections.deque[tuple[float, int, float, float]] = collections.deque()
-        # compact (array) records: a long run holds no per-write Python objects for the GC to scan
-        kinds = ("analog", "digital", "other")
-        self.writes: dict[str, array.array] = {k: array.array("d") for k in kinds}
-        self.events: list[dict[str, Any]] = []
-        self.samples: dict[str, array.array] = {k: array.array("d") for k in ("t", "voltage", "yaw")}
+        self._start_record()
         self.closed = False
         self._event("open", card=self.card_type, board=self.card_identifier)
 
@@ -215,18 +213,18 @@ class SimulatedHIL:
                 "digital_low": self.DIGITAL_STATE_LOW, "quadrature_4x": self.ENCODER_QUADRATURE_4X}  # fmt: skip
 
     @property
-    def virtual_clock(self) -> Callable[[], float] | None:
+    def own_clock(self) -> Callable[[], float] | None:
         """The card's own clock on a virtual clock (the host is never late on it); ``None`` in real time."""
-        return None if self.realtime else self.now
+        return self.now if self.virtual_clock else None
 
     def now(self) -> float:
         """Card time, s since the card was opened (virtual or wall clock)."""
-        return time.monotonic() - self._wall0 if self.realtime else self._vnow
+        return self._vnow if self.virtual_clock else time.monotonic() - self._wall0
 
     def advance(self, seconds: float) -> None:
         """Virtual clock only: let ``seconds`` pass with no call from the host (a hung process)."""
-        if self.realtime:
-            raise RuntimeError("advance() is for the virtual clock (realtime=False)")
+        if not self.virtual_clock:
+            raise RuntimeError("advance() is for the virtual clock (virtual_clock=True)")
         self._vnow += float(seconds)
         self._catch_up()
 
@@ -315,17 +313,17 @@ class SimulatedHIL:
     def _other_value(self, ch: int, sample: tuple[float, int, float, float]) -> float:
         """An 'other' input: the gyro (yaw on the wiring's axis and sign), accelerometer, encoder velocities."""
         _, _, gyro, velocity = sample
-        w = self.wiring
-        if ch in GYRO_CHANNELS:
+        w, d = self.wiring, self.map
+        if ch in d.gyro:
             if ch == w.gyro_channel:
                 return w.gyro_sign * gyro
             return float(self._axes_rng.normal(0.0, self.params.gyro_noise_std))  # pitch and roll: at rest
-        if ch in ACCEL_CHANNELS:
-            return -9.81 if ch == ACCEL_CHANNELS[2] else 0.0  # level: gravity on z only
-        if ch == VELOCITY_CHANNELS[0] + w.encoder_channel:  # the yaw encoder's velocity, counts/s
+        if ch in d.accelerometer:
+            return -9.81 if ch == d.accelerometer[2] else 0.0  # level: gravity on z only
+        if ch == d.velocities[0] + w.encoder_channel:  # the yaw encoder's velocity, counts/s
             return velocity
-        if ch in VELOCITY_CHANNELS[:2]:  # rotor speed, counts/s (2048 counts/rev): about 19 rad/s per V
-            v = self._motor_outputs()[VELOCITY_CHANNELS.index(ch)]
+        if ch in d.velocities[:2]:  # rotor speed, counts/s (2048 counts/rev): about 19 rad/s per V
+            v = self._motor_outputs()[d.velocities.index(ch)]
             return 19.0 * v * 2048.0 / (2.0 * math.pi)
         return 0.0  # pitch velocity: the pitch is locked
 
@@ -346,7 +344,7 @@ class SimulatedHIL:
         """Set the analog outputs' ranges, V."""
         self._require_open()
         self._refuse_if_unsupported("set_analog_output_ranges")
-        chs = check_channels("analog output channels", channels, num_channels, self.ANALOG_OUTPUTS)
+        chs = check_channels("analog output channels", channels, num_channels, self.map.analog_outputs)
         lo = check_buffer("minimums", minimums, "float64", num_channels)
         hi = check_buffer("maximums", maximums, "float64", num_channels)
         for c, a, b in zip(chs, lo, hi, strict=False):
@@ -359,8 +357,8 @@ class SimulatedHIL:
                                num_output_channels: int) -> None:  # fmt: skip
         """Make digital lines inputs or outputs (the amplifier enables are outputs)."""
         self._require_open()
-        ins = check_channels("digital inputs", input_channels, num_input_channels, self.DIGITAL_OUTPUTS)
-        outs = check_channels("digital outputs", output_channels, num_output_channels, self.DIGITAL_OUTPUTS)
+        ins = check_channels("digital inputs", input_channels, num_input_channels, self.map.digital_outputs)
+        outs = check_channels("digital outputs", output_channels, num_output_channels, self.map.digital_outputs)
         self._outputs.difference_update(ins)
         self._outputs.update(outs)
         self._event("set_digital_directions", inputs=ins, outputs=outs)
@@ -369,7 +367,7 @@ class SimulatedHIL:
         """Set the encoders' quadrature mode (the Aero's: 4x)."""
         self._require_open()
         self._refuse_if_unsupported("set_encoder_quadrature_mode")
-        chs = check_channels("encoder channels", channels, num_channels, self.ENCODERS)
+        chs = check_channels("encoder channels", channels, num_channels, self.map.encoders)
         m = [int(v) for v in check_buffer("modes", modes, "int32", num_channels)[:num_channels]]
         if any(v not in (0, 1, 2, 4) for v in m):
             raise SimulatedHILError(ERR_INVALID, f"quadrature modes {m}; allowed 0, 1, 2, 4")
@@ -379,7 +377,11 @@ class SimulatedHIL:
     def _write(self, kind: str, channels: Any, n: int, buffer: Any) -> None:
         self._require_open()
         self._catch_up()
-        valid = {"analog": self.ANALOG_OUTPUTS, "digital": self.DIGITAL_OUTPUTS, "other": self.OTHER_OUTPUTS}[kind]
+        valid = {
+            "analog": self.map.analog_outputs,
+            "digital": self.map.digital_outputs,
+            "other": self.map.other_outputs,
+        }[kind]
         chs = check_channels(f"{kind} output channels", channels, n, valid)
         raw = check_buffer(f"{kind} buffer", buffer, "int8" if kind == "digital" else "float64", n)[:n]
         vals = [int(bool(v)) if kind == "digital" else float(v) for v in raw]
@@ -430,23 +432,23 @@ class SimulatedHIL:
 
     def read_encoder(self, channels: Any, num_channels: int, buffer: Any) -> None:
         """Read encoder counts now (int32)."""
-        self._read_now("encoder", channels, num_channels, buffer, self.ENCODERS, "int32",
+        self._read_now("encoder", channels, num_channels, buffer, self.map.encoders, "int32",
                        lambda ch, sample: self._encoder_counts(ch, sample[1]))  # fmt: skip
 
     def read_other(self, channels: Any, num_channels: int, buffer: Any) -> None:
         """Read 'other' inputs now (float64): gyro, accelerometer, encoder velocities."""
-        self._read_now("other", channels, num_channels, buffer, self.OTHER_INPUTS, "float64", self._other_value)
+        self._read_now("other", channels, num_channels, buffer, self.map.other_inputs, "float64", self._other_value)
 
     def read_analog(self, channels: Any, num_channels: int, buffer: Any) -> None:
         """Read the motor currents now, A (float64): the voltage over the 8.4 ohm armature, at most 2 A."""
-        self._read_now("analog input", channels, num_channels, buffer, self.ANALOG_INPUTS, "float64",
+        self._read_now("analog input", channels, num_channels, buffer, self.map.analog_outputs, "float64",
                        lambda ch, sample: max(-2.0, min(2.0, self._motor_outputs()[ch] / ARMATURE_OHMS)))  # fmt: skip
 
     def set_encoder_counts(self, channels: Any, num_channels: int, counts: Any) -> None:
         """Make the encoders read ``counts`` (int32) now."""
         self._require_open()
         self._catch_up()
-        chs = check_channels("encoder channels", channels, num_channels, self.ENCODERS)
+        chs = check_channels("encoder channels", channels, num_channels, self.map.encoders)
         vals = check_buffer("counts", counts, "int32", num_channels)
         raw = self._read_sensors()[1]
         for ch, c in zip(chs, vals, strict=False):
@@ -474,8 +476,8 @@ class SimulatedHIL:
             raise SimulatedHILError(ERR_INVALID, f"samples_in_buffer={samples_in_buffer!r}; a positive int")
         self._task = {
             "buffer": int(samples_in_buffer),
-            "encoders": check_channels("encoder channels", encoder_channels, num_encoder_channels, self.ENCODERS),
-            "others": check_channels("other channels", other_channels, num_other_channels, self.OTHER_INPUTS),
+            "encoders": check_channels("encoder channels", encoder_channels, num_encoder_channels, self.map.encoders),
+            "others": check_channels("other channels", other_channels, num_other_channels, self.map.other_inputs),
             "running": False,
             "overflow": False,
             "mode": "error",  # Quanser's default
@@ -530,7 +532,7 @@ class SimulatedHIL:
             self._catch_up()
             while not self._queue:
                 due = self._t + self._plant.dt + self._lag
-                if self.realtime:
+                if not self.virtual_clock:
                     time.sleep(max(0.0, due - self.now()))
                 else:
                     self._vnow = max(self._vnow, due)
@@ -543,7 +545,7 @@ class SimulatedHIL:
                 )
             sample = self._queue.popleft()
             if self.read_latency:  # the link's cost of this read, on top of waiting for the sample
-                if self.realtime:
+                if not self.virtual_clock:
                     time.sleep(self.read_latency)
                 else:
                     self._vnow += self.read_latency
@@ -586,14 +588,14 @@ class SimulatedHIL:
     def watchdog_set_analog_expiration_state(self, channels: Any, num_channels: int, voltages: Any) -> None:
         """Analog outputs (float64, V) the card sets when the watchdog expires."""
         chs, vals = self._expiration("analog", channels, num_channels, voltages, "voltages", "float64",
-                                     self.ANALOG_OUTPUTS)  # fmt: skip
+                                     self.map.analog_outputs)  # fmt: skip
         self._wd_analog = {c: float(v) for c, v in zip(chs, vals, strict=False)}
         self._event("watchdog_set_analog_expiration_state", values=dict(self._wd_analog))
 
     def watchdog_set_digital_expiration_state(self, channels: Any, num_channels: int, states: Any) -> None:
         """Digital outputs the card sets when the watchdog expires (``DigitalState`` values, int32)."""
         chs, vals = self._expiration("digital", channels, num_channels, states, "states", "int32",
-                                     self.DIGITAL_OUTPUTS)  # fmt: skip
+                                     self.map.digital_outputs)  # fmt: skip
         if any(int(v) not in (0, 1, 2, 3) for v in vals[:num_channels]):
             raise SimulatedHILError(ERR_INVALID, "digital expiration states are DigitalState values 0 to 3")
         self._wd_digital = {c: int(v == 1) for c, v in zip(chs, vals, strict=False)}
@@ -602,7 +604,7 @@ class SimulatedHIL:
     def watchdog_set_other_expiration_state(self, channels: Any, num_channels: int, states: Any) -> None:
         """'Other' outputs (float64; the LED) the card sets when the watchdog expires."""
         chs, vals = self._expiration("other", channels, num_channels, states, "states", "float64",
-                                     self.OTHER_OUTPUTS)  # fmt: skip
+                                     self.map.other_outputs)  # fmt: skip
         self._wd_other = {c: float(v) for c, v in zip(chs, vals, strict=False)}
         self._event("watchdog_set_other_expiration_state", values=dict(self._wd_other))
 
@@ -655,7 +657,7 @@ class SimulatedHIL:
         return not self.closed
 
     def close(self) -> None:
-        """Close the card; writes the record to ``record_path`` if given."""
+        """Close the card; writes the record to ``card_log`` if given."""
         if self.closed:
             return
         self._catch_up()
@@ -664,37 +666,5 @@ class SimulatedHIL:
         if self._lock is not None:
             self._lock.close()  # releases the board
             self._lock = None
-        if self.record_path:
-            self.save_record(self.record_path)
-
-    def record(self) -> dict[str, Any]:
-        """The card's true record: outputs now, writes, events, watchdog, samples."""
-        return {
-            "card": self.card_type,
-            "board": self.card_identifier,
-            "closed": self.closed,
-            "analog": {str(k): v for k, v in self.analog.items()},
-            "digital": {str(k): v for k, v in self.digital.items()},
-            "other": {str(k): v for k, v in self.other.items()},
-            "motor_voltage": self._motor_voltage(),
-            "task": None if self._task is None else {"running": self._task["running"]},
-            "watchdog": dict(self.watchdog),
-            "writes": {k: self.write_rows(k) for k in self.writes},
-            "events": self.events,
-            "samples": {k: v.tolist() for k, v in self.samples.items()},
-            "params": self.params.to_dict(),
-        }
-
-    def write_rows(self, kind: str = "analog") -> list[dict[str, Any]]:
-        """Every ``analog``, ``digital`` or ``other`` write: ``{"t", "channels", "values"}``, in order."""
-        flat, rows, i = self.writes[kind], [], 0
-        while i < len(flat):
-            n = int(flat[i + 1])
-            pairs = flat[i + 2 : i + 2 + 2 * n]
-            rows.append({"t": flat[i], "channels": [int(c) for c in pairs[0::2]], "values": list(pairs[1::2])})
-            i += 2 + 2 * n
-        return rows
-
-    def save_record(self, path: str | os.PathLike[str]) -> None:
-        """Write :meth:`record` as JSON, atomically."""
-        atomic_write_text(path, json.dumps(self.record(), default=float))
+        if self.card_log:
+            self.save_record(self.card_log)

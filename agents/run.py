@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 
 from .device import (
-    POLICY_HELP,
     add_hardware_args,
     add_profile_arg,
     check_outputs,
@@ -27,6 +26,7 @@ from .device import (
     profile_arg,
     seed_arg,
 )
+from .policies import POLICY_HELP
 
 __all__ = ["add_parser", "run"]
 

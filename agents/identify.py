@@ -13,7 +13,15 @@ from halfquad_gym.fileio import atomic_write_text, to_json
 from halfquad_gym.identify import EXPERIMENTS as IDENTIFICATION
 from halfquad_gym.params import get_profile
 
-from .device import add_hardware_args, add_profile_arg, check_outputs, hardware_config, make_card, seed_arg
+from .device import (
+    add_deprecated_alias,
+    add_hardware_args,
+    add_profile_arg,
+    check_outputs,
+    hardware_config,
+    make_card,
+    seed_arg,
+)
 
 __all__ = ["add_parser", "run", "EXPERIMENT_CHOICES"]
 
@@ -31,16 +39,18 @@ def add_parser(sub: Any) -> None:
         choices=EXPERIMENT_CHOICES,
         help="all = free-decay, step and friction (not calibrate, which fits the guide's published run)",
     )
-    add_profile_arg(p, ": the simulator without --csv or --hardware, and the fields --save-profile keeps")
-    p.add_argument("--csv", nargs="+", help="recorded trace(s) in the documented CSV format instead of the simulator")
+    add_profile_arg(p, ": the simulator without --traces or --hardware, and the fields --save-profile keeps")
+    p.add_argument("--traces", nargs="+", metavar="FILE.csv",
+                   help="recorded trace(s) in the documented CSV format instead of the simulator")  # fmt: skip
+    add_deprecated_alias(p, "--csv", "--traces", "traces", nargs="+", metavar="FILE.csv")
     p.add_argument(
         "--yaw-unit",
         choices=["rad", "deg"],
         default="rad",
-        help="--csv: unit of the yaw (and gyro, reference) columns (default rad)",
+        help="--traces: unit of the yaw (and gyro, reference) columns (default rad)",
     )
     p.add_argument("--json", help="write the estimates as JSON")
-    p.add_argument("--plot", help="write the experiment's traces (and, with --csv, the simulated overlay) as PNG")
+    p.add_argument("--plot", help="write the experiment's traces (and, with --traces, the simulated overlay) as PNG")
     p.add_argument("--seed", type=seed_arg, default=0)
     p.add_argument(
         "--mode",
@@ -49,7 +59,8 @@ def add_parser(sub: Any) -> None:
         help="calibrate: friction only (the lab profile) or with rotor lag and thrust roll-off",
     )
     p.add_argument("--verbose", action="store_true", help="calibrate: print every evaluation of the fit")
-    p.add_argument("--csv-out", metavar="DIR", help="write every recorded or simulated trace as CSV into DIR")
+    p.add_argument("--traces-out", metavar="DIR", help="write every recorded or simulated trace as CSV into DIR")
+    add_deprecated_alias(p, "--csv-out", "--traces-out", "traces_out", metavar="DIR")
     p.add_argument(
         "--save-profile",
         metavar="FILE.json",
@@ -96,7 +107,7 @@ def programs(kind: str, dt: float = 0.002) -> list[tuple[str, np.ndarray, float]
 
 
 def _play(args: argparse.Namespace, name: str, u: np.ndarray, dt: float, plant: Any, seed: int) -> Any:
-    """One program: recorded on the device (``plant``) or simulated, and saved under --csv-out."""
+    """One program: recorded on the device (``plant``) or simulated, and saved under --traces-out."""
     from halfquad_gym import identify as ident
 
     if plant is not None:
@@ -104,10 +115,10 @@ def _play(args: argparse.Namespace, name: str, u: np.ndarray, dt: float, plant: 
         tr = ident.record(plant, u, dt)
     else:
         tr = ident.simulate(u, profile=args.profile, dt=dt, seed=seed)
-    if args.csv_out:
+    if args.traces_out:
         from pathlib import Path
 
-        ident.save_csv(tr, Path(args.csv_out) / f"{name}.csv")
+        ident.save_csv(tr, Path(args.traces_out) / f"{name}.csv")
     return tr
 
 
@@ -158,19 +169,19 @@ def run(args: argparse.Namespace) -> int:
     from .calibrate import calibrate
 
     truth = get_profile(args.profile).nominal
-    if args.hardware and args.csv:
-        raise ValueError("--hardware records the experiments; --csv reads recorded ones: give one of them")
-    if args.experiment == "calibrate" and (args.csv or args.hardware):
-        raise ValueError("--experiment calibrate fits the guide's published run; it takes no --csv or --hardware")
+    if args.hardware and args.traces:
+        raise ValueError("--hardware records the experiments; --traces reads recorded ones: give one of them")
+    if args.experiment == "calibrate" and (args.traces or args.hardware):
+        raise ValueError("--experiment calibrate fits the guide's published run; it takes no --traces or --hardware")
     if args.bootstrap != 0 and args.bootstrap < 10:
         raise ValueError(f"--bootstrap {args.bootstrap}: give at least 10 replicates, or 0 for no intervals")
     if not 0.0 < args.level < 1.0:
         raise ValueError(f"--level {args.level}: the confidence level must lie in (0, 1), e.g. 0.95")
     check_outputs({"--json": args.json, "--plot": args.plot, "--save-profile": args.save_profile,
-                   "--card-log": args.card_log}, dirs={"--csv-out": args.csv_out})  # fmt: skip
+                   "--card-log": args.card_log}, dirs={"--traces-out": args.traces_out})  # fmt: skip
     cfg = hardware_config(args)
     card = make_card(args, cfg)
-    measured = bool(args.csv or args.hardware)
+    measured = bool(args.traces or args.hardware)
     results: dict[str, dict] = {}
     kinds = list(IDENTIFICATION) if args.experiment == "all" else [args.experiment]
     if args.experiment == "calibrate":
@@ -197,8 +208,8 @@ def run(args: argparse.Namespace) -> int:
             where = "the simulated card" if args.simulated_card else f"the Aero ({cfg.card}, board {cfg.board})"
             print(f"recording on {where} at {cfg.sample_rate:g} Hz (Ctrl-C stops safely)", flush=True)
             plant = HardwarePlant(1.0 / cfg.sample_rate, cfg, card=card, params=truth)
-        if args.csv:
-            traces = {kind: [ident.load_csv(f, yaw_unit=args.yaw_unit) for f in args.csv] for kind in kinds}
+        if args.traces:
+            traces = {kind: [ident.load_csv(f, yaw_unit=args.yaw_unit) for f in args.traces] for kind in kinds}
         elif kinds and args.programs == "guide":
             traces = {kind: [_play(args, name, u, dt, plant, args.seed + i) for i, (name, u, dt) in
                              enumerate(programs(kind))] for kind in kinds}  # fmt: skip
@@ -232,7 +243,7 @@ def run(args: argparse.Namespace) -> int:
         if args.hardware:
             source = f"a simulated card ({args.card_profile})" if args.simulated_card else "the device"
         else:
-            source = "CSV" if args.csv else f"the simulator ({args.profile})"
+            source = "CSV" if args.traces else f"the simulator ({args.profile})"
         note = ""
         if intervals is not None:
             reps = results["bootstrap"]["replicates"]

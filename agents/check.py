@@ -15,7 +15,7 @@ import sys
 from dataclasses import replace
 from typing import Any
 
-from .device import add_hardware_args, check_outputs, hardware_config, make_card, seed_arg
+from .device import add_deprecated_alias, add_hardware_args, check_outputs, hardware_config, make_card, seed_arg
 
 __all__ = ["add_parser", "run"]
 
@@ -23,7 +23,9 @@ __all__ = ["add_parser", "run"]
 def add_parser(sub: Any) -> None:
     """Add the ``check`` subcommand to the ``halfquad`` parser."""
     p = sub.add_parser("check", help="wiring self-test of the Aero (--hardware): writes aero.json")
-    p.add_argument("--out", default="aero.json", help="where to write the hardware config (default aero.json)")
+    p.add_argument("--write-config", default="aero.json", metavar="FILE.json",
+                   help="where to write the hardware config (default aero.json)")  # fmt: skip
+    add_deprecated_alias(p, "--out", "--write-config", "write_config", metavar="FILE.json")
     p.add_argument("--json", help="also write the full report as JSON")
     p.add_argument("--pulse-volts", type=float, default=3.0, help="the pulses' voltage, V, at most 3 (default 3)")
     p.add_argument(
@@ -46,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.hardware:
         raise ValueError("check tests a device's wiring: add --hardware (and --simulated-card to try it without one)")
-    check_outputs({"--out": args.out, "--json": args.json, "--card-log": args.card_log})
+    check_outputs({"--write-config": args.write_config, "--json": args.json, "--card-log": args.card_log})
     cfg = hardware_config(args)
     if args.motor_signs:
         cfg = replace(cfg, motor_signs=tuple(float(s) for s in args.motor_signs))
@@ -72,12 +74,13 @@ def run(args: argparse.Namespace) -> int:
         for f in report.faults:
             print(f"  {f}", file=sys.stderr)
         return 1
-    report.config.save(args.out, check=report.to_dict())
+    report.config.save(args.write_config, check=report.to_dict())
     c = report.config
     src = (
         f"gyro {c.gyro_channel} (sign {c.gyro_sign:+g})"
         if c.rate_source == "gyro"
         else f"the encoder velocity {c.velocity_channel}"
     )
-    print(f"wrote {args.out}: the yaw rate from {src}; give --hardware-config {args.out} to every --hardware command")
+    out = args.write_config
+    print(f"wrote {out}: the yaw rate from {src}; give --hardware-config {out} to every --hardware command")
     return 0
