@@ -7,7 +7,8 @@ Everything that loading a trained agent needs as well as training it, so that
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,8 @@ from halfquad_gym.task import RewardWeights
 __all__ = [
     "ALGOS",
     "SELECT_ON",
+    "add_config_flags",
+    "check_seed",
     "TRAINING_REWARD_WEIGHTS",
     "HYPERPARAMS_DIR",
     "TrainConfig",
@@ -105,23 +108,102 @@ def load_hyperparams(algo: str, path: str | Path | None = None, overrides: list[
     return hp
 
 
+# --------------------------------------------------------------------------- one source for the options
+# Each option of a run is a TrainConfig field whose metadata holds its check and its command-line flag:
+# TrainConfig.validate runs the checks, and add_config_flags makes train's and sweep's flags from them.
+def _positive_int(v: Any) -> None:
+    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        raise ValueError(f"must be a positive integer, got {v!r}")
+
+
+def _steps_or_off(v: Any) -> None:
+    if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+        raise ValueError(f"must be an integer >= 0 (0: off), got {v!r}")
+
+
+def check_seed(v: Any) -> None:
+    """A Gymnasium and numpy seed: an integer in [0, 2**32); ``ValueError`` says so."""
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 2**32:
+        raise ValueError(f"must be an integer in [0, 2**32), got {v!r}")
+
+
+def _one_of(allowed: tuple[str, ...]) -> Callable[[Any], None]:
+    def check(v: Any) -> None:
+        if v not in allowed:
+            raise ValueError(f"must be one of {list(allowed)}, got {v!r}")
+
+    return check
+
+
+def _profile(v: Any) -> None:
+    if not isinstance(v, str) or (v not in PROFILES and not is_profile_file(v)):
+        raise ValueError(f"must be one of {sorted(PROFILES)} or a *.json profile file, got {v!r}")
+    if is_profile_file(v):
+        if not Path(v).is_file():
+            raise ValueError(f"must name an existing profile file: no such file {v!r}")
+        get_profile(v)  # the file holds a valid plant (its own error says what is wrong)
+
+
+def _device(v: Any) -> None:
+    if not isinstance(v, str) or (v not in ("cpu", "cuda", "auto") and not v.startswith("cuda:")):
+        raise ValueError(f"must be cpu, cuda, cuda:N or auto, got {v!r}")
+
+
+def _history(v: Any) -> None:
+    from .history import MAX_HISTORY
+
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= MAX_HISTORY:
+        raise ValueError(f"must be an integer in [0, {MAX_HISTORY}] periods (0: none), got {v!r}")
+
+
+def _option(
+    default: Any, check: Callable[[Any], None] | None = None, flag: str | None = None, **argparse_kw: Any
+) -> Any:
+    """A TrainConfig field: its default, its check (``ValueError`` saying what is allowed) and, where ``flag``
+    is its help, the command-line flag ``--field-name`` (with ``argparse_kw``: ``type``, ``metavar``)."""
+    meta = {"check": check, "help": flag, "argparse": argparse_kw}
+    return field(default=default, metadata=meta)
+
+
 @dataclass
 class TrainConfig:
     """Everything needed to reproduce a run (saved as ``config.yaml``)."""
 
-    algo: str = "sac"
-    timesteps: int = 60000
-    seed: int = 0
-    profile: str = "lab"
-    n_envs: int = 4
+    algo: str = _option(
+        "sac",
+        _one_of(ALGOS),
+        "algorithm (default sac; ppo on a profile with a rotor lag, for "
+        f"{LAG_RECIPE['timesteps']} steps: agents.config.LAG_RECIPE)",
+        choices=ALGOS,
+    )
+    timesteps: int = _option(
+        60000, _positive_int, "total environment steps (default: the hyperparameter file's)", type=int
+    )
+    seed: int = _option(0, check_seed, "seed (default 0)", type=int)
+    profile: str = _option(
+        "lab",
+        _profile,
+        f"plant profile to train on: a profile name or a *.json profile file (default lab; names: {sorted(PROFILES)})",
+    )
+    n_envs: int = _option(4, _positive_int, "parallel plants (default: the hyperparameter file's)", type=int)
     dt: float = 0.02
     reference: str = "random_steps"
-    device: str = "cpu"
-    eval_freq: int = 5000  # environment steps between evaluations (0: none)
-    checkpoint_freq: int = 40000  # environment steps between checkpoints (0: none)
-    threads: int = 1  # torch threads
+    device: str = _option("cpu", _device, "cpu (default), cuda, cuda:N or auto")
+    eval_freq: int = _option(
+        5000, _steps_or_off, "environment steps between spec evaluations (default 5000; 0: off)", type=int
+    )
+    checkpoint_freq: int = _option(
+        40000, _steps_or_off, "environment steps between checkpoints (default 40000; 0: off)", type=int
+    )
+    threads: int = _option(
+        1,
+        _positive_int,
+        "torch threads (default 1: these networks are small, and two trainings "
+        "side by side on 2 cores slow each other down with more)",
+        type=int,
+    )
     wall_s: float = 0.0  # training wall time so far, s (continues across --resume)
-    out: str = "runs"
+    out: str = _option("runs", None, "parent directory of the run directory (default runs)")
     run_dir: str = ""
     hyperparams: dict[str, Any] = field(default_factory=dict)
     #: the environment the run trains on (configs before version 3 trained on HalfQuadYaw-v0)
@@ -129,7 +211,14 @@ class TrainConfig:
     #: the suite that ranks the periodic evaluations for best_model.zip: "validation", which shares no case
     #: with the scored protocol (halfquad_gym.benchmark.run_validation); or "lab", the protocol itself (runs
     #: before version 4)
-    select_on: str = "validation"
+    select_on: str = _option(
+        "validation",
+        _one_of(SELECT_ON),
+        "the suite that picks best_model.zip: validation "
+        "(default), which shares no case with the protocol that scores it; or lab, the "
+        "protocol's scored tests themselves",
+        choices=SELECT_ON,
+    )
     #: disturbances of every training episode, in their dict form (halfquad_gym.disturbances), or None
     disturbance: list[dict[str, Any]] | None = None
     #: reward weights of the training environment that differ from the task's (halfquad_gym.task.RewardWeights),
@@ -139,16 +228,40 @@ class TrainConfig:
     reward_weights: dict[str, float] | None = field(default_factory=lambda: dict(TRAINING_REWARD_WEIGHTS))
     #: horizon, in environment steps, of an exponential moving average of the policy's weights (Polyak
     #: averaging), which the evaluations, best_model.zip and the final model.zip then hold; 0: off
-    average_steps: int = AVERAGE_STEPS
+    average_steps: int = _option(
+        AVERAGE_STEPS,
+        _steps_or_off,
+        "evaluate, pick and hand back an exponential moving "
+        "average of the policy's weights over about N environment steps (Polyak "
+        f"averaging; default {AVERAGE_STEPS}; 0: the weights as trained)",
+        type=int,
+        metavar="N",
+    )
     #: past commands (before the observation's prev_action) appended to the policy's observation, periods
     #: (agents.history): what an Aero 2's rotors, 8 periods behind the voltage, still answer to; 0: none
-    action_history: int = 0
+    action_history: int = _option(
+        0,
+        _history,
+        "append the K commands before prev_action to the policy's "
+        "observation (agents.history): a plant with a rotor lag (an Aero 2's 0.16 s is 8 "
+        "periods) still answers to them; default: the periods of the profile's nominal "
+        "lag (0 without one)",
+        type=int,
+        metavar="K",
+    )
     #: the trained agent whose policy weights the run starts from (a .zip path, or a shipped agent's name:
     #: pretrained, pretrained-aero2), or None: a fresh policy (transfer to a user's own Aero)
     init: str | None = None
     #: what trains: "sb3" (Stable-Baselines3 in PyTorch) or "jax" (rejax under jit, agents.jax_train; its
     #: models are .npz files that predict with numpy)
-    engine: str = "sb3"
+    engine: str = _option(
+        "sb3",
+        _one_of(ENGINES),
+        "what trains: sb3 (default; Stable-Baselines3 in PyTorch) or jax "
+        "(rejax under jit, on the JAX environment: the jax-train extra; its recipes are "
+        "agents/hyperparams/jax.yml, PPO by default)",
+        choices=ENGINES,
+    )
     #: 2: eval_freq and checkpoint_freq count environment steps (1: vector steps); 3: env_id recorded;
     #: 4: validation recorded; 5: reward weights recorded; 6: action history recorded; 7: init recorded;
     #: 8: engine recorded; 9: select_on names a suite (was validation: suite | protocol)
@@ -161,35 +274,13 @@ class TrainConfig:
                 f"the run was trained on {self.env_id}, whose observation this version no longer has; it trains "
                 f"and runs {ENV_ID} (see its Version History): retrain with python train.py"
             )
-        if self.algo not in ALGOS:
-            raise ValueError(f"unknown algorithm {self.algo!r}; valid: {list(ALGOS)}")
-        if not (isinstance(self.timesteps, int) and self.timesteps > 0):
-            raise ValueError(f"timesteps must be a positive integer, got {self.timesteps!r}")
-        if self.profile not in PROFILES and not is_profile_file(self.profile):
-            raise ValueError(f"unknown profile {self.profile!r}; valid: {sorted(PROFILES)} or a *.json profile file")
-        if is_profile_file(self.profile):
-            get_profile(self.profile)  # the file exists and holds a valid plant
-        if not (isinstance(self.n_envs, int) and self.n_envs >= 1):
-            raise ValueError(f"n_envs must be a positive integer, got {self.n_envs!r}")
-        if self.eval_freq < 0 or self.checkpoint_freq < 0:
-            raise ValueError("eval_freq and checkpoint_freq must be >= 0 (0 disables)")
-        if self.device not in ("cpu", "cuda", "auto") and not self.device.startswith("cuda:"):
-            raise ValueError(f"device must be cpu, cuda, cuda:N or auto, got {self.device!r}")
-        if isinstance(self.average_steps, bool) or not (
-            isinstance(self.average_steps, int) and self.average_steps >= 0
-        ):
-            raise ValueError(f"average_steps must be an integer >= 0 (0: off), got {self.average_steps!r}")
-        if not (isinstance(self.threads, int) and self.threads >= 1):
-            raise ValueError(f"threads must be a positive integer, got {self.threads!r}")
-        if self.engine not in ENGINES:
-            raise ValueError(f"engine must be one of {list(ENGINES)}, got {self.engine!r}")
-        if self.select_on not in SELECT_ON:
-            raise ValueError(f"select_on must be one of {list(SELECT_ON)}, got {self.select_on!r}")
-        from .history import MAX_HISTORY
-
-        h = self.action_history
-        if isinstance(h, bool) or not isinstance(h, int) or not 0 <= h <= MAX_HISTORY:
-            raise ValueError(f"action_history must be an integer in [0, {MAX_HISTORY}] periods (0: none), got {h!r}")
+        for f in fields(self):
+            check = f.metadata.get("check")
+            if check is not None:
+                try:
+                    check(getattr(self, f.name))
+                except ValueError as exc:
+                    raise ValueError(f"{f.name} {exc}") from None
         make_disturbances(self.disturbance)  # names what is wrong
         RewardWeights.make(self.reward_weights)
 
@@ -279,6 +370,35 @@ def reward_weights_arg(text: str | None) -> dict[str, float] | None:
     return RewardWeights.make(spec).changed() or None
 
 
+def add_config_flags(p: Any, names: Sequence[str]) -> None:
+    """The flags of TrainConfig's fields ``names`` (``--n-envs`` for ``n_envs``), each checked as the field is
+    (:meth:`TrainConfig.validate`), defaulting to ``None``: not given."""
+    import argparse
+
+    by_name = {f.name: f for f in fields(TrainConfig)}
+    for name in names:
+        f = by_name[name]
+        kw = dict(f.metadata["argparse"])
+        convert, check = kw.pop("type", str), f.metadata["check"]
+
+        def parse(text: str, convert: Any = convert, check: Any = check) -> Any:
+            try:
+                value = convert(text)
+            except ValueError:
+                raise argparse.ArgumentTypeError(f"must be {'an integer' if convert is int else 'a number'}, "
+                                                 f"got {text!r}") from None  # fmt: skip
+            if check is not None:
+                try:
+                    check(value)
+                except ValueError as exc:
+                    raise argparse.ArgumentTypeError(str(exc)) from None
+            return value
+
+        if "choices" in kw:  # argparse checks them, and names them in the usage line
+            parse = str  # type: ignore[assignment]
+        p.add_argument(f"--{name.replace('_', '-')}", type=parse, default=None, help=f.metadata["help"], **kw)
+
+
 def add_shaping_args(p: Any) -> None:
     """``--reward-weights JSON``, ``--action-history K`` and ``--average-steps N`` of ``train`` and ``sweep`` (None
     when not given)."""
@@ -292,20 +412,7 @@ def add_shaping_args(p: Any) -> None:
         f"{json.dumps(TRAINING_REWARD_WEIGHTS)}, while '{{}}' trains on the task's own reward. No score uses "
         "the reward",
     )
-    p.add_argument(
-        "--action-history",
-        type=int,
-        metavar="K",
-        help="append the K commands before prev_action to the policy's observation (agents.history): a plant "
-        "with a rotor lag (an Aero 2's 0.16 s is 8 periods) still answers to them; default 0",
-    )
-    p.add_argument(
-        "--average-steps",
-        type=int,
-        metavar="N",
-        help="evaluate, pick and hand back an exponential moving average of the policy's weights over about N "
-        f"environment steps (Polyak averaging; default {AVERAGE_STEPS}; 0: the weights as trained)",
-    )
+    add_config_flags(p, ["action_history", "average_steps"])
 
 
 class LinearSchedule:

@@ -85,12 +85,13 @@ def profile_arg(text: str) -> str:
 
 def seed_arg(text: str) -> int:
     """argparse type of ``--seed``: an integer in [0, 2**32) (what Gymnasium and numpy accept)."""
+    from .config import check_seed
+
     try:
         v = int(text)
+        check_seed(v)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be an integer in [0, 2**32), got {text!r}") from None
-    if not 0 <= v < 2**32:
-        raise argparse.ArgumentTypeError(f"must be an integer in [0, 2**32), got {text!r}")
     return v
 
 

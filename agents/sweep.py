@@ -30,8 +30,16 @@ import yaml
 from halfquad_gym import ENV_ID
 from halfquad_gym.fileio import atomic_write_text
 
-from .config import ALGOS, TrainConfig, add_shaping_args, default_action_history, load_hyperparams, reward_weights_arg
-from .device import check_outputs, profile_arg
+from .config import (
+    ALGOS,
+    TrainConfig,
+    add_config_flags,
+    add_shaping_args,
+    default_action_history,
+    load_hyperparams,
+    reward_weights_arg,
+)
+from .device import check_outputs
 
 __all__ = ["add_parser", "run", "parse_seeds", "parse_search", "RAY_INSTALL"]
 
@@ -149,10 +157,7 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser("sweep", help="algorithms x seeds x hyperparameter samples on Ray Tune (optional extra)")
     p.add_argument("--algos", nargs="+", choices=ALGOS, default=["sac"], help="algorithms (default sac)")
     p.add_argument("--seeds", type=parse_seeds, default=[0], help="seeds, e.g. 0-4 or 0,2,5 (default 0)")
-    p.add_argument("--profile", type=profile_arg, default="lab", help="training profile (default lab)")
-    p.add_argument("--timesteps", type=int, help="steps per trial (default: each algorithm's file)")
-    p.add_argument("--eval-freq", type=int, default=TrainConfig.eval_freq,
-                   help=f"environment steps between evaluations (default {TrainConfig.eval_freq})")  # fmt: skip
+    add_config_flags(p, ["profile", "timesteps", "eval_freq"])  # per trial, as for train
     p.add_argument("--search", nargs="+", default=[], metavar="KEY=DIST:ARGS",
                    help="sample hyperparameters (uniform, loguniform, randint LOW:HIGH; choice A,B,...); "
                         "turns on ASHA early stopping")  # fmt: skip
@@ -166,16 +171,16 @@ def add_parser(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """``halfquad sweep``."""
     check_outputs(dirs={"--out": args.out})
-    if args.timesteps is not None and args.timesteps <= 0:
-        raise ValueError(f"--timesteps must be a positive integer, got {args.timesteps}")
     if args.num_samples < 1:
         raise ValueError(f"--num-samples must be >= 1, got {args.num_samples}")
-    if args.eval_freq <= 0:
+    profile = args.profile or TrainConfig.profile
+    eval_freq = TrainConfig.eval_freq if args.eval_freq is None else args.eval_freq
+    if eval_freq == 0:
         raise ValueError("--eval-freq must be positive: the trials report their evaluations to Tune")
     search = parse_search(args.search)
     weights = reward_weights_arg(args.reward_weights)
     average_steps = TrainConfig.average_steps if args.average_steps is None else args.average_steps
-    action_history = (default_action_history(args.profile, TrainConfig.dt) if args.action_history is None
+    action_history = (default_action_history(profile, TrainConfig.dt) if args.action_history is None
                       else args.action_history)  # fmt: skip
     TrainConfig(average_steps=average_steps, action_history=action_history).validate()
     for algo in args.algos:  # every searched key must be a hyperparameter of every algorithm
@@ -195,8 +200,8 @@ def run(args: argparse.Namespace) -> int:
         "seed": tune.grid_search(list(args.seeds)),
         "hyperparams": _space(search),
         "timesteps": args.timesteps,
-        "profile": str(Path(args.profile).resolve()) if args.profile.endswith(".json") else args.profile,
-        "eval_freq": args.eval_freq,
+        "profile": str(Path(profile).resolve()) if profile.endswith(".json") else profile,
+        "eval_freq": eval_freq,
         "reward_weights": weights,
         "average_steps": average_steps,
         "action_history": action_history,
@@ -204,8 +209,10 @@ def run(args: argparse.Namespace) -> int:
     }
     scheduler = None
     if search:
-        steps = args.timesteps or 200000
-        scheduler = ASHAScheduler(time_attr="timesteps", max_t=steps, grace_period=min(steps, 4 * args.eval_freq))
+        # the longest trial: ASHA stops the others at its rungs
+        steps = args.timesteps or max(int(load_hyperparams(a).get("n_timesteps", TrainConfig.timesteps))
+                                      for a in args.algos)  # fmt: skip
+        scheduler = ASHAScheduler(time_attr="timesteps", max_t=steps, grace_period=min(steps, 4 * eval_freq))
     ray.init(address=args.address, include_dashboard=False, log_to_driver=False, configure_logging=False)
     try:
         trainable = tune.with_resources(_trial, {"cpu": 1})

@@ -40,11 +40,10 @@ from .checkpoints import (
 )
 from .config import (
     ALGOS,
-    ENGINES,
     LAG_RECIPE,
     NON_MODEL_KEYS,
-    SELECT_ON,
     TrainConfig,
+    add_config_flags,
     add_shaping_args,
     algo_class,
     default_action_history,
@@ -53,7 +52,7 @@ from .config import (
     reward_weights_arg,
     schedules,
 )
-from .device import PROFILE_HELP, add_deprecated_alias, profile_arg, seed_arg
+from .device import add_deprecated_alias
 
 if TYPE_CHECKING:
     from .vec_adapter import HalfQuadSB3VecEnv
@@ -277,52 +276,18 @@ _DEFAULTS = TrainConfig()
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--engine",
-        choices=ENGINES,
-        help="what trains: sb3 (default; Stable-Baselines3 in PyTorch) or jax (rejax under jit, on the JAX "
-        "environment: the jax-train extra; its recipes are agents/hyperparams/jax.yml, PPO by default)",
-    )
+    """The ``train`` flags: the run's options from TrainConfig's fields (:func:`~agents.config.add_config_flags`),
+    and those of the command itself."""
+    add_config_flags(p, ["engine"])
     p.add_argument(
         "--seeds",
         metavar="A-B|LIST",
         help="--engine jax: several seeds in one compiled program, e.g. 0-4 or 0,3,7 (one run directory each)",
     )
-    p.add_argument(
-        "--algo",
-        choices=ALGOS,
-        help="algorithm (default sac; ppo on a profile with a rotor lag, for "
-        f"{LAG_RECIPE['timesteps']} steps: agents.config.LAG_RECIPE)",
-    )
-    p.add_argument("--timesteps", type=int, help="total environment steps (default: the hyperparameter file's)")
-    p.add_argument("--seed", type=seed_arg, help="seed (default 0)")
-    p.add_argument("--profile", type=profile_arg, help=f"{PROFILE_HELP}: the plant to train on (default lab)")
-    p.add_argument("--n-envs", type=int, help="parallel plants (default: the hyperparameter file's)")
+    add_config_flags(p, ["algo", "timesteps", "seed", "profile", "n_envs"])
     p.add_argument("--hyperparams", help="rl-zoo3-style YAML file (default: agents/hyperparams/<algo>.yml)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a hyperparameter")
-    p.add_argument("--device", help="cpu (default), cuda, cuda:N or auto")
-    p.add_argument(
-        "--eval-freq",
-        type=int,
-        help=f"environment steps between spec evaluations (default {_DEFAULTS.eval_freq}; 0: off)",
-    )
-    p.add_argument(
-        "--checkpoint-freq",
-        type=int,
-        help=f"environment steps between checkpoints (default {_DEFAULTS.checkpoint_freq}; 0: off)",
-    )
-    p.add_argument(
-        "--threads",
-        type=int,
-        help="torch threads (default 1: these networks are small, and two "
-        "trainings side by side on 2 cores slow each other down with more)",
-    )
-    p.add_argument(
-        "--select-on",
-        choices=SELECT_ON,
-        help="the suite that picks best_model.zip: validation (default), which shares no case with the "
-        "protocol that scores it; or lab, the protocol's scored tests themselves",
-    )
+    add_config_flags(p, ["device", "eval_freq", "checkpoint_freq", "threads", "select_on"])
     add_deprecated_alias(
         p, "--validation", "--select-on", "select_on", values={"suite": "validation", "protocol": "lab"}
     )
@@ -340,16 +305,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="start from a trained agent's policy weights (transfer to your own Aero): pretrained, "
         "pretrained-aero2, or a .zip of the same algorithm and action history",
     )
-    p.add_argument("--out", help="parent directory of the run directory (default runs)")
+    add_config_flags(p, ["out"])
     p.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its model.zip and config.yaml")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar (shown only on a terminal)")
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    if args.timesteps is not None and args.timesteps <= 0:
-        raise ValueError(f"--timesteps must be a positive integer, got {args.timesteps}")
-    if args.n_envs is not None and args.n_envs <= 0:
-        raise ValueError(f"--n-envs must be a positive integer, got {args.n_envs}")
+    """The run's config from the flags (each already checked as its field is)."""
     if (args.engine or "sb3") == "jax":
         return _jax_config(args)
     if args.seeds is not None:
@@ -367,10 +329,10 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 
     return TrainConfig(
         algo=algo,
-        timesteps=int(args.timesteps if args.timesteps is not None else hp.get("n_timesteps", 60000)),
+        timesteps=int(args.timesteps if args.timesteps is not None else hp.get("n_timesteps", _DEFAULTS.timesteps)),
         seed=given("seed"),
         profile=given("profile"),
-        n_envs=int(args.n_envs if args.n_envs is not None else hp.get("n_envs", 1)),
+        n_envs=int(args.n_envs if args.n_envs is not None else hp.get("n_envs", _DEFAULTS.n_envs)),
         device=given("device"),
         eval_freq=given("eval_freq"),
         checkpoint_freq=given("checkpoint_freq"),
@@ -460,8 +422,6 @@ def run(args: argparse.Namespace) -> int:
         if fixed:
             raise ValueError(f"--resume continues {args.resume} as its config.yaml says; {', '.join(fixed)} cannot "
                              "change it (only --timesteps and --no-progress can be given)")  # fmt: skip
-        if args.timesteps is not None and args.timesteps <= 0:
-            raise ValueError(f"--timesteps must be a positive integer, got {args.timesteps}")
         cfg = TrainConfig(timesteps=args.timesteps or 0)
     else:
         cfg = config_from_args(args)

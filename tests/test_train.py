@@ -76,8 +76,15 @@ def test_hyperparams_overrides_and_plain_values(tmp_path):
     "args,needle",
     [
         (["--algo", "dqn"], "invalid choice: 'dqn'"),
-        (["--timesteps", "-5"], "--timesteps must be a positive integer"),
-        (["--n-envs", "0"], "--n-envs must be a positive integer"),
+        (["--timesteps", "-5"], "argument --timesteps: must be a positive integer, got -5"),
+        (["--n-envs", "0"], "argument --n-envs: must be a positive integer, got 0"),
+        (["--eval-freq", "x"], "argument --eval-freq: must be an integer, got 'x'"),
+        (
+            ["--profile", "mars"],
+            "argument --profile: must be one of ['aero2', 'aero2-randomized', 'ideal', 'lab', "
+            "'randomized'] or a *.json profile file, got 'mars'",
+        ),
+        (["--profile", "nowhere.json"], "argument --profile: must name an existing profile file: no such file"),
         (["--resume", "nowhere"], "no checkpoint"),
     ],
 )
@@ -392,3 +399,43 @@ def test_bad_average_steps_are_refused():
         TrainConfig(average_steps=-5).validate()
     with pytest.raises(ValueError, match="average_steps must be an integer >= 0"):
         TrainConfig(average_steps=True).validate()
+
+
+def test_train_and_sweep_flags_come_from_the_config_fields(tmp_path):
+    """One source for the options: each flagged TrainConfig field gives train (and sweep) its flag, help and
+    check; a bad value is refused by the flag and by TrainConfig.validate with the same words."""
+    import argparse
+    from dataclasses import fields
+
+    from agents.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    train_flags = {o[2:].replace("-", "_"): a for a in sub.choices["train"]._actions for o in a.option_strings}
+    sweep_flags = {o[2:].replace("-", "_"): a for a in sub.choices["sweep"]._actions for o in a.option_strings}
+    flagged = [f for f in fields(TrainConfig) if f.metadata.get("help")]
+    assert {f.name for f in flagged} == {"algo", "timesteps", "seed", "profile", "n_envs", "device", "eval_freq",
+                                         "checkpoint_freq", "threads", "out", "select_on", "average_steps",
+                                         "action_history", "engine"}  # fmt: skip
+    for f in flagged:
+        action = train_flags[f.name]
+        assert action.option_strings == [f"--{f.name.replace('_', '-')}"] and action.help == f.metadata["help"]
+        assert action.default is None  # "not given": the hyperparameter file or the profile decides
+    for name in ("profile", "timesteps", "eval_freq", "action_history", "average_steps"):
+        assert sweep_flags[name].help == train_flags[name].help
+    bad = {"timesteps": 0, "n_envs": -1, "seed": 2**32, "threads": 0, "eval_freq": -1, "average_steps": -2,
+           "action_history": 101, "device": "tpu", "profile": "mars"}  # fmt: skip
+    for name, value in bad.items():
+        with pytest.raises(ValueError) as from_config:
+            TrainConfig(**{name: value}).validate()
+        with pytest.raises(argparse.ArgumentTypeError) as from_flag:
+            train_flags[name].type(str(value))
+        assert str(from_config.value) == f"{name} {from_flag.value}", name
+    # the defaults agree: where the hyperparameter file is silent, train falls back to the config's own
+    from agents.train import config_from_args
+
+    silent = tmp_path / "silent.yml"
+    silent.write_text("HalfQuadYaw-v1:\n  policy: MlpPolicy\n")
+    args = build_parser().parse_args(["train", "--algo", "sac", "--hyperparams", str(silent)])
+    cfg, default = config_from_args(args), TrainConfig()
+    assert (cfg.n_envs, cfg.timesteps, cfg.eval_freq, cfg.select_on) == (
+        default.n_envs, default.timesteps, default.eval_freq, default.select_on)  # fmt: skip
