@@ -59,11 +59,10 @@ JAX_HYPERPARAMS = HYPERPARAMS_DIR / "jax.yml"
 BANK_EPISODES = 1024
 #: keys of a recipe that are not rejax fields
 _RUN_KEYS = {"n_timesteps", "eval_freq"}
-#: the algorithms the engine cannot train, and why
-UNAVAILABLE = {
-    "td3": "rejax 0.1.3's TD3 adds its exploration noise in float64 to float32 actions under jax_enable_x64 "
-    "(which the physics' float64 needs), and its lax.cond refuses the mix; train TD3 with --engine sb3",
-}
+#: the action spaces' dtype per algorithm: rejax 0.1.3's TD3 adds its exploration noise in float64 under
+#: jax_enable_x64 (which the physics needs) and picks between noisy and uniformly sampled actions with a
+#: lax.cond, which wants one dtype: so its action space is float64 (its networks stay float32)
+ACTION_DTYPES = {"td3": "float64"}
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -107,8 +106,6 @@ def check_jax_hyperparams(algo: str, hp: dict[str, Any]) -> None:
     """Every key is a field of rejax's algorithm (or a run key): name the unknown ones and what is allowed."""
     import dataclasses
 
-    if algo in UNAVAILABLE:
-        raise ValueError(f"--engine jax --algo {algo}: {UNAVAILABLE[algo]}")
     if hp.get("normalize_observations"):
         raise ValueError("normalize_observations cannot run in the JAX engine: rejax 0.1.3 keeps its running "
                          "statistics in float32 and updates them in float64 under jax_enable_x64 (the physics' "
@@ -165,15 +162,20 @@ def _build(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
     seeds = [episode_seed(0, "jax-train", cfg.profile, i) for i in range(BANK_EPISODES)]
     bank = EpisodeBank.draw(seeds, profile=cfg.profile, dt=cfg.dt, reference=cfg.reference,
                             disturbance=cfg.disturbance, reward_weights=cfg.reward_weights)  # fmt: skip
-    env = gymnax_env(bank)
+    env = gymnax_env(bank, ACTION_DTYPES.get(cfg.algo))
     model = {k: v for k, v in hp.items() if k not in _RUN_KEYS}
     for k in ("agent_kwargs", "actor_kwargs", "critic_kwargs"):
         if k in model:
             model[k] = dict(model[k])
             if "hidden_layer_sizes" in model[k]:
                 model[k]["hidden_layer_sizes"] = tuple(model[k]["hidden_layer_sizes"])
+    # rejax's TD3 builds 64 x 64 networks whatever it is given: a recipe's hidden_layer_sizes replaces both
+    sizes = tuple(model.pop("hidden_layer_sizes")) if cfg.algo == "td3" and "hidden_layer_sizes" in model else None
     algo = _algo_class(cfg.algo).create(env=env, env_params=env.default_params, total_timesteps=hp["eval_freq"],
                                         eval_freq=hp["eval_freq"], skip_initial_evaluation=True, **model)  # fmt: skip
+    if sizes is not None:
+        algo = algo.replace(actor=algo.actor.clone(hidden_layer_sizes=sizes),
+                            critic=algo.critic.clone(hidden_layer_sizes=sizes))  # fmt: skip
     # the host scores the policies between calls: nothing to evaluate inside
     return algo.replace(eval_callback=lambda algo, ts, rng: ())
 

@@ -15,7 +15,8 @@
 
 Every figure comes from this run; each ratio is SB3 (or numpy) time over JAX time.
 
-    python benchmarks/bench_jax_train.py [--part cold seeds env] [--algos ppo sac] [--seeds-algo ppo]
+    python benchmarks/bench_jax_train.py [--part cold seeds env] [--algos ppo sac td3] [--engines sb3 jax]
+                                         [--seeds-algo ppo]
 """
 
 from __future__ import annotations
@@ -53,11 +54,11 @@ def _runs(out: str) -> list[dict]:
     return res
 
 
-def cold(algos: list[str]) -> list[dict]:
+def cold(algos: list[str], engines: tuple[str, ...] = ("sb3", "jax")) -> list[dict]:
     rows = []
     for algo in algos:
         row: dict = {"algo": algo}
-        for engine in ("sb3", "jax"):
+        for engine in engines:
             with tempfile.TemporaryDirectory() as out:
                 t0 = time.time()
                 rc = _train(engine, algo, out).wait()
@@ -66,7 +67,7 @@ def cold(algos: list[str]) -> list[dict]:
             stable = stable_from(run["evals"])
             row[engine] = {"rc": rc, "total_s": total, "stable_s": (stable["clock"] - t0) if stable else None,
                            "stable_steps": stable["timesteps"] if stable else None, "best": run["best"],
-                           "final": run["final"]}  # fmt: skip
+                           "final": run["final"], "passed": [e["passed"] for e in run["evals"]]}  # fmt: skip
         rows.append(row)
         _print_cold([row])
     return rows
@@ -77,12 +78,19 @@ def _fmt(x: float | None) -> str:
 
 
 def _print_cold(rows: list[dict]) -> None:
+    def cells(x: dict | None) -> str:
+        if x is None:  # not run (--engines)
+            return "- | - | -"
+        return (f"{_fmt(x['stable_s'])} ({x['stable_steps']} steps) | {x['total_s']:.0f} s | "
+                f"{x['best']}/7, {x['final']}/7")  # fmt: skip
+
     for r in rows:
-        s, j = r["sb3"], r["jax"]
-        ratio = f"{s['stable_s'] / j['stable_s']:.1f}x" if s["stable_s"] and j["stable_s"] else "-"
-        print(f"| {r['algo']} | {_fmt(s['stable_s'])} ({s['stable_steps']} steps) | {s['total_s']:.0f} s | "
-              f"{s['best']}/7, {s['final']}/7 | {_fmt(j['stable_s'])} ({j['stable_steps']} steps) | "
-              f"{j['total_s']:.0f} s | {j['best']}/7, {j['final']}/7 | {ratio} |", flush=True)  # fmt: skip
+        s, j = r.get("sb3"), r.get("jax")
+        ratio = f"{s['stable_s'] / j['stable_s']:.1f}x" if s and j and s["stable_s"] and j["stable_s"] else "-"
+        print(f"| {r['algo']} | {cells(s)} | {cells(j)} | {ratio} |", flush=True)
+        for engine in ("sb3", "jax"):
+            if r.get(engine):
+                print(f"  {engine} tests passed per evaluation: {r[engine]['passed']}", flush=True)
 
 
 def seeds(algo: str) -> dict:
@@ -162,9 +170,10 @@ def env_speed() -> list[dict]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--part", nargs="+", default=["cold", "seeds", "env"], choices=["cold", "seeds", "env"])
-    # td3: the JAX engine cannot train it (agents.jax_train.UNAVAILABLE)
-    ap.add_argument("--algos", nargs="+", default=["ppo", "sac"], choices=["ppo", "sac"])
-    ap.add_argument("--seeds-algo", default="ppo", choices=["ppo", "sac"])
+    ap.add_argument("--algos", nargs="+", default=["ppo", "sac", "td3"], choices=["ppo", "sac", "td3"])
+    ap.add_argument("--seeds-algo", default="ppo", choices=["ppo", "sac", "td3"])
+    ap.add_argument("--engines", nargs="+", default=["sb3", "jax"], choices=["sb3", "jax"],
+                    help="--part cold: which engines to time (default both, side by side)")  # fmt: skip
     ap.add_argument("--json", help="also write the figures to this JSON file")
     args = ap.parse_args()
     print(f"machine: {bench.machine()}")
@@ -174,7 +183,7 @@ def main() -> None:
         print("| algo | SB3: to stable | SB3: whole run | SB3 best, final | JAX: to stable | JAX: whole run | "
               "JAX best, final | ratio (to stable) |")  # fmt: skip
         print("|---|---|---|---|---|---|---|---|")
-        out["cold"] = cold(args.algos)
+        out["cold"] = cold(args.algos, tuple(args.engines))
     if "seeds" in args.part:
         print(f"\nfive seeds (0 to 4), {args.seeds_algo}")
         out["seeds"] = seeds(args.seeds_algo)

@@ -50,7 +50,17 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
     # rejax's observation normalisation cannot run here: its running statistics are float32 and jax_enable_x64
     # (the physics' float64) makes their update float64, which its scan refuses
     "sac": {"recipe": []},
-    "td3": {"recipe": []},
+    "td3": {
+        # (the default now; the other two as they were measured against it)
+        "64 x 64, exploration 0.2, 300k": [],
+        "64 x 64, exploration 0.1, 200k (td3.yml's noise)": ["exploration_noise=0.1", "n_timesteps=200000"],
+        "256 x 256 (SB3's net_arch), relu, exploration 0.1, 200k": [
+            "hidden_layer_sizes=[256, 256]",
+            "critic_kwargs={activation: relu}",
+            "exploration_noise=0.1",
+            "n_timesteps=200000",
+        ],
+    },
 }
 
 

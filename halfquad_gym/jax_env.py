@@ -346,9 +346,13 @@ def observation_space_of(bank: EpisodeBank) -> Any:
     return spaces.Box(-high, high, shape=(len(OBS_NAMES),), dtype=np.float32)
 
 
-def gymnax_env(bank: EpisodeBank) -> Any:
+def gymnax_env(bank: EpisodeBank, action_dtype: Any = None) -> Any:
     """The task on ``bank`` with gymnax's ``Environment`` interface (``reset(key, params)``,
     ``step(key, state, action, params)``, with gymnax's automatic reset at the episode's end).
+
+    ``action_dtype`` is the action space's (float32 by default, as the learners' networks).
+    A learner that adds float64 noise to its actions under ``jax_enable_x64`` (rejax's TD3)
+    needs float64, so that its sampled and its noisy actions are of one type.
 
     Needs ``gymnax`` (the ``jax-train`` extra).  Its ``done`` is the truncation after
     ``bank.n_steps`` periods: the task has no terminal state.
@@ -393,7 +397,7 @@ def gymnax_env(bank: EpisodeBank) -> Any:
             return 1
 
         def action_space(self, params: BankArrays | None = None) -> Any:
-            return gymnax_spaces.Box(-1.0, 1.0, (1,), jnp.float32)
+            return gymnax_spaces.Box(-1.0, 1.0, (1,), jnp.float32 if action_dtype is None else action_dtype)
 
         def observation_space(self, params: BankArrays | None = None) -> Any:
             return gymnax_spaces.Box(-high, high, (len(OBS_NAMES),), jnp.float32)

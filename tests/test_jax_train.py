@@ -42,7 +42,7 @@ def _algo(name: str, **extra: object) -> object:
     return cls.create(env=env, env_params=env.default_params, **model), hp
 
 
-@pytest.mark.parametrize("name", ["ppo", "sac", "td3"])  # td3: rejax's init and actor run; its training does not
+@pytest.mark.parametrize("name", ["ppo", "sac", "td3"])
 def test_exported_actor_predicts_what_rejax_acts(name: str) -> None:
     """The numpy MLP gives rejax's deterministic action: the Gaussian's mean clipped (PPO), its tanh (SAC), the
     deterministic actor (TD3); observations normalised by the run's statistics are folded into the first layer."""
@@ -116,12 +116,28 @@ def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     (["--engine", "jax", "--eval-freq", "0"], "--eval-freq must be a positive number"),
     (["--engine", "jax", "--seed", "1", "--seeds", "0-2"], "not both"),
     (["--seeds", "0-2"], "it is for --engine jax"),
-    (["--engine", "jax", "--algo", "td3"], "--engine jax --algo td3: rejax 0.1.3's TD3"),
 ])  # fmt: skip
 def test_cli_refuses_what_the_engine_does_not_take(tmp_path: Path, args: list[str], message: str) -> None:
     r = _cli("train", *args, "--out", str(tmp_path), cwd=tmp_path)
     assert r.returncode != 0 and message in r.stderr, r.stderr[-2000:]
     assert not any(tmp_path.iterdir())  # nothing written
+
+
+def test_td3_trains_under_jit_and_exports_its_deterministic_actor(tmp_path: Path) -> None:
+    """rejax's TD3 trains on a float64 action space (its float64 exploration noise meets its uniform samples in
+    one lax.cond); its actor still exports to numpy, and the protocol scores it."""
+    r = _cli("train", "--engine", "jax", "--algo", "td3", "--seed", "3", "--timesteps", "4096", "--eval-freq",
+             "2048", "--out", str(tmp_path / "runs"), cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    (d,) = (tmp_path / "runs").iterdir()
+    cfg = TrainConfig.load(d / "config.yaml")
+    assert (cfg.engine, cfg.algo, cfg.seed) == ("jax", "td3", 3)
+    assert [e["timesteps"] for e in json.loads((d / "evaluations.json").read_text())] == [2048, 4096]
+    policy = load_mlp(d / "model.npz")
+    assert policy.squash and len(policy.weights) == 3  # rejax's DeterministicPolicy: 64 x 64, tanh out
+    action, _ = policy.predict(np.zeros((4, 5), np.float32))
+    assert action.shape == (4, 1) and np.all(np.abs(action) <= 1.0)
+    assert json.loads((d / "scorecard_final.json").read_text())["summary"]["tests"] == 7
 
 
 def test_two_seeds_in_one_call_give_run_directories_that_every_command_takes(tmp_path: Path) -> None:

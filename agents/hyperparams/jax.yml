@@ -38,8 +38,11 @@ sac:
   gamma: 0.98
   hidden_layer_sizes: [64, 64]
   agent_kwargs: {activation: relu}
+# TD3: td3.yml's knobs, with exploration noise 0.2 (not 0.1) and 300 000 steps, chosen on the validation suite
+# over seeds 100 to 104 (python benchmarks/tune_jax_recipe.py --algo td3; docs/training.md): its final models
+# passed 50, 11, 39, 39 and 30 of 52, against 34, 21, 39, 8 and 22 with 0.1 and 200 000 steps.
 td3:
-  n_timesteps: 200000
+  n_timesteps: 300000
   eval_freq: 20000
   num_envs: 16
   num_epochs: 2
@@ -49,6 +52,6 @@ td3:
   batch_size: 256
   polyak: 0.98
   gamma: 0.98
-  exploration_noise: 0.1
+  exploration_noise: 0.2
   actor_kwargs: {activation: relu}
   critic_kwargs: {activation: relu}

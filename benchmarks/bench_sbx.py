@@ -1,0 +1,80 @@
+"""SBX (Stable-Baselines3's algorithms in JAX) against SB3, side by side in one run on this machine.
+
+Both train the same recipe (``agents/hyperparams/<algo>.yml``) on the same batched environment
+(``agents.train.make_env``: the numpy vector env behind SB3's ``VecEnv``, training's reward), for
+the same steps after the same warm-up, one torch thread and one process each, one after the other.
+The figure is environment steps per second of ``learn`` (SBX's compile included, as a user meets
+it), and the ratio SB3 time over SBX time.  It measures the learner's speed only: SBX keeps SB3's
+Python loop around every step and the numpy environment, so the evaluations and the stepping stay
+where they are (``docs/training.md``, Choosing the library).
+
+Needs ``sbx-rl`` (not a dependency of this project).
+
+    python benchmarks/bench_sbx.py [--algos sac td3 ppo] [--steps 20000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import os
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def _learn(lib: str, algo: str, steps: int) -> float:
+    """Environment steps/s of ``steps`` steps of ``learn`` with ``lib`` ("sb3" or "sbx")."""
+    import numpy as np
+    import torch
+
+    from agents.config import NON_MODEL_KEYS, TrainConfig, load_hyperparams, schedules
+    from agents.train import make_env
+
+    torch.set_num_threads(1)
+    hp = load_hyperparams(algo)
+    cfg = TrainConfig(algo=algo, n_envs=int(hp.get("n_envs", 4)), hyperparams=hp)
+    kwargs = {k: v for k, v in schedules(copy.deepcopy(hp)).items() if k not in NON_MODEL_KEYS}
+    if algo != "ppo":
+        kwargs["learning_starts"] = min(int(kwargs.get("learning_starts", 0)), steps // 4)
+    if algo == "td3" and hp.get("noise_type") == "normal":
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(1), np.full(1, float(hp.get("noise_std", 0.1))))
+    if lib == "sbx":
+        import sbx
+
+        cls = {"sac": sbx.SAC, "td3": sbx.TD3, "ppo": sbx.PPO}[algo]
+        kwargs.pop("use_sde", None)
+    else:
+        import stable_baselines3 as sb3
+
+        cls = {"sac": sb3.SAC, "td3": sb3.TD3, "ppo": sb3.PPO}[algo]
+    model = cls("MlpPolicy", make_env(cfg), seed=0, verbose=0, **kwargs)
+    t = time.perf_counter()
+    model.learn(total_timesteps=steps)
+    return steps / (time.perf_counter() - t)
+
+
+def main() -> None:
+    from agents import bench
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--algos", nargs="+", default=["sac", "td3", "ppo"], choices=["sac", "td3", "ppo"])
+    ap.add_argument("--steps", type=int, default=20000, help="environment steps per measurement (default 20000)")
+    args = ap.parse_args()
+    try:
+        import sbx  # noqa: F401
+    except ImportError:
+        raise SystemExit("bench_sbx needs sbx-rl: pip install sbx-rl") from None
+    print(f"machine: {bench.machine()}")
+    print(f"learn() over {args.steps} environment steps, the project's recipes, lab, one thread each")
+    print("| algo | SB3 steps/s | SBX steps/s | ratio |")
+    print("|---|---|---|---|")
+    for algo in args.algos:
+        sb3_rate, sbx_rate = _learn("sb3", algo, args.steps), _learn("sbx", algo, args.steps)
+        print(f"| {algo} | {sb3_rate:,.0f} | {sbx_rate:,.0f} | {sbx_rate / sb3_rate:.2f}x |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
