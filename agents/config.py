@@ -160,8 +160,9 @@ def _option(
     default: Any, check: Callable[[Any], None] | None = None, flag: str | None = None, **argparse_kw: Any
 ) -> Any:
     """A TrainConfig field: its default, its check (``ValueError`` saying what is allowed) and, where ``flag``
-    is its help, the command-line flag ``--field-name`` (with ``argparse_kw``: ``type``, ``metavar``)."""
-    meta = {"check": check, "help": flag, "argparse": argparse_kw}
+    is its help (``{default}`` in it reads the default), the command-line flag ``--field-name`` (with
+    ``argparse_kw``: ``type``, ``metavar``)."""
+    meta = {"check": check, "help": flag and flag.replace("{default}", str(default)), "argparse": argparse_kw}
     return field(default=default, metadata=meta)
 
 
@@ -190,10 +191,10 @@ class TrainConfig:
     reference: str = "random_steps"
     device: str = _option("cpu", _device, "cpu (default), cuda, cuda:N or auto")
     eval_freq: int = _option(
-        5000, _steps_or_off, "environment steps between spec evaluations (default 5000; 0: off)", type=int
+        5000, _steps_or_off, "environment steps between spec evaluations (default {default}; 0: off)", type=int
     )
     checkpoint_freq: int = _option(
-        40000, _steps_or_off, "environment steps between checkpoints (default 40000; 0: off)", type=int
+        40000, _steps_or_off, "environment steps between checkpoints (default {default}; 0: off)", type=int
     )
     threads: int = _option(
         1,
@@ -233,7 +234,7 @@ class TrainConfig:
         _steps_or_off,
         "evaluate, pick and hand back an exponential moving "
         "average of the policy's weights over about N environment steps (Polyak "
-        f"averaging; default {AVERAGE_STEPS}; 0: the weights as trained)",
+        "averaging; default {default}; 0: the weights as trained)",
         type=int,
         metavar="N",
     )

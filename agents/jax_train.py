@@ -162,7 +162,7 @@ def _build(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
     seeds = [episode_seed(0, "jax-train", cfg.profile, i) for i in range(BANK_EPISODES)]
     bank = EpisodeBank.draw(seeds, profile=cfg.profile, dt=cfg.dt, reference=cfg.reference,
                             disturbance=cfg.disturbance, reward_weights=cfg.reward_weights)  # fmt: skip
-    env = gymnax_env(bank, ACTION_DTYPES.get(cfg.algo))
+    env = gymnax_env(bank, ACTION_DTYPES.get(cfg.algo, "float32"))
     model = {k: v for k, v in hp.items() if k not in _RUN_KEYS}
     for k in ("agent_kwargs", "actor_kwargs", "critic_kwargs"):
         if k in model:

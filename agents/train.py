@@ -73,15 +73,16 @@ def make_env(cfg: TrainConfig, seed: int | None = None) -> Any:
     return ActionHistoryVecEnv(env, cfg.action_history) if cfg.action_history else env
 
 
-def make_model(cfg: TrainConfig, env: HalfQuadSB3VecEnv, run_dir: Path) -> Any:
-    """A fresh SB3 model from the resolved hyperparameters."""
+def make_model(cfg: TrainConfig, env: HalfQuadSB3VecEnv, run_dir: Path, algo: Any = None) -> Any:
+    """A fresh SB3 model from the resolved hyperparameters (``algo``: another class with SB3's constructor, such
+    as SBX's; default SB3's own for ``cfg.algo``)."""
     hp = schedules(copy.deepcopy(cfg.hyperparams))
     kwargs = {k: v for k, v in hp.items() if k not in NON_MODEL_KEYS}
     if cfg.algo == "td3" and hp.get("noise_type") == "normal":
         from stable_baselines3.common.noise import NormalActionNoise
 
         kwargs["action_noise"] = NormalActionNoise(np.zeros(1), np.full(1, float(hp.get("noise_std", 0.1))))
-    Algo = algo_class(cfg.algo)
+    Algo = algo_class(cfg.algo) if algo is None else algo
     return Algo(hp.get("policy", "MlpPolicy"), env, seed=cfg.seed, device=cfg.device, verbose=0,
                 tensorboard_log=str(run_dir / "tb"), **kwargs)  # fmt: skip
 

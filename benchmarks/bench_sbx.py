@@ -16,44 +16,38 @@ Needs ``sbx-rl`` (not a dependency of this project).
 from __future__ import annotations
 
 import argparse
-import copy
 import os
 import time
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def _learn(lib: str, algo: str, steps: int) -> float:
-    """Environment steps/s of ``steps`` steps of ``learn`` with ``lib`` ("sb3" or "sbx")."""
-    import numpy as np
+    """Environment steps/s of ``steps`` steps of ``learn`` with ``lib`` ("sb3" or "sbx"), built as training
+    builds its model (:func:`agents.train.make_model`)."""
+    import tempfile
+
     import torch
 
-    from agents.config import NON_MODEL_KEYS, TrainConfig, load_hyperparams, schedules
-    from agents.train import make_env
+    from agents.config import TrainConfig, load_hyperparams
+    from agents.train import make_env, make_model
 
     torch.set_num_threads(1)
     hp = load_hyperparams(algo)
+    if algo != "ppo":  # the same warm-up for both, within the steps measured
+        hp["learning_starts"] = min(int(hp.get("learning_starts", 0)), steps // 4)
     cfg = TrainConfig(algo=algo, n_envs=int(hp.get("n_envs", 4)), hyperparams=hp)
-    kwargs = {k: v for k, v in schedules(copy.deepcopy(hp)).items() if k not in NON_MODEL_KEYS}
-    if algo != "ppo":
-        kwargs["learning_starts"] = min(int(kwargs.get("learning_starts", 0)), steps // 4)
-    if algo == "td3" and hp.get("noise_type") == "normal":
-        from stable_baselines3.common.noise import NormalActionNoise
-
-        kwargs["action_noise"] = NormalActionNoise(np.zeros(1), np.full(1, float(hp.get("noise_std", 0.1))))
+    cls = None
     if lib == "sbx":
         import sbx
 
         cls = {"sac": sbx.SAC, "td3": sbx.TD3, "ppo": sbx.PPO}[algo]
-        kwargs.pop("use_sde", None)
-    else:
-        import stable_baselines3 as sb3
-
-        cls = {"sac": sb3.SAC, "td3": sb3.TD3, "ppo": sb3.PPO}[algo]
-    model = cls("MlpPolicy", make_env(cfg), seed=0, verbose=0, **kwargs)
-    t = time.perf_counter()
-    model.learn(total_timesteps=steps)
-    return steps / (time.perf_counter() - t)
+    with tempfile.TemporaryDirectory() as run_dir:
+        model = make_model(cfg, make_env(cfg), Path(run_dir), cls)
+        t = time.perf_counter()
+        model.learn(total_timesteps=steps)
+        return steps / (time.perf_counter() - t)
 
 
 def main() -> None:

@@ -346,7 +346,7 @@ def observation_space_of(bank: EpisodeBank) -> Any:
     return spaces.Box(-high, high, shape=(len(OBS_NAMES),), dtype=np.float32)
 
 
-def gymnax_env(bank: EpisodeBank, action_dtype: Any = None) -> Any:
+def gymnax_env(bank: EpisodeBank, action_dtype: Any = jnp.float32) -> Any:
     """The task on ``bank`` with gymnax's ``Environment`` interface (``reset(key, params)``,
     ``step(key, state, action, params)``, with gymnax's automatic reset at the episode's end).
 
@@ -397,7 +397,7 @@ def gymnax_env(bank: EpisodeBank, action_dtype: Any = None) -> Any:
             return 1
 
         def action_space(self, params: BankArrays | None = None) -> Any:
-            return gymnax_spaces.Box(-1.0, 1.0, (1,), jnp.float32 if action_dtype is None else action_dtype)
+            return gymnax_spaces.Box(-1.0, 1.0, (1,), action_dtype)
 
         def observation_space(self, params: BankArrays | None = None) -> Any:
             return gymnax_spaces.Box(-high, high, (len(OBS_NAMES),), jnp.float32)

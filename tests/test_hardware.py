@@ -985,7 +985,6 @@ def test_one_card_description_per_device_feeds_the_config_and_the_simulated_card
     # a new device is one more entry: its own channels, no other change
     narrow = CardDescription("Aero 3", "quanser_aero3_usb", encoders=(0, 3), led=None)
     monkeypatch.setitem(CARDS, "aero3", narrow)
-    monkeypatch.setattr(SimulatedHIL, "CARD_TYPES", (*SimulatedHIL.CARD_TYPES, narrow.card_type))
     c = card(card_type="quanser_aero3_usb")
     with pytest.raises(SimulatedHILError) as exc:
         c.read_encoder(channels(1), 1, np.zeros(1, dtype=np.int32))

@@ -111,7 +111,7 @@ class SimulatedHIL(CardRecord):
     ENCODER_QUADRATURE_4X = 4
     #: Quanser's BufferOverflowMode values
     OVERFLOW_CODES = {"error": 0, "overwrite": 1, "discard": 2, "wait": 3}
-    #: the card types it stands in for (:data:`~halfquad_gym.hardware.config.CARDS`)
+    #: the card types it stands in for, as the package ships them (it reads :data:`~.config.CARDS` itself)
     CARD_TYPES = tuple(c.card_type for c in CARDS.values())
 
     def __init__(
@@ -137,10 +137,10 @@ class SimulatedHIL(CardRecord):
         if record_path is not None:
             card_log = renamed("SimulatedHIL(record_path=)", "card_log=", record_path)
         self.card_type, self.card_identifier = str(card_type), str(card_identifier)
-        if self.card_type not in self.CARD_TYPES:
-            raise SimulatedHILError(ERR_CARD, f"unknown card type {card_type!r}; this card is {card_types()}")
-        #: the device's card type and channel map
-        self.map = card_description(self.card_type)
+        try:  # the device's card type and channel map
+            self.map = card_description(self.card_type)
+        except ValueError:
+            raise SimulatedHILError(ERR_CARD, f"unknown card type {card_type!r}; this card is {card_types()}") from None
         self.virtual_twin = "@tcpip://" in self.card_identifier
         if self.virtual_twin and not self.map.qlabs_twin:
             twins = [f"{c.card_type} ({c.device})" for c in CARDS.values() if c.qlabs_twin]
