@@ -44,6 +44,7 @@ from .mlp_policy import MlpPolicy, save_mlp
 __all__ = [
     "JAX_HYPERPARAMS",
     "load_jax_hyperparams",
+    "training_bank",
     "train_jax",
     "export_actor",
     "parse_seeds",
@@ -155,14 +156,21 @@ def actor_activation(algo: str, hp: dict[str, Any]) -> str:
 
 
 # --------------------------------------------------------------------------- the run
-def _build(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
-    """rejax's algorithm on the training bank, training ``eval_freq`` steps per call."""
-    from halfquad_gym.jax_env import EpisodeBank, gymnax_env
+def training_bank(cfg: TrainConfig) -> Any:
+    """The :class:`~halfquad_gym.jax_env.EpisodeBank` that training on ``cfg``'s task draws its episodes from
+    (:data:`BANK_EPISODES`, keyed by the profile; the same for every seed and learner)."""
+    from halfquad_gym.jax_env import EpisodeBank
 
     seeds = [episode_seed(0, "jax-train", cfg.profile, i) for i in range(BANK_EPISODES)]
-    bank = EpisodeBank.draw(seeds, profile=cfg.profile, dt=cfg.dt, reference=cfg.reference,
+    return EpisodeBank.draw(seeds, profile=cfg.profile, dt=cfg.dt, reference=cfg.reference,
                             disturbance=cfg.disturbance, reward_weights=cfg.reward_weights)  # fmt: skip
-    env = gymnax_env(bank, ACTION_DTYPES.get(cfg.algo, "float32"))
+
+
+def _build(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
+    """rejax's algorithm on the training bank, training ``eval_freq`` steps per call."""
+    from halfquad_gym.jax_env import gymnax_env
+
+    env = gymnax_env(training_bank(cfg), ACTION_DTYPES.get(cfg.algo, "float32"))
     model = {k: v for k, v in hp.items() if k not in _RUN_KEYS}
     for k in ("agent_kwargs", "actor_kwargs", "critic_kwargs"):
         if k in model:

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Floats", "Arrays", "Backend", "backend_of"]
+__all__ = ["Floats", "ArrayBackend", "Arrays", "Backend", "backend_of"]
 
 
 class Floats:
@@ -129,21 +129,35 @@ class Floats:
         raise RuntimeError(failure)
 
 
-class Arrays:
-    """The backend of a batch: 1-D numpy arrays, one entry per plant."""
+#: The elementwise operations an array backend takes from its array module, by the same names.
+_ELEMENTWISE = ("exp", "expm1", "log", "log1p", "tanh", "copysign", "isfinite", "abs", "minimum", "maximum",
+                "rint", "where", "sign", "sqrt", "cos")  # fmt: skip
 
-    inf = np.inf
-    exp, expm1, log, log1p, tanh, copysign = np.exp, np.expm1, np.log, np.log1p, np.tanh, np.copysign
-    isfinite, abs, minimum, maximum, rint, where, sign = (
-        np.isfinite, np.abs, np.minimum, np.maximum, np.rint, np.where, np.sign,
-    )  # fmt: skip
-    not_ = np.logical_not
-    sqrt, cos = np.sqrt, np.cos
+
+class ArrayBackend:
+    """What a backend of arrays takes from its array module (numpy or ``jax.numpy``) by name.
+
+    A subclass names its module, as in ``class Arrays(ArrayBackend, xp=np)``, and gets the
+    elementwise operations (``exp`` ... ``cos``) and ``not_`` (``logical_not``) from it,
+    so the backends' tables of operations cannot drift apart.
+    """
+
+    inf = math.inf
+
+    def __init_subclass__(cls, xp: Any, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        for name in _ELEMENTWISE:
+            setattr(cls, name, getattr(xp, name))
+        setattr(cls, "not_", xp.logical_not)  # noqa: B010  (not a name numpy has)
 
     @staticmethod
-    def u64(x: np.ndarray) -> np.ndarray:
+    def u64(x: Any) -> Any:
         """``x`` modulo 2**64: uint64 arrays wrap by themselves."""
         return x
+
+
+class Arrays(ArrayBackend, xp=np):
+    """The backend of a batch: 1-D numpy arrays, one entry per plant."""
 
     @staticmethod
     def word(c: int) -> np.uint64:

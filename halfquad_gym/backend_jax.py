@@ -36,6 +36,8 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402  (after the x64 switch)
 from jax import lax  # noqa: E402
 
+from .backend import ArrayBackend  # noqa: E402
+
 __all__ = ["Jax", "jax", "jnp"]
 
 
@@ -44,21 +46,8 @@ def _same(x: Any, shape: tuple, dtype: Any) -> Any:
     return jnp.broadcast_to(jnp.asarray(x, dtype=dtype), shape)
 
 
-class Jax:
+class Jax(ArrayBackend, xp=jnp):
     """The backend of a traced batch: ``jax.numpy`` arrays, one entry per plant (or 0-d under ``vmap``)."""
-
-    inf = math.inf
-    exp, expm1, log, log1p, tanh, copysign = jnp.exp, jnp.expm1, jnp.log, jnp.log1p, jnp.tanh, jnp.copysign
-    isfinite, abs, minimum, maximum, rint, where, sign = (
-        jnp.isfinite, jnp.abs, jnp.minimum, jnp.maximum, jnp.rint, jnp.where, jnp.sign,
-    )  # fmt: skip
-    not_ = jnp.logical_not
-    sqrt, cos = jnp.sqrt, jnp.cos
-
-    @staticmethod
-    def u64(x: Any) -> Any:
-        """``x`` modulo 2**64: uint64 arrays wrap by themselves."""
-        return x
 
     @staticmethod
     def word(c: int) -> Any:

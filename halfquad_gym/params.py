@@ -353,7 +353,11 @@ def _read_profile_file(path: str | os.PathLike[str]) -> tuple[AeroParams, dict[s
 @functools.cache
 def field_checks() -> tuple[tuple[str, float, float, bool, str], ...]:
     """(name, lo, hi, lo_open, unit) of every AeroParams field, for validation."""
-    return tuple((f.name, *f.metadata["range"], f.metadata["lo_open"], f.metadata["unit"]) for f in fields(AeroParams))
+    checks = []
+    for f in fields(AeroParams):
+        lo, hi = f.metadata["range"]
+        checks.append((f.name, float(lo), float(hi), bool(f.metadata["lo_open"]), str(f.metadata["unit"])))
+    return tuple(checks)
 
 
 # --------------------------------------------------------------------------
