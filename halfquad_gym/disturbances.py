@@ -208,7 +208,7 @@ class GyroBiasStep(_Kind):
     _bounds: ClassVar = {"bias": (-10.0, 10.0, "rad/s", False), "start": _TIME}
 
     def add_to(self, tr: DisturbanceTrace, t: np.ndarray, dt: float, rng: np.random.Generator) -> None:
-        tr.gyro_bias[t >= _draw(self.start, rng) - 1e-9] += _draw(self.bias, rng)
+        tr.gyro_bias[_window(self.start, math.inf, rng, t)] += _draw(self.bias, rng)
 
 
 @dataclass(frozen=True)

@@ -161,7 +161,12 @@ def record(plant: Any, voltage: np.ndarray, dt: float) -> Trace:
     Returns
     -------
     Trace
-        Yaw from the encoder and rate from the gyro, at ``dt``; ``yaw`` starts at 0.
+        Yaw from the encoder, at ``dt``; ``yaw`` starts at 0.  The rate is the plant's
+        gyro, except on a device whose rate is its card's encoder velocity
+        (``rate_source="encoder_velocity"``, as Quanser's Aero 2 driver reads it): that
+        channel counts backwards over a window and lags by half of it, so the trace
+        keeps no rate column and the fits take the rate from the encoder's counts with
+        no delay (:meth:`Trace.rate`).
     """
     reps = dt / plant.dt
     if abs(reps - round(reps)) > 1e-6 or round(reps) < 1:
@@ -184,7 +189,8 @@ def record(plant: Any, voltage: np.ndarray, dt: float) -> Trace:
     if writes is not None:  # what was in effect over each period, however late the host wrote it
         volt[:n] = voltage_in_effect(writes, t0 + (np.arange(n) + 0.5) * dt)
     volt[n] = volt[n - 1] if n else 0.0
-    return Trace(np.arange(n + 1) * dt, volt, yaw - yaw[0], gyro)
+    from_counts = device and getattr(plant.config, "rate_source", None) == "encoder_velocity"
+    return Trace(np.arange(n + 1) * dt, volt, yaw - yaw[0], None if from_counts else gyro)
 
 
 def voltage_in_effect(writes: Sequence[tuple[float, float]], times: np.ndarray) -> np.ndarray:
@@ -593,13 +599,18 @@ def fitted_plant(base: AeroParams, results: Mapping[str, Mapping[str, Any]]) -> 
     return replace(base, **values)
 
 
-def simulate_batch(voltage: np.ndarray, params: Sequence[AeroParams], dt: float = 0.002, seed: int = 0) -> list[Trace]:
-    """:func:`simulate` on ``len(params)`` plants at once (one batched plant), each with its own sensor noise."""
+def simulate_batch(voltage: np.ndarray, params: Sequence[AeroParams], dt: float = 0.002, seed: int = 0,
+                   start_yaw: np.ndarray | None = None) -> list[Trace]:  # fmt: skip
+    """:func:`simulate` on ``len(params)`` plants at once (one batched plant), each with its own sensor noise,
+    from rest at ``start_yaw`` (rad, one per plant; 0 by default)."""
     n = len(params)
     if n < 1:
         raise ValueError("simulate_batch needs at least one AeroParams")
+    psi0 = np.zeros(n) if start_yaw is None else np.asarray(start_yaw, dtype=float)
+    if psi0.shape != (n,):
+        raise ValueError(f"start_yaw must hold one yaw per plant ({n}), got shape {psi0.shape}")
     plant = SimulatedPlant(params[0], dt, num=n)
-    plant.reset(np.zeros(n), np.random.default_rng(seed), params=list(params))
+    plant.reset(psi0, np.random.default_rng(seed), params=list(params))
     m = len(voltage)
     yaw, gyro, volt = np.empty((m + 1, n)), np.empty((m + 1, n)), np.empty((m + 1, n))
     yaw[0], gyro[0] = plant.measure()

@@ -335,8 +335,8 @@ class SimulatedPlant:
         if not self.xp.any(self._noise > 0.0):
             return 0.0
         if self.num is None:  # one plant: the episode's draws in one array call, then looked up
-            if self._k >= len(self._z):
-                n = max(self.horizon or 0, 1023) + 1
+            if self._k >= len(self._z):  # (a card's plant may run many periods between two readings)
+                n = max(self.horizon or 0, 1023, self._k - len(self._z)) + 1
                 k = np.arange(len(self._z), len(self._z) + n, dtype=np.uint64)
                 self._z += normal_at(np.full(n, self._key, dtype=np.uint64), k, Arrays).tolist()
             return self._z[self._k]

@@ -15,7 +15,7 @@ import numpy as np
 
 from .fileio import atomic_write_text
 
-__all__ = ["Trace", "REQUIRED", "load_csv", "save_csv"]
+__all__ = ["Trace", "REQUIRED", "RATE_WINDOW", "encoder_rate", "load_csv", "save_csv"]
 
 
 @dataclass
@@ -29,10 +29,39 @@ class Trace:
     reference: np.ndarray | None = None
 
     def rate(self) -> np.ndarray:
-        """The yaw rate: the gyro if recorded, else the central difference of the yaw."""
+        """The yaw rate: the gyro if recorded, else the yaw's derivative by :func:`encoder_rate`.
+
+        From an encoder, the derivative keeps its counts' resolution without a card's
+        delay: a card's velocity channel counts backwards in time over a window, so it
+        lags by half of it; a fit centred on each sample does not.
+        """
         if self.gyro is not None:
             return self.gyro
-        return np.gradient(self.yaw, self.t)
+        return encoder_rate(self.t, self.yaw)
+
+
+#: the window of :func:`encoder_rate`, s: 25 samples at 500 Hz (an Aero 2's 4096 counts/rev move one count per
+#: window at 0.03 rad/s), short beside the plants' time constants (an Aero 2's rotor lag is 0.16 s).  On the
+#: simulated Aero 1 and Aero 2 cards (tests/test_excitation.py) 0.05 s left 19 of 20 identified fields inside
+#: their 95 % bootstrap intervals, 0.1 s 17 (a wider fit smooths the lag's onset), a 20 ms difference biased
+#: the free decay's damping by 8 % on the Aero 1 and a 4 ms one by a factor of 2.3
+RATE_WINDOW = 0.05
+
+
+def encoder_rate(t: np.ndarray, y: np.ndarray, window: float | None = None) -> np.ndarray:
+    """The derivative of an evenly sampled yaw (an encoder's, quantised): at each sample the slope of a
+    quadratic fitted over ``window`` s centred on it (a Savitzky-Golay derivative, ``scipy.signal``), with
+    no delay; near the ends the fit covers the first or last window.  ``window`` defaults to :data:`RATE_WINDOW`.
+    """
+    from scipy.signal import savgol_filter
+
+    t, y = np.asarray(t, dtype=float), np.asarray(y, dtype=float)
+    if t.size < 3:
+        raise ValueError(f"a rate needs at least 3 samples, got {t.size}")
+    dt = float(np.median(np.diff(t)))
+    half = max(1, int(round((RATE_WINDOW if window is None else window) / (2.0 * dt))))
+    n = min(2 * half + 1, t.size if t.size % 2 else t.size - 1)
+    return savgol_filter(y, n, min(2, n - 1), deriv=1, delta=dt)
 
 
 REQUIRED = ("t", "voltage", "yaw")

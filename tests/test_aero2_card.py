@@ -1,6 +1,7 @@
 """An Aero 2 behind the simulated card: its lag and encoder velocity, the banging stop, the optional calls a
 card refuses, and a board another process holds."""
 
+import inspect
 import json
 import math
 import subprocess
@@ -47,7 +48,8 @@ def test_aero2_card_runs_the_aero2_plant_with_its_lag():
 
 
 def test_encoder_velocity_is_count_differences_not_the_true_rate():
-    c = card(profile="aero2", velocity_window=VELOCITY_WINDOW)
+    c = card(profile="aero2")  # a card's count difference, over VELOCITY_WINDOW, is the default
+    assert inspect.signature(SimulatedHIL).parameters["velocity_window"].default == VELOCITY_WINDOW == 0.02
     q = 2 * math.pi / 4096
     with HardwarePlant(0.002, card=c) as p:
         p.reset(0.0)

@@ -126,7 +126,7 @@ def test_cli_without_the_sdk_prints_the_install_message_not_a_traceback(tmp_path
 
 # -- the loop ----------------------------------------------------------------------
 def test_plant_reads_encoder_and_gyro_in_si_units():
-    c = card(profile="ideal")
+    c = card(profile="ideal", velocity_window=None)  # the true rate, so the units are checked exactly
     with HardwarePlant(0.02, card=c) as p:
         p.reset(0.0)
         for _ in range(50):
@@ -181,7 +181,9 @@ def test_virtual_clock_run_matches_eval_on_the_same_plant(tmp_path):
     (0.06 s).  The card's sensor noise is its own, not the episode's of ``eval``, and
     e_ss and IAE depend on it: they must lie within what ``eval`` gives over eight
     seeds, widened by one encoder count (the device reads e_ss off the encoder) and by
-    1 % of the IAE.
+    1 % of the IAE.  Both only from above: the card's rate is its encoder's count
+    difference, quiet at rest where the simulator's gyro is noisy, so the device may do
+    better than every seed of ``eval``.
     """
     from agents.cli import main
 
@@ -213,9 +215,9 @@ def test_virtual_clock_run_matches_eval_on_the_same_plant(tmp_path):
     seeds = [run_protocol(make_baseline("lqi"), "lab", seed=s, record=False).records[0] for s in range(8)]
     count = math.degrees(get_profile("lab").nominal.encoder_resolution)
     ess = [r["steady_state_error_deg"] for r in seeds]
-    assert min(ess) - count <= h["steady_state_error_deg"] <= max(ess) + count
+    assert h["steady_state_error_deg"] <= max(ess) + count
     iae = [r["iae"] for r in seeds]
-    assert 0.99 * min(iae) <= h["iae"] <= 1.01 * max(iae)
+    assert h["iae"] <= 1.01 * max(iae)
     assert h["passed"] == sim["passed"]
 
 

@@ -117,3 +117,17 @@ def test_protocol_through_a_wrapped_env_needs_twenty_second_episodes():
     ok = gym.make("HalfQuadYaw-v1", profile="ideal", dt=0.01)  # 20 s at any dt
     card = run_protocol(make_baseline("pd", 0.01), env=ok, steps_deg=(45.0,))
     assert len(card.records) == 3 and card.dt == 0.01 and math.isfinite(card.records[0]["iae"])
+
+
+def test_a_plant_read_after_many_unread_periods_reads_its_stream_at_that_period():
+    """A card's plant may step thousands of periods between two readings (a host that sets up
+    for seconds before it reads); its noise is still the stream's at that period."""
+    read_every, read_late = SimulatedPlant("lab", 0.002), SimulatedPlant("lab", 0.002)
+    for p in (read_every, read_late):
+        p.reset(0.0, 7)
+    read_every.measure(), read_late.measure()
+    for _ in range(5000):  # more than a stream block (1024) beyond what was drawn
+        read_every.apply(3.0)
+        read_every.measure()
+        read_late.apply(3.0)
+    assert read_late.measure() == read_every.measure()

@@ -36,7 +36,7 @@ from .wrapper_rules import (
 
 __all__ = ["SimulatedHIL", "SimulatedHILError", "UNSUPPORTED_CODES", "VELOCITY_WINDOW"]
 
-#: a window for the simulated encoder velocity's count difference, s (``SimulatedHIL(velocity_window=...)``)
+#: the window of the simulated encoder velocity's count difference, s (``SimulatedHIL(velocity_window=...)``'s default)
 VELOCITY_WINDOW = 0.02
 
 
@@ -77,8 +77,8 @@ class SimulatedHIL(CardRecord):
         :data:`VELOCITY_WINDOW`, 20 ms): the yaw encoder's velocity channel then reads the
         counts gained over that window, per second, so it is quantised to one count per
         window and lags by half of it.  Quanser does not publish its cards' velocity
-        filter; this is the simplest one a card computes from its counts.  ``None`` (the
-        default): the true rate, in counts/s.
+        filter; this is the simplest one a card computes from its counts, and the
+        default.  ``None``: the true rate, in counts/s (no card reads that).
     exclusive : bool
         Hold the board against other processes, as a real driver does: a second
         exclusive card on the same type and identifier raises Quanser's -109 ("the board
@@ -128,7 +128,7 @@ class SimulatedHIL(CardRecord):
         read_latency: float = 0.0,
         unsupported: Collection[str] = (),
         exclusive: bool = False,
-        velocity_window: float | None = None,
+        velocity_window: float | None = VELOCITY_WINDOW,
         realtime: bool | None = None,
         record_path: str | None = None,
     ) -> None:
