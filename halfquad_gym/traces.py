@@ -42,9 +42,9 @@ class Trace:
 
 #: the window of :func:`encoder_rate`, s: 25 samples at 500 Hz (an Aero 2's 4096 counts/rev move one count per
 #: window at 0.03 rad/s), short beside the plants' time constants (an Aero 2's rotor lag is 0.16 s).  On the
-#: simulated Aero 1 and Aero 2 cards (tests/test_excitation.py) 0.05 s left 19 of 20 identified fields inside
-#: their 95 % bootstrap intervals, 0.1 s 17 (a wider fit smooths the lag's onset), a 20 ms difference biased
-#: the free decay's damping by 8 % on the Aero 1 and a 4 ms one by a factor of 2.3
+#: simulated Aero 1 and Aero 2 cards (tests/test_excitation.py), 0.05 s and 0.1 s both left 15 of 20 identified
+#: fields inside their 95 % bootstrap intervals, and 0.05 s found the Aero 1's damping closer (-0.1 % against
+#: -0.5 %); a 20 ms difference biased that damping by 8 %, and a 4 ms one by a factor of 2.3
 RATE_WINDOW = 0.05
 
 
