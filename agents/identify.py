@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -235,6 +236,9 @@ def run(args: argparse.Namespace) -> int:
     for kind, r in fits.items():
         _print_fit(kind, r, truth, measured)
     results.update(fits)
+    recorded = [tr for per in traces.values() for tr in per]
+    if any(tr.velocity is not None for tr in recorded):
+        results["encoder_velocity"] = _print_velocity(recorded, truth)
     intervals = None
     if fits and args.bootstrap:
         results["bootstrap"] = boot = _bootstrap(traces, truth, fits, args)
@@ -249,7 +253,7 @@ def run(args: argparse.Namespace) -> int:
             reps = results["bootstrap"]["replicates"]
             note = (f"{100 * args.level:g} % basic bootstrap intervals, {reps} replicates (halfquad identify): "
                     "train on this file draws each field within its interval")  # fmt: skip
-        _save_profile(args.save_profile, truth, fits, args.profile, source, intervals, note)
+        _save_profile(args.save_profile, truth, results, args.profile, source, intervals, note)
         print(f"wrote {args.save_profile}" + (" (a randomised profile: the fields' intervals)" if intervals else ""))
     if args.json:
         atomic_write_text(args.json, to_json(results))
@@ -267,6 +271,20 @@ def _print_fit(kind: str, r: dict, truth: Any, measured: bool) -> None:
         true = getattr(truth, k, None) if not measured else None
         extra = f"   (simulator: {true:.5g}, error {100 * (v - true) / true:+.2f} %)" if true else ""
         print(f"  {k:28s} {v: .6g}{extra}")
+
+
+def _print_velocity(traces: list, truth: Any) -> dict:
+    """The window of the card's encoder velocity (the rate a controller reads), as the recordings show it."""
+    from halfquad_gym import identify as ident
+
+    est = ident.velocity_window(traces, truth.encoder_resolution)
+    if est is None:
+        print("encoder velocity: its readings are not whole counts over a window; a profile saved from here "
+              "models the rate as the gyro's (velocity_window 0)")  # fmt: skip
+        return {"velocity_window": 0.0}
+    print(f"encoder velocity: a count difference over {1000 * est['velocity_window']:.1f} ms (readings in steps of "
+          f"{est['quantum']:.4f} rad/s, {est['readings']} nonzero); the profile's rate sensor reads it")  # fmt: skip
+    return est
 
 
 def _bootstrap(traces: dict, truth: Any, fits: dict, args: argparse.Namespace) -> dict:
@@ -311,7 +329,11 @@ def fitted_params(base: Any, results: dict, source: str = "the simulator") -> tu
         fld: f"identified: halfquad identify --experiment {kind}, on {source}, {day}"
         for fld, (kind, key) in estimated_fields(results).items()
     }
-    return fitted_plant(base, results), sources
+    plant = fitted_plant(base, results)
+    if "encoder_velocity" in results:  # the rate a controller reads on that device
+        plant = replace(plant, velocity_window=float(results["encoder_velocity"]["velocity_window"]))
+        sources["velocity_window"] = f"identified: its encoder velocity's readings (halfquad identify), {source}, {day}"
+    return plant, sources
 
 
 def _save_profile(path: str, base: Any, results: dict, base_name: str, source: str,

@@ -60,7 +60,9 @@ def design_kalman(
     params : AeroParams, optional
         Nominal plant (``Jy``, ``Dy``, ``Kyp``); the Aero's defaults if omitted.
     sensors : AeroParams, optional
-        Where the noise levels come from; the ``lab`` profile's sensors if omitted.
+        Where the noise levels come from; the ``lab`` profile's sensors if omitted.  The rate's is
+        the gyro's white noise, or, with ``velocity_window > 0``, the encoder velocity's rounding
+        (two counts' over the window: variance ``q^2 / 6 / window^2``).
 
     Returns
     -------
@@ -78,7 +80,9 @@ def design_kalman(
     C = np.zeros((2, m + 1))
     C[0, 0] = C[1, 1] = C[1, m] = 1.0
     q = s.encoder_resolution
-    R = np.diag([max(q * q / 12.0, 1e-12), max(s.gyro_noise_std**2, 1e-12)])
+    # the rate's noise: the gyro's, or an encoder velocity's, the difference of two counts' rounding over its window
+    rate_var = 2.0 * q * q / 12.0 / s.velocity_window**2 if s.velocity_window > 0.0 else s.gyro_noise_std**2
+    R = np.diag([max(q * q / 12.0, 1e-12), max(rate_var, 1e-12)])
     Q = np.diag([1e-12, (RATE_DISTURBANCE * dt) ** 2, *([1e-12] * (m - 2)), BIAS_WALK**2 * dt])
     P = scipy.linalg.solve_discrete_are(A.T, C.T, Q, R)
     M = P @ C.T @ np.linalg.inv(C @ P @ C.T + R)

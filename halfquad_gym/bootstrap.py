@@ -134,18 +134,16 @@ def bootstrap(
         per_trace = []
         for i, tr in enumerate(traces[kind]):
             dt, key = float(np.median(np.diff(tr.t))), seed + 1000 * j + i
+            start = None
             if tr.gyro is None and sim.encoder_counts > 0:
                 # the recording's rate came from its encoder, and so does the replicate's: its noise is the
                 # quantisation, which depends on where within a count the yaw started; so each replicate
                 # starts at its own uniform fraction of a count
                 count = 2.0 * math.pi / sim.encoder_counts
                 start = np.random.default_rng([key, 1]).uniform(0.0, count, n)
-                sims = simulate_batch(tr.voltage[:-1], [sim] * n, dt=dt, seed=key, start_yaw=start)
+            sims = simulate_batch(tr.voltage[:-1], [sim] * n, dt=dt, seed=key, start_yaw=start)
+            if tr.gyro is None:  # the replicate's rate from its encoder's yaw, from 0 as the recording's
                 sims = [Trace(s.t, s.voltage, s.yaw - s.yaw[0], None) for s in sims]
-            else:
-                sims = simulate_batch(tr.voltage[:-1], [sim] * n, dt=dt, seed=key)
-                if tr.gyro is None:  # a rate from an ideal encoder's yaw
-                    sims = [Trace(s.t, s.voltage, s.yaw, None) for s in sims]
             per_trace.append(sims)
         replicas[kind] = per_trace
     names = list(estimated_fields(results))

@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 
 from .env import HalfQuadYawEnv
-from .params import MIN_LAG, AeroParams
+from .params import MIN_LAG, MIN_VELOCITY_WINDOW, AeroParams
 from .plant import SimulatedPlant
 from .traces import Trace, load_csv, save_csv
 
@@ -78,6 +78,7 @@ __all__ = [
     "PROFILE_ESTIMATES",
     "FALLBACK_ESTIMATES",
     "estimated_fields",
+    "velocity_window",
     "GUIDE_FREE_DECAY_TAU",
     "EXPERIMENTS",
 ]
@@ -166,7 +167,8 @@ def record(plant: Any, voltage: np.ndarray, dt: float) -> Trace:
         (``rate_source="encoder_velocity"``, as Quanser's Aero 2 driver reads it): that
         channel counts backwards over a window and lags by half of it, so the trace
         keeps no rate column and the fits take the rate from the encoder's counts with
-        no delay (:meth:`Trace.rate`).
+        no delay (:meth:`Trace.rate`); its readings are kept as ``velocity``, for
+        :func:`velocity_window`.
     """
     reps = dt / plant.dt
     if abs(reps - round(reps)) > 1e-6 or round(reps) < 1:
@@ -190,7 +192,9 @@ def record(plant: Any, voltage: np.ndarray, dt: float) -> Trace:
         volt[:n] = voltage_in_effect(writes, t0 + (np.arange(n) + 0.5) * dt)
     volt[n] = volt[n - 1] if n else 0.0
     from_counts = device and getattr(plant.config, "rate_source", None) == "encoder_velocity"
-    return Trace(np.arange(n + 1) * dt, volt, yaw - yaw[0], None if from_counts else gyro)
+    if from_counts:  # the fits take the rate from the counts; the channel's readings tell its window
+        return Trace(np.arange(n + 1) * dt, volt, yaw - yaw[0], None, velocity=gyro)
+    return Trace(np.arange(n + 1) * dt, volt, yaw - yaw[0], gyro)
 
 
 def voltage_in_effect(writes: Sequence[tuple[float, float]], times: np.ndarray) -> np.ndarray:
@@ -213,6 +217,47 @@ def voltage_in_effect(writes: Sequence[tuple[float, float]], times: np.ndarray) 
 # ---------------------------------------------------------------------------
 # Estimators
 # ---------------------------------------------------------------------------
+
+
+def velocity_window(traces: Sequence[Trace], resolution: float) -> dict[str, float] | None:
+    """The window of a card's encoder velocity, from its readings (the traces' ``velocity``).
+
+    A card that counts its encoder over a window reads whole counts per window: every
+    reading is a multiple of ``resolution / window``.  The window is the inverse of the
+    largest quantum (in counts/s) that all the nonzero readings are whole multiples of,
+    within 0.1 % of a count; the smallest nonzero reading, or a half, a third or a
+    quarter of it (when no reading was of one count).
+
+    Parameters
+    ----------
+    traces : sequence of Trace
+        Recordings; those without ``velocity`` are skipped.
+    resolution : float
+        The encoder's count, rad.
+
+    Returns
+    -------
+    dict or None
+        ``{"velocity_window": s, "quantum": rad/s, "readings": nonzero readings}``; ``None``
+        where no trace has readings, fewer than 10 are nonzero, or they are on no such grid
+        (a card that times the encoder's edges, say: its rate is then best modelled as the
+        gyro's).
+    """
+    v = [np.asarray(tr.velocity, dtype=float) for tr in traces if tr.velocity is not None]
+    if not v or resolution <= 0.0:
+        return None
+    rates = np.abs(np.concatenate(v)) / resolution  # counts/s
+    rates = rates[rates > 1e-9 * max(float(rates.max(initial=0.0)), 1.0)]
+    if rates.size < 10:
+        return None
+    for m in (1, 2, 3, 4):
+        quantum = float(rates.min()) / m
+        if np.max(np.abs(rates / quantum - np.rint(rates / quantum))) < 1e-3:
+            window = 1.0 / quantum
+            if not MIN_VELOCITY_WINDOW <= window <= 1.0:
+                return None
+            return {"velocity_window": window, "quantum": quantum * resolution, "readings": int(rates.size)}
+    return None
 
 
 def rest_bias(trace: Trace, t_on: float) -> float:

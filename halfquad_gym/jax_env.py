@@ -62,6 +62,7 @@ class BankArrays(NamedTuple):
     reference: Any
     segment: Any
     trace: tuple  # DisturbanceTrace's five (E, n_steps + 1) arrays, or () without disturbances
+    window: Any  # (E,): the encoder velocity's window, s (0 where the rate is the gyro's)
 
 
 @dataclass(frozen=True)
@@ -87,6 +88,8 @@ class EpisodeBank:
         Everything else, one row per episode, as numpy arrays.
     observation_high : ndarray
         The observation space's upper bounds (those of the profile's nominal sensors).
+    velocity_periods : int
+        The periods of the encoder velocity's count difference (0: every episode's rate is the gyro's).
     """
 
     seeds: np.ndarray
@@ -96,6 +99,7 @@ class EpisodeBank:
     weights: RewardWeights
     arrays: BankArrays
     observation_high: np.ndarray
+    velocity_periods: int = 0
 
     @classmethod
     def draw(cls, seeds: Sequence[int], **kwargs: Unpack[EnvKwargs]) -> EpisodeBank:
@@ -139,10 +143,12 @@ class EpisodeBank:
             reference=reference,
             segment=segment.astype(np.int32),
             trace=() if plant.trace is None else tuple(np.asarray(x).copy() for x in plant.trace),
+            window=per_row(plant.velocity_window),
         )
         high = np.asarray(task_observation_space(cfg.profile.nominal).high, dtype=np.float64)
         env.close()
-        return cls(np.asarray(given, dtype=np.uint64), cfg.dt, steps, coef, cfg.reward_weights, arrays, high)
+        return cls(np.asarray(given, dtype=np.uint64), cfg.dt, steps, coef, cfg.reward_weights, arrays, high,
+                   plant.velocity_periods)  # fmt: skip
 
     def __len__(self) -> int:
         return len(self.seeds)
@@ -167,6 +173,9 @@ class JaxState(NamedTuple):
         The voltage applied over the last period, V.
     reward : float array
         The last period's reward (0 at reset).
+    counts : tuple of float arrays
+        The encoder's counts (rad, no read faults) of the last ``bank.velocity_periods`` samples,
+        oldest first and now last, for the encoder velocity; ``()`` where every rate is a gyro's.
     """
 
     episode: Any
@@ -177,6 +186,7 @@ class JaxState(NamedTuple):
     track: core.Track
     voltage: Any
     reward: Any
+    counts: tuple = ()
 
 
 class JaxYaw:
@@ -204,9 +214,10 @@ class JaxYaw:
             return self._coef
         return self._coef.with_columns({k: v[episode] for k, v in params.coefficients.items()}, Jax)
 
-    def _read(self, params: BankArrays, episode: Any, k: Any, plant: dynamics.PlantState, held: Any) -> tuple:
+    def _read(self, params: BankArrays, episode: Any, k: Any, plant: dynamics.PlantState, held: Any,
+              counts_then: Any = None) -> tuple:  # fmt: skip
         """The sensors' readings at sample ``k`` of each row's episode; an encoder drop holds ``held``
-        (``None``: a reset's reading, never dropped)."""
+        (``None``: a reset's reading, never dropped), and the encoder velocity counts from ``counts_then``."""
         faults: dict = {}
         if params.trace:
             gyro_bias, offset, drop = params.trace[2:]
@@ -214,6 +225,8 @@ class JaxYaw:
             faults = dict(offset=offset[episode, j], bias_step=gyro_bias[episode, j])
             if held is not None:
                 faults.update(drop=drop[episode, j], held=held)
+        if counts_then is not None:
+            faults.update(counts_then=counts_then, window=params.window[episode])
         normal = params.noise[episode, k]
         return sensors.read(plant.psi, plant.omega, params.resolution[episode], params.bias[episode],
                             params.noise_std[episode], params.full_scale[episode], normal, Jax, **faults)  # fmt: skip
@@ -226,9 +239,11 @@ class JaxYaw:
         zero = jnp.zeros(jnp.shape(yaw0))
         plant = dynamics.PlantState(yaw0, zero, zero)
         k = jnp.zeros(jnp.shape(episode), dtype=jnp.int32)
-        enc, gyr = self._read(params, episode, k, plant, None)
+        # at rest: the counts of the last periods are those of now (the encoder velocity reads 0)
+        counts = (sensors.encoder(yaw0, params.resolution[episode], Jax),) * self.bank.velocity_periods
+        enc, gyr = self._read(params, episode, k, plant, None, counts[0] if counts else None)
         track = core.begin(params.reference[episode, 0], yaw0, Jax)
-        return JaxState(episode, k, plant, enc, gyr, track, zero, zero)
+        return JaxState(episode, k, plant, enc, gyr, track, zero, zero, counts)
 
     def step(self, params: BankArrays, state: JaxState, action: Any) -> tuple[JaxState, Any]:
         """The state after one period with ``action`` (in [-1, 1]; clipped), and whether the episode is over."""
@@ -244,12 +259,15 @@ class JaxYaw:
         else:
             plant, u = dynamics.step(coef, plant, a * coef.vmax)
         k1 = k + 1
-        enc, gyr = self._read(params, ep, k1, plant, state.encoder)
+        counts = state.counts
+        if counts:  # the counts now join the encoder velocity's history; the oldest is its start
+            then, counts = counts[0], (*counts[1:], sensors.encoder(plant.psi, params.resolution[ep], Jax))
+        enc, gyr = self._read(params, ep, k1, plant, state.encoder, then if counts else None)
         moved = params.segment[ep, k1] != params.segment[ep, k]
         track, rew = core.advance(state.track, params.reference[ep, k1], moved, a, enc, plant.psi,
                                   jnp.abs(u) >= SATURATION_FRACTION * coef.vmax, self.dt, self.weights,
                                   Jax)  # fmt: skip
-        new = JaxState(ep, k1, plant, enc, gyr, track, u, rew)
+        new = JaxState(ep, k1, plant, enc, gyr, track, u, rew, counts)
         return new, k1 >= self.n_steps
 
     def step_and_reset(self, params: BankArrays, state: JaxState, action: Any) -> tuple[JaxState, Any, Any]:
@@ -337,7 +355,8 @@ def unpack(packed: Any) -> JaxState:
     """The :class:`JaxState` of :func:`pack`."""
     x = [packed[..., i] for i in range(packed.shape[-1])]
     episode, k = x[0].astype(jnp.int32), x[1].astype(jnp.int32)
-    return JaxState(episode, k, dynamics.PlantState(*x[2:5]), x[5], x[6], core.Track(*x[7:12]), x[12], x[13])
+    return JaxState(episode, k, dynamics.PlantState(*x[2:5]), x[5], x[6], core.Track(*x[7:12]), x[12], x[13],
+                    tuple(x[14:]))  # fmt: skip
 
 
 def observation_space_of(bank: EpisodeBank) -> Any:

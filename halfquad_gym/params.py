@@ -98,6 +98,9 @@ INCH = 0.0254  # m
 #: Smallest nonzero thrust lag, s (shorter lags are physically instantaneous)
 MIN_LAG = 1e-4
 
+#: Smallest nonzero encoder-velocity window, s (a card's count difference over one 1 kHz sample)
+MIN_VELOCITY_WINDOW = 1e-3
+
 #: Allowed control periods, s.  500 Hz (QUARC's rate) to 10 Hz.
 DT_RANGE = (0.001, 0.1)
 
@@ -174,6 +177,10 @@ class AeroParams:
     gyro_bias_std: float = _f(0.0, "rad/s", "TDK IIM-42652 ZRO +/-0.5 deg/s", 0.0, 10.0)
     #: gyro full-scale range, rad/s (readings saturate there)
     gyro_range: float = _f(math.radians(500.0), "rad/s", "TDK IIM-42652: +/-500 deg/s", 0.0, math.inf, True)
+    #: where the yaw rate is read: 0 = the gyro; > 0 = the encoder's velocity, a card's count difference over
+    #: this window, s (Quanser's Aero 2 driver reads it, other input 14003; :func:`sensors.encoder_velocity`)
+    velocity_window: float = _f(0.0, "s", "0: the IMU's gyro (a card's encoder velocity when identified so)", 0.0,
+                                1.0)  # fmt: skip
 
     def __post_init__(self) -> None:
         for name, lo, hi, lo_open, unit in field_checks():
@@ -196,6 +203,9 @@ class AeroParams:
             raise ValueError(
                 f"AeroParams.thrust_lag={self.thrust_lag!r} s is too small; allowed 0 (no lag) or [{MIN_LAG}, 10] s"
             )
+        if 0.0 < self.velocity_window < MIN_VELOCITY_WINDOW:
+            raise ValueError(f"AeroParams.velocity_window={self.velocity_window!r} s is too small; allowed 0 (the "
+                             f"gyro) or [{MIN_VELOCITY_WINDOW}, 1] s (the encoder's velocity)")  # fmt: skip
         if self.encoder_counts != int(self.encoder_counts):
             raise ValueError(f"AeroParams.encoder_counts must be an integer, got {self.encoder_counts!r}")
 

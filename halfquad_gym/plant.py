@@ -10,8 +10,9 @@ An environment never touches the physics or the sensors directly; it steps a
 ``apply(voltage) -> applied``
     Hold ``voltage`` (V) for one period (zero-order hold) and return what was
     actually applied after saturation.
-``measure() -> (encoder_yaw, gyro_rate)``
-    What the sensors read now, rad and rad/s.
+``measure() -> (encoder_yaw, rate)``
+    What the sensors read now, rad and rad/s (the rate from the gyro, or from the
+    encoder's velocity on a plant with ``velocity_window > 0``).
 ``truth() -> (yaw, yaw_rate) | None``
     The true state where the plant knows it (a simulator), ``None`` where it does not
     (hardware).  The environment's reward and ``info["yaw"]`` use the truth where there
@@ -129,6 +130,8 @@ class SimulatedPlant:
             raise ValueError("a plant with a disturbance needs horizon= (the periods per episode)")
         #: this episode's disturbance, sample by sample (one row per plant for a batch), or None
         self.trace: DisturbanceTrace | None = None
+        #: the encoder's counts (rad) of the last ``velocity_window`` periods and now, oldest first (per row), or None
+        self._counts: Any = None
         self._k: Any = 0  # the sample each row is at: of its noise stream and its disturbance trace
         if self.num is None:
             self._set(nominal)
@@ -156,6 +159,10 @@ class SimulatedPlant:
         self._q = const(lambda p: p.encoder_resolution)
         self._noise = const(lambda p: float(p.gyro_noise_std))
         self._range = const(lambda p: float(p.gyro_range))
+        #: the encoder velocity's count difference: over this many periods (0: every row reads a gyro) ...
+        self._periods_v = sensors.velocity_periods([p.velocity_window for p in plist], self.dt)
+        #: ... that is, over this window, s (0 where a row reads its gyro)
+        self._window = const(lambda p: self._periods_v * self.dt if p.velocity_window > 0.0 else 0.0)
         self.voltage_limit = const(lambda p: float(p.voltage_limit))
 
     @property
@@ -168,6 +175,17 @@ class SimulatedPlant:
         """Encoder resolution (rad), gyro noise standard deviation and gyro range (rad/s): a float
         shared by every plant, or one per plant."""
         return self._q, self._noise, self._range
+
+    @property
+    def velocity_periods(self) -> int:
+        """The periods of the encoder velocity's count difference (0 where every row's rate is its gyro's)."""
+        return self._periods_v
+
+    @property
+    def velocity_window(self) -> Any:
+        """The encoder velocity's window, s (``velocity_periods * dt``; 0 where a row's rate is its gyro's):
+        a float shared by every plant, or one per plant."""
+        return self._window
 
     @property
     def noise_keys(self) -> Any:
@@ -210,6 +228,7 @@ class SimulatedPlant:
                 self._set(self.profile.sample_batch(eps.draws("plant"), 1)[0])
             self.bias = float(self._bias(eps, [self.params])[0])
             self.state = dynamics.rest_state(float(yaw0))
+            self._fill_counts(None)
             d = self.disturbance if disturbance is DEFAULT else disturbance
             self.trace = None if d is None else realize(d, eps.generator(0, "disturbance"), self.dt, self._periods())
             self._key = int(eps.key("noise")[0])
@@ -237,6 +256,7 @@ class SimulatedPlant:
         psi, w, v = (np.array(x, dtype=float, copy=True) for x in self.state)
         psi[idx], w[idx], v[idx] = yaw0, 0.0, 0.0
         self.state = dynamics.PlantState(psi, w, v)
+        self._fill_counts(idx)
         key = np.array(self._key, dtype=np.uint64) if np.ndim(self._key) else np.zeros(self.num, dtype=np.uint64)
         key[idx] = eps.key("noise")
         self._key = key
@@ -278,6 +298,45 @@ class SimulatedPlant:
             for full, part in zip(self.trace, row, strict=True):
                 full[i] = part
 
+    def _counts_now(self) -> Any:
+        """The encoder's counts of the true yaw now, rad (no read faults: what a card's velocity counts)."""
+        return sensors.encoder(self.state.psi, self._q, self.xp)
+
+    def _fill_counts(self, idx: np.ndarray | None) -> None:
+        """The encoder velocity's history of the reset rows (``None``: the one plant): at rest, so their
+        counts of the last periods are those of now."""
+        if not self._periods_v:
+            self._counts = None
+            return
+        now, n = self._counts_now(), self._periods_v + 1
+        if idx is None:
+            self._counts = [now] * n
+            return
+        if self._counts is None or np.shape(self._counts) != (self.num, n):
+            self._counts = np.repeat(np.asarray(now, dtype=float)[:, None], n, axis=1)
+        self._counts[idx] = np.asarray(now, dtype=float)[idx, None]
+
+    def _push_counts(self) -> None:
+        """After a period: the counts now join the encoder velocity's history, and the oldest leave it."""
+        if self._counts is None:
+            return
+        now = self._counts_now()
+        if self.num is None:
+            self._counts = [*self._counts[1:], now]
+        else:
+            self._counts = np.concatenate([self._counts[:, 1:], np.asarray(now, dtype=float)[:, None]], axis=1)
+
+    def _then(self, rows: np.ndarray | None = None) -> dict[str, Any]:
+        """:func:`sensors.read`'s encoder-velocity arguments (none where every row reads a gyro)."""
+        if self._counts is None:
+            return {}
+        if self.num is None:
+            return {"counts_then": self._counts[0], "window": self._window}
+        w = self._window
+        if rows is None:
+            return {"counts_then": self._counts[:, 0], "window": w}
+        return {"counts_then": self._counts[rows, 0], "window": w[rows] if isinstance(w, np.ndarray) else w}
+
     def _now(self, x: np.ndarray, lag: int = 0) -> Any:
         """Entry of a trace array at each row's current sample (``lag`` samples before; a float for one plant)."""
         if self.num is None:
@@ -289,11 +348,12 @@ class SimulatedPlant:
         self._k = self._k + 1
         if self.trace is None:
             self.state, u = dynamics.step(self.coef, self.state, voltage)
-            return u
-        impulse = self._now(self.trace.impulse, -1)
-        if self.xp.any(impulse != 0.0):
-            self.state = dynamics.kick(self.coef, self.state, impulse)
-        self.state, u = dynamics.step(self.coef, self.state, voltage, torque=self._now(self.trace.torque, -1))
+        else:
+            impulse = self._now(self.trace.impulse, -1)
+            if self.xp.any(impulse != 0.0):
+                self.state = dynamics.kick(self.coef, self.state, impulse)
+            self.state, u = dynamics.step(self.coef, self.state, voltage, torque=self._now(self.trace.torque, -1))
+        self._push_counts()
         return u
 
     @property
@@ -315,7 +375,7 @@ class SimulatedPlant:
             faults = {} if tr is None else dict(offset=self._now(tr.encoder_offset), bias_step=self._now(tr.gyro_bias),
                                                 drop=self._now(tr.encoder_drop), held=self.meas[0])  # fmt: skip
             self.meas = sensors.read(psi, w, self._q, self.bias, self._noise, self._range, self._normal(), self.xp,
-                                     **faults)  # fmt: skip
+                                     **faults, **self._then())  # fmt: skip
             return self.meas
 
         def sub(x: Any) -> Any:
@@ -324,7 +384,7 @@ class SimulatedPlant:
         # rows just reset: the first sample of their traces (never dropped)
         first = {} if tr is None else dict(offset=tr.encoder_offset[rows, 0], bias_step=tr.gyro_bias[rows, 0])
         enc, gyr = sensors.read(psi[rows], w[rows], sub(self._q), self.bias[rows], sub(self._noise), sub(self._range),
-                                self._normal(rows), Arrays, **first)  # fmt: skip
+                                self._normal(rows), Arrays, **first, **self._then(rows))  # fmt: skip
         e, g = self.meas[0].copy(), self.meas[1].copy()
         e[rows], g[rows] = enc, gyr
         self.meas = (e, g)

@@ -32,6 +32,8 @@ AERO2_SOURCES: dict[str, str] = {
     "gyro_noise_std": "TDK IIM-42652 (the Aero 2's IMU) plus rotor vibration: as lab (assumed)",
     "gyro_bias_std": "TDK IIM-42652 zero-rate offset +/-0.5 deg/s: as lab",
     "gyro_range": "TDK IIM-42652: +/-500 deg/s",
+    "velocity_window": "0: the yaw rate from the IMU's gyro, as lab (a card's encoder velocity, which Quanser's driver "
+    "reads, is modelled where identify measures it on the card)",
     "thrust_rolloff": "none identified: linear thrust (0)",
     "voltage_deadzone": "none identified (0)",
 }

@@ -1,4 +1,9 @@
-"""The Aero's yaw sensors: a quadrature encoder and the IMU's gyro.
+"""The Aero's yaw sensors: a quadrature encoder, the IMU's gyro, and the card's encoder velocity.
+
+The yaw rate is read by the gyro, or, on a plant with ``velocity_window > 0``
+(:class:`~halfquad_gym.params.AeroParams`), by the encoder's velocity: the counts gained
+over that window, per second, as a card's velocity channel gives it (Quanser's Aero 2
+driver reads the yaw rate there, other input 14003).
 
 Both work on one plant (floats) or a batch (1-D arrays), with one formula each (see
 :mod:`halfquad_gym.backend`).  They draw nothing themselves: the noise comes in as
@@ -15,7 +20,7 @@ import numpy as np
 from .backend import Backend, backend_of
 from .params import AeroParams
 
-__all__ = ["encoder", "gyro", "gyro_bias", "read"]
+__all__ = ["encoder", "gyro", "encoder_velocity", "velocity_periods", "gyro_bias", "read"]
 
 
 def encoder(psi: Any, resolution: Any, xp: Backend | None = None) -> Any:
@@ -70,6 +75,42 @@ def gyro(omega: Any, bias: Any, noise_std: Any, full_scale: Any, normal: Any, xp
     return xp.clip(omega + bias + normal * noise_std, -full_scale, full_scale)
 
 
+def encoder_velocity(counts: Any, counts_then: Any, seconds: Any, full_scale: Any, xp: Backend | None = None) -> Any:
+    """The encoder's velocity, rad/s: the counts gained over the last ``seconds``, per second.
+
+    A card's velocity channel computes it so: it is quantised to ``resolution / seconds``, reads 0
+    at rest and lags the true rate by half its window.  It saturates at ``full_scale`` as the
+    gyro's reading does, so that the observation keeps its bounds.
+
+    Parameters
+    ----------
+    counts, counts_then : float or ndarray
+        The encoder's yaw now and ``seconds`` ago (:func:`encoder`, without read faults), rad.
+    seconds : float or ndarray
+        The window, s, > 0.
+    full_scale : float or ndarray
+        Range of the reading, rad/s.
+    xp : backend, optional
+        Found from ``counts`` if omitted.
+    """
+    xp = xp or backend_of(counts)
+    return xp.clip((counts - counts_then) / seconds, -full_scale, full_scale)
+
+
+def velocity_periods(window: Sequence[float], dt: float) -> int:
+    """The control periods over which a simulated plant counts its encoder's velocity: ``window / dt``
+    rounded, at least 1 (0 where every plant reads a gyro).
+
+    A batch counts over one number of periods: plants with two different nonzero windows
+    raise ``ValueError``.
+    """
+    windows = sorted({float(w) for w in window if w > 0.0})
+    if len(windows) > 1:
+        raise ValueError(f"the plants' velocity_window differ ({windows} s); a batch reads one encoder velocity "
+                         "window (or the gyro, 0)")  # fmt: skip
+    return max(1, round(windows[0] / dt)) if windows else 0
+
+
 def gyro_bias(params: Sequence[AeroParams], normal: np.ndarray) -> np.ndarray:
     """Gyro biases, constant over an episode, rad/s: ``N(0, gyro_bias_std)`` per plant, from one
     standard-normal draw per plant."""
@@ -89,22 +130,30 @@ def read(
     bias_step: Any = None,
     drop: Any = None,
     held: Any = None,
+    counts_then: Any = None,
+    window: Any = None,
 ) -> tuple[Any, Any]:
     """Both sensors' readings, with the sensor faults of a disturbance where there are any.
 
     ``offset`` (rad) is added to the encoder's reading and ``bias_step`` (rad/s) to the
     gyro's bias; where ``drop`` is true the encoder holds its last reading ``held``.
-    The other arguments are those of :func:`encoder` and :func:`gyro`.
+    Given ``counts_then`` (the encoder's counts ``window`` s ago, rad), the rate is the
+    encoder's velocity (:func:`encoder_velocity`) where ``window > 0``, and the gyro's
+    where it is 0.  The other arguments are those of :func:`encoder` and :func:`gyro`.
 
     Returns
     -------
-    encoder_yaw, gyro_rate : float or array
+    encoder_yaw, rate : float or array
     """
-    enc = encoder(psi, resolution, xp)
+    counts = enc = encoder(psi, resolution, xp)
     if offset is not None:
         enc = enc + offset
     if bias_step is not None:
         bias = bias + bias_step
     if drop is not None:
         enc = xp.where(drop, held, enc)
-    return enc, gyro(omega, bias, noise_std, full_scale, normal, xp)
+    rate = gyro(omega, bias, noise_std, full_scale, normal, xp)
+    if counts_then is not None:
+        on = window > 0.0
+        rate = xp.where(on, encoder_velocity(counts, counts_then, xp.where(on, window, 1.0), full_scale, xp), rate)
+    return enc, rate

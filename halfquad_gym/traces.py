@@ -1,7 +1,8 @@
 """Recorded and simulated experiments: a :class:`Trace`, and its CSV form.
 
 The CSV has the columns ``t`` (s), ``voltage`` (V) and ``yaw`` (rad, or degrees with
-``yaw_unit="deg"``), and optionally ``gyro`` (rad/s) and ``reference``.
+``yaw_unit="deg"``), and optionally ``gyro`` (rad/s), ``reference`` and ``velocity``
+(rad/s: a card's encoder velocity, kept for its window, never fitted).
 :mod:`halfquad_gym.identify` fits traces; ``halfquad identify --csv`` reads them.
 """
 
@@ -15,18 +16,24 @@ import numpy as np
 
 from .fileio import atomic_write_text
 
-__all__ = ["Trace", "REQUIRED", "RATE_WINDOW", "encoder_rate", "load_csv", "save_csv"]
+__all__ = ["Trace", "REQUIRED", "OPTIONAL", "RATE_WINDOW", "encoder_rate", "load_csv", "save_csv"]
 
 
 @dataclass
 class Trace:
-    """A recorded or simulated experiment: time (s), voltage (V), yaw (rad), gyro (rad/s)."""
+    """A recorded or simulated experiment: time (s), voltage (V), yaw (rad), gyro (rad/s).
+
+    ``velocity`` (rad/s) is a card's encoder velocity where the device read its rate
+    there: the fits take the rate from the encoder instead (:meth:`rate`), and
+    :func:`~halfquad_gym.identify.velocity_window` reads the channel's window off it.
+    """
 
     t: np.ndarray
     voltage: np.ndarray
     yaw: np.ndarray
     gyro: np.ndarray | None = None
     reference: np.ndarray | None = None
+    velocity: np.ndarray | None = None
 
     def rate(self) -> np.ndarray:
         """The yaw rate: the gyro if recorded, else the yaw's derivative by :func:`encoder_rate`.
@@ -65,13 +72,15 @@ def encoder_rate(t: np.ndarray, y: np.ndarray, window: float | None = None) -> n
 
 
 REQUIRED = ("t", "voltage", "yaw")
+#: the optional columns, in :class:`Trace`'s order (rad/s, rad, rad/s)
+OPTIONAL = ("gyro", "reference", "velocity")
 
 
 def load_csv(path: str | Path, yaw_unit: str = "rad") -> Trace:
     """Read a recorded experiment; a malformed file raises ``ValueError`` naming the problem.
 
-    ``yaw_unit="deg"`` reads the yaw (and the gyro, and the reference) in degrees
-    (and deg/s) and converts them to radians.
+    ``yaw_unit="deg"`` reads the yaw (and the gyro, the reference and the velocity) in
+    degrees (and deg/s) and converts them to radians.
     """
     if yaw_unit not in ("rad", "deg"):
         raise ValueError(f"yaw_unit must be 'rad' or 'deg', got {yaw_unit!r}")
@@ -83,13 +92,14 @@ def load_csv(path: str | Path, yaw_unit: str = "rad") -> Trace:
         try:
             header = [h.strip() for h in next(reader)]
         except StopIteration:
-            raise ValueError(f"{path}: empty file; expected a header with columns {list(REQUIRED)} (+ gyro)") from None
+            raise ValueError(f"{path}: empty file; expected a header with columns {list(REQUIRED)} (optional "
+                             f"{list(OPTIONAL)})") from None  # fmt: skip
         rows = list(reader)
     missing = [c for c in REQUIRED if c not in header]
     if missing:
-        raise ValueError(f"{path}: missing column(s) {missing}; required {list(REQUIRED)}, optional ['gyro']")
+        raise ValueError(f"{path}: missing column(s) {missing}; required {list(REQUIRED)}, optional {list(OPTIONAL)}")
     cols: dict[str, np.ndarray] = {}
-    for name in (*REQUIRED, "gyro", "reference"):
+    for name in (*REQUIRED, *OPTIONAL):
         if name not in header:
             continue
         j = header.index(name)
@@ -110,23 +120,19 @@ def load_csv(path: str | Path, yaw_unit: str = "rad") -> Trace:
         bad = int(np.flatnonzero(np.diff(cols["t"]) <= 0)[0]) + 3
         raise ValueError(f"{path}: column 't' must increase strictly (line {bad})")
     if yaw_unit == "deg":
-        for k in ("yaw", "gyro", "reference"):
+        for k in ("yaw", *OPTIONAL):
             if k in cols:
                 cols[k] = np.radians(cols[k])
-    return Trace(cols["t"], cols["voltage"], cols["yaw"], cols.get("gyro"), cols.get("reference"))
+    return Trace(cols["t"], cols["voltage"], cols["yaw"], *(cols.get(k) for k in OPTIONAL))
 
 
 def save_csv(trace: Trace, path: str | Path) -> None:
     """Write a trace in the documented CSV format, atomically."""
-    lines = ["t,voltage,yaw" + (",gyro" if trace.gyro is not None else "")
-             + (",reference" if trace.reference is not None else "")]  # fmt: skip
+    extra = [(name, col) for name in OPTIONAL if (col := getattr(trace, name)) is not None]
+    lines = [",".join(["t,voltage,yaw", *(name for name, _ in extra)])]
     for k in range(trace.t.size):
         row = f"{trace.t[k]:.6f},{trace.voltage[k]:.17g},{trace.yaw[k]:.17g}"
-        if trace.gyro is not None:
-            row += f",{trace.gyro[k]:.17g}"
-        if trace.reference is not None:
-            row += f",{trace.reference[k]:.17g}"
-        lines.append(row)
+        lines.append("".join([row, *(f",{col[k]:.17g}" for _, col in extra)]))
     atomic_write_text(path, "\n".join(lines) + "\n")
 
 

@@ -12,6 +12,7 @@ import pytest
 from halfquad_gym import excitation as ex
 from halfquad_gym import identify as ident
 from halfquad_gym.hardware import SimulatedHIL
+from halfquad_gym.hardware.simulated import VELOCITY_WINDOW
 from halfquad_gym.params import AeroParams, get_profile
 
 AERO2 = get_profile("aero2").nominal
@@ -89,6 +90,9 @@ def test_identify_all_on_the_card_stays_inside_the_limits_and_finds_the_plant(tm
     for f in ("Dy", "Kyp"):
         lo, hi = fields[f]["interval"]
         assert (hi - lo) / abs(getattr(truth, f)) > 1e-3
+    # and the profile's rate sensor is that count difference, over the card's window
+    assert p.velocity_window == pytest.approx(VELOCITY_WINDOW, rel=1e-9)
+    assert fields["velocity_window"]["source"].startswith("identified: its encoder velocity's readings")
 
 
 def test_sized_programs_keep_the_guides_staircase_on_the_guides_aero_and_drop_the_coarse_levels_on_an_aero2():

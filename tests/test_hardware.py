@@ -221,6 +221,30 @@ def test_virtual_clock_run_matches_eval_on_the_same_plant(tmp_path):
     assert h["passed"] == sim["passed"]
 
 
+def test_eval_with_the_cards_rate_sensor_reproduces_the_card_run_on_both_sides(tmp_path):
+    """``eval`` on ``lab`` whose rate is the card's encoder velocity (``velocity_window`` 20 ms, the
+    simulated card's count difference) against the virtual-clock run on that card: the sim-to-real gap
+    in the rate sensor closed, so e_ss agrees within one encoder count and the IAE within 1 %, both
+    ways; PO and the time at the limit within 1 % of their bounds, t_p within 3 samples."""
+    from agents.cli import main
+    from halfquad_gym.hardware.simulated import VELOCITY_WINDOW
+
+    prof = tmp_path / "lab_counts.json"
+    replace(get_profile("lab").nominal, velocity_window=VELOCITY_WINDOW).save(prof)
+    assert main(["run", "--policy", "lqi", "--hardware", "--simulated-card", "--virtual-clock",
+                 "--csv", str(tmp_path / "r.csv"), "--json", str(tmp_path / "hw.json")]) == 0  # fmt: skip
+    assert main(["eval", "--policy", "lqi", "--profile", str(prof), "--json", str(tmp_path / "sim.json")]) == 0
+    (h,) = json.load(open(tmp_path / "hw.json"))["records"]
+    sim = next(r for r in json.load(open(tmp_path / "sim.json"))["records"] if r["test"] == "lab_square")
+    count = math.degrees(get_profile("lab").nominal.encoder_resolution)
+    assert abs(h["steady_state_error_deg"] - sim["steady_state_error_deg"]) <= count + 1e-9
+    assert h["iae"] == pytest.approx(sim["iae"], rel=0.01)
+    assert abs(h["overshoot_pct"] - sim["overshoot_pct"]) <= 0.01 * LAB_SPECS.overshoot_pct
+    assert abs(h["saturated_time_s"] - sim["saturated_time_s"]) <= 0.01 * LAB_SPECS.saturated_time_s
+    assert abs(h["peak_time_s"] - sim["peak_time_s"]) <= 3 * 0.02 + 1e-9
+    assert h["passed"] == sim["passed"]
+
+
 def test_hardware_env_passes_check_env():
     from gymnasium.utils.env_checker import check_env
 

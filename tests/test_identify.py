@@ -54,6 +54,41 @@ def test_csv_round_trip(tmp_path):
     )
 
 
+def test_csv_round_trip_keeps_a_cards_encoder_velocity(tmp_path):
+    tr = traces("lab", "free-decay")[0]
+    tr = ident.Trace(tr.t, tr.voltage, tr.yaw, None, velocity=np.round(tr.gyro / 0.0767) * 0.0767)
+    ident.save_csv(tr, tmp_path / "v.csv")
+    back = ident.load_csv(tmp_path / "v.csv")
+    assert back.gyro is None and back.reference is None
+    np.testing.assert_array_equal(back.velocity, tr.velocity)  # 17 digits: exact
+    np.testing.assert_array_equal(back.rate(), tr.rate())  # the fits' rate is the encoder's, not the card's
+
+
+@pytest.mark.parametrize("window", [0.02, 0.004, 0.1])
+def test_velocity_window_is_read_off_the_quantum_of_a_cards_readings(window):
+    """Readings of whole counts per window give the window back, also when no reading was of one count."""
+    q = get_profile("lab").nominal.encoder_resolution
+    counts = np.random.default_rng(0).integers(-40, 40, 500)
+    est = ident.velocity_window([ident.Trace(np.arange(500.0), np.zeros(500), np.zeros(500),
+                                             velocity=counts * q / window)], q)  # fmt: skip
+    assert est["velocity_window"] == pytest.approx(window, rel=1e-9)
+    assert est["quantum"] == pytest.approx(q / window, rel=1e-9)
+    fast = np.random.default_rng(1).choice([2, 3, -5, 7], 500)  # never one count per window
+    est = ident.velocity_window([ident.Trace(np.arange(500.0), np.zeros(500), np.zeros(500),
+                                             velocity=fast * q / window)], q)  # fmt: skip
+    assert est["velocity_window"] == pytest.approx(window, rel=1e-9)
+
+
+def test_velocity_window_is_none_off_a_grid_or_without_readings():
+    q = get_profile("lab").nominal.encoder_resolution
+    t = np.arange(300.0)
+    smooth = ident.Trace(t, np.zeros(300), np.zeros(300), velocity=np.sin(t / 30.0))  # a card timing edges
+    assert ident.velocity_window([smooth], q) is None
+    assert ident.velocity_window([ident.Trace(t, np.zeros(300), np.zeros(300), np.zeros(300))], q) is None
+    few = ident.Trace(t, np.zeros(300), np.zeros(300), velocity=np.where(t < 5, q / 0.02, 0.0))
+    assert ident.velocity_window([few], q) is None  # 5 nonzero readings: too few to tell
+
+
 @pytest.mark.parametrize(
     "text,needle",
     [

@@ -69,10 +69,12 @@ def actions(n_steps: int, seed: int = 1) -> np.ndarray:
 def state_of(env: HalfQuadYawVectorEnv) -> JaxState:
     """The numpy vector env's state, as the JAX env's."""
     arr = [jnp.asarray(x) for x in env.plant.state]
+    # the encoder velocity's history: the numpy plant keeps the counts of the window's start too
+    history = () if env.plant._counts is None else tuple(jnp.asarray(c) for c in env.plant._counts.T[1:])
     return JaxState(jnp.arange(env.num_envs, dtype=jnp.int32), jnp.asarray(env._k, dtype=jnp.int32),
                     dynamics.PlantState(*arr), jnp.asarray(env.plant.meas[0]), jnp.asarray(env.plant.meas[1]),
                     core.Track(*(jnp.asarray(x) for x in env._track)), jnp.asarray(env._voltage),
-                    jnp.zeros(env.num_envs))  # fmt: skip
+                    jnp.zeros(env.num_envs), history)  # fmt: skip
 
 
 def pair(profile: str, reference: str, disturbance: object, seconds: float) -> tuple:
@@ -85,6 +87,29 @@ def pair(profile: str, reference: str, disturbance: object, seconds: float) -> t
 
 @pytest.mark.parametrize("profile,reference,disturbance", CASES)
 def test_one_period_agrees_to_a_few_ulp(profile: str, reference: str, disturbance: object) -> None:
+    check_one_period(profile, reference, disturbance)
+
+
+def velocity_profile(tmp_path: object, base: str, window: float) -> str:
+    """A profile file: ``base`` whose rate is read by the encoder's velocity over ``window`` s."""
+    import dataclasses
+
+    from halfquad_gym.params import get_profile
+
+    path = f"{tmp_path}/{base}_velocity.json"
+    dataclasses.replace(get_profile(base).nominal, velocity_window=window).save(path)
+    return path
+
+
+@pytest.mark.parametrize("base,window,disturbance", [("lab", 0.02, DISTURBANCES[3:]), ("aero2", 0.04, None)])
+def test_one_period_agrees_with_the_encoder_velocity(tmp_path: object, base: str, window: float,
+                                                     disturbance: object) -> None:  # fmt: skip
+    """The rate from the encoder's count difference, over one and over two periods, with the
+    sensor faults (which corrupt the encoder's read, not the card's count)."""
+    check_one_period(velocity_profile(tmp_path, base, window), "random_steps", disturbance)
+
+
+def check_one_period(profile: str, reference: str, disturbance: object) -> None:
     env, obs0, y = pair(profile, reference, disturbance, 4.0)
     assert np.array_equal(np.asarray(y.observation(y.initial(y.params, jnp.arange(N)))), obs0)
     step = jax.jit(lambda s, a: y.step(y.params, s, a)[0])
@@ -113,6 +138,14 @@ def test_one_period_agrees_to_a_few_ulp(profile: str, reference: str, disturbanc
 
 @pytest.mark.parametrize("profile,reference,disturbance", CASES[1::2])
 def test_whole_episodes_agree(profile: str, reference: str, disturbance: object) -> None:
+    check_whole_episodes(profile, reference, disturbance)
+
+
+def test_whole_episodes_agree_with_the_encoder_velocity(tmp_path: object) -> None:
+    check_whole_episodes(velocity_profile(tmp_path, "aero2", 0.02), "lab_square", None)
+
+
+def check_whole_episodes(profile: str, reference: str, disturbance: object) -> None:
     env, _, y = pair(profile, reference, disturbance, 20.0)
     acts = actions(env.n_steps, seed=2)
 

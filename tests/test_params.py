@@ -319,3 +319,13 @@ def test_bad_intervals_are_refused_naming_the_field_and_the_file(tmp_path, inter
     assert not (tmp_path / "q.json").exists()
     with pytest.raises(ValueError, match="intervals: unknown AeroParams field"):
         p.save(tmp_path / "q.json", intervals={"mass": (1.0, 2.0)})
+
+
+def test_velocity_window_is_zero_or_at_least_a_millisecond():
+    lab = get_profile("lab").nominal
+    assert lab.velocity_window == 0.0  # the named profiles read a gyro
+    assert dataclasses.replace(lab, velocity_window=0.02).velocity_window == 0.02
+    with pytest.raises(ValueError, match=r"velocity_window=0.0005 s is too small; allowed 0 \(the gyro\) or"):
+        dataclasses.replace(lab, velocity_window=0.0005)
+    with pytest.raises(ValueError, match=r"velocity_window=2.0 is out of range; allowed \[0.0, 1.0\] s"):
+        dataclasses.replace(lab, velocity_window=2.0)

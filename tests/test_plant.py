@@ -131,3 +131,47 @@ def test_a_plant_read_after_many_unread_periods_reads_its_stream_at_that_period(
         read_every.measure()
         read_late.apply(3.0)
     assert read_late.measure() == read_every.measure()
+
+
+@pytest.mark.parametrize("window,dt", [(0.02, 0.02), (0.04, 0.02), (0.02, 0.002)])
+def test_a_plant_with_a_velocity_window_reads_its_encoders_count_difference(window, dt):
+    """The rate of a plant with ``velocity_window``: its encoder's counts of the true yaw, now
+    against ``window / dt`` periods ago, per second; one plant and a batch agree."""
+    import dataclasses
+
+    from halfquad_gym import sensors
+
+    p = dataclasses.replace(get_profile("lab").nominal, velocity_window=window)
+    one, batch = SimulatedPlant(p, dt), SimulatedPlant(p, dt, num=3)
+    one.reset(0.3, 5)
+    batch.reset(np.array([0.3, 0.3, -1.0]), [5, 5, 6])
+    n = round(window / dt)
+    q = p.encoder_resolution
+    counts = [sensors.encoder(0.3, q)] * (n + 1)
+    assert one.measure()[1] == 0.0 and np.all(batch.measure()[1] == 0.0)  # at rest
+    volts = np.where(np.arange(300) % 100 < 60, 14.0, -8.0)
+    moving = 0
+    for u in volts:
+        one.apply(float(u))
+        batch.apply(np.full(3, u))
+        enc, rate = one.measure()
+        counts = [*counts[1:], sensors.encoder(one.state.psi, q)]
+        assert rate == pytest.approx((counts[-1] - counts[0]) / (n * dt), rel=1e-15, abs=1e-15)
+        assert enc == counts[-1]  # no fault: the encoder reads the same counts
+        e, r = batch.measure()
+        assert e[0] == enc and r[0] == rate and r[1] == rate
+        moving += rate != 0.0
+    assert moving > 100
+    # a row reset mid-run starts at rest: its rate is 0 however the others move
+    batch.reset(np.array([2.0]), [9], rows=np.array([2]))
+    assert batch.measure(rows=np.array([2]))[1][2] == 0.0
+    assert batch.velocity_periods == n and batch.velocity_window == pytest.approx(n * dt)
+
+
+def test_a_batch_of_plants_with_two_velocity_windows_is_refused():
+    import dataclasses
+
+    lab = get_profile("lab").nominal
+    plant = SimulatedPlant("lab", 0.02, num=2)
+    with pytest.raises(ValueError, match="velocity_window differ"):
+        plant.reset(np.zeros(2), [0, 1], params=[dataclasses.replace(lab, velocity_window=w) for w in (0.02, 0.04)])

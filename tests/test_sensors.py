@@ -45,3 +45,40 @@ def test_bias_is_std_times_the_draw():
     lab, ideal = get_profile("lab").nominal, get_profile("ideal").nominal
     b = sensors.gyro_bias([lab, ideal], np.array([1.5, 2.0]))
     assert b[0] == 1.5 * lab.gyro_bias_std != 0.0 and b[1] == 0.0
+
+
+def test_encoder_velocity_is_the_count_difference_per_second_and_saturates():
+    """Whole counts over the window, per second: 0 at rest, steps of resolution / window."""
+    q, window = get_profile("lab").nominal.encoder_resolution, 0.02
+    counts = sensors.encoder(np.array([0.0, 0.0, 3 * q, -7 * q, 1e3]), q)
+    then = np.zeros(5)
+    v = sensors.encoder_velocity(counts, then, window, math.radians(500))
+    np.testing.assert_allclose(v[:4], [0.0, 0.0, 3 * q / window, -7 * q / window], rtol=1e-15)
+    assert v[4] == math.radians(500)  # bounded as the gyro's reading
+    assert sensors.encoder_velocity(5 * q, 2 * q, window, 10.0, Floats) == pytest.approx(3 * q / window, rel=1e-15)
+
+
+def test_read_takes_the_rate_from_the_encoder_where_a_row_has_a_window_and_the_gyro_elsewhere():
+    from halfquad_gym.backend import Arrays
+
+    q = get_profile("lab").nominal.encoder_resolution
+    psi, omega = np.array([10.2 * q, 10.2 * q]), np.array([0.5, 0.5])
+    window = np.array([0.04, 0.0])
+    enc, rate = sensors.read(psi, omega, q, 0.01, 0.0, 9.0, 0.0, Arrays, counts_then=np.array([4 * q, 4 * q]),
+                             window=window)  # fmt: skip
+    np.testing.assert_array_equal(enc, [10 * q, 10 * q])
+    assert rate[0] == pytest.approx(6 * q / 0.04, rel=1e-15)  # counts, not the true rate nor the bias
+    assert rate[1] == 0.5 + 0.01  # the gyro's
+    # an encoder glitch corrupts the encoder's read, not the card's own count of it
+    _, glitched = sensors.read(psi, omega, q, 0.0, 0.0, 9.0, 0.0, Arrays, offset=np.array([0.3, 0.3]),
+                               counts_then=np.array([4 * q, 4 * q]), window=window)  # fmt: skip
+    assert glitched[0] == rate[0]
+
+
+def test_velocity_periods_rounds_the_window_to_whole_periods_and_refuses_two_windows():
+    assert sensors.velocity_periods([0.0, 0.0], 0.02) == 0
+    assert sensors.velocity_periods([0.02, 0.0], 0.02) == 1
+    assert sensors.velocity_periods([0.02], 0.002) == 10
+    assert sensors.velocity_periods([0.005], 0.02) == 1  # at least one period
+    with pytest.raises(ValueError, match=r"velocity_window differ \(\[0.02, 0.04\] s\)"):
+        sensors.velocity_periods([0.02, 0.04], 0.02)
