@@ -171,6 +171,10 @@ def _build(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
     from halfquad_gym.jax_env import gymnax_env
 
     env = gymnax_env(training_bank(cfg), ACTION_DTYPES.get(cfg.algo, "float32"))
+    if cfg.action_history:  # the last commands in the observation, as SB3's ActionHistoryVecEnv
+        from .history import gymnax_with_history
+
+        env = gymnax_with_history(env, cfg.action_history)
     model = {k: v for k, v in hp.items() if k not in _RUN_KEYS}
     for k in ("agent_kwargs", "actor_kwargs", "critic_kwargs"):
         if k in model:
@@ -211,9 +215,6 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
 
     hp = dict(base.hyperparams)
     check_jax_hyperparams(base.algo, hp)
-    if base.action_history:
-        raise ValueError(f"the JAX engine trains on the task's observation alone; --action-history "
-                         f"{base.action_history} is for --engine sb3 (pass --action-history 0)")  # fmt: skip
     if base.init:
         raise ValueError("--init starts from an SB3 agent's weights: it is for --engine sb3")
     algo = _build(base, hp)
@@ -277,7 +278,9 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
 def _evaluate(policy: MlpPolicy, cfg: TrainConfig, run_dir: Path, steps: int, t_start: float,
               history: list[dict[str, Any]], best: Any) -> Any:  # fmt: skip
     """Score one checkpoint, append it to ``evaluations.json``, keep ``best_model.npz``; returns the best score."""
-    s, lab, val = score_policy(policy, cfg)
+    from .agent import TrainedAgent
+
+    s, lab, val = score_policy(TrainedAgent(policy, cfg.dt, cfg), cfg)  # its action history, as when loaded
     entry = evaluation_entry(steps, t_start, s, lab, val, cfg.select_on)
     history.append(entry)
     atomic_write_text(run_dir / "evaluations.json", json.dumps(history, indent=1))

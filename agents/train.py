@@ -368,16 +368,15 @@ def _jax_config(args: argparse.Namespace) -> TrainConfig:
         hp["eval_freq"] = int(args.eval_freq)
     if args.n_envs is not None:
         hp["num_envs"] = int(args.n_envs)
-    history = args.action_history or 0
-    if history:
-        raise ValueError(f"--action-history {history}: the JAX engine trains on the task's observation alone; "
-                         "use --engine sb3 for an action history")  # fmt: skip
+    profile = args.profile or _DEFAULTS.profile
+    history = (default_action_history(profile, _DEFAULTS.dt) if args.action_history is None
+               else int(args.action_history))  # fmt: skip
     return TrainConfig(
         algo=algo,
         engine="jax",
         timesteps=int(hp["n_timesteps"]),
         seed=_DEFAULTS.seed if args.seed is None else args.seed,
-        profile=args.profile or _DEFAULTS.profile,
+        profile=profile,
         n_envs=int(hp.get("num_envs", 1)),
         eval_freq=int(hp["eval_freq"]),
         checkpoint_freq=0,
@@ -385,6 +384,7 @@ def _jax_config(args: argparse.Namespace) -> TrainConfig:
         disturbance=_disturbance_arg(args.disturbance),
         reward_weights=reward_weights_arg(args.reward_weights),
         average_steps=0,
+        action_history=history,
         hyperparams=hp,
     )
 

@@ -112,7 +112,7 @@ def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 
 @pytest.mark.parametrize("args,message", [
     (["--engine", "jax", "--device", "cpu"], "--device is for --engine sb3"),
-    (["--engine", "jax", "--action-history", "8"], "--action-history 8: the JAX engine"),
+    (["--engine", "jax", "--action-history", "101"], "--action-history: must be an integer in [0, 100]"),
     (["--engine", "jax", "--eval-freq", "0"], "--eval-freq must be a positive number"),
     (["--engine", "jax", "--seed", "1", "--seeds", "0-2"], "not both"),
     (["--seeds", "0-2"], "it is for --engine jax"),
@@ -179,3 +179,53 @@ def test_two_seeds_in_one_call_give_run_directories_that_every_command_takes(tmp
     assert r.returncode == 0 or "banging between the limits" in r.stderr
     r = _cli("train", "--resume", str(dirs[0]), cwd=tmp_path)
     assert r.returncode != 0 and "cannot be resumed" in r.stderr
+
+
+def test_the_jax_history_is_the_sb3_history_for_the_same_episodes_and_actions() -> None:
+    """``gymnax_with_history`` gives the observations that :func:`agents.history.augment` gives over the numpy
+    vector env: the task's, then the last commands before ``prev_action``, newest first, 0 at the start."""
+    import jax
+    import jax.numpy as jnp
+
+    from agents.history import augment, gymnax_with_history
+    from halfquad_gym.jax_env import EpisodeBank, gymnax_env
+    from halfquad_gym.vector import HalfQuadYawVectorEnv
+
+    n, k, seeds = 6, 3, list(range(10, 16))
+    kw = dict(profile="aero2", episode_seconds=1.0)
+    env = gymnax_with_history(gymnax_env(EpisodeBank.draw(seeds, **kw)), k)
+    params = env.default_params
+    assert env.observation_space(params).shape == (5 + k,)
+    task = env.core.initial(params, jnp.arange(n))
+    state = (task, jnp.zeros((n, k), jnp.float32))
+    obs = jax.vmap(lambda s: env.get_obs(s, params))(state)
+    step = jax.jit(jax.vmap(lambda s, a: env.step_env(jax.random.PRNGKey(0), s, a, params)[:2]))
+    vec = HalfQuadYawVectorEnv(num_envs=n, **kw)
+    o, _ = vec.reset(seed=seeds)
+    want, history = augment(o, np.zeros((n, k)), np.ones(n, bool))
+    np.testing.assert_allclose(np.asarray(obs), want, rtol=2e-7, atol=1e-7)
+    rng = np.random.default_rng(0)
+    for _ in range(vec.n_steps - 1):
+        a = rng.uniform(-1, 1, n).astype(np.float32)
+        obs, state = step(state, jnp.asarray(a))
+        o, *_ = vec.step(a[:, None])
+        want, history = augment(o, history, np.zeros(n, bool))
+        np.testing.assert_allclose(np.asarray(obs), want, rtol=2e-7, atol=1e-7)
+    assert np.any(want[:, 5:] != 0.0)
+
+
+def test_ppo_trains_with_the_profiles_action_history_and_predicts_with_it(tmp_path: Path) -> None:
+    """On ``aero2`` the JAX engine takes training's default history (its 0.16 s lag: 8 periods), as SB3's;
+    the exported actor reads 13 inputs, and the loaded agent keeps the history in its ``state``."""
+    from agents.agent import load_agent
+
+    r = _cli("train", "--engine", "jax", "--algo", "ppo", "--profile", "aero2", "--seed", "1", "--timesteps",
+             "4096", "--eval-freq", "4096", "--out", str(tmp_path / "runs"), cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    (d,) = (tmp_path / "runs").iterdir()
+    assert TrainConfig.load(d / "config.yaml").action_history == 8
+    assert load_mlp(d / "model.npz").weights[0].shape[0] == 13
+    agent = load_agent(d / "model.npz")
+    action, state = agent.predict(np.zeros((2, 5), np.float32), None, np.ones(2, bool))
+    assert action.shape == (2, 1) and state.shape == (2, 8)
+    assert json.loads((d / "scorecard_final.json").read_text())["summary"]["tests"] == 7
