@@ -81,6 +81,22 @@ def _env(args: argparse.Namespace, dt: float, cfg: Any, card: Any) -> Any:
     )
 
 
+def rate_sensor_note(profile: str, nominal: Any, cfg: Any) -> str:
+    """A note where the profile's rate sensor is not the device's: a policy trained or designed on the profile
+    then meets a rate it was not made for ('' where they agree)."""
+    window = nominal.velocity_window
+    if cfg.rate_source == "encoder_velocity" and window == 0.0:
+        return (f"note: the profile '{profile}' models the yaw rate as a gyro's, and this device reads its encoder "
+                f"velocity (other input {cfg.velocity_channel}): a profile identified on it "
+                "(halfquad identify --hardware --save-profile) models that")  # fmt: skip
+    if cfg.rate_source == "gyro" and window > 0.0:
+        return (
+            f"note: the profile '{profile}' models the yaw rate as an encoder velocity over "
+            f"{1000 * window:g} ms, and this device reads its gyro (other input {cfg.gyro_channel})"
+        )
+    return ""
+
+
 def run(args: argparse.Namespace) -> int:
     """``halfquad run``."""
     from halfquad_gym.benchmark import MIN_SCORED_S, run_episode
@@ -98,6 +114,10 @@ def run(args: argparse.Namespace) -> int:
     card_obj = make_card(args, cfg)  # also rejects card flags without --hardware
     nominal = get_profile(args.profile).nominal
     policy, dt = load_policy(args.policy, dt=args.dt, params=nominal)
+    if args.hardware:
+        note = rate_sensor_note(args.profile, nominal, cfg)
+        if note:
+            print(note)
     where = ("the simulated card" if args.simulated_card else "the Aero") if args.hardware else f"'{args.profile}'"
     rows: list[tuple[float, float, float, float]] = []
     voltages: list[float] = []

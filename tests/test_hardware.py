@@ -221,7 +221,7 @@ def test_virtual_clock_run_matches_eval_on_the_same_plant(tmp_path):
     assert h["passed"] == sim["passed"]
 
 
-def test_eval_with_the_cards_rate_sensor_reproduces_the_card_run_on_both_sides(tmp_path):
+def test_eval_with_the_cards_rate_sensor_reproduces_the_card_run_on_both_sides(tmp_path, capsys):
     """``eval`` on ``lab`` whose rate is the card's encoder velocity (``velocity_window`` 20 ms, the
     simulated card's count difference) against the virtual-clock run on that card: the sim-to-real gap
     in the rate sensor closed, so e_ss agrees within one encoder count and the IAE within 1 %, both
@@ -233,6 +233,13 @@ def test_eval_with_the_cards_rate_sensor_reproduces_the_card_run_on_both_sides(t
     replace(get_profile("lab").nominal, velocity_window=VELOCITY_WINDOW).save(prof)
     assert main(["run", "--policy", "lqi", "--hardware", "--simulated-card", "--virtual-clock",
                  "--csv", str(tmp_path / "r.csv"), "--json", str(tmp_path / "hw.json")]) == 0  # fmt: skip
+    # the run on `lab` says that its rate sensor is not the card's, and the run on the profile that has it does not
+    assert "note: the profile 'lab' models the yaw rate as a gyro's, and this device reads its encoder velocity" in (
+        capsys.readouterr().out
+    )
+    assert main(["run", "--policy", "lqi", "--profile", str(prof), "--hardware", "--simulated-card",
+                 "--virtual-clock", "--csv", str(tmp_path / "r2.csv")]) == 0  # fmt: skip
+    assert "models the yaw rate" not in capsys.readouterr().out
     assert main(["eval", "--policy", "lqi", "--profile", str(prof), "--json", str(tmp_path / "sim.json")]) == 0
     (h,) = json.load(open(tmp_path / "hw.json"))["records"]
     sim = next(r for r in json.load(open(tmp_path / "sim.json"))["records"] if r["test"] == "lab_square")
