@@ -117,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     if args.hardware:
         note = rate_sensor_note(args.profile, nominal, cfg)
         if note:
-            print(note)
+            print(note, file=sys.stderr)
     where = ("the simulated card" if args.simulated_card else "the Aero") if args.hardware else f"'{args.profile}'"
     rows: list[tuple[float, float, float, float]] = []
     voltages: list[float] = []

@@ -235,11 +235,11 @@ def test_eval_with_the_cards_rate_sensor_reproduces_the_card_run_on_both_sides(t
                  "--csv", str(tmp_path / "r.csv"), "--json", str(tmp_path / "hw.json")]) == 0  # fmt: skip
     # the run on `lab` says that its rate sensor is not the card's, and the run on the profile that has it does not
     assert "note: the profile 'lab' models the yaw rate as a gyro's, and this device reads its encoder velocity" in (
-        capsys.readouterr().out
+        capsys.readouterr().err
     )
     assert main(["run", "--policy", "lqi", "--profile", str(prof), "--hardware", "--simulated-card",
                  "--virtual-clock", "--csv", str(tmp_path / "r2.csv")]) == 0  # fmt: skip
-    assert "models the yaw rate" not in capsys.readouterr().out
+    assert "models the yaw rate" not in capsys.readouterr().err
     assert main(["eval", "--policy", "lqi", "--profile", str(prof), "--json", str(tmp_path / "sim.json")]) == 0
     (h,) = json.load(open(tmp_path / "hw.json"))["records"]
     sim = next(r for r in json.load(open(tmp_path / "sim.json"))["records"] if r["test"] == "lab_square")
