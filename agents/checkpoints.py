@@ -31,7 +31,8 @@ def score_policy(policy: Any, cfg: TrainConfig) -> tuple[dict[str, Any], dict[st
     card = run_protocol(policy, profile=cfg.profile, dt=cfg.dt, record=False)
     lab = next(r for r in card.records if r["test"] == "lab_square")
     s = card.summary()
-    val = run_validation(policy, profile=cfg.profile, dt=cfg.dt).summary() if cfg.select_on == "validation" else s
+    val = (run_validation(policy, profile=cfg.profile, dt=cfg.dt, n_plants=cfg.validation_plants).summary()
+           if cfg.select_on == "validation" else s)  # fmt: skip
     return s, lab, val
 
 

@@ -18,7 +18,8 @@ from halfquad_gym import ENV_ID
 from halfquad_gym.disturbances import make_disturbances
 from halfquad_gym.fileio import atomic_write_text
 from halfquad_gym.params import PROFILES, get_profile, is_profile_file
-from halfquad_gym.task import RewardWeights
+from halfquad_gym.suites import MAX_VALIDATION_PLANTS, N_VALIDATION_PLANTS
+from halfquad_gym.task import REWARD_WEIGHTS, RewardWeights
 
 __all__ = [
     "ALGOS",
@@ -149,6 +150,11 @@ def _device(v: Any) -> None:
         raise ValueError(f"must be cpu, cuda, cuda:N or auto, got {v!r}")
 
 
+def _validation_plants(v: Any) -> None:
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= MAX_VALIDATION_PLANTS:
+        raise ValueError(f"must be an integer in [0, {MAX_VALIDATION_PLANTS}] (0: the nominal plant only), got {v!r}")
+
+
 def _history(v: Any) -> None:
     from .history import MAX_HISTORY
 
@@ -220,6 +226,17 @@ class TrainConfig:
         "protocol's scored tests themselves",
         choices=SELECT_ON,
     )
+    #: plants the validation suite draws beside the nominal (halfquad_gym.suites.validation_plants): more
+    #: see more of a randomised profile's spread, at the cost of each evaluation's time
+    validation_plants: int = _option(
+        N_VALIDATION_PLANTS,
+        _validation_plants,
+        "plants the validation suite draws from the profile's spread beside its nominal "
+        "(default {default}; each adds 13 tests to every evaluation): more of them rank "
+        "the checkpoints on more of a randomised profile",
+        type=int,
+        metavar="N",
+    )
     #: disturbances of every training episode, in their dict form (halfquad_gym.disturbances), or None
     disturbance: list[dict[str, Any]] | None = None
     #: reward weights of the training environment that differ from the task's (halfquad_gym.task.RewardWeights),
@@ -265,8 +282,9 @@ class TrainConfig:
     )
     #: 2: eval_freq and checkpoint_freq count environment steps (1: vector steps); 3: env_id recorded;
     #: 4: validation recorded; 5: reward weights recorded; 6: action history recorded; 7: init recorded;
-    #: 8: engine recorded; 9: select_on names a suite (was validation: suite | protocol)
-    version: int = 9
+    #: 8: engine recorded; 9: select_on names a suite (was validation: suite | protocol); 10: validation_plants
+    #: recorded (3 before)
+    version: int = 10
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field and what is allowed."""
@@ -350,6 +368,9 @@ class TrainConfig:
             old = data.pop("validation", "suite")
             data["select_on"] = {"suite": "validation", "protocol": "lab"}.get(old, old)
             data["version"] = 9
+        if data["version"] == 9:  # before validation_plants: the validation drew 3 plants
+            data.setdefault("validation_plants", 3)
+            data["version"] = 10
         cfg = cls(**data)
         cfg.validate()
         return cfg
@@ -409,7 +430,7 @@ def add_shaping_args(p: Any) -> None:
         "--reward-weights",
         metavar="JSON",
         help="reward shaping for training: a JSON object of the weights that differ from the task's (keys: "
-        "effort, saturation, precision, hold, overshoot; see halfquad_gym.task.RewardWeights); default "
+        f"{', '.join(REWARD_WEIGHTS)}; see halfquad_gym.task.RewardWeights); default "
         f"{json.dumps(TRAINING_REWARD_WEIGHTS)}, while '{{}}' trains on the task's own reward. No score uses "
         "the reward",
     )

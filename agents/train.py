@@ -271,8 +271,8 @@ def train(
 # --------------------------------------------------------------------------- command line
 #: the flags a run's config.yaml fixes: --resume continues the run as saved
 RUN_FLAGS = ("algo", "seed", "seeds", "engine", "profile", "n_envs", "hyperparams", "set", "device", "eval_freq",
-             "checkpoint_freq", "threads", "out", "select_on", "disturbance", "reward_weights", "average_steps",
-             "action_history", "init")  # fmt: skip
+             "checkpoint_freq", "threads", "out", "select_on", "validation_plants", "disturbance", "reward_weights",
+             "average_steps", "action_history", "init")  # fmt: skip
 _DEFAULTS = TrainConfig()
 
 
@@ -288,7 +288,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_config_flags(p, ["algo", "timesteps", "seed", "profile", "n_envs"])
     p.add_argument("--hyperparams", help="rl-zoo3-style YAML file (default: agents/hyperparams/<algo>.yml)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a hyperparameter")
-    add_config_flags(p, ["device", "eval_freq", "checkpoint_freq", "threads", "select_on"])
+    add_config_flags(p, ["device", "eval_freq", "checkpoint_freq", "threads", "select_on", "validation_plants"])
     add_deprecated_alias(
         p, "--validation", "--select-on", "select_on", values={"suite": "validation", "protocol": "lab"}
     )
@@ -340,6 +340,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         threads=given("threads"),
         out=given("out"),
         select_on=given("select_on"),
+        validation_plants=given("validation_plants"),
         disturbance=_disturbance_arg(args.disturbance),
         reward_weights=reward_weights_arg(args.reward_weights),
         average_steps=given("average_steps"),
@@ -381,6 +382,9 @@ def _jax_config(args: argparse.Namespace) -> TrainConfig:
         eval_freq=int(hp["eval_freq"]),
         checkpoint_freq=0,
         out=args.out or _DEFAULTS.out,
+        validation_plants=(
+            _DEFAULTS.validation_plants if args.validation_plants is None else args.validation_plants
+        ),  # fmt: skip
         disturbance=_disturbance_arg(args.disturbance),
         reward_weights=reward_weights_arg(args.reward_weights),
         average_steps=0,

@@ -47,6 +47,7 @@ from .suites import (
     DEFAULT_STEPS_DEG,
     DURATION,
     N_RANDOM_PLANTS,
+    N_VALIDATION_PLANTS,
     PROTOCOL_VERSION,
     SUITES,
     VALIDATION_SEED,
@@ -277,16 +278,18 @@ def run_validation(
     name: str = "policy",
     record: bool = False,
     deterministic: bool = True,
+    n_plants: int = N_VALIDATION_PLANTS,
 ) -> Scorecard:
     """Run ``policy`` through the validation suite (see the module doc) on a profile's plants.
 
     Training ranks checkpoints on this (``halfquad train``'s ``best_model.zip``), so that
     the protocol's scorecard of the model it hands back is a score on unseen cases.
-    Arguments as :func:`run_protocol`'s; plant 0 is the nominal.
+    Arguments as :func:`run_protocol`'s; plant 0 is the nominal, and ``n_plants`` more are
+    drawn (:func:`~halfquad_gym.suites.validation_plants`; 3 by default).
     """
     prof = get_profile(profile)
     nominal = params if params is not None else prof.nominal
-    plants = validation_plants(prof, nominal)
+    plants = validation_plants(prof, nominal, n_plants)
     rows: list[tuple[BenchTest, int | None]] = [(t, i) for i, _ in enumerate(plants) for t in validation_tests()]
     return _run_batch(
         policy, _Batch(prof.name, nominal, plants, rows, dt), RunSettings(name, seed, record, deterministic)

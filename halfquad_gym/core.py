@@ -3,7 +3,8 @@
 This is the functional core of ``HalfQuadYaw-v1`` (the pattern of Gymnasium's
 ``FuncEnv`` and its ``phys2d`` environments).  What the task adds to the plant is
 bookkeeping: the setpoint and its change, the previous action, the error integral
-since the last setpoint change, and the side the yaw approaches the setpoint from.
+since the last setpoint change, the side the yaw approaches the setpoint from, and
+how long ago and how far it has gone since (the reward's late-peak term).
 It lives in a :class:`Track`, started by :func:`begin` and moved on by
 :func:`advance`, which also pays the step's reward; :func:`observation` reads the
 observation off it and the sensors.
@@ -24,7 +25,7 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 from .backend import Backend
-from .task import ANGLE_BOUND, INTEGRAL_BOUND, RewardWeights, approach_side, reward
+from .task import ANGLE_BOUND, INTEGRAL_BOUND, LATE_AFTER, PRECISION_SCALE, RewardWeights, approach_side, reward
 
 __all__ = ["Track", "begin", "advance", "observation"]
 
@@ -47,6 +48,11 @@ class Track(NamedTuple):
     approach : float or array
         The side the yaw approaches the setpoint from (the reward's overshoot term):
         the sign of the error when the setpoint last changed.
+    elapsed : float or array
+        Time since the setpoint last changed (or since reset), s.
+    peak : float or array
+        The furthest the yaw has gone in the approach direction since then,
+        ``max(approach * yaw)``, rad (the reward's late-peak term).
     """
 
     reference: Any
@@ -54,12 +60,15 @@ class Track(NamedTuple):
     prev_action: Any
     integral: Any
     approach: Any
+    elapsed: Any
+    peak: Any
 
 
 def begin(reference: Any, yaw: Any, xp: Backend) -> Track:
     """The track at reset: setpoint ``reference`` (rad), the yaw at ``yaw`` (rad), nothing done yet."""
     zero = xp.zeros_like(reference)
-    return Track(reference, zero, zero, zero, approach_side(reference - yaw, xp))
+    approach = approach_side(reference - yaw, xp)
+    return Track(reference, zero, zero, zero, approach, zero, approach * yaw)
 
 
 def advance(
@@ -83,8 +92,8 @@ def advance(
     reference : float or array
         The setpoint at the period's end, rad.
     moved : bool or array of bool
-        Whether the setpoint moved to a new level at the period's end: the integral
-        restarts there, and the approach side is taken anew.
+        Whether the setpoint moved to a new level at the period's end: the integral,
+        the elapsed time and the peak restart there, and the approach side is taken anew.
     action : float or array
         The action applied over the period, in [-1, 1].
     encoder : float or array
@@ -106,13 +115,21 @@ def advance(
     """
     dr = xp.clip(reference - track.reference, -ANGLE_BOUND, ANGLE_BOUND)
     err = reference - yaw
-    integral, approach = track.integral, track.approach
-    if xp.any(moved):  # a shortcut only: both are unchanged where nothing moved
+    integral, approach, elapsed, peak = track.integral, track.approach, track.elapsed + dt, track.peak
+    if xp.any(moved):  # a shortcut only: all are unchanged where nothing moved
         integral = xp.where(moved, 0.0, integral)
         approach = xp.where(moved, approach_side(err, xp), approach)
+        elapsed = xp.where(moved, 0.0, elapsed)
+        peak = xp.where(moved, approach * yaw, peak)
     integral = xp.clip(integral + (reference - encoder) * dt, -INTEGRAL_BOUND, INTEGRAL_BOUND)
-    rew = reward(err, action, saturated, xp, weights, approach)
-    return Track(reference, dr, action, integral, approach), rew
+    # a new peak in the approach direction (none where the setpoint just moved: the peak
+    # restarted at the yaw), late once the peak-time spec has passed since the change, and
+    # needless where the yaw had already come within the e_ss spec of the setpoint
+    progress = approach * yaw
+    late = (progress > peak) & (elapsed > LATE_AFTER + 1e-9) & (approach * reference - peak <= PRECISION_SCALE)
+    peak = xp.maximum(peak, progress)
+    rew = reward(err, action, saturated, xp, weights, approach, late)
+    return Track(reference, dr, action, integral, approach, elapsed, peak), rew
 
 
 def observation(track: Track, encoder: Any, gyro: Any, xp: Backend) -> tuple[Any, Any, Any, Any, Any]:

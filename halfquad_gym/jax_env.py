@@ -355,8 +355,9 @@ def unpack(packed: Any) -> JaxState:
     """The :class:`JaxState` of :func:`pack`."""
     x = [packed[..., i] for i in range(packed.shape[-1])]
     episode, k = x[0].astype(jnp.int32), x[1].astype(jnp.int32)
-    return JaxState(episode, k, dynamics.PlantState(*x[2:5]), x[5], x[6], core.Track(*x[7:12]), x[12], x[13],
-                    tuple(x[14:]))  # fmt: skip
+    t = 7 + len(core.Track._fields)  # the track's fields follow the plant's and the two readings
+    return JaxState(episode, k, dynamics.PlantState(*x[2:5]), x[5], x[6], core.Track(*x[7:t]), x[t], x[t + 1],
+                    tuple(x[t + 2:]))  # fmt: skip
 
 
 def observation_space_of(bank: EpisodeBank) -> Any:

@@ -28,8 +28,9 @@ a test score.  Steps of +/-5, +/-30 and +/-100 deg (below, between and above the
 protocol's sizes) from rest at 30 deg and at -120 deg, and a
 sine (30 deg, 0.05 Hz, one period in 20 s) scored by its rms tracking error
 (:func:`~halfquad_gym.metrics.tracking_metrics`), each on the profile's nominal plant and
-on 3 plants of its own seeds (7919 + index): drawn from the profile's randomisation,
-or from :data:`~halfquad_gym.params.RANDOMIZATION` around a fixed profile's plant.
+on 3 plants of its own seeds (7919 + index; a run may draw more, up to
+:data:`MAX_VALIDATION_PLANTS`): drawn from the profile's randomisation, or from
+:data:`~halfquad_gym.params.RANDOMIZATION` around a fixed profile's plant.
 
 The runners and the scorecard are :mod:`halfquad_gym.benchmark`.
 """
@@ -66,6 +67,8 @@ __all__ = [
     "SUITES",
     "PROTOCOL_VERSION",
     "VALIDATION_VERSION",
+    "N_VALIDATION_PLANTS",
+    "MAX_VALIDATION_PLANTS",
 ]
 
 PROTOCOL_VERSION = 2
@@ -80,6 +83,8 @@ VALIDATION_START_YAWS_DEG = (30.0, -120.0)
 #: the validation sine: 30 deg at 0.05 Hz, one period in the 20 s record
 VALIDATION_SINE = Sine(amplitude=30 * DEG, frequency=0.05)
 N_VALIDATION_PLANTS = 3
+#: the most plants a validation may draw (seeds 7919 to 8018: none is a protocol plant's 2024 + i)
+MAX_VALIDATION_PLANTS = 100
 VALIDATION_PLANT_SEED = 7919
 #: the validation's sensor-noise seed (the protocol's default is 0)
 VALIDATION_SEED = 1
@@ -224,17 +229,23 @@ def tracking_tests() -> list[BenchTest]:
 SUITES = ("lab", "disturbance", "tracking")
 
 
-def validation_plants(profile: str | Profile, params: AeroParams | None = None) -> list[AeroParams]:
-    """The validation's plants: the nominal, then :data:`N_VALIDATION_PLANTS` drawn with their own seeds.
+def validation_plants(profile: str | Profile, params: AeroParams | None = None,
+                      n: int = N_VALIDATION_PLANTS) -> list[AeroParams]:  # fmt: skip
+    """The validation's plants: the nominal, then ``n`` (:data:`N_VALIDATION_PLANTS`) drawn with their own seeds.
 
     The draws come from the profile's own randomisation, or for a fixed plant from the
     spread it names (``aero2``: ``aero2-randomized``; others: ``randomized``) around it.
+    Plant ``i`` is drawn with seed ``VALIDATION_PLANT_SEED + i - 1`` whatever ``n`` is, so
+    a wider validation keeps the plants of a narrower one.
     """
+    if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= MAX_VALIDATION_PLANTS:
+        raise ValueError(f"the validation's drawn plants must be an integer in [0, {MAX_VALIDATION_PLANTS}] "
+                         f"(0: the nominal only), got {n!r}")  # fmt: skip
     prof = get_profile(profile)
     nominal = params if params is not None else prof.nominal
     spread = (prof if prof.randomized else get_profile(prof.spread or "randomized")).with_nominal(nominal)
     return [nominal, *(spread.sample(np.random.default_rng(VALIDATION_PLANT_SEED + i)) for i in
-                       range(N_VALIDATION_PLANTS))]  # fmt: skip
+                       range(n))]  # fmt: skip
 
 
 def randomized_plants(profile: Profile, n: int = N_RANDOM_PLANTS) -> list[AeroParams]:

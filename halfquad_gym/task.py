@@ -20,6 +20,7 @@ from .backend import Backend, backend_of
 from .disturbances import Disturbances, make_disturbances
 from .params import AeroParams, Profile, get_profile, validate_dt
 from .references import make_reference
+from .specs import LAB_SPECS
 
 __all__ = [
     "OBS_NAMES",
@@ -31,6 +32,7 @@ __all__ = [
     "TASK_WEIGHTS",
     "PRECISION_SCALE",
     "PRECISION_BAND",
+    "LATE_AFTER",
     "observation_space",
     "setpoint_moved",
     "reward",
@@ -54,9 +56,14 @@ OBS = {name: i for i, name in enumerate(OBS_NAMES)}
 #: Bounds of the observation entries that are not set by the sensors themselves.
 ANGLE_BOUND = 4.0 * math.pi  # rad
 INTEGRAL_BOUND = 0.5  # rad s
-#: Weights of the reward terms (see :func:`reward`): ``HalfQuadYaw-v1``'s task.  ``hold``
-#: and ``overshoot`` are 0 in the task; training may shape with them (``reward_weights=``).
-REWARD_WEIGHTS = {"effort": 0.05, "saturation": 0.1, "precision": 0.25, "hold": 0.0, "overshoot": 0.0}
+#: Weights of the reward terms (see :func:`reward`): ``HalfQuadYaw-v1``'s task.  ``hold``,
+#: ``overshoot`` and ``late`` are 0 in the task; training may shape with them
+#: (``reward_weights=``).
+REWARD_WEIGHTS = {"effort": 0.05, "saturation": 0.1, "precision": 0.25, "hold": 0.0, "overshoot": 0.0,
+                  "late": 0.0}  # fmt: skip
+#: After this long from a setpoint change, s, a new peak is a late one (the ``late`` term
+#: of :func:`reward`): the lab's peak-time spec.
+LATE_AFTER = LAB_SPECS.peak_time_s
 PRECISION_SCALE = math.radians(2.0)  # rad; the lab's e_ss spec
 #: Within this error the precision bonus is full: nothing is paid for the last fraction
 #: of a degree, which the plant reaches only by creeping through its static friction.
@@ -124,7 +131,7 @@ def real_actions(action: Any) -> np.ndarray:
 
 
 def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None,
-           weights: RewardWeights | None = None, approach: Any = 0.0) -> Any:  # fmt: skip
+           weights: RewardWeights | None = None, approach: Any = 0.0, late: Any = 0.0) -> Any:  # fmt: skip
     """Per-step reward; floats or arrays.
 
     ``-min(|e|, pi)/pi - 0.05 |a| - 0.1 [saturated] + 0.25 exp(-(max(|e| - 0.5 deg, 0) / 2 deg)^2)``
@@ -153,9 +160,19 @@ def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None,
         ``overshoot`` weight adds ``- overshoot min(past / 2 deg, 1)``, where ``past``
         is how far the yaw is beyond the setpoint on the far side from ``approach``:
         the lab's PO spec counts that side only, and the task's terms are symmetric.
+        A ``late`` weight adds ``- late`` in each period that sets a late peak.
     approach : float or ndarray
         The side the yaw approaches the setpoint from: the sign of the error when the
         setpoint last changed (:func:`approach_side`); 0 pays no overshoot.
+    late : float, bool or ndarray
+        1 where the period set a needless late peak: the yaw went further in the approach
+        direction than ever since the setpoint changed, more than :data:`LATE_AFTER`
+        after the change, when it had already come within the e_ss spec (2 deg) of the
+        setpoint (:func:`~halfquad_gym.core.advance` keeps that account).  The lab's peak
+        time is the time of the response's furthest point, so each such period moves it
+        past the spec, where stopping would have passed: a policy that creeps on after
+        it has stopped close enough pays for it.  Short of the band the yaw may go on
+        (it fails the e_ss spec if it stops).
 
     Returns
     -------
@@ -177,6 +194,8 @@ def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None,
     if w.overshoot:
         past = xp.maximum(-(approach * error), 0.0)
         r = r - w.overshoot * xp.minimum(past / PRECISION_SCALE, 1.0)
+    if w.late:
+        r = r - w.late * late
     return r
 
 
@@ -206,6 +225,11 @@ class RewardWeights:
     overshoot : float
         Per step beyond the setpoint on the far side from the approach, full from 2 deg
         past it: a shaping term for training, 0 in the task.
+    late : float
+        Per step that sets a new peak in the approach direction more than
+        :data:`LATE_AFTER` (the peak-time spec) after the setpoint changed, once the yaw
+        has come within 2 deg (the e_ss spec) of it: a shaping term for training, 0 in
+        the task.
     """
 
     effort: float = REWARD_WEIGHTS["effort"]
@@ -213,6 +237,7 @@ class RewardWeights:
     precision: float = REWARD_WEIGHTS["precision"]
     hold: float = REWARD_WEIGHTS["hold"]
     overshoot: float = REWARD_WEIGHTS["overshoot"]
+    late: float = REWARD_WEIGHTS["late"]
 
     def __post_init__(self) -> None:
         for k, v in asdict(self).items():

@@ -106,3 +106,22 @@ def test_the_validation_suite_shares_no_case_with_the_protocol():
     again = run_validation(make_baseline("lqi"), "lab")
     assert again.summary() == card.summary()  # seeded: the same ranking every time
     assert "rms " in card.to_markdown()
+
+
+def test_a_wider_validation_keeps_the_narrower_one_s_plants_and_shares_none_with_the_protocol():
+    from halfquad_gym.benchmark import randomized_plants, run_validation, validation_plants
+    from halfquad_gym.suites import MAX_VALIDATION_PLANTS
+
+    rand = get_profile("aero2-randomized")
+    wide = validation_plants(rand, n=MAX_VALIDATION_PLANTS)
+    assert wide[:4] == validation_plants(rand) and len(set(wide)) == MAX_VALIDATION_PLANTS + 1
+    assert not set(wide[1:]) & set(randomized_plants(rand))
+    assert validation_plants(rand, n=0) == [rand.nominal]
+    for bad in (-1, MAX_VALIDATION_PLANTS + 1, 2.0, True):
+        with pytest.raises(ValueError, match=r"the validation's drawn plants must be an integer in \[0, 100\]"):
+            validation_plants(rand, n=bad)
+    narrow = run_validation(make_baseline("lqi"), "aero2-randomized").records
+    more = run_validation(make_baseline("lqi"), "aero2-randomized", n_plants=6).records
+    assert len(more) == 7 * 13 and {r["plant"] for r in more} == set(range(7))
+    # a record is a function of (policy, profile, test, plant, seed): the shared plants score the same
+    assert [r for r in more if r["plant"] < 4] == narrow

@@ -414,10 +414,60 @@ def test_shaped_env_pays_overshoot_against_the_side_each_step_is_approached_from
     assert paid > 100
 
 
+def test_the_late_term_pays_exactly_its_weight_where_a_period_sets_a_late_peak():
+    from halfquad_gym.task import RewardWeights, reward
+
+    w = RewardWeights(late=0.3)
+    for e, a in ((0.01, 0.2), (-0.5, -1.0), (0.0, 0.0)):
+        assert reward(e, a, 0.0, weights=w, late=True) - reward(e, a, 0.0) == pytest.approx(-0.3, abs=1e-15)
+        assert reward(e, a, 0.0, weights=w, late=False) == reward(e, a, 0.0)
+        assert reward(e, a, 0.0, late=True) == reward(e, a, 0.0)  # the task's weight is 0
+    got = reward(np.zeros(3), np.zeros(3), np.zeros(3), weights=w, late=np.array([True, False, True]))
+    np.testing.assert_array_equal(got - reward(np.zeros(3), np.zeros(3), np.zeros(3)), [-0.3, 0.0, -0.3])
+
+
+def test_shaped_env_pays_the_late_term_where_the_yaw_sets_a_new_peak_after_the_peak_time_spec():
+    """On lab_square, with a slow, creeping controller: the shaped reward differs from the
+    task's by ``- late`` exactly in the periods that ``step_metrics`` would see as a new
+    furthest point more than 2 s after the setpoint changed, once the yaw was within the
+    e_ss spec of it, as tracked here from ``info``."""
+    from halfquad_gym.specs import LAB_SPECS
+
+    plain = HalfQuadYawEnv(profile="ideal", reference="lab_square")  # no friction to stop the creep
+    shaped = HalfQuadYawEnv(profile="ideal", reference="lab_square", reward_weights={"late": 0.7})
+    plain.reset(seed=4)
+    _, info = shaped.reset(seed=4)
+    ref, t_change = info["reference"], 0.0
+    side = math.copysign(1.0, ref - info["yaw"]) if ref != info["yaw"] else 0.0
+    peak = side * info["yaw"]
+    paid = early = far = 0
+    e = ref - info["yaw"]
+    for _ in range(plain.n_steps):
+        a = np.clip([0.3 * e], -0.15, 0.15)  # weak and bounded: the yaw is still creeping on after 2 s
+        _, r1, *_, i1 = plain.step(a)
+        _, r2, *_, i2 = shaped.step(a)
+        e = i2["reference"] - i2["yaw"]
+        if i2["reference"] != ref:  # a new setpoint: its response starts here
+            ref, t_change, side = i2["reference"], i2["time"], math.copysign(1.0, e)
+            peak = side * i2["yaw"]
+        new_peak = side * i2["yaw"] > peak
+        close = side * ref - peak <= math.radians(LAB_SPECS.steady_state_error_deg)
+        peak = max(peak, side * i2["yaw"])
+        overdue = new_peak and i2["time"] - t_change > LAB_SPECS.peak_time_s + 1e-9
+        late = overdue and close
+        assert r2 - r1 == pytest.approx(-0.7 if late else 0.0, abs=1e-12)
+        paid += late
+        early += new_peak and not overdue
+        far += overdue and not close
+    # every kind of new peak happened (early, late but still short of the band, late and needless),
+    # and only the needless ones paid
+    assert paid > 20 and early > 50 and far > 20, (paid, early, far)
+
+
 @pytest.mark.parametrize(
     ("bad", "match"),
-    [({"hod": 0.1}, r"unknown reward weight\(s\) \['hod'\]; allowed: \['effort', 'hold', 'overshoot', 'precision', "
-                    r"'saturation'\]"),
+    [({"hod": 0.1}, r"unknown reward weight\(s\) \['hod'\]; allowed: \['effort', 'hold', 'late', 'overshoot', "
+                    r"'precision', 'saturation'\]"),
      ({"hold": -0.1}, "'hold' must be a finite number >= 0, got -0.1"),
      ({"hold": "0.1"}, "'hold' must be a finite number >= 0, got '0.1'"),
      ({"effort": True}, "'effort' must be a finite number >= 0, got True"),

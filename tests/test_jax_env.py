@@ -77,8 +77,8 @@ def state_of(env: HalfQuadYawVectorEnv) -> JaxState:
                     jnp.zeros(env.num_envs), history)  # fmt: skip
 
 
-def pair(profile: str, reference: str, disturbance: object, seconds: float) -> tuple:
-    kw = dict(profile=profile, reference=reference, disturbance=disturbance, episode_seconds=seconds)
+def pair(profile: str, reference: str, disturbance: object, seconds: float, **more: object) -> tuple:
+    kw = dict(profile=profile, reference=reference, disturbance=disturbance, episode_seconds=seconds, **more)
     seeds = list(range(40, 40 + N))
     env = HalfQuadYawVectorEnv(num_envs=N, **kw)
     obs, _ = env.reset(seed=seeds)
@@ -145,8 +145,15 @@ def test_whole_episodes_agree_with_the_encoder_velocity(tmp_path: object) -> Non
     check_whole_episodes(velocity_profile(tmp_path, "aero2", 0.02), "lab_square", None)
 
 
-def check_whole_episodes(profile: str, reference: str, disturbance: object) -> None:
-    env, _, y = pair(profile, reference, disturbance, 20.0)
+def test_whole_episodes_agree_with_training_s_shaping_terms() -> None:
+    """The hold, overshoot and late-peak terms, whose state (the approach side, the time
+    since the setpoint changed, the peak) the track carries across the episode."""
+    check_whole_episodes("aero2-randomized", "random_steps", None,
+                         reward_weights={"hold": 0.25, "overshoot": 0.1, "late": 0.5})  # fmt: skip
+
+
+def check_whole_episodes(profile: str, reference: str, disturbance: object, **more: object) -> None:
+    env, _, y = pair(profile, reference, disturbance, 20.0, **more)
     acts = actions(env.n_steps, seed=2)
 
     def run(state: JaxState, acts: object) -> tuple:

@@ -132,15 +132,27 @@ def test_the_aero2_agent_passes_every_spec_on_the_aero2_keeping_its_history():
     assert state.shape == (3, 8)  # its last commands, kept as SB3's state
 
 
-def test_the_aero2_agent_never_bangs_between_the_limits():
+@pytest.fixture(scope="module")
+def aero2_spread_card():
+    from agents.policies import load_policy
+
+    agent, dt = load_policy("pretrained-aero2")
+    return run_protocol(agent, profile="aero2-randomized", dt=dt), dt
+
+
+def test_the_aero2_agent_passes_95_percent_of_the_aero2_spread(aero2_spread_card):
+    """Issue 28's bar on ``aero2-randomized``: at least 95 % of the 140 tests, each on every spec."""
+    card, _ = aero2_spread_card
+    s = card.summary()
+    assert s["tests"] == 140 and s["passed"] >= 0.95 * s["tests"], [r["test"] for r in card.records if not r["passed"]]
+
+
+def test_the_aero2_agent_never_bangs_between_the_limits(aero2_spread_card):
     """On ``aero2-randomized`` no test reverses between 90 % of the limits more than once in 3 s (the banging
     stop's count; the lab agent reverses up to 10 times there)."""
     import numpy as np
 
-    from agents.policies import load_policy
-
-    agent, dt = load_policy("pretrained-aero2")
-    card = run_protocol(agent, profile="aero2-randomized", dt=dt)
+    card, dt = aero2_spread_card
     v = card.series["voltage"]
     for row in v:
         strong = np.flatnonzero(np.abs(row) >= 0.9 * 24.0)

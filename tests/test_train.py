@@ -215,6 +215,26 @@ def test_best_model_is_the_best_on_validation_and_the_final_model_is_scored(tmp_
     assert TrainConfig.load(run / "config.yaml").select_on == "validation"
 
 
+def test_validation_plants_widen_the_suite_that_picks_the_best_model(tmp_path):
+    """``--validation-plants 1``: every evaluation ranks on the nominal and one drawn plant (26 tests), the
+    config keeps it, and the best model re-scored on that suite gives the recorded summary."""
+    from agents.agent import load_agent
+    from agents.checkpoints import selection_score
+    from halfquad_gym.benchmark import run_validation
+
+    assert cli(["train", "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256", "--checkpoint-freq", "0",
+                "--validation-plants", "1", "--out", str(tmp_path), "--no-progress"]) == 0  # fmt: skip
+    run = only_run(tmp_path)
+    evals = json.loads((run / "evaluations.json").read_text())
+    assert len(evals) == 2 and all(e["validation"]["tests"] == 26 for e in evals)
+    assert TrainConfig.load(run / "config.yaml").validation_plants == 1
+    again = run_validation(load_agent(run / "best_model.zip"), profile="lab", n_plants=1).summary()
+    want = max(evals, key=selection_score)["validation"]
+    assert again["passed"] == want["passed"] and again["mean_iae"] == pytest.approx(want["mean_iae"], rel=1e-9)
+    with pytest.raises(SystemExit):
+        cli(["train", "--validation-plants", "-1", "--out", str(tmp_path)])
+
+
 def test_runs_from_before_the_validation_suite_keep_their_rule(tmp_path):
     import yaml
 
@@ -226,7 +246,8 @@ def test_runs_from_before_the_validation_suite_keep_their_rule(tmp_path):
     old = TrainConfig.load(tmp_path / "config.yaml")
     # and on the task's reward, unaveraged, without a history, by SB3: runs before versions 5, 6 and 8 were neither
     assert old.select_on == "lab" and old.reward_weights is None and old.average_steps == 0
-    assert old.action_history == 0 and old.init is None and old.engine == "sb3" and old.version == 9
+    assert old.action_history == 0 and old.init is None and old.engine == "sb3" and old.version == 10
+    assert old.validation_plants == 3
     with pytest.raises(ValueError, match=r"select_on must be one of \['validation', 'lab'\], got 'best'"):
         TrainConfig(select_on="best").validate()
     # version 8 named the ranking suite "validation: suite | protocol"
@@ -414,8 +435,8 @@ def test_train_and_sweep_flags_come_from_the_config_fields(tmp_path):
     sweep_flags = {o[2:].replace("-", "_"): a for a in sub.choices["sweep"]._actions for o in a.option_strings}
     flagged = [f for f in fields(TrainConfig) if f.metadata.get("help")]
     assert {f.name for f in flagged} == {"algo", "timesteps", "seed", "profile", "n_envs", "device", "eval_freq",
-                                         "checkpoint_freq", "threads", "out", "select_on", "average_steps",
-                                         "action_history", "engine"}  # fmt: skip
+                                         "checkpoint_freq", "threads", "out", "select_on", "validation_plants",
+                                         "average_steps", "action_history", "engine"}  # fmt: skip
     for f in flagged:
         action = train_flags[f.name]
         assert action.option_strings == [f"--{f.name.replace('_', '-')}"] and action.help == f.metadata["help"]
@@ -423,7 +444,7 @@ def test_train_and_sweep_flags_come_from_the_config_fields(tmp_path):
     for name in ("profile", "timesteps", "eval_freq", "action_history", "average_steps"):
         assert sweep_flags[name].help == train_flags[name].help
     bad = {"timesteps": 0, "n_envs": -1, "seed": 2**32, "threads": 0, "eval_freq": -1, "average_steps": -2,
-           "action_history": 101, "device": "tpu", "profile": "mars"}  # fmt: skip
+           "action_history": 101, "device": "tpu", "profile": "mars", "validation_plants": 101}  # fmt: skip
     for name, value in bad.items():
         with pytest.raises(ValueError) as from_config:
             TrainConfig(**{name: value}).validate()

@@ -1,5 +1,5 @@
 algo: ppo
-timesteps: 400000
+timesteps: 50000
 seed: 0
 profile: aero2-randomized
 n_envs: 16
@@ -9,7 +9,7 @@ device: cpu
 eval_freq: 5000
 checkpoint_freq: 40000
 threads: 1
-wall_s: 128.09746885299683
+wall_s: 29.078418731689453
 out: runs
 run_dir: ''
 hyperparams:
@@ -19,7 +19,7 @@ hyperparams:
   n_steps: 256
   batch_size: 512
   n_epochs: 10
-  learning_rate: 0.0003
+  learning_rate: 0.0001
   gamma: 0.98
   gae_lambda: 0.95
   clip_range: 0.2
@@ -29,12 +29,15 @@ hyperparams:
     - 64
     - 64
 env_id: HalfQuadYaw-v1
-validation: suite
+select_on: validation
+validation_plants: 20
 disturbance: null
 reward_weights:
   hold: 0.25
   overshoot: 0.1
+  late: 1.0
 average_steps: 20000
 action_history: 8
-init: "seed 0's best model of halfquad train --profile aero2 (agents/pretrained_aero2 before fine-tuning)"
-version: 7
+init: "pretrained-aero2 as shipped before this fine-tune (in the repository's history)"
+engine: sb3
+version: 10
