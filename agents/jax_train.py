@@ -1,4 +1,4 @@
-"""Training under ``jit``: ``halfquad train --engine jax`` (rejax's PPO and SAC on the JAX environment).
+"""Training under ``jit``: ``halfquad train --engine jax`` (rejax's PPO, SAC and TD3 on the JAX environment).
 
 Reads top to bottom:
 
@@ -23,7 +23,9 @@ Needs the ``jax-train`` extra (``pip install "halfquad_gym[jax-train]"``).
 
 from __future__ import annotations
 
+import functools
 import json
+import math
 import sys
 import time
 from dataclasses import replace
@@ -51,6 +53,10 @@ __all__ = [
     "BANK_EPISODES",
     "actor_activation",
     "check_jax_hyperparams",
+    "uniform_replay",
+    "build_learner",
+    "averaged_chunk",
+    "ACTION_DTYPES",
 ]
 
 #: the JAX engine's recipes, one section per algorithm (rejax's field names)
@@ -59,7 +65,9 @@ JAX_HYPERPARAMS = HYPERPARAMS_DIR / "jax.yml"
 #: recipe plays (983 episodes of 1000 steps; drawn with replacement, a run meets about 60 % of them)
 BANK_EPISODES = 1024
 #: keys of a recipe that are not rejax fields
-_RUN_KEYS = {"n_timesteps", "eval_freq"}
+#: (``average_steps``: the horizon, in environment steps, of the averaged actor that the evaluations, the
+#: picked and the final models hold, as SB3's ``--average-steps``; 0 or absent: the weights as trained)
+_RUN_KEYS = {"n_timesteps", "eval_freq", "average_steps"}
 #: the action spaces' dtype per algorithm: rejax 0.1.3's TD3 adds its exploration noise in float64 under
 #: jax_enable_x64 (which the physics needs) and picks between noisy and uniformly sampled actions with a
 #: lax.cond, which wants one dtype: so its action space is float64 (its networks stay float32)
@@ -121,6 +129,9 @@ def check_jax_hyperparams(algo: str, hp: dict[str, Any]) -> None:
         v = hp.get(k)
         if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
             raise ValueError(f"{k} must be a positive integer number of environment steps, got {v!r}")
+    v = hp.get("average_steps", 0)
+    if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+        raise ValueError(f"average_steps must be a whole number of environment steps, 0 (off) or more, got {v!r}")
 
 
 # --------------------------------------------------------------------------- export
@@ -166,7 +177,7 @@ def training_bank(cfg: TrainConfig) -> Any:
                             disturbance=cfg.disturbance, reward_weights=cfg.reward_weights)  # fmt: skip
 
 
-def _build(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
+def build_learner(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
     """rejax's algorithm on the training bank, training ``eval_freq`` steps per call."""
     from halfquad_gym.jax_env import gymnax_env
 
@@ -192,11 +203,73 @@ def _build(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
     return algo.replace(eval_callback=lambda algo, ts, rng: ())
 
 
+def _knob(algo: str, hp: dict[str, Any], name: str) -> int:
+    """A recipe's integer knob, or rejax's default for it."""
+    import dataclasses
+
+    if name in hp:
+        return int(hp[name])
+    return int(next(f.default for f in dataclasses.fields(_algo_class(algo)) if f.name == name))
+
+
+def _iteration_steps(algo: str, hp: dict[str, Any]) -> int:
+    """Environment steps of one rejax iteration: PPO's rollout, ``num_envs * num_steps``; SAC's ``num_envs``;
+    TD3's ``num_envs * policy_delay`` (it collects a step before each of its critic updates)."""
+    extra = {"ppo": "num_steps", "td3": "policy_delay"}.get(algo)
+    return _knob(algo, hp, "num_envs") * (_knob(algo, hp, extra) if extra else 1)
+
+
 def _chunk_steps(algo: str, hp: dict[str, Any]) -> int:
-    """Environment steps of one compiled chunk: ``eval_freq`` rounded up to whole iterations (PPO's is
-    ``num_envs * num_steps``, SAC's ``num_envs``), as rejax's training loop rounds it."""
-    per_iteration = int(hp.get("num_envs", 1)) * (int(hp.get("num_steps", 64)) if algo == "ppo" else 1)
+    """Environment steps of one compiled chunk: ``eval_freq`` rounded up to whole iterations, as rejax's
+    training loop rounds it."""
+    per_iteration = _iteration_steps(algo, hp)
     return -(-int(hp["eval_freq"]) // per_iteration) * per_iteration
+
+
+def averaged_chunk(algo: Any, iterations: int, keep: float) -> Any:
+    """One chunk of ``iterations`` rejax iterations that also keeps an exponential moving average of the actor.
+
+    The function maps ``(train_state, average)`` to the same pair: after each iteration the
+    average takes in the actor's weights with ``1 - keep``, as SB3's
+    :class:`~agents.checkpoints.PolicyAverage` does after each vector step (``keep =
+    exp(-steps / horizon)`` for an iteration's environment steps).
+    """
+    import jax
+
+    def step(_: Any, carry: tuple[Any, Any]) -> tuple[Any, Any]:
+        ts, average = algo.train_iteration(carry[0]), carry[1]
+        return ts, jax.tree.map(lambda a, p: keep * a + (1.0 - keep) * p, average, ts.actor_ts.params)
+
+    return lambda carry: jax.lax.fori_loop(0, iterations, step, carry)
+
+
+@functools.cache
+def _uniform_replay_buffer() -> type:
+    import jax
+    from rejax.buffers import ReplayBuffer
+
+    class UniformReplayBuffer(ReplayBuffer):
+        """rejax's replay buffer, sampling as SB3's: indices uniform over the entries, with replacement."""
+
+        def sample(self, num: int, rng: Any) -> Any:
+            index = jax.random.randint(rng, (num,), 0, self.num_entries)
+            return jax.tree.map(lambda arr: arr[index], self.data)
+
+    return UniformReplayBuffer
+
+
+def uniform_replay(train_state: Any) -> Any:
+    """``train_state`` with SB3's replay sampling: each minibatch drawn uniformly, with replacement.
+
+    rejax 0.1.3's ``ReplayBuffer.sample`` draws without replacement over the whole buffer
+    (``jax.random.choice`` with weights), at a cost that grows with the buffer's size; SB3's
+    ``ReplayBuffer.sample`` draws indices uniformly with replacement, at a cost of the
+    minibatch's size.  This keeps the buffer's data, index and fill, and swaps its class for
+    one that samples as SB3 does, so an off-policy recipe can keep SB3's buffer size.
+    """
+    buf = train_state.replay_buffer
+    return train_state.replace(replay_buffer=_uniform_replay_buffer()(size=buf.size, data=buf.data,
+                                                                      index=buf.index, full=buf.full))  # fmt: skip
 
 
 def _run_dir(cfg: TrainConfig, stamp: str) -> Path:
@@ -217,20 +290,28 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
     check_jax_hyperparams(base.algo, hp)
     if base.init:
         raise ValueError("--init starts from an SB3 agent's weights: it is for --engine sb3")
-    algo = _build(base, hp)
+    algo = build_learner(base, hp)
     chunk_steps = _chunk_steps(base.algo, hp)
     n_chunks = -(-int(hp["n_timesteps"]) // chunk_steps)
     if chunk_steps != hp["eval_freq"] or n_chunks * chunk_steps != hp["n_timesteps"]:
         print(f"note: a chunk is a whole number of {base.algo} iterations: {chunk_steps} steps (eval_freq "
               f"{hp['eval_freq']}), so the run trains {n_chunks * chunk_steps} steps", file=sys.stderr)  # fmt: skip
-    ts = jax.jit(jax.vmap(algo.init_state))(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
+    init = algo.init_state if base.algo == "ppo" else (lambda rng: uniform_replay(algo.init_state(rng)))
+    ts = jax.jit(jax.vmap(init))(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
+    horizon = int(hp.get("average_steps", 0))
     t_compile = time.time()
-    chunk = jax.jit(jax.vmap(lambda ts: algo.train(train_state=ts)[0])).lower(ts).compile()
+    if horizon:  # the carry is (training state, averaged actor), the average starting at the first weights
+        per_iteration = _iteration_steps(base.algo, hp)
+        one = averaged_chunk(algo, chunk_steps // per_iteration, math.exp(-per_iteration / horizon))
+        ts = (ts, ts.actor_ts.params)
+        chunk = jax.jit(jax.vmap(one)).lower(ts).compile()
+    else:
+        chunk = jax.jit(jax.vmap(lambda ts: algo.train(train_state=ts)[0])).lower(ts).compile()
     print(f"compiled in {time.time() - t_compile:.1f} s ({time.time() - t_start:.1f} s since the start)",
           file=sys.stderr)  # fmt: skip
     # the run directories only once the program exists: a recipe that cannot compile leaves nothing behind
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    cfgs = [replace(base, seed=s, engine="jax", average_steps=0, n_envs=int(hp.get("num_envs", 1)),
+    cfgs = [replace(base, seed=s, engine="jax", average_steps=horizon, n_envs=int(hp.get("num_envs", 1)),
                     timesteps=n_chunks * chunk_steps, eval_freq=chunk_steps) for s in seeds]  # fmt: skip
     dirs = [_run_dir(c, stamp) for c in cfgs]
     for c, d in zip(cfgs, dirs, strict=True):
@@ -246,10 +327,11 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
     try:
         for i in range(n_chunks):
             done = pending
-            steps = int(np.asarray(jax.device_get(done.global_step))[0])
+            state = done[0] if horizon else done
+            steps = int(np.asarray(jax.device_get(state.global_step))[0])
             if i + 1 < n_chunks:
                 pending = chunk(done)
-            actors = jax.device_get(done.actor_ts.params)
+            actors = jax.device_get(done[1] if horizon else state.actor_ts.params)  # what the run hands back
             for j, cfg in enumerate(cfgs):
                 pick = jax.tree_util.tree_map(lambda x, j=j: x[j], actors)
                 policy = export_actor(cfg.algo, pick, cfg.dt, actor_activation(cfg.algo, hp))

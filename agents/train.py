@@ -354,7 +354,7 @@ def _jax_config(args: argparse.Namespace) -> TrainConfig:
     """The config of ``--engine jax``: the recipe of agents/hyperparams/jax.yml, with the flags that apply."""
     from .jax_train import load_jax_hyperparams
 
-    for flag in ("hyperparams", "device", "checkpoint_freq", "threads", "average_steps", "init", "select_on"):
+    for flag in ("hyperparams", "device", "checkpoint_freq", "threads", "init", "select_on"):
         if getattr(args, flag, None) is not None:
             raise ValueError(f"--{flag.replace('_', '-')} is for --engine sb3; the JAX engine takes its recipe from "
                              "agents/hyperparams/jax.yml (change it with --set key=value)")  # fmt: skip
@@ -369,6 +369,8 @@ def _jax_config(args: argparse.Namespace) -> TrainConfig:
         hp["eval_freq"] = int(args.eval_freq)
     if args.n_envs is not None:
         hp["num_envs"] = int(args.n_envs)
+    if args.average_steps is not None:
+        hp["average_steps"] = int(args.average_steps)
     profile = args.profile or _DEFAULTS.profile
     history = (default_action_history(profile, _DEFAULTS.dt) if args.action_history is None
                else int(args.action_history))  # fmt: skip
@@ -387,7 +389,7 @@ def _jax_config(args: argparse.Namespace) -> TrainConfig:
         ),  # fmt: skip
         disturbance=_disturbance_arg(args.disturbance),
         reward_weights=reward_weights_arg(args.reward_weights),
-        average_steps=0,
+        average_steps=int(hp.get("average_steps", 0)),
         action_history=history,
         hyperparams=hp,
     )

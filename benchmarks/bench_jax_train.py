@@ -81,8 +81,8 @@ def _print_cold(rows: list[dict]) -> None:
     def cells(x: dict | None) -> str:
         if x is None:  # not run (--engines)
             return "- | - | -"
-        return (f"{_fmt(x['stable_s'])} ({x['stable_steps']} steps) | {x['total_s']:.0f} s | "
-                f"{x['best']}/7, {x['final']}/7")  # fmt: skip
+        stable = _fmt(x["stable_s"]) + ("" if x["stable_s"] is None else f" ({x['stable_steps']} steps)")
+        return f"{stable} | {x['total_s']:.0f} s | {x['best']}/7, {x['final']}/7"
 
     for r in rows:
         s, j = r.get("sb3"), r.get("jax")

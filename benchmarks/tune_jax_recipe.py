@@ -49,10 +49,19 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
     },
     # rejax's observation normalisation cannot run here: its running statistics are float32 and jax_enable_x64
     # (the physics' float64) makes their update float64, which its scan refuses
-    "sac": {"recipe": []},
+    # (with SB3's replay sampling, agents.jax_train.uniform_replay, whose cost does not grow with the buffer)
+    "sac": {
+        "buffer 20 000, 200k (the recipe before)": ["buffer_size=20000", "n_timesteps=200000"],
+        "buffer 100 000 (sac.yml's), 200k": ["buffer_size=100000", "n_timesteps=200000"],
+        "buffer 100 000, 300k (sac.yml's)": ["buffer_size=100000", "n_timesteps=300000"],
+        # the actor averaged over about 20 000 steps, as SB3's training by default (--average-steps)
+        "buffer 100 000, 200k, averaged": ["buffer_size=100000", "n_timesteps=200000", "average_steps=20000"],
+        "buffer 100 000, 300k, averaged": ["buffer_size=100000", "n_timesteps=300000", "average_steps=20000"],
+    },
     "td3": {
-        # (the default now; the other two as they were measured against it)
-        "64 x 64, exploration 0.2, 300k": [],
+        # (the first three were measured under rejax's replay sampling, the first of them the default then: this
+        # script now runs them under SB3's, agents.jax_train.uniform_replay, as the last two)
+        "64 x 64, exploration 0.2, 300k": ["buffer_size=20000"],
         "64 x 64, exploration 0.1, 200k (td3.yml's noise)": ["exploration_noise=0.1", "n_timesteps=200000"],
         "256 x 256 (SB3's net_arch), relu, exploration 0.1, 200k": [
             "hidden_layer_sizes=[256, 256]",
@@ -60,6 +69,8 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
             "exploration_noise=0.1",
             "n_timesteps=200000",
         ],
+        "64 x 64, exploration 0.2, 300k, SB3's sampling": ["buffer_size=20000"],
+        "64 x 64, exploration 0.2, 300k, buffer 100 000 (td3.yml's)": ["buffer_size=100000"],
     },
 }
 

@@ -19,6 +19,7 @@ pytest.importorskip("rejax", reason="needs the jax-train extra")
 
 from agents.config import TrainConfig  # noqa: E402
 from agents.jax_train import (  # noqa: E402
+    ACTION_DTYPES,
     actor_activation,
     check_jax_hyperparams,
     export_actor,
@@ -35,7 +36,7 @@ def _algo(name: str, **extra: object) -> object:
 
     from halfquad_gym.jax_env import EpisodeBank, gymnax_env
 
-    env = gymnax_env(EpisodeBank.draw(range(2), profile="lab", episode_seconds=0.2))
+    env = gymnax_env(EpisodeBank.draw(range(2), profile="lab", episode_seconds=0.2), ACTION_DTYPES.get(name, "float32"))
     hp = load_jax_hyperparams(name)
     model = {k: v for k, v in hp.items() if k not in ("n_timesteps", "eval_freq")} | extra
     cls = {"ppo": rejax.PPO, "sac": rejax.SAC, "td3": rejax.TD3}[name]
@@ -100,6 +101,8 @@ def test_seeds_and_recipe_checks() -> None:
         check_jax_hyperparams("ppo", load_jax_hyperparams("ppo", ["normalize_observations=true"]))
     with pytest.raises(ValueError, match="eval_freq must be a positive integer"):
         check_jax_hyperparams("ppo", load_jax_hyperparams("ppo", ["eval_freq=0"]))
+    with pytest.raises(ValueError, match="average_steps must be a whole number of environment steps, 0"):
+        check_jax_hyperparams("sac", load_jax_hyperparams("sac", ["average_steps=-5"]))
     with pytest.raises(ValueError, match="unknown algorithm 'a2c'"):
         load_jax_hyperparams("a2c")
 
@@ -123,16 +126,77 @@ def test_cli_refuses_what_the_engine_does_not_take(tmp_path: Path, args: list[st
     assert not any(tmp_path.iterdir())  # nothing written
 
 
+@pytest.mark.parametrize("name", ["sac", "td3"])
+def test_replay_is_sampled_as_sb3_samples_it_uniformly_with_replacement(name: str) -> None:
+    """The engine's off-policy learners draw minibatches as SB3's ``ReplayBuffer.sample``: indices uniform over
+    the stored entries, with replacement, so a minibatch may be larger than the entries and never reads an
+    empty slot.  Checked by a chi-square test of the drawn indices, on a buffer half filled; and a chunk of
+    training keeps the sampler (the buffer's class survives ``train``)."""
+    import jax
+    import jax.numpy as jnp
+    from scipy.stats import chisquare
+
+    from agents.jax_train import uniform_replay
+
+    algo, _ = _algo(name, buffer_size=64, fill_buffer=16, batch_size=8, total_timesteps=64, eval_freq=64,
+                    skip_initial_evaluation=True)  # fmt: skip
+    algo = algo.replace(eval_callback=lambda algo, ts, rng: ())
+    ts = uniform_replay(algo.init_state(jax.random.PRNGKey(0)))
+    buf = ts.replay_buffer
+    marked = buf.data._replace(reward=jnp.arange(buf.size, dtype=buf.data.reward.dtype))
+    buf = buf.extend(jax.tree.map(lambda a: a[:32], marked))  # entries 0..31 hold rewards 0..31
+    assert int(buf.num_entries) == 32 and type(buf) is type(ts.replay_buffer)
+    drawn = np.asarray(jax.jit(lambda b, k: b.sample(20_000, k))(buf, jax.random.PRNGKey(1)).reward)
+    counts = np.bincount(drawn.astype(int), minlength=buf.size)
+    assert counts[32:].sum() == 0 and np.all(counts[:32] > 0)
+    assert chisquare(counts[:32]).pvalue > 1e-3
+    assert len(np.asarray(buf.sample(40, jax.random.PRNGKey(2)).reward)) == 40  # more than the entries
+    trained, _ = jax.jit(lambda t: algo.train(train_state=t))(ts)
+    assert type(trained.replay_buffer) is type(ts.replay_buffer) and int(trained.replay_buffer.num_entries) == 64
+
+
+@pytest.mark.parametrize("name", ["sac", "ppo"])
+def test_the_averaged_chunk_is_sb3_s_moving_average_of_the_trained_actors(name: str) -> None:
+    """``averaged_chunk`` trains exactly as rejax's iterations one by one, and its average is the exponential
+    moving average of the actor after each of them (``a = keep a + (1 - keep) p``), computed here in float64."""
+    import jax
+
+    from agents.jax_train import averaged_chunk
+
+    extra = {"num_envs": 2, "num_steps": 8, "num_minibatches": 2} if name == "ppo" else {"fill_buffer": 4}
+    algo, _ = _algo(name, **extra)
+    ts = algo.init_state(jax.random.PRNGKey(5))
+    keep = 0.8
+    ts_avg, avg = jax.jit(averaged_chunk(algo, 4, keep))((ts, ts.actor_ts.params))
+    step = jax.jit(algo.train_iteration)
+    want = jax.tree.map(lambda p: np.asarray(p, np.float64), ts.actor_ts.params)
+    for _ in range(4):
+        ts = step(ts)
+        want = jax.tree.map(lambda a, p: keep * a + (1.0 - keep) * np.asarray(p, np.float64), want,
+                            ts.actor_ts.params)  # fmt: skip
+    for got, ref, trained, plain in zip(jax.tree.leaves(avg), jax.tree.leaves(want),
+                                        jax.tree.leaves(ts_avg.actor_ts.params), jax.tree.leaves(ts.actor_ts.params),
+                                        strict=True):  # fmt: skip
+        np.testing.assert_allclose(np.asarray(trained), np.asarray(plain), rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(np.asarray(got), ref, rtol=1e-5, atol=1e-6)
+    assert int(ts_avg.global_step) == int(ts.global_step) > 0
+    moved = [np.max(np.abs(np.asarray(p) - a)) for p, a in zip(jax.tree.leaves(ts.actor_ts.params),
+                                                                jax.tree.leaves(want), strict=True)]  # fmt: skip
+    assert max(moved) > 1e-4  # the actor trained, and the average lags it
+
+
 def test_td3_trains_under_jit_and_exports_its_deterministic_actor(tmp_path: Path) -> None:
     """rejax's TD3 trains on a float64 action space (its float64 exploration noise meets its uniform samples in
-    one lax.cond); its actor still exports to numpy, and the protocol scores it."""
-    r = _cli("train", "--engine", "jax", "--algo", "td3", "--seed", "3", "--timesteps", "4096", "--eval-freq",
-             "2048", "--out", str(tmp_path / "runs"), cwd=tmp_path)  # fmt: skip
+    one lax.cond); its actor, averaged (``--average-steps``), still exports to numpy, and the protocol scores it."""
+    r = _cli("train", "--engine", "jax", "--algo", "td3", "--seed", "3", "--timesteps", "4000", "--eval-freq",
+             "2000", "--average-steps", "2048", "--out", str(tmp_path / "runs"), cwd=tmp_path)  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:]
+    # a TD3 iteration is 16 envs x policy_delay 2 = 32 steps: a chunk of 2000 rounds up to 63 iterations
+    assert "a chunk is a whole number of td3 iterations: 2016 steps" in r.stderr
     (d,) = (tmp_path / "runs").iterdir()
     cfg = TrainConfig.load(d / "config.yaml")
-    assert (cfg.engine, cfg.algo, cfg.seed) == ("jax", "td3", 3)
-    assert [e["timesteps"] for e in json.loads((d / "evaluations.json").read_text())] == [2048, 4096]
+    assert (cfg.engine, cfg.algo, cfg.seed, cfg.average_steps, cfg.timesteps) == ("jax", "td3", 3, 2048, 4032)
+    assert [e["timesteps"] for e in json.loads((d / "evaluations.json").read_text())] == [2016, 4032]
     policy = load_mlp(d / "model.npz")
     assert policy.squash and len(policy.weights) == 3  # rejax's DeterministicPolicy: 64 x 64, tanh out
     action, _ = policy.predict(np.zeros((4, 5), np.float32))

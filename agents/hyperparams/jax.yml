@@ -21,26 +21,32 @@ ppo:
   agent_kwargs: {hidden_layer_sizes: [64, 64], activation: tanh}
 # SAC and TD3 mirror sac.yml and td3.yml where rejax has the same knob.  A rejax iteration steps num_envs
 # envs once and then takes num_epochs gradient steps: 16 envs and 2 epochs is SB3's 4 envs, train_freq 4 and
-# gradient_steps 2 (2 updates per 16 environment steps).  The replay buffer holds 20 000 transitions, not
-# SB3's 100 000: rejax samples a minibatch without replacement over the whole buffer (jax.random.choice with
-# weights), whose cost grows with its size; on 2 CPU cores SAC ran 494 steps/s with 100 000 and 2 040 with
-# 20 000 (docs/training.md).  rejax's TD3 networks are 64 x 64 (its create_agent fixes them).
+# gradient_steps 2 (2 updates per 16 environment steps; TD3's iteration is policy_delay = 2 such steps).
+# The engine samples the replay buffer as SB3 does,
+# uniformly with replacement (agents.jax_train.uniform_replay), at a cost that does not grow with the buffer
+# (rejax's own sampler draws without replacement over the whole buffer: 370 steps/s for SAC at 100 000
+# transitions against 8 100; python benchmarks/bench_replay.py).  SAC keeps sac.yml's buffer and steps,
+# chosen on the validation suite over seeds 100 to 104 (python benchmarks/tune_jax_recipe.py --algo sac;
+# docs/training.md): its final models passed 45, 32, 47, 44 and 47 of 52, against 38, 23, 47, 52 and 39
+# with 20 000 transitions and 200 000 steps, and 43, 23, 47, 40 and 50 with the actor averaged over
+# 20 000 steps (average_steps).  rejax's TD3 networks are 64 x 64 (its create_agent fixes them).
 sac:
-  n_timesteps: 200000
+  n_timesteps: 300000
   eval_freq: 20000
   num_envs: 16
   num_epochs: 2
   learning_rate: 0.001
-  buffer_size: 20000
+  buffer_size: 100000
   fill_buffer: 2000
   batch_size: 256
   polyak: 0.98
   gamma: 0.98
   hidden_layer_sizes: [64, 64]
   agent_kwargs: {activation: relu}
-# TD3: td3.yml's knobs, with exploration noise 0.2 (not 0.1) and 300 000 steps, chosen on the validation suite
-# over seeds 100 to 104 (python benchmarks/tune_jax_recipe.py --algo td3; docs/training.md): its final models
-# passed 50, 11, 39, 39 and 30 of 52, against 34, 21, 39, 8 and 22 with 0.1 and 200 000 steps.
+# TD3: td3.yml's knobs, with exploration noise 0.2 (not 0.1), 300 000 steps and 20 000 transitions, chosen on
+# the validation suite over seeds 100 to 104 (python benchmarks/tune_jax_recipe.py --algo td3;
+# docs/training.md): its final models passed 47, 46, 41, 48 and 45 of 52, against 46, 46, 51, 50 and 38
+# with td3.yml's 100 000 transitions (ranked by the fewest).
 td3:
   n_timesteps: 300000
   eval_freq: 20000
