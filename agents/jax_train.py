@@ -209,7 +209,10 @@ def _knob(algo: str, hp: dict[str, Any], name: str) -> int:
 
     if name in hp:
         return int(hp[name])
-    return int(next(f.default for f in dataclasses.fields(_algo_class(algo)) if f.name == name))
+    default = next(f.default for f in dataclasses.fields(_algo_class(algo)) if f.name == name)
+    if not isinstance(default, int):
+        raise ValueError(f"rejax's {algo} has no integer default for {name!r}: give it in the recipe")
+    return default
 
 
 def _iteration_steps(algo: str, hp: dict[str, Any]) -> int:
