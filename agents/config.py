@@ -18,7 +18,7 @@ from halfquad_gym import ENV_ID
 from halfquad_gym.disturbances import make_disturbances
 from halfquad_gym.fileio import atomic_write_text
 from halfquad_gym.params import PROFILES, get_profile, is_profile_file
-from halfquad_gym.suites import MAX_VALIDATION_PLANTS, N_VALIDATION_PLANTS
+from halfquad_gym.suites import N_VALIDATION_PLANTS, check_validation_plants
 from halfquad_gym.task import REWARD_WEIGHTS, RewardWeights
 
 __all__ = [
@@ -150,11 +150,6 @@ def _device(v: Any) -> None:
         raise ValueError(f"must be cpu, cuda, cuda:N or auto, got {v!r}")
 
 
-def _validation_plants(v: Any) -> None:
-    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= MAX_VALIDATION_PLANTS:
-        raise ValueError(f"must be an integer in [0, {MAX_VALIDATION_PLANTS}] (0: the nominal plant only), got {v!r}")
-
-
 def _history(v: Any) -> None:
     from .history import MAX_HISTORY
 
@@ -230,7 +225,7 @@ class TrainConfig:
     #: see more of a randomised profile's spread, at the cost of each evaluation's time
     validation_plants: int = _option(
         N_VALIDATION_PLANTS,
-        _validation_plants,
+        check_validation_plants,
         "plants the validation suite draws from the profile's spread beside its nominal "
         "(default {default}; each adds 13 tests to every evaluation): more of them rank "
         "the checkpoints on more of a randomised profile",

@@ -69,6 +69,7 @@ __all__ = [
     "VALIDATION_VERSION",
     "N_VALIDATION_PLANTS",
     "MAX_VALIDATION_PLANTS",
+    "check_validation_plants",
 ]
 
 PROTOCOL_VERSION = 2
@@ -229,6 +230,13 @@ def tracking_tests() -> list[BenchTest]:
 SUITES = ("lab", "disturbance", "tracking")
 
 
+def check_validation_plants(n: object) -> None:
+    """Raise ``ValueError`` unless ``n`` is a number of validation plants to draw: an integer in
+    [0, :data:`MAX_VALIDATION_PLANTS`]."""
+    if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= MAX_VALIDATION_PLANTS:
+        raise ValueError(f"must be an integer in [0, {MAX_VALIDATION_PLANTS}] (0: the nominal plant only), got {n!r}")
+
+
 def validation_plants(profile: str | Profile, params: AeroParams | None = None,
                       n: int = N_VALIDATION_PLANTS) -> list[AeroParams]:  # fmt: skip
     """The validation's plants: the nominal, then ``n`` (:data:`N_VALIDATION_PLANTS`) drawn with their own seeds.
@@ -238,9 +246,10 @@ def validation_plants(profile: str | Profile, params: AeroParams | None = None,
     Plant ``i`` is drawn with seed ``VALIDATION_PLANT_SEED + i - 1`` whatever ``n`` is, so
     a wider validation keeps the plants of a narrower one.
     """
-    if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= MAX_VALIDATION_PLANTS:
-        raise ValueError(f"the validation's drawn plants must be an integer in [0, {MAX_VALIDATION_PLANTS}] "
-                         f"(0: the nominal only), got {n!r}")  # fmt: skip
+    try:
+        check_validation_plants(n)
+    except ValueError as e:
+        raise ValueError(f"the validation's drawn plants {e}") from None
     prof = get_profile(profile)
     nominal = params if params is not None else prof.nominal
     spread = (prof if prof.randomized else get_profile(prof.spread or "randomized")).with_nominal(nominal)
