@@ -57,6 +57,8 @@ __all__ = [
     "build_learner",
     "averaged_chunk",
     "ACTION_DTYPES",
+    "timeout_aware",
+    "RUN_KEYS",
 ]
 
 #: the JAX engine's recipes, one section per algorithm (rejax's field names)
@@ -67,7 +69,9 @@ BANK_EPISODES = 1024
 #: keys of a recipe that are not rejax fields
 #: (``average_steps``: the horizon, in environment steps, of the averaged actor that the evaluations, the
 #: picked and the final models hold, as SB3's ``--average-steps``; 0 or absent: the weights as trained)
-_RUN_KEYS = {"n_timesteps", "eval_freq", "average_steps"}
+#: (``bootstrap_timeouts``: SAC and TD3 learn the time limit as a truncation, not a terminal state; see
+#: :func:`timeout_aware`)
+RUN_KEYS = {"n_timesteps", "eval_freq", "average_steps", "bootstrap_timeouts"}
 #: the action spaces' dtype per algorithm: rejax 0.1.3's TD3 adds its exploration noise in float64 under
 #: jax_enable_x64 (which the physics needs) and picks between noisy and uniformly sampled actions with a
 #: lax.cond, which wants one dtype: so its action space is float64 (its networks stay float32)
@@ -121,7 +125,7 @@ def check_jax_hyperparams(algo: str, hp: dict[str, Any]) -> None:
                          "float64), which its scan refuses")  # fmt: skip
     cls = _algo_class(algo)
     fields = {f.name for f in dataclasses.fields(cls)} - {"env", "env_params", "eval_callback", "actor", "critic"}
-    allowed = fields | _RUN_KEYS | {"agent_kwargs", "actor_kwargs", "critic_kwargs", "hidden_layer_sizes"}
+    allowed = fields | RUN_KEYS | {"agent_kwargs", "actor_kwargs", "critic_kwargs", "hidden_layer_sizes"}
     unknown = sorted(set(hp) - allowed)
     if unknown:
         raise ValueError(f"unknown {algo} hyperparameter(s) {unknown} for the JAX engine; allowed: {sorted(allowed)}")
@@ -132,6 +136,12 @@ def check_jax_hyperparams(algo: str, hp: dict[str, Any]) -> None:
     v = hp.get("average_steps", 0)
     if isinstance(v, bool) or not isinstance(v, int) or v < 0:
         raise ValueError(f"average_steps must be a whole number of environment steps, 0 (off) or more, got {v!r}")
+    if "bootstrap_timeouts" in hp:
+        if algo == "ppo":
+            raise ValueError("bootstrap_timeouts is for the replay learners (sac, td3); rejax's PPO ends its "
+                             "advantages at every episode's end")  # fmt: skip
+        if not isinstance(hp["bootstrap_timeouts"], bool):
+            raise ValueError(f"bootstrap_timeouts is true or false, got {hp['bootstrap_timeouts']!r}")
 
 
 # --------------------------------------------------------------------------- export
@@ -186,7 +196,7 @@ def build_learner(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
         from .history import gymnax_with_history
 
         env = gymnax_with_history(env, cfg.action_history)
-    model = {k: v for k, v in hp.items() if k not in _RUN_KEYS}
+    model = {k: v for k, v in hp.items() if k not in RUN_KEYS}
     for k in ("agent_kwargs", "actor_kwargs", "critic_kwargs"):
         if k in model:
             model[k] = dict(model[k])
@@ -194,8 +204,9 @@ def build_learner(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
                 model[k]["hidden_layer_sizes"] = tuple(model[k]["hidden_layer_sizes"])
     # rejax's TD3 builds 64 x 64 networks whatever it is given: a recipe's hidden_layer_sizes replaces both
     sizes = tuple(model.pop("hidden_layer_sizes")) if cfg.algo == "td3" and "hidden_layer_sizes" in model else None
-    algo = _algo_class(cfg.algo).create(env=env, env_params=env.default_params, total_timesteps=hp["eval_freq"],
-                                        eval_freq=hp["eval_freq"], skip_initial_evaluation=True, **model)  # fmt: skip
+    cls = timeout_aware(cfg.algo) if hp.get("bootstrap_timeouts", False) else _algo_class(cfg.algo)
+    algo = cls.create(env=env, env_params=env.default_params, total_timesteps=hp["eval_freq"],
+                      eval_freq=hp["eval_freq"], skip_initial_evaluation=True, **model)  # fmt: skip
     if sizes is not None:
         algo = algo.replace(actor=algo.actor.clone(hidden_layer_sizes=sizes),
                             critic=algo.critic.clone(hidden_layer_sizes=sizes))  # fmt: skip
@@ -244,6 +255,49 @@ def averaged_chunk(algo: Any, iterations: int, keep: float) -> Any:
         return ts, jax.tree.map(lambda a, p: keep * a + (1.0 - keep) * p, average, ts.actor_ts.params)
 
     return lambda carry: jax.lax.fori_loop(0, iterations, step, carry)
+
+
+@functools.cache
+def timeout_aware(algo: str) -> Any:
+    """rejax's SAC or TD3, storing the time limit as SB3's replay buffer does (``handle_timeout_termination``).
+
+    rejax stores gymnax's ``done`` as a terminal state, so its critic's target at an episode's
+    last period is the reward alone (``r + gamma (1 - done) Q'``), and gymnax's automatic reset
+    hands it the next episode's first observation as ``next_obs``.  The task has no terminal
+    state: an episode ends only at its time limit.  This learner steps without the automatic
+    reset, stores the last period with ``done`` false and the observation it truly reached, so
+    the target bootstraps through the limit, and then resets the rows whose episode ended
+    before the next period is acted on.  Before the limit it collects exactly what rejax's
+    own learner collects (its random stream is rejax's; the resets draw from a key folded
+    off it).
+    """
+    if algo not in ("sac", "td3"):
+        raise ValueError(f"timeout_aware takes sac or td3, got {algo!r}")
+    import jax
+    import jax.numpy as jnp
+
+    base = _algo_class(algo)
+
+    class TimeoutAware(base):  # type: ignore[misc, valid-type]
+        @property
+        def vmap_step(self) -> Any:
+            return jax.vmap(self.env.step_env, in_axes=(0, 0, 0, None))  # no automatic reset
+
+        def collect_transitions(self, ts: Any, *args: Any, **kwargs: Any) -> Any:  # TD3's takes uniform=
+            ts, mb = super().collect_transitions(ts, *args, **kwargs)
+            # the resets' key folded from the state's, which goes on as rejax's own
+            keys = jax.random.split(jax.random.fold_in(ts.rng, 1), self.num_envs)
+            obs, state = self.vmap_reset(keys, self.env_params)
+
+            def pick(fresh: Any, old: Any) -> Any:
+                return jnp.where(jnp.reshape(mb.done, mb.done.shape + (1,) * (fresh.ndim - 1)), fresh, old)
+
+            ts = ts.replace(last_obs=pick(obs, ts.last_obs),
+                            env_state=jax.tree.map(pick, state, ts.env_state))  # fmt: skip
+            return ts, mb._replace(done=jnp.zeros_like(mb.done))
+
+    TimeoutAware.__name__ = TimeoutAware.__qualname__ = f"TimeoutAware{base.__name__}"
+    return TimeoutAware
 
 
 @functools.cache

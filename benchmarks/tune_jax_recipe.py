@@ -20,6 +20,10 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+#: SAC's recipe with rejax's own time limit (a terminal state) and the actor as trained
+_REJAX_PLAIN = ["bootstrap_timeouts=false", "average_steps=0"]
+#: the same, with the actor averaged over about 20 000 steps
+_REJAX_AVERAGED = ["bootstrap_timeouts=false", "average_steps=20000"]
 #: the candidates: name -> --set overrides of the recipe
 CANDIDATES: dict[str, dict[str, list[str]]] = {
     "ppo": {
@@ -51,26 +55,48 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
     # (the physics' float64) makes their update float64, which its scan refuses
     # (with SB3's replay sampling, agents.jax_train.uniform_replay, whose cost does not grow with the buffer)
     "sac": {
-        "buffer 20 000, 200k (the recipe before)": ["buffer_size=20000", "n_timesteps=200000"],
-        "buffer 100 000 (sac.yml's), 200k": ["buffer_size=100000", "n_timesteps=200000"],
-        "buffer 100 000, 300k (sac.yml's)": ["buffer_size=100000", "n_timesteps=300000"],
+        # (each candidate names both of the recipe's later knobs: bootstrap_timeouts, average_steps)
+        "buffer 20 000, 200k (the recipe before)": ["buffer_size=20000", "n_timesteps=200000", *_REJAX_PLAIN],
+        "buffer 100 000 (sac.yml's), 200k": ["buffer_size=100000", "n_timesteps=200000", *_REJAX_PLAIN],
+        "buffer 100 000, 300k (sac.yml's)": ["buffer_size=100000", "n_timesteps=300000", *_REJAX_PLAIN],
         # the actor averaged over about 20 000 steps, as SB3's training by default (--average-steps)
-        "buffer 100 000, 200k, averaged": ["buffer_size=100000", "n_timesteps=200000", "average_steps=20000"],
-        "buffer 100 000, 300k, averaged": ["buffer_size=100000", "n_timesteps=300000", "average_steps=20000"],
+        "buffer 100 000, 200k, averaged": ["buffer_size=100000", "n_timesteps=200000", *_REJAX_AVERAGED],
+        "buffer 100 000, 300k, averaged": ["buffer_size=100000", "n_timesteps=300000", *_REJAX_AVERAGED],
+        # the time limit stored as SB3 stores it, a truncation the critic's target bootstraps through
+        "buffer 100 000, 300k, timeouts bootstrapped": ["bootstrap_timeouts=true", "average_steps=0"],
+        "timeouts bootstrapped, averaged (the default)": ["bootstrap_timeouts=true", "average_steps=20000"],
+        "timeouts bootstrapped, learning rate 0.0003": [
+            "bootstrap_timeouts=true",
+            "average_steps=0",
+            "learning_rate=0.0003",
+        ],
+        "timeouts bootstrapped, 400k": ["bootstrap_timeouts=true", "average_steps=0", "n_timesteps=400000"],
     },
     "td3": {
         # (the first three were measured under rejax's replay sampling, the first of them the default then: this
-        # script now runs them under SB3's, agents.jax_train.uniform_replay, as the last two)
-        "64 x 64, exploration 0.2, 300k": ["buffer_size=20000"],
-        "64 x 64, exploration 0.1, 200k (td3.yml's noise)": ["exploration_noise=0.1", "n_timesteps=200000"],
+        # script now runs them under SB3's, agents.jax_train.uniform_replay, as the rest; every candidate names
+        # average_steps, which the recipe later took)
+        "64 x 64, exploration 0.2, 300k": ["buffer_size=20000", "average_steps=0"],
+        "64 x 64, exploration 0.1, 200k (td3.yml's noise)": [
+            "exploration_noise=0.1",
+            "n_timesteps=200000",
+            "average_steps=0",
+        ],
         "256 x 256 (SB3's net_arch), relu, exploration 0.1, 200k": [
             "hidden_layer_sizes=[256, 256]",
             "critic_kwargs={activation: relu}",
             "exploration_noise=0.1",
             "n_timesteps=200000",
+            "average_steps=0",
         ],
-        "64 x 64, exploration 0.2, 300k, SB3's sampling": ["buffer_size=20000"],
-        "64 x 64, exploration 0.2, 300k, buffer 100 000 (td3.yml's)": ["buffer_size=100000"],
+        "64 x 64, exploration 0.2, 300k, SB3's sampling": ["buffer_size=20000", "average_steps=0"],
+        "64 x 64, exploration 0.2, 300k, buffer 100 000 (td3.yml's)": ["buffer_size=100000", "average_steps=0"],
+        "64 x 64, exploration 0.2, 300k, timeouts bootstrapped": ["bootstrap_timeouts=true", "average_steps=0"],
+        "64 x 64, exploration 0.2, 300k, averaged (the default)": ["average_steps=20000"],
+        "64 x 64, exploration 0.2, 300k, timeouts bootstrapped, averaged": [
+            "bootstrap_timeouts=true",
+            "average_steps=20000",
+        ],
     },
 }
 

@@ -153,7 +153,12 @@ class TorqueStep(_Kind):
 
 @dataclass(frozen=True)
 class TorqueImpulse(_Kind):
-    """An angular impulse ``impulse`` (N m s) at ``time`` (s): the rate jumps by ``impulse / Jy``."""
+    """An angular impulse ``impulse`` (N m s) at ``time`` (s): the rate jumps by ``impulse / Jy``.
+
+    The knock lands at the first control instant at or after ``time`` (``ceil(time / dt)``
+    periods in), before that period's step; one due at or after the episode's last instant
+    is not applied.
+    """
 
     impulse: Number
     time: Number = 0.0

@@ -109,6 +109,18 @@ def test_an_impulse_changes_the_rate_by_impulse_over_jy_then_the_rate_decays_fre
         assert info["yaw"] == pytest.approx(dw * -math.expm1(-a * s) / a if k > k0 else 0.0, rel=1e-12)
 
 
+def test_an_impulse_lands_at_the_first_control_instant_at_or_after_its_time_and_none_at_the_last():
+    """As TorqueImpulse's docstring says: ``ceil(time / dt)`` periods in, and one due at the episode's last
+    instant (or later) is not applied."""
+    rng = np.random.default_rng(0)
+    steps = 50
+    for time, at in ((0.0, 0), (10 * DT, 10), (10.2 * DT, 11), (10.9 * DT, 11), ((steps - 1) * DT, steps - 1)):
+        trace = realize(make_disturbances(TorqueImpulse(0.003, time=time)), rng, DT, steps)
+        assert np.flatnonzero(trace.impulse).tolist() == [at] and trace.impulse[at] == 0.003, time
+    for late in (steps * DT, (steps - 0.5) * DT, 10.0):
+        assert not np.any(realize(make_disturbances(TorqueImpulse(0.003, time=late)), rng, DT, steps).impulse)
+
+
 def test_an_impulse_right_after_the_reset_kicks_a_yaw_at_rest_through_its_static_friction():
     lab = get_profile("lab").nominal
     rows = _run(TorqueImpulse(0.01), profile="lab", steps=1)

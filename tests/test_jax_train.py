@@ -20,6 +20,7 @@ pytest.importorskip("rejax", reason="needs the jax-train extra")
 from agents.config import TrainConfig  # noqa: E402
 from agents.jax_train import (  # noqa: E402
     ACTION_DTYPES,
+    RUN_KEYS,
     actor_activation,
     check_jax_hyperparams,
     export_actor,
@@ -38,7 +39,7 @@ def _algo(name: str, **extra: object) -> object:
 
     env = gymnax_env(EpisodeBank.draw(range(2), profile="lab", episode_seconds=0.2), ACTION_DTYPES.get(name, "float32"))
     hp = load_jax_hyperparams(name)
-    model = {k: v for k, v in hp.items() if k not in ("n_timesteps", "eval_freq")} | extra
+    model = {k: v for k, v in hp.items() if k not in RUN_KEYS} | extra
     cls = {"ppo": rejax.PPO, "sac": rejax.SAC, "td3": rejax.TD3}[name]
     return cls.create(env=env, env_params=env.default_params, **model), hp
 
@@ -103,6 +104,10 @@ def test_seeds_and_recipe_checks() -> None:
         check_jax_hyperparams("ppo", load_jax_hyperparams("ppo", ["eval_freq=0"]))
     with pytest.raises(ValueError, match="average_steps must be a whole number of environment steps, 0"):
         check_jax_hyperparams("sac", load_jax_hyperparams("sac", ["average_steps=-5"]))
+    with pytest.raises(ValueError, match=r"bootstrap_timeouts is for the replay learners \(sac, td3\)"):
+        check_jax_hyperparams("ppo", load_jax_hyperparams("ppo", ["bootstrap_timeouts=true"]))
+    with pytest.raises(ValueError, match="bootstrap_timeouts is true or false, got 'yes please'"):
+        check_jax_hyperparams("td3", load_jax_hyperparams("td3", ["bootstrap_timeouts=yes please"]))
     with pytest.raises(ValueError, match="unknown algorithm 'a2c'"):
         load_jax_hyperparams("a2c")
 
@@ -293,3 +298,42 @@ def test_ppo_trains_with_the_profiles_action_history_and_predicts_with_it(tmp_pa
     action, state = agent.predict(np.zeros((2, 5), np.float32), None, np.ones(2, bool))
     assert action.shape == (2, 1) and state.shape == (2, 8)
     assert json.loads((d / "scorecard_final.json").read_text())["summary"]["tests"] == 7
+
+
+@pytest.mark.parametrize("name", ["sac", "td3"])
+def test_the_time_limit_is_stored_as_a_truncation_that_the_target_bootstraps_through(name: str) -> None:
+    """``bootstrap_timeouts``: the learner collects exactly what rejax's collects until an episode's last period.
+    That period is stored with ``done`` false and the observation the episode truly reached (rejax stores ``done``
+    true and the next episode's first observation); the row then starts a fresh episode, which it acts on next."""
+    import jax
+
+    from agents.jax_train import timeout_aware
+
+    plain, _ = _algo(name)
+    aware = timeout_aware(name).create(**{f: getattr(plain, f) for f in ("env", "env_params")},
+                                       **{k: v for k, v in _algo(name)[1].items()
+                                          if k not in RUN_KEYS})  # fmt: skip
+    env, params = plain.env, plain.env_params
+    n = env.core.n_steps
+    a = p = plain.init_state(jax.random.PRNGKey(4))
+    step_a, step_p = jax.jit(aware.collect_transitions), jax.jit(plain.collect_transitions)
+    reached = jax.jit(jax.vmap(lambda s, u: env.step_env(None, s, u, params)[0]))
+    for k in range(1, n + 3):
+        before = a
+        a, mb_a = step_a(a)
+        p, mb_p = step_p(p)
+        if k < n:  # the same transitions, to the bit: one computation
+            for x, y in zip(mb_a, mb_p, strict=True):
+                np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+            assert not np.any(np.asarray(mb_a.done))
+        elif k == n:  # the time limit
+            assert np.all(np.asarray(mb_p.done)) and not np.any(np.asarray(mb_a.done))
+            np.testing.assert_array_equal(np.asarray(mb_a.obs), np.asarray(mb_p.obs))
+            np.testing.assert_array_equal(np.asarray(mb_a.next_obs), np.asarray(reached(before.env_state,
+                                                                                         mb_a.action)))  # fmt: skip
+            assert not np.array_equal(np.asarray(mb_a.next_obs), np.asarray(p.last_obs))  # not the reset's
+            assert np.all(np.asarray(a.env_state.k) == 0)
+            np.testing.assert_array_equal(np.asarray(a.last_obs), np.asarray(jax.vmap(env.get_obs)(a.env_state)))
+        else:  # the next episode goes on from its first period
+            assert np.all(np.asarray(a.env_state.k) == k - n) and not np.any(np.asarray(mb_a.done))
+            np.testing.assert_array_equal(np.asarray(mb_a.obs), np.asarray(jax.vmap(env.get_obs)(before.env_state)))

@@ -26,10 +26,11 @@ ppo:
 # uniformly with replacement (agents.jax_train.uniform_replay), at a cost that does not grow with the buffer
 # (rejax's own sampler draws without replacement over the whole buffer: 370 steps/s for SAC at 100 000
 # transitions against 8 100; python benchmarks/bench_replay.py).  SAC keeps sac.yml's buffer and steps,
-# chosen on the validation suite over seeds 100 to 104 (python benchmarks/tune_jax_recipe.py --algo sac;
-# docs/training.md): its final models passed 45, 32, 47, 44 and 47 of 52, against 38, 23, 47, 52 and 39
-# with 20 000 transitions and 200 000 steps, and 43, 23, 47, 40 and 50 with the actor averaged over
-# 20 000 steps (average_steps).  rejax's TD3 networks are 64 x 64 (its create_agent fixes them).
+# stores the time limit as SB3 does (bootstrap_timeouts: the critic's target bootstraps through it) and
+# averages its actor over 20 000 steps (average_steps), chosen on the validation suite over seeds 100 to 104
+# (python benchmarks/tune_jax_recipe.py --algo sac; docs/training.md): its final models passed 49, 42, 40,
+# 48 and 47 of 52, against 48, 48, 48, 39 and 48 without the average, and 45, 32, 47, 44 and 47 with
+# rejax's terminal time limit.  rejax's TD3 networks are 64 x 64 (its create_agent fixes them).
 sac:
   n_timesteps: 300000
   eval_freq: 20000
@@ -43,10 +44,14 @@ sac:
   gamma: 0.98
   hidden_layer_sizes: [64, 64]
   agent_kwargs: {activation: relu}
-# TD3: td3.yml's knobs, with exploration noise 0.2 (not 0.1), 300 000 steps and 20 000 transitions, chosen on
-# the validation suite over seeds 100 to 104 (python benchmarks/tune_jax_recipe.py --algo td3;
-# docs/training.md): its final models passed 47, 46, 41, 48 and 45 of 52, against 46, 46, 51, 50 and 38
-# with td3.yml's 100 000 transitions (ranked by the fewest).
+  bootstrap_timeouts: true
+  average_steps: 20000
+# TD3: td3.yml's knobs, with exploration noise 0.2 (not 0.1), 300 000 steps and 20 000 transitions, and its
+# actor averaged over 20 000 steps (average_steps), chosen on the validation suite over seeds 100 to 104
+# (python benchmarks/tune_jax_recipe.py --algo td3; docs/training.md): its final models passed 44, 52, 48, 51
+# and 44 of 52, against 47, 46, 41, 48 and 45 without the average; bootstrapping through the time limit
+# (bootstrap_timeouts, which SAC's recipe turns on) did not help TD3 (36, 45, 41, 48, 42; averaged 35, 44,
+# 46, 51, 41), so it is off.
 td3:
   n_timesteps: 300000
   eval_freq: 20000
@@ -59,5 +64,6 @@ td3:
   polyak: 0.98
   gamma: 0.98
   exploration_noise: 0.2
+  average_steps: 20000
   actor_kwargs: {activation: relu}
   critic_kwargs: {activation: relu}
