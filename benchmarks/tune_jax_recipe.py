@@ -97,6 +97,8 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
             "bootstrap_timeouts=true",
             "average_steps=20000",
         ],
+        "averaged, exploration 0.1 (td3.yml's)": ["average_steps=20000", "exploration_noise=0.1"],
+        "averaged, buffer 100 000 (td3.yml's)": ["average_steps=20000", "buffer_size=100000"],
     },
 }
 
