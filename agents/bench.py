@@ -153,21 +153,27 @@ def run_vector(args: argparse.Namespace) -> None:
     print_vector(vector_env(seconds=args.seconds))
 
 
-def protocol(rounds: int = 3) -> dict[str, float]:
-    """Wall time of the full benchmark protocol for the classical baselines."""
+def _protocol_times(names: tuple[str, ...], rounds: int, prefix: str = "") -> dict[str, float]:
+    """The best of ``rounds`` wall times of the whole protocol, per baseline of ``names``, on ``lab`` and
+    ``randomized``, keyed ``{prefix}{name}/{profile}``."""
     from baselines import make_baseline
     from halfquad_gym.benchmark import run_protocol
 
     res = {}
     for profile in ("lab", "randomized"):
-        for name in ("pd", "lqi", "kalman-lqi"):
+        for name in names:
             best = math.inf
             for _ in range(rounds):
                 t0 = time.perf_counter()
                 run_protocol(make_baseline(name), profile=profile, name=name)
                 best = min(best, time.perf_counter() - t0)
-            res[f"{name}/{profile}"] = best
+            res[f"{prefix}{name}/{profile}"] = best
     return res
+
+
+def protocol(rounds: int = 3) -> dict[str, float]:
+    """Wall time of the full benchmark protocol for the classical baselines."""
+    return _protocol_times(("pd", "lqi", "kalman-lqi"), rounds)
 
 
 def run_protocol_bench(args: argparse.Namespace) -> None:
@@ -195,14 +201,7 @@ def mpc(rounds: int = 3) -> dict[str, Any]:
                       "p99_ms": float(np.percentile(t, 99)), "max_ms": float(t.max()),
                       "max_iterations": ctl.stats["max_iterations"], "fallbacks": ctl.stats["fallbacks"]}  # fmt: skip
     res["predict"] = {name: compute_time(make_baseline(name), 0.02) for name in ("lqi", "mpc")}
-    for profile in ("lab", "randomized"):
-        for name in ("lqi", "mpc"):
-            best = math.inf
-            for _ in range(rounds):
-                t0 = time.perf_counter()
-                run_protocol(make_baseline(name), profile=profile, name=name)
-                best = min(best, time.perf_counter() - t0)
-            res[f"protocol/{name}/{profile}"] = best
+    res.update(_protocol_times(("lqi", "mpc"), rounds, prefix="protocol/"))
     return res
 
 
