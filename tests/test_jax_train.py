@@ -32,7 +32,8 @@ from agents.mlp_policy import MlpPolicy, load_mlp, save_mlp  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _algo(name: str, **extra: object) -> object:
+def _algo(name: str, learner: object = None, **extra: object) -> object:
+    """rejax's ``name`` (or ``learner``, a class of the same fields) on a small bank, with the recipe's knobs."""
     import rejax
 
     from halfquad_gym.jax_env import EpisodeBank, gymnax_env
@@ -40,7 +41,7 @@ def _algo(name: str, **extra: object) -> object:
     env = gymnax_env(EpisodeBank.draw(range(2), profile="lab", episode_seconds=0.2), ACTION_DTYPES.get(name, "float32"))
     hp = load_jax_hyperparams(name)
     model = {k: v for k, v in hp.items() if k not in RUN_KEYS} | extra
-    cls = {"ppo": rejax.PPO, "sac": rejax.SAC, "td3": rejax.TD3}[name]
+    cls = learner or {"ppo": rejax.PPO, "sac": rejax.SAC, "td3": rejax.TD3}[name]
     return cls.create(env=env, env_params=env.default_params, **model), hp
 
 
@@ -310,9 +311,7 @@ def test_the_time_limit_is_stored_as_a_truncation_that_the_target_bootstraps_thr
     from agents.jax_train import timeout_aware
 
     plain, _ = _algo(name)
-    aware = timeout_aware(name).create(**{f: getattr(plain, f) for f in ("env", "env_params")},
-                                       **{k: v for k, v in _algo(name)[1].items()
-                                          if k not in RUN_KEYS})  # fmt: skip
+    aware, _ = _algo(name, timeout_aware(name))
     env, params = plain.env, plain.env_params
     n = env.core.n_steps
     a = p = plain.init_state(jax.random.PRNGKey(4))
