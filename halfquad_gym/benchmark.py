@@ -585,8 +585,9 @@ def _scorecard(
                                         voltage_limit=vmax).as_dict())  # fmt: skip
         elif test.kind == "reject":
             rec.update({k: math.nan for k in _STEP_ONLY})
-            rec.update(rejection_metrics(t[m], series.yaw[j, m], test.r1, test.recover_from,
-                                         test.deviation_bound_deg, u=series.volt[j, m],
+            rec.update(rejection_metrics(t[m], series.yaw[j, m], test.r1, series.volt[j, m],
+                                         recover_from=test.recover_from,
+                                         deviation_bound_deg=test.deviation_bound_deg,
                                          voltage_limit=vmax).as_dict())  # fmt: skip
         else:
             rec.update(step_metrics(t[m] - test.step_time, series.yaw[j, m], test.r0, test.r1, u=series.volt[j, m],

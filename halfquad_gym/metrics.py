@@ -145,11 +145,15 @@ def step_metrics(
     r0: float,
     r1: float,
     u: ArrayLike | None = None,
-    voltage_limit: float = 24.0,
-    specs: Specs = LAB_SPECS,
+    *,
     final_window: float = 1.0,
+    voltage_limit: float = LAB_SPECS.voltage_limit,
+    specs: Specs = LAB_SPECS,
 ) -> StepMetrics:
     """Score one recorded step response.
+
+    Every scorer takes the record first, positionally, as ``(t, y, setpoint, u)``, and its
+    options by keyword.
 
     Parameters
     ----------
@@ -161,12 +165,12 @@ def step_metrics(
         Setpoint before and after the step, rad.  ``r1 != r0``.
     u : array_like, optional
         Applied voltage, V, held from each sample to the next.
-    voltage_limit : float
-        Saturation level, V, for ``saturated_time_s``.
-    specs : Specs
-        Bounds to check against; the lab's by default.
     final_window : float
         Length of the tail, s, averaged for the final value.
+    voltage_limit : float
+        The plant's saturation level, V, for ``saturated_time_s``; the spec's 24 V by default.
+    specs : Specs
+        Bounds to check against; the lab's by default.
 
     Examples
     --------
@@ -241,7 +245,8 @@ def tracking_metrics(
     y: ArrayLike,
     r: ArrayLike,
     u: ArrayLike | None = None,
-    voltage_limit: float = 24.0,
+    *,
+    voltage_limit: float = LAB_SPECS.voltage_limit,
     specs: Specs = LAB_SPECS,
 ) -> TrackingMetrics:
     """Score one recorded response to a moving setpoint ``r`` (rad, one per sample of ``t``).
@@ -249,7 +254,8 @@ def tracking_metrics(
     ``lag_s`` is the shift ``tau`` in ``[-0.25, 2]`` s that minimises the rms of
     ``y(t) - r(t - tau)`` (``r`` interpolated linearly) over the samples from 1 s on, on a
     grid of a tenth of the sample period: a ramp's lag is its steady error over its rate,
-    a sine's its phase lag over its angular frequency.
+    a sine's its phase lag over its angular frequency.  ``u``, ``voltage_limit`` and
+    ``specs`` are :func:`step_metrics`'.
     """
     t, y, dt, sat, umax = _record(t, y, u, voltage_limit)
     r = _as_1d("r", r, t.size)
@@ -304,10 +310,11 @@ def rejection_metrics(
     t: ArrayLike,
     y: ArrayLike,
     r: float,
+    u: ArrayLike | None = None,
+    *,
     recover_from: float,
     deviation_bound_deg: float,
-    u: ArrayLike | None = None,
-    voltage_limit: float = 24.0,
+    voltage_limit: float = LAB_SPECS.voltage_limit,
     specs: Specs = LAB_SPECS,
 ) -> RejectionMetrics:
     """Score one record of holding the setpoint ``r`` (rad) from the disturbance's onset (``t[0]``) on.
@@ -318,10 +325,14 @@ def rejection_metrics(
         Times (s) from the onset, and the yaw (rad).
     r : float
         The setpoint held, rad.
+    u : array_like, optional
+        Applied voltage, V, as for :func:`step_metrics`.
     recover_from : float
         Time (s, on the scale of ``t``) from which the recovery is timed.
     deviation_bound_deg : float
         The largest deviation allowed, deg.
+    voltage_limit, specs
+        As for :func:`step_metrics`.
     """
     t, y, dt, sat, umax = _record(t, y, u, voltage_limit)
     e = np.abs(y - r)

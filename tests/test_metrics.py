@@ -142,3 +142,28 @@ def test_tracking_metrics_of_a_constant_lag_and_of_the_voltage():
     assert not worse.passed and worse.checks == {"tracking": False, "voltage": True}
     with pytest.raises(ValueError, match="r must have the same length as t"):
         tracking_metrics(t, r, r[:-1])
+
+
+def test_the_scorers_take_the_record_by_position_and_their_options_by_keyword():
+    """Each scorer reads ``(t, y, setpoint, u)`` positionally and nothing further, so a float that
+    meant one option (the voltage limit, the final window, a rejection test's bound) cannot land
+    in another: the old positional forms fail loudly.  Given by name, an option means the same."""
+    from halfquad_gym.metrics import rejection_metrics, tracking_metrics
+
+    t = np.arange(0, 10, 0.02)
+    y = np.where(t < 1.0, 0.0, 1.0)
+    u = np.where(t < 0.4, 24.0, np.where(t < 0.6, 12.0, 0.0))
+    with pytest.raises(TypeError, match="positional"):
+        step_metrics(t, y, 0.0, 1.0, u, 12.0)  # type: ignore[misc]
+    with pytest.raises(TypeError, match="positional"):
+        tracking_metrics(t, y, y, u, 12.0)  # type: ignore[misc]
+    with pytest.raises(TypeError, match="positional"):
+        rejection_metrics(t, y, 0.0, 1.0, 5.0)  # type: ignore[misc]
+    with pytest.raises(TypeError, match="recover_from"):
+        rejection_metrics(t, y, 0.0, u, deviation_bound_deg=5.0)  # type: ignore[call-arg]
+    # the default limit is the spec's 24 V (0.4 s at it); a plant clamped at 12 V saturates for 0.6 s
+    assert LAB_SPECS.voltage_limit == 24.0
+    assert step_metrics(t, y, 0.0, 1.0, u).saturated_time_s == pytest.approx(0.4)
+    assert step_metrics(t, y, 0.0, 1.0, u, voltage_limit=12.0).saturated_time_s == pytest.approx(0.6)
+    held = rejection_metrics(t, y, 1.0, u, recover_from=2.0, deviation_bound_deg=60.0, voltage_limit=12.0)
+    assert held.saturated_time_s == pytest.approx(0.6) and held.recovery_time_s == 0.0

@@ -41,8 +41,8 @@ def test_recovery_is_timed_to_the_last_exit_from_the_band():
     assert m.recovery_time_s == pytest.approx(1.5) and m.max_deviation_deg == pytest.approx(3.0)
     assert m.passed
     y[-1] = math.radians(3)  # out again at the end: never recovered
-    assert rejection_metrics(t, y, 0.0, 1.0, 5.0).recovery_time_s == math.inf
-    assert not rejection_metrics(t, y * 2, 0.0, 1.0, 5.0).checks["deviation"]
+    assert rejection_metrics(t, y, 0.0, recover_from=1.0, deviation_bound_deg=5.0).recovery_time_s == math.inf
+    assert not rejection_metrics(t, y * 2, 0.0, recover_from=1.0, deviation_bound_deg=5.0).checks["deviation"]
 
 
 def test_lqr_holds_the_analytic_offset_under_a_torque_step_on_the_ideal_plant():
