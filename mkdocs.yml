@@ -23,6 +23,8 @@ nav:
   - Project layout: layout.md
   - API reference: api.md
   - Changelog: changelog.md
+exclude_docs: |
+  *.py
 not_in_nav: |
   /compare/
   /aero2/
@@ -42,6 +44,8 @@ plugins:
             heading_level: 3
             members_order: source
             filters: ["!^_"]
+            extensions:
+              - docs/sphinx_roles.py  # the docstrings' Sphinx roles as links (a Griffe extension)
 markdown_extensions:
   - tables
   - admonition

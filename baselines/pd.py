@@ -1,7 +1,7 @@
 """PD control designed from overshoot and peak-time specs (lab guide, section 3).
 
 ``u = kp (r - psi) - kd psi'``, with ``psi`` from the encoder and ``psi'`` from the gyro,
-exactly as ``half_quad_pd_design.m``::
+exactly as ``half_quad_pd_design.m``:
 
     zeta = -log(PO/100) / sqrt(log(PO/100)^2 + pi^2)
     wn   = pi / (tp sqrt(1 - zeta^2))

@@ -2,24 +2,20 @@
 
 Six kinds, after safe-control-gym's (torques on the dynamics, faults in the sensors):
 
-=================  ==============================================  ===========================
-kind               what it does                                    acts in
-=================  ==============================================  ===========================
-``torque_step``    a constant torque, N m, from ``start`` for      :func:`dynamics.step
-                   ``duration`` s (a gust, a cable pulling)        <halfquad_gym.dynamics.step>`
-``torque_impulse`` an angular impulse, N m s, at ``time``: the     :func:`dynamics.kick
-                   rate jumps by ``impulse / Jy`` (a knock)        <halfquad_gym.dynamics.kick>`
-``random_torque``  band-limited random torque: white noise         :func:`dynamics.step
-                   through a first-order low-pass of               <halfquad_gym.dynamics.step>`
-                   ``bandwidth`` Hz, stationary std ``std`` N m
-``gyro_bias_step`` the gyro's bias jumps by ``bias`` rad/s at      :func:`sensors.gyro
-                   ``start`` (a temperature shift)                 <halfquad_gym.sensors.gyro>`
-``encoder_glitch`` each sample, with ``probability``, the encoder  :func:`sensors.encoder
-                   reading is off by ``size`` rad (either sign)    <halfquad_gym.sensors.encoder>`
-                   for that sample (a corrupted read)
-``encoder_drop``   each sample, with ``probability``, the encoder  the plant's reading
-                   reading is the previous one (a dropped sample)
-=================  ==============================================  ===========================
+* ``torque_step``: a constant torque, N m, from ``start`` for ``duration`` s (a gust, a
+  cable pulling); acts in :func:`dynamics.step <halfquad_gym.dynamics.step>`.
+* ``torque_impulse``: an angular impulse, N m s, at ``time``: the rate jumps by
+  ``impulse / Jy`` (a knock); acts in :func:`dynamics.kick <halfquad_gym.dynamics.kick>`.
+* ``random_torque``: band-limited random torque, white noise through a first-order
+  low-pass of ``bandwidth`` Hz with stationary std ``std`` N m; acts in
+  :func:`dynamics.step <halfquad_gym.dynamics.step>`.
+* ``gyro_bias_step``: the gyro's bias jumps by ``bias`` rad/s at ``start`` (a temperature
+  shift); acts in :func:`sensors.gyro <halfquad_gym.sensors.gyro>`.
+* ``encoder_glitch``: each sample, with ``probability``, the encoder reading is off by
+  ``size`` rad (either sign) for that sample (a corrupted read); acts in
+  :func:`sensors.encoder <halfquad_gym.sensors.encoder>`.
+* ``encoder_drop``: each sample, with ``probability``, the encoder reading is the previous
+  one (a dropped sample); acts in the plant's reading.
 
 Positive torques turn the yaw positive (the yaw's own sign), whatever the sign of Kyp.
 

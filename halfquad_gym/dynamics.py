@@ -1,7 +1,7 @@
 """The true plant: every piece of physics in the project lives in this module.
 
 One control period of the half-quadrotor yaw axis, with the voltage held (zero-order
-hold, like the DAC), for a batch of plants at once::
+hold, like the DAC), for a batch of plants at once:
 
     u_cmd --saturation--> u --dead zone, roll-off--> u_e --first-order lag--> v
     Jy psi'' = -2 Kyp v - Dy psi' - T_f(psi', v) + T_d
@@ -498,7 +498,7 @@ def _advance_no_lag(
 
     With the drive ``b u`` constant, a yaw moving in direction ``s = sign(w)``
     decelerates with ``acc = b u - Fc s`` (``s acc < 0``) and stops once, where
-    ``w e^{-a t} + acc E(a, t) = 0``::
+    ``w e^{-a t} + acc E(a, t) = 0``:
 
         t* = log(1 + a tau) / a,   tau = |w| / |acc|   (tau: the undamped stop time)
 

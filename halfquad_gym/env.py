@@ -28,7 +28,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
     ## Description
 
     The Aero's pitch axis is locked and both rotors face down, so one voltage ``u``
-    on both motors turns the yaw ``psi`` (lab guide, section 2)::
+    on both motors turns the yaw ``psi`` (lab guide, section 2):
 
         Jy psi'' + Dy psi' = -2 Kyp u
 
@@ -74,7 +74,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
     ## Rewards
 
     Each step, with ``e`` the tracking error of the true yaw (rad; of the encoder yaw
-    on hardware, where the truth is unknown) and ``a`` the action::
+    on hardware, where the truth is unknown) and ``a`` the action:
 
         r = -min(|e|, pi)/pi - 0.05 |a| - 0.1 [|u| >= 0.99 x 24 V]
             + 0.25 exp(-(max(|e| - 0.5 deg, 0) / 2 deg)^2)

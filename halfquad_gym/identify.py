@@ -3,32 +3,27 @@
 Every experiment runs on the simulator or on recorded data.  Recorded data is a CSV
 file with a header row and the columns
 
-========  ======  =========================================
-column    unit    meaning
-========  ======  =========================================
-t         s       sample time, strictly increasing
-voltage   V       voltage applied to both rotors
-yaw       rad     encoder yaw angle
-gyro      rad/s   gyro yaw rate (optional; else from yaw)
-reference rad     setpoint (optional; ``halfquad run`` writes it)
-========  ======  =========================================
+| column | unit | meaning |
+|---|---|---|
+| t | s | sample time, strictly increasing |
+| voltage | V | voltage applied to both rotors |
+| yaw | rad | encoder yaw angle |
+| gyro | rad/s | gyro yaw rate (optional; else from yaw) |
+| reference | rad | setpoint (optional; ``halfquad run`` writes it) |
 
 Experiments
 -----------
-``free-decay``
-    A voltage pulse, then coasting.  ``tau`` and ``Dy = Jy / tau`` twice: by the guide's
-    37 % method, and by a least-squares fit of ``w(t) = (w0 + c) e^{-t/tau} - c`` whose
-    offset ``c`` also absorbs Coulomb friction (``Fc = Jy c / tau``).
-``step``
-    A 20 V step, plus 12 V and 6 V steps that separate the thrust gain from Coulomb
-    friction and from the thrust roll-off; the first 1.5 s of each step give the rotor's
-    thrust lag (:func:`lag_step_response`).  ``Kyp`` twice: by the guide's formula
-    ``Kyp = -(Jy dw/dt + Dy dw) / (2 V)`` at the end of a 4 s window of the 20 V step,
-    and by least squares over the whole responses (the small-signal gain, with the
-    roll-off voltage and the Coulomb friction fitted beside it).
-``friction``
-    A staircase of small voltage steps in both directions.  Static friction from the
-    breakaway voltage, Coulomb friction from the steady rates above it.
+* ``free-decay``: a voltage pulse, then coasting.  ``tau`` and ``Dy = Jy / tau`` twice: by the guide's
+  37 % method, and by a least-squares fit of ``w(t) = (w0 + c) e^{-t/tau} - c`` whose
+  offset ``c`` also absorbs Coulomb friction (``Fc = Jy c / tau``).
+* ``step``: a 20 V step, plus 12 V and 6 V steps that separate the thrust gain from Coulomb
+  friction and from the thrust roll-off; the first 1.5 s of each step give the rotor's
+  thrust lag (:func:`lag_step_response`).  ``Kyp`` twice: by the guide's formula
+  ``Kyp = -(Jy dw/dt + Dy dw) / (2 V)`` at the end of a 4 s window of the 20 V step,
+  and by least squares over the whole responses (the small-signal gain, with the
+  roll-off voltage and the Coulomb friction fitted beside it).
+* ``friction``: a staircase of small voltage steps in both directions.  Static friction from the
+  breakaway voltage, Coulomb friction from the steady rates above it.
 
 :func:`fit_all` runs the chain (free-decay, then step with its ``Dy``, then friction with
 both), :func:`fitted_plant` turns its estimates into an :class:`AeroParams`, and

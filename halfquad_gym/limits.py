@@ -7,7 +7,7 @@ the switch, full voltage against it until the yaw stops there.  With damping ``a
 Dy / Jy``, the thrust's acceleration ``B = |2 Kyp| u_e / Jy`` at the limit (``u_e`` after
 the dead zone and roll-off) and the Coulomb friction's ``f = Fc / Jy``, the rate obeys
 ``w' = -a w + (B - f)`` while accelerating and ``w' = -a w - (B + f)`` while braking, so
-both phases are closed form::
+both phases are closed form:
 
     w1 = (B - f) E(t1),  x1 = (B - f) F(t1),   E(t) = (1 - e^{-a t}) / a,  F(t) = (t - E(t)) / a
     t2 = log(1 + a w1 / (B + f)) / a,         x2 = w1 E(t2) - (B + f) F(t2)

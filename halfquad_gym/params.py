@@ -4,30 +4,25 @@ Every constant the simulator uses lives in :class:`AeroParams`, with its unit an
 source.  The lab guide's symbols are kept (``Jy``, ``Dy``, ``Kyp``).  Five named
 profiles are provided:
 
-``ideal``
-    The lab guide's transfer-function model with voltage saturation only: no
-    friction, no thrust lag, perfect sensors.
-``lab`` (the default)
-    Coulomb and static friction, encoder quantisation, gyro bias and noise,
-    saturation; no thrust lag.  The friction is calibrated so that the guide's PD
-    reproduces the final value and the missing overshoot of the guide's hardware run
-    (Fig. 3.6); see ``halfquad identify --experiment calibrate`` and
-    :mod:`agents.calibrate`.
-``aero2``
-    Quanser's published figures for the Aero 2 (``5_research/aero2/simulink/2dof_heli_PD/``:
-    CAD inertia, identified damping and thrust gain), its Coulomb-dominated yaw
-    friction and its rotor lag; see :data:`AERO2_SOURCES`.  The viscous damping is
-    about a tenth of the guide's, so friction, not damping, slows the yaw down.
-``randomized``
-    ``lab`` plus per-episode domain randomisation of ``Jy``, ``Dy``, ``Kyp``, the
-    friction, the rotor lag (0 to 0.05 s), a dead zone (0 to 0.5 V) and the gyro bias
-    (see :data:`RANDOMIZATION` and :data:`RANDOMIZATION_SOURCES`).
-``aero2-randomized``
-    ``aero2`` plus per-episode randomisation over the spread of the public Aero 2
-    figures: rotor lag 0.13 to 0.19 s, viscous damping 0.001 to 0.0061 N m s/rad,
-    Coulomb friction 0.0035 to 0.005 N m, static friction 0.006 to 0.0095 N m and
-    ``Kyp`` within +/-15 %; sensors as on ``lab`` (see :data:`AERO2_RANDOMIZATION` and
-    :data:`AERO2_RANDOMIZATION_SOURCES`).
+* ``ideal``: the lab guide's transfer-function model with voltage saturation only: no
+  friction, no thrust lag, perfect sensors.
+* ``lab`` (the default): Coulomb and static friction, encoder quantisation, gyro bias and noise,
+  saturation; no thrust lag.  The friction is calibrated so that the guide's PD
+  reproduces the final value and the missing overshoot of the guide's hardware run
+  (Fig. 3.6); see ``halfquad identify --experiment calibrate`` and
+  :mod:`agents.calibrate`.
+* ``aero2``: Quanser's published figures for the Aero 2 (``5_research/aero2/simulink/2dof_heli_PD/``:
+  CAD inertia, identified damping and thrust gain), its Coulomb-dominated yaw
+  friction and its rotor lag; see :data:`AERO2_SOURCES`.  The viscous damping is
+  about a tenth of the guide's, so friction, not damping, slows the yaw down.
+* ``randomized``: ``lab`` plus per-episode domain randomisation of ``Jy``, ``Dy``, ``Kyp``, the
+  friction, the rotor lag (0 to 0.05 s), a dead zone (0 to 0.5 V) and the gyro bias
+  (see :data:`RANDOMIZATION` and :data:`RANDOMIZATION_SOURCES`).
+* ``aero2-randomized``: ``aero2`` plus per-episode randomisation over the spread of the public Aero 2
+  figures: rotor lag 0.13 to 0.19 s, viscous damping 0.001 to 0.0061 N m s/rad,
+  Coulomb friction 0.0035 to 0.005 N m, static friction 0.006 to 0.0095 N m and
+  ``Kyp`` within +/-15 %; sensors as on ``lab`` (see :data:`AERO2_RANDOMIZATION` and
+  :data:`AERO2_RANDOMIZATION_SOURCES`).
 
 A :class:`Profile` bundles a name, the nominal :class:`AeroParams` and the
 randomisation (or ``None``); :func:`get_profile` returns one.

@@ -3,20 +3,16 @@
 An environment never touches the physics or the sensors directly; it steps a
 :class:`Plant`, built for one control period ``dt``:
 
-``reset(yaw0, seed)``
-    Start an episode at rest at yaw ``yaw0`` (rad).  ``seed`` is the episode's seed
-    (:mod:`~halfquad_gym.streams`); a simulated plant draws its randomised parameters,
-    gyro bias, disturbances and sensor noise from the episode's streams.
-``apply(voltage) -> applied``
-    Hold ``voltage`` (V) for one period (zero-order hold) and return what was
-    actually applied after saturation.
-``measure() -> (encoder_yaw, rate)``
-    What the sensors read now, rad and rad/s (the rate from the gyro, or from the
-    encoder's velocity on a plant with ``velocity_window > 0``).
-``truth() -> (yaw, yaw_rate) | None``
-    The true state where the plant knows it (a simulator), ``None`` where it does not
-    (hardware).  The environment's reward and ``info["yaw"]`` use the truth where there
-    is one and the measurement otherwise.
+* ``reset(yaw0, seed)``: start an episode at rest at yaw ``yaw0`` (rad).  ``seed`` is the
+  episode's seed (:mod:`~halfquad_gym.streams`); a simulated plant draws its randomised
+  parameters, gyro bias, disturbances and sensor noise from the episode's streams.
+* ``apply(voltage) -> applied``: hold ``voltage`` (V) for one period (zero-order hold) and
+  return what was actually applied after saturation.
+* ``measure() -> (encoder_yaw, rate)``: what the sensors read now, rad and rad/s (the rate
+  from the gyro, or from the encoder's velocity on a plant with ``velocity_window > 0``).
+* ``truth() -> (yaw, yaw_rate) | None``: the true state where the plant knows it (a
+  simulator), ``None`` where it does not (hardware).  The environment's reward and
+  ``info["yaw"]`` use the truth where there is one and the measurement otherwise.
 
 :class:`SimulatedPlant` is :mod:`~halfquad_gym.dynamics` plus
 :mod:`~halfquad_gym.sensors`.  The same class also runs a batch of ``num`` plants

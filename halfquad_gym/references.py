@@ -5,7 +5,7 @@ generator, into a :class:`Schedule` for one episode, and :func:`draw_schedules` 
 :class:`ScheduleBatch` for many episodes at once, each from its own random stream
 (:mod:`halfquad_gym.streams`; the built-in references draw a whole batch with a few
 numpy calls, and a single environment draws its episode as a batch of one).  Every schedule has the same
-form, a piecewise-constant level plus a sine::
+form, a piecewise-constant level plus a sine:
 
     r(t) = levels[k] + amplitude * sin(2 pi frequency t + phase),  times[k] <= t < times[k+1]
 

@@ -2,7 +2,7 @@
 
 A thin layer over the same physics core as the single environment
 (:func:`halfquad_gym.dynamics.step` in its array form), the same sensors, references
-and reward.  Made by::
+and reward.  Made by:
 
     gym.make_vec("HalfQuadYaw-v1", num_envs=N, vectorization_mode="vector_entry_point", **kwargs)
 

@@ -6,7 +6,9 @@ breaks either rule renders as one paragraph full of dashes, and ``mkdocs build -
 does not notice.
 """
 
+import logging
 import re
+import sys
 from pathlib import Path
 
 import pytest
@@ -49,3 +51,152 @@ def test_the_checker_finds_both_faults():
 @pytest.mark.parametrize("page", sorted(p.name for p in DOCS.glob("*.md")))
 def test_every_list_renders_as_a_list(page):
     assert list_problems((DOCS / page).read_text()) == []
+
+
+# ---- the API reference: docstrings rendered by mkdocstrings, through docs/sphinx_roles.py
+
+griffe = pytest.importorskip("griffe", reason="the docs extra (mkdocstrings) brings griffe")
+sys.path.insert(0, str(DOCS))
+import sphinx_roles  # noqa: E402
+
+API_MODULES = [
+    line.split(":::")[1].strip() for line in (DOCS / "api.md").read_text().split("\n") if line.startswith(":::")
+]
+#: what Markdown shows as it stands: a reStructuredText table rule, a literal block's ``::``
+RST_ONLY = [
+    (re.compile(r"^=+ +=+", re.M), "a reStructuredText table (use a list or a Markdown table)"),
+    (re.compile(r"::\s*$", re.M), "a reStructuredText literal block's '::' (end the line with ':')"),
+]
+
+
+def prose_problems(text: str) -> list[tuple[int, str]]:
+    """``list_problems`` and what else Markdown would not render as the reStructuredText it looks like:
+    a definition list's indented body, which folds into its term's paragraph.  Code (fenced, or
+    indented by four spaces after a blank line) is left out, as Markdown leaves it."""
+    text = "\n".join(_without_code(text.split("\n")))
+    out = list_problems(text)
+    prev = ""
+    for n, line in enumerate(text.split("\n"), 1):
+        indent, before = len(line) - len(line.lstrip()), len(prev) - len(prev.lstrip())
+        if line.strip() and prev.strip() and indent > before and not ITEM.match(prev) and not ITEM.match(line):
+            if not prev.lstrip().startswith((">>>", "...", "|")):
+                out.append((n, "an indented line under a line of prose (a definition list; use a list item)"))
+        prev = line
+    for pattern, why in RST_ONLY:
+        out += [(text.count("\n", 0, m.start()) + 1, why) for m in pattern.finditer(text)]
+    return sorted(out)
+
+
+def _without_code(lines: list[str]) -> list[str]:
+    """``lines`` with every line of a code block blank (so the line numbers stay)."""
+    out, fence, code, prev = [], False, False, ""
+    for line in lines:
+        indent = len(line) - len(line.lstrip())
+        if line.lstrip().startswith("```"):
+            fence = not fence
+            out.append("")
+        elif fence:
+            out.append("")
+        elif code and (not line.strip() or indent >= 4):
+            out.append("")
+        elif not prev.strip() and indent >= 4 and not ITEM.match(line):
+            code = True
+            out.append("")
+        else:
+            code = False
+            out.append(line)
+        prev = line
+    return out
+
+
+@pytest.fixture(scope="module")
+def api_tree():
+    """The packages as mkdocstrings loads them (numpydoc), without the roles extension; and what Griffe
+    warned while parsing their docstrings."""
+    loader = griffe.GriffeLoader(docstring_parser=griffe.Parser.numpy, search_paths=[str(DOCS.parent)])
+    for package in sphinx_roles.PROJECT:
+        loader.load(package)
+    warned = []
+    handler = logging.Handler()
+    handler.emit = lambda record: warned.append(record.getMessage())  # type: ignore[method-assign]
+    log = logging.getLogger("griffe")
+    log.addHandler(handler)
+    try:
+        documented = {}
+        for module in API_MODULES:
+            for obj in sphinx_roles.objects(loader.modules_collection[module]):
+                if obj.docstring is not None and not obj.name.startswith("_"):
+                    obj.docstring.parsed  # noqa: B018 - parse now, under the handler
+                    documented[obj.path] = obj
+    finally:
+        log.removeHandler(handler)
+    return loader.modules_collection, documented, warned
+
+
+def test_the_prose_checker_finds_what_markdown_folds():
+    assert prose_problems("Kinds:\n\n``a``\n    the first\n``b``\n    the second\n") == [
+        (4, "an indented line under a line of prose (a definition list; use a list item)"),
+        (6, "an indented line under a line of prose (a definition list; use a list item)")]  # fmt: skip
+    assert [why for _, why in prose_problems("=====  ===\na      b\n=====  ===\nMade by::\n")] == [
+        RST_ONLY[0][1], RST_ONLY[0][1], RST_ONLY[1][1]]  # fmt: skip
+    assert prose_problems("Kinds:\n\n* ``a``: the first,\n  wrapped\n* ``b``: the second\n\n>>> f(\n...     1)\n") == []
+    # code is code: an indented block after a blank line, and a fenced one
+    assert prose_problems("The reward:\n\n    r = -|e|\n      + 0.25 exp(-e^2)\n\n```\nf(a,\n  b)\n```\n") == []
+
+
+def test_every_docstring_in_the_api_reference_renders_as_it_reads(api_tree):
+    """Each documented docstring's prose (text and titled sections) has no list folded into a
+    paragraph, no definition list, no reStructuredText table or literal marker, and Griffe parses
+    it without a warning (a numpydoc section it misreads, a parameter not in the signature)."""
+    _, documented, warned = api_tree
+    assert len(documented) > 300  # the whole reference was read
+    problems = []
+    for path, obj in documented.items():
+        for section in obj.docstring.parsed:
+            text = section.value if section.kind.value == "text" else getattr(section.value, "contents", None)
+            if isinstance(text, str):
+                problems += [
+                    f"{path}: line {n} of a {section.kind.value} section: {why}" for n, why in prose_problems(text)
+                ]
+    assert problems == [] and warned == []
+
+
+def test_every_sphinx_role_names_an_object_that_exists(api_tree):
+    """A role naming this project's objects resolves (so the site links it), from the scope of the
+    docstring that holds it, as Sphinx resolves it."""
+    collection, documented, _ = api_tree
+    dangling, linked = [], 0
+    for path, obj in documented.items():
+        for m in sphinx_roles.ROLE.finditer(obj.docstring.value):
+            titled = sphinx_roles.TITLED.match(m["target"])
+            target = titled["target"] if titled else m["target"]
+            found = sphinx_roles.resolve(collection, obj, target)
+            linked += found is not None
+            if found is None and target.split(".")[0] in sphinx_roles.PROJECT:
+                dangling.append(f"{path}: {m[0]}")
+    assert dangling == [] and linked > 300
+
+
+def test_the_roles_become_the_links_mkdocstrings_draws(api_tree):
+    """Absolute, ``~``-shortened, relative (class, then module scope), titled and outside names."""
+    collection, _, _ = api_tree
+    env = collection["halfquad_gym.env.HalfQuadYawEnv"]
+
+    def link(role: str) -> str:
+        return sphinx_roles.rewrite(role, collection, env)
+
+    ref = '<code><autoref identifier="{}" optional>{}</autoref></code>'.format
+    assert link(":func:`~halfquad_gym.metrics.step_metrics`") == ref(
+        "halfquad_gym.metrics.step_metrics", "step_metrics()"
+    )
+    assert link(":mod:`halfquad_gym.streams`") == ref("halfquad_gym.streams", "halfquad_gym.streams")
+    assert link(":meth:`reset`") == ref("halfquad_gym.env.HalfQuadYawEnv.reset", "reset()")
+    # a name the module imports is linked where it is documented
+    assert link(":class:`AeroParams`") == ref("halfquad_gym.params.AeroParams", "AeroParams")
+    assert link(":func:`dynamics.step <halfquad_gym.dynamics.step>`") == ref(
+        "halfquad_gym.dynamics.step", "dynamics.step"
+    )
+    assert link("see :func:`control.lqr` and :class:`numpy.random.Generator`") == (
+        "see `control.lqr()` and `numpy.random.Generator`"
+    )
+    assert link(":py:class:`nothing_here`") == "`nothing_here`"

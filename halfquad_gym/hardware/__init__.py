@@ -50,17 +50,15 @@ The package
 -----------
 One module per concern, every public name importable from ``halfquad_gym.hardware``:
 
-==================  ==========================================================
-``config``          :class:`HardwareConfig`, the Aero 2's channel map, the QLabs board
-``errors``          the SDK missing, the safety trips, a failed homing, :func:`card_error_text`
-``card``            opening a real card through Quanser's HIL API (imported only there)
-``homing``          :class:`HomingServo`
-``plant``           :class:`HardwarePlant`
-``env``             :class:`HalfQuadYawHardwareEnv` (``HalfQuadYawHardware-v1``)
-``simulated``       :class:`SimulatedHIL`, which nothing else in the package imports:
-                    the plant sees any card through its HIL API alone (a stand-in
-                    brings its own enumerations and, on a virtual clock, its clock)
-==================  ==========================================================
+* ``config``: :class:`HardwareConfig`, the Aero 2's channel map, the QLabs board;
+* ``errors``: the SDK missing, the safety trips, a failed homing, :func:`card_error_text`;
+* ``card``: opening a real card through Quanser's HIL API (imported only there);
+* ``homing``: :class:`HomingServo`;
+* ``plant``: :class:`HardwarePlant`;
+* ``env``: :class:`HalfQuadYawHardwareEnv` (``HalfQuadYawHardware-v1``);
+* ``simulated``: :class:`SimulatedHIL`, which nothing else in the package imports: the
+  plant sees any card through its HIL API alone (a stand-in brings its own enumerations
+  and, on a virtual clock, its clock).
 """
 
 from __future__ import annotations
