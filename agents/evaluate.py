@@ -175,6 +175,7 @@ def compare(
     nominal = get_profile(profile).nominal
     rows: list[dict[str, Any]] = []
     every: list[Scorecard] = []
+    details: list[str] = []  # each scorecard's table under a heading that names its suite
     by_suite: dict[str, list[Scorecard]] = {"lab": [], "disturbance": [], "tracking": []}
     for spec in policies:
         policy, pdt = load_policy(spec, dt=dt, params=nominal)
@@ -190,6 +191,7 @@ def compare(
         for s, c in cards.items():
             by_suite[s].append(c)
             every.append(c)
+            details.append(f"### {c.policy} on `{c.profile}`: the {s} suite\n\n{c.to_markdown(title=False)}")
         print(f"scored {name}", flush=True)
     table = comparison_table(rows, extended)
     notes = [f"- {r['policy']}: {r['solver']['solves']} QP solves over {r['solver']['steps']} planned steps, "
@@ -198,8 +200,7 @@ def compare(
     for n in notes:
         print(n)
     out.mkdir(parents=True, exist_ok=True)
-    details = "\n\n".join(c.to_markdown() for c in every)
-    atomic_write_text(out / "scorecard.md", "\n".join([table, "", *notes, "", details, ""]))
+    atomic_write_text(out / "scorecard.md", "\n".join([table, "", *notes, "", "\n\n".join(details), ""]))
     data = {
         "extended": extended,
         "profile": profile,

@@ -120,6 +120,11 @@ def test_compare_extended_table_is_the_scorecards_summarised(tmp_path):
     assert data["rows"][1]["solver"]["fallbacks"] == 0
     md = (tmp_path / "scorecard.md").read_text()
     assert "| lqi | 7/7 |" in md and "max dev. (deg)" in md and "QP solves" in md
+    # one heading per scorecard, naming its suite, so the page's sections (and their links) differ
+    headings = [line for line in md.split("\n") if line.startswith("### ")]
+    assert headings == [
+        f"### {p} on `lab`: the {s} suite" for p in ("lqi", "mpc") for s in ("lab", "disturbance", "tracking")
+    ]
 
 
 def test_compare_refuses_an_unknown_suite(tmp_path, capsys):
