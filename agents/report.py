@@ -296,11 +296,14 @@ def plot_curves(results: list[RunResult], path: str | Path) -> None:
             q1, med, q3 = np.percentile(grid, [25, 50, 75], axis=0)
             ax.fill_between(steps, q1, q3, color="k", alpha=0.15, label="interquartile band")
             ax.plot(steps, med, color="k", lw=1.8, label="median")
+            ax.legend(fontsize=6, ncol=2)
+        else:  # runs trained with --eval-freq 0 have no curve
+            ax.text(0.5, 0.5, "no evaluations", transform=ax.transAxes, ha="center", va="center", color="0.4")
+            ax.set_xticks([])
         ax.set_title(a)
         ax.set_xlabel("environment steps (thousands)")
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}"))  # 6-digit labels collide
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=6, ncol=2)
     top = max(r.tests for r in results)
     axes[0, 0].set_ylabel(f"protocol tests passed (of {top})")
     axes[0, 0].set_ylim(-0.3, top + 0.3)

@@ -88,3 +88,17 @@ def test_a_report_of_runs_without_evaluations_says_so():
     text = to_markdown(rows)
     assert "(nan)" not in text and "nan" not in text.split("mean pass count")[1]
     assert "(no evaluations)" in text
+
+
+def test_the_curves_of_runs_without_evaluations_are_drawn_without_a_warning(tmp_path):
+    """No curve to draw (``--eval-freq 0``): the panel says so, and matplotlib is not asked for a
+    legend of nothing (its "No artists with labels" warning)."""
+    import warnings
+
+    from agents.report import RunResult, plot_curves
+
+    runs = [RunResult("a", "sac", s, "lab", 7, 7, 0.6, float("nan"), float("nan")) for s in range(2)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        plot_curves(runs, tmp_path / "curves.png")
+    assert (tmp_path / "curves.png").stat().st_size > 5000
