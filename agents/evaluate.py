@@ -191,7 +191,7 @@ def compare(
         for s, c in cards.items():
             by_suite[s].append(c)
             every.append(c)
-            details.append(f"### {c.policy} on `{c.profile}`: the {s} suite\n\n{c.to_markdown(title=False)}")
+            details.append(c.to_markdown(suite=s))
         print(f"scored {name}", flush=True)
     table = comparison_table(rows, extended)
     notes = [f"- {r['policy']}: {r['solver']['solves']} QP solves over {r['solver']['steps']} planned steps, "

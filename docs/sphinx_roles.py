@@ -73,21 +73,25 @@ def resolve(collection: Any, scope: Any, target: str) -> str | None:
     return None
 
 
+def title_and_target(m: re.Match[str]) -> tuple[str, str]:
+    """What a :data:`ROLE` match shows and what it names, by Sphinx's display rules."""
+    target = m["target"].strip()
+    if titled := TITLED.match(target):  # shown as written
+        return " ".join(titled["title"].split()), titled["target"]
+    title = target.split(".")[-1] if m["tilde"] else target
+    return title + ("()" if m["role"] in CALLS else ""), target
+
+
 def rewrite(text: str, collection: Any, scope: Any) -> str:
     """``text`` with each Sphinx role replaced by an optional autoref to the object it names
     (:func:`resolve`), or by plain code where it names nothing in the loaded packages.  A dotted
     name in a package of this project that is not loaded yet stays an autoref as written."""
 
     def one(m: re.Match[str]) -> str:
-        target = m["target"].strip()
-        if titled := TITLED.match(target):  # shown as written
-            title, target = " ".join(titled["title"].split()), titled["target"]
-        else:
-            title = target.split(".")[-1] if m["tilde"] else target
-            if m["role"] in CALLS:
-                title += "()"
+        title, target = title_and_target(m)
         path = resolve(collection, scope, target)
-        if path is None and target.split(".")[0] in PROJECT and target.split(".")[0] not in collection.members:
+        package = target.split(".")[0]
+        if path is None and package in PROJECT and package not in collection.members:
             path = target
         if path is None:
             return f"`{title}`"

@@ -136,9 +136,11 @@ class Scorecard:
         """Write the scorecard as JSON, atomically."""
         atomic_write_text(path, self.to_json())
 
-    def to_markdown(self, title: bool = True) -> str:
-        """A table, one row per test, with each spec's pass or fail (the columns of the suite's kind)."""
-        lines = [f"### {self.policy} on `{self.profile}`", ""] if title else []
+    def to_markdown(self, title: bool = True, suite: str | None = None) -> str:
+        """A table, one row per test, with each spec's pass or fail (the columns of the suite's kind),
+        under a heading naming the policy and the profile, and ``suite`` where given."""
+        heading = f"### {self.policy} on `{self.profile}`" + (f": the {suite} suite" if suite else "")
+        lines = [heading, ""] if title else []
         if self.records and all("recovery_time_s" in r for r in self.records):
             lines += self._table(
                 "| test | max deviation (deg) | recovery (s) | t_sat (s) | max V | IAE | pass |",

@@ -7,6 +7,7 @@ does not notice.
 """
 
 import logging
+import logging.handlers
 import re
 import sys
 from pathlib import Path
@@ -116,9 +117,7 @@ def api_tree():
     loader = griffe.GriffeLoader(docstring_parser=griffe.Parser.numpy, search_paths=[str(DOCS.parent)])
     for package in sphinx_roles.PROJECT:
         loader.load(package)
-    warned = []
-    handler = logging.Handler()
-    handler.emit = lambda record: warned.append(record.getMessage())  # type: ignore[method-assign]
+    handler = logging.handlers.BufferingHandler(capacity=10_000)
     log = logging.getLogger("griffe")
     log.addHandler(handler)
     try:
@@ -130,7 +129,7 @@ def api_tree():
                     documented[obj.path] = obj
     finally:
         log.removeHandler(handler)
-    return loader.modules_collection, documented, warned
+    return loader.modules_collection, documented, [record.getMessage() for record in handler.buffer]
 
 
 def test_the_prose_checker_finds_what_markdown_folds():
@@ -168,8 +167,7 @@ def test_every_sphinx_role_names_an_object_that_exists(api_tree):
     dangling, linked = [], 0
     for path, obj in documented.items():
         for m in sphinx_roles.ROLE.finditer(obj.docstring.value):
-            titled = sphinx_roles.TITLED.match(m["target"])
-            target = titled["target"] if titled else m["target"]
+            _, target = sphinx_roles.title_and_target(m)
             found = sphinx_roles.resolve(collection, obj, target)
             linked += found is not None
             if found is None and target.split(".")[0] in sphinx_roles.PROJECT:
