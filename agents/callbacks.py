@@ -7,51 +7,33 @@ hands them to ``model.learn`` as ``Average``, ``SpecEval``, ``Checkpoint``, ``Pr
 
 from __future__ import annotations
 
-import json
 import math
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from halfquad_gym.fileio import atomic_write_text
-
 from .agent import TrainedAgent
-from .checkpoints import (
-    PolicyAverage,
-    averaged,
-    evaluation_entry,
-    evaluation_line,
-    next_multiple,
-    save_model,
-    save_run,
-    score_policy,
-    selection_score,
-)
+from .checkpoints import PolicyAverage, averaged, next_multiple, save_model, save_run
 from .config import TrainConfig
+from .training.evaluations import EvaluationLog
 
 __all__ = ["SpecEval", "Checkpoint", "Progress", "Average"]
 
 
 class SpecEval(BaseCallback):
     """Every ``eval_freq`` environment steps: the validation suite and the benchmark protocol on the
-    training profile; ``best_model.zip`` is the best on validation (``cfg.select_on``).  Each
-    evaluation is appended to ``evaluations.json`` and passed to ``on_eval``."""
+    training profile, kept by the core's :class:`~agents.training.evaluations.EvaluationLog`;
+    ``best_model.zip`` is the best on validation (``cfg.select_on``).  Each evaluation is passed
+    to ``on_eval``.  At the stop at spec, learning ends: the model just scored is the final one."""
 
     def __init__(self, cfg: TrainConfig, run_dir: Path, t_start: float,
                  on_eval: Callable[[dict[str, Any]], None] | None = None,
                  average: PolicyAverage | None = None) -> None:  # fmt: skip
         super().__init__()
-        self.cfg, self.run_dir, self.t_start, self.on_eval, self.average = cfg, run_dir, t_start, on_eval, average
-        self.best: tuple[int, float] | None = None
-        self.history: list[dict[str, Any]] = []
-        path = run_dir / "evaluations.json"
-        if path.exists():
-            self.history = json.loads(path.read_text())
-            if self.history:
-                self.best = max(selection_score(h) for h in self.history)
+        self.cfg, self.run_dir, self.on_eval, self.average = cfg, run_dir, on_eval, average
+        self.log = EvaluationLog(cfg, run_dir, t_start)
 
     def _on_training_start(self) -> None:
         self.due = next_multiple(self.num_timesteps, self.cfg.eval_freq)
@@ -60,7 +42,7 @@ class SpecEval(BaseCallback):
         if self.cfg.eval_freq and self.num_timesteps >= self.due:
             self.evaluate()
             self.due = next_multiple(self.num_timesteps, self.cfg.eval_freq)
-        return True
+        return not self.log.stopped
 
     def evaluate(self) -> None:
         """One evaluation, of the averaged weights where the run averages them."""
@@ -68,27 +50,19 @@ class SpecEval(BaseCallback):
             self._evaluate()
 
     def _evaluate(self) -> None:
-        cfg = self.cfg
-        agent = TrainedAgent(self.model, cfg.dt, cfg)
-        s, lab, val = score_policy(agent, cfg)
+        entry, better = self.log.evaluate(TrainedAgent(self.model, self.cfg.dt, self.cfg), self.num_timesteps)
+        val, lab = entry["validation"], entry["lab_square"]
         self.logger.record("eval/validation_passed", val["passed"])
         self.logger.record("eval/validation_mean_iae", val["mean_iae"])
         for k, key in (("t_p", "peak_time_s"), ("PO", "overshoot_pct"), ("e_ss", "steady_state_error_deg")):
             v = lab[key]
             self.logger.record(f"eval/lab_square_{k}", v if math.isfinite(v) else 1e3)
-        self.logger.record("eval/tests_passed", s["passed"])
-        self.logger.record("eval/mean_iae", s["mean_iae"])
-        entry = evaluation_entry(self.num_timesteps, self.t_start, s, lab, val, cfg.select_on)
-        self.history.append(entry)
+        self.logger.record("eval/tests_passed", entry["passed"])
+        self.logger.record("eval/mean_iae", entry["mean_iae"])
         if self.on_eval is not None:
             self.on_eval(entry)
-        atomic_write_text(self.run_dir / "evaluations.json", json.dumps(self.history, indent=1))
-        score = selection_score(entry)
-        better = self.best is None or score > self.best
         if better:
-            self.best = score
             save_model(self.model, self.run_dir / "best_model.zip")
-        print(evaluation_line(entry, better), file=sys.stderr, flush=True)
 
 
 class Checkpoint(BaseCallback):

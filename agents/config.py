@@ -21,6 +21,10 @@ from halfquad_gym.params import PROFILES, get_profile, is_profile_file
 from halfquad_gym.suites import N_VALIDATION_PLANTS, check_validation_plants
 from halfquad_gym.task import REWARD_WEIGHTS, RewardWeights
 
+from .training.algos import ALGOS, algorithm
+from .training.evaluations import STOP_AFTER, STOP_SHARE, StopRule, check_share
+from .training.grammar import apply_overrides
+
 __all__ = [
     "ALGOS",
     "SELECT_ON",
@@ -36,7 +40,6 @@ __all__ = [
     "algo_class",
 ]
 
-ALGOS = ("sac", "td3", "ppo")
 #: what trains: SB3 in PyTorch, or rejax under jit (agents.jax_train)
 ENGINES = ("sb3", "jax")
 #: the suites that can rank the evaluations for best_model.zip (see TrainConfig.select_on)
@@ -81,32 +84,17 @@ def default_action_history(profile: str, dt: float) -> int:
 def load_hyperparams(algo: str, path: str | Path | None = None, overrides: list[str] | None = None) -> dict:
     """Hyperparameters for ``algo`` from an rl-zoo3-style YAML file, with ``key=value`` overrides.
 
-    Values of overrides are parsed as YAML (``learning_rate=3e-4``, ``policy_kwargs={net_arch: [32, 32]}``).
+    Values of overrides are read as :func:`~agents.training.grammar.parse_value` reads them
+    (``learning_rate=3e-4``, ``policy_kwargs={net_arch: [32, 32]}``).
     """
-    if algo not in ALGOS:
-        raise ValueError(f"unknown algorithm {algo!r}; valid: {list(ALGOS)}")
+    algorithm(algo)  # names the valid ones
     path = Path(path) if path else HYPERPARAMS_DIR / f"{algo}.yml"
     if not path.exists():
         raise FileNotFoundError(f"no hyperparameter file {path}")
     data = yaml.safe_load(path.read_text()) or {}
     if ENV_ID not in data:
         raise ValueError(f"{path} has no entry for {ENV_ID}; top-level keys must be env ids (rl-zoo3 layout)")
-    hp = dict(data[ENV_ID])
-    for item in overrides or []:
-        if "=" not in item:
-            raise ValueError(f"--set takes key=value, got {item!r}")
-        k, v = item.split("=", 1)
-        value = yaml.safe_load(v)
-        if isinstance(value, str):  # YAML 1.1 reads 3e-4 as a string
-            try:
-                value = float(value)
-            except ValueError:
-                pass
-        hp[k.strip()] = value
-    for k, v in hp.items():
-        if isinstance(v, str) and ("(" in v or "lambda" in v):
-            raise ValueError(f"hyperparameter {k}={v!r} looks like code; only plain values are allowed")
-    return hp
+    return apply_overrides(dict(data[ENV_ID]), overrides)
 
 
 # --------------------------------------------------------------------------- one source for the options
@@ -275,11 +263,29 @@ class TrainConfig:
         "agents/hyperparams/jax.yml, PPO by default)",
         choices=ENGINES,
     )
+    #: the stop at spec (agents.training.evaluations.StopRule): training stops once this many evaluations in a
+    #: row pass at least stop_share of the validation's tests, and the model then held is the final one; 0: off
+    stop_after: int = _option(
+        STOP_AFTER,
+        _steps_or_off,
+        "stop once N evaluations in a row are at spec on validation, the model then held being the final "
+        "model (default {default}; 0: train to the budget, as --no-stop)",
+        type=int,
+        metavar="N",
+    )
+    #: the share of the validation's tests that an evaluation at spec passes (see stop_after)
+    stop_share: float = _option(
+        STOP_SHARE,
+        check_share,
+        "the share of the validation's tests that counts as at spec for the stop (default {default})",
+        type=float,
+        metavar="F",
+    )
     #: 2: eval_freq and checkpoint_freq count environment steps (1: vector steps); 3: env_id recorded;
     #: 4: validation recorded; 5: reward weights recorded; 6: action history recorded; 7: init recorded;
     #: 8: engine recorded; 9: select_on names a suite (was validation: suite | protocol); 10: validation_plants
-    #: recorded (3 before)
-    version: int = 10
+    #: recorded (3 before); 11: the stop at spec recorded (runs before it trained to their budget)
+    version: int = 11
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field and what is allowed."""
@@ -295,7 +301,8 @@ class TrainConfig:
                     check(getattr(self, f.name))
                 except ValueError as exc:
                     raise ValueError(f"{f.name} {exc}") from None
-        make_disturbances(self.disturbance)  # names what is wrong
+        StopRule(self.stop_after, self.stop_share)  # names what is wrong
+        make_disturbances(self.disturbance)
         RewardWeights.make(self.reward_weights)
 
     def check_device(self) -> None:
@@ -366,6 +373,9 @@ class TrainConfig:
         if data["version"] == 9:  # before validation_plants: the validation drew 3 plants
             data.setdefault("validation_plants", 3)
             data["version"] = 10
+        if data["version"] == 10:  # before the stop at spec: every run trained to its budget
+            data.setdefault("stop_after", 0)
+            data["version"] = 11
         cfg = cls(**data)
         cfg.validate()
         return cfg
@@ -471,6 +481,4 @@ def schedules(hp: dict[str, Any]) -> dict[str, Any]:
 
 def algo_class(algo: str) -> Any:
     """The Stable-Baselines3 class of ``algo`` (imported on first use)."""
-    from stable_baselines3 import PPO, SAC, TD3
-
-    return {"sac": SAC, "td3": TD3, "ppo": PPO}[algo]
+    return algorithm(algo).sb3_class()

@@ -6,11 +6,12 @@ holds only the last (``prev_action``).  With ``K`` past commands appended, a pol
 what its rotors are still answering to: frame stacking of the one entry that matters.
 
 The task (``HalfQuadYaw-v1``) is unchanged.  Training wraps its vector env in
-:class:`ActionHistoryVecEnv` (SB3) or its gymnax env in :func:`gymnax_with_history`
-(the JAX engine); a trained agent keeps the same history in SB3's ``state``
+:class:`~agents.vec_adapter.ActionHistoryVecEnv` (SB3) or its gymnax env in
+:func:`gymnax_with_history` (the JAX engine); a trained agent keeps the same history in SB3's ``state``
 (:func:`augment`), so it is scored by the same protocol as every other policy, and
 runs on the device unchanged.  All three go through :func:`augment`, one formula, on
-numpy or on ``jax.numpy``.
+numpy or on ``jax.numpy``.  This module needs neither SB3 nor torch, so the JAX engine
+and a numpy ``.npz`` agent with a history run on an install without them.
 """
 
 from __future__ import annotations
@@ -19,11 +20,10 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from halfquad_gym.task import OBS
 
-__all__ = ["augment", "augmented_space", "ActionHistoryVecEnv", "gymnax_with_history", "MAX_HISTORY"]
+__all__ = ["augment", "augmented_space", "gymnax_with_history", "MAX_HISTORY", "check_history"]
 
 #: the longest history accepted, periods (2 s at 50 Hz)
 MAX_HISTORY = 100
@@ -65,42 +65,15 @@ def augment(obs: Any, history: Any, start: Any, xp: Any = np) -> tuple[Any, Any]
     return xp.concatenate([o, h], axis=1), nxt
 
 
-class ActionHistoryVecEnv(VecEnvWrapper):
-    """An SB3 vector env whose observations carry the last ``k`` commands before ``prev_action``.
-
-    ``terminal_observation`` is augmented with the history it was seen with, so that
-    off-policy algorithms bootstrap from the same input the policy saw.
-    """
-
-    def __init__(self, venv: VecEnv, k: int) -> None:
-        _check_k(k)
-        assert isinstance(venv.observation_space, spaces.Box)
-        super().__init__(venv, observation_space=augmented_space(venv.observation_space, k))
-        self.k = k
-        self._history = np.zeros((venv.num_envs, k), dtype=np.float32)
-
-    def reset(self) -> np.ndarray:
-        obs = np.asarray(self.venv.reset())
-        aug, self._history = augment(obs, self._history, np.ones(self.num_envs, dtype=bool))
-        return aug
-
-    def step_wait(self) -> Any:
-        obs, rew, dones, infos = self.venv.step_wait()
-        for i in np.flatnonzero(dones):
-            term = np.asarray(infos[i]["terminal_observation"], dtype=np.float32)[None]
-            infos[i]["terminal_observation"] = augment(term, self._history[i : i + 1], np.zeros(1, bool))[0][0]
-        aug, self._history = augment(np.asarray(obs), self._history, np.asarray(dones, dtype=bool))
-        return aug, rew, dones, infos
-
-
 def gymnax_with_history(env: Any, k: int) -> Any:
     """A gymnax environment (:func:`halfquad_gym.jax_env.gymnax_env`) whose observations carry the last ``k``
-    commands before ``prev_action``, as :class:`ActionHistoryVecEnv`'s do: for the JAX engine.
+    commands before ``prev_action``, as :class:`~agents.vec_adapter.ActionHistoryVecEnv`'s do: for the JAX
+    engine.
 
     Its state is ``(the task's state, the (k,) history)``; the history restarts at 0 at every
     reset, gymnax's automatic one included.  Needs ``gymnax`` (the ``jax-train`` extra).
     """
-    _check_k(k)
+    check_history(k)
     import jax.numpy as jnp
     from gymnax.environments import environment
     from gymnax.environments import spaces as gymnax_spaces
@@ -154,6 +127,7 @@ def gymnax_with_history(env: Any, k: int) -> Any:
     return WithHistory()
 
 
-def _check_k(k: Any) -> None:
+def check_history(k: Any) -> None:
+    """An action history of 1 to :data:`MAX_HISTORY` periods; ``ValueError`` says so."""
     if isinstance(k, bool) or not isinstance(k, int) or not 1 <= k <= MAX_HISTORY:
         raise ValueError(f"the action history must be 1 to {MAX_HISTORY} periods, got {k!r}")

@@ -24,7 +24,6 @@ Needs the ``jax-train`` extra (``pip install "halfquad_gym[jax-train]"``).
 from __future__ import annotations
 
 import functools
-import json
 import math
 import sys
 import time
@@ -36,12 +35,15 @@ import numpy as np
 import yaml
 
 from halfquad_gym import ENV_ID
-from halfquad_gym.fileio import atomic_write_text
 from halfquad_gym.streams import episode_seed
 
-from .checkpoints import evaluation_entry, evaluation_line, score_policy, score_run, selection_score
-from .config import ALGOS, HYPERPARAMS_DIR, TrainConfig
+from .agent import TrainedAgent
+from .config import HYPERPARAMS_DIR, TrainConfig
 from .mlp_policy import MlpPolicy, save_mlp
+from .training.algos import algorithm
+from .training.evaluations import EvaluationLog
+from .training.grammar import apply_overrides
+from .training.runs import keep_final_as_best, run_dir_for, score_run
 
 __all__ = [
     "JAX_HYPERPARAMS",
@@ -49,7 +51,6 @@ __all__ = [
     "training_bank",
     "train_jax",
     "export_actor",
-    "parse_seeds",
     "BANK_EPISODES",
     "actor_activation",
     "check_jax_hyperparams",
@@ -78,41 +79,16 @@ RUN_KEYS = {"n_timesteps", "eval_freq", "average_steps", "bootstrap_timeouts"}
 ACTION_DTYPES = {"td3": "float64"}
 
 
-def parse_seeds(text: str) -> list[int]:
-    """``--seeds``: ``A-B`` (inclusive), or a comma-separated list, of integers in [0, 2**32)."""
-    try:
-        if "-" in text.strip("-"):
-            a, b = text.split("-", 1)
-            seeds = list(range(int(a), int(b) + 1))
-        else:
-            seeds = [int(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise ValueError(
-            f"--seeds takes A-B or a comma-separated list of integers, e.g. 0-4 or 0,3,7; got {text!r}"
-        ) from None
-    if not seeds or any(not 0 <= s < 2**32 for s in seeds) or len(set(seeds)) != len(seeds):
-        raise ValueError(f"--seeds must name distinct integers in [0, 2**32), at least one; got {text!r}")
-    return seeds
-
-
 def load_jax_hyperparams(algo: str, overrides: list[str] | None = None) -> dict[str, Any]:
-    """The recipe of ``algo`` from :data:`JAX_HYPERPARAMS`, with ``key=value`` overrides (values in YAML)."""
-    if algo not in ALGOS:
-        raise ValueError(f"unknown algorithm {algo!r}; valid: {list(ALGOS)}")
+    """The recipe of ``algo`` from :data:`JAX_HYPERPARAMS`, with ``key=value`` overrides (read as SB3's are:
+    :func:`~agents.training.grammar.apply_overrides`)."""
+    algorithm(algo)  # names the valid ones
     data = yaml.safe_load(JAX_HYPERPARAMS.read_text())
-    hp = dict(data[algo])
-    for item in overrides or []:
-        if "=" not in item:
-            raise ValueError(f"--set takes key=value, got {item!r}")
-        k, v = item.split("=", 1)
-        hp[k.strip()] = yaml.safe_load(v)
-    return hp
+    return apply_overrides(dict(data[algo]), overrides)
 
 
 def _algo_class(algo: str) -> Any:
-    import rejax
-
-    return {"ppo": rejax.PPO, "sac": rejax.SAC, "td3": rejax.TD3}[algo]
+    return algorithm(algo).rejax_class()
 
 
 def check_jax_hyperparams(algo: str, hp: dict[str, Any]) -> None:
@@ -137,7 +113,7 @@ def check_jax_hyperparams(algo: str, hp: dict[str, Any]) -> None:
     if isinstance(v, bool) or not isinstance(v, int) or v < 0:
         raise ValueError(f"average_steps must be a whole number of environment steps, 0 (off) or more, got {v!r}")
     if "bootstrap_timeouts" in hp:
-        if algo == "ppo":
+        if not algorithm(algo).off_policy:
             raise ValueError("bootstrap_timeouts is for the replay learners (sac, td3); rejax's PPO ends its "
                              "advantages at every episode's end")  # fmt: skip
         if not isinstance(hp["bootstrap_timeouts"], bool):
@@ -271,8 +247,8 @@ def timeout_aware(algo: str) -> Any:
     own learner collects (its random stream is rejax's; the resets draw from a key folded
     off it).
     """
-    if algo not in ("sac", "td3"):
-        raise ValueError(f"timeout_aware takes sac or td3, got {algo!r}")
+    if not algorithm(algo).off_policy:
+        raise ValueError(f"timeout_aware takes a replay learner (sac or td3), got {algo!r}")
     import jax
     import jax.numpy as jnp
 
@@ -329,10 +305,6 @@ def uniform_replay(train_state: Any) -> Any:
                                                                       index=buf.index, full=buf.full))  # fmt: skip
 
 
-def _run_dir(cfg: TrainConfig, stamp: str) -> Path:
-    return Path(cfg.out) / f"{ENV_ID}__{cfg.algo}__{cfg.seed}__{stamp}__jax"
-
-
 def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> list[Path]:
     """Train ``base.algo`` for every seed of ``seeds`` in one compiled program; returns the run directories.
 
@@ -370,15 +342,14 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
     stamp = time.strftime("%Y%m%d-%H%M%S")
     cfgs = [replace(base, seed=s, engine="jax", average_steps=horizon, n_envs=int(hp.get("num_envs", 1)),
                     timesteps=n_chunks * chunk_steps, eval_freq=chunk_steps) for s in seeds]  # fmt: skip
-    dirs = [_run_dir(c, stamp) for c in cfgs]
+    dirs = [run_dir_for(c, stamp) for c in cfgs]
     for c, d in zip(cfgs, dirs, strict=True):
         c.run_dir = str(d)
         d.mkdir(parents=True, exist_ok=False)
         c.save(d / "config.yaml")
     print(f"training {base.algo} on {ENV_ID} ({base.profile}) with JAX: seeds {seeds} in one compiled program, "
           f"{n_chunks} chunks of {chunk_steps} steps -> {dirs[0].parent}", file=sys.stderr)  # fmt: skip
-    history: list[list[dict[str, Any]]] = [[] for _ in seeds]
-    best: list[Any] = [None] * len(seeds)
+    logs = [EvaluationLog(c, d, t_start, prefix=f"seed {c.seed} ") for c, d in zip(cfgs, dirs, strict=True)]
     last: list[MlpPolicy | None] = [None] * len(seeds)
     pending = chunk(ts)  # dispatched: runs while the host scores the chunk before it
     try:
@@ -386,14 +357,19 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
             done = pending
             state = done[0] if horizon else done
             steps = int(np.asarray(jax.device_get(state.global_step))[0])
-            if i + 1 < n_chunks:
+            if i + 1 < n_chunks and not all(log.stopped for log in logs):
                 pending = chunk(done)
             actors = jax.device_get(done[1] if horizon else state.actor_ts.params)  # what the run hands back
-            for j, cfg in enumerate(cfgs):
+            for j, (cfg, log) in enumerate(zip(cfgs, logs, strict=True)):
+                if log.stopped:  # stopped at spec: its final model is kept, the chunks after it are not its
+                    continue
                 pick = jax.tree_util.tree_map(lambda x, j=j: x[j], actors)
-                policy = export_actor(cfg.algo, pick, cfg.dt, actor_activation(cfg.algo, hp))
-                last[j] = policy
-                best[j] = _evaluate(policy, cfg, dirs[j], steps, t_start, history[j], best[j])
+                last[j] = policy = export_actor(cfg.algo, pick, cfg.dt, actor_activation(cfg.algo, hp))
+                _, better = log.evaluate(TrainedAgent(policy, cfg.dt, cfg), steps)  # its history, as when loaded
+                if better:
+                    save_mlp(policy, dirs[j] / "best_model.npz")
+            if all(log.stopped for log in logs):
+                break
     except KeyboardInterrupt:
         for d, kept in zip(dirs, last, strict=True):
             if kept is not None:
@@ -404,28 +380,10 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
     for cfg, d, final in zip(cfgs, dirs, last, strict=True):
         assert final is not None  # n_chunks >= 1
         save_mlp(final, d / "model.npz")
-        if not (d / "best_model.npz").exists():
-            save_mlp(final, d / "best_model.npz")
+        keep_final_as_best(d)
         cfg.wall_s = wall
         cfg.save(d / "config.yaml")
     print(f"trained {len(seeds)} seed(s) in {wall:.1f} s, compile and evaluations included", file=sys.stderr)
     for cfg, d in zip(cfgs, dirs, strict=True):
         score_run(d, cfg, baselines)
     return dirs
-
-
-def _evaluate(policy: MlpPolicy, cfg: TrainConfig, run_dir: Path, steps: int, t_start: float,
-              history: list[dict[str, Any]], best: Any) -> Any:  # fmt: skip
-    """Score one checkpoint, append it to ``evaluations.json``, keep ``best_model.npz``; returns the best score."""
-    from .agent import TrainedAgent
-
-    s, lab, val = score_policy(TrainedAgent(policy, cfg.dt, cfg), cfg)  # its action history, as when loaded
-    entry = evaluation_entry(steps, t_start, s, lab, val, cfg.select_on)
-    history.append(entry)
-    atomic_write_text(run_dir / "evaluations.json", json.dumps(history, indent=1))
-    score = selection_score(entry)
-    better = best is None or score > best
-    if better:
-        save_mlp(policy, run_dir / "best_model.npz")
-    print(evaluation_line(entry, better, prefix=f"seed {cfg.seed} "), file=sys.stderr, flush=True)
-    return score if better else best

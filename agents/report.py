@@ -12,7 +12,9 @@ per algorithm:
 * the IQM time to spec (the first evaluation passing every test) and to a *stable*
   spec (the first after which the last 5 all pass);
 * a performance profile: the fraction of seeds whose final model passes at least k
-  tests, for every k.
+  tests, for every k;
+* where each run stopped at spec (:class:`~agents.training.evaluations.StopRule`), or
+  that it trained to its budget.
 
 ``report.png`` shows the spread and the profile; ``curves.png`` every seed's training
 curve (pass count per evaluation) with the median and the interquartile band.
@@ -32,6 +34,7 @@ import numpy as np
 from halfquad_gym.fileio import atomic_path, atomic_write_text
 
 from .device import check_outputs
+from .training.evaluations import stop_of
 
 __all__ = ["RunResult", "collect", "aggregate", "iqm", "write", "add_parser", "run"]
 
@@ -60,6 +63,9 @@ class RunResult:
     steps_to_stable: float = math.nan
     #: the periodic evaluations: (steps, protocol tests passed)
     curve: tuple[tuple[int, int], ...] = ()
+    #: where the run stopped at spec (steps, wall s; NaN where it trained to its budget)
+    stopped_steps: float = math.nan
+    stopped_s: float = math.nan
 
 
 #: the evaluations at the end of a run whose pass counts measure its stability
@@ -107,6 +113,7 @@ def collect(run_dirs: list[str]) -> list[RunResult]:
         first = next((e for e in evals if e["passed"] == e["tests"]), None)
         stable = stable_from(evals)
         last = [e["passed"] for e in evals[-LAST_K:]]
+        stop = stop_of(path)
         out.append(
             RunResult(
                 str(path),
@@ -124,6 +131,8 @@ def collect(run_dirs: list[str]) -> list[RunResult]:
                 time_to_stable_s=float(stable["wall_s"]) if stable else math.nan,
                 steps_to_stable=float(stable["timesteps"]) if stable else math.nan,
                 curve=tuple((int(e["timesteps"]), int(e["passed"])) for e in evals),
+                stopped_steps=float(stop["timesteps"]) if stop else math.nan,
+                stopped_s=float(stop["wall_s"]) if stop else math.nan,
             )  # fmt: skip
         )
     return out
@@ -189,6 +198,8 @@ def aggregate(results: list[RunResult]) -> list[dict[str, Any]]:
                 "reached_stable": int(stable.size),
                 "iqm_time_to_stable_s": float(iqm(stable)) if stable.size else math.nan,
                 "iqm_steps_to_stable": float(iqm(stable_steps)) if stable_steps.size else math.nan,
+                "stopped_steps": [r.stopped_steps for r in rs],
+                "stopped_at_spec": sum(math.isfinite(r.stopped_steps) for r in rs),
             }
         )
     return rows
@@ -196,6 +207,11 @@ def aggregate(results: list[RunResult]) -> list[dict[str, Any]]:
 
 def _when(t: float, steps: float) -> str:
     return "-" if not math.isfinite(t) else f"{t:.0f} s, {steps:.0f}"
+
+
+def _stops(row: dict[str, Any]) -> str:
+    steps = ", ".join("-" if not math.isfinite(x) else f"{x:.0f}" for x in row["stopped_steps"])
+    return f"{steps} ({row['stopped_at_spec']}/{len(row['seeds'])} stopped)"
 
 
 def to_markdown(rows: list[dict[str, Any]]) -> str:
@@ -216,8 +232,8 @@ def to_markdown(rows: list[dict[str, Any]]) -> str:
         "",
         f"| algorithm | mean pass count of the last {LAST_K} evaluations, per seed (IQM) "
         f"| reached all tests | IQM time to all tests (s, steps) | reached a stable spec ({STABLE_K} in a row, "
-        "to the end) | IQM time to it |",
-        "|---|---|---|---|---|---|",
+        "to the end) | IQM time to it | stopped at spec: steps per seed (- : ran to its budget) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         n = len(r["seeds"])
@@ -227,7 +243,7 @@ def to_markdown(rows: list[dict[str, Any]]) -> str:
         lines.append(
             f"| {r['algo']} | {last} | {r['reached_spec']}/{n} "
             f"| {_when(r['iqm_time_to_spec_s'], r['iqm_steps_to_spec'])} | {r['reached_stable']}/{n} "
-            f"| {_when(r['iqm_time_to_stable_s'], r['iqm_steps_to_stable'])} |"
+            f"| {_when(r['iqm_time_to_stable_s'], r['iqm_steps_to_stable'])} | {_stops(r)} |"
         )
     return "\n".join(lines)
 

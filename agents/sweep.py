@@ -40,8 +40,9 @@ from .config import (
     reward_weights_arg,
 )
 from .device import check_outputs
+from .training.grammar import SEEDS_HELP, parse_seeds, parse_value
 
-__all__ = ["add_parser", "run", "parse_seeds", "parse_search", "RAY_INSTALL"]
+__all__ = ["add_parser", "run", "parse_search", "RAY_INSTALL"]
 
 RAY_INSTALL = (
     'halfquad sweep runs on Ray Tune, an optional extra: pip install -e ".[sweep]" (or pip install "ray[tune]")'
@@ -50,24 +51,12 @@ RAY_INSTALL = (
 METRIC = "score"
 
 
-def parse_seeds(text: str) -> list[int]:
-    """``0-4`` or ``0,2,5`` (or a mix, ``0-2,7``) as a list of non-negative seeds."""
-    seeds: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        try:
-            if "-" in part:
-                a, b = (int(x) for x in part.split("-", 1))
-                if b < a:
-                    raise ValueError
-                seeds.extend(range(a, b + 1))
-            else:
-                seeds.append(int(part))
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"seeds: expected e.g. 0-4 or 0,2,5, got {text!r}") from None
-    if not seeds or min(seeds) < 0:
-        raise argparse.ArgumentTypeError(f"seeds must be non-negative integers, got {text!r}")
-    return sorted(set(seeds))
+def _seeds(text: str) -> list[int]:
+    """``--seeds`` as ``halfquad train`` reads it (:func:`~agents.training.grammar.parse_seeds`)."""
+    try:
+        return parse_seeds(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--seeds ")) from None
 
 
 #: the distributions ``--search`` accepts: name -> (Tune factory, number of parameters or None for a list)
@@ -85,7 +74,7 @@ def parse_search(items: list[str]) -> dict[str, tuple[str, list[Any]]]:
                 f"--search {item!r}: expected KEY=DIST:ARGS with DIST one of {list(DISTRIBUTIONS)}, e.g. "
                 "learning_rate=loguniform:1e-4:3e-3 or batch_size=choice:128,256"
             )
-        values = [_value(a) for a in (args.split(",") if dist == "choice" else args.split(":"))]
+        values = [parse_value(a) for a in (args.split(",") if dist == "choice" else args.split(":"))]
         if dist != "choice":
             if len(values) != 2 or not all(isinstance(v, (int, float)) for v in values) or values[0] >= values[1]:
                 raise ValueError(f"--search {item!r}: {dist} takes LOW:HIGH with LOW < HIGH")
@@ -93,16 +82,6 @@ def parse_search(items: list[str]) -> dict[str, tuple[str, list[Any]]]:
                 raise ValueError(f"--search {item!r}: loguniform needs LOW > 0")
         out[key.strip()] = (dist, values)
     return out
-
-
-def _value(text: str) -> Any:
-    """A number where the text is one (YAML 1.1 reads 1e-4 as a string), else its YAML value."""
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return yaml.safe_load(text)
 
 
 def _space(search: dict[str, tuple[str, list[Any]]]) -> dict[str, Any]:
@@ -116,8 +95,8 @@ def _trial(config: dict[str, Any]) -> None:
     """One Tune trial: a training run that reports every periodic evaluation."""
     from ray import tune
 
-    from .checkpoints import selection_score
     from .train import train
+    from .training.evaluations import selection_score
 
     hp = load_hyperparams(config["algo"])
     hp.update(config["hyperparams"])
@@ -134,6 +113,8 @@ def _trial(config: dict[str, Any]) -> None:
         reward_weights=config["reward_weights"],
         average_steps=int(config["average_steps"]),
         action_history=int(config["action_history"]),
+        stop_after=int(config["stop_after"]),
+        stop_share=float(config["stop_share"]),
     )
 
     def report(entry: dict[str, Any]) -> None:
@@ -156,8 +137,8 @@ def add_parser(sub: Any) -> None:
     """Add the ``sweep`` subcommand to the ``halfquad`` parser."""
     p = sub.add_parser("sweep", help="algorithms x seeds x hyperparameter samples on Ray Tune (optional extra)")
     p.add_argument("--algos", nargs="+", choices=ALGOS, default=["sac"], help="algorithms (default sac)")
-    p.add_argument("--seeds", type=parse_seeds, default=[0], help="seeds, e.g. 0-4 or 0,2,5 (default 0)")
-    add_config_flags(p, ["profile", "timesteps", "eval_freq"])  # per trial, as for train
+    p.add_argument("--seeds", type=_seeds, default=[0], help=f"seeds, {SEEDS_HELP} (default 0)")
+    add_config_flags(p, ["profile", "timesteps", "eval_freq", "stop_after", "stop_share"])  # per trial, as for train
     p.add_argument("--search", nargs="+", default=[], metavar="KEY=DIST:ARGS",
                    help="sample hyperparameters (uniform, loguniform, randint LOW:HIGH; choice A,B,...); "
                         "turns on ASHA early stopping")  # fmt: skip
@@ -182,7 +163,11 @@ def run(args: argparse.Namespace) -> int:
     average_steps = TrainConfig.average_steps if args.average_steps is None else args.average_steps
     action_history = (default_action_history(profile, TrainConfig.dt) if args.action_history is None
                       else args.action_history)  # fmt: skip
-    TrainConfig(average_steps=average_steps, action_history=action_history).validate()
+    TrainConfig(
+        average_steps=average_steps,
+        action_history=action_history,
+        **{k: getattr(args, k) for k in ("stop_after", "stop_share") if getattr(args, k) is not None},
+    ).validate()
     for algo in args.algos:  # every searched key must be a hyperparameter of every algorithm
         TrainConfig(algo=algo, hyperparams={**load_hyperparams(algo), **{k: 0 for k in search}}).check_hyperparams()
     try:
@@ -205,6 +190,8 @@ def run(args: argparse.Namespace) -> int:
         "reward_weights": weights,
         "average_steps": average_steps,
         "action_history": action_history,
+        "stop_after": TrainConfig.stop_after if args.stop_after is None else args.stop_after,
+        "stop_share": TrainConfig.stop_share if args.stop_share is None else args.stop_share,
         "runs": str(out / "runs"),
     }
     scheduler = None

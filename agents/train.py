@@ -22,6 +22,7 @@ import sys
 import threading
 import time
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -31,13 +32,7 @@ from halfquad_gym import ENV_ID
 from halfquad_gym.params import get_profile, is_profile_file
 from halfquad_gym.task import REWARD_WEIGHTS
 
-from .checkpoints import (
-    PolicyAverage,
-    averaged,
-    save_model,
-    save_run,
-    score_run,
-)
+from .checkpoints import PolicyAverage, save_run
 from .config import (
     ALGOS,
     LAG_RECIPE,
@@ -53,6 +48,8 @@ from .config import (
     schedules,
 )
 from .device import add_deprecated_alias
+from .training.grammar import SEEDS_HELP, parse_seeds
+from .training.runs import keep_final_as_best, run_dir_for, score_run
 
 if TYPE_CHECKING:
     from .vec_adapter import HalfQuadSB3VecEnv
@@ -64,8 +61,7 @@ __all__ = ["TrainConfig", "load_hyperparams", "train", "add_parser", "ALGOS", "m
 def make_env(cfg: TrainConfig, seed: int | None = None) -> Any:
     """The batched training environment (SB3 ``VecEnv`` over the native vector env, with the action history
     of ``cfg.action_history``)."""
-    from .history import ActionHistoryVecEnv
-    from .vec_adapter import HalfQuadSB3VecEnv
+    from .vec_adapter import ActionHistoryVecEnv, HalfQuadSB3VecEnv
 
     env = HalfQuadSB3VecEnv(cfg.n_envs, seed=cfg.seed if seed is None else seed, profile=cfg.profile,
                             dt=cfg.dt, reference=cfg.reference, disturbance=cfg.disturbance,
@@ -122,11 +118,6 @@ def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = N
 # --------------------------------------------------------------------------- main flow
 def _average(model: Any, cfg: TrainConfig) -> PolicyAverage | None:
     return PolicyAverage(model, cfg.average_steps, cfg.n_envs) if cfg.average_steps else None
-
-
-def _run_dir(cfg: TrainConfig) -> Path:
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    return Path(cfg.out) / f"{ENV_ID}__{cfg.algo}__{cfg.seed}__{stamp}"
 
 
 @contextlib.contextmanager
@@ -191,7 +182,7 @@ def train(
         cfg.validate()
         cfg.check_device()
         cfg.check_hyperparams()
-        run_dir = _run_dir(cfg)
+        run_dir = run_dir_for(cfg)
         cfg.run_dir = str(run_dir)
         if cfg.eval_freq == 0 or cfg.eval_freq > cfg.timesteps:
             print(f"warning: no evaluation runs within {cfg.timesteps} steps (--eval-freq {cfg.eval_freq}); "
@@ -261,9 +252,7 @@ def train(
     finally:
         env.close()
     save_run(model, cfg, run_dir, t_start, average)
-    if not (run_dir / "best_model.zip").exists():
-        with averaged(average):
-            save_model(model, run_dir / "best_model.zip")
+    keep_final_as_best(run_dir)
     score_run(run_dir, cfg, baselines)
     return run_dir
 
@@ -272,7 +261,7 @@ def train(
 #: the flags a run's config.yaml fixes: --resume continues the run as saved
 RUN_FLAGS = ("algo", "seed", "seeds", "engine", "profile", "n_envs", "hyperparams", "set", "device", "eval_freq",
              "checkpoint_freq", "threads", "out", "select_on", "validation_plants", "disturbance", "reward_weights",
-             "average_steps", "action_history", "init")  # fmt: skip
+             "average_steps", "action_history", "init", "stop_after", "stop_share", "no_stop")  # fmt: skip
 _DEFAULTS = TrainConfig()
 
 
@@ -283,12 +272,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--seeds",
         metavar="A-B|LIST",
-        help="--engine jax: several seeds in one compiled program, e.g. 0-4 or 0,3,7 (one run directory each)",
+        help=f"several seeds, {SEEDS_HELP}: one run directory each (SB3 trains them one after another, the JAX "
+        "engine in one compiled program)",
     )
     add_config_flags(p, ["algo", "timesteps", "seed", "profile", "n_envs"])
     p.add_argument("--hyperparams", help="rl-zoo3-style YAML file (default: agents/hyperparams/<algo>.yml)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a hyperparameter")
     add_config_flags(p, ["device", "eval_freq", "checkpoint_freq", "threads", "select_on", "validation_plants"])
+    add_config_flags(p, ["stop_after", "stop_share"])
+    p.add_argument("--no-stop", action="store_true", help="train to the budget: no stop at spec (--stop-after 0)")
     add_deprecated_alias(
         p, "--validation", "--select-on", "select_on", values={"suite": "validation", "protocol": "lab"}
     )
@@ -313,11 +305,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """The run's config from the flags (each already checked as its field is)."""
+    if args.seeds is not None and args.seed is not None:
+        raise ValueError("give --seed S (one seed) or --seeds A-B (several), not both")
     if (args.engine or "sb3") == "jax":
         return _jax_config(args)
-    if args.seeds is not None:
-        raise ValueError("--seeds runs several seeds in one compiled program: it is for --engine jax (with SB3, "
-                         "halfquad sweep trains several seeds)")  # fmt: skip
     lagged = has_lag(args.profile or _DEFAULTS.profile)
     algo = args.algo or (str(LAG_RECIPE["algo"]) if lagged else _DEFAULTS.algo)
     hp = load_hyperparams(algo, args.hyperparams, args.set or [])
@@ -341,6 +332,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         out=given("out"),
         select_on=given("select_on"),
         validation_plants=given("validation_plants"),
+        **_stop_args(args),
         disturbance=_disturbance_arg(args.disturbance),
         reward_weights=reward_weights_arg(args.reward_weights),
         average_steps=given("average_steps"),
@@ -387,12 +379,21 @@ def _jax_config(args: argparse.Namespace) -> TrainConfig:
         validation_plants=(
             _DEFAULTS.validation_plants if args.validation_plants is None else args.validation_plants
         ),  # fmt: skip
+        **_stop_args(args),
         disturbance=_disturbance_arg(args.disturbance),
         reward_weights=reward_weights_arg(args.reward_weights),
         average_steps=int(hp.get("average_steps", 0)),
         action_history=history,
         hyperparams=hp,
     )
+
+
+def _stop_args(args: argparse.Namespace) -> dict[str, Any]:
+    """The stop at spec of ``--stop-after``, ``--stop-share`` and ``--no-stop`` (the defaults where not given)."""
+    if args.no_stop and args.stop_after not in (None, 0):
+        raise ValueError(f"give --no-stop or --stop-after {args.stop_after}, not both")
+    after = 0 if args.no_stop else (_DEFAULTS.stop_after if args.stop_after is None else args.stop_after)
+    return {"stop_after": after, "stop_share": _DEFAULTS.stop_share if args.stop_share is None else args.stop_share}
 
 
 def _history_arg(args: argparse.Namespace) -> int:
@@ -425,23 +426,23 @@ def _disturbance_arg(text: str | None) -> list[dict[str, Any]] | None:
 
 def run(args: argparse.Namespace) -> int:
     if args.resume:
-        fixed = [f"--{k.replace('_', '-')}" for k in RUN_FLAGS if getattr(args, k) not in (None, [])]
+        fixed = [f"--{k.replace('_', '-')}" for k in RUN_FLAGS if getattr(args, k) not in (None, [], False)]
         if fixed:
             raise ValueError(f"--resume continues {args.resume} as its config.yaml says; {', '.join(fixed)} cannot "
                              "change it (only --timesteps and --no-progress can be given)")  # fmt: skip
         cfg = TrainConfig(timesteps=args.timesteps or 0)
     else:
         cfg = config_from_args(args)
+    seeds = parse_seeds(args.seeds) if getattr(args, "seeds", None) is not None else [cfg.seed]
     try:
         if cfg.engine == "jax":
-            from .jax_train import parse_seeds, train_jax
+            from .jax_train import train_jax
 
-            if args.seeds is not None and args.seed is not None:
-                raise ValueError("give --seed S (one seed) or --seeds A-B (several), not both")
             cfg.validate()
-            train_jax(cfg, parse_seeds(args.seeds) if args.seeds is not None else [cfg.seed])
+            train_jax(cfg, seeds)
         else:
-            train(cfg, resume=args.resume, progress_bar=not args.no_progress)
+            for seed in seeds:  # one run after another, each its own run directory
+                train(replace(cfg, seed=seed), resume=args.resume, progress_bar=not args.no_progress)
     except KeyboardInterrupt:
         return 130
     return 0

@@ -11,12 +11,15 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from halfquad_gym.vector import HalfQuadYawVectorEnv
 
-__all__ = ["HalfQuadSB3VecEnv"]
+from .history import augment, augmented_space, check_history
+
+__all__ = ["HalfQuadSB3VecEnv", "ActionHistoryVecEnv"]
 
 _INFO_KEYS = ("yaw", "yaw_rate", "voltage", "reference", "time")
 
@@ -85,3 +88,31 @@ class HalfQuadSB3VecEnv(VecEnv):
 
     def get_images(self):
         return [self.venv.render()]
+
+
+class ActionHistoryVecEnv(VecEnvWrapper):
+    """An SB3 vector env whose observations carry the last ``k`` commands before ``prev_action``.
+
+    ``terminal_observation`` is augmented with the history it was seen with, so that
+    off-policy algorithms bootstrap from the same input the policy saw.
+    """
+
+    def __init__(self, venv: VecEnv, k: int) -> None:
+        check_history(k)
+        assert isinstance(venv.observation_space, spaces.Box)
+        super().__init__(venv, observation_space=augmented_space(venv.observation_space, k))
+        self.k = k
+        self._history = np.zeros((venv.num_envs, k), dtype=np.float32)
+
+    def reset(self) -> np.ndarray:
+        obs = np.asarray(self.venv.reset())
+        aug, self._history = augment(obs, self._history, np.ones(self.num_envs, dtype=bool))
+        return aug
+
+    def step_wait(self) -> Any:
+        obs, rew, dones, infos = self.venv.step_wait()
+        for i in np.flatnonzero(dones):
+            term = np.asarray(infos[i]["terminal_observation"], dtype=np.float32)[None]
+            infos[i]["terminal_observation"] = augment(term, self._history[i : i + 1], np.zeros(1, bool))[0][0]
+        aug, self._history = augment(np.asarray(obs), self._history, np.asarray(dones, dtype=bool))
+        return aug, rew, dones, infos

@@ -140,9 +140,9 @@ def worker(seed: int, timesteps: int, out: Path, launched: float) -> None:
     from brax.training.agents.ppo import train as ppo
     from flax import linen
 
-    from agents.checkpoints import evaluation_entry, evaluation_line, score_policy
     from agents.config import TrainConfig
     from agents.jax_train import training_bank
+    from agents.training.evaluations import evaluation_entry, evaluation_line, score_policy
 
     _replicate_shim()
     cfg = TrainConfig(algo="ppo", engine="jax", seed=seed, timesteps=timesteps)

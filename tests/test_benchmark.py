@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+from close import assert_records_agree
 
 from baselines import make_baseline
 from halfquad_gym.benchmark import protocol_tests, randomized_plants, run_protocol
@@ -123,5 +124,6 @@ def test_a_wider_validation_keeps_the_narrower_one_s_plants_and_shares_none_with
     narrow = run_validation(make_baseline("lqi"), "aero2-randomized").records
     more = run_validation(make_baseline("lqi"), "aero2-randomized", n_plants=6).records
     assert len(more) == 7 * 13 and {r["plant"] for r in more} == set(range(7))
-    # a record is a function of (policy, profile, test, plant, seed): the shared plants score the same
-    assert [r for r in more if r["plant"] < 4] == narrow
+    # a record is a function of (policy, profile, test, plant, seed): the shared plants score the same, to the
+    # ulp-level rounding that numpy's kernels give a batch of another length (tests/close.py)
+    assert assert_records_agree([r for r in more if r["plant"] < 4], narrow) == 52

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from agents.config import TrainConfig
-from agents.history import ActionHistoryVecEnv, augment
-from agents.vec_adapter import HalfQuadSB3VecEnv
+from agents.history import augment
+from agents.vec_adapter import ActionHistoryVecEnv, HalfQuadSB3VecEnv
 from halfquad_gym.task import OBS
 
 K = 4

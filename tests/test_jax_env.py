@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from close import scaled_ulps
 
 jax_env = pytest.importorskip("halfquad_gym.jax_env", reason="needs the jax extra")
 
@@ -49,13 +50,6 @@ CASES = [
     ("aero2-randomized", "random_steps", None),
 ]
 N = 24
-
-
-def scaled_ulps(a: object, b: object) -> float:
-    """The largest difference, in ulp of ``max(|x|, 1)``: absolute near 0, relative beyond 1."""
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    scale = np.maximum(np.maximum(np.abs(a), np.abs(b)), 1.0)
-    return float(np.max(np.abs(a - b) / np.spacing(scale)))
 
 
 def actions(n_steps: int, seed: int = 1) -> np.ndarray:

@@ -284,13 +284,33 @@ def test_the_jax_history_is_the_sb3_history_for_the_same_episodes_and_actions() 
     assert np.any(want[:, 5:] != 0.0)
 
 
+#: a process in which Stable-Baselines3 and torch cannot be imported: what an install of the jax-train extra
+#: alone has (a finder that refuses them, so that libraries that probe sys.modules for torch still work)
+WITHOUT_SB3 = """
+import sys
+class Refuse:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("stable_baselines3", "torch"):
+            raise ImportError(f"No module named {name!r} (refused by the test)")
+sys.meta_path.insert(0, Refuse())
+from agents.cli import main
+code = main(sys.argv[1:])
+assert "torch" not in sys.modules and "stable_baselines3" not in sys.modules
+sys.exit(code)
+"""
+
+
 def test_ppo_trains_with_the_profiles_action_history_and_predicts_with_it(tmp_path: Path) -> None:
     """On ``aero2`` the JAX engine takes training's default history (its 0.16 s lag: 8 periods), as SB3's;
-    the exported actor reads 13 inputs, and the loaded agent keeps the history in its ``state``."""
+    the exported actor reads 13 inputs, and the loaded agent keeps the history in its ``state``.  It all runs
+    without SB3 and torch, as on an install of the jax-train extra alone."""
     from agents.agent import load_agent
 
-    r = _cli("train", "--engine", "jax", "--algo", "ppo", "--profile", "aero2", "--seed", "1", "--timesteps",
-             "4096", "--eval-freq", "4096", "--out", str(tmp_path / "runs"), cwd=tmp_path)  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+    r = subprocess.run([sys.executable, "-c", WITHOUT_SB3, "train", "--engine", "jax", "--algo", "ppo", "--profile",
+                        "aero2", "--seed", "1", "--timesteps", "4096", "--eval-freq", "4096", "--out",
+                        str(tmp_path / "runs")], cwd=tmp_path, capture_output=True, text=True, env=env,
+                       timeout=600)  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:]
     (d,) = (tmp_path / "runs").iterdir()
     assert TrainConfig.load(d / "config.yaml").action_history == 8

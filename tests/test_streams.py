@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from close import assert_record_agrees, assert_records_agree
 from scipy import stats
 
 from baselines import make_baseline
@@ -11,19 +12,15 @@ from halfquad_gym.env import HalfQuadYawEnv
 from halfquad_gym.params import get_profile
 from halfquad_gym.streams import STREAMS, Episodes, episode_seed, normal_at, uniform_at
 
-FIELDS = ("peak_time_s", "overshoot_pct", "steady_state_error_deg", "saturated_time_s", "iae", "max_abs_voltage")
-
 
 def _same_records(a, b, tests=None):
-    """Records of the same tests agree to a few ulp (two code paths may round exp differently)."""
+    """Records of the same tests agree to the ulp-level rounding of two code paths (tests/close.py)."""
     ra = {(r["test"], r["plant"]): r for r in a.records}
     rb = {(r["test"], r["plant"]): r for r in b.records}
     keys = set(ra) & set(rb) if tests is None else {k for k in ra if k[0] in tests}
     assert keys
     for k in keys:
-        for f in FIELDS:
-            assert ra[k][f] == pytest.approx(rb[k][f], rel=1e-12, abs=1e-12, nan_ok=True), (k, f)
-        assert ra[k]["passed"] == rb[k]["passed"]
+        assert_record_agrees(ra[k], rb[k], ignore=("profile",))  # a single env on plant i of randomized runs "lab"
     return len(keys)
 
 
@@ -65,8 +62,9 @@ def test_row_draws_serve_numpy_shapes_and_each_row_alone():
     b = d.standard_normal()
     assert a.shape == (3, 4) and np.all((a >= 2.0) & (a < 3.0)) and b.shape == (3,)
     alone = eps.row(1).draws("plant")
-    np.testing.assert_array_equal(alone.uniform(2.0, 3.0, (1, 4))[0], a[1])
-    np.testing.assert_array_equal(alone.standard_normal()[0], b[1])
+    # a row drawn alone and in a batch of 3: two array lengths, so to a few ulp (numpy's log and cos kernels)
+    np.testing.assert_array_max_ulp(alone.uniform(2.0, 3.0, (1, 4))[0], a[1], maxulp=4)
+    np.testing.assert_array_max_ulp(alone.standard_normal()[0], b[1], maxulp=4)
     with pytest.raises(ValueError, match="size must start with 3"):
         d.random((2, 4))
     assert len(STREAMS) == eps.keys.shape[1] and len(set(eps.keys.ravel().tolist())) == eps.keys.size
@@ -122,7 +120,7 @@ def test_single_env_equals_the_batched_pass_on_randomized_plants():
 def test_every_suite_runs_through_a_single_env_as_batched():
     """run_protocol is run_suite("lab"), and the single-env path serves the other suites too."""
     lqi = make_baseline("lqi")
-    assert run_protocol(lqi, "lab").records == run_suite(lqi, "lab", "lab").records
+    assert assert_records_agree(run_protocol(lqi, "lab").records, run_suite(lqi, "lab", "lab").records) == 7
     for suite in ("disturbance", "tracking"):
         batched = run_suite(make_baseline("lqi"), suite, "lab")
         single = run_suite(make_baseline("lqi"), suite, env=HalfQuadYawEnv(profile="lab", episode_seconds=20.0))

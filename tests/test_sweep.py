@@ -41,9 +41,9 @@ def test_unknown_search_key_fails_before_ray(tmp_path, capsys):
 
 def test_two_trial_sweep_on_local_ray(tmp_path, capsys):
     pytest.importorskip("ray", reason="ray is the sweep extra (in dev)")
-    from agents.checkpoints import selection_score
     from agents.cli import main
     from agents.config import load_hyperparams
+    from agents.training.evaluations import selection_score
 
     out = tmp_path / "sweep"
     args = ["sweep", "--algos", "sac", "--seeds", "0-1", "--timesteps", "512", "--eval-freq", "256", "--out", str(out)]

@@ -68,7 +68,7 @@ def test_hyperparams_overrides_and_plain_values(tmp_path):
     bad.write_text("HalfQuadYaw-v1:\n  policy_kwargs: 'dict(net_arch=[8])'\n")
     with pytest.raises(ValueError, match="looks like code"):
         load_hyperparams("sac", bad)
-    with pytest.raises(ValueError, match="key=value"):
+    with pytest.raises(ValueError, match="--set takes KEY=VALUE"):
         load_hyperparams("sac", overrides=["learning_rate"])
 
 
@@ -197,7 +197,7 @@ def test_best_model_is_the_best_on_validation_and_the_final_model_is_scored(tmp_
     """Every evaluation records the validation and the protocol; best_model.zip is the evaluation with the best
     validation score (re-scored here: the same summary), and the run also scores its final model."""
     from agents.agent import load_agent
-    from agents.checkpoints import selection_score
+    from agents.training.evaluations import selection_score
     from halfquad_gym.benchmark import run_validation
 
     assert cli(["train", "--timesteps", "768", "--n-envs", "2", "--eval-freq", "256", "--checkpoint-freq", "0",
@@ -219,7 +219,7 @@ def test_validation_plants_widen_the_suite_that_picks_the_best_model(tmp_path):
     """``--validation-plants 1``: every evaluation ranks on the nominal and one drawn plant (26 tests), the
     config keeps it, and the best model re-scored on that suite gives the recorded summary."""
     from agents.agent import load_agent
-    from agents.checkpoints import selection_score
+    from agents.training.evaluations import selection_score
     from halfquad_gym.benchmark import run_validation
 
     assert cli(["train", "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256", "--checkpoint-freq", "0",
@@ -239,15 +239,15 @@ def test_runs_from_before_the_validation_suite_keep_their_rule(tmp_path):
     import yaml
 
     cfg = TrainConfig(algo="sac", timesteps=1000)
-    data = {k: v for k, v in cfg.__dict__.items()
-            if k not in ("select_on", "reward_weights", "average_steps", "action_history", "engine")}  # fmt: skip
+    newer = ("select_on", "reward_weights", "average_steps", "action_history", "engine", "stop_after")
+    data = {k: v for k, v in cfg.__dict__.items() if k not in newer}
     data["version"] = 3
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(data))
     old = TrainConfig.load(tmp_path / "config.yaml")
     # and on the task's reward, unaveraged, without a history, by SB3: runs before versions 5, 6 and 8 were neither
     assert old.select_on == "lab" and old.reward_weights is None and old.average_steps == 0
-    assert old.action_history == 0 and old.init is None and old.engine == "sb3" and old.version == 10
-    assert old.validation_plants == 3
+    assert old.action_history == 0 and old.init is None and old.engine == "sb3" and old.version == 11
+    assert old.validation_plants == 3 and old.stop_after == 0  # and to their budget: runs before version 11 were
     with pytest.raises(ValueError, match=r"select_on must be one of \['validation', 'lab'\], got 'best'"):
         TrainConfig(select_on="best").validate()
     # version 8 named the ranking suite "validation: suite | protocol"
@@ -436,15 +436,17 @@ def test_train_and_sweep_flags_come_from_the_config_fields(tmp_path):
     flagged = [f for f in fields(TrainConfig) if f.metadata.get("help")]
     assert {f.name for f in flagged} == {"algo", "timesteps", "seed", "profile", "n_envs", "device", "eval_freq",
                                          "checkpoint_freq", "threads", "out", "select_on", "validation_plants",
-                                         "average_steps", "action_history", "engine"}  # fmt: skip
+                                         "average_steps", "action_history", "engine", "stop_after",
+                                         "stop_share"}  # fmt: skip
     for f in flagged:
         action = train_flags[f.name]
         assert action.option_strings == [f"--{f.name.replace('_', '-')}"] and action.help == f.metadata["help"]
         assert action.default is None  # "not given": the hyperparameter file or the profile decides
-    for name in ("profile", "timesteps", "eval_freq", "action_history", "average_steps"):
+    for name in ("profile", "timesteps", "eval_freq", "action_history", "average_steps", "stop_after", "stop_share"):
         assert sweep_flags[name].help == train_flags[name].help
     bad = {"timesteps": 0, "n_envs": -1, "seed": 2**32, "threads": 0, "eval_freq": -1, "average_steps": -2,
-           "action_history": 101, "device": "tpu", "profile": "mars", "validation_plants": 101}  # fmt: skip
+           "action_history": 101, "device": "tpu", "profile": "mars", "validation_plants": 101, "stop_after": -1,
+           "stop_share": 1.5}  # fmt: skip
     for name, value in bad.items():
         with pytest.raises(ValueError) as from_config:
             TrainConfig(**{name: value}).validate()
