@@ -1,7 +1,7 @@
 """``halfquad report``: several training runs (seeds, algorithms) aggregated the way the RL literature asks.
 
 After Agarwal et al., "Deep RL at the edge of the statistical precipice" (NeurIPS 2021),
-per algorithm:
+per algorithm and engine:
 
 * the per-seed pass counts of each run's best model (picked on validation) and of its
   **final** model, both scored again with the protocol on the run's own training
@@ -41,7 +41,8 @@ __all__ = ["RunResult", "collect", "aggregate", "iqm", "write", "add_parser", "r
 
 @dataclass
 class RunResult:
-    """One run: its algorithm, seed and profile, and its best model's protocol result."""
+    """One run: its algorithm (``ppo (jax)`` for the JAX engine's, so that the engines aggregate apart), seed and
+    profile, and its best model's protocol result."""
 
     run_dir: str
     algo: str
@@ -117,7 +118,7 @@ def collect(run_dirs: list[str]) -> list[RunResult]:
         out.append(
             RunResult(
                 str(path),
-                cfg.algo,
+                cfg.algo if cfg.engine == "sb3" else f"{cfg.algo} ({cfg.engine})",
                 cfg.seed,
                 str(cfg.profile),
                 s["passed"],

@@ -56,7 +56,7 @@ def _seeds(text: str) -> list[int]:
     try:
         return parse_seeds(text)
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc).removeprefix("--seeds ")) from None
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--seeds").lstrip(": ")) from None
 
 
 #: the distributions ``--search`` accepts: name -> (Tune factory, number of parameters or None for a list)

@@ -105,7 +105,8 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
 
 def main() -> None:
     from agents.config import TrainConfig
-    from agents.jax_train import load_jax_hyperparams, parse_seeds, train_jax
+    from agents.jax_train import load_jax_hyperparams, train_jax
+    from agents.training.grammar import parse_seeds
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", default="ppo", choices=sorted(CANDIDATES))

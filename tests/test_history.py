@@ -11,6 +11,16 @@ from halfquad_gym.task import OBS
 K = 4
 
 
+def test_the_history_module_needs_no_sb3_and_still_names_the_wrapper():
+    import subprocess
+    import sys
+
+    code = ("import sys, agents.history as h; print('stable_baselines3' in sys.modules); "
+            "from agents.vec_adapter import ActionHistoryVecEnv as W; print(h.ActionHistoryVecEnv is W)")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True"]
+
+
 def test_augment_keeps_the_commands_before_prev_action_newest_first():
     acts = [0.1, -0.2, 0.3, 0.4, -0.5, 0.6]
     h = np.zeros((1, K), np.float32)

@@ -25,7 +25,6 @@ from agents.jax_train import (  # noqa: E402
     check_jax_hyperparams,
     export_actor,
     load_jax_hyperparams,
-    parse_seeds,
 )
 from agents.mlp_policy import MlpPolicy, load_mlp, save_mlp  # noqa: E402
 
@@ -92,11 +91,7 @@ def test_mlp_file_round_trip_and_bad_files(tmp_path: Path) -> None:
         MlpPolicy([np.zeros((5, 8)), np.zeros((7, 1))], [np.zeros(8), np.zeros(1)], "tanh", p.log_std, 0.02)
 
 
-def test_seeds_and_recipe_checks() -> None:
-    assert parse_seeds("0-4") == [0, 1, 2, 3, 4] and parse_seeds("3,7") == [3, 7] and parse_seeds("5") == [5]
-    for bad in ("a-b", "4-2", "1,1", "-3", ""):
-        with pytest.raises(ValueError, match="--seeds"):
-            parse_seeds(bad)
+def test_recipe_checks() -> None:
     with pytest.raises(ValueError, match=r"unknown ppo hyperparameter\(s\) \['n_steps'\] for the JAX engine"):
         check_jax_hyperparams("ppo", {**load_jax_hyperparams("ppo"), "n_steps": 256})
     with pytest.raises(ValueError, match="normalize_observations cannot run in the JAX engine"):
@@ -124,7 +119,6 @@ def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     (["--engine", "jax", "--action-history", "101"], "--action-history: must be an integer in [0, 100]"),
     (["--engine", "jax", "--eval-freq", "0"], "--eval-freq must be a positive number"),
     (["--engine", "jax", "--seed", "1", "--seeds", "0-2"], "not both"),
-    (["--seeds", "0-2"], "it is for --engine jax"),
 ])  # fmt: skip
 def test_cli_refuses_what_the_engine_does_not_take(tmp_path: Path, args: list[str], message: str) -> None:
     r = _cli("train", *args, "--out", str(tmp_path), cwd=tmp_path)
@@ -239,6 +233,7 @@ def test_two_seeds_in_one_call_give_run_directories_that_every_command_takes(tmp
     assert r.returncode == 0 and "lab_square" in r.stdout, r.stderr[-2000:]
     r = _cli("report", *map(str, dirs), cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
+    assert "| ppo (jax) | lab | 2 |" in r.stdout  # the engines aggregate apart
     r = _cli("compare", "--policies", str(dirs[0] / "best_model.npz"), "lqi", "--out", str(tmp_path / "cmp"),
              cwd=tmp_path)  # fmt: skip
     assert r.returncode == 0 and (tmp_path / "cmp" / "compare.json").exists(), r.stderr[-2000:]

@@ -5,17 +5,16 @@ import sys
 
 import pytest
 
-from agents.sweep import RAY_INSTALL, parse_search, parse_seeds
+from agents.sweep import RAY_INSTALL, parse_search
 
 
-def test_parse_seeds_and_search():
-    assert (
-        parse_seeds("0-4") == [0, 1, 2, 3, 4]
-        and parse_seeds("0,2,5") == [0, 2, 5]
-        and parse_seeds("0-1,7") == [0, 1, 7]
-    )
-    with pytest.raises(Exception, match="seeds"):
-        parse_seeds("4-0")
+def test_sweep_reads_seeds_as_train_does_and_parses_search(capsys):
+    from agents.cli import build_parser
+
+    assert build_parser().parse_args(["sweep", "--seeds", "0-1,7", "--out", "s"]).seeds == [0, 1, 7]
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["sweep", "--seeds", "4-0", "--out", "s"])
+    assert "argument --seeds: the range '4-0' runs backwards" in capsys.readouterr().err
     s = parse_search(["learning_rate=loguniform:1e-4:3e-3", "batch_size=choice:64,128"])
     assert s == {"learning_rate": ("loguniform", [1e-4, 3e-3]), "batch_size": ("choice", [64, 128])}
     with pytest.raises(ValueError, match="expected KEY=DIST:ARGS"):

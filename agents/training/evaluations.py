@@ -31,8 +31,8 @@ __all__ = ["score_policy", "evaluation_entry", "evaluation_line", "spec_score", 
 
 #: the stop at spec's default: this many evaluations in a row at spec on validation (see :class:`StopRule`)
 STOP_AFTER = 3
-#: the share of the validation suite's tests that a policy at spec passes (see :class:`StopRule`)
-STOP_SHARE = 0.75
+#: the share of the validation suite's tests that a policy at spec passes (see :class:`StopRule`): 46 of 52
+STOP_SHARE = 0.88
 
 
 def score_policy(policy: Any, cfg: Any) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
@@ -104,8 +104,10 @@ class StopRule:
     holds cases that no controller passes whole: its +/-100 deg steps from -120 deg and its
     sine at the plants' spread (LQI passes 28 of 52 on ``lab``, MPC 39), so the share is
     what a policy at spec on the protocol reaches there.  ``after = 0`` turns the stop off:
-    the run trains to its budget.  Chosen on validation seeds, never on the scored ones
-    (docs/training.md, "The stop at spec").
+    the run trains to its budget.  The defaults, 3 evaluations at 88 % (46 of 52), were
+    chosen on the training seeds 100 to 109 of both engines' default recipes, never on the
+    seeds that are reported (``python benchmarks/tune_stop_rule.py``; docs/training.md,
+    "The stop at spec").
     """
 
     after: int = STOP_AFTER
@@ -139,7 +141,7 @@ class StopRule:
     def describe(self) -> str:
         if not self.after:
             return "off: the run trains to its budget"
-        return f"{self.after} evaluation(s) in a row passing at least {self.share:.0%} of the validation's tests"
+        return f"{self.after} in a row at >= {self.share:.0%} of validation"
 
 
 class EvaluationLog:
@@ -168,7 +170,7 @@ class EvaluationLog:
         entry["at_spec"] = self.rule.at_spec(entry)
         self.history.append(entry)
         if self.rule.reached(self.history):
-            entry["stopped"] = f"at spec: {self.rule.describe()}"
+            entry["stopped"] = f"at spec, {self.rule.describe()}"
             self.stopped = True
         atomic_write_text(self.run_dir / "evaluations.json", json.dumps(self.history, indent=1))
         score = selection_score(entry)
@@ -177,8 +179,9 @@ class EvaluationLog:
             self.best = score
         print(evaluation_line(entry, better, self.prefix), file=sys.stderr, flush=True)
         if "stopped" in entry:
-            print(f"{self.prefix}stopped at {entry['timesteps']} steps, {entry['stopped']}; the final model is the "
-                  "one just scored", file=sys.stderr, flush=True)  # fmt: skip
+            print(
+                f"{self.prefix}stopped at {entry['timesteps']} steps, {entry['stopped']}", file=sys.stderr, flush=True
+            )
         return entry, better
 
 

@@ -77,6 +77,6 @@ def score_run(run_dir: Path, cfg: Any, baselines: bool = True) -> None:
     if stop:
         print(f"\ntraining stopped at {stop['timesteps']} steps ({stop['wall_s']:.0f} s), {stop['reason']}")
     else:
-        print(f"\ntraining ran to its budget of {cfg.timesteps} steps (no stop at spec: "
+        print(f"\ntraining ran to its budget, {cfg.timesteps} steps (stop at spec: "
               f"{'off' if not cfg.stop_after else 'not reached'})")  # fmt: skip
     print(f"run directory: {run_dir}")
