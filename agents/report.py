@@ -300,20 +300,28 @@ def plot_curves(results: list[RunResult], path: str | Path) -> None:
     from matplotlib.ticker import FuncFormatter
 
     algos = sorted({r.algo for r in results})
-    fig, axes = plt.subplots(1, len(algos), figsize=(4.5 * len(algos), 3.4), squeeze=False, sharey=True)
-    for ax, a in zip(axes[0], algos, strict=True):
+    ncols = min(3, len(algos))  # wrapped, so each panel stays legible at a page's width
+    nrows = -(-len(algos) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.5 * ncols, 3.4 * nrows), squeeze=False, sharey=True)
+    for ax in axes.flat[len(algos) :]:
+        ax.set_visible(False)
+    for ax, a in zip(axes.flat, algos, strict=False):
         rs = [r for r in results if r.algo == a and r.curve]
         for r in rs:
             steps, passed = np.array(r.curve).T
             ax.plot(steps, passed, lw=0.7, alpha=0.45, label=f"seed {r.seed}")
         if rs:
-            n = min(len(r.curve) for r in rs)  # the evaluations every seed has
-            grid = np.array([[p for _, p in r.curve[:n]] for r in rs], dtype=float)
-            steps = np.array([s for s, _ in rs[0].curve[:n]])
+            # a run that stopped at spec holds its final model from there on: its last evaluation, carried on
+            longest = max(rs, key=lambda r: len(r.curve)).curve
+            curves = [list(r.curve) + ([(s, r.curve[-1][1]) for s, _ in longest[len(r.curve) :]]
+                                       if math.isfinite(r.stopped_steps) else []) for r in rs]  # fmt: skip
+            n = min(len(c) for c in curves)  # the evaluations every seed has
+            grid = np.array([[p for _, p in c[:n]] for c in curves], dtype=float)
+            steps = np.array([s for s, _ in longest[:n]])
             q1, med, q3 = np.percentile(grid, [25, 50, 75], axis=0)
             ax.fill_between(steps, q1, q3, color="k", alpha=0.15, label="interquartile band")
             ax.plot(steps, med, color="k", lw=1.8, label="median")
-            ax.legend(fontsize=6, ncol=2)
+            ax.legend(fontsize=7, ncol=2, loc="lower right")
         else:  # runs trained with --eval-freq 0 have no curve
             ax.text(0.5, 0.5, "no evaluations", transform=ax.transAxes, ha="center", va="center", color="0.4")
             ax.set_xticks([])
@@ -322,7 +330,8 @@ def plot_curves(results: list[RunResult], path: str | Path) -> None:
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}"))  # 6-digit labels collide
         ax.grid(True, alpha=0.3)
     top = max(r.tests for r in results)
-    axes[0, 0].set_ylabel(f"protocol tests passed (of {top})")
+    for row in axes:
+        row[0].set_ylabel(f"protocol tests passed (of {top})")
     axes[0, 0].set_ylim(-0.3, top + 0.3)
     fig.tight_layout()
     with atomic_path(path, suffix=".png") as tmp:
