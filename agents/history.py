@@ -131,13 +131,3 @@ def check_history(k: Any) -> None:
     """An action history of 1 to :data:`MAX_HISTORY` periods; ``ValueError`` says so."""
     if isinstance(k, bool) or not isinstance(k, int) or not 1 <= k <= MAX_HISTORY:
         raise ValueError(f"the action history must be 1 to {MAX_HISTORY} periods, got {k!r}")
-
-
-def __getattr__(name: str) -> Any:
-    """``agents.history.ActionHistoryVecEnv`` still names the SB3 wrapper, which lives in
-    :mod:`agents.vec_adapter` (imported only when asked for: this module needs no SB3)."""
-    if name == "ActionHistoryVecEnv":
-        from .vec_adapter import ActionHistoryVecEnv
-
-        return ActionHistoryVecEnv
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -11,14 +11,13 @@ from halfquad_gym.task import OBS
 K = 4
 
 
-def test_the_history_module_needs_no_sb3_and_still_names_the_wrapper():
+def test_the_history_module_needs_no_sb3():
     import subprocess
     import sys
 
-    code = ("import sys, agents.history as h; print('stable_baselines3' in sys.modules); "
-            "from agents.vec_adapter import ActionHistoryVecEnv as W; print(h.ActionHistoryVecEnv is W)")  # fmt: skip
+    code = "import sys, agents.history; print('stable_baselines3' in sys.modules, 'torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.split() == ["False", "True"]
+    assert out.stdout.split() == ["False", "False"]
 
 
 def test_augment_keeps_the_commands_before_prev_action_newest_first():
