@@ -211,8 +211,8 @@ def _when(t: float, steps: float) -> str:
 
 
 def _stops(row: dict[str, Any]) -> str:
-    steps = ", ".join("-" if not math.isfinite(x) else f"{x:.0f}" for x in row["stopped_steps"])
-    return f"{steps} ({row['stopped_at_spec']}/{len(row['seeds'])} stopped)"
+    steps = ", ".join("-" if not math.isfinite(x) else f"{x / 1000:.3g}k" for x in row["stopped_steps"])
+    return f"{steps} ({row['stopped_at_spec']}/{len(row['seeds'])})"
 
 
 def to_markdown(rows: list[dict[str, Any]]) -> str:
@@ -233,7 +233,7 @@ def to_markdown(rows: list[dict[str, Any]]) -> str:
         "",
         f"| algorithm | mean pass count of the last {LAST_K} evaluations, per seed (IQM) "
         f"| reached all tests | IQM time to all tests (s, steps) | reached a stable spec ({STABLE_K} in a row, "
-        "to the end) | IQM time to it | stopped at spec: steps per seed (- : ran to its budget) |",
+        "to the end) | IQM time to it | stopped at spec, per seed (-: its budget) |",
         "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
@@ -300,7 +300,7 @@ def plot_curves(results: list[RunResult], path: str | Path) -> None:
     from matplotlib.ticker import FuncFormatter
 
     algos = sorted({r.algo for r in results})
-    ncols = min(3, len(algos))  # wrapped, so each panel stays legible at a page's width
+    ncols = min(2, len(algos))  # wrapped, so each panel stays legible at a page's column width
     nrows = -(-len(algos) // ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(4.5 * ncols, 3.4 * nrows), squeeze=False, sharey=True)
     for ax in axes.flat[len(algos) :]:

@@ -28,7 +28,7 @@ def test_report_aggregates_the_seeds(runs, tmp_path, capsys):
     assert main(["report", *runs, "--out", str(tmp_path / "rep")]) == 0
     out = capsys.readouterr().out
     assert "| sac | lab | 3 |" in out
-    assert "stopped at spec: steps per seed" in out and "| -, -, - (0/3 stopped) |" in out  # 256 steps: none
+    assert "stopped at spec, per seed" in out and "| -, -, - (0/3) |" in out  # 256 steps: none stopped
     data = json.loads((tmp_path / "rep" / "report.json").read_text())
     per_run = data["runs"]
     assert sorted(r["seed"] for r in per_run) == [0, 1, 2]

@@ -162,7 +162,7 @@ def test_sb3_stops_at_spec_and_hands_back_the_model_it_scored_last(tmp_path, cap
     text = capsys.readouterr().out
     assert "final model, stopped at spec, 1500 steps" in text and "training stopped at 1500 steps" in text
     assert cli(["report", str(d)]) == 0
-    assert "| 1500 (1/1 stopped) |" in capsys.readouterr().out
+    assert "| 1.5k (1/1) |" in capsys.readouterr().out
     # --no-stop trains to the budget
     plain = ["train", "--init", "pretrained", "--timesteps", "2000", "--eval-freq", "500", "--checkpoint-freq", "0",
              "--set", "learning_starts=19000", "--no-progress", "--out", str(tmp_path / "all")]  # fmt: skip
