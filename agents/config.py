@@ -269,7 +269,7 @@ class TrainConfig:
         STOP_AFTER,
         _steps_or_off,
         "stop once N evaluations in a row are at spec on validation, the model then held being the final "
-        "model (default {default}; 0: train to the budget, as --no-stop)",
+        "model (default {default}; 0: train to the budget)",
         type=int,
         metavar="N",
     )

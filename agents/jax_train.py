@@ -357,7 +357,11 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
             done = pending
             state = done[0] if horizon else done
             steps = int(np.asarray(jax.device_get(state.global_step))[0])
-            if i + 1 < n_chunks and not all(log.stopped for log in logs):
+            # the next chunk runs while the host scores this one, unless this evaluation may stop every seed still
+            # training (each one short of its stop by this one): then it is dispatched only if one goes on
+            last_call = all(log.stopped or log.rule.after and log.rule.streak(log.history) >= log.rule.after - 1
+                            for log in logs)  # fmt: skip
+            if i + 1 < n_chunks and not last_call:
                 pending = chunk(done)
             actors = jax.device_get(done[1] if horizon else state.actor_ts.params)  # what the run hands back
             for j, (cfg, log) in enumerate(zip(cfgs, logs, strict=True)):
@@ -370,6 +374,8 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
                     save_mlp(policy, dirs[j] / "best_model.npz")
             if all(log.stopped for log in logs):
                 break
+            if i + 1 < n_chunks and last_call:
+                pending = chunk(done)
     except KeyboardInterrupt:
         for d, kept in zip(dirs, last, strict=True):
             if kept is not None:
@@ -377,11 +383,11 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
         print(f"\ninterrupted; saved each seed's last model and evaluations in {dirs[0].parent}", file=sys.stderr)
         raise
     wall = time.time() - t_start
-    for cfg, d, final in zip(cfgs, dirs, last, strict=True):
+    for cfg, d, final, log in zip(cfgs, dirs, last, logs, strict=True):
         assert final is not None  # n_chunks >= 1
         save_mlp(final, d / "model.npz")
         keep_final_as_best(d)
-        cfg.wall_s = wall
+        cfg.wall_s = log.history[-1]["wall_s"] if log.stopped else wall  # a stopped seed's training ended there
         cfg.save(d / "config.yaml")
     print(f"trained {len(seeds)} seed(s) in {wall:.1f} s, compile and evaluations included", file=sys.stderr)
     for cfg, d in zip(cfgs, dirs, strict=True):

@@ -156,12 +156,15 @@ def train(
     progress_bar: bool = True,
     on_eval: Any = None,
     baselines: bool = True,
+    stop: dict[str, Any] | None = None,
 ) -> Path:
     """Train (or resume) and score; returns the run directory.  Ctrl-C saves everything and re-raises.
 
     ``on_eval(entry)`` is called after every periodic evaluation with its record (as in
     ``evaluations.json``), e.g. to report it to a sweep; ``baselines=False`` skips the
-    final printout beside PD and LQI (the scorecard files are still written).
+    final printout beside PD and LQI (the scorecard files are still written).  ``stop``
+    (``stop_after``, ``stop_share``) changes a resumed run's stop at spec: a run that
+    stopped trains on to its budget with ``stop_after=0`` (``--resume DIR --no-stop``).
     """
     import torch
     from stable_baselines3.common.callbacks import CallbackList
@@ -177,7 +180,8 @@ def train(
         saved = TrainConfig.load(run_dir / "config.yaml")
         if cfg.timesteps:  # a new total for the resumed run
             saved.timesteps = cfg.timesteps
-        cfg = saved
+        cfg = replace(saved, **(stop or {}))
+        cfg.validate()
     else:
         cfg.validate()
         cfg.check_device()
@@ -261,7 +265,8 @@ def train(
 #: the flags a run's config.yaml fixes: --resume continues the run as saved
 RUN_FLAGS = ("algo", "seed", "seeds", "engine", "profile", "n_envs", "hyperparams", "set", "device", "eval_freq",
              "checkpoint_freq", "threads", "out", "select_on", "validation_plants", "disturbance", "reward_weights",
-             "average_steps", "action_history", "init", "stop_after", "stop_share", "no_stop")  # fmt: skip
+             "average_steps", "action_history", "init")  # fmt: skip
+
 _DEFAULTS = TrainConfig()
 
 
@@ -425,12 +430,16 @@ def _disturbance_arg(text: str | None) -> list[dict[str, Any]] | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    stop = None
     if args.resume:
-        fixed = [f"--{k.replace('_', '-')}" for k in RUN_FLAGS if getattr(args, k) not in (None, [], False)]
+        fixed = [f"--{k.replace('_', '-')}" for k in RUN_FLAGS if getattr(args, k) not in (None, [])]
         if fixed:
             raise ValueError(f"--resume continues {args.resume} as its config.yaml says; {', '.join(fixed)} cannot "
-                             "change it (only --timesteps and --no-progress can be given)")  # fmt: skip
+                             "change it (only --timesteps, --no-stop, --stop-after, --stop-share and --no-progress "
+                             "can be given)")  # fmt: skip
         cfg = TrainConfig(timesteps=args.timesteps or 0)
+        if args.no_stop or args.stop_after is not None or args.stop_share is not None:
+            stop = {k: v for k, v in _stop_args(args).items() if k != "stop_share" or args.stop_share is not None}
     else:
         cfg = config_from_args(args)
     seeds = parse_seeds(args.seeds) if getattr(args, "seeds", None) is not None else [cfg.seed]
@@ -441,8 +450,13 @@ def run(args: argparse.Namespace) -> int:
             cfg.validate()
             train_jax(cfg, seeds)
         else:
-            for seed in seeds:  # one run after another, each its own run directory
-                train(replace(cfg, seed=seed), resume=args.resume, progress_bar=not args.no_progress)
+            for i, seed in enumerate(seeds):  # one run after another, each its own run directory
+                try:
+                    train(replace(cfg, seed=seed), resume=args.resume, progress_bar=not args.no_progress, stop=stop)
+                except KeyboardInterrupt:
+                    if seeds[i + 1 :]:
+                        print(f"not trained: seeds {seeds[i + 1 :]}", file=sys.stderr)
+                    raise
     except KeyboardInterrupt:
         return 130
     return 0

@@ -17,7 +17,7 @@ log standard deviation and clip.  Its deterministic action is ``tanh`` of the me
 :class:`agents.mlp_policy.MlpPolicy` with ``squash=True``.
 
 Each evaluation exports the policy to numpy and scores it with the numpy protocol and the validation
-suite (:func:`agents.checkpoints.score_policy`), as every engine's evaluations are.  Brax waits for
+suite (:func:`agents.training.evaluations.score_policy`), as every engine's evaluations are.  Brax waits for
 them (its ``policy_params_fn`` runs between its compiled epochs), where the engine overlaps them with
 training, so the script also reports Brax's time without them.
 

@@ -28,7 +28,10 @@ from agents.training.evaluations import StopRule, selection_score
 
 
 def replay(history: list[dict[str, Any]], rule: StopRule) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The final and picked evaluations that ``rule`` would have handed back from ``history``."""
+    """The final and picked evaluations that ``rule`` would have handed back from ``history`` (not empty)."""
+    if not history:
+        raise ValueError("a run with no evaluations has nothing to replay")
+    i = 0
     for i in range(len(history)):
         if rule.reached(history[: i + 1]):
             break
@@ -43,7 +46,7 @@ def main() -> None:
     ap.add_argument("--after", default="1,2,3,4,5", help="evaluations in a row to try")
     args = ap.parse_args()
     for folder in args.dirs:
-        runs = [json.loads(p.read_text()) for p in sorted(Path(folder).rglob("evaluations.json"))]
+        runs = [h for p in sorted(Path(folder).rglob("evaluations.json")) if (h := json.loads(p.read_text()))]
         if not runs:
             raise SystemExit(f"{folder}: no evaluations.json below it")
         n = len(runs)

@@ -80,7 +80,8 @@ def test_the_stop_rule_counts_evaluations_in_a_row_at_the_share():
     assert rule.streak(hist) == 2 and not rule.reached(hist)
     assert rule.reached([*hist, _entry(41)]) and not rule.reached([*hist, _entry(10)])
     assert not StopRule(0, 0.75).reached([_entry(52)] * 10)  # off
-    assert "off" in StopRule(0).describe() and rule.describe() == "3 in a row at >= 75% of validation"
+    assert "off" in StopRule(0).describe() and rule.describe() == "3 in a row at >= 75% on validation"
+    assert rule.describe(52) == "3 in a row at >= 39 of 52 on validation" and rule.needed(7) == 6
     for bad in ({"after": -1}, {"after": 1.5}, {"share": 0.0}, {"share": 1.5}, {"share": True}):
         with pytest.raises(ValueError, match="stop_after|stop_share"):
             StopRule(**bad)
@@ -98,7 +99,7 @@ def test_the_log_keeps_the_file_the_best_and_the_stop(tmp_path, capsys):
     on_disk = json.loads((tmp_path / "evaluations.json").read_text())
     assert on_disk == [e for e, _ in seen]
     assert stop_of(tmp_path) == {"timesteps": 5000, "wall_s": 5.0, "reason": seen[-1][0]["stopped"]}
-    assert "stopped at 5000 steps, at spec, 2 in a row at >= 75% of validation" in capsys.readouterr().err
+    assert "stopped at 5000 steps, at spec, 2 in a row at >= 39 of 52 on validation" in capsys.readouterr().err
     again = EvaluationLog(cfg, tmp_path, 0.0)  # a resumed run: the same history and best, not yet stopped
     assert again.history == on_disk and again.best == max(map(selection_score, on_disk)) and not again.stopped
     assert stop_of(tmp_path / "nowhere") is None
@@ -156,13 +157,23 @@ def test_sb3_stops_at_spec_and_hands_back_the_model_it_scored_last(tmp_path, cap
     (d,) = out.iterdir()
     evals = json.loads((d / "evaluations.json").read_text())
     assert [e["timesteps"] for e in evals] == [500, 1000, 1500] and all(e["at_spec"] for e in evals)
-    assert evals[-1]["stopped"] == "at spec, 3 in a row at >= 50% of validation"
+    assert evals[-1]["stopped"] == "at spec, 3 in a row at >= 26 of 52 on validation"
     final = json.loads((d / "scorecard_final.json").read_text())["summary"]
     assert (final["passed"], final["mean_iae"]) == (evals[-1]["passed"], pytest.approx(evals[-1]["mean_iae"], rel=1e-9))
     text = capsys.readouterr().out
     assert "final model, stopped at spec, 1500 steps" in text and "training stopped at 1500 steps" in text
     assert cli(["report", str(d)]) == 0
     assert "| 1.5k (1/1) |" in capsys.readouterr().out
+    # resumed, the run keeps its rule (and stops again at its next evaluation at spec); --no-stop trains it on
+    assert cli(["train", "--resume", str(d), "--timesteps", "2500"]) == 0
+    evals = json.loads((d / "evaluations.json").read_text())
+    assert [e["timesteps"] for e in evals][3:] == [2000] and "stopped" in evals[-1]
+    assert cli(["train", "--resume", str(d), "--timesteps", "3000", "--no-stop"]) == 0
+    evals = json.loads((d / "evaluations.json").read_text())
+    assert [e["timesteps"] for e in evals][4:] == [2500, 3000] and "stopped" not in evals[-1]
+    assert TrainConfig.load(d / "config.yaml").stop_after == 0
+    assert cli(["train", "--resume", str(d), "--seed", "0"]) == 2  # a 0 is a given flag too
+    assert "--seed cannot change it" in capsys.readouterr().err
     # --no-stop trains to the budget
     plain = ["train", "--init", "pretrained", "--timesteps", "2000", "--eval-freq", "500", "--checkpoint-freq", "0",
              "--set", "learning_starts=19000", "--no-progress", "--out", str(tmp_path / "all")]  # fmt: skip

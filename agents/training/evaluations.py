@@ -100,7 +100,8 @@ class StopRule:
     """Training stops at spec: once ``after`` evaluations in a row are at spec on validation.
 
     An evaluation is *at spec* when its ranking suite (the validation suite; the protocol
-    where ``select_on`` is ``lab``) passes at least ``share`` of its tests.  The validation
+    itself where ``select_on`` is ``lab``, then 7 of 7 at the default share) passes at
+    least ``share`` of its tests, rounded up.  The validation
     holds cases that no controller passes whole: its +/-100 deg steps from -120 deg and its
     sine at the plants' spread (LQI passes 28 of 52 on ``lab``, MPC 39), so the share is
     what a policy at spec on the protocol reaches there.  ``after = 0`` turns the stop off:
@@ -121,10 +122,14 @@ class StopRule:
         except ValueError as exc:
             raise ValueError(f"stop_share {exc}") from None
 
+    def needed(self, tests: int) -> int:
+        """The tests of ``tests`` that an evaluation at spec passes: ``share`` of them, rounded up."""
+        return math.ceil(self.share * tests - 1e-9)
+
     def at_spec(self, entry: dict[str, Any]) -> bool:
         """The entry passes at least ``share`` of its ranking suite's tests."""
         val = entry.get("validation", entry)
-        return val["passed"] >= math.ceil(self.share * val["tests"] - 1e-9)
+        return val["passed"] >= self.needed(val["tests"])
 
     def streak(self, history: list[dict[str, Any]]) -> int:
         """How many evaluations at the end of ``history`` are at spec in a row."""
@@ -138,10 +143,12 @@ class StopRule:
     def reached(self, history: list[dict[str, Any]]) -> bool:
         return self.after > 0 and self.streak(history) >= self.after
 
-    def describe(self) -> str:
+    def describe(self, tests: int | None = None) -> str:
+        """The rule in words, with the count of ``tests`` it needs where given."""
         if not self.after:
             return "off: the run trains to its budget"
-        return f"{self.after} in a row at >= {self.share:.0%} of validation"
+        need = f"{self.needed(tests)} of {tests}" if tests else f"{self.share:.0%}"
+        return f"{self.after} in a row at >= {need} on validation"
 
 
 class EvaluationLog:
@@ -170,7 +177,7 @@ class EvaluationLog:
         entry["at_spec"] = self.rule.at_spec(entry)
         self.history.append(entry)
         if self.rule.reached(self.history):
-            entry["stopped"] = f"at spec, {self.rule.describe()}"
+            entry["stopped"] = f"at spec, {self.rule.describe(entry.get('validation', entry)['tests'])}"
             self.stopped = True
         atomic_write_text(self.run_dir / "evaluations.json", json.dumps(self.history, indent=1))
         score = selection_score(entry)
