@@ -142,7 +142,10 @@ def test_resume_rejects_flags_that_would_change_the_run(tmp_path, capsys):
 
     assert main(["train", "--resume", str(tmp_path), "--algo", "td3", "--n-envs", "8"]) == 2
     err = capsys.readouterr().err
-    assert "--algo, --n-envs cannot change it (only --timesteps and --no-progress can be given)" in err
+    assert (
+        "--algo, --n-envs cannot change it (only --timesteps, --no-stop, --stop-after, --stop-share and "
+        "--no-progress can be given)"
+    ) in err
 
 
 def test_training_warns_when_no_evaluation_will_run(tmp_path, capsys):
