@@ -359,8 +359,7 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
             steps = int(np.asarray(jax.device_get(state.global_step))[0])
             # the next chunk runs while the host scores this one, unless this evaluation may stop every seed still
             # training (each one short of its stop by this one): then it is dispatched only if one goes on
-            last_call = all(log.stopped or log.rule.after and log.rule.streak(log.history) >= log.rule.after - 1
-                            for log in logs)  # fmt: skip
+            last_call = all(log.may_stop_next for log in logs)
             if i + 1 < n_chunks and not last_call:
                 pending = chunk(done)
             actors = jax.device_get(done[1] if horizon else state.actor_ts.params)  # what the run hands back

@@ -79,6 +79,7 @@ def test_the_stop_rule_counts_evaluations_in_a_row_at_the_share():
     hist = [_entry(p) for p in (40, 45, 30, 39, 50)]
     assert rule.streak(hist) == 2 and not rule.reached(hist)
     assert rule.reached([*hist, _entry(41)]) and not rule.reached([*hist, _entry(10)])
+    assert rule.one_short(hist) and not rule.one_short([*hist, _entry(10)]) and not StopRule(0).one_short(hist)
     assert not StopRule(0, 0.75).reached([_entry(52)] * 10)  # off
     assert "off" in StopRule(0).describe() and rule.describe() == "3 in a row at >= 75% on validation"
     assert rule.describe(52) == "3 in a row at >= 39 of 52 on validation" and rule.needed(7) == 6

@@ -143,6 +143,10 @@ class StopRule:
     def reached(self, history: list[dict[str, Any]]) -> bool:
         return self.after > 0 and self.streak(history) >= self.after
 
+    def one_short(self, history: list[dict[str, Any]]) -> bool:
+        """The next evaluation at spec would reach the stop."""
+        return self.after > 0 and self.streak(history) >= self.after - 1
+
     def describe(self, tests: int | None = None) -> str:
         """The rule in words, with the count of ``tests`` it needs where given."""
         if not self.after:
@@ -166,6 +170,11 @@ class EvaluationLog:
         self.best: tuple[int, float] | None = max(map(selection_score, self.history), default=None)
         #: the run has reached its stop at spec in this process
         self.stopped = False
+
+    @property
+    def may_stop_next(self) -> bool:
+        """The run has stopped, or its next evaluation may stop it."""
+        return self.stopped or self.rule.one_short(self.history)
 
     def evaluate(self, policy: Any, steps: int) -> tuple[dict[str, Any], bool]:
         """Score ``policy`` at ``steps``, record it; returns the entry and whether it is the best so far."""
