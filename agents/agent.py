@@ -1,13 +1,27 @@
-"""Loading trained agents for evaluation: the model plus the environment settings it was trained with."""
+"""Loading trained agents for evaluation: the model plus the environment settings it was trained with.
+
+The settings come from the first of:
+
+- the ``config.yaml`` beside the model (a run of ``halfquad train``);
+- rl-zoo3's ``<env id>/args.yml`` and ``config.yml`` beside it (``python -m rl_zoo3.train``):
+  the algorithm and the env's ``env_kwargs``;
+- none: an SB3 model that a user's own script saved.  It is scored with the task's
+  defaults (a control period of 0.02 s, or the one given), and its algorithm is read
+  from the file.
+"""
 
 from __future__ import annotations
 
+import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
-from .config import TrainConfig, algo_class
+import yaml
 
-__all__ = ["load_agent", "TrainedAgent", "export_for_inference", "model_file", "MODEL_SUFFIXES"]
+from .config import ALGOS, TrainConfig, algo_class
+
+__all__ = ["load_agent", "agent_config", "TrainedAgent", "export_for_inference", "model_file", "MODEL_SUFFIXES"]
 
 #: the files a run directory keeps its models in: SB3's ``.zip``, the JAX engine's ``.npz`` (agents.mlp_policy)
 MODEL_SUFFIXES = (".zip", ".npz")
@@ -32,10 +46,12 @@ class TrainedAgent:
     observation with them appended (:func:`agents.history.augment`), as in training.
     """
 
-    def __init__(self, model: Any, dt: float, config: TrainConfig) -> None:
+    def __init__(self, model: Any, dt: float, config: TrainConfig, source: str = "config.yaml") -> None:
         self.model = model
         self.dt = dt
         self.config = config
+        #: where the settings came from: "config.yaml", "rl-zoo3" or "defaults" (see :func:`agent_config`)
+        self.source = source
 
     def predict(
         self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
@@ -55,13 +71,107 @@ class TrainedAgent:
         return (action[0] if single else action), nxt
 
 
-def load_agent(path: str | Path) -> TrainedAgent:
-    """Load ``model.zip`` / ``best_model.zip`` (or the JAX engine's ``.npz``) and the ``config.yaml`` beside it.
+class _ZooLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, plus the one tag rl-zoo3 writes: an ``OrderedDict`` as a list of pairs."""
+
+
+_ZooLoader.add_constructor(
+    "tag:yaml.org,2002:python/object/apply:collections.OrderedDict",
+    lambda loader, node: dict(loader.construct_sequence(node.value[0], deep=True)) if node.value else {},
+)
+
+
+def _read_zoo(path: Path, what: str) -> dict[str, Any]:
+    try:
+        data = yaml.load(path.read_text(), Loader=_ZooLoader)  # noqa: S506 (a safe loader with one more tag)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not rl-zoo3's {what} ({type(exc).__name__})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: not rl-zoo3's {what} (a mapping)")
+    return data
+
+
+#: a key of SB3's saved ``data`` that only each algorithm's models hold
+_ALGO_MARKS = {"sac": "target_entropy", "td3": "policy_delay", "ppo": "clip_range"}
+
+
+def _sb3_data(path: Path) -> dict[str, Any]:
+    """The ``data`` entry of an SB3 ``.zip``; ``ValueError`` in one line for a file that is no model."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            data = json.loads(z.read("data"))
+    except (zipfile.BadZipFile, KeyError, ValueError, OSError):
+        data = None
+    if not isinstance(data, dict) or "policy_class" not in data:
+        raise ValueError(f"{path}: not a Stable-Baselines3 model (a zip with the 'data' entry that model.save writes)")
+    return data
+
+
+def _sb3_algo(path: Path) -> str:
+    """The algorithm of an SB3 ``.zip`` with no settings beside it, from what its ``data`` holds."""
+    data = _sb3_data(path)
+    found = [algo for algo, key in _ALGO_MARKS.items() if key in data]
+    if len(found) != 1:
+        module = data["policy_class"].get("__module__", "?") if isinstance(data["policy_class"], dict) else "?"
+        raise ValueError(f"{path}: an SB3 model of another algorithm ({module}); allowed: {', '.join(ALGOS)}")
+    return found[0]
+
+
+def agent_config(path: str | Path, dt: float | None = None) -> tuple[TrainConfig, str]:
+    """The settings a model at ``path`` was trained with, and where they came from.
+
+    Returns ``(config, source)``; ``source`` is ``"config.yaml"`` (a run of ``halfquad
+    train``), ``"rl-zoo3"`` (its ``<env id>/args.yml`` beside the model) or ``"defaults"``
+    (none found: the task's defaults, at control period ``dt`` where given).  A Zoo run
+    whose wrappers change what the policy sees (``normalize``, ``frame_stack``,
+    ``env_wrapper``) raises ``ValueError``: its observation is not the task's.
+    """
+    path = Path(path)
+    if (path.parent / "config.yaml").exists():
+        return TrainConfig.load(path.parent / "config.yaml"), "config.yaml"
+    zoo = sorted(path.parent.glob("*/args.yml"))
+    if len(zoo) > 1:
+        raise ValueError(f"{path}: more than one rl-zoo3 args.yml beside it ({', '.join(map(str, zoo))})")
+    fields: dict[str, Any] = {"action_history": 0}
+    if zoo:
+        args = _read_zoo(zoo[0], "args.yml")
+        conf = (
+            _read_zoo(zoo[0].with_name("config.yml"), "config.yml") if zoo[0].with_name("config.yml").exists() else {}
+        )
+        changes = [k for k in ("normalize", "frame_stack", "env_wrapper") if conf.get(k)]
+        if changes:
+            raise ValueError(
+                f"{zoo[0].parent}: the Zoo run used {', '.join(changes)}, which changes the observation; "
+                "allowed: runs on HalfQuadYaw-v1's own (agents/hyperparams/*.yml)"
+            )
+        env_kwargs = args.get("env_kwargs") or {}
+        if not isinstance(env_kwargs, dict):
+            raise ValueError(f"{zoo[0]}: env_kwargs is not a mapping")
+        algo = str(args.get("algo", ""))
+        if algo not in ALGOS:
+            raise ValueError(f"{zoo[0]}: algo {algo!r}; allowed: {', '.join(ALGOS)}")
+        fields.update(algo=algo, dt=float(env_kwargs.get("dt", 0.02)))
+        for key in ("profile", "reference", "reward_weights"):
+            if key in env_kwargs:
+                fields[key] = env_kwargs[key]
+        if dt is not None and abs(dt - fields["dt"]) > 1e-12:
+            raise ValueError(f"{path}: trained at dt {fields['dt']:g} s (rl-zoo3's env_kwargs); --dt {dt:g} differs")
+        return TrainConfig(**fields), "rl-zoo3"
+    if path.suffix == ".npz":
+        raise FileNotFoundError(f"{path} has no config.yaml beside it; the JAX engine's models need it")
+    fields.update(algo=_sb3_algo(path), dt=0.02 if dt is None else float(dt))
+    return TrainConfig(**fields), "defaults"
+
+
+def load_agent(path: str | Path, dt: float | None = None) -> TrainedAgent:
+    """Load ``model.zip`` / ``best_model.zip`` (or the JAX engine's ``.npz``) and its settings (:func:`agent_config`).
 
     Parameters
     ----------
     path : str or Path
         The model file, or a run directory (then its best model).
+    dt : float, optional
+        The control period of a model that comes with no settings at all (default 0.02 s).
     """
 
     path = Path(path)
@@ -71,16 +181,26 @@ def load_agent(path: str | Path) -> TrainedAgent:
         raise ValueError(f"{path}: a trained agent is a {' or '.join(MODEL_SUFFIXES)} file, or its run directory")
     if not path.exists():
         raise FileNotFoundError(f"no trained agent at {path}")
-    cfg_path = path.parent / "config.yaml"
-    if not cfg_path.exists():
-        raise FileNotFoundError(f"{path} has no config.yaml beside it; it is needed to rebuild the environment")
-    cfg = TrainConfig.load(cfg_path)
+    cfg, source = agent_config(path, dt)
     if path.suffix == ".npz":
         from .mlp_policy import load_mlp
 
-        return TrainedAgent(load_mlp(path), cfg.dt, cfg)
+        return TrainedAgent(load_mlp(path), cfg.dt, cfg, source)
+    _sb3_data(path)  # a zip that is no SB3 model fails here, in one line
     model = algo_class(cfg.algo).load(path, device="cpu")
-    return TrainedAgent(model, cfg.dt, cfg)
+    _check_inputs(path, model, cfg.action_history)
+    return TrainedAgent(model, cfg.dt, cfg, source)
+
+
+def _check_inputs(path: Path, model: Any, history: int) -> None:
+    """The model reads the task's observation (with its action history): a one-line error otherwise."""
+    from halfquad_gym.task import OBS_NAMES
+
+    want = len(OBS_NAMES) + history
+    shape = getattr(model.observation_space, "shape", None)
+    if shape != (want,):
+        raise ValueError(f"{path}: the model reads observations of shape {shape}; HalfQuadYaw-v1 gives ({want},)"
+                         + (f" with its {history}-command history" if history else ""))  # fmt: skip
 
 
 def export_for_inference(src: str | Path, dst: str | Path) -> Path:

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from .device import add_deprecated_alias, add_profile_arg, check_outputs
+from .device import add_deprecated_alias, add_profile_arg, check_outputs, seed_arg
 from .policies import POLICY_HELP
 
 __all__ = ["add_parser", "run", "frames_of"]
@@ -52,7 +52,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--start", type=float, default=9.0, help="first frame, s (default 9: before the scored step)")
     p.add_argument("--end", type=float, default=14.0, help="last frame, s (default 14)")
     p.add_argument("--fps", type=float, default=10.0, help="frames a second of episode time and of the GIF")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_arg, default=0, help="seed of the episode: the plant and its noise (default 0)")
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--gif", metavar="FILE.gif", help="the GIF to write")
     add_deprecated_alias(g, "--out", "--gif", "gif")

@@ -1,10 +1,12 @@
 """``halfquad check --hardware``: the wiring self-test, and the config every later ``--hardware`` command reads.
 
 It runs :func:`halfquad_gym.wiring.check_wiring` on the Aero (or ``--simulated-card``),
-prints what it read and found, and writes ``aero.json`` (``--out``), the
-:class:`~halfquad_gym.hardware.HardwareConfig` that ``--hardware-config aero.json``
-then gives to ``run``, ``identify`` and ``eval``.  A fault exits 1 naming it and its
-fix, and writes no config.
+prints what it read and found, and keeps the
+:class:`~halfquad_gym.hardware.HardwareConfig` it found in the user folder
+(:func:`~halfquad_gym.hardware.default_config_path`; ``--write-config FILE`` writes it
+elsewhere), where ``run``, ``identify`` and ``eval`` read it with ``--hardware``.  It starts
+from the flags and ``--hardware-config`` alone, never from the config it kept before.  A
+fault exits 1 naming it and its fix, and writes no config.
 """
 
 from __future__ import annotations
@@ -22,9 +24,10 @@ __all__ = ["add_parser", "run"]
 
 def add_parser(sub: Any) -> None:
     """Add the ``check`` subcommand to the ``halfquad`` parser."""
-    p = sub.add_parser("check", help="wiring self-test of the Aero (--hardware): writes aero.json")
-    p.add_argument("--write-config", default="aero.json", metavar="FILE.json",
-                   help="where to write the hardware config (default aero.json)")  # fmt: skip
+    p = sub.add_parser("check", help="wiring self-test of the Aero (--hardware): keeps its config")
+    p.add_argument("--write-config", default=None, metavar="FILE.json",
+                   help="where to write the hardware config (default: aero.json in the user folder, "
+                        "read by every --hardware command; simulated-aero.json with --simulated-card)")  # fmt: skip
     add_deprecated_alias(p, "--out", "--write-config", "write_config", metavar="FILE.json")
     p.add_argument("--json", help="also write the full report as JSON")
     p.add_argument("--pulse-volts", type=float, default=3.0, help="the pulses' voltage, V, at most 3 (default 3)")
@@ -48,8 +51,11 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.hardware:
         raise ValueError("check tests a device's wiring: add --hardware (and --simulated-card to try it without one)")
-    check_outputs({"--write-config": args.write_config, "--json": args.json, "--card-log": args.card_log})
-    cfg = hardware_config(args)
+    from halfquad_gym.hardware import default_config_path
+
+    out = args.write_config or str(default_config_path(args.simulated_card))
+    check_outputs({"--write-config": out, "--json": args.json, "--card-log": args.card_log})
+    cfg = hardware_config(args, stored=False)
     if args.motor_signs:
         cfg = replace(cfg, motor_signs=tuple(float(s) for s in args.motor_signs))
     card = make_card(args, cfg)
@@ -74,13 +80,16 @@ def run(args: argparse.Namespace) -> int:
         for f in report.faults:
             print(f"  {f}", file=sys.stderr)
         return 1
-    report.config.save(args.write_config, check=report.to_dict())
+    report.config.save(out, check=report.to_dict())
     c = report.config
     src = (
         f"gyro {c.gyro_channel} (sign {c.gyro_sign:+g})"
         if c.rate_source == "gyro"
         else f"the encoder velocity {c.velocity_channel}"
     )
-    out = args.write_config
-    print(f"wrote {out}: the yaw rate from {src}; give --hardware-config {out} to every --hardware command")
+    if args.write_config:
+        print(f"wrote {out}: the yaw rate from {src}; give --hardware-config {out} to every --hardware command")
+    else:
+        which = "--hardware --simulated-card" if args.simulated_card else "--hardware"
+        print(f"wrote {out}: the yaw rate from {src}; every {which} command reads it")
     return 0

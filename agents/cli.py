@@ -15,6 +15,9 @@ from baselines import BASELINES
 from .device import add_deprecated_alias, add_profile_arg, check_outputs, seed_arg
 from .policies import POLICY_HELP
 
+#: what --seed of eval and compare sets
+SEED_HELP = "seed of the scoring: the plants a randomised profile draws and the sensors' noise (default 0)"
+
 if TYPE_CHECKING:
     from halfquad_gym.benchmark import Scorecard
 
@@ -186,7 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=_positive_float,
         help="control period of the baselines, s (default 0.02; an agent runs at its training dt)",
     )
-    e.add_argument("--seed", type=seed_arg, default=0)
+    e.add_argument("--seed", type=seed_arg, default=0, help=SEED_HELP)
     e.add_argument(
         "--steps-deg",
         type=float,
@@ -212,10 +215,11 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=_cmd_eval)
 
     c = sub.add_parser("compare", help="score several policies and overlay their step responses")
-    c.add_argument("--policies", nargs="+", required=True)
+    c.add_argument("--policies", nargs="+", required=True, metavar="POLICY",
+                   help=f"the policies to score, each one of: {POLICY_HELP}")  # fmt: skip
     add_profile_arg(c)
     c.add_argument("--dt", type=_positive_float, help="control period of the baselines, s (default 0.02)")
-    c.add_argument("--seed", type=seed_arg, default=0)
+    c.add_argument("--seed", type=seed_arg, default=0, help=SEED_HELP)
     c.add_argument("--out", required=True, help="directory for scorecard.md, compare.json and the figures")
     c.add_argument("--extended", action="store_true",
                    help="also the disturbance and tracking suites, t_p over the time-optimal limit and compute time "
@@ -224,7 +228,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.set_defaults(func=_cmd_compare)
 
     b = sub.add_parser("bench", help="speed benchmarks against Gymnasium's own environments")
-    b.add_argument("which", nargs="?", default="all", choices=["all", *bench.BENCHMARKS])
+    b.add_argument("which", nargs="?", default="all", choices=["all", *bench.BENCHMARKS],
+                   help="which benchmark (default all)")  # fmt: skip
     b.add_argument("--seconds", type=float, default=2.0, help="seconds per measurement round")
     b.set_defaults(func=_cmd_bench)
 
@@ -265,8 +270,11 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as exc:
         print(f"halfquad {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except ImportError as exc:  # an optional extra that is not installed; the message names it
-        print(f"halfquad {args.command}: error: {exc}", file=sys.stderr)
+    except ImportError as exc:  # an optional extra that is not installed: the message names it
+        from halfquad_gym.extras import missing_extra_text
+
+        engine = "--engine jax" if getattr(args, "engine", None) == "jax" else None
+        print(f"halfquad {args.command}: error: {missing_extra_text(exc, engine)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"halfquad {args.command}: interrupted", file=sys.stderr)

@@ -137,7 +137,8 @@ def add_hardware_args(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--hardware-config",
         metavar="FILE.json",
-        help="the Aero's wiring and limits, as written by halfquad check --hardware (default: the Aero 2's)",
+        help="the Aero's wiring and limits, as written by halfquad check --hardware (default: the one check "
+        "kept in the user folder, else the Aero 2's)",
     )
     g.add_argument(
         "--card",
@@ -173,16 +174,25 @@ def add_hardware_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--max-rate-deg", type=float, default=None, help="safety trip: largest yaw rate, deg/s (400)")
 
 
-def hardware_config(args: argparse.Namespace, voltage_limit: float | None = None) -> Any:
+def hardware_config(args: argparse.Namespace, voltage_limit: float | None = None, *, stored: bool = True) -> Any:
     """The :class:`~halfquad_gym.hardware.HardwareConfig` the flags ask for.
 
-    ``--hardware-config FILE`` first (the wiring check's result), then ``--card``,
-    ``--board`` and the limits on top.  ``--card qlabs`` is the QLabs virtual Aero 2:
-    card ``quanser_aero2_usb`` at board ``0@tcpip://localhost:18950`` (``--qlabs-port``).
+    ``--hardware-config FILE`` first; without it, with ``stored``, the config that ``halfquad
+    check --hardware`` kept in the user folder
+    (:func:`~halfquad_gym.hardware.default_config_path`, said on stderr), else the Aero 2's
+    defaults.  Then ``--card``, ``--board`` and the limits on top.  ``--card qlabs`` is the
+    QLabs virtual Aero 2: card ``quanser_aero2_usb`` at board ``0@tcpip://localhost:18950``
+    (``--qlabs-port``).
     """
-    from halfquad_gym.hardware import AERO2, QLABS_PORT, HardwareConfig, qlabs_board
+    from halfquad_gym.hardware import AERO2, QLABS_PORT, HardwareConfig, default_config_path, qlabs_board
 
-    cfg = HardwareConfig.load(args.hardware_config) if args.hardware_config else HardwareConfig()
+    if args.hardware_config:
+        cfg = HardwareConfig.load(args.hardware_config)
+    elif stored and args.hardware and (kept := default_config_path(args.simulated_card)).is_file():
+        cfg = HardwareConfig.load(kept)
+        print(f"hardware config: {kept} (from halfquad check; --hardware-config FILE for another)", file=sys.stderr)
+    else:
+        cfg = HardwareConfig()
     changes: dict[str, Any] = {}
     if args.card == "qlabs":
         port = args.qlabs_port if args.qlabs_port is not None else QLABS_PORT

@@ -177,8 +177,9 @@ def compare(
     every: list[Scorecard] = []
     details: list[str] = []  # each scorecard's table under a heading that names its suite
     by_suite: dict[str, list[Scorecard]] = {"lab": [], "disturbance": [], "tracking": []}
-    for spec in policies:
-        policy, pdt = load_policy(spec, dt=dt, params=nominal)
+    # every policy is built before any is scored, so a missing extra or a bad file fails at once
+    loaded = [load_policy(spec, dt=dt, params=nominal) for spec in policies]
+    for spec, (policy, pdt) in zip(policies, loaded, strict=True):
         name = Path(spec).parent.name + "/" + Path(spec).name if spec.endswith((".zip", ".npz")) else spec
         cards = {"lab": run_protocol(policy, profile=profile, dt=pdt, seed=seed, name=name)}
         if extended:

@@ -52,7 +52,8 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("--json", help="write the estimates as JSON")
     p.add_argument("--plot", help="write the experiment's traces (and, with --traces, the simulated overlay) as PNG")
-    p.add_argument("--seed", type=seed_arg, default=0)
+    p.add_argument("--seed", type=seed_arg, default=0,
+                   help="seed of the simulated experiments' noise and of the bootstrap (default 0)")  # fmt: skip
     p.add_argument(
         "--mode",
         default="friction",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from baselines import BASELINES, make_baseline
@@ -74,7 +75,13 @@ def load_policy(spec: str, dt: float | None = None, params: AeroParams | None = 
     if path.suffix in (".zip", ".npz") or path.is_dir():
         from .agent import load_agent
 
-        agent = load_agent(path)
+        agent = load_agent(path, dt=dt)
+        if agent.source != "config.yaml":  # said once, on stderr, so that the scorecard on stdout stays clean
+            said = {
+                "rl-zoo3": f"rl-zoo3's args.yml beside it (env_kwargs; dt {agent.dt:g} s)",
+                "defaults": f"no settings beside it: the task's defaults, dt {agent.dt:g} s (--dt to change)",
+            }
+            print(f"{spec}: a {agent.config.algo} agent; its environment from {said[agent.source]}", file=sys.stderr)
         if dt is not None and abs(dt - agent.dt) > 1e-12:
             raise ValueError(
                 f"{spec} runs at the control period it was trained at ({agent.dt:g} s); --dt {dt:g} is for the "

@@ -42,7 +42,9 @@ def add_parser(sub: Any) -> None:
         "--dt", type=float, help="control period of the baselines, s (default 0.02; an agent runs at its training dt)"
     )
     p.add_argument("--voltage-limit", type=float, default=None, help="largest |u|, V (default 24)")
-    p.add_argument("--seed", type=seed_arg, default=0)
+    p.add_argument("--seed", type=seed_arg, default=0,
+                   help="seed of the episode: the simulated plant and its noise, on the simulator or a "
+                        "simulated card (default 0)")  # fmt: skip
     p.add_argument("--csv", help="write the episode (t, voltage, yaw, gyro, reference); required with --hardware")
     p.add_argument("--json", help="write the scorecard as JSON")
     p.add_argument("--plot", help="write the step response as PNG")

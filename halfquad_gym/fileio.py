@@ -1,7 +1,10 @@
-"""Atomic file writes (write a temporary file beside the target, then rename it over), and JSON reads.
+"""Atomic file writes (write a temporary file beside the target, then rename it over), JSON reads, and
+the user's folder.
 
 A reader never sees a half-written file, and an interrupted write leaves the old file
-(or none) in place.
+(or none) in place.  What a command keeps for its user without being asked (the wiring
+check's device config, a safety trip's last samples) goes in :func:`user_dir`, never in
+the working directory.
 """
 
 from __future__ import annotations
@@ -10,12 +13,42 @@ import contextlib
 import json
 import math
 import os
+import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_write_text", "atomic_write_bytes", "atomic_path", "read_json", "to_json", "json_ready"]
+__all__ = [
+    "user_dir",
+    "USER_DIR_ENV",
+    "atomic_write_text",
+    "atomic_write_bytes",
+    "atomic_path",
+    "read_json",
+    "to_json",
+    "json_ready",
+]
+
+
+#: the environment variable that moves :func:`user_dir`
+USER_DIR_ENV = "HALFQUAD_HOME"
+
+
+def user_dir() -> Path:
+    """The folder where the project keeps its user's own files (not created here).
+
+    ``$HALFQUAD_HOME`` when set; otherwise the platform's folder for an application's
+    settings: ``%APPDATA%\\halfquad`` on Windows, ``~/Library/Application Support/halfquad``
+    on macOS, ``$XDG_CONFIG_HOME/halfquad`` (``~/.config/halfquad``) elsewhere.
+    """
+    if os.environ.get(USER_DIR_ENV):
+        return Path(os.environ[USER_DIR_ENV]).expanduser()
+    if sys.platform == "win32" and os.environ.get("APPDATA"):
+        return Path(os.environ["APPDATA"]) / "halfquad"
+    if sys.platform == "darwin":
+        return Path.home() / "Library" / "Application Support" / "halfquad"
+    return Path(os.environ.get("XDG_CONFIG_HOME") or Path.home() / ".config") / "halfquad"
 
 
 @contextlib.contextmanager

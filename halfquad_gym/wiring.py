@@ -117,7 +117,8 @@ class WiringReport:
         if t:
             lines += [
                 "",
-                f"timing at {t.get('sample_rate', 0):g} Hz, dt {t.get('dt', 0):g} s: {t.get('missed_deadlines', 0)} "
+                f"timing: the card sampling at {t.get('sample_rate', 0):g} Hz, the control period "
+                f"{t.get('dt', 0):g} s ({1 / t['dt'] if t.get('dt') else 0:g} Hz): {t.get('missed_deadlines', 0)} "
                 f"of {t.get('periods', 0)} periods late, largest lateness {1e3 * t.get('max_lateness_s', 0):.2f} ms",
             ]
         lines += [f"NOTE: {n}" for n in self.notes]

@@ -1,6 +1,8 @@
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -8,7 +10,7 @@ from agents.cli import main
 from baselines import make_baseline
 from halfquad_gym.benchmark import run_protocol
 
-ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def run(*args):
@@ -222,3 +224,53 @@ def test_the_old_and_the_new_flag_together_are_refused(capsys):
     with pytest.raises(SystemExit):
         build_parser().parse_args(["animate", "--out", "a.gif", "--gif", "b.gif"])
     assert "not allowed with argument" in capsys.readouterr().err
+
+
+def test_every_option_of_every_command_says_what_it_does():
+    """``halfquad CMD --help`` explains each flag and argument (compare's --policies and --seed had none)."""
+    import argparse
+
+    from agents.cli import build_parser
+
+    (sub,) = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    silent = [f"{name} {a.option_strings or a.dest}" for name, p in sub.choices.items() for a in p._actions
+              if a.help is None and "-h" not in a.option_strings]  # fmt: skip
+    assert silent == [], silent
+
+
+#: run ``halfquad ARGS`` in a process that cannot import the modules named in REFUSE (an install without an extra)
+WITHOUT = """
+import sys
+refused = set(sys.argv[1].split(","))
+class Refuse:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in refused:
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+sys.meta_path.insert(0, Refuse())
+from agents.cli import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+def _without(modules: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+    return subprocess.run([sys.executable, "-c", WITHOUT, modules, *args], cwd=cwd, capture_output=True, text=True,
+                          env=env, timeout=300)  # fmt: skip
+
+
+def test_the_jax_engine_without_jax_names_the_extra_to_install(tmp_path):
+    r = _without("jax,jaxlib,rejax,gymnax", "train", "--engine", "jax", "--out", str(tmp_path / "runs"), cwd=tmp_path)
+    assert r.returncode == 2, r.stderr[-2000:]
+    (line,) = r.stderr.strip().splitlines()
+    assert line.startswith("halfquad train: error: No module named") and (
+        'the jax-train extra: pip install "halfquad_gym[jax-train]"' in line
+    ), line
+    assert not (tmp_path / "runs").exists()
+
+
+def test_compare_checks_every_policy_before_scoring_any(tmp_path):
+    """Without OSQP, ``compare --policies pd lqi mpc`` fails at once, naming the mpc extra, and scores nothing."""
+    r = _without("osqp", "compare", "--policies", "pd", "lqi", "mpc", "--out", str(tmp_path / "cmp"), cwd=tmp_path)
+    assert r.returncode == 2 and "scored" not in r.stdout, (r.stdout, r.stderr)
+    assert r.stderr.strip() == 'halfquad compare: error: the MPC baseline needs OSQP: pip install "halfquad_gym[mpc]"'
+    assert not (tmp_path / "cmp").exists()

@@ -11,6 +11,7 @@ import pytest
 
 from agents.cli import main as cli
 from agents.train import TrainConfig, load_hyperparams
+from tests.close import assert_records_agree
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_FILES = ("model.zip", "best_model.zip", "config.yaml", "scorecard.json", "scorecard.md", "step_response.png")
@@ -177,20 +178,63 @@ def test_resume_keeps_the_evaluation_schedule_in_environment_steps(tmp_path):
     assert evals[1]["wall_s"] > first[0]["wall_s"]  # wall time continues
 
 
-def test_hyperparameter_files_train_through_rl_zoo3(tmp_path):
-    """The documented Zoo command (docs/training.md) on our SAC file: 2000 steps through ``python -m rl_zoo3.train``."""
+def test_hyperparameter_files_train_through_rl_zoo3_and_eval_scores_the_zoo_agent(tmp_path, capsys):
+    """The documented Zoo command (docs/training.md) on our SAC file: 2000 steps through ``python -m rl_zoo3.train``,
+    at a control period of 0.04 s given in the Zoo's ``--env-kwargs``.  ``halfquad eval`` then scores the Zoo's
+    model at the period its ``args.yml`` records, as the protocol scores the same SB3 model loaded by hand; the
+    model copied away from its Zoo folder scores with the task's defaults (0.02 s), or ``--dt``."""
     pytest.importorskip("rl_zoo3", reason="rl_zoo3 is in the dev extra")
     from stable_baselines3 import SAC
 
+    from halfquad_gym.benchmark import run_protocol
+
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", "HalfQuadYaw-v1", "--gym-packages",
            "halfquad_gym", "--conf-file", str(ROOT / "agents" / "hyperparams" / "sac.yml"), "-n", "2000",
-           "--eval-freq", "-1", "--log-folder", str(tmp_path), "--seed", "0"]  # fmt: skip
+           "--eval-freq", "-1", "--log-folder", str(tmp_path), "--seed", "0", "--env-kwargs", "dt:0.04"]  # fmt: skip
     out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     (model,) = tmp_path.glob("sac/HalfQuadYaw-v1_*/HalfQuadYaw-v1.zip")
     sac = SAC.load(model)
     assert sac.num_timesteps >= 2000 and sac.policy.net_arch == [64, 64]
     assert "Using 4 environments" in out.stdout  # n_envs from our file
+    capsys.readouterr()
+
+    def scored(path, *flags):
+        assert cli(["eval", "--policy", str(path), "--json", str(tmp_path / "s.json"), *flags]) == 0
+        return json.loads((tmp_path / "s.json").read_text())["records"], capsys.readouterr().err
+
+    def by_hand(dt):
+        return json.loads(run_protocol(sac, profile="lab", dt=dt, seed=0).to_json())["records"]
+
+    records, said = scored(model)
+    assert "a sac agent; its environment from rl-zoo3's args.yml beside it (env_kwargs; dt 0.04 s)" in said, said
+    assert_records_agree(records, by_hand(0.04))
+    bare = tmp_path / "mine" / "model.zip"
+    bare.parent.mkdir()
+    bare.write_bytes(model.read_bytes())
+    records, said = scored(bare)
+    assert "no settings beside it: the task's defaults, dt 0.02 s (--dt to change)" in said, said
+    assert_records_agree(records, by_hand(0.02))
+    assert_records_agree(scored(bare, "--dt", "0.04")[0], by_hand(0.04))
+
+
+def test_a_file_that_is_no_model_fails_in_one_line(tmp_path, capsys):
+    """A zip without SB3's data (beside a config.yaml, as in a run directory) and random bytes: one line each,
+    naming the file and what a model is, no traceback and no doubled prefix."""
+    import zipfile
+
+    with zipfile.ZipFile(tmp_path / "notes.zip", "w") as z:
+        z.writestr("hello.txt", "hi")
+    (tmp_path / "noise.zip").write_bytes(bytes(range(256)) * 3)
+    assert cli(["train", "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--checkpoint-freq", "0",
+                "--out", str(tmp_path / "runs"), "--no-progress"]) == 0  # fmt: skip
+    (tmp_path / "notes.zip").replace(only_run(tmp_path / "runs") / "notes.zip")
+    capsys.readouterr()
+    for path in (only_run(tmp_path / "runs") / "notes.zip", tmp_path / "noise.zip"):
+        assert cli(["eval", "--policy", str(path)]) == 2
+        err = capsys.readouterr().err
+        assert err == (f"halfquad eval: error: {path}: not a Stable-Baselines3 model (a zip with the 'data' entry "
+                       "that model.save writes)\n"), err  # fmt: skip
 
 
 def test_best_model_is_the_best_on_validation_and_the_final_model_is_scored(tmp_path):
@@ -462,3 +506,15 @@ def test_train_and_sweep_flags_come_from_the_config_fields(tmp_path):
     cfg, default = config_from_args(args), TrainConfig()
     assert (cfg.n_envs, cfg.timesteps, cfg.eval_freq, cfg.select_on) == (
         default.n_envs, default.timesteps, default.eval_freq, default.select_on)  # fmt: skip
+
+
+@pytest.mark.parametrize(("shipped", "algo"), [("pretrained", "sac"), ("pretrained_aero2", "ppo")])
+def test_a_model_with_no_settings_is_read_as_the_algorithm_it_is(tmp_path, shipped, algo):
+    """An SB3 model saved by a user's own script (here a shipped agent's zip, copied alone): its algorithm from
+    the file, the task's defaults for the rest."""
+    from agents.agent import agent_config
+
+    bare = tmp_path / "model.zip"
+    bare.write_bytes((ROOT / "agents" / shipped / "best_model.zip").read_bytes())
+    cfg, source = agent_config(bare)
+    assert (cfg.algo, cfg.dt, cfg.action_history, source) == (algo, 0.02, 0, "defaults")

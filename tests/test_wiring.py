@@ -2,6 +2,7 @@
 
 import json
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 
@@ -97,6 +98,54 @@ def test_cli_check_writes_the_config_that_a_run_then_uses(tmp_path, capsys):
     replace(cfg, gyro_channel=3002, gyro_sign=1.0, trip_log=str(tmp_path / "trip.csv")).save(guess)
     assert main([*run, "--hardware-config", str(guess)]) == 3
     assert "disagreed" in capsys.readouterr().err and (tmp_path / "trip.csv").exists()
+
+
+def test_cli_check_keeps_its_config_in_the_user_folder_and_the_working_directory_stays_clean(
+    tmp_path, monkeypatch, capsys
+):
+    """The README's ``check --hardware --simulated-card`` writes nothing where it runs: the config
+    goes to the user folder, the simulated card's apart from a real Aero's, and the next
+    ``--hardware --simulated-card`` command reads it (and says so)."""
+    from agents.cli import main
+    from halfquad_gym.hardware import default_config_path
+
+    home, work = tmp_path / "home", tmp_path / "work"
+    work.mkdir()
+    monkeypatch.setenv("HALFQUAD_HOME", str(home))
+    monkeypatch.chdir(work)
+    wiring = tmp_path / "wiring.json"
+    replace(AERO2, gyro_channel=3000, gyro_sign=-1.0).save(wiring)
+    sim = ["--hardware", "--simulated-card", "--virtual-clock", "--card-wiring", str(wiring)]
+    assert main(["check", *sim]) == 0
+    kept = home / "simulated-aero.json"
+    assert default_config_path(simulated=True) == kept and default_config_path() == home / "aero.json"
+    printed = capsys.readouterr().out
+    assert f"wrote {kept}" in printed
+    # which rate is the card's and which the control loop's
+    assert "timing: the card sampling at 500 Hz, the control period 0.02 s (50 Hz): 0 of" in printed, printed
+    assert kept.is_file() and not (home / "aero.json").exists() and list(work.iterdir()) == []
+    assert HardwareConfig.load(kept).gyro_channel == 3000
+    # the miswired card's run passes only with the kept config, read without --hardware-config
+    assert (
+        main(["run", "--policy", "lqi", *sim, "--csv", str(tmp_path / "r.csv"), "--json", str(tmp_path / "s.json")])
+        == 0
+    )
+    assert f"hardware config: {kept} (from halfquad check" in capsys.readouterr().err
+    (rec,) = json.load(open(tmp_path / "s.json"))["records"]
+    assert rec["passed"], rec
+    assert list(work.iterdir()) == []
+
+
+def test_a_trip_log_on_auto_goes_to_the_user_folder_one_file_per_trip(tmp_path, monkeypatch):
+    monkeypatch.setenv("HALFQUAD_HOME", str(tmp_path))
+    cfg = HardwareConfig()
+    assert cfg.trip_log == "auto"
+    assert cfg.trip_log_path(0.0).parent == tmp_path / "trips"
+    assert cfg.trip_log_path(0.0) != cfg.trip_log_path(3600.0)
+    assert replace(cfg, trip_log="t.csv").trip_log_path(0.0) == Path("t.csv")
+    assert replace(cfg, trip_log=None).trip_log_path(0.0) is None
+    with pytest.raises(ValueError, match=r"trip_log=''.*allowed: 'auto', a file path or None"):
+        replace(cfg, trip_log="")
 
 
 def test_cli_check_fault_exits_1_and_writes_nothing(tmp_path, capsys):

@@ -84,6 +84,7 @@ from .config import (
     HardwareConfig,
     card_description,
     card_types,
+    default_config_path,
     qlabs_board,
 )
 from .env import HalfQuadYawHardwareEnv
@@ -125,6 +126,7 @@ __all__ = [
     "RATE_SOURCES",
     "OVERFLOW_MODES",
     "CONFIG_FORMAT",
+    "default_config_path",
 ]
 
 #: the simulated card's names, imported from ``simulated`` on first use only

@@ -5,13 +5,15 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..deprecation import renamed
-from ..fileio import atomic_write_text, read_json
+from ..fileio import atomic_write_text, read_json, user_dir
 
 #: how to get Quanser's HIL API, for the error raised when it is missing
 HIL_INSTALL = (
@@ -171,7 +173,9 @@ class HardwareConfig:
     homing_tolerance_deg: float = _field(0.5, "reset: homing ends within this of the initial yaw, deg")
     homing_voltage: float = _field(12.0, "reset: largest |u| of the homing controller, V")
     homing_timeout: float = _field(20.0, "reset: longest homing, s")
-    trip_log: str | None = _field("halfquad_trip.csv", "where a safety trip writes its last samples (None: nowhere)")
+    trip_log: str | None = _field(
+        "auto", "where a safety trip writes its last samples ('auto': trips/ in the user folder; None: nowhere)"
+    )
 
     def __post_init__(self) -> None:
         def bad(name: str, allowed: str) -> ValueError:
@@ -231,8 +235,21 @@ class HardwareConfig:
             raise bad("reversal_window", "a positive finite time, s")
         if isinstance(self.min_periods, bool) or not isinstance(self.min_periods, int) or self.min_periods < 1:
             raise bad("min_periods", "a positive integer")
-        if self.trip_log is not None and not isinstance(self.trip_log, str):
-            raise bad("trip_log", "a file path or None")
+        if self.trip_log is not None and not (isinstance(self.trip_log, str) and self.trip_log):
+            raise bad("trip_log", "'auto', a file path or None")
+
+    def trip_log_path(self, when: float) -> Path | None:
+        """The file a safety trip at time ``when`` (s since the epoch) writes, or None.
+
+        ``trip_log="auto"`` is ``trips/trip-<date>-<time>.csv`` in the user folder
+        (:func:`~halfquad_gym.fileio.user_dir`), one file per trip; any other string is
+        that path.
+        """
+        if self.trip_log is None:
+            return None
+        if self.trip_log == "auto":
+            return user_dir() / "trips" / time.strftime("trip-%Y%m%d-%H%M%S.csv", time.localtime(when))
+        return Path(self.trip_log)
 
     @classmethod
     def field_docs(cls) -> dict[str, str]:
@@ -303,6 +320,16 @@ class HardwareConfig:
 
 #: the ``format`` tag of a hardware config file
 CONFIG_FORMAT = "halfquad-hardware-config-1"
+
+
+def default_config_path(simulated: bool = False) -> Path:
+    """Where ``halfquad check --hardware`` keeps the device config that every ``--hardware`` command reads.
+
+    ``aero.json`` in the user folder (:func:`~halfquad_gym.fileio.user_dir`); the simulated
+    card's own check (``--simulated-card``) keeps ``simulated-aero.json`` beside it, so it never
+    replaces a real Aero's.
+    """
+    return user_dir() / ("simulated-aero.json" if simulated else "aero.json")
 
 
 def _is_channel(c: Any) -> bool:

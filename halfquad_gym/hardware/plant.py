@@ -530,14 +530,15 @@ class HardwarePlant:
         failed = self._quiet_zero()
         self._tripped = reason
         where = ""
-        if self.config.trip_log:
+        log = self.config.trip_log_path(time.time())
+        if log is not None:
             try:
                 buf = io.StringIO()
                 w = csv.writer(buf)
                 w.writerow(["t", "voltage", "yaw", "gyro"])
                 w.writerows([f"{t:.6f}", f"{u:.6g}", f"{y:.10g}", f"{g:.10g}"] for t, u, y, g in self._recent)
-                atomic_write_text(self.config.trip_log, buf.getvalue())
-                where = f"; the last {len(self._recent)} samples are in {self.config.trip_log}"
+                atomic_write_text(log, buf.getvalue())
+                where = f"; the last {len(self._recent)} samples are in {log}"
             except OSError as exc:
                 where = f"; the trip log could not be written ({exc})"
         outputs = "Outputs set to 0 V and amplifiers off"
