@@ -8,24 +8,37 @@ theme:
   name: material
   features:
     - navigation.sections
+    - toc.integrate
     - content.code.copy
+extra_css:
+  - stylesheets/extra.css
 nav:
   - Home: index.md
-  - Getting started: getting-started.md
-  - The environment: environment.md
-  - Baselines and the scorecard: baselines.md
-  - "Beyond the lab's specs": comparison.md
-  - Training: training.md
-  - Identification and calibration: identification.md
-  - On the real Aero: hardware.md
-  - On an Aero 2: on-an-aero2.md
-  - "Benchmarks: speed": benchmarks.md
-  - Project layout: layout.md
-  - API reference: api.md
+  - Tutorials:
+      - Your first agent: getting-started.md
+      - Your own Aero 2: on-an-aero2.md
+  - How-to guides:
+      - Train, sweep, use the JAX engine: training.md
+      - Identify and calibrate: identification.md
+      - Run on the real Aero: hardware.md
+  - Reference:
+      - The environment: environment.md
+      - Baselines and the scorecard: baselines.md
+      - Command line: cli.md
+      - API reference: api/index.md
+      - Project layout: layout.md
+  - Explanation:
+      - "Beyond the lab's specs": comparison.md
+  - Results:
+      - Every measured figure: results.md
+      - "Speed against Gymnasium": benchmarks.md
   - Changelog: changelog.md
+hooks:
+  - docs/hooks.py
 exclude_docs: |
   *.py
 not_in_nav: |
+  /api/*.md
   /compare/
   /aero2/
   /ideal/
@@ -51,9 +64,6 @@ markdown_extensions:
   - admonition
   - toc:
       permalink: true
-  - pymdownx.snippets:  # the tables of the generated scorecards (docs/regenerate.sh), included where quoted
-      base_path: [docs]
-      check_paths: true
 validation:
   links:
     not_found: warn

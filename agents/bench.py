@@ -211,9 +211,10 @@ def run_mpc_bench(args: argparse.Namespace) -> None:
     print("MPC (OSQP) per control step at 50 Hz, on the lab protocol plus the +/-120 and +/-180 deg steps")
     for label in ("qp_when_bound_active", "qp_every_step"):
         r = res[label]
-        print(f"  {label:22s} {r['solves']:6d} QP solves in {r['steps']} steps: median {r['median_ms']:.3f} ms, "
-              f"p99 {r['p99_ms']:.3f} ms, worst {r['max_ms']:.3f} ms = {r['max_ms'] / period:.3f} of the "
-              f"{period:g} ms period; most iterations {r['max_iterations']}, fallbacks {r['fallbacks']}")  # fmt: skip
+        print(f"  {label:22s} {r['solves']:6d} QP solves in {r['steps']} steps, median {r['median_ms']:.3f} ms")
+        print(f"  {'':22s} p99 {r['p99_ms']:.3f} ms, worst {r['max_ms']:.3f} ms = {r['max_ms'] / period:.3f} of "
+              f"the {period:g} ms period")  # fmt: skip
+        print(f"  {'':22s} most iterations {r['max_iterations']}, fallbacks {r['fallbacks']}")
     for name, r in res["predict"].items():
         print(f"  predict, one observation, {name:4s}: median {r['median_ms']:.3f} ms, worst {r['max_ms']:.3f} ms "
               f"({r['max_ms'] / r['period_ms']:.3f} of the period)")  # fmt: skip

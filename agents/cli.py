@@ -43,9 +43,9 @@ def _cmd_design(args: argparse.Namespace) -> int:
     lq = fn(p, Q=tuple(args.q) if args.q else None, R=args.r)
     states = "[psi - r, psi'" if args.controller == "lqr" else "[int(psi - r), psi - r, psi'"
     states += ", v]" if lq.lag else "]"
-    print(f"{args.controller.upper()} on the nominal model of '{prof.name}', x = {states}"
-          + (f" (v: the drive behind the {p.thrust_lag:g} s rotor lag, estimated from the commands sent)"
-             if lq.lag else ""))  # fmt: skip
+    print(f"{args.controller.upper()} on the nominal model of '{prof.name}', x = {states}")
+    if lq.lag:
+        print(f"  v: the drive behind the {p.thrust_lag:g} s rotor lag, estimated from the commands sent")
     print(f"Q = diag({', '.join(f'{v:g}' for v in np.diag(lq.Q))}), R = {lq.R[0, 0]:g}")
     print("K = [" + ", ".join(f"{k:.4f}" for k in lq.K) + "]   (u = -K x, V per unit state)")
     print("closed-loop poles: " + ", ".join(f"{complex(e):.4f}".strip("()") for e in lq.poles))
@@ -67,13 +67,13 @@ def _print_analysis(K: np.ndarray, p: halfquad_gym.AeroParams, profile: str, int
     else:  # the phase crosses -180 deg below the crossover: the loop goes unstable if its gain drops that far
         gm = f"down to {m.gain_margin:.3g} of the design ({20 * math.log10(m.gain_margin):.1f} dB)"
     where = f"sampled at {dt:g} s" if dt is not None else "continuous"
-    print(f"loop at the plant input on the model of '{profile}' {lag} ({where}): gain margin {gm}, "
-          f"phase margin {m.phase_margin_deg:.1f} deg at {m.crossover_rad_s:.3g} rad/s, "
+    print(f"loop at the plant input, on the model of '{profile}' {lag} ({where}):")
+    print(f"  gain margin {gm}, phase margin {m.phase_margin_deg:.1f} deg at {m.crossover_rad_s:.3g} rad/s, "
           f"delay margin {m.delay_margin_s:.3f} s" + ("" if m.stable else "; the closed loop is UNSTABLE"))  # fmt: skip
     if dt is None:
         s = step_prediction(K, p, integral)
-        print(f"predicted step (linear, no saturation or friction): PO {s.overshoot_pct:.1f} %, "
-              f"t_p {s.peak_time_s:.2f} s (specs: PO <= 7.5 %, t_p <= 2 s)")  # fmt: skip
+        print("predicted step (linear, no saturation or friction):")
+        print(f"  PO {s.overshoot_pct:.1f} %, t_p {s.peak_time_s:.2f} s (specs: PO <= 7.5 %, t_p <= 2 s)")
 
 
 def _design_mpc(args: argparse.Namespace, profile: str, p: halfquad_gym.AeroParams) -> int:

@@ -98,23 +98,30 @@ def _fmt(x: float, digits: int = 2) -> str:
 
 
 def comparison_table(rows: list[dict[str, Any]], extended: bool) -> str:
-    """The comparison as markdown: one row per policy (see :func:`compare`)."""
+    """The comparison as markdown, two tables of one row per policy (see :func:`compare`): the lab's specs and
+    the step's times, then the compute time (and, ``extended``, the disturbance and tracking suites).  Two
+    narrow tables, so that each fits a page's column."""
     head = ["controller", "lab specs", "rise (s)", "settling (s)", "t_p (s)", "t_p/t*", "PO (%)", "e_ss (deg)",
             "mean IAE (rad s)"]  # fmt: skip
-    if extended:
-        head += ["disturbance", "max dev. (deg)", "tracking rms (deg)", "lag (s)"]
-    head += ["compute (ms/step)"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    more = ["controller", *(["disturbance", "max dev. (deg)", "tracking rms (deg)", "lag (s)"] if extended else []),
+            "compute (ms/step)"]  # fmt: skip
+    first, second = [_head(head)], [_head(more)]
     for r in rows:
         cells = [r["policy"], r["lab"], _fmt(r["rise_time_s"]), _fmt(r["settling_time_s"]), _fmt(r["peak_time_s"]),
                  _fmt(r["peak_time_ratio"]), spec_text("overshoot_pct", r["overshoot_pct"]),
                  _fmt(r["steady_state_error_deg"]), _fmt(r["mean_iae"], 3)]  # fmt: skip
+        first.append("| " + " | ".join(cells) + " |")
+        cells = [r["policy"]]
         if extended:
             cells += [r["disturbance"], _fmt(r["max_deviation_deg"]), _fmt(r["tracking_rms_deg"]),
                       _fmt(r["tracking_lag_s"], 3)]  # fmt: skip
         cells.append(f"{r['compute_median_ms']:.3f} (max {r['compute_max_ms']:.2f})")
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+        second.append("| " + " | ".join(cells) + " |")
+    return "\n\n".join("\n".join(t) for t in (first, second))
+
+
+def _head(names: list[str]) -> str:
+    return "| " + " | ".join(names) + " |\n|" + "---|" * len(names)
 
 
 def _row(name: str, cards: dict[str, Scorecard], timing: dict[str, float], stats: dict[str, Any] | None) -> dict:

@@ -257,7 +257,8 @@ def plot(results: list[RunResult], path: str | Path) -> None:
     import matplotlib.pyplot as plt
 
     algos = sorted({r.algo for r in results})
-    fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(13, 3.6))
+    # three panels stacked, so each stays legible at a page's column width
+    fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(max(6.5, 1.1 * len(algos) + 2.5), 9.6))
     top = max(r.tests for r in results)
     for i, a in enumerate(algos):
         rs = [r for r in results if r.algo == a]
@@ -268,13 +269,13 @@ def plot(results: list[RunResult], path: str | Path) -> None:
         ax2.plot(x - 0.04, [r.passed for r in rs], "s", ms=5, label="best (validation)" if i == 0 else None)
         ax2.plot(x + 0.04, [r.final_passed for r in rs], "x", ms=6, color="k", label="final" if i == 0 else None)
         ax3.step(range(top + 1), performance_profile([r.final_passed for r in rs], top), where="post", label=a)
-    ax2.legend(fontsize=7)
+    ax2.legend(fontsize=9)
     ax3.set_xlabel("tests passed, at least (final model)")
     ax3.set_ylabel("fraction of seeds")
     ax3.set_ylim(-0.03, 1.03)
     ax3.grid(True, alpha=0.3)
-    ax3.legend(fontsize=7)
-    ax3.set_title("performance profile over seeds", fontsize=9)
+    ax3.legend(fontsize=9, ncol=2)
+    ax3.set_title("performance profile over seeds", fontsize=11)
     for ax, label in ((ax1, "mean IAE of the best model (rad s)"), (ax2, f"tests passed (of {top})")):
         ax.set_xticks(range(len(algos)), algos)
         ax.set_xlim(-0.5, len(algos) - 0.5)
@@ -282,8 +283,8 @@ def plot(results: list[RunResult], path: str | Path) -> None:
         ax.grid(True, alpha=0.3)
     ax2.set_ylim(-0.3, top + 0.3)
     ax2.yaxis.get_major_locator().set_params(integer=True)
-    ax1.set_title("each seed (dots), IQM (bar)", fontsize=9)
-    ax2.set_title("pass count per seed", fontsize=9)
+    ax1.set_title("each seed (dots), IQM (bar)", fontsize=11)
+    ax2.set_title("pass count per seed", fontsize=11)
     fig.tight_layout()
     with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, dpi=110, format="png")
@@ -321,7 +322,7 @@ def plot_curves(results: list[RunResult], path: str | Path) -> None:
             q1, med, q3 = np.percentile(grid, [25, 50, 75], axis=0)
             ax.fill_between(steps, q1, q3, color="k", alpha=0.15, label="interquartile band")
             ax.plot(steps, med, color="k", lw=1.8, label="median")
-            ax.legend(fontsize=7, ncol=2, loc="lower right")
+            ax.legend(fontsize=8, ncol=2, loc="lower right")
         else:  # runs trained with --eval-freq 0 have no curve
             ax.text(0.5, 0.5, "no evaluations", transform=ax.transAxes, ha="center", va="center", color="0.4")
             ax.set_xticks([])

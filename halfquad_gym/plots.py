@@ -189,9 +189,9 @@ def plot_suite(cards: Sequence[Scorecard], path: str | Path, plant: int | None =
         raise ValueError("plot_suite needs scorecards with time series (record=True)")
     tests = list(dict.fromkeys(r["test"] for r in cards[0].records))
     plt = _pyplot()
-    cols = 3
+    cols = 2  # two panels a row, and one legend for all: each panel legible at a page's column width
     rows = -(-len(tests) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.1 * rows + 0.6), squeeze=False)
     e = LAB_SPECS.steady_state_error_deg
     for ax, test in zip(axes.ravel(), tests, strict=False):
         for k, card in enumerate(cards):
@@ -202,18 +202,19 @@ def plot_suite(cards: Sequence[Scorecard], path: str | Path, plant: int | None =
                 if "recovery_time_s" in rec:
                     ax.axhspan(-e, e, color="0.5", alpha=0.18, lw=0)
                     ax.axvline(rec["step_time_s"], color="k", ls=":", lw=0.8)
-            verdict = "pass" if rec["passed"] else "FAIL"
-            ax.plot(s["t"], np.degrees(s["yaw"][j]), ls=STYLES[k % len(STYLES)], lw=1.2,
-                    label=f"{card.policy} ({verdict})")  # fmt: skip
-        ax.set_title(test, fontsize=10)
-        ax.set_xlabel("time (s)", fontsize=8)
-        ax.set_ylabel("yaw (deg)", fontsize=8)
+            ax.plot(s["t"], np.degrees(s["yaw"][j]), ls=STYLES[k % len(STYLES)], lw=1.2, label=card.policy)
+        failed = [c.policy for c in cards if not c.records[_row(c, test, plant)]["passed"]]
+        ax.set_title(f"{test}: " + (f"{', '.join(failed)} fail" if failed else "all pass"), fontsize=10)
+        ax.set_xlabel("time (s)", fontsize=9)
+        ax.set_ylabel("yaw (deg)", fontsize=9)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=6)
     for ax in axes.ravel()[len(tests) :]:
         ax.axis("off")
-    fig.suptitle(f"on '{cards[0].profile}'", fontsize=11)
-    fig.tight_layout()
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 4), fontsize=9, frameon=False,
+               bbox_to_anchor=(0.5, 1.0 - 0.35 / fig.get_figheight()))  # fmt: skip
+    fig.suptitle(f"on '{cards[0].profile}'", fontsize=11, y=1.0 - 0.05 / fig.get_figheight())
+    fig.tight_layout(rect=(0, 0, 1, 1.0 - 0.6 / fig.get_figheight()))
     with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, dpi=110)
     plt.close(fig)

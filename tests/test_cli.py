@@ -122,6 +122,9 @@ def test_compare_extended_table_is_the_scorecards_summarised(tmp_path):
     assert data["rows"][1]["solver"]["fallbacks"] == 0
     md = (tmp_path / "scorecard.md").read_text()
     assert "| lqi | 7/7 |" in md and "max dev. (deg)" in md and "QP solves" in md
+    # tables narrow enough for a page's column: the comparison is two tables, none over 9 columns
+    assert max(line.count("|") - 1 for line in md.splitlines() if line.startswith("|")) <= 9
+    assert md.startswith("| controller | lab specs |") and "\n\n| controller | disturbance |" in md
     # one heading per scorecard, naming its suite, so the page's sections (and their links) differ
     headings = [line for line in md.split("\n") if line.startswith("### ")]
     assert headings == [

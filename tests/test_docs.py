@@ -54,6 +54,103 @@ def test_every_list_renders_as_a_list(page):
     assert list_problems((DOCS / page).read_text()) == []
 
 
+# ---- what a reader sees at a laptop's width: code lines and tables that fit the page's column
+
+#: the longest line of a code block that the site shows whole at 1280 px (the README is read in a terminal too)
+CODE_WIDTH = 90
+#: the most columns of a table that the site shows whole at 1280 px
+TABLE_COLUMNS = 9
+ROOT = DOCS.parent
+
+
+def width_problems(text: str) -> list[tuple[int, str]]:
+    """(line, why) for each code-block line over CODE_WIDTH characters, each table row over TABLE_COLUMNS, and
+    each figure that does not link to its full-size image."""
+    out = []
+    fence = False
+    for n, line in enumerate(text.split("\n"), 1):
+        if line.lstrip().startswith("```"):
+            fence = not fence
+            continue
+        if fence and len(line) > CODE_WIDTH:
+            out.append((n, f"a code line of {len(line)} characters (at most {CODE_WIDTH}; break it with \\)"))
+        elif not fence and line.startswith("|") and (cells := line.strip().count("|") - 1) > TABLE_COLUMNS:
+            out.append((n, f"a table of {cells} columns (at most {TABLE_COLUMNS}; split it)"))
+        elif not fence and line.startswith("!["):
+            out.append((n, "a figure that is no link to its full-size image (write [![alt](f.png)](f.png))"))
+    return out
+
+
+def test_the_width_checker_finds_long_code_lines_and_wide_tables():
+    wide = "| " + " | ".join("abcdefghij") + " |"
+    assert width_problems("```\n" + "x" * 91 + "\n" + "y" * 90 + "\n```\n" + "z" * 200) == [
+        (2, "a code line of 91 characters (at most 90; break it with \\)")
+    ]
+    why = "a table of 10 columns (at most 9; split it)"
+    assert width_problems(wide + "\n|" + "---|" * 10) == [(1, why), (2, why)]
+    assert width_problems("```\n" + wide + "\n```") == []
+    assert width_problems("![a](f.png)\n[![a](f.png)](f.png)") == [
+        (1, "a figure that is no link to its full-size image (write [![alt](f.png)](f.png))")
+    ]
+
+
+PAGES = ["README.md", *sorted(str(p.relative_to(ROOT)) for p in DOCS.rglob("*.md"))]
+
+
+@pytest.mark.parametrize("page", PAGES)
+def test_nothing_on_a_page_is_wider_than_its_column(page):
+    assert width_problems((ROOT / page).read_text()) == []
+
+
+def test_the_readme_is_a_front_door():
+    """At most about 120 lines; its first sentence says what the project is; the two commands come early."""
+    lines = (ROOT / "README.md").read_text().split("\n")
+    assert len(lines) <= 125
+    first = next(line for line in lines[1:] if line.strip())
+    assert first.startswith("Reinforcement learning and classical control for the **Quanser Aero**")
+    head = "\n".join(lines[:25])
+    assert "python train.py" in head and "python -m pytest" in head
+    # a user without a GPU is told how to keep pip from the multi-GB CUDA build
+    assert "--index-url https://download.pytorch.org/whl/cpu" in "\n".join(lines)
+
+
+def test_the_pages_quote_the_scorecards_as_they_are():
+    """Each table a page quotes from a generated scorecard (docs/quote_scorecards.py) equals the file's lines."""
+    sys.path.insert(0, str(DOCS))
+    import quote_scorecards
+
+    assert quote_scorecards.stale() == []
+    assert sum(len(quote_scorecards.QUOTE.findall(p.read_text())) for p in DOCS.glob("*.md")) >= 9
+
+
+def test_the_cli_reference_is_every_commands_help_and_fits_the_column():
+    """docs/hooks.py (a MkDocs hook) writes each subcommand's ``--help`` into cli.md at build time."""
+    import argparse
+
+    sys.path.insert(0, str(DOCS))
+    import hooks
+
+    from agents.cli import build_parser
+
+    text = hooks.commands_help()
+    (sub,) = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    assert [line[len("## `halfquad ") : -1] for line in text.split("\n") if line.startswith("## ")] == list(sub.choices)
+    assert "--stop-share" in text and "--simulated-card" in text
+    assert width_problems(text) == []
+    assert hooks.MARKER in (DOCS / "cli.md").read_text()
+
+
+def test_the_home_page_is_the_readme_with_the_sites_links():
+    sys.path.insert(0, str(DOCS))
+    import hooks
+
+    home = hooks.home_from_readme()
+    assert hooks.README_MARKER in (DOCS / "index.md").read_text()
+    assert "](docs/" not in home and "](results.md)" in home and "](compare/lab/compare.png)" in home
+    for target in re.findall(r"\]\(([^)#]+)", home):  # every link of the home page is a page of the site
+        assert (DOCS / target).exists(), target
+
+
 # ---- the API reference: docstrings rendered by mkdocstrings, through docs/sphinx_roles.py
 
 griffe = pytest.importorskip("griffe", reason="the docs extra (mkdocstrings) brings griffe")
@@ -61,7 +158,10 @@ sys.path.insert(0, str(DOCS))
 import sphinx_roles  # noqa: E402
 
 API_MODULES = [
-    line.split(":::")[1].strip() for line in (DOCS / "api.md").read_text().split("\n") if line.startswith(":::")
+    line.split(":::")[1].strip()
+    for page in sorted((DOCS / "api").glob("*.md"))
+    for line in page.read_text().split("\n")
+    if line.startswith(":::")
 ]
 #: what Markdown shows as it stands: a reStructuredText table rule, a literal block's ``::``
 RST_ONLY = [

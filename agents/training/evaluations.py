@@ -67,15 +67,13 @@ def evaluation_entry(steps: int, t_start: float, s: dict[str, Any], lab: dict[st
 
 
 def evaluation_line(entry: dict[str, Any], better: bool, prefix: str = "") -> str:
-    """The console line of an evaluation."""
-    from halfquad_gym.metrics import spec_text
-
-    lab, val = entry["lab_square"], entry["validation"]
-    return (f"[{prefix}eval {entry['timesteps']:>7d} steps, {entry['wall_s']:6.1f} s] "
-            f"lab_square t_p {lab['peak_time_s']:.2f} s  PO {spec_text('overshoot_pct', lab['overshoot_pct'])} %  "
-            f"e_ss {lab['steady_state_error_deg']:.2f} deg  tests passed {entry['passed']}/{entry['tests']}  "
-            f"IAE {entry['mean_iae']:.3f}  validation {val['passed']}/{val['tests']}, IAE {val['mean_iae']:.3f}"
-            f"{'  (best)' if better else ''}")  # fmt: skip
+    """The console line of an evaluation, within 90 characters: the protocol's pass count and mean IAE, then
+    the validation's (``lab_square``'s own metrics are in ``evaluations.json`` and TensorBoard)."""
+    val = entry["validation"]
+    return (f"[{prefix}eval {entry['timesteps']:>7d} steps, {entry['wall_s']:5.0f} s] "
+            f"tests {entry['passed']}/{entry['tests']}, IAE {entry['mean_iae']:.3f}; "
+            f"validation {val['passed']}/{val['tests']}, IAE {val['mean_iae']:.3f}"
+            f"{' (best)' if better else ''}")  # fmt: skip
 
 
 def spec_score(summary: dict[str, Any]) -> tuple[int, float]:
