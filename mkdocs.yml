@@ -28,6 +28,7 @@ nav:
       - API reference: api/index.md
       - Project layout: layout.md
   - Explanation:
+      - "How it works": explanation.md
       - "Beyond the lab's specs": comparison.md
   - Results:
       - Every measured figure: results.md
