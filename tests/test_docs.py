@@ -23,6 +23,8 @@ def list_problems(text: str) -> list[tuple[int, str]]:
     out = []
     fence = False
     first = None  # the first line of the current block (lines since the last blank one)
+    loose = False  # the current top-level item had a blank line, then a nested list
+    blank_in_item = False
     for n, line in enumerate(text.split("\n"), 1):
         if line.lstrip().startswith("```"):
             fence, first = not fence, None
@@ -30,11 +32,20 @@ def list_problems(text: str) -> list[tuple[int, str]]:
         if fence:
             continue
         if not line.strip():
-            first = None
+            first, blank_in_item = None, True
             continue
         m = ITEM.match(line)
         if m and len(m.group(1)) % 4:
             out.append((n, f"a nested item indented by {len(m.group(1))} spaces (Python-Markdown needs 4)"))
+        if m and not m.group(1):  # a top-level item
+            if loose and first is not None:
+                out.append((n, "an item right after a nested list that follows a blank line (Python-Markdown "
+                               "nests it: put a blank line before it)"))  # fmt: skip
+            loose = blank_in_item = False
+        elif m and blank_in_item:
+            loose = True
+        elif not line.startswith(" "):
+            loose = blank_in_item = False
         if first is None:
             first = line
         elif m and not ITEM.match(first) and not first.lstrip().startswith(("|", "!!!", "#")):
@@ -43,6 +54,11 @@ def list_problems(text: str) -> list[tuple[int, str]]:
 
 
 def test_the_checker_finds_both_faults():
+    swallowed = ("an item right after a nested list that follows a blank line (Python-Markdown nests it: put a "
+                 "blank line before it)")  # fmt: skip
+    assert list_problems("- A\n  more\n\n    - n1\n    - n2\n- B\n") == [(6, swallowed)]
+    assert list_problems("- A\n  more\n\n    - n1\n    - n2\n\n- B\n") == []
+    assert list_problems("- A\n    - n1\n- B\n") == []
     folded = "a list right after a paragraph (it needs a blank line before it)"
     assert list_problems("Text:\n- a\n- b\n") == [(2, folded), (3, folded)]
     assert list_problems("Text:\n\n- a\n  - b\n")[0][0] == 4
