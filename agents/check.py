@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("check tests a device's wiring: add --hardware (and --simulated-card to try it without one)")
     from halfquad_gym.hardware import default_config_path
 
-    out = args.write_config or str(default_config_path(args.simulated_card))
+    out = args.write_config or str(default_config_path(args.simulated_card, args.card == "qlabs"))
     check_outputs({"--write-config": out, "--json": args.json, "--card-log": args.card_log})
     cfg = hardware_config(args, stored=False)
     if args.motor_signs:
@@ -90,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
     if args.write_config:
         print(f"wrote {out}: the yaw rate from {src}; give --hardware-config {out} to every --hardware command")
     else:
-        which = "--hardware --simulated-card" if args.simulated_card else "--hardware"
-        print(f"wrote {out}: the yaw rate from {src}; every {which} command reads it")
+        which = ("--hardware --simulated-card command" if args.simulated_card
+                 else "--hardware --card qlabs command" if args.card == "qlabs"
+                 else "--hardware command on the device")  # fmt: skip
+        print(f"wrote {out}: the yaw rate from {src}; every {which} reads it")
     return 0

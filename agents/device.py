@@ -188,7 +188,9 @@ def hardware_config(args: argparse.Namespace, voltage_limit: float | None = None
 
     if args.hardware_config:
         cfg = HardwareConfig.load(args.hardware_config)
-    elif stored and args.hardware and (kept := default_config_path(args.simulated_card)).is_file():
+    elif (
+        stored and args.hardware and (kept := default_config_path(args.simulated_card, args.card == "qlabs")).is_file()
+    ):
         cfg = HardwareConfig.load(kept)
         print(f"hardware config: {kept} (from halfquad check; --hardware-config FILE for another)", file=sys.stderr)
     else:

@@ -119,6 +119,7 @@ def test_cli_check_keeps_its_config_in_the_user_folder_and_the_working_directory
     assert main(["check", *sim]) == 0
     kept = home / "simulated-aero.json"
     assert default_config_path(simulated=True) == kept and default_config_path() == home / "aero.json"
+    assert default_config_path(qlabs=True) == home / "qlabs-aero.json"  # the twin's apart from the device's
     printed = capsys.readouterr().out
     assert f"wrote {kept}" in printed
     # which rate is the card's and which the control loop's

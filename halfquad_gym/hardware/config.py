@@ -322,14 +322,17 @@ class HardwareConfig:
 CONFIG_FORMAT = "halfquad-hardware-config-1"
 
 
-def default_config_path(simulated: bool = False) -> Path:
+def default_config_path(simulated: bool = False, qlabs: bool = False) -> Path:
     """Where ``halfquad check --hardware`` keeps the device config that every ``--hardware`` command reads.
 
-    ``aero.json`` in the user folder (:func:`~halfquad_gym.fileio.user_dir`); the simulated
-    card's own check (``--simulated-card``) keeps ``simulated-aero.json`` beside it, so it never
-    replaces a real Aero's.
+    ``aero.json`` in the user folder (:func:`~halfquad_gym.fileio.user_dir`) for a device;
+    the simulated card's check (``--simulated-card``) keeps ``simulated-aero.json`` beside
+    it and the QLabs twin's (``--card qlabs``) ``qlabs-aero.json``, so that neither ever
+    replaces a real Aero's, nor sends a device command to the twin.
     """
-    return user_dir() / ("simulated-aero.json" if simulated else "aero.json")
+    if simulated:
+        return user_dir() / "simulated-aero.json"
+    return user_dir() / ("qlabs-aero.json" if qlabs else "aero.json")
 
 
 def _is_channel(c: Any) -> bool:
