@@ -154,8 +154,6 @@ def agent_config(path: str | Path, dt: float | None = None) -> tuple[TrainConfig
         for key in ("profile", "reference", "reward_weights"):
             if key in env_kwargs:
                 fields[key] = env_kwargs[key]
-        if dt is not None and abs(dt - fields["dt"]) > 1e-12:
-            raise ValueError(f"{path}: trained at dt {fields['dt']:g} s (rl-zoo3's env_kwargs); --dt {dt:g} differs")
         return TrainConfig(**fields), "rl-zoo3"
     if path.suffix == ".npz":
         raise FileNotFoundError(f"{path} has no config.yaml beside it; the JAX engine's models need it")

@@ -17,7 +17,15 @@ import sys
 from dataclasses import replace
 from typing import Any
 
-from .device import add_deprecated_alias, add_hardware_args, check_outputs, hardware_config, make_card, seed_arg
+from .device import (
+    add_deprecated_alias,
+    add_hardware_args,
+    check_outputs,
+    hardware_config,
+    kept_config_path,
+    make_card,
+    seed_arg,
+)
 
 __all__ = ["add_parser", "run"]
 
@@ -51,9 +59,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.hardware:
         raise ValueError("check tests a device's wiring: add --hardware (and --simulated-card to try it without one)")
-    from halfquad_gym.hardware import default_config_path
-
-    out = args.write_config or str(default_config_path(args.simulated_card, args.card == "qlabs"))
+    out = args.write_config or str(kept_config_path(args))
     check_outputs({"--write-config": out, "--json": args.json, "--card-log": args.card_log})
     cfg = hardware_config(args, stored=False)
     if args.motor_signs:

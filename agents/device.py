@@ -27,6 +27,7 @@ __all__ = [
     "add_hardware_args",
     "make_card",
     "hardware_config",
+    "kept_config_path",
     "PROFILE_HELP",
 ]
 
@@ -174,6 +175,14 @@ def add_hardware_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--max-rate-deg", type=float, default=None, help="safety trip: largest yaw rate, deg/s (400)")
 
 
+def kept_config_path(args: argparse.Namespace) -> Any:
+    """Where ``halfquad check`` keeps the config of the card the flags name (a device, ``--simulated-card`` or
+    ``--card qlabs``): :func:`~halfquad_gym.hardware.default_config_path`."""
+    from halfquad_gym.hardware import default_config_path
+
+    return default_config_path(args.simulated_card, args.card == "qlabs")
+
+
 def hardware_config(args: argparse.Namespace, voltage_limit: float | None = None, *, stored: bool = True) -> Any:
     """The :class:`~halfquad_gym.hardware.HardwareConfig` the flags ask for.
 
@@ -184,13 +193,11 @@ def hardware_config(args: argparse.Namespace, voltage_limit: float | None = None
     QLabs virtual Aero 2: card ``quanser_aero2_usb`` at board ``0@tcpip://localhost:18950``
     (``--qlabs-port``).
     """
-    from halfquad_gym.hardware import AERO2, QLABS_PORT, HardwareConfig, default_config_path, qlabs_board
+    from halfquad_gym.hardware import AERO2, QLABS_PORT, HardwareConfig, qlabs_board
 
     if args.hardware_config:
         cfg = HardwareConfig.load(args.hardware_config)
-    elif (
-        stored and args.hardware and (kept := default_config_path(args.simulated_card, args.card == "qlabs")).is_file()
-    ):
+    elif stored and args.hardware and (kept := kept_config_path(args)).is_file():
         cfg = HardwareConfig.load(kept)
         print(f"hardware config: {kept} (from halfquad check; --hardware-config FILE for another)", file=sys.stderr)
     else:
