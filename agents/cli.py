@@ -262,12 +262,14 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from halfquad_gym.hardware import HardwareUnavailable
 
+    from .training.learners import LearnerFailed
+
     try:
         return int(args.func(args) or 0)
     except HardwareUnavailable as exc:  # Quanser's SDK missing, or its C runtime: no card was opened
         print(f"halfquad {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except (ValueError, FileNotFoundError) as exc:
+    except (ValueError, FileNotFoundError, LearnerFailed) as exc:
         print(f"halfquad {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except ImportError as exc:  # an optional extra that is not installed: the message names it

@@ -63,6 +63,11 @@ NON_MODEL_KEYS = {"n_timesteps", "policy", "n_envs", "noise_type", "noise_std", 
 #: SAC with the same history reached 4/7 in its 300 000 steps, and PPO's 400 000 left 5/7
 LAG_RECIPE = {"algo": "ppo", "timesteps": 800_000}
 
+#: the learners that ``python train.py`` (the SB3 engine) trains side by side, the one that validation prefers
+#: kept (agents.training.learners): chosen on the tuning seeds 100 to 119, where one learner reached 7/7 on 16
+#: of 20 seeds and the pairs of them on 168 of 190 (docs/training.md, "Two learners")
+LEARNERS = 2
+
 
 def has_lag(profile: str) -> bool:
     """True when the profile's nominal plant has a rotor lag."""
@@ -281,11 +286,22 @@ class TrainConfig:
         type=float,
         metavar="F",
     )
+    #: several learners from several seeds, side by side, one kept (agents.training.learners): the SB3 main job
+    #: trains LEARNERS; a config is one learner unless it says otherwise
+    learners: int = _option(
+        1,
+        _positive_int,
+        "learners trained side by side from seeds derived from --seed, the one that validation prefers kept "
+        f"(default {LEARNERS} with --engine sb3, one per core on 2 cores; 1: one learner, the seed itself)",
+        type=int,
+        metavar="N",
+    )
     #: 2: eval_freq and checkpoint_freq count environment steps (1: vector steps); 3: env_id recorded;
     #: 4: validation recorded; 5: reward weights recorded; 6: action history recorded; 7: init recorded;
     #: 8: engine recorded; 9: select_on names a suite (was validation: suite | protocol); 10: validation_plants
-    #: recorded (3 before); 11: the stop at spec recorded (runs before it trained to their budget)
-    version: int = 11
+    #: recorded (3 before); 11: the stop at spec recorded (runs before it trained to their budget); 12: learners
+    #: recorded (runs before it trained one)
+    version: int = 12
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field and what is allowed."""
@@ -376,6 +392,9 @@ class TrainConfig:
         if data["version"] == 10:  # before the stop at spec: every run trained to its budget
             data.setdefault("stop_after", 0)
             data["version"] = 11
+        if data["version"] == 11:  # before several learners: every run trained one
+            data.setdefault("learners", 1)
+            data["version"] = 12
         cfg = cls(**data)
         cfg.validate()
         return cfg

@@ -118,7 +118,7 @@ def collect(run_dirs: list[str]) -> list[RunResult]:
         out.append(
             RunResult(
                 str(path),
-                cfg.algo if cfg.engine == "sb3" else f"{cfg.algo} ({cfg.engine})",
+                run_label(cfg),
                 cfg.seed,
                 str(cfg.profile),
                 s["passed"],
@@ -137,6 +137,13 @@ def collect(run_dirs: list[str]) -> list[RunResult]:
             )  # fmt: skip
         )
     return out
+
+
+def run_label(cfg: Any) -> str:
+    """What a run is grouped under: its algorithm, with the engine where it is JAX and the learners where several
+    trained (``sac``, ``sac (2 learners)``, ``ppo (jax)``)."""
+    label = cfg.algo if cfg.engine == "sb3" else f"{cfg.algo} ({cfg.engine})"
+    return f"{label} ({cfg.learners} learners)" if cfg.learners > 1 else label
 
 
 def performance_profile(passed: list[int], tests: int) -> list[float]:

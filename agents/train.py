@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from halfquad_gym import ENV_ID
+from halfquad_gym.fileio import atomic_path, atomic_write_text
 from halfquad_gym.params import get_profile, is_profile_file
 from halfquad_gym.task import REWARD_WEIGHTS
 
@@ -36,6 +37,7 @@ from .checkpoints import PolicyAverage, save_run
 from .config import (
     ALGOS,
     LAG_RECIPE,
+    LEARNERS,
     NON_MODEL_KEYS,
     TrainConfig,
     add_config_flags,
@@ -48,7 +50,9 @@ from .config import (
     schedules,
 )
 from .device import add_deprecated_alias
+from .training.evaluations import evaluation_line, selection_score
 from .training.grammar import SEEDS_HELP, parse_seeds
+from .training.learners import LEARNERS_FILE, LearnerFailed, choose_learner, learner_log, learner_seed
 from .training.runs import keep_final_as_best, run_dir_for, score_run
 
 if TYPE_CHECKING:
@@ -106,6 +110,16 @@ def _load_init(model: Any, cfg: TrainConfig) -> None:
                          "file (net_arch)") from None  # fmt: skip
 
 
+def _checked_model(cfg: TrainConfig, env: Any, run_dir: Path) -> Any:
+    """The model, where SB3 takes the hyperparameters; else ``ValueError`` (the environment closed) before the
+    run directory exists."""
+    try:
+        return make_model(cfg, env, run_dir)
+    except (ValueError, TypeError, AssertionError) as exc:
+        env.close()
+        raise ValueError(f"{cfg.algo} rejects the hyperparameters {cfg.hyperparams}: {exc}") from None
+
+
 def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = None,
                average: PolicyAverage | None = None) -> tuple[Any, Any, Any, Any]:  # fmt: skip
     """The run's SB3 callbacks, in the order they act on a step (:mod:`agents.callbacks`)."""
@@ -157,6 +171,8 @@ def train(
     on_eval: Any = None,
     baselines: bool = True,
     stop: dict[str, Any] | None = None,
+    run_dir: Path | None = None,
+    score: bool = True,
 ) -> Path:
     """Train (or resume) and score; returns the run directory.  Ctrl-C saves everything and re-raises.
 
@@ -165,7 +181,12 @@ def train(
     final printout beside PD and LQI (the scorecard files are still written).  ``stop``
     (``stop_after``, ``stop_share``) changes a resumed run's stop at spec: a run that
     stopped trains on to its budget with ``stop_after=0`` (``--resume DIR --no-stop``).
+    ``run_dir`` names a new run's directory (default: :func:`run_dir_for`); ``score=False``
+    leaves the final scoring to the caller (a learner of :func:`train_learners`).
+    A config of ``learners > 1`` trains them with :func:`train_learners`.
     """
+    if cfg.learners > 1 and not resume:
+        return train_learners(cfg, baselines=baselines)
     import torch
     from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.utils import set_random_seed
@@ -175,6 +196,9 @@ def train(
         if (run_dir / "config.yaml").exists() and TrainConfig.load(run_dir / "config.yaml").engine != "sb3":
             raise ValueError(f"{run_dir} was trained by the JAX engine, whose training state lives in its compiled "
                              "program: it cannot be resumed; train again (its model.npz is kept)")  # fmt: skip
+        if (run_dir / LEARNERS_FILE).exists():
+            raise ValueError(f"{run_dir} kept one of several learners; resume one of them: --resume "
+                             f"{run_dir / 'learner-1'} (each learner-K folder is a run of its own)")  # fmt: skip
         if not (run_dir / "config.yaml").exists() or not (run_dir / "model.zip").exists():
             raise FileNotFoundError(f"{run_dir} holds no checkpoint (needs config.yaml and model.zip) to resume")
         saved = TrainConfig.load(run_dir / "config.yaml")
@@ -186,7 +210,7 @@ def train(
         cfg.validate()
         cfg.check_device()
         cfg.check_hyperparams()
-        run_dir = run_dir_for(cfg)
+        run_dir = run_dir or run_dir_for(cfg)
         cfg.run_dir = str(run_dir)
         if cfg.eval_freq == 0 or cfg.eval_freq > cfg.timesteps:
             print(f"warning: no evaluation runs within {cfg.timesteps} steps (--eval-freq {cfg.eval_freq}); "
@@ -209,11 +233,7 @@ def train(
             average.load(torch.load(run_dir / "average.pt", weights_only=True))
         print(f"resuming {run_dir} at {model.num_timesteps} of {cfg.timesteps} steps", file=sys.stderr)
     else:
-        try:  # SB3 checks the values; fail before the run directory exists
-            model = make_model(cfg, env, run_dir)
-        except (ValueError, TypeError, AssertionError) as exc:
-            env.close()
-            raise ValueError(f"{cfg.algo} rejects the hyperparameters {cfg.hyperparams}: {exc}") from None
+        model = _checked_model(cfg, env, run_dir)
         if cfg.init:
             try:
                 _load_init(model, cfg)
@@ -257,6 +277,150 @@ def train(
         env.close()
     save_run(model, cfg, run_dir, t_start, average)
     keep_final_as_best(run_dir)
+    if score:
+        score_run(run_dir, cfg, baselines)
+    return run_dir
+
+
+# --------------------------------------------------------------------------- several learners
+#: the files of the kept learner that its run's directory holds (the learner's folder keeps everything)
+KEPT_FILES = ("model.zip", "best_model.zip", "evaluations.json")
+
+
+def _learner_process(cfg: TrainConfig, run_dir: Path) -> None:
+    """One learner, in a process of its own: its output goes to ``learner-K.log`` beside its folder.
+
+    It leaves the terminal's process group, so that Ctrl-C reaches the run that started
+    it, which passes it on once: a second signal while the learner saves would cut the save.
+    """
+    import os
+
+    if hasattr(os, "setpgrp"):
+        os.setpgrp()
+    with open(learner_log(run_dir), "w") as log, contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
+        try:
+            train(cfg, progress_bar=False, run_dir=run_dir, score=False)
+        except KeyboardInterrupt:
+            sys.exit(130)  # its model is saved; the run that started it says so
+
+
+def _history(run_dir: Path) -> list[dict[str, Any]]:
+    path = run_dir / "evaluations.json"
+    try:
+        return json.loads(path.read_text()) if path.exists() else []
+    except json.JSONDecodeError:  # written atomically; a partial read is only possible on an odd file system
+        return []
+
+
+def _watch(procs: list[Any], dirs: list[Path], seeds: list[int], poll_s: float) -> Any:
+    """Print the learners' evaluations as they come, until their histories decide the one kept."""
+    histories: list[list[dict[str, Any]]] = [[] for _ in procs]
+    best: list[tuple[int, float] | None] = [None] * len(procs)
+    while True:
+        finished = []
+        for i, p in enumerate(procs):
+            code = p.exitcode  # read before the history: a learner that ended has written all of it
+            if code not in (None, 0):
+                raise LearnerFailed(i + 1, seeds[i], code, learner_log(dirs[i]))
+            finished.append(code == 0)
+            new = _history(dirs[i])
+            for entry in new[len(histories[i]) :]:
+                score = selection_score(entry)
+                better = best[i] is None or score > best[i]  # type: ignore[operator]
+                best[i] = score if better else best[i]
+                print(evaluation_line(entry, better, label=f"learner {i + 1}"), file=sys.stderr, flush=True)
+                if "stopped" in entry:
+                    print(f"learner {i + 1} stopped at {entry['timesteps']} steps, {entry['stopped']}",
+                          file=sys.stderr, flush=True)  # fmt: skip
+            histories[i] = new
+        choice = choose_learner(histories, finished)
+        if choice is not None:
+            return choice
+        time.sleep(poll_s)
+
+
+def train_learners(cfg: TrainConfig, baselines: bool = True, poll_s: float = 0.5) -> Path:
+    """Train ``cfg.learners`` learners side by side (one process each) and keep one; returns the run directory.
+
+    Learner k trains from :func:`~agents.training.learners.learner_seed` in ``learner-k/``,
+    a run directory of its own; :func:`~agents.training.learners.choose_learner` decides
+    which one the run keeps, on validation alone, and the others end (saved, as on
+    Ctrl-C) as soon as it is decided.  The run's directory then holds the kept learner's
+    models and evaluations, ``learners.json`` (every learner, and why the one was kept)
+    and the scorecards.  Ctrl-C saves every learner.
+    """
+    import multiprocessing as mp
+    import os
+    import shutil
+
+    cfg.validate()
+    cfg.check_device()
+    cfg.check_hyperparams()
+    run_dir = run_dir_for(cfg)
+    env = make_env(cfg)
+    _checked_model(cfg, env, run_dir)  # what SB3 refuses fails here, once, before anything is written
+    env.close()
+    cfg.run_dir = str(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=False)
+    cfg.save(run_dir / "config.yaml")
+    n = cfg.learners
+    seeds = [learner_seed(cfg.seed, k) for k in range(1, n + 1)]
+    dirs = [run_dir / f"learner-{k}" for k in range(1, n + 1)]
+    print(f"training {n} {cfg.algo} learners on {ENV_ID} ({cfg.profile}) for {cfg.timesteps} steps -> {run_dir}\n"
+          f"side by side, from seeds {', '.join(map(str, seeds))}; the first at spec on validation is kept",
+          file=sys.stderr)  # fmt: skip
+    t0 = time.time()
+    ctx = mp.get_context("spawn")  # a fresh interpreter each: torch and the envs start clean
+    procs = [ctx.Process(target=_learner_process, args=(replace(cfg, learners=1, seed=s, run_dir=""), d))
+             for s, d in zip(seeds, dirs, strict=True)]  # fmt: skip
+
+    def end(alive: list[Any]) -> None:
+        for p in alive:
+            if p.pid is not None and p.is_alive():
+                os.kill(p.pid, signal.SIGINT)  # the learner saves its model and ends, as on Ctrl-C
+        for p in alive:
+            if p.pid is not None:
+                p.join()
+
+    try:
+        with _interrupts_raise():
+            for p in procs:
+                p.start()
+            choice = _watch(procs, dirs, seeds, poll_s)
+    except KeyboardInterrupt:
+        end(procs)
+        print(f"\ninterrupted; every learner saved its model in its folder {run_dir}/learner-K, a run directory "
+              "of its own (resume one with python train.py --resume DIR)", file=sys.stderr)  # fmt: skip
+        raise
+    except BaseException:
+        end(procs)
+        raise
+    end(procs)
+    kept = choice.index
+    for name in KEPT_FILES:
+        if not (dirs[kept] / name).exists():  # evaluations.json, where no evaluation ran
+            continue
+        with atomic_path(run_dir / name, suffix=Path(name).suffix) as tmp:
+            shutil.copyfile(dirs[kept] / name, tmp)
+    record = {
+        "kept": kept + 1,
+        "reason": choice.reason,
+        "learners": [
+            {
+                "learner": i + 1,
+                "seed": seeds[i],
+                "run_dir": dirs[i].name,
+                "evaluations": len(h),
+                "timesteps": h[-1]["timesteps"] if h else 0,
+                "stopped": "stopped" in (h[-1] if h else {}),
+                "last_validation": h[-1].get("validation", h[-1])["passed"] if h else None,
+            }
+            for i, h in enumerate(_history(d) for d in dirs)
+        ],  # fmt: skip
+    }
+    atomic_write_text(run_dir / LEARNERS_FILE, json.dumps(record, indent=1))
+    cfg.wall_s = time.time() - t0
+    cfg.save(run_dir / "config.yaml")
     score_run(run_dir, cfg, baselines)
     return run_dir
 
@@ -265,7 +429,7 @@ def train(
 #: the flags a run's config.yaml fixes: --resume continues the run as saved
 RUN_FLAGS = ("algo", "seed", "seeds", "engine", "profile", "n_envs", "hyperparams", "set", "device", "eval_freq",
              "checkpoint_freq", "threads", "out", "select_on", "validation_plants", "disturbance", "reward_weights",
-             "average_steps", "action_history", "init")  # fmt: skip
+             "average_steps", "action_history", "init", "learners")  # fmt: skip
 
 _DEFAULTS = TrainConfig()
 
@@ -284,7 +448,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hyperparams", help="rl-zoo3-style YAML file (default: agents/hyperparams/<algo>.yml)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a hyperparameter")
     add_config_flags(p, ["device", "eval_freq", "checkpoint_freq", "threads", "select_on", "validation_plants"])
-    add_config_flags(p, ["stop_after", "stop_share"])
+    add_config_flags(p, ["stop_after", "stop_share", "learners"])
     p.add_argument("--no-stop", action="store_true", help="train to the budget: no stop at spec (--stop-after 0)")
     add_deprecated_alias(
         p, "--validation", "--select-on", "select_on", values={"suite": "validation", "protocol": "lab"}
@@ -343,6 +507,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         average_steps=given("average_steps"),
         action_history=_history_arg(args),
         init=args.init,
+        learners=LEARNERS if args.learners is None else args.learners,
         hyperparams=hp,
     )
 
@@ -351,6 +516,9 @@ def _jax_config(args: argparse.Namespace) -> TrainConfig:
     """The config of ``--engine jax``: the recipe of agents/hyperparams/jax.yml, with the flags that apply."""
     from .jax_train import load_jax_hyperparams
 
+    if args.learners not in (None, 1):
+        raise ValueError(f"--learners {args.learners} is for --engine sb3; the JAX engine trains one learner per "
+                         "seed (several in one program with --seeds)")  # fmt: skip
     for flag in ("hyperparams", "device", "checkpoint_freq", "threads", "init", "select_on"):
         if getattr(args, flag, None) is not None:
             raise ValueError(f"--{flag.replace('_', '-')} is for --engine sb3; the JAX engine takes its recipe from "

@@ -151,7 +151,8 @@ def test_resume_rejects_flags_that_would_change_the_run(tmp_path, capsys):
 def test_training_warns_when_no_evaluation_will_run(tmp_path, capsys):
     from agents.cli import main
 
-    assert main(["train", "--timesteps", "64", "--n-envs", "2", "--eval-freq", "10000", "--out", str(tmp_path),
+    assert main(["train", "--learners", "1",
+                 "--timesteps", "64", "--n-envs", "2", "--eval-freq", "10000", "--out", str(tmp_path),
                  "--no-progress"]) == 0  # fmt: skip
     assert "no evaluation runs within 64 steps (--eval-freq 10000); best_model.zip will be the final model" in (
         capsys.readouterr().err

@@ -585,7 +585,8 @@ def test_identify_train_run_loop_the_agent_meets_the_specs_on_another_plant(tmp_
     runs = tmp_path / "runs"
     # the recipe of those 10 seeds: the task's reward, unaveraged weights.  Training's default hold term
     # needs more than this CI-sized budget (PPO's first 7/7 on lab came at 217 000 to 240 000 steps with it)
-    assert main(["train", "--algo", "ppo", "--profile", str(prof), "--timesteps", "200000", "--eval-freq", "20000",
+    assert main(["train", "--learners", "1",
+                 "--algo", "ppo", "--profile", str(prof), "--timesteps", "200000", "--eval-freq", "20000",
                  "--reward-weights", "{}", "--average-steps", "0", "--action-history", "0", "--out", str(runs),
                  "--no-progress"]) == 0  # fmt: skip
     assert "every episode draws a plant within the intervals of" in capsys.readouterr().err

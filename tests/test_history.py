@@ -107,7 +107,8 @@ def test_init_starts_from_an_agents_policy_and_refuses_a_mismatch(tmp_path):
     from agents.cli import main as cli
     from agents.train import TrainConfig, _load_init, make_env, make_model
 
-    base = ["train", "--algo", "ppo", "--timesteps", "64", "--n-envs", "2", "--eval-freq", "0", "--set",
+    base = ["train", "--learners", "1",
+            "--algo", "ppo", "--timesteps", "64", "--n-envs", "2", "--eval-freq", "0", "--set",
             "n_steps=32", "--set", "batch_size=32", "--profile", "aero2", "--no-progress"]  # fmt: skip
     assert cli([*base, "--out", str(tmp_path / "a")]) == 0
     src = next((tmp_path / "a").iterdir()) / "model.zip"

@@ -25,7 +25,7 @@ def only_run(out: Path) -> Path:
 
 @pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
 def test_training_smoke_through_the_cli(tmp_path, algo):
-    args = ["train", "--algo", algo, "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256",
+    args = ["train", "--learners", "1", "--algo", algo, "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256",
             "--checkpoint-freq", "256", "--out", str(tmp_path), "--no-progress"]  # fmt: skip
     if algo == "ppo":
         args += ["--set", "n_steps=64", "--set", "batch_size=64"]
@@ -103,7 +103,7 @@ def test_signal_saves_everything_and_resume_continues(tmp_path, sig):
     signal disposition the process inherited."""
     from stable_baselines3 import SAC
 
-    cmd = [sys.executable, "train.py", "--timesteps", "200000", "--n-envs", "2", "--eval-freq", "0",
+    cmd = [sys.executable, "train.py", "--learners", "1", "--timesteps", "200000", "--n-envs", "2", "--eval-freq", "0",
            "--checkpoint-freq", "0", "--out", str(tmp_path), "--no-progress",
            "--set", "learning_starts=100"]  # fmt: skip
     # started with SIGINT ignored, as a background job is: training must install its own handler
@@ -153,7 +153,8 @@ def test_train_on_a_profile_file_and_run_the_agent_on_the_card(tmp_path):
     prof = tmp_path / "my_aero.json"
     dataclasses.replace(get_profile("lab").nominal, Dy=0.025, thrust_lag=0.02).save(prof)
     out = tmp_path / "runs"
-    assert cli(["train", "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--checkpoint-freq", "0",
+    assert cli(["train", "--learners", "1",
+                "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--checkpoint-freq", "0",
                 "--profile", str(prof), "--out", str(out), "--no-progress"]) == 0  # fmt: skip
     run = only_run(out)
     assert TrainConfig.load(run / "config.yaml").profile == str(prof)
@@ -168,7 +169,8 @@ def test_train_on_a_profile_file_and_run_the_agent_on_the_card(tmp_path):
 
 
 def test_resume_keeps_the_evaluation_schedule_in_environment_steps(tmp_path):
-    base = ["train", "--n-envs", "2", "--eval-freq", "256", "--checkpoint-freq", "0", "--no-progress"]
+    base = ["train", "--learners", "1", "--n-envs", "2", "--eval-freq", "256", "--checkpoint-freq", "0"]
+    base.append("--no-progress")
     assert cli([*base, "--timesteps", "256", "--out", str(tmp_path)]) == 0
     run = only_run(tmp_path)
     first = json.loads((run / "evaluations.json").read_text())
@@ -226,7 +228,8 @@ def test_a_file_that_is_no_model_fails_in_one_line(tmp_path, capsys):
     with zipfile.ZipFile(tmp_path / "notes.zip", "w") as z:
         z.writestr("hello.txt", "hi")
     (tmp_path / "noise.zip").write_bytes(bytes(range(256)) * 3)
-    assert cli(["train", "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--checkpoint-freq", "0",
+    assert cli(["train", "--learners", "1",
+                "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--checkpoint-freq", "0",
                 "--out", str(tmp_path / "runs"), "--no-progress"]) == 0  # fmt: skip
     (tmp_path / "notes.zip").replace(only_run(tmp_path / "runs") / "notes.zip")
     capsys.readouterr()
@@ -244,7 +247,8 @@ def test_best_model_is_the_best_on_validation_and_the_final_model_is_scored(tmp_
     from agents.training.evaluations import selection_score
     from halfquad_gym.benchmark import run_validation
 
-    assert cli(["train", "--timesteps", "768", "--n-envs", "2", "--eval-freq", "256", "--checkpoint-freq", "0",
+    assert cli(["train", "--learners", "1",
+                "--timesteps", "768", "--n-envs", "2", "--eval-freq", "256", "--checkpoint-freq", "0",
                 "--out", str(tmp_path), "--no-progress"]) == 0  # fmt: skip
     run = only_run(tmp_path)
     evals = json.loads((run / "evaluations.json").read_text())
@@ -266,7 +270,8 @@ def test_validation_plants_widen_the_suite_that_picks_the_best_model(tmp_path):
     from agents.training.evaluations import selection_score
     from halfquad_gym.benchmark import run_validation
 
-    assert cli(["train", "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256", "--checkpoint-freq", "0",
+    assert cli(["train", "--learners", "1",
+                "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256", "--checkpoint-freq", "0",
                 "--validation-plants", "1", "--out", str(tmp_path), "--no-progress"]) == 0  # fmt: skip
     run = only_run(tmp_path)
     evals = json.loads((run / "evaluations.json").read_text())
@@ -283,15 +288,15 @@ def test_runs_from_before_the_validation_suite_keep_their_rule(tmp_path):
     import yaml
 
     cfg = TrainConfig(algo="sac", timesteps=1000)
-    newer = ("select_on", "reward_weights", "average_steps", "action_history", "engine", "stop_after")
+    newer = ("select_on", "reward_weights", "average_steps", "action_history", "engine", "stop_after", "learners")
     data = {k: v for k, v in cfg.__dict__.items() if k not in newer}
     data["version"] = 3
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(data))
     old = TrainConfig.load(tmp_path / "config.yaml")
     # and on the task's reward, unaveraged, without a history, by SB3: runs before versions 5, 6 and 8 were neither
     assert old.select_on == "lab" and old.reward_weights is None and old.average_steps == 0
-    assert old.action_history == 0 and old.init is None and old.engine == "sb3" and old.version == 11
-    assert old.validation_plants == 3 and old.stop_after == 0  # and to their budget: runs before version 11 were
+    assert old.action_history == 0 and old.init is None and old.engine == "sb3" and old.version == 12
+    assert old.validation_plants == 3 and old.stop_after == 0 and old.learners == 1  # to their budget, one learner
     with pytest.raises(ValueError, match=r"select_on must be one of \['validation', 'lab'\], got 'best'"):
         TrainConfig(select_on="best").validate()
     # version 8 named the ranking suite "validation: suite | protocol"
@@ -309,7 +314,7 @@ def test_runs_from_before_the_validation_suite_keep_their_rule(tmp_path):
 
 def test_progress_bar_only_on_a_terminal_and_evaluations_as_plain_lines(tmp_path):
     """Redirected to a file, python train.py writes no progress-bar redraws, one line per evaluation."""
-    cmd = [sys.executable, "train.py", "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256",
+    cmd = [sys.executable, "train.py", "--learners", "1", "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256",
            "--checkpoint-freq", "0", "--out", str(tmp_path)]  # fmt: skip
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
@@ -323,12 +328,14 @@ def test_rl_zoo_linear_schedules(tmp_path):
     save and a load; anything else that is not a number is refused, naming the key."""
     from stable_baselines3 import SAC
 
-    assert cli(["train", "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--checkpoint-freq", "0",
+    assert cli(["train", "--learners", "1",
+                "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--checkpoint-freq", "0",
                 "--set", "learning_rate=lin_0.001", "--out", str(tmp_path), "--no-progress"]) == 0  # fmt: skip
     model = SAC.load(only_run(tmp_path) / "model.zip")
     assert model.lr_schedule(1.0) == pytest.approx(1e-3) and model.lr_schedule(0.25) == pytest.approx(2.5e-4)
     assert model.lr_schedule(0.0) == 0.0
-    assert cli(["train", "--timesteps", "256", "--set", "learning_rate=exp_0.1", "--out", str(tmp_path / "b"),
+    assert cli(["train", "--learners", "1",
+                "--timesteps", "256", "--set", "learning_rate=exp_0.1", "--out", str(tmp_path / "b"),
                 "--no-progress"]) == 2  # fmt: skip
     assert not (tmp_path / "b").exists()
 
@@ -338,7 +345,8 @@ def test_training_with_disturbances_keeps_them_in_its_config_and_its_envs(tmp_pa
     from halfquad_gym.disturbances import TorqueStep, make_disturbances
 
     spec = '[{"kind": "torque_step", "torque": [-0.03, 0.03], "start": [2, 18]}]'
-    args = ["train", "--algo", "ppo", "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--set",
+    args = ["train", "--learners", "1",
+            "--algo", "ppo", "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--set",
             "n_steps=128", "--set", "batch_size=64", "--out", str(tmp_path), "--disturbance", spec]  # fmt: skip
     assert cli(args) == 0
     assert "every training episode meets" in capsys.readouterr().err
@@ -366,7 +374,8 @@ def test_shaped_training_keeps_its_weights_in_config_and_env_and_resumes_with_th
     from agents.train import make_env
     from halfquad_gym.task import RewardWeights
 
-    args = ["train", "--algo", "ppo", "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--set",
+    args = ["train", "--learners", "1",
+            "--algo", "ppo", "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--set",
             "n_steps=128", "--set", "batch_size=64", "--out", str(tmp_path), "--reward-weights",
             '{"hold": 0.25, "effort": 0.05}']  # fmt: skip
     assert cli(args) == 0
@@ -437,7 +446,8 @@ def test_averaged_run_hands_back_the_average_and_resumes_from_its_training_weigh
     from agents.agent import load_agent
     from halfquad_gym.benchmark import run_protocol
 
-    args = ["train", "--algo", "ppo", "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256", "--set",
+    args = ["train", "--learners", "1",
+            "--algo", "ppo", "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256", "--set",
             "n_steps=128", "--set", "batch_size=64", "--average-steps", "300", "--out", str(tmp_path),
             "--no-progress"]  # fmt: skip
     assert cli(args) == 0
@@ -481,7 +491,7 @@ def test_train_and_sweep_flags_come_from_the_config_fields(tmp_path):
     assert {f.name for f in flagged} == {"algo", "timesteps", "seed", "profile", "n_envs", "device", "eval_freq",
                                          "checkpoint_freq", "threads", "out", "select_on", "validation_plants",
                                          "average_steps", "action_history", "engine", "stop_after",
-                                         "stop_share"}  # fmt: skip
+                                         "stop_share", "learners"}  # fmt: skip
     for f in flagged:
         action = train_flags[f.name]
         assert action.option_strings == [f"--{f.name.replace('_', '-')}"] and action.help == f.metadata["help"]
@@ -490,7 +500,7 @@ def test_train_and_sweep_flags_come_from_the_config_fields(tmp_path):
         assert sweep_flags[name].help == train_flags[name].help
     bad = {"timesteps": 0, "n_envs": -1, "seed": 2**32, "threads": 0, "eval_freq": -1, "average_steps": -2,
            "action_history": 101, "device": "tpu", "profile": "mars", "validation_plants": 101, "stop_after": -1,
-           "stop_share": 1.5}  # fmt: skip
+           "stop_share": 1.5, "learners": 0}  # fmt: skip
     for name, value in bad.items():
         with pytest.raises(ValueError) as from_config:
             TrainConfig(**{name: value}).validate()

@@ -110,7 +110,7 @@ def test_old_configs_trained_to_their_budget(tmp_path):
     data = {k: v for k, v in TrainConfig().__dict__.items() if k not in ("stop_after", "stop_share")}
     (tmp_path / "config.yaml").write_text(yaml.safe_dump({**data, "version": 10}))
     cfg = TrainConfig.load(tmp_path / "config.yaml")
-    assert (cfg.stop_after, cfg.version) == (0, 11)
+    assert (cfg.stop_after, cfg.learners, cfg.version) == (0, 1, 12)
 
 
 def _cli(*args, cwd):
@@ -151,7 +151,8 @@ def test_sb3_stops_at_spec_and_hands_back_the_model_it_scored_last(tmp_path, cap
     """From the shipped agent (at spec) with learning not yet started, every evaluation is at spec: the run
     stops at its third, and its final model is that evaluation's."""
     out = tmp_path / "runs"
-    args = ["train", "--init", "pretrained", "--timesteps", "20000", "--eval-freq", "500", "--checkpoint-freq", "0",
+    args = ["train", "--learners", "1",
+            "--init", "pretrained", "--timesteps", "20000", "--eval-freq", "500", "--checkpoint-freq", "0",
             "--set", "learning_starts=19000", "--stop-after", "3", "--stop-share", "0.5", "--no-progress",
             "--out", str(out)]  # fmt: skip
     assert cli(args) == 0
@@ -176,7 +177,8 @@ def test_sb3_stops_at_spec_and_hands_back_the_model_it_scored_last(tmp_path, cap
     assert cli(["train", "--resume", str(d), "--seed", "0"]) == 2  # a 0 is a given flag too
     assert "--seed cannot change it" in capsys.readouterr().err
     # --no-stop trains to the budget
-    plain = ["train", "--init", "pretrained", "--timesteps", "2000", "--eval-freq", "500", "--checkpoint-freq", "0",
+    plain = ["train", "--learners", "1",
+             "--init", "pretrained", "--timesteps", "2000", "--eval-freq", "500", "--checkpoint-freq", "0",
              "--set", "learning_starts=19000", "--no-progress", "--out", str(tmp_path / "all")]  # fmt: skip
     assert cli([*plain, "--no-stop", "--stop-after", "3"]) == 2
     assert "give --no-stop or --stop-after 3, not both" in capsys.readouterr().err

@@ -66,11 +66,12 @@ def evaluation_entry(steps: int, t_start: float, s: dict[str, Any], lab: dict[st
     }
 
 
-def evaluation_line(entry: dict[str, Any], better: bool, prefix: str = "") -> str:
+def evaluation_line(entry: dict[str, Any], better: bool, prefix: str = "", label: str = "eval ") -> str:
     """The console line of an evaluation, within 90 characters: the protocol's pass count and mean IAE, then
-    the validation's (``lab_square``'s own metrics are in ``evaluations.json`` and TensorBoard)."""
+    the validation's (``lab_square``'s own metrics are in ``evaluations.json`` and TensorBoard).  ``label``
+    leads the step count: ``eval `` (its space pads the count's 7 places), ``learner 2`` for a learner."""
     val = entry["validation"]
-    return (f"[{prefix}eval {entry['timesteps']:>7d} steps, {entry['wall_s']:5.0f} s] "
+    return (f"[{prefix}{label}{entry['timesteps']:>7d} steps, {entry['wall_s']:5.0f} s] "
             f"tests {entry['passed']}/{entry['tests']}, IAE {entry['mean_iae']:.3f}; "
             f"validation {val['passed']}/{val['tests']}, IAE {val['mean_iae']:.3f}"
             f"{' (best)' if better else ''}")  # fmt: skip

@@ -18,6 +18,7 @@ from halfquad_gym import ENV_ID
 from halfquad_gym.fileio import atomic_path
 
 from .evaluations import stop_of
+from .learners import describe_learners, learners_of
 
 __all__ = ["run_dir_for", "keep_final_as_best", "score_run"]
 
@@ -79,4 +80,7 @@ def score_run(run_dir: Path, cfg: Any, baselines: bool = True) -> None:
     else:
         print(f"\ntraining ran to its budget, {cfg.timesteps} steps (stop at spec: "
               f"{'off' if not cfg.stop_after else 'not reached'})")  # fmt: skip
+    learners = learners_of(run_dir)
+    if learners:
+        print(describe_learners(learners))
     print(f"run directory: {run_dir}")
