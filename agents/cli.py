@@ -239,7 +239,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _extra_parsers() -> list:
-    """Subcommands kept in their own modules (identify, train)."""
+    """The ``add_parser`` of each subcommand kept in a module of its own (the others are built in this file)."""
     from . import animate, check, identify, report, run, sweep, train
 
     return [

@@ -1,4 +1,5 @@
-"""Policies by name or path: the classical baselines and trained SB3 agents."""
+"""Policies by name or path: the classical baselines, the shipped agents and trained agents (an SB3 ``.zip``, a
+JAX engine's ``.npz``, or a run directory, whose ``best_model`` is taken)."""
 
 from __future__ import annotations
 
@@ -47,15 +48,16 @@ DEFAULT_DT = 0.02
 
 
 def load_policy(spec: str, dt: float | None = None, params: AeroParams | None = None) -> tuple[Policy, float]:
-    """A policy with ``predict`` from a baseline name or a trained agent's ``.zip``.
+    """A policy with ``predict`` from a baseline name or a trained agent (``.zip``, ``.npz`` or run directory).
 
     Parameters
     ----------
     spec : str
         ``pd``, ``lqr``, ``lqi``, ``kalman-lqi``, ``mpc``, ``pretrained`` (the shipped agent,
         :data:`PRETRAINED`), ``pretrained-aero2`` (the shipped Aero 2 agent,
-        :data:`PRETRAINED_AERO2`), or a path to ``model.zip`` / ``best_model.zip`` inside
-        a run directory.
+        :data:`PRETRAINED_AERO2`), or a path to a trained agent: ``model`` or ``best_model``
+        (``.zip`` from SB3, ``.npz`` from the JAX engine) inside a run directory, or the
+        run directory itself (its ``best_model``).
     dt : float, optional
         Control period for the baselines' integrators and observers, s (0.02 by
         default).  A trained agent runs at the period it was trained at; another
@@ -88,4 +90,5 @@ def load_policy(spec: str, dt: float | None = None, params: AeroParams | None = 
                 "baselines (leave it out for an agent)"
             )
         return agent, agent.dt
-    raise ValueError(f"unknown policy {spec!r}; valid names: {policy_names()}, or a path to a trained agent's .zip")
+    raise ValueError(f"unknown policy {spec!r}; valid names: {policy_names()}, or a path to a trained agent's .zip "
+                     "or .npz, or its run directory")  # fmt: skip

@@ -416,7 +416,7 @@ def train_learners(cfg: TrainConfig, baselines: bool = True, poll_s: float = 0.5
                 "last_validation": h[-1].get("validation", h[-1])["passed"] if h else None,
             }
             for i, h in enumerate(_history(d) for d in dirs)
-        ],  # fmt: skip
+        ],
     }
     atomic_write_text(run_dir / LEARNERS_FILE, json.dumps(record, indent=1))
     cfg.wall_s = time.time() - t0

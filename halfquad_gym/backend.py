@@ -1,21 +1,25 @@
-"""Two backends for one set of formulas: Python floats for one plant, numpy for a batch.
+"""Three backends for one set of formulas: Python floats for one plant, numpy for a batch, and
+``jax.numpy`` under ``jit``.
 
 Every formula of the simulator (:mod:`~halfquad_gym.dynamics`, :mod:`~halfquad_gym.sensors`,
 the reward in :mod:`~halfquad_gym.task`) is written once, against the small set of
-operations below, and runs on either backend:
+operations below, and runs on any backend:
 
 * :class:`Floats` works on Python floats with :mod:`math`: the single environment's
   fast path, free of numpy's per-call cost;
 * :class:`Arrays` works on 1-D numpy arrays: the vector environment, one call for all
-  plants.
+  plants;
+* :class:`~halfquad_gym.backend_jax.Jax`, in :mod:`~halfquad_gym.backend_jax` (the
+  ``jax`` extra), is :class:`ArrayBackend` on ``jax.numpy``: the JAX environment.
 
-Besides elementwise operations, both backends know how to run a function on *some*
+Besides elementwise operations, every backend knows how to run a function on *some*
 rows only (:meth:`Arrays.on_rows`, :meth:`Arrays.patch`), and to iterate until every row is done
 (:meth:`Arrays.solve`): the
 event solvers of the dynamics need it, and on floats it is a plain ``if``.
 
-The two backends agree to a few ulp, not bit for bit: numpy's SIMD kernels
-(``exp``, ``expm1``, ``log1p``) may differ from libm by an ulp on some CPUs.
+The backends agree to a few ulp, not bit for bit: numpy's SIMD kernels
+(``exp``, ``expm1``, ``log1p``) may differ from libm by an ulp on some CPUs, and XLA's
+from both.
 """
 
 from __future__ import annotations
@@ -262,9 +266,9 @@ class Arrays(ArrayBackend, xp=np):
         raise RuntimeError(failure)
 
 
-#: :class:`Floats` or :class:`Arrays`.  Their operations take and return floats or arrays
-#: alike (a float coefficient broadcasts against a batch), so the type is left open;
-#: the tests run every formula on both backends.
+#: :class:`Floats`, :class:`Arrays` or :class:`~halfquad_gym.backend_jax.Jax`.  Their operations take and
+#: return floats or arrays alike (a float coefficient broadcasts against a batch), so the type is left open;
+#: the tests run every formula on every backend.
 Backend = Any
 
 

@@ -33,10 +33,12 @@ Euler steps.  The events themselves are located exactly:
   in closed form (at once, without lag).
 
 Every formula is written once, against a backend (:mod:`halfquad_gym.backend`):
-Python floats for one plant (the single environment's fast path) or 1-D numpy arrays
-for a batch (the vector environment).  :func:`plant_coefficients` picks it: one
-:class:`~halfquad_gym.params.AeroParams` gives the float form, a sequence of them the
-array form.  The two forms agree to a few ulp.
+Python floats for one plant (the single environment's fast path), 1-D numpy arrays
+for a batch (the vector environment), or ``jax.numpy`` arrays under ``jit`` (the JAX
+environment, :mod:`halfquad_gym.backend_jax`).  :func:`plant_coefficients` picks between
+the first two: one :class:`~halfquad_gym.params.AeroParams` gives the float form, a
+sequence of them the array form; the JAX environment moves the array form onto its
+backend.  The forms agree to a few ulp.
 """
 
 from __future__ import annotations
@@ -142,7 +144,7 @@ class Coefficients:
     """
 
     dt: float
-    xp: Backend  # Floats (one plant) or Arrays (a batch)
+    xp: Backend  # Floats (one plant), Arrays (a batch) or backend_jax.Jax (under jit)
     a: ArrayLike  # Dy / Jy, 1/s
     b: ArrayLike  # -2 Kyp / Jy, rad/s^2 per V
     lam: ArrayLike  # 1 / thrust_lag, 1/s (unused where has_lag is False)

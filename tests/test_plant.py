@@ -42,10 +42,63 @@ class MeasuredOnly:
         self.closed = True
 
 
+def _breaks_the_protocol(cls: type, protocol: type = Plant) -> list[str]:
+    """What ``isinstance`` on a ``runtime_checkable`` Protocol leaves unchecked (it checks only that the names
+    exist): each property is a property, and each method takes the protocol's positional arguments."""
+    import inspect
+
+    problems = []
+    for name, want in vars(protocol).items():
+        if name.startswith("_"):
+            continue
+        have = inspect.getattr_static(cls, name, None)
+        if isinstance(want, property):
+            if not isinstance(have, property):
+                problems.append(f"{name} is not a property")
+        elif inspect.isfunction(want):
+            if not inspect.isfunction(have):
+                problems.append(f"{name} is not a method")
+                continue
+            wanted = len(inspect.signature(want).parameters) - 1  # without self
+            params = list(inspect.signature(have).parameters.values())[1:]
+            required = sum(p.default is inspect.Parameter.empty and p.kind != p.VAR_POSITIONAL for p in params)
+            takes = len(params) if not any(p.kind == p.VAR_POSITIONAL for p in params) else math.inf
+            if not required <= wanted <= takes:
+                problems.append(f"{name} takes {required} to {takes} arguments, the protocol passes {wanted}")
+    return problems
+
+
+def test_every_plant_keeps_the_protocol_s_members_and_arguments():
+    from halfquad_gym.hardware.plant import HardwarePlant
+
+    for cls in (SimulatedPlant, MeasuredOnly, HardwarePlant):
+        assert _breaks_the_protocol(cls) == [], cls
+    assert SimulatedPlant("lab", 0.02).dt == 0.02 and MeasuredOnly("lab", 0.02).dt == 0.02  # the data member
+
+    class Wrong:  # every name there, so isinstance passes; the members are the wrong kinds
+        dt = 0.02
+
+        def params(self):
+            return None
+
+        def reset(self):
+            pass
+
+        def apply(self, voltage, extra):
+            return voltage
+
+        measure = property(lambda self: (0.0, 0.0))
+        truth = close = lambda self: None  # right: methods of no arguments
+
+    assert isinstance(Wrong(), Plant)
+    assert _breaks_the_protocol(Wrong) == ["params is not a property", "reset takes 0 to 0 arguments, the protocol "
+                                           "passes 2", "apply takes 2 to 2 arguments, the protocol passes 1",
+                                           "measure is not a method"]  # fmt: skip
+
+
 def test_simulated_plant_is_a_plant_and_follows_the_dynamics():
     lab = get_profile("lab").nominal
     plant = SimulatedPlant("lab", 0.02)
-    assert isinstance(plant, Plant) and isinstance(MeasuredOnly("lab", 0.02), Plant)
     with pytest.raises(RuntimeError, match="reset"):
         plant.measure()
     plant.reset(0.3, np.random.default_rng(0))
