@@ -240,8 +240,17 @@ def test_two_seeds_in_one_call_give_run_directories_that_every_command_takes(tmp
     # on the simulated card: a policy this short-trained may bang between the limits, which the run stops (3)
     r = _cli("run", "--policy", str(dirs[0] / "best_model.npz"), "--hardware", "--simulated-card", "--virtual-clock",
              "--csv", str(tmp_path / "run.csv"), cwd=tmp_path)  # fmt: skip
+    from halfquad_gym.traces import load_csv
+
     assert r.returncode in (0, 3) and (tmp_path / "run.csv").exists(), r.stderr[-2000:]
-    assert r.returncode == 0 or "banging between the limits" in r.stderr
+    trace = load_csv(tmp_path / "run.csv")  # what the run recorded, whole or up to the trip
+    assert f"({len(trace.t)} samples)" in r.stdout and np.all(np.abs(trace.voltage) <= 24.0)
+    assert np.allclose(np.diff(trace.t), 0.02, rtol=0, atol=1e-9)  # one sample a period, at the agent's dt
+    full = round(20.0 / 0.02) + 1  # --seconds 20: the sample at rest, then one a period
+    if r.returncode == 0:  # the whole episode, scored
+        assert len(trace.t) == full and "| test |" in r.stdout, r.stdout[-2000:]
+    else:  # stopped by the supervisor, the outputs at 0 V: the samples up to the trip, nothing scored
+        assert "banging between the limits" in r.stderr and len(trace.t) < full and "| test |" not in r.stdout
     r = _cli("train", "--resume", str(dirs[0]), cwd=tmp_path)
     assert r.returncode != 0 and "cannot be resumed" in r.stderr
 
