@@ -50,7 +50,7 @@ from .config import (
     schedules,
 )
 from .device import add_deprecated_alias
-from .training.evaluations import evaluation_line, selection_score
+from .training.evaluations import evaluation_line, selection_score, stop_line
 from .training.grammar import SEEDS_HELP, parse_seeds
 from .training.learners import LEARNERS_FILE, LearnerFailed, choose_learner, learner_log, learner_seed
 from .training.runs import keep_final_as_best, run_dir_for, score_run
@@ -330,8 +330,7 @@ def _watch(procs: list[Any], dirs: list[Path], seeds: list[int], poll_s: float) 
                 best[i] = score if better else best[i]
                 print(evaluation_line(entry, better, label=f"learner {i + 1}"), file=sys.stderr, flush=True)
                 if "stopped" in entry:
-                    print(f"learner {i + 1} stopped at {entry['timesteps']} steps, {entry['stopped']}",
-                          file=sys.stderr, flush=True)  # fmt: skip
+                    print(stop_line(entry, f"learner {i + 1} "), file=sys.stderr, flush=True)
             histories[i] = new
         choice = choose_learner(histories, finished)
         if choice is not None:

@@ -77,6 +77,11 @@ def evaluation_line(entry: dict[str, Any], better: bool, prefix: str = "", label
             f"{' (best)' if better else ''}")  # fmt: skip
 
 
+def stop_line(entry: dict[str, Any], prefix: str = "") -> str:
+    """The console line of the evaluation a run stopped at: where, and the rule it met."""
+    return f"{prefix}stopped at {entry['timesteps']} steps, {entry['stopped']}"
+
+
 def spec_score(summary: dict[str, Any]) -> tuple[int, float]:
     """Ranking of an evaluation summary: tests passing every spec, then lower mean IAE."""
     return summary["passed"], -summary["mean_iae"]
@@ -194,9 +199,7 @@ class EvaluationLog:
             self.best = score
         print(evaluation_line(entry, better, self.prefix), file=sys.stderr, flush=True)
         if "stopped" in entry:
-            print(
-                f"{self.prefix}stopped at {entry['timesteps']} steps, {entry['stopped']}", file=sys.stderr, flush=True
-            )
+            print(stop_line(entry, self.prefix), file=sys.stderr, flush=True)
         return entry, better
 
 
