@@ -109,6 +109,11 @@ class Floats:
     def zeros_like(x: Any) -> float:
         return 0.0
 
+    @staticmethod
+    def observation_vector(entries: Sequence[Any]) -> np.ndarray:
+        """The entries of one observation as a float32 vector."""
+        return np.array(entries, dtype=np.float32)
+
     # -- running a function on some rows: on floats, an ``if`` ----------------------
     @staticmethod
     def on_rows(mask: Any, fn: Callable[..., Any], P: Any, args: Sequence[Any], base: Any) -> Any:
@@ -204,6 +209,17 @@ class Arrays(ArrayBackend, xp=np):
     @staticmethod
     def zeros_like(x: np.ndarray) -> np.ndarray:
         return np.zeros(np.shape(x))
+
+    @staticmethod
+    def observation_vector(entries: Sequence[Any]) -> np.ndarray:
+        """The entries of a batch's observations (one array of rows each) as a float32 ``(n, len)`` array."""
+        n = max(np.size(x) for x in entries)
+        obs = np.empty((n, len(entries)), dtype=np.float32)
+        # each column from a contiguous float64 array: a ufunc writing a strided float32
+        # column directly is slower than this one cast
+        for j, col in enumerate(entries):
+            obs[:, j] = col
+        return obs
 
     # -- running a function on some rows ------------------------------------------
     @staticmethod

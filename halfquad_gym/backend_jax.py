@@ -90,6 +90,12 @@ class Jax(ArrayBackend, xp=jnp):
     def zeros_like(x: Any) -> Any:
         return jnp.zeros(jnp.shape(x))
 
+    @staticmethod
+    def observation_vector(entries: Sequence[Any]) -> Any:
+        """The entries of one observation (0-d) or a batch's (1-D) as float32, on the last axis."""
+        shape = jnp.broadcast_shapes(*(jnp.shape(x) for x in entries))
+        return jnp.stack([jnp.broadcast_to(x, shape) for x in entries], axis=-1).astype(jnp.float32)
+
     # -- running a function on some rows: every row, masked --------------------------
     @staticmethod
     def on_rows(mask: Any, fn: Callable[..., Any], P: Any, args: Sequence[Any], base: Any) -> Any:

@@ -9,6 +9,12 @@ It lives in a :class:`Track`, started by :func:`begin` and moved on by
 :func:`advance`, which also pays the step's reward; :func:`observation` reads the
 observation off it and the sensors.
 
+:func:`period` is the whole control period on top of them: clip the action, hold
+its voltage on the plant, read the sensors, count the saturation, move the track
+on and observe.  :func:`start` is the period's reset.  Every environment is a thin
+caller of the two, and only says how its plant takes a voltage and answers with a
+:class:`Reading`.
+
 Every function takes its backend (:mod:`halfquad_gym.backend`) and works on one
 plant (floats), a batch (numpy arrays) or a traced batch (``jax.numpy``):
 
@@ -17,17 +23,19 @@ plant (floats), a batch (numpy arrays) or a traced batch (``jax.numpy``):
 * the vector environment (:class:`~halfquad_gym.vector.HalfQuadYawVectorEnv`) on arrays;
 * the JAX environment (:mod:`halfquad_gym.jax_env`), under ``jit`` and ``vmap``.
 
-So a new stateful reward term is a change here, in one place.
+So a new stateful reward term, or a new observation entry, is a change here, in one place.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 from .backend import Backend
+from .specs import SATURATION_FRACTION
 from .task import ANGLE_BOUND, INTEGRAL_BOUND, LATE_AFTER, PRECISION_SCALE, RewardWeights, approach_side, reward
 
-__all__ = ["Track", "begin", "advance", "observation"]
+__all__ = ["Track", "Reading", "begin", "advance", "observation", "observe", "start", "period"]
 
 
 class Track(NamedTuple):
@@ -140,3 +148,97 @@ def observation(track: Track, encoder: Any, gyro: Any, xp: Backend) -> tuple[Any
     """
     error = xp.clip(track.reference - encoder, -ANGLE_BOUND, ANGLE_BOUND)
     return error, gyro, track.reference_step, track.prev_action, track.integral
+
+
+def observe(track: Track, encoder: Any, rate: Any, xp: Backend) -> Any:
+    """The observation as the agent sees it: float32, its last axis in the order of
+    :data:`~halfquad_gym.task.OBS_NAMES` (one vector, or one row per plant)."""
+    return xp.observation_vector(observation(track, encoder, rate, xp))
+
+
+class Reading(NamedTuple):
+    """What a plant answers to one period's voltage (floats, or one entry per plant).
+
+    Attributes
+    ----------
+    applied : float or array
+        The voltage applied over the period after saturation, V.
+    encoder : float or array
+        The encoder's yaw at the period's end, rad.
+    rate : float or array
+        The yaw rate the sensors read (the gyro's, or the encoder's velocity), rad/s.
+    yaw : float or array
+        The yaw the reward scores, rad: the true one where the plant knows it, the
+        encoder's otherwise.
+    plant : Any
+        The plant's state after the period, for a caller that carries it itself (the JAX
+        environment); ``None`` where the plant keeps its own.
+    """
+
+    applied: Any
+    encoder: Any
+    rate: Any
+    yaw: Any
+    plant: Any = None
+
+
+def start(reference: Any, encoder: Any, rate: Any, yaw: Any, xp: Backend) -> tuple[Track, Any]:
+    """The track and the observation at reset: setpoint ``reference``, the plant at rest at ``yaw``
+    with the sensors reading ``encoder`` and ``rate``."""
+    track = begin(reference, yaw, xp)
+    return track, observe(track, encoder, rate, xp)
+
+
+def period(
+    track: Track,
+    reference: Any,
+    moved: Any,
+    action: Any,
+    plant: Callable[[Any], Reading | tuple],
+    voltage_limit: Any,
+    dt: float,
+    weights: RewardWeights,
+    xp: Backend,
+) -> tuple[Track, Any, Any, Any, Any, Any]:
+    """One control period of the task, on any backend.
+
+    Parameters
+    ----------
+    track : Track
+        Before the period.
+    reference, moved : float or array, bool or array of bool
+        The setpoint at the period's end (rad) and whether it moved to a new level
+        there (:func:`advance`).
+    action : float or array
+        The agent's action; clipped to [-1, 1] first (a finite one: the caller refuses
+        the others, or sanitises them).
+    plant : callable
+        Holds a voltage (V) for one period and answers with a :class:`Reading` (or a
+        plain tuple in its order: the single environment's fast path).
+    voltage_limit : float or array
+        The voltage that the action 1.0 means, V; the saturation counts from
+        :data:`~halfquad_gym.specs.SATURATION_FRACTION` of it, as the metrics do.
+    dt, weights, xp
+        As :func:`advance`.
+
+    Returns
+    -------
+    track : Track
+        After the period.
+    observation : float32 array
+        At the period's end (:func:`observe`).
+    reward : float or array
+        The period's.
+    action : float or array
+        The action applied, clipped to [-1, 1].
+    clipped : bool or array of bool
+        Whether the action given was outside [-1, 1].
+    reading : Reading or tuple
+        What the plant answered.
+    """
+    a = xp.clip(action, -1.0, 1.0)
+    reading = plant(a * voltage_limit)
+    applied, encoder, rate, yaw = reading[0], reading[1], reading[2], reading[3]
+    saturated = xp.abs(applied) >= SATURATION_FRACTION * voltage_limit
+    track, rew = advance(track, reference, moved, a, encoder, yaw, saturated, dt, weights, xp)
+    return track, observe(track, encoder, rate, xp), rew, a, action != a, reading

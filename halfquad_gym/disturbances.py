@@ -356,6 +356,27 @@ class DisturbanceTrace(NamedTuple):
         z = np.zeros(steps + 1)
         return cls(z, z.copy(), z.copy(), z.copy(), np.zeros(steps + 1, dtype=bool))
 
+    def at(self, k: Any, rows: Any = None, xp: Any = None) -> DisturbanceTrace:
+        """The entries at sample ``k``, or at the trace's last sample past its end.
+
+        A trace of one episode (1-D arrays, ``rows=None``) at an int ``k`` gives floats;
+        a trace of many (one row per episode: the vector environment's plants, the JAX
+        environment's bank) gives rows ``rows`` at each one's own sample ``k``, on the
+        array backend ``xp`` (:mod:`~halfquad_gym.backend`).
+        """
+        if rows is None:
+            return DisturbanceTrace(*(x[min(k, x.size - 1)].item() for x in self))
+        return DisturbanceTrace(*(x[rows, xp.minimum(k, x.shape[1] - 1)] for x in self))
+
+    def faults(self, held: Any = None) -> dict[str, Any]:
+        """The sensor faults of entries at one sample (:meth:`at`), as
+        :func:`~halfquad_gym.sensors.read` takes them.  The encoder's drop holds its last
+        reading ``held``; ``None`` is a reset's reading, which no drop holds."""
+        faults = {"offset": self.encoder_offset, "bias_step": self.gyro_bias}
+        if held is not None:
+            faults.update(drop=self.encoder_drop, held=held)
+        return faults
+
 
 def _window(start: Number, duration: Number, rng: np.random.Generator, t: np.ndarray) -> np.ndarray:
     t0 = _draw(start, rng)

@@ -63,6 +63,7 @@ __all__ = [
     "thrust_voltage",
     "rest_state",
     "kick",
+    "period",
     "MAX_SEGMENTS",
     "COLUMNS",
 ]
@@ -421,6 +422,25 @@ def kick(plant: Coefficients, state: PlantState, impulse: ArrayLike) -> PlantSta
     at rest that is kicked moves off (its rate is no longer exactly 0).
     """
     return PlantState(state.psi, state.omega + impulse * plant.inv_jy, state.thrust)
+
+
+def period(
+    plant: Coefficients,
+    state: PlantState,
+    u_cmd: ArrayLike,
+    impulse: ArrayLike | None = None,
+    torque: ArrayLike | None = None,
+) -> tuple[PlantState, ArrayLike]:
+    """One control period of a disturbed plant: the kick of ``impulse`` (N m s) at its start,
+    where there is one, then :func:`step` with ``u_cmd`` and ``torque`` held.
+
+    This is the plant's period of every simulator (:class:`~halfquad_gym.plant.SimulatedPlant`
+    and the JAX environment); ``impulse`` and ``torque`` are the episode's
+    :class:`~halfquad_gym.disturbances.DisturbanceTrace` at the period's first sample.
+    """
+    if impulse is not None and plant.xp.any(impulse != 0.0):
+        state = kick(plant, state, impulse)
+    return step(plant, state, u_cmd, torque=torque)
 
 
 def _advance(plant: Coefficients, state: PlantState, ue: ArrayLike) -> PlantState:

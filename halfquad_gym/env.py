@@ -13,9 +13,8 @@ from . import core
 from .backend import Floats
 from .disturbances import make_disturbances
 from .params import AeroParams
-from .plant import Plant, SimulatedPlant
+from .plant import Plant, simulator
 from .references import Schedule, draw_schedules, make_reference
-from .specs import SATURATION_FRACTION
 from .streams import EpisodeSeeds
 from .task import ConfigView, EnvConfig, EnvKwargs, observation_space, real_actions
 
@@ -185,11 +184,9 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         self.render_mode = render_mode
         if plant is not None and cfg.disturbance is not None:
             raise ValueError("disturbance= acts on the simulated plant; leave it out with plant=")
-        self.plant: Plant = (
-            plant
-            if plant is not None
-            else SimulatedPlant(cfg.profile, cfg.dt, disturbance=cfg.disturbance, horizon=cfg.n_steps)
-        )
+        self.plant: Plant = plant if plant is not None else simulator(cfg)
+        # what the plant adds to info (a simulator's disturbance torque), where it says anything
+        self._plant_info = getattr(self.plant, "info", None)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = observation_space(self.plant.params)
         self._renderer = None
@@ -203,8 +200,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         self._seg: list[int] = []
         self._track = core.begin(0.0, 0.0, Floats)  # the task's bookkeeping (functional core)
         self._voltage = 0.0
-        self._vmax = self._vsat = 0.0
-        self._disturbed = False  # this episode has a disturbance trace (info then holds its torque)
+        self._vmax = 0.0
         self._meas = (0.0, 0.0)
         #: yaw and rate for reward, info and frames: true where the plant knows them, measured otherwise
         self._yaw: tuple[float, float] = (0.0, 0.0)
@@ -221,8 +217,13 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         truth = self.plant.truth()
         self._yaw = meas if truth is None else truth
 
-    def _obs(self) -> np.ndarray:
-        return np.array(core.observation(self._track, *self._meas, Floats), dtype=np.float32)
+    def _hold(self, voltage: float) -> tuple[float, float, float, float]:
+        """The plant's side of a period (:func:`~halfquad_gym.core.period`): hold ``voltage``, then read
+        (a :class:`~halfquad_gym.core.Reading` as a plain tuple)."""
+        self._voltage = u = self.plant.apply(voltage)
+        self._read_plant()
+        meas = self._meas
+        return u, meas[0], meas[1], self._yaw[0]
 
     def _info(self, clipped: bool = False) -> dict[str, Any]:
         psi, w = self._yaw
@@ -235,8 +236,8 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
             "measured_yaw": float(self._meas[0]),
             "action_clipped": bool(clipped),
         }
-        if self._disturbed:
-            info["disturbance_torque"] = float(self.plant.torque)  # type: ignore[attr-defined]  # a SimulatedPlant
+        if self._plant_info is not None:
+            info.update(self._plant_info())
         return info
 
     # -- Gymnasium API -------------------------------------------------------
@@ -248,7 +249,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
             raise ValueError(f"unknown reset option(s) {unknown}; allowed: ['disturbance', 'initial_yaw', 'reference']")
         extra: dict[str, Any] = {}
         if "disturbance" in options:
-            if not isinstance(self.plant, SimulatedPlant):
+            if not getattr(self.plant, "takes_disturbance", False):
                 raise ValueError("options['disturbance'] acts on the simulated plant, not on this env's plant")
             extra["disturbance"] = make_disturbances(options["disturbance"])
         reference = make_reference(options["reference"]) if "reference" in options else self.reference
@@ -263,18 +264,16 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         ref, seg = schedule.sample(self.dt, self.n_steps)
         self.plant.reset(schedule.initial_yaw if yaw0 is None else yaw0, episode, **extra)
         self._seeds = seeds_after
-        self._disturbed = isinstance(self.plant, SimulatedPlant) and self.plant.trace is not None
         self._ref, self._seg = ref.tolist(), seg.tolist()
         self.schedule = schedule
         self._vmax = float(self.plant.params.voltage_limit)
-        self._vsat = SATURATION_FRACTION * self._vmax  # as the metrics count it
         self._k = 0
         self._voltage = 0.0
         self._read_plant()
-        self._track = core.begin(self._ref[0], self._yaw[0], Floats)
+        self._track, obs = core.start(self._ref[0], *self._meas, self._yaw[0], Floats)
         if self.render_mode == "human":
             self.render()
-        return self._obs(), self._info()
+        return obs, self._info()
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = real_actions(action)
@@ -287,22 +286,17 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
             raise RuntimeError("step() called before reset(); call reset() first")
         if self._k >= self.n_steps:
             raise RuntimeError("step() called after the episode was truncated; call reset() first")
-        clipped = x > 1.0 or x < -1.0
-        if clipped:
-            x = 1.0 if x > 1.0 else -1.0
-        u = self.plant.apply(x * self._vmax)
-        self._voltage = u
-        self._k += 1
-        k = self._k
-        self._read_plant()
-        saturated = 1.0 if abs(u) >= self._vsat else 0.0
-        self._track, rew = core.advance(self._track, self._ref[k], self._seg[k] != self._seg[k - 1], x,
-                                        self._meas[0], self._yaw[0], saturated, self.config.dt,
-                                        self.config.reward_weights, Floats)  # fmt: skip
+        k = self._k + 1
+        moved = self._seg[k] != self._seg[k - 1]
+        cfg = self.config
+        self._track, obs, rew, _, clipped, _ = core.period(
+            self._track, self._ref[k], moved, x, self._hold, self._vmax, cfg.dt, cfg.reward_weights, Floats
+        )
+        self._k = k
         truncated = k >= self.n_steps
         if self.render_mode == "human":
             self.render()
-        return self._obs(), rew, False, truncated, self._info(clipped)
+        return obs, rew, False, truncated, self._info(clipped)
 
     def render(self) -> np.ndarray | None:
         if self._renderer is None:

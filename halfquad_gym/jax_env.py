@@ -36,11 +36,12 @@ from gymnasium.experimental.functional import FuncEnv
 
 from . import core, dynamics, sensors
 from .backend_jax import Jax, jax, jnp
-from .specs import SATURATION_FRACTION
-from .streams import normal_at
-from .task import OBS_NAMES, EnvKwargs, RewardWeights
+from .disturbances import DisturbanceTrace
+from .plant import draw_episodes, sensor_constants
+from .references import draw_schedules
+from .streams import Episodes, normal_at
+from .task import OBS_NAMES, EnvConfig, EnvKwargs, RewardWeights
 from .task import observation_space as task_observation_space
-from .vector import HalfQuadYawVectorEnv
 
 __all__ = ["EpisodeBank", "JaxState", "JaxYaw", "HalfQuadYawFuncEnv", "gymnax_env"]
 
@@ -105,50 +106,59 @@ class EpisodeBank:
     def draw(cls, seeds: Sequence[int], **kwargs: Unpack[EnvKwargs]) -> EpisodeBank:
         """The episodes of ``seeds`` (non-negative ints), as ``HalfQuadYaw-v1`` with ``kwargs`` runs them.
 
-        They are drawn by a :class:`~halfquad_gym.vector.HalfQuadYawVectorEnv` with one
-        sub-env per seed, reset with ``seed=list(seeds)``: the JAX env runs the same
-        episodes as that vector env, and as single envs reset with each seed.
+        Each episode is drawn from its seed's streams by the simulators' one episode draw
+        (:func:`~halfquad_gym.plant.draw_episodes`) and the one setpoint sampler
+        (:meth:`~halfquad_gym.references.ScheduleBatch.sample`): the JAX env runs the same
+        episodes as single envs reset with each seed, and as a
+        :class:`~halfquad_gym.vector.HalfQuadYawVectorEnv` reset with ``seed=list(seeds)``.
         """
-        given: list[int | None] = [int(s) for s in seeds]
+        given = [int(s) for s in seeds]
         if not given:
             raise ValueError("an episode bank needs at least one seed")
-        env = HalfQuadYawVectorEnv(num_envs=len(given), **kwargs)
-        env.reset(seed=given)
-        plant, cfg = env.plant, env.config
+        cfg = EnvConfig.make(**kwargs)
+        episodes = Episodes.of(given)
         n, steps = len(given), cfg.n_steps
-        coef = plant.coef
+        draw = draw_episodes(cfg.profile, episodes, cfg.dt, steps, [cfg.disturbance] * n)
+        coef = dynamics.plant_coefficients(draw.plants, cfg.dt)
         cols = {} if coef.uniform else {k: np.asarray(v) for k, v in coef.columns().items()}
-        resolution, noise_std, full_scale = plant.sensor_constants
+        sc = sensor_constants(draw.plants, cfg.dt)
+        schedules = draw_schedules(cfg.reference, episodes, cfg.episode_seconds)
+        reference, segment = schedules.sample(cfg.dt, steps)
 
         def per_row(x: Any) -> np.ndarray:
             return np.broadcast_to(np.asarray(x, dtype=float), (n,)).copy()
 
-        # each sample's level and setpoint, as the vector env's schedules give them at t_k = k dt
-        times = [np.full(n, k * cfg.dt) for k in range(steps + 1)]
-        segs = [env.schedules.segment(t, cfg.dt) for t in times]
-        segment = np.stack(segs, axis=1)
-        reference = np.stack([env.schedules.value(t, seg) for t, seg in zip(times, segs, strict=True)], axis=1)
+        traces = draw.traces
         arrays = BankArrays(
             coefficients=cols,
-            resolution=per_row(resolution),
-            noise_std=per_row(noise_std),
-            full_scale=per_row(full_scale),
-            bias=per_row(plant.bias),
+            resolution=per_row(sc.resolution),
+            noise_std=per_row(sc.noise_std),
+            full_scale=per_row(sc.full_scale),
+            bias=per_row(draw.bias),
             # each episode's noise, sample by sample, drawn as the numpy plants draw it
             noise=normal_at(
-                np.repeat(np.asarray(plant.noise_keys, dtype=np.uint64)[:, None], steps + 1, axis=1),
+                np.repeat(np.asarray(draw.noise_keys, dtype=np.uint64)[:, None], steps + 1, axis=1),
                 np.broadcast_to(np.arange(steps + 1, dtype=np.uint64), (n, steps + 1)),
             ),
-            yaw0=np.asarray(plant.state.psi, dtype=float).copy(),
+            yaw0=per_row(schedules.initial_yaw),
             reference=reference,
             segment=segment.astype(np.int32),
-            trace=() if plant.trace is None else tuple(np.asarray(x).copy() for x in plant.trace),
-            window=per_row(plant.velocity_window),
+            trace=()
+            if all(t is None for t in traces)
+            else tuple(np.stack([(t or DisturbanceTrace.zeros(steps))[j] for t in traces]) for j in range(5)),
+            window=per_row(sc.window),
         )
         high = np.asarray(task_observation_space(cfg.profile.nominal).high, dtype=np.float64)
-        env.close()
-        return cls(np.asarray(given, dtype=np.uint64), cfg.dt, steps, coef, cfg.reward_weights, arrays, high,
-                   plant.velocity_periods)  # fmt: skip
+        return cls(
+            np.asarray(given, dtype=np.uint64),
+            cfg.dt,
+            steps,
+            coef,
+            cfg.reward_weights,
+            arrays,
+            high,
+            sc.velocity_periods,
+        )
 
     def __len__(self) -> int:
         return len(self.seeds)
@@ -220,11 +230,7 @@ class JaxYaw:
         (``None``: a reset's reading, never dropped), and the encoder velocity counts from ``counts_then``."""
         faults: dict = {}
         if params.trace:
-            gyro_bias, offset, drop = params.trace[2:]
-            j = jnp.minimum(k, offset.shape[1] - 1)
-            faults = dict(offset=offset[episode, j], bias_step=gyro_bias[episode, j])
-            if held is not None:
-                faults.update(drop=drop[episode, j], held=held)
+            faults = DisturbanceTrace(*params.trace).at(k, episode, Jax).faults(held)
         if counts_then is not None:
             faults.update(counts_then=counts_then, window=params.window[episode])
         normal = params.noise[episode, k]
@@ -247,27 +253,37 @@ class JaxYaw:
 
     def step(self, params: BankArrays, state: JaxState, action: Any) -> tuple[JaxState, Any]:
         """The state after one period with ``action`` (in [-1, 1]; clipped), and whether the episode is over."""
-        a = Jax.clip(jnp.asarray(action, dtype=jnp.float64), -1.0, 1.0)
         ep, k = state.episode, state.k
         coef = self.coefficients(params, ep)
-        plant = state.plant
-        if params.trace:
-            torque, impulse = params.trace[0], params.trace[1]
-            j = jnp.minimum(k, torque.shape[1] - 1)
-            plant = dynamics.kick(coef, plant, impulse[ep, j])
-            plant, u = dynamics.step(coef, plant, a * coef.vmax, torque=torque[ep, j])
-        else:
-            plant, u = dynamics.step(coef, plant, a * coef.vmax)
         k1 = k + 1
-        counts = state.counts
-        if counts:  # the counts now join the encoder velocity's history; the oldest is its start
-            then, counts = counts[0], (*counts[1:], sensors.encoder(plant.psi, params.resolution[ep], Jax))
-        enc, gyr = self._read(params, ep, k1, plant, state.encoder, then if counts else None)
+
+        def hold(voltage: Any) -> core.Reading:
+            if params.trace:
+                now = DisturbanceTrace(*params.trace).at(k, ep, Jax)
+                plant, u = dynamics.period(coef, state.plant, voltage, now.impulse, now.torque)
+            else:
+                plant, u = dynamics.period(coef, state.plant, voltage)
+            counts = state.counts
+            if counts:  # the counts now join the encoder velocity's history; the oldest is its start
+                then = counts[0]
+                counts = sensors.shift_counts(counts, sensors.encoder(plant.psi, params.resolution[ep], Jax))
+            enc, rate = self._read(params, ep, k1, plant, state.encoder, then if counts else None)
+            return core.Reading(u, enc, rate, plant.psi, (plant, counts))
+
         moved = params.segment[ep, k1] != params.segment[ep, k]
-        track, rew = core.advance(state.track, params.reference[ep, k1], moved, a, enc, plant.psi,
-                                  jnp.abs(u) >= SATURATION_FRACTION * coef.vmax, self.dt, self.weights,
-                                  Jax)  # fmt: skip
-        new = JaxState(ep, k1, plant, enc, gyr, track, u, rew, counts)
+        track, _, rew, _, _, r = core.period(
+            state.track,
+            params.reference[ep, k1],
+            moved,
+            jnp.asarray(action, dtype=jnp.float64),
+            hold,
+            coef.vmax,
+            self.dt,
+            self.weights,
+            Jax,
+        )
+        plant, counts = r.plant
+        new = JaxState(ep, k1, plant, r.encoder, r.rate, track, r.applied, rew, counts)
         return new, k1 >= self.n_steps
 
     def step_and_reset(self, params: BankArrays, state: JaxState, action: Any) -> tuple[JaxState, Any, Any]:
@@ -290,9 +306,7 @@ class JaxYaw:
 
     def observation(self, state: JaxState) -> Any:
         """The observation: float32, its last axis in the order of :data:`~halfquad_gym.task.OBS_NAMES`."""
-        entries = core.observation(state.track, state.encoder, state.gyro, Jax)
-        shape = jnp.shape(state.encoder)
-        return jnp.stack([jnp.broadcast_to(x, shape) for x in entries], axis=-1).astype(jnp.float32)
+        return core.observe(state.track, state.encoder, state.gyro, Jax)
 
 
 class HalfQuadYawFuncEnv(FuncEnv):

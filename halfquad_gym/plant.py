@@ -14,6 +14,13 @@ An environment never touches the physics or the sensors directly; it steps a
   simulator), ``None`` where it does not (hardware).  The environment's reward and
   ``info["yaw"]`` use the truth where there is one and the measurement otherwise.
 
+Two members are optional, and the environment asks for them by name:
+
+* ``info() -> dict``: what the plant adds to each step's ``info`` (a simulator's
+  ``disturbance_torque`` in an episode with a disturbance);
+* ``takes_disturbance``: true where ``reset`` takes a ``disturbance=`` for one episode
+  (``reset(options={"disturbance": ...})``).
+
 :class:`SimulatedPlant` is :mod:`~halfquad_gym.dynamics` plus
 :mod:`~halfquad_gym.sensors`.  The same class also runs a batch of ``num`` plants
 (the vector environment), with per-row resets; each formula is written once for both
@@ -23,7 +30,7 @@ An environment never touches the physics or the sensors directly; it steps a
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -33,7 +40,15 @@ from .disturbances import Disturbances, DisturbanceTrace, realize
 from .params import AeroParams, Profile, get_profile, validate_dt
 from .streams import Episodes, normal_at
 
-__all__ = ["Plant", "SimulatedPlant"]
+__all__ = [
+    "Plant",
+    "SimulatedPlant",
+    "simulator",
+    "EpisodeDraw",
+    "draw_episodes",
+    "SensorConstants",
+    "sensor_constants",
+]
 
 #: ``reset``'s default for ``disturbance``: the plant's own (as opposed to ``None``, none)
 DEFAULT = object()
@@ -77,6 +92,111 @@ def _per_plant(values: Sequence[float]) -> Any:
     """One float where every plant shares a value (cheaper to broadcast), else an array."""
     arr = np.array(values, dtype=float)
     return float(arr[0]) if np.all(arr == arr[0]) else arr
+
+
+class EpisodeDraw(NamedTuple):
+    """What episodes draw for their plants at reset (:func:`draw_episodes`), one entry per episode."""
+
+    #: each episode's plant: the profile's draw on a randomised profile, its nominal plant otherwise
+    plants: list[AeroParams]
+    #: each episode's gyro bias, rad/s
+    bias: np.ndarray
+    #: each episode's key of its sensor-noise stream: sample ``k``'s noise is ``normal_at(key, k)``
+    noise_keys: np.ndarray
+    #: each episode's disturbance, sample by sample (``None`` where it has none)
+    traces: list[DisturbanceTrace | None]
+
+
+def draw_episodes(
+    profile: Profile,
+    episodes: Episodes,
+    dt: float,
+    horizon: int | None,
+    disturbances: Sequence[Disturbances | None],
+    plants: Sequence[AeroParams] | None = None,
+) -> EpisodeDraw:
+    """The plant side of episodes ``episodes``, each from its own streams (:mod:`~halfquad_gym.streams`).
+
+    This is the one episode draw of every simulator: :class:`SimulatedPlant` resets from
+    it, one episode or a batch's rows alike, and so does the JAX environment's episode
+    bank (:class:`~halfquad_gym.jax_env.EpisodeBank`).
+
+    Parameters
+    ----------
+    profile : Profile
+        The plants' profile; a randomised one draws each episode's plant.
+    episodes : Episodes
+        The episodes' streams.
+    dt : float
+        Control period, s.
+    horizon : int or None
+        Periods per episode (the length of a disturbance's realisation); needed where
+        some episode has a disturbance.
+    disturbances : sequence
+        Each episode's disturbances (``None``: none).
+    plants : sequence of AeroParams, optional
+        Each episode's plant instead of the profile's.
+    """
+    n = len(episodes)
+    if plants is not None:
+        drawn = list(plants)
+    elif profile.randomized:
+        drawn = profile.sample_batch(episodes.draws("plant"), n)
+    else:
+        drawn = [profile.nominal] * n
+    bias = sensors.gyro_bias(drawn, episodes.draws("bias").standard_normal())
+    traces: list[DisturbanceTrace | None] = []
+    for j, d in enumerate(disturbances):
+        if d is None:
+            traces.append(None)
+        elif horizon is None:
+            raise ValueError("a plant with a disturbance needs horizon= (the periods per episode)")
+        else:
+            traces.append(realize(d, episodes.generator(j, "disturbance"), dt, horizon))
+    return EpisodeDraw(drawn, bias, episodes.key("noise"), traces)
+
+
+class SensorConstants(NamedTuple):
+    """What the sensors and the amplifier of a set of plants read with (:func:`sensor_constants`):
+    a float shared by every plant, or one per plant."""
+
+    #: the encoder's resolution, rad
+    resolution: Any
+    #: the gyro noise's standard deviation, rad/s
+    noise_std: Any
+    #: the gyro's range, rad/s
+    full_scale: Any
+    #: the encoder velocity's count difference spans this many periods (0: every plant reads its gyro) ...
+    velocity_periods: int
+    #: ... that is, this window, s (0 where a plant reads its gyro)
+    window: Any
+    #: the amplifier's voltage limit, V
+    voltage_limit: Any
+
+
+def sensor_constants(plants: Sequence[AeroParams], dt: float, one: bool = False) -> SensorConstants:
+    """The :class:`SensorConstants` of ``plants`` at control period ``dt``: floats where ``one``
+    (a single plant), else one float where every plant shares a value, and an array otherwise."""
+
+    def const(fn: Any) -> Any:
+        vals = [fn(p) for p in plants]
+        return vals[0] if one else _per_plant(vals)
+
+    periods = sensors.velocity_periods([p.velocity_window for p in plants], dt)
+    return SensorConstants(
+        const(lambda p: p.encoder_resolution),
+        const(lambda p: float(p.gyro_noise_std)),
+        const(lambda p: float(p.gyro_range)),
+        periods,
+        const(lambda p: periods * dt if p.velocity_window > 0.0 else 0.0),
+        const(lambda p: float(p.voltage_limit)),
+    )
+
+
+def simulator(config: Any) -> Plant:
+    """The simulated plant of an environment's configuration (an :class:`~halfquad_gym.task.EnvConfig`):
+    its profile, its control period, and its disturbance over its episode's periods."""
+    return SimulatedPlant(config.profile, config.dt, disturbance=config.disturbance, horizon=config.n_steps)
 
 
 class SimulatedPlant:
@@ -126,8 +246,9 @@ class SimulatedPlant:
             raise ValueError("a plant with a disturbance needs horizon= (the periods per episode)")
         #: this episode's disturbance, sample by sample (one row per plant for a batch), or None
         self.trace: DisturbanceTrace | None = None
-        #: the encoder's counts (rad) of the last ``velocity_window`` periods and now, oldest first (per row), or None
-        self._counts: Any = None
+        #: the encoder's counts (rad) of the last ``velocity_periods`` periods and now, oldest first (a float or
+        #: an array of rows each), or None where every row reads a gyro
+        self._counts: tuple | None = None
         self._k: Any = 0  # the sample each row is at: of its noise stream and its disturbance trace
         if self.num is None:
             self._set(nominal)
@@ -147,47 +268,14 @@ class SimulatedPlant:
         self.coef = dynamics.plant_coefficients(params, self.dt)
         plist = [params] if isinstance(params, AeroParams) else params
         self.plants = plist
-
-        def const(fn: Any) -> Any:
-            vals = [fn(p) for p in plist]
-            return vals[0] if self.num is None else _per_plant(vals)
-
-        self._q = const(lambda p: p.encoder_resolution)
-        self._noise = const(lambda p: float(p.gyro_noise_std))
-        self._range = const(lambda p: float(p.gyro_range))
-        #: the encoder velocity's count difference: over this many periods (0: every row reads a gyro) ...
-        self._periods_v = sensors.velocity_periods([p.velocity_window for p in plist], self.dt)
-        #: ... that is, over this window, s (0 where a row reads its gyro)
-        self._window = const(lambda p: self._periods_v * self.dt if p.velocity_window > 0.0 else 0.0)
-        self.voltage_limit = const(lambda p: float(p.voltage_limit))
+        c = sensor_constants(plist, self.dt, one=self.num is None)
+        self._q, self._noise, self._range = c.resolution, c.noise_std, c.full_scale
+        self._periods_v, self._window, self.voltage_limit = c.velocity_periods, c.window, c.voltage_limit
 
     @property
     def params(self) -> AeroParams:
         """This episode's parameters (of row 0 for a batch)."""
         return self.plants[0]
-
-    @property
-    def sensor_constants(self) -> tuple[Any, Any, Any]:
-        """Encoder resolution (rad), gyro noise standard deviation and gyro range (rad/s): a float
-        shared by every plant, or one per plant."""
-        return self._q, self._noise, self._range
-
-    @property
-    def velocity_periods(self) -> int:
-        """The periods of the encoder velocity's count difference (0 where every row's rate is its gyro's)."""
-        return self._periods_v
-
-    @property
-    def velocity_window(self) -> Any:
-        """The encoder velocity's window, s (``velocity_periods * dt``; 0 where a row's rate is its gyro's):
-        a float shared by every plant, or one per plant."""
-        return self._window
-
-    @property
-    def noise_keys(self) -> Any:
-        """Each row's key of its episode's noise stream (:func:`~halfquad_gym.streams.normal_at`; None
-        before a reset): sample ``k``'s noise is ``normal_at(key, k)``."""
-        return self._key
 
     # -- the Plant protocol ------------------------------------------------------
     def reset(
@@ -220,60 +308,24 @@ class SimulatedPlant:
             if rows is not None or params is not None:
                 raise ValueError("rows and params are for a batch of plants (num=N)")
             eps = Episodes.coerce(seed, 1)
+            d = self.disturbance if disturbance is DEFAULT else disturbance
+            draw = draw_episodes(
+                self.profile, eps, self.dt, self.horizon, [d], None if self.profile.randomized else self.plants
+            )
             if self.profile.randomized:
-                self._set(self.profile.sample_batch(eps.draws("plant"), 1)[0])
-            self.bias = float(self._bias(eps, [self.params])[0])
+                self._set(draw.plants[0])
+            self.bias = float(draw.bias[0])
             self.state = dynamics.rest_state(float(yaw0))
             self._fill_counts(None)
-            d = self.disturbance if disturbance is DEFAULT else disturbance
-            self.trace = None if d is None else realize(d, eps.generator(0, "disturbance"), self.dt, self._periods())
-            self._key = int(eps.key("noise")[0])
+            self.trace = draw.traces[0]
+            self._key = int(draw.noise_keys[0])
             self._z = []  # this episode's noise, drawn for its whole horizon at the first reading
             self._k = 0
             return
         idx = np.arange(self.num) if rows is None else np.asarray(rows)
         eps = Episodes.coerce(seed, idx.size)
-        if params is not None:
-            if len(params) != idx.size or not all(isinstance(p, AeroParams) for p in params):
-                raise ValueError(f"params must hold one AeroParams per reset row ({idx.size})")
-            new = list(params)
-        elif not self.profile.randomized:
-            new = None
-        else:
-            new = self.profile.sample_batch(eps.draws("plant"), idx.size)
-        if new is not None:
-            plants = list(self.plants)
-            for i, p in zip(idx.tolist(), new, strict=True):
-                plants[i] = p
-            self._set(plants)
-        bias = self.bias.copy()
-        bias[idx] = self._bias(eps, [self.plants[i] for i in idx])
-        self.bias = bias
-        psi, w, v = (np.array(x, dtype=float, copy=True) for x in self.state)
-        psi[idx], w[idx], v[idx] = yaw0, 0.0, 0.0
-        self.state = dynamics.PlantState(psi, w, v)
-        self._fill_counts(idx)
-        key = np.array(self._key, dtype=np.uint64) if np.ndim(self._key) else np.zeros(self.num, dtype=np.uint64)
-        key[idx] = eps.key("noise")
-        self._key = key
-        k = np.array(self._k, dtype=np.int64) if np.ndim(self._k) else np.zeros(self.num, dtype=np.int64)
-        k[idx] = 0
-        self._k = k
-        self._reset_traces(idx, eps, disturbance)
-
-    @staticmethod
-    def _bias(eps: Episodes, plants: Sequence[AeroParams]) -> np.ndarray:
-        """Each reset row's gyro bias, rad/s, from its episode's bias stream."""
-        return sensors.gyro_bias(plants, eps.draws("bias").standard_normal())
-
-    def _periods(self) -> int:
-        if self.horizon is None:
-            raise ValueError("a plant with a disturbance needs horizon= (the periods per episode)")
-        return self.horizon
-
-    def _reset_traces(self, idx: np.ndarray, eps: Episodes, disturbance: Any) -> None:
-        """Draw the disturbance traces of rows ``idx`` (a batch), each from its episode's stream."""
-        n = self.num or 1
+        if params is not None and (len(params) != idx.size or not all(isinstance(p, AeroParams) for p in params)):
+            raise ValueError(f"params must hold one AeroParams per reset row ({idx.size})")
         if disturbance is DEFAULT:
             per_row = [self.disturbance] * idx.size
         elif isinstance(disturbance, list):
@@ -282,16 +334,45 @@ class SimulatedPlant:
             per_row = disturbance
         else:
             per_row = [disturbance] * idx.size
-        if self.trace is None and all(d is None for d in per_row):
+        fixed = params is None and not self.profile.randomized  # the rows keep their plants
+        draw = draw_episodes(
+            self.profile,
+            eps,
+            self.dt,
+            self.horizon,
+            per_row,
+            [self.plants[i] for i in idx.tolist()] if fixed else params,
+        )
+        if not fixed:
+            plants = list(self.plants)
+            for i, p in zip(idx.tolist(), draw.plants, strict=True):
+                plants[i] = p
+            self._set(plants)
+        bias = self.bias.copy()
+        bias[idx] = draw.bias
+        self.bias = bias
+        psi, w, v = (np.array(x, dtype=float, copy=True) for x in self.state)
+        psi[idx], w[idx], v[idx] = yaw0, 0.0, 0.0
+        self.state = dynamics.PlantState(psi, w, v)
+        self._fill_counts(idx)
+        key = np.array(self._key, dtype=np.uint64) if np.ndim(self._key) else np.zeros(self.num, dtype=np.uint64)
+        key[idx] = draw.noise_keys
+        self._key = key
+        k = np.array(self._k, dtype=np.int64) if np.ndim(self._k) else np.zeros(self.num, dtype=np.int64)
+        k[idx] = 0
+        self._k = k
+        self._load_traces(idx, draw.traces)
+
+    def _load_traces(self, idx: np.ndarray, traces: list[DisturbanceTrace | None]) -> None:
+        """Install the disturbance traces of rows ``idx`` (a batch): zeros where a row has none."""
+        if self.trace is None and all(t is None for t in traces):
             return
-        steps = self._periods()
+        assert self.horizon is not None  # draw_episodes needed it for any trace
         if self.trace is None:
-            z = DisturbanceTrace.zeros(steps)
-            self.trace = DisturbanceTrace(*(np.tile(x, (n, 1)) for x in z))
-        for j, (i, d) in enumerate(zip(idx.tolist(), per_row, strict=True)):
-            row = DisturbanceTrace.zeros(steps) if d is None else realize(d, eps.generator(j, "disturbance"), self.dt,
-                                                                          steps)  # fmt: skip
-            for full, part in zip(self.trace, row, strict=True):
+            z = DisturbanceTrace.zeros(self.horizon)
+            self.trace = DisturbanceTrace(*(np.tile(x, (self.num or 1, 1)) for x in z))
+        for i, row in zip(idx.tolist(), traces, strict=True):
+            for full, part in zip(self.trace, row or DisturbanceTrace.zeros(self.horizon), strict=True):
                 full[i] = part
 
     def _counts_now(self) -> Any:
@@ -305,52 +386,51 @@ class SimulatedPlant:
             self._counts = None
             return
         now, n = self._counts_now(), self._periods_v + 1
-        if idx is None:
-            self._counts = [now] * n
+        if idx is None or self._counts is None or len(self._counts) != n:
+            self._counts = (now,) * n
             return
-        if self._counts is None or np.shape(self._counts) != (self.num, n):
-            self._counts = np.repeat(np.asarray(now, dtype=float)[:, None], n, axis=1)
-        self._counts[idx] = np.asarray(now, dtype=float)[idx, None]
-
-    def _push_counts(self) -> None:
-        """After a period: the counts now join the encoder velocity's history, and the oldest leave it."""
-        if self._counts is None:
-            return
-        now = self._counts_now()
-        if self.num is None:
-            self._counts = [*self._counts[1:], now]
-        else:
-            self._counts = np.concatenate([self._counts[:, 1:], np.asarray(now, dtype=float)[:, None]], axis=1)
+        history = []
+        for then in self._counts:
+            then = then.copy()
+            then[idx] = now[idx]
+            history.append(then)
+        self._counts = tuple(history)
 
     def _then(self, rows: np.ndarray | None = None) -> dict[str, Any]:
         """:func:`sensors.read`'s encoder-velocity arguments (none where every row reads a gyro)."""
         if self._counts is None:
             return {}
-        if self.num is None:
-            return {"counts_then": self._counts[0], "window": self._window}
-        w = self._window
+        then, w = self._counts[0], self._window
         if rows is None:
-            return {"counts_then": self._counts[:, 0], "window": w}
-        return {"counts_then": self._counts[rows, 0], "window": w[rows] if isinstance(w, np.ndarray) else w}
+            return {"counts_then": then, "window": w}
+        return {"counts_then": then[rows], "window": w[rows] if isinstance(w, np.ndarray) else w}
 
-    def _now(self, x: np.ndarray, lag: int = 0) -> Any:
-        """Entry of a trace array at each row's current sample (``lag`` samples before; a float for one plant)."""
+    def _trace_now(self) -> DisturbanceTrace:
+        """The disturbance trace at each row's current sample."""
+        assert self.trace is not None
         if self.num is None:
-            return x[min(self._k + lag, x.size - 1)].item()
-        return x[np.arange(self.num), np.minimum(self._k + lag, x.shape[1] - 1)]
+            return self.trace.at(self._k)
+        return self.trace.at(self._k, np.arange(self.num), Arrays)
 
     def apply(self, voltage: Any) -> Any:
         """Advance one period with ``voltage`` (V) held; returns the applied voltage."""
-        self._k = self._k + 1
         if self.trace is None:
-            self.state, u = dynamics.step(self.coef, self.state, voltage)
+            self.state, u = dynamics.period(self.coef, self.state, voltage)
         else:
-            impulse = self._now(self.trace.impulse, -1)
-            if self.xp.any(impulse != 0.0):
-                self.state = dynamics.kick(self.coef, self.state, impulse)
-            self.state, u = dynamics.step(self.coef, self.state, voltage, torque=self._now(self.trace.torque, -1))
-        self._push_counts()
+            now = self._trace_now()
+            self.state, u = dynamics.period(self.coef, self.state, voltage, now.impulse, now.torque)
+        self._k = self._k + 1
+        if self._counts is not None:
+            self._counts = sensors.shift_counts(self._counts, self._counts_now())
         return u
+
+    #: ``reset`` takes ``disturbance=`` (the plant seam's optional member)
+    takes_disturbance = True
+
+    def info(self) -> dict[str, Any]:
+        """What a step's ``info`` gets from the plant: the disturbance torque held over the last
+        period (N m) in an episode with a disturbance, nothing otherwise."""
+        return {} if self.trace is None else {"disturbance_torque": self.torque}
 
     @property
     def torque(self) -> Any:
@@ -368,8 +448,7 @@ class SimulatedPlant:
         psi, w = self.state.psi, self.state.omega
         tr = self.trace
         if rows is None:
-            faults = {} if tr is None else dict(offset=self._now(tr.encoder_offset), bias_step=self._now(tr.gyro_bias),
-                                                drop=self._now(tr.encoder_drop), held=self.meas[0])  # fmt: skip
+            faults = {} if tr is None else self._trace_now().faults(held=self.meas[0])
             self.meas = sensors.read(psi, w, self._q, self.bias, self._noise, self._range, self._normal(), self.xp,
                                      **faults, **self._then())  # fmt: skip
             return self.meas
@@ -378,7 +457,7 @@ class SimulatedPlant:
             return x[rows] if isinstance(x, np.ndarray) else x
 
         # rows just reset: the first sample of their traces (never dropped)
-        first = {} if tr is None else dict(offset=tr.encoder_offset[rows, 0], bias_step=tr.gyro_bias[rows, 0])
+        first = {} if tr is None else tr.at(0, rows, Arrays).faults()
         enc, gyr = sensors.read(psi[rows], w[rows], sub(self._q), self.bias[rows], sub(self._noise), sub(self._range),
                                 self._normal(rows), Arrays, **first, **self._then(rows))  # fmt: skip
         e, g = self.meas[0].copy(), self.meas[1].copy()

@@ -93,16 +93,9 @@ class Schedule:
         return r
 
     def sample(self, dt: float, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
-        """Reference and level index at ``t = k dt`` for ``k = 0 .. n_steps``."""
-        t = np.arange(n_steps + 1) * dt
-        # guard against k*dt landing a hair before a switch time
-        seg = np.maximum(self.segment(t + 1e-9 * dt), 0)
-        r = self.levels[seg]
-        if self.amplitude != 0.0:
-            r = r + self.amplitude * np.sin(2.0 * math.pi * self.frequency * t + self.phase)
-        if self.slope != 0.0:
-            r = r + self.slope * t
-        return r, seg
+        """Reference and level index at ``t = k dt`` for ``k = 0 .. n_steps`` (:meth:`ScheduleBatch.sample`)."""
+        r, seg = ScheduleBatch.of([self]).sample(dt, n_steps)
+        return r[0], seg[0]
 
 
 @dataclass(frozen=True)
@@ -171,6 +164,28 @@ class ScheduleBatch:
             return np.array([getattr(s, name) for s in schedules], dtype=float)
 
         return cls(times, levels, col("amplitude"), col("frequency"), col("phase"), col("initial_yaw"), col("slope"))
+
+    def sample(self, dt: float, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """Each row's setpoint (rad) and level index at ``t = k dt`` for ``k = 0 .. n_steps``:
+        two ``(n, n_steps + 1)`` arrays.
+
+        The one setpoint sampler: the single environment's episode, the JAX
+        environment's bank, and the vector environment's level tracker
+        (:class:`BatchSchedule`, which counts the same times of the same grid) agree.
+        """
+        t = np.arange(n_steps + 1) * dt
+        # guard against k*dt landing a hair before a switch time
+        grid = t + 1e-9 * dt
+        seg = np.stack([np.searchsorted(row, grid, side="right") - 1 for row in self.times])
+        seg = np.maximum(seg, 0)
+        r = np.take_along_axis(self.levels, seg, axis=1)
+        amplitude = self.amplitude[:, None]
+        if np.any(amplitude != 0.0):
+            r = r + amplitude * np.sin(2.0 * math.pi * self.frequency[:, None] * t + self.phase[:, None])
+        slope = np.zeros_like(amplitude) if self.slope is None else self.slope[:, None]
+        if np.any(slope != 0.0):
+            r = r + slope * t
+        return r, seg
 
     @classmethod
     def repeat(cls, s: Schedule, n: int) -> ScheduleBatch:

@@ -20,7 +20,7 @@ import numpy as np
 from .backend import Backend, backend_of
 from .params import AeroParams
 
-__all__ = ["encoder", "gyro", "encoder_velocity", "velocity_periods", "gyro_bias", "read"]
+__all__ = ["encoder", "gyro", "encoder_velocity", "velocity_periods", "gyro_bias", "read", "shift_counts"]
 
 
 def encoder(psi: Any, resolution: Any, xp: Backend | None = None) -> Any:
@@ -109,6 +109,12 @@ def velocity_periods(window: Sequence[float], dt: float) -> int:
         raise ValueError(f"the plants' velocity_window differ ({windows} s); a batch reads one encoder velocity "
                          "window (or the gyro, 0)")  # fmt: skip
     return max(1, round(windows[0] / dt)) if windows else 0
+
+
+def shift_counts(counts: tuple, now: Any) -> tuple:
+    """The encoder velocity's history of counts (oldest first) after a period: the counts
+    ``now`` join it, and the oldest leave."""
+    return (*counts[1:], now)
 
 
 def gyro_bias(params: Sequence[AeroParams], normal: np.ndarray) -> np.ndarray:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, TypedDict, Unpack
+from typing import Any, NamedTuple, TypedDict, Unpack
 
 import numpy as np
 from gymnasium import spaces
@@ -25,6 +25,8 @@ from .specs import LAB_SPECS
 __all__ = [
     "OBS_NAMES",
     "OBS",
+    "Columns",
+    "columns",
     "ANGLE_BOUND",
     "INTEGRAL_BOUND",
     "REWARD_WEIGHTS",
@@ -53,6 +55,24 @@ __all__ = [
 OBS_NAMES = ("error", "gyro_rate", "reference_step", "prev_action", "error_integral")
 #: Index of each observation entry by name.
 OBS = {name: i for i, name in enumerate(OBS_NAMES)}
+
+
+class Columns(NamedTuple):
+    """The entries of a batch of observations by name (:func:`columns`), each an ``(n,)`` array."""
+
+    error: np.ndarray
+    gyro_rate: np.ndarray
+    reference_step: np.ndarray
+    prev_action: np.ndarray
+    error_integral: np.ndarray
+
+
+def columns(obs: Any) -> Columns:
+    """A policy's view of observations (one, or an ``(n, 5)`` batch) by name, as float64 columns."""
+    o = np.atleast_2d(np.asarray(obs, dtype=float))
+    return Columns(*(o[:, i] for i in range(len(OBS_NAMES))))
+
+
 #: Bounds of the observation entries that are not set by the sensors themselves.
 ANGLE_BOUND = 4.0 * math.pi  # rad
 INTEGRAL_BOUND = 0.5  # rad s

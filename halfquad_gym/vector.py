@@ -25,7 +25,6 @@ from .disturbances import make_disturbances
 from .params import AeroParams
 from .plant import SimulatedPlant
 from .references import BatchSchedule, ScheduleBatch, draw_schedules, make_reference
-from .specs import SATURATION_FRACTION
 from .streams import Episodes, EpisodeSeeds
 from .task import ConfigView, EnvConfig, EnvKwargs
 
@@ -116,7 +115,6 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         # each sub-env's last seed, the unseeded episodes it has run since, and whether it has one
         self._seeds_state = EpisodeSeeds.start(n)
         self._started = False
-        self._vsat: Any = 0.0
         self._renderer = None
         if render_mode is not None:
             from .render import Renderer
@@ -172,7 +170,6 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         batch = self._draw_schedules(idx, options.get("reference", self.reference), episodes)
         self.plant.reset(batch.initial_yaw if yaw0 is None else yaw0, episodes, rows=idx, params=params, **extra)
         self._seeds_state = seeds_after
-        self._vsat = SATURATION_FRACTION * self.plant.voltage_limit
         self._refs.load(idx, batch)
         self._k[idx] = 0
         # a copy: the voltage is in info
@@ -200,12 +197,13 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         return draw_schedules(make_reference(refs), episodes, self.episode_seconds)
 
     def _obs(self) -> np.ndarray:
-        obs = np.empty((self.num_envs, 5), dtype=np.float32)
-        # each column from a contiguous float64 array: a ufunc writing a strided float32
-        # column directly is slower than this one cast
-        for j, col in enumerate(core.observation(self._track, *self.plant.meas, Arrays)):
-            obs[:, j] = col
-        return obs
+        return core.observe(self._track, *self.plant.meas, Arrays)
+
+    def _hold(self, voltage: np.ndarray) -> core.Reading:
+        """The plants' side of a period (:func:`~halfquad_gym.core.period`): hold ``voltage``, then read."""
+        self._voltage = u = self.plant.apply(voltage)
+        enc, rate = self.plant.measure()
+        return core.Reading(u, enc, rate, self.plant.state.psi)
 
     def _info(self, clipped: np.ndarray) -> dict[str, np.ndarray]:
         # Fresh arrays each step, never written in place afterwards: no copies needed.
@@ -277,26 +275,27 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         if a.shape not in ((self.num_envs, 1), (self.num_envs,)):
             raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {a.shape}")
         a = a.reshape(self.num_envs)
-        if a.min() >= -1.0 and a.max() <= 1.0:  # the usual case; false for nan too
-            clipped = np.zeros(self.num_envs, dtype=bool)
-        else:
+        if not (a.min() >= -1.0 and a.max() <= 1.0):  # the usual case skips this; nan does not
             bad = ~np.isfinite(a)
             if bad.any():
                 raise ValueError(
                     f"actions must be finite; sub-environment(s) {np.flatnonzero(bad).tolist()} got "
                     f"{a[bad].tolist()}; allowed: floats in [-1, 1]"
                 )
-            clipped = np.abs(a) > 1.0
-            a = np.clip(a, -1.0, 1.0)
-        u = self.plant.apply(a * self.plant.voltage_limit)
-        self._voltage = u
         self._k += 1
         self._t = t = self._k * self.dt
         changed = self._refs.tick(t, self.dt)
-        enc, _ = self.plant.measure()
-        self._track, rew = core.advance(self._track, self._refs.current(t), changed, a, enc, self.plant.state.psi,
-                                        np.abs(u) >= self._vsat, self.dt, self.config.reward_weights,
-                                        Arrays)  # fmt: skip
+        self._track, obs, rew, _, clipped, _ = core.period(
+            self._track,
+            self._refs.current(t),
+            changed,
+            a,
+            self._hold,
+            self.plant.voltage_limit,
+            self.dt,
+            self.config.reward_weights,
+            Arrays,
+        )
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = self._k >= self.n_steps
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
@@ -305,16 +304,17 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
                 rows = np.flatnonzero(prev)
                 self._reset_idx(rows, {})
                 self.plant.measure(rows)
+                obs = self._obs()
                 rew = np.where(prev, 0.0, rew)
                 truncated = truncated & ~prev
                 clipped = clipped & ~prev
             self._done = terminated | truncated
-            return self._obs(), rew, terminated, truncated, self._info(clipped)
+            return obs, rew, terminated, truncated, self._info(clipped)
         # SAME_STEP
         done = terminated | truncated
         if not done.any():
-            return self._obs(), rew, terminated, truncated, self._info(clipped)
-        final_obs, final_info = self._obs(), self._info(clipped)
+            return obs, rew, terminated, truncated, self._info(clipped)
+        final_obs, final_info = obs, self._info(clipped)
         rows = np.flatnonzero(done)
         self._reset_idx(rows, {})
         self.plant.measure(rows)

@@ -64,7 +64,7 @@ def state_of(env: HalfQuadYawVectorEnv) -> JaxState:
     """The numpy vector env's state, as the JAX env's."""
     arr = [jnp.asarray(x) for x in env.plant.state]
     # the encoder velocity's history: the numpy plant keeps the counts of the window's start too
-    history = () if env.plant._counts is None else tuple(jnp.asarray(c) for c in env.plant._counts.T[1:])
+    history = () if env.plant._counts is None else tuple(jnp.asarray(c) for c in env.plant._counts[1:])
     return JaxState(jnp.arange(env.num_envs, dtype=jnp.int32), jnp.asarray(env._k, dtype=jnp.int32),
                     dynamics.PlantState(*arr), jnp.asarray(env.plant.meas[0]), jnp.asarray(env.plant.meas[1]),
                     core.Track(*(jnp.asarray(x) for x in env._track)), jnp.asarray(env._voltage),

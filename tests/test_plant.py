@@ -9,7 +9,7 @@ from halfquad_gym import dynamics
 from halfquad_gym.benchmark import run_protocol
 from halfquad_gym.env import HalfQuadYawEnv
 from halfquad_gym.params import get_profile
-from halfquad_gym.plant import Plant, SimulatedPlant
+from halfquad_gym.plant import Plant, SimulatedPlant, sensor_constants
 from halfquad_gym.task import reward
 
 
@@ -218,7 +218,8 @@ def test_a_plant_with_a_velocity_window_reads_its_encoders_count_difference(wind
     # a row reset mid-run starts at rest: its rate is 0 however the others move
     batch.reset(np.array([2.0]), [9], rows=np.array([2]))
     assert batch.measure(rows=np.array([2]))[1][2] == 0.0
-    assert batch.velocity_periods == n and batch.velocity_window == pytest.approx(n * dt)
+    constants = sensor_constants(batch.plants, dt)
+    assert constants.velocity_periods == n and constants.window == pytest.approx(n * dt)
 
 
 def test_a_batch_of_plants_with_two_velocity_windows_is_refused():

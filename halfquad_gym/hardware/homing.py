@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..params import AeroParams, validate_dt
-from ..task import OBS, setpoint_moved
+from ..task import columns, setpoint_moved
 
 # ---------------------------------------------------------------------------
 # Homing
@@ -45,7 +45,7 @@ class HomingServo:
     ) -> tuple[np.ndarray, np.ndarray]:
         """SB3 predictor protocol."""
         o = np.atleast_2d(np.asarray(obs, dtype=float))
-        e, w = o[:, OBS["error"]], o[:, OBS["gyro_rate"]]
+        e, w = columns(o)[:2]
         st = np.zeros(o.shape[0]) if state is None else np.array(state, dtype=float).reshape(o.shape[0])
         z = np.where(setpoint_moved(o), 0.0, st)  # a new target restarts it
         z_try = np.where(np.abs(e) <= self.band, z + e * self.dt, z)

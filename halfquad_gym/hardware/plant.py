@@ -18,9 +18,11 @@ from typing import Any
 
 import numpy as np
 
+from .. import core
+from ..backend import Floats
 from ..fileio import atomic_write_text
 from ..params import AeroParams, Profile, get_profile, validate_dt
-from ..task import INTEGRAL_BOUND, OBS, OBS_NAMES
+from ..task import TASK_WEIGHTS
 from ..units import DEG
 from .card import HILConstants, open_card
 from .config import AMPLIFIER_LIMIT, ARMATURE_OHMS, LED_EXPIRED, LED_RUNNING, LED_STOPPED, HardwareConfig, channels
@@ -561,13 +563,6 @@ class HardwarePlant:
         self._u = 0.0
         return "; ".join(failed)
 
-    def _observation(self, r: float, prev: float, integral: float) -> np.ndarray:
-        """The environment's observation while homing to the fixed target ``r`` (no reference steps)."""
-        o = np.zeros(len(OBS_NAMES))
-        o[OBS["error"]], o[OBS["gyro_rate"]] = r - self._yaw, self._rate
-        o[OBS["prev_action"]], o[OBS["error_integral"]] = prev, integral
-        return o
-
     def _wait_still(self) -> None:
         """0 V until the yaw rate stays below ``still_rate_deg`` and the yaw within 3 counts for ``still_time``."""
         closed, self._closed_loop = self._closed_loop, False  # 0 V answers nothing: a late period costs nothing
@@ -598,18 +593,31 @@ class HardwarePlant:
         c = self.config
         policy = self.homing if self.homing is not None else HomingServo(self._params, self.dt)
         vh = min(c.homing_voltage, c.voltage_limit)
-        state, prev, integral, t, held = None, 0.0, 0.0, 0.0, 0.0
+
+        def hold(voltage: float) -> tuple[float, float, float, float]:  # within the homing's voltage
+            u = self.apply(max(-vh, min(vh, voltage)))
+            return u, self._yaw, self._rate, self._yaw
+
+        # the environment's own period, towards a fixed target: its observation and integral
+        track, obs = core.start(target, self._yaw, self._rate, self._yaw, Floats)
+        state, t, held = None, 0.0, 0.0
         start = np.ones(1, dtype=bool)
         while held < c.still_time:
-            obs = self._observation(target, prev, integral)
             action, state = policy.predict(obs[None, :], state=state, episode_start=start, deterministic=True)
             start = np.zeros(1, dtype=bool)
             a = float(np.asarray(action, dtype=float).reshape(-1)[0])
-            a = max(-1.0, min(1.0, a)) if math.isfinite(a) else 0.0
-            self.apply(max(-vh, min(vh, a * self._params.voltage_limit)))
-            prev = a
+            track, obs, *_ = core.period(
+                track,
+                target,
+                False,
+                a if math.isfinite(a) else 0.0,
+                hold,
+                self._params.voltage_limit,
+                self.dt,
+                TASK_WEIGHTS,
+                Floats,
+            )
             e = target - self._yaw
-            integral = max(-INTEGRAL_BOUND, min(INTEGRAL_BOUND, integral + e * self.dt))
             t += self.dt
             near = abs(e) <= c.homing_tolerance_deg * DEG and abs(self._rate) < c.still_rate_deg * DEG
             held = held + self.dt if near else 0.0
