@@ -2,7 +2,7 @@
 
 Issue 30 asks for the JAX learner to be chosen by measurement among rejax, Brax's trainers and SBX.
 This script measures Brax (``brax.training.agents.ppo``) on the same training bank as the JAX engine
-(:func:`agents.jax_train.training_bank`), through a small Brax ``Env`` adapter of the task's JAX core
+(:func:`agents.training.jax_engine.training_bank`), through a small Brax ``Env`` adapter of the task's JAX core
 (:class:`halfquad_gym.jax_env.JaxYaw`), with the engine's PPO recipe mapped onto Brax's knobs:
 
 * 32 envs, rollouts of 256 steps (Brax: ``unroll_length=256``, ``batch_size * num_minibatches = 32``
@@ -14,7 +14,7 @@ This script measures Brax (``brax.training.agents.ppo``) on the same training ba
 Brax's policy differs in one way that cannot be mapped: its Gaussian's scale is an output of the
 network, squashed by ``tanh`` (``NormalTanhDistribution``), where SB3 and rejax learn one state-free
 log standard deviation and clip.  Its deterministic action is ``tanh`` of the mean, which exports to
-:class:`agents.mlp_policy.MlpPolicy` with ``squash=True``.
+:class:`agents.policies.mlp.MlpPolicy` with ``squash=True``.
 
 Each evaluation exports the policy to numpy and scores it with the numpy protocol and the validation
 suite (:func:`agents.training.evaluations.score_policy`), as every engine's evaluations are.  Brax waits for
@@ -22,7 +22,7 @@ them (its ``policy_params_fn`` runs between its compiled epochs), where the engi
 training, so the script also reports Brax's time without them.
 
 Both trainers run in a cold process, one after the other (seed 0, ``lab``): the wall time from the
-launch to the first evaluation of a stable 7/7 (``agents.report.stable_from``), and of the whole run.
+launch to the first evaluation of a stable 7/7 (``agents.commands.report.stable_from``), and of the whole run.
 
 Needs the ``jax-train`` extra and Brax (``pip install brax``; it brings MuJoCo, which the task does
 not use).
@@ -42,7 +42,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from agents.report import stable_from
+from agents.commands.report import stable_from
 
 
 # --------------------------------------------------------------------------- the adapter
@@ -99,11 +99,11 @@ def brax_env(bank: Any) -> Any:
 
 
 def export(params: Any, dt: float) -> Any:
-    """Brax's PPO policy network as a numpy :class:`~agents.mlp_policy.MlpPolicy`: its hidden layers,
+    """Brax's PPO policy network as a numpy :class:`~agents.policies.mlp.MlpPolicy`: its hidden layers,
     and of the last layer only the mean's half (``tanh`` of it is the deterministic action)."""
     import numpy as np
 
-    from agents.mlp_policy import MlpPolicy
+    from agents.policies.mlp import MlpPolicy
 
     p = params[1]["params"]
     layers = [p[k] for k in sorted(p, key=lambda k: int(k.split("_")[1]))]
@@ -140,9 +140,9 @@ def worker(seed: int, timesteps: int, out: Path, launched: float) -> None:
     from brax.training.agents.ppo import train as ppo
     from flax import linen
 
-    from agents.config import TrainConfig
-    from agents.jax_train import training_bank
+    from agents.training.config import TrainConfig
     from agents.training.evaluations import evaluation_entry, evaluation_line, score_policy
+    from agents.training.jax_engine import training_bank
 
     _replicate_shim()
     cfg = TrainConfig(algo="ppo", engine="jax", seed=seed, timesteps=timesteps)

@@ -3,7 +3,7 @@
 python benchmarks/bench_env.py [--seconds 2]
 """
 
-from agents import bench
+from agents.commands import bench
 
 if __name__ == "__main__":
     bench.script_main("single", __doc__)

@@ -4,7 +4,7 @@ and ``halfquad --help``, side by side in one run (target: at most 1.5x Pendulum;
 python benchmarks/bench_import.py
 """
 
-from agents import bench
+from agents.commands import bench
 
 if __name__ == "__main__":
     bench.script_main("import", __doc__)

@@ -3,7 +3,7 @@
 1. ``--part cold``: for each algorithm, a cold process of ``halfquad train --engine sb3`` and one of
    ``--engine jax`` (seed 0, the default recipes, evaluations on): the wall time from launching the
    process to the first evaluation of a *stable* 7/7 on ``lab`` (the first evaluation that ends five
-   in a row passing every test, after which every later one passes too: ``agents.report.stable_from``),
+   in a row passing every test, after which every later one passes too: ``agents.commands.report.stable_from``),
    and to the end of the whole run (final scoring included).
 2. ``--part seeds``: five seeds.  JAX: one process, ``--seeds 0-4`` in one compiled program.  SB3: five
    runs of the same algorithm, two side by side (``OMP_NUM_THREADS=1``, as two trainings on 2 cores
@@ -30,8 +30,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from agents import bench
-from agents.report import stable_from
+from agents.commands import bench
+from agents.commands.report import stable_from
 
 
 def _train(engine: str, algo: str, out: str, seeds: str | None = None, seed: int = 0) -> subprocess.Popen:

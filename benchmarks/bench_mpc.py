@@ -4,7 +4,7 @@ protocol's wall time with MPC beside LQI.
 python benchmarks/bench_mpc.py
 """
 
-from agents import bench
+from agents.commands import bench
 
 if __name__ == "__main__":
     bench.script_main("mpc", __doc__)

@@ -3,7 +3,7 @@
 python benchmarks/bench_protocol.py
 """
 
-from agents import bench
+from agents.commands import bench
 
 if __name__ == "__main__":
     bench.script_main("protocol", __doc__)

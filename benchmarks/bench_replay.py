@@ -7,7 +7,7 @@ steps, timed after its compile (the best of ``--repeat`` chunks), with
 
 - rejax 0.1.3's ``ReplayBuffer.sample``: without replacement, over the whole buffer
   (``jax.random.choice`` with weights);
-- SB3's sampling, which the engine uses (``agents.jax_train.uniform_replay``): indices
+- SB3's sampling, which the engine uses (``agents.training.jax_engine.uniform_replay``): indices
   uniform over the stored entries, with replacement.
 
 Each row prints both and their ratio (SB3's sampling over rejax's).
@@ -25,8 +25,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def _steps_per_s(algo_name: str, buffer_size: int, steps: int, repeat: int, uniform: bool) -> float:
-    from agents.config import TrainConfig
-    from agents.jax_train import build_learner, load_jax_hyperparams, uniform_replay
+    from agents.training.config import TrainConfig
+    from agents.training.jax_engine import build_learner, load_jax_hyperparams, uniform_replay
     from halfquad_gym.backend_jax import jax
 
     hp = load_jax_hyperparams(algo_name, [f"buffer_size={buffer_size}", f"eval_freq={steps}"])

@@ -3,7 +3,7 @@
 python benchmarks/bench_sb3.py
 """
 
-from agents import bench
+from agents.commands import bench
 
 if __name__ == "__main__":
     bench.script_main("sb3", __doc__)

@@ -1,7 +1,7 @@
 """SBX (Stable-Baselines3's algorithms in JAX) against SB3, side by side in one run on this machine.
 
 Both train the same recipe (``agents/hyperparams/<algo>.yml``) on the same batched environment
-(``agents.train.make_env``: the numpy vector env behind SB3's ``VecEnv``, training's reward), for
+(``agents.training.sb3.make_env``: the numpy vector env behind SB3's ``VecEnv``, training's reward), for
 the same steps after the same warm-up, one torch thread and one process each, one after the other.
 The figure is environment steps per second of ``learn`` (SBX's compile included, as a user meets
 it), and the ratio SB3 time over SBX time.  It measures the learner's speed only: SBX keeps SB3's
@@ -25,13 +25,13 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 def _learn(lib: str, algo: str, steps: int) -> float:
     """Environment steps/s of ``steps`` steps of ``learn`` with ``lib`` ("sb3" or "sbx"), built as training
-    builds its model (:func:`agents.train.make_model`)."""
+    builds its model (:func:`agents.training.sb3.make_model`)."""
     import tempfile
 
     import torch
 
-    from agents.config import TrainConfig, load_hyperparams
-    from agents.train import make_env, make_model
+    from agents.training.config import TrainConfig, load_hyperparams
+    from agents.training.sb3 import make_env, make_model
 
     torch.set_num_threads(1)
     hp = load_hyperparams(algo)
@@ -51,7 +51,7 @@ def _learn(lib: str, algo: str, steps: int) -> float:
 
 
 def main() -> None:
-    from agents import bench
+    from agents.commands import bench
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--algos", nargs="+", default=["sac", "td3", "ppo"], choices=["sac", "td3", "ppo"])

@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from agents import bench
+from agents.commands import bench
 
 
 def time_to_spec(args: argparse.Namespace) -> None:

@@ -3,7 +3,7 @@
 python benchmarks/bench_vector.py [--seconds 2]
 """
 
-from agents import bench
+from agents.commands import bench
 
 if __name__ == "__main__":
     bench.script_main("vector", __doc__)

@@ -1,7 +1,7 @@
 """How the JAX engine's default recipe was chosen: candidates ranked on the validation suite, on tuning seeds.
 
 Each candidate (overrides of ``agents/hyperparams/jax.yml``) trains seeds 100 to 104 in one
-compiled program (``agents.jax_train.train_jax``).  A candidate is ranked by its *final*
+compiled program (``agents.training.jax_engine.train_jax``).  A candidate is ranked by its *final*
 models on the validation suite (:func:`halfquad_gym.benchmark.run_validation`, which shares
 no case with the protocol): the fewest validation tests passed over the seeds, then the
 mean.  The protocol's own figures are printed beside them but rank nothing, and the seeds
@@ -53,7 +53,7 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
     },
     # rejax's observation normalisation cannot run here: its running statistics are float32 and jax_enable_x64
     # (the physics' float64) makes their update float64, which its scan refuses
-    # (with SB3's replay sampling, agents.jax_train.uniform_replay, whose cost does not grow with the buffer)
+    # (with SB3's replay sampling, agents.training.jax_engine.uniform_replay, whose cost does not grow with the buffer)
     "sac": {
         # (each candidate names both of the recipe's later knobs: bootstrap_timeouts, average_steps)
         "buffer 20 000, 200k (the recipe before)": ["buffer_size=20000", "n_timesteps=200000", *_REJAX_PLAIN],
@@ -74,8 +74,8 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
     },
     "td3": {
         # (the first three were measured under rejax's replay sampling, the first of them the default then: this
-        # script now runs them under SB3's, agents.jax_train.uniform_replay, as the rest; every candidate names
-        # average_steps, which the recipe later took)
+        # script now runs them under SB3's, agents.training.jax_engine.uniform_replay, as the rest; every candidate
+        # names average_steps, which the recipe later took)
         "64 x 64, exploration 0.2, 300k": ["buffer_size=20000", "average_steps=0"],
         "64 x 64, exploration 0.1, 200k (td3.yml's noise)": [
             "exploration_noise=0.1",
@@ -104,9 +104,9 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
 
 
 def main() -> None:
-    from agents.config import TrainConfig
-    from agents.jax_train import load_jax_hyperparams, train_jax
+    from agents.training.config import TrainConfig
     from agents.training.grammar import parse_seeds
+    from agents.training.jax_engine import load_jax_hyperparams, train_jax
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", default="ppo", choices=sorted(CANDIDATES))

@@ -6,12 +6,10 @@ hold, like the DAC), for a batch of plants at once:
     u_cmd --saturation--> u --dead zone, roll-off--> u_e --first-order lag--> v
     Jy psi'' = -2 Kyp v - Dy psi' - T_f(psi', v) + T_d
 
-``T_d`` is an external disturbance torque (0 unless given; see
-:mod:`halfquad_gym.disturbances`), held over the period like the voltage.  It enters
-the equation exactly as the equivalent voltage ``-T_d / (2 Kyp)`` added to the thrust
-voltage *after* its lag, so every closed form below holds with the thrust voltage
-shifted by that constant (:func:`step`).  An angular impulse changes the rate at once
-(:func:`kick`).
+``T_d`` is an external torque (:mod:`halfquad_gym.disturbances`), held over the period
+like the voltage.  It enters exactly as the voltage ``-T_d / (2 Kyp)`` added to the thrust
+voltage *after* its lag, so every closed form below holds with the thrust voltage shifted
+by that constant (:func:`step`).  An angular impulse changes the rate at once (:func:`kick`).
 
 ``T_f`` is Coulomb friction ``Fc sign(psi')`` while the yaw moves, and static friction
 while it is at rest: the yaw stays stuck while the motor torque ``|2 Kyp v|`` does not
@@ -32,13 +30,11 @@ Euler steps.  The events themselves are located exactly:
 * a stuck yaw breaks away where the lagged voltage crosses ``Fs / |2 Kyp|``, found
   in closed form (at once, without lag).
 
-Every formula is written once, against a backend (:mod:`halfquad_gym.backend`):
-Python floats for one plant (the single environment's fast path), 1-D numpy arrays
-for a batch (the vector environment), or ``jax.numpy`` arrays under ``jit`` (the JAX
-environment, :mod:`halfquad_gym.backend_jax`).  :func:`plant_coefficients` picks between
-the first two: one :class:`~halfquad_gym.params.AeroParams` gives the float form, a
-sequence of them the array form; the JAX environment moves the array form onto its
-backend.  The forms agree to a few ulp.
+Every formula is written once, against a backend (:mod:`halfquad_gym.backend`): floats
+for one plant, numpy arrays for a batch, ``jax.numpy`` under ``jit``.  One
+:class:`~halfquad_gym.params.AeroParams` gives :func:`plant_coefficients`'s float form, a
+sequence of them its array form, which the JAX env moves onto its backend.  They agree
+to a few ulp.  :func:`period` is every simulator's control period.
 """
 
 from __future__ import annotations
@@ -425,19 +421,10 @@ def kick(plant: Coefficients, state: PlantState, impulse: ArrayLike) -> PlantSta
 
 
 def period(
-    plant: Coefficients,
-    state: PlantState,
-    u_cmd: ArrayLike,
-    impulse: ArrayLike | None = None,
-    torque: ArrayLike | None = None,
+    plant: Coefficients, state: PlantState, u_cmd: ArrayLike, impulse: ArrayLike | None = None, torque: Any = None
 ) -> tuple[PlantState, ArrayLike]:
-    """One control period of a disturbed plant: the kick of ``impulse`` (N m s) at its start,
-    where there is one, then :func:`step` with ``u_cmd`` and ``torque`` held.
-
-    This is the plant's period of every simulator (:class:`~halfquad_gym.plant.SimulatedPlant`
-    and the JAX environment); ``impulse`` and ``torque`` are the episode's
-    :class:`~halfquad_gym.disturbances.DisturbanceTrace` at the period's first sample.
-    """
+    """Every simulator's period: the kick of ``impulse`` (N m s) at its start, then :func:`step` with
+    ``u_cmd`` and ``torque`` held (a :class:`~halfquad_gym.disturbances.DisturbanceTrace`'s first sample)."""
     if impulse is not None and plant.xp.any(impulse != 0.0):
         state = kick(plant, state, impulse)
     return step(plant, state, u_cmd, torque=torque)

@@ -32,7 +32,7 @@ identified plant again in simulation (``halfquad identify --bootstrap``; the int
 go into the profile file, which then randomises training within them).
 
 The calibration of the ``lab`` profile against the guide's hardware run (Fig. 3.6)
-needs the PD baseline, so it lives above this package, in :mod:`agents.calibrate`.
+needs the PD baseline, so it lives above this package, in :mod:`agents.commands.calibrate`.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ profiles are provided:
   saturation; no thrust lag.  The friction is calibrated so that the guide's PD
   reproduces the final value and the missing overshoot of the guide's hardware run
   (Fig. 3.6); see ``halfquad identify --experiment calibrate`` and
-  :mod:`agents.calibrate`.
+  :mod:`agents.commands.calibrate`.
 * ``aero2``: Quanser's published figures for the Aero 2 (``5_research/aero2/simulink/2dof_heli_PD/``:
   CAD inertia, identified damping and thrust gain), its Coulomb-dominated yaw
   friction and its rotor lag; see :data:`AERO2_SOURCES`.  The viscous damping is

@@ -170,7 +170,7 @@ def test_the_catalogue_loads_without_the_design_libraries():
 
 def test_the_help_and_the_design_choices_come_from_the_catalogue():
     from agents.cli import build_parser
-    from agents.policies import POLICY_HELP, policy_names
+    from agents.policies.loading import POLICY_HELP, policy_names
 
     for name in policy_names():
         assert f"{name} (" in POLICY_HELP, name

@@ -1,6 +1,6 @@
 import pytest
 
-from agents.calibrate import calibrate, pd_lab_square
+from agents.commands.calibrate import calibrate, pd_lab_square
 from halfquad_gym.params import get_profile
 
 

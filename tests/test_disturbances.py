@@ -269,7 +269,7 @@ def test_scorecards_are_the_records_of_their_protocol_version():
     records were made with one torch thread."""
     torch = pytest.importorskip("torch")
 
-    from agents.policies import load_policy
+    from agents.policies.loading import load_policy
     from halfquad_gym.benchmark import run_protocol
 
     threads = torch.get_num_threads()

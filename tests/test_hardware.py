@@ -713,8 +713,8 @@ def test_a_host_stall_between_episodes_is_harmless():
 def test_identify_survives_a_slow_csv_write_between_experiments(tmp_path, monkeypatch):
     """``identify --experiment all --hardware`` crashed when writing a recording took
     longer than the watchdog's timeout; the card is now parked while the host writes."""
-    from agents import identify as identify_command
     from agents.cli import main
+    from agents.commands import identify as identify_command
     from halfquad_gym import identify as ident
 
     c = card()
@@ -753,9 +753,9 @@ class _Stalling(SimulatedHIL):
 def test_device_errors_are_reported_with_quanser_message(command, tmp_path, monkeypatch, capsys):
     """A host stall longer than the reader's 1 s buffer: the card's overflow error reaches
     the user as Quanser prints it, the message with the code, not a bare '-111'."""
-    from agents import identify as identify_command
-    from agents import run as run_command
     from agents.cli import main
+    from agents.commands import identify as identify_command
+    from agents.commands import run as run_command
 
     c = _Stalling(after=3000, stall=1.5)
     monkeypatch.setattr(run_command if command == "run" else identify_command, "make_card", lambda args, cfg: c)

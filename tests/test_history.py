@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from agents.config import TrainConfig
-from agents.history import augment
-from agents.vec_adapter import ActionHistoryVecEnv, HalfQuadSB3VecEnv
+from agents.policies.action_history import augment
+from agents.training.config import TrainConfig
+from agents.training.vec_adapter import ActionHistoryVecEnv, HalfQuadSB3VecEnv
 from halfquad_gym.task import OBS
 
 K = 4
@@ -15,7 +15,9 @@ def test_the_history_module_needs_no_sb3():
     import subprocess
     import sys
 
-    code = "import sys, agents.history; print('stable_baselines3' in sys.modules, 'torch' in sys.modules)"
+    code = (
+        "import sys, agents.policies.action_history; print('stable_baselines3' in sys.modules, 'torch' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
 
@@ -63,8 +65,8 @@ def test_the_training_wrapper_carries_the_commands_it_was_sent():
 
 def test_a_trained_agent_predicts_with_the_history_it_was_trained_with(tmp_path):
     """The agent's stateful predict on the task's observation equals the model on the wrapper's observation."""
-    from agents.agent import TrainedAgent
-    from agents.train import make_env, make_model
+    from agents.policies.agent import TrainedAgent
+    from agents.training.sb3 import make_env, make_model
 
     cfg = TrainConfig(algo="ppo", timesteps=64, n_envs=2, action_history=K,
                       hyperparams={"n_steps": 32, "batch_size": 32})  # fmt: skip
@@ -92,7 +94,7 @@ def test_bad_histories_are_refused():
 
 
 def test_training_sees_the_commands_its_profiles_lag_spans():
-    from agents.config import default_action_history
+    from agents.training.config import default_action_history
 
     assert default_action_history("lab", 0.02) == default_action_history("randomized", 0.02) == 0
     assert default_action_history("aero2", 0.02) == 8 == default_action_history("aero2-randomized", 0.02)
@@ -103,9 +105,9 @@ def test_init_starts_from_an_agents_policy_and_refuses_a_mismatch(tmp_path):
     """``train --init AGENT``: the new model's policy holds the agent's weights, bit for bit."""
     import torch
 
-    from agents.agent import load_agent
     from agents.cli import main as cli
-    from agents.train import TrainConfig, _load_init, make_env, make_model
+    from agents.policies.agent import load_agent
+    from agents.training.sb3 import TrainConfig, _load_init, make_env, make_model
 
     base = ["train", "--learners", "1",
             "--algo", "ppo", "--timesteps", "64", "--n-envs", "2", "--eval-freq", "0", "--set",

@@ -132,7 +132,7 @@ def test_thrust_lag_from_the_step_tests(lag):
 # -- the chain of fits and its bootstrap ------------------------------------------------
 def _recordings(params, seed):
     """Every experiment of ``halfquad identify --experiment all`` on ``params``, as the CLI runs them."""
-    from agents.identify import programs
+    from agents.commands.identify import programs
 
     return {kind: [ident.simulate(u, params=params, dt=dt, seed=seed + 10 * i) for i, (_, u, dt) in
                    enumerate(programs(kind))] for kind in ident.EXPERIMENTS}  # fmt: skip

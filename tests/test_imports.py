@@ -156,3 +156,34 @@ def test_no_environment_module_over_the_line_budget():
     long = [f"{p.relative_to(ROOT)}: {n} lines" for p in modules("halfquad_gym")
             if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES]  # fmt: skip
     assert long == [], f"split these modules (at most {MAX_MODULE_LINES} lines each):\n" + "\n".join(long)
+
+
+def test_the_flat_agents_modules_of_the_last_release_import_with_a_warning_naming_their_room():
+    """agents/ moved into rooms (commands, training, policies): each old module path still imports for one
+    release, as the new module itself, and warns naming it."""
+    code = (
+        "import importlib, warnings, agents\n"
+        "for old, new in agents.MOVED.items():\n"
+        "    with warnings.catch_warnings(record=True) as w:\n"
+        "        warnings.simplefilter('always')\n"
+        "        m = importlib.import_module(old)\n"
+        "    assert m is importlib.import_module(new) and m.__name__ == new, old\n"
+        "    assert any(issubclass(x.category, DeprecationWarning) and new in str(x.message) for x in w), old\n"
+        "from agents.train import train\n"
+        "from agents.training.sb3 import train as t2\n"
+        "assert train is t2\n"
+        "print(len(agents.MOVED))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    assert int(out.stdout) == 19
+
+
+def test_agents_is_three_rooms_and_a_command_line():
+    """No module of agents/ lives outside its rooms but the CLI, and none is over the applications' budget."""
+    flat = sorted(p.name for p in (ROOT / "agents").glob("*.py"))
+    assert flat == ["__init__.py", "cli.py"]
+    long = [f"{p.relative_to(ROOT)}: {n} lines" for p in (ROOT / "agents").rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > 450]  # fmt: skip
+    assert long == [], "\n".join(long)
+    assert len((ROOT / "agents" / "cli.py").read_text().splitlines()) <= 150

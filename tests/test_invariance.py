@@ -25,7 +25,7 @@ def response(policy, start_deg, size_deg=45.0):
 
 def policy_named(name):
     if name == "pretrained":
-        from agents.agent import load_agent
+        from agents.policies.agent import load_agent
 
         return load_agent(PRETRAINED)
     return make_baseline(name)

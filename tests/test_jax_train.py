@@ -17,16 +17,16 @@ import pytest
 
 pytest.importorskip("rejax", reason="needs the jax-train extra")
 
-from agents.config import TrainConfig  # noqa: E402
-from agents.jax_train import (  # noqa: E402
-    ACTION_DTYPES,
+from agents.policies.mlp import MlpPolicy, load_mlp, save_mlp  # noqa: E402
+from agents.training.algos import algorithm  # noqa: E402
+from agents.training.config import TrainConfig  # noqa: E402
+from agents.training.jax_engine import (  # noqa: E402
     RUN_KEYS,
     actor_activation,
     check_jax_hyperparams,
     export_actor,
     load_jax_hyperparams,
 )
-from agents.mlp_policy import MlpPolicy, load_mlp, save_mlp  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -37,7 +37,7 @@ def _algo(name: str, learner: object = None, **extra: object) -> object:
 
     from halfquad_gym.jax_env import EpisodeBank, gymnax_env
 
-    env = gymnax_env(EpisodeBank.draw(range(2), profile="lab", episode_seconds=0.2), ACTION_DTYPES.get(name, "float32"))
+    env = gymnax_env(EpisodeBank.draw(range(2), profile="lab", episode_seconds=0.2), algorithm(name).rejax_action_dtype)
     hp = load_jax_hyperparams(name)
     model = {k: v for k, v in hp.items() if k not in RUN_KEYS} | extra
     cls = learner or {"ppo": rejax.PPO, "sac": rejax.SAC, "td3": rejax.TD3}[name]
@@ -136,7 +136,7 @@ def test_replay_is_sampled_as_sb3_samples_it_uniformly_with_replacement(name: st
     import jax.numpy as jnp
     from scipy.stats import chisquare
 
-    from agents.jax_train import uniform_replay
+    from agents.training.jax_engine import uniform_replay
 
     algo, _ = _algo(name, buffer_size=64, fill_buffer=16, batch_size=8, total_timesteps=64, eval_freq=64,
                     skip_initial_evaluation=True)  # fmt: skip
@@ -161,7 +161,7 @@ def test_the_averaged_chunk_is_sb3_s_moving_average_of_the_trained_actors(name: 
     moving average of the actor after each of them (``a = keep a + (1 - keep) p``), computed here in float64."""
     import jax
 
-    from agents.jax_train import averaged_chunk
+    from agents.training.jax_engine import averaged_chunk
 
     extra = {"num_envs": 2, "num_steps": 8, "num_minibatches": 2} if name == "ppo" else {"fill_buffer": 4}
     algo, _ = _algo(name, **extra)
@@ -223,7 +223,7 @@ def test_two_seeds_in_one_call_give_run_directories_that_every_command_takes(tmp
         assert card["summary"]["tests"] == 7
     # the exported model predicts with numpy alone: jax cannot be imported in this process
     code = ("import sys; sys.modules['jax'] = None; sys.modules['rejax'] = None\n"
-            "from agents.policies import load_policy\n"
+            "from agents.policies.loading import load_policy\n"
             "from halfquad_gym.benchmark import run_protocol\n"
             f"p, dt = load_policy({str(dirs[0] / 'best_model.npz')!r})\n"
             "print(run_protocol(p, profile='lab', dt=dt, record=False).summary()['tests'], dt)")  # fmt: skip
@@ -256,12 +256,13 @@ def test_two_seeds_in_one_call_give_run_directories_that_every_command_takes(tmp
 
 
 def test_the_jax_history_is_the_sb3_history_for_the_same_episodes_and_actions() -> None:
-    """``gymnax_with_history`` gives the observations that :func:`agents.history.augment` gives over the numpy
-    vector env: the task's, then the last commands before ``prev_action``, newest first, 0 at the start."""
+    """``gymnax_with_history`` gives the observations that :func:`agents.policies.action_history.augment` gives
+    over the numpy vector env: the task's, then the last commands before ``prev_action``, newest first, 0 at the
+    start."""
     import jax
     import jax.numpy as jnp
 
-    from agents.history import augment, gymnax_with_history
+    from agents.policies.action_history import augment, gymnax_with_history
     from halfquad_gym.jax_env import EpisodeBank, gymnax_env
     from halfquad_gym.vector import HalfQuadYawVectorEnv
 
@@ -308,7 +309,7 @@ def test_ppo_trains_with_the_profiles_action_history_and_predicts_with_it(tmp_pa
     """On ``aero2`` the JAX engine takes training's default history (its 0.16 s lag: 8 periods), as SB3's;
     the exported actor reads 13 inputs, and the loaded agent keeps the history in its ``state``.  It all runs
     without SB3 and torch, as on an install of the jax-train extra alone."""
-    from agents.agent import load_agent
+    from agents.policies.agent import load_agent
 
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
     r = subprocess.run([sys.executable, "-c", WITHOUT_SB3, "train", "--engine", "jax", "--algo", "ppo", "--profile",
@@ -332,7 +333,7 @@ def test_the_time_limit_is_stored_as_a_truncation_that_the_target_bootstraps_thr
     true and the next episode's first observation); the row then starts a fresh episode, which it acts on next."""
     import jax
 
-    from agents.jax_train import timeout_aware
+    from agents.training.jax_engine import timeout_aware
 
     plain, _ = _algo(name)
     aware, _ = _algo(name, timeout_aware(name))

@@ -1,4 +1,4 @@
-"""Several learners for one run (agents.training.learners, agents.train.train_learners): their seeds, the
+"""Several learners for one run (agents.training.learners, agents.training.sb3.train_learners): their seeds, the
 choice on validation alone whatever the order the evaluations arrive in, and a run of two through the CLI."""
 
 import itertools
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from agents.cli import main as cli
-from agents.config import LEARNERS, TrainConfig
+from agents.training.config import LEARNERS, TrainConfig
 from agents.training.evaluations import StopRule, selection_score
 from agents.training.learners import (
     LearnerFailed,
@@ -137,7 +137,7 @@ def test_a_learner_that_failed_is_named_with_its_last_line_and_its_log(tmp_path)
 
 
 def test_the_report_groups_runs_of_several_learners_apart():
-    from agents.report import run_label
+    from agents.commands.report import run_label
 
     assert run_label(TrainConfig()) == "sac" and run_label(TrainConfig(learners=2)) == "sac (2 learners)"
     assert run_label(TrainConfig(algo="ppo", engine="jax")) == "ppo (jax)"

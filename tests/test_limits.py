@@ -148,7 +148,7 @@ def test_no_policy_beats_the_time_optimal_limit_on_any_test(profile):
     """Every baseline and the shipped agent, on every step of the protocol and of larger steps: the
     peak comes no sooner than the limit for the distance to that peak, up to one sample (the sampled
     peak can follow the true one by up to a period).  This fails if any policy ever beats physics."""
-    from agents.policies import load_policy
+    from agents.policies.loading import load_policy
     from halfquad_gym.benchmark import run_protocol
 
     pytest.importorskip("osqp")

@@ -2,7 +2,7 @@ from pathlib import Path
 
 import pytest
 
-from agents.agent import load_agent
+from agents.policies.agent import load_agent
 from halfquad_gym.benchmark import run_protocol
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "agents" / "pretrained" / "best_model.zip"
@@ -58,8 +58,8 @@ def test_missing_agent_is_reported():
 def test_policy_pretrained_names_the_shipped_agent(capsys):
     """``--policy pretrained`` is the zip inside the installed package: nobody has to find it in site-packages."""
     from agents.cli import main
-    from agents.policies import PRETRAINED as SHIPPED
-    from agents.policies import load_policy
+    from agents.policies.loading import PRETRAINED as SHIPPED
+    from agents.policies.loading import load_policy
 
     assert SHIPPED.resolve() == PRETRAINED.resolve()
     agent, dt = load_policy("pretrained")
@@ -69,7 +69,7 @@ def test_policy_pretrained_names_the_shipped_agent(capsys):
 
 
 def test_the_shipped_agent_carries_no_optimizer_state_and_an_export_predicts_the_same(tmp_path):
-    """The shipped zip is what predict needs (agents.agent.export_for_inference): the optimizers keep
+    """The shipped zip is what predict needs (agents.policies.agent.export_for_inference): the optimizers keep
     their settings but no moment estimates; exporting a trained run's zip changes no prediction."""
     import json
     import shutil
@@ -78,8 +78,8 @@ def test_the_shipped_agent_carries_no_optimizer_state_and_an_export_predicts_the
     import numpy as np
     import torch
 
-    from agents.agent import export_for_inference, load_agent
-    from agents.policies import PRETRAINED
+    from agents.policies.agent import export_for_inference, load_agent
+    from agents.policies.loading import PRETRAINED
 
     with zipfile.ZipFile(PRETRAINED) as z:
         for name in ("actor.optimizer.pth", "critic.optimizer.pth", "ent_coef_optimizer.pth"):
@@ -120,7 +120,7 @@ PRETRAINED_AERO2 = PRETRAINED.parents[1] / "pretrained_aero2" / "best_model.zip"
 
 
 def test_the_aero2_agent_passes_every_spec_on_the_aero2_keeping_its_history():
-    from agents.policies import load_policy
+    from agents.policies.loading import load_policy
 
     agent, dt = load_policy("pretrained-aero2")
     assert PRETRAINED_AERO2.stat().st_size <= 5 * 2**20 and agent.config.action_history == 8
@@ -134,7 +134,7 @@ def test_the_aero2_agent_passes_every_spec_on_the_aero2_keeping_its_history():
 
 @pytest.fixture(scope="module")
 def aero2_spread_card():
-    from agents.policies import load_policy
+    from agents.policies.loading import load_policy
 
     agent, dt = load_policy("pretrained-aero2")
     return run_protocol(agent, profile="aero2-randomized", dt=dt), dt

@@ -7,7 +7,7 @@ import pytest
 from scipy import stats
 
 from agents.cli import main
-from agents.report import aggregate, iqm
+from agents.commands.report import aggregate, iqm
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +45,7 @@ def test_report_aggregates_the_seeds(runs, tmp_path, capsys):
 
 
 def test_aggregate_separates_algorithms():
-    from agents.report import RunResult
+    from agents.commands.report import RunResult
 
     rs = [RunResult("a", "sac", s, "lab", 7, 7, 0.6 + 0.01 * s, 20.0 + s, 30000.0) for s in range(5)]
     rs += [RunResult("b", "td3", s, "lab", 4, 7, 0.9, float("nan"), float("nan")) for s in range(2)]
@@ -57,7 +57,7 @@ def test_aggregate_separates_algorithms():
 
 
 def test_report_scores_the_final_model_the_last_evaluations_and_the_profile(runs, tmp_path, capsys):
-    from agents.report import LAST_K, performance_profile
+    from agents.commands.report import LAST_K, performance_profile
 
     assert main(["report", *runs, "--out", str(tmp_path / "rep")]) == 0
     out = capsys.readouterr().out
@@ -73,7 +73,7 @@ def test_report_scores_the_final_model_the_last_evaluations_and_the_profile(runs
 
 
 def test_performance_profile_and_stable_spec():
-    from agents.report import performance_profile, stable_from
+    from agents.commands.report import performance_profile, stable_from
 
     assert performance_profile([7, 7, 5, 0], 7) == [1.0, 0.75, 0.75, 0.75, 0.75, 0.75, 0.5, 0.5]
     evals = [{"passed": p, "tests": 7, "timesteps": 1000 * i} for i, p in enumerate([7, 7, 7, 7, 7, 6, 7, 7, 7, 7, 7])]
@@ -84,7 +84,7 @@ def test_performance_profile_and_stable_spec():
 def test_a_report_of_runs_without_evaluations_says_so():
     """Runs with ``--eval-freq 0`` have no last evaluations: the table says "no evaluations",
     not "- (nan)"."""
-    from agents.report import RunResult, to_markdown
+    from agents.commands.report import RunResult, to_markdown
 
     rows = aggregate([RunResult("a", "sac", s, "lab", 7, 7, 0.6, float("nan"), float("nan")) for s in range(2)])
     text = to_markdown(rows)
@@ -97,7 +97,7 @@ def test_the_curves_of_runs_without_evaluations_are_drawn_without_a_warning(tmp_
     legend of nothing (its "No artists with labels" warning)."""
     import warnings
 
-    from agents.report import RunResult, plot_curves
+    from agents.commands.report import RunResult, plot_curves
 
     runs = [RunResult("a", "sac", s, "lab", 7, 7, 0.6, float("nan"), float("nan")) for s in range(2)]
     with warnings.catch_warnings():

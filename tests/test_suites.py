@@ -86,7 +86,7 @@ def test_the_kalman_observer_halves_the_deviation_of_a_gyro_bias_step():
 
 
 def test_the_shipped_agent_tracks_with_about_half_of_lqis_rms_error():
-    from agents.policies import load_policy
+    from agents.policies.loading import load_policy
 
     agent, dt = load_policy("pretrained")
     a = run_suite(agent, "tracking", "lab", dt=dt)

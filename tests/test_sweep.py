@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from agents.sweep import RAY_INSTALL, parse_search
+from agents.commands.sweep import RAY_INSTALL, parse_search
 
 
 def test_sweep_reads_seeds_as_train_does_and_parses_search(capsys):
@@ -41,7 +41,7 @@ def test_unknown_search_key_fails_before_ray(tmp_path, capsys):
 def test_two_trial_sweep_on_local_ray(tmp_path, capsys):
     pytest.importorskip("ray", reason="ray is the sweep extra (in dev)")
     from agents.cli import main
-    from agents.config import load_hyperparams
+    from agents.training.config import load_hyperparams
     from agents.training.evaluations import selection_score
 
     out = tmp_path / "sweep"

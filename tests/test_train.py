@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from agents.cli import main as cli
-from agents.train import TrainConfig, load_hyperparams
+from agents.training.sb3 import TrainConfig, load_hyperparams
 from tests.close import assert_records_agree
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -243,7 +243,7 @@ def test_a_file_that_is_no_model_fails_in_one_line(tmp_path, capsys):
 def test_best_model_is_the_best_on_validation_and_the_final_model_is_scored(tmp_path):
     """Every evaluation records the validation and the protocol; best_model.zip is the evaluation with the best
     validation score (re-scored here: the same summary), and the run also scores its final model."""
-    from agents.agent import load_agent
+    from agents.policies.agent import load_agent
     from agents.training.evaluations import selection_score
     from halfquad_gym.benchmark import run_validation
 
@@ -266,7 +266,7 @@ def test_best_model_is_the_best_on_validation_and_the_final_model_is_scored(tmp_
 def test_validation_plants_widen_the_suite_that_picks_the_best_model(tmp_path):
     """``--validation-plants 1``: every evaluation ranks on the nominal and one drawn plant (26 tests), the
     config keeps it, and the best model re-scored on that suite gives the recorded summary."""
-    from agents.agent import load_agent
+    from agents.policies.agent import load_agent
     from agents.training.evaluations import selection_score
     from halfquad_gym.benchmark import run_validation
 
@@ -341,7 +341,7 @@ def test_rl_zoo_linear_schedules(tmp_path):
 
 
 def test_training_with_disturbances_keeps_them_in_its_config_and_its_envs(tmp_path, capsys):
-    from agents.train import make_env
+    from agents.training.sb3 import make_env
     from halfquad_gym.disturbances import TorqueStep, make_disturbances
 
     spec = '[{"kind": "torque_step", "torque": [-0.03, 0.03], "start": [2, 18]}]'
@@ -371,7 +371,7 @@ def test_a_bad_training_disturbance_fails_before_training(spec, needle, tmp_path
 
 
 def test_shaped_training_keeps_its_weights_in_config_and_env_and_resumes_with_them(tmp_path, capsys):
-    from agents.train import make_env
+    from agents.training.sb3 import make_env
     from halfquad_gym.task import RewardWeights
 
     args = ["train", "--learners", "1",
@@ -392,7 +392,8 @@ def test_shaped_training_keeps_its_weights_in_config_and_env_and_resumes_with_th
 
 
 def test_training_shapes_by_default_and_empty_weights_train_on_the_task_reward():
-    from agents.config import TRAINING_REWARD_WEIGHTS, reward_weights_arg
+    from agents.commands.args import reward_weights_arg
+    from agents.training.config import TRAINING_REWARD_WEIGHTS
     from halfquad_gym.task import REWARD_WEIGHTS, RewardWeights
 
     assert TrainConfig().reward_weights == TRAINING_REWARD_WEIGHTS == reward_weights_arg(None)
@@ -414,8 +415,8 @@ def test_bad_reward_weights_fail_before_training(spec, needle, tmp_path, capsys)
 def test_policy_average_is_the_exponential_average_and_swaps_back_exactly():
     import torch
 
-    from agents.checkpoints import PolicyAverage
-    from agents.train import make_env, make_model
+    from agents.training.saving import PolicyAverage
+    from agents.training.sb3 import make_env, make_model
 
     cfg = TrainConfig(algo="sac", timesteps=100, n_envs=2, hyperparams={"learning_starts": 10})
     env = make_env(cfg)
@@ -443,7 +444,7 @@ def test_policy_average_is_the_exponential_average_and_swaps_back_exactly():
 def test_averaged_run_hands_back_the_average_and_resumes_from_its_training_weights(tmp_path):
     import torch
 
-    from agents.agent import load_agent
+    from agents.policies.agent import load_agent
     from halfquad_gym.benchmark import run_protocol
 
     args = ["train", "--learners", "1",
@@ -508,7 +509,7 @@ def test_train_and_sweep_flags_come_from_the_config_fields(tmp_path):
             train_flags[name].type(str(value))
         assert str(from_config.value) == f"{name} {from_flag.value}", name
     # the defaults agree: where the hyperparameter file is silent, train falls back to the config's own
-    from agents.train import config_from_args
+    from agents.training.sb3 import config_from_args
 
     silent = tmp_path / "silent.yml"
     silent.write_text("HalfQuadYaw-v1:\n  policy: MlpPolicy\n")
@@ -522,7 +523,7 @@ def test_train_and_sweep_flags_come_from_the_config_fields(tmp_path):
 def test_a_model_with_no_settings_is_read_as_the_algorithm_it_is(tmp_path, shipped, algo):
     """An SB3 model saved by a user's own script (here a shipped agent's zip, copied alone): its algorithm from
     the file, the task's defaults for the rest."""
-    from agents.agent import agent_config
+    from agents.policies.agent import agent_config
 
     bare = tmp_path / "model.zip"
     bare.write_bytes((ROOT / "agents" / shipped / "best_model.zip").read_bytes())

@@ -11,8 +11,8 @@ import pytest
 import yaml
 
 from agents.cli import main as cli
-from agents.config import TrainConfig, load_hyperparams
 from agents.training import ALGORITHMS, ALGOS, EvaluationLog, StopRule, apply_overrides, parse_seeds, parse_value
+from agents.training.config import TrainConfig, load_hyperparams
 from agents.training.evaluations import STOP_AFTER, STOP_SHARE, selection_score, stop_of
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,7 +45,7 @@ def test_set_values_are_yaml_with_numbers_where_yaml_1_1_reads_text():
 
 
 def test_both_engines_read_set_the_same_way():
-    from agents.jax_train import load_jax_hyperparams
+    from agents.training.jax_engine import load_jax_hyperparams
 
     for algo in ALGOS:
         assert load_hyperparams(algo, overrides=["learning_rate=3e-4"])["learning_rate"] == 3e-4
@@ -194,9 +194,9 @@ def test_the_jax_engine_stops_each_seed_at_spec_and_keeps_its_model(tmp_path, mo
     pytest.importorskip("rejax")
     import numpy as np
 
-    from agents.jax_train import load_jax_hyperparams, train_jax
-    from agents.mlp_policy import load_mlp
+    from agents.policies.mlp import load_mlp
     from agents.training import evaluations
+    from agents.training.jax_engine import load_jax_hyperparams, train_jax
 
     monkeypatch.setattr(evaluations.StopRule, "at_spec", lambda self, entry: True)
     hp = {**load_jax_hyperparams("ppo"), "n_timesteps": 8192 * 4, "eval_freq": 8192}
@@ -210,3 +210,19 @@ def test_the_jax_engine_stops_each_seed_at_spec_and_keeps_its_model(tmp_path, mo
         obs = np.random.default_rng(0).uniform(-1, 1, (16, 5)).astype(np.float32)
         assert final.predict(obs)[0].shape == (16, 1)
         assert json.loads((d / "scorecard_final.json").read_text())["summary"]["passed"] == evals[-1]["passed"]
+
+
+def test_each_algorithms_facts_are_its_classes_own():
+    """The algorithm table holds what the engines do differently: each fact agrees with the class it names."""
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+    for name, a in ALGORITHMS.items():
+        assert a.name == name and a.actor in ("gaussian", "squashed", "deterministic")
+        assert a.off_policy == issubclass(a.sb3_class(), OffPolicyAlgorithm), name
+        assert (a.actor == "gaussian") == (not a.off_policy)  # PPO's Gaussian; SAC's tanh; TD3's deterministic
+    rejax = pytest.importorskip("rejax")
+    import dataclasses
+
+    for name, a in ALGORITHMS.items():
+        fields = {f.name for f in dataclasses.fields(getattr(rejax, a.rejax))}
+        assert "num_envs" in fields and (a.rejax_iteration_knob is None or a.rejax_iteration_knob in fields), name

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor
 
-from agents.vec_adapter import HalfQuadSB3VecEnv
+from agents.training.vec_adapter import HalfQuadSB3VecEnv
 
 
 def test_sb3_vec_env_api_and_same_step_autoreset():

@@ -166,8 +166,8 @@ def test_cli_check_fault_exits_1_and_writes_nothing(tmp_path, capsys):
 def test_cli_check_reports_a_card_error_with_quanser_message(monkeypatch, capsys):
     """A card error mid-check (a host stall overflows the reader): exit 3, the message with its
     code, and the outputs left safe."""
-    from agents import check as check_command
     from agents.cli import main
+    from agents.commands import check as check_command
     from tests.test_hardware import _Stalling
 
     c = _Stalling(after=400, stall=1.5)

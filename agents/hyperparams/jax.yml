@@ -23,7 +23,7 @@ ppo:
 # envs once and then takes num_epochs gradient steps: 16 envs and 2 epochs is SB3's 4 envs, train_freq 4 and
 # gradient_steps 2 (2 updates per 16 environment steps; TD3's iteration is policy_delay = 2 such steps).
 # The engine samples the replay buffer as SB3 does,
-# uniformly with replacement (agents.jax_train.uniform_replay), at a cost that does not grow with the buffer
+# uniformly with replacement (agents.training.jax_engine.uniform_replay), at a cost that does not grow with the buffer
 # (rejax's own sampler draws without replacement over the whole buffer: 370 steps/s for SAC at 100 000
 # transitions against 8 100; python benchmarks/bench_replay.py).  SAC keeps sac.yml's buffer and steps,
 # stores the time limit as SB3 does (bootstrap_timeouts: the critic's target bootstraps through it) and

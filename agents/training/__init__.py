@@ -3,7 +3,7 @@
 :mod:`agents.training.grammar` reads ``--set`` and ``--seeds``; :mod:`agents.training.algos`
 is the one table of algorithms with their facts; :mod:`agents.training.evaluations` keeps
 a run's periodic evaluations, picks ``best_model`` on the validation suite and decides the
-stop at spec.  An engine (SB3 in :mod:`agents.train`, JAX in :mod:`agents.jax_train`)
+stop at spec.  An engine (SB3 in :mod:`agents.training.sb3`, JAX in :mod:`agents.training.jax_engine`)
 supplies only what differs: building the learner, learning, and saving or exporting.
 """
 

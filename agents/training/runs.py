@@ -32,7 +32,7 @@ def run_dir_for(cfg: Any, stamp: str | None = None) -> Path:
 
 def keep_final_as_best(run_dir: Path) -> None:
     """Where no evaluation saved a ``best_model``, the final ``model`` is it (copied atomically)."""
-    from agents.agent import model_file
+    from agents.policies.agent import model_file
 
     final = model_file(run_dir, "model")
     best = run_dir / f"best_model{final.suffix}"
@@ -44,8 +44,8 @@ def keep_final_as_best(run_dir: Path) -> None:
 def score_run(run_dir: Path, cfg: Any, baselines: bool = True) -> None:
     """Score a run's best model (``.zip`` or ``.npz``) and its final one with the protocol; write the scorecards
     and the plot; print them beside PD and LQI, with where the run stopped."""
-    from agents.agent import load_agent, model_file
-    from agents.evaluate import summary_table
+    from agents.commands.compare import summary_table
+    from agents.policies.agent import load_agent, model_file
     from baselines import make_baseline
     from halfquad_gym.benchmark import run_protocol
     from halfquad_gym.params import get_profile

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import torch
 
-from agents.policies import load_policy
+from agents.policies.loading import load_policy
 from halfquad_gym.benchmark import PROTOCOL_VERSION, run_protocol
 from halfquad_gym.fileio import atomic_write_text
 from halfquad_gym.params import get_profile

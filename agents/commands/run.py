@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .device import (
+from agents.commands.args import (
     add_hardware_args,
     add_profile_arg,
     check_outputs,
@@ -26,7 +26,7 @@ from .device import (
     profile_arg,
     seed_arg,
 )
-from .policies import POLICY_HELP
+from agents.policies.loading import POLICY_HELP
 
 __all__ = ["add_parser", "run"]
 
@@ -101,11 +101,10 @@ def rate_sensor_note(profile: str, nominal: Any, cfg: Any) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """``halfquad run``."""
+    from agents.policies.loading import load_policy
     from halfquad_gym.benchmark import MIN_SCORED_S, run_episode
     from halfquad_gym.hardware import HardwareUnavailable, HomingError, SafetyTrip, card_error_text
     from halfquad_gym.params import get_profile
-
-    from .policies import load_policy
 
     if not (args.seconds > 0):
         raise ValueError(f"--seconds must be positive, got {args.seconds}")

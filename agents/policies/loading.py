@@ -14,9 +14,9 @@ __all__ = ["load_policy", "policy_names", "agent_path", "PRETRAINED", "PRETRAINE
 
 
 #: the shipped agent (SAC on ``lab``, see ``agents/pretrained/README.md``), installed with the package
-PRETRAINED = Path(__file__).parent / "pretrained" / "best_model.zip"
+PRETRAINED = Path(__file__).parents[1] / "pretrained" / "best_model.zip"
 #: the shipped Aero 2 agent (PPO with an action history on ``aero2-randomized``, ``agents/pretrained_aero2/README.md``)
-PRETRAINED_AERO2 = Path(__file__).parent / "pretrained_aero2" / "best_model.zip"
+PRETRAINED_AERO2 = Path(__file__).parents[1] / "pretrained_aero2" / "best_model.zip"
 #: the shipped agents by policy name
 SHIPPED = {"pretrained": PRETRAINED, "pretrained-aero2": PRETRAINED_AERO2}
 #: what ``--policy``'s help says of each shipped agent
@@ -75,7 +75,7 @@ def load_policy(spec: str, dt: float | None = None, params: AeroParams | None = 
         return make_baseline(spec, step, params), step
     path = agent_path(spec)
     if path.suffix in (".zip", ".npz") or path.is_dir():
-        from .agent import load_agent
+        from agents.policies.agent import load_agent
 
         agent = load_agent(path, dt=dt)
         if agent.source != "config.yaml":  # said once, on stderr, so that the scorecard on stdout stays clean

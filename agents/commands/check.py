@@ -17,7 +17,7 @@ import sys
 from dataclasses import replace
 from typing import Any
 
-from .device import (
+from agents.commands.args import (
     add_deprecated_alias,
     add_hardware_args,
     check_outputs,

@@ -25,6 +25,13 @@ import halfquad_gym  # noqa: F401  (registers HalfQuadYaw-v1)
 __all__ = ["single_env", "machine", "BENCHMARKS"]
 
 
+def print_rows(rows: list[tuple[str, str]]) -> None:
+    """A benchmark's result lines: each label, aligned, then its figure."""
+    width = max(len(label) for label, _ in rows)
+    for label, figure in rows:
+        print(f"  {label:<{width}} : {figure}")
+
+
 def machine() -> str:
     """One line describing where the numbers were measured."""
     return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
@@ -73,9 +80,13 @@ def single_env(seconds: float = 2.0, rounds: int = 3, profile: str = "lab") -> d
 
 def print_single(res: dict[str, float], profile: str = "lab") -> None:
     print(f"single env ({profile} profile), gym.make with default wrappers, random actions")
-    print(f"  HalfQuadYaw-v1 : {res['halfquad']:>12,.0f} steps/s")
-    print(f"  Pendulum-v1    : {res['pendulum']:>12,.0f} steps/s")
-    print(f"  ratio          : {res['ratio']:.2f}x Pendulum-v1 (floor: 1.5x)")
+    print_rows(
+        [
+            ("HalfQuadYaw-v1", f"{res['halfquad']:>12,.0f} steps/s"),
+            ("Pendulum-v1", f"{res['pendulum']:>12,.0f} steps/s"),
+            ("ratio", f"{res['ratio']:.2f}x Pendulum-v1 (floor: 1.5x)"),
+        ]
+    )
 
 
 def run_single(args: argparse.Namespace) -> None:
@@ -185,11 +196,10 @@ def run_protocol_bench(args: argparse.Namespace) -> None:
 
 def mpc(rounds: int = 3) -> dict[str, Any]:
     """MPC's solve time per control step and the protocol's wall time beside LQI's."""
+    from agents.commands.compare import compute_time
     from baselines import make_baseline
     from baselines.mpc import MPCController, design_mpc
     from halfquad_gym.benchmark import run_protocol
-
-    from .evaluate import compute_time
 
     res: dict[str, Any] = {}
     steps = (10.0, 45.0, 90.0, 120.0, 180.0)
@@ -229,7 +239,7 @@ def sb3_adapter(timesteps: int = 16384, n_envs: int = 16) -> dict[str, float]:
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
 
-    from .vec_adapter import HalfQuadSB3VecEnv
+    from agents.training.vec_adapter import HalfQuadSB3VecEnv
 
     out = {}
     for name, make in (
@@ -249,9 +259,13 @@ def sb3_adapter(timesteps: int = 16384, n_envs: int = 16) -> dict[str, float]:
 def run_sb3(args: argparse.Namespace) -> None:
     res = sb3_adapter()
     print("PPO training throughput, n_envs = 16 (n_steps 256, one epoch per rollout)")
-    print(f"  native adapter : {res['adapter']:>10,.0f} steps/s")
-    print(f"  DummyVecEnv    : {res['DummyVecEnv']:>10,.0f} steps/s")
-    print(f"  ratio          : {res['ratio']:.2f}x DummyVecEnv")
+    print_rows(
+        [
+            ("native adapter", f"{res['adapter']:>10,.0f} steps/s"),
+            ("DummyVecEnv", f"{res['DummyVecEnv']:>10,.0f} steps/s"),
+            ("ratio", f"{res['ratio']:.2f}x DummyVecEnv"),
+        ]
+    )
 
 
 def _fresh_process_seconds(code: list[str]) -> float:
@@ -291,11 +305,15 @@ def startup(runs: int = 7) -> dict[str, float]:
 def run_startup(args: argparse.Namespace) -> None:
     res = startup()
     print("fresh-process start-up, median of 7 alternating runs")
-    print(f"  gym.make('HalfQuadYaw-v1') : {res['halfquad']:.3f} s")
-    print(f"  gym.make('Pendulum-v1')    : {res['pendulum']:.3f} s")
-    print(f"  ratio                      : {res['ratio']:.2f}x Pendulum-v1 (target <= 1.5x)")
-    print(f"  halfquad --help            : {res['help']:.3f} s (target < 1 s)")
-    print(f"  empty interpreter          : {res['interpreter']:.3f} s")
+    print_rows(
+        [
+            ("gym.make('HalfQuadYaw-v1')", f"{res['halfquad']:.3f} s"),
+            ("gym.make('Pendulum-v1')", f"{res['pendulum']:.3f} s"),
+            ("ratio", f"{res['ratio']:.2f}x Pendulum-v1 (target <= 1.5x)"),
+            ("halfquad --help", f"{res['help']:.3f} s (target < 1 s)"),
+            ("empty interpreter", f"{res['interpreter']:.3f} s"),
+        ]
+    )
 
 
 #: name -> runner(args)
@@ -318,3 +336,21 @@ def script_main(name: str, doc: str | None = None) -> None:
     args = ap.parse_args()
     print(f"machine: {machine()}")
     BENCHMARKS[name](args)
+
+
+def add_parser(sub: Any) -> None:
+    """Add the ``bench`` subcommand to the ``halfquad`` parser."""
+    b = sub.add_parser("bench", help="speed benchmarks against Gymnasium's own environments")
+    b.add_argument("which", nargs="?", default="all", choices=["all", *BENCHMARKS],
+                   help="which benchmark (default all)")  # fmt: skip
+    b.add_argument("--seconds", type=float, default=2.0, help="seconds per measurement round")
+    b.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    names = list(BENCHMARKS) if args.which == "all" else [args.which]
+    print(f"machine: {machine()}")
+    for name in names:
+        BENCHMARKS[name](args)
+        print()
+    return 0

@@ -10,8 +10,10 @@ file (:meth:`~halfquad_gym.params.AeroParams.save`).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
+from collections.abc import Sequence
 from dataclasses import replace
 from typing import Any
 
@@ -86,7 +88,7 @@ def profile_arg(text: str) -> str:
 
 def seed_arg(text: str) -> int:
     """argparse type of ``--seed``: an integer in [0, 2**32) (what Gymnasium and numpy accept)."""
-    from .config import check_seed
+    from agents.training.config import check_seed
 
     try:
         v = int(text)
@@ -257,3 +259,86 @@ def make_card(args: argparse.Namespace, config: Any) -> Any:
         )
     except SimulatedHILError as exc:  # the board held by another run: a setup error, as on a real card
         raise open_error(config, exc) from None
+
+
+#: what --seed of eval and compare sets
+SEED_HELP = "seed of the scoring: the plants a randomised profile draws and the sensors' noise (default 0)"
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite positive number."""
+    v = float(text)
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return v
+
+
+# --------------------------------------------------------------------------- the flags of TrainConfig
+def reward_weights_arg(text: str | None) -> dict[str, float] | None:
+    """``--reward-weights``: a JSON object, checked, kept as the weights that differ from the task's.
+
+    None (the flag not given) is :data:`TRAINING_REWARD_WEIGHTS`; ``'{}'`` is the task's reward.
+    """
+    import json
+
+    from agents.training.config import TRAINING_REWARD_WEIGHTS
+    from halfquad_gym.task import RewardWeights
+
+    if text is None:
+        return dict(TRAINING_REWARD_WEIGHTS)
+
+    try:
+        spec = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"--reward-weights must be a JSON object such as '{{\"hold\": 0.25}}': {exc}") from None
+    return RewardWeights.make(spec).changed() or None
+
+
+def add_config_flags(p: Any, names: Sequence[str]) -> None:
+    """The flags of TrainConfig's fields ``names`` (``--n-envs`` for ``n_envs``), each checked as the field is
+    (:meth:`TrainConfig.validate`), defaulting to ``None``: not given."""
+    from dataclasses import fields
+
+    from agents.training.config import TrainConfig
+
+    by_name = {f.name: f for f in fields(TrainConfig)}
+    for name in names:
+        f = by_name[name]
+        kw = dict(f.metadata["argparse"])
+        convert, check = kw.pop("type", str), f.metadata["check"]
+
+        def parse(text: str, convert: Any = convert, check: Any = check) -> Any:
+            try:
+                value = convert(text)
+            except ValueError:
+                raise argparse.ArgumentTypeError(f"must be {'an integer' if convert is int else 'a number'}, "
+                                                 f"got {text!r}") from None  # fmt: skip
+            if check is not None:
+                try:
+                    check(value)
+                except ValueError as exc:
+                    raise argparse.ArgumentTypeError(str(exc)) from None
+            return value
+
+        if "choices" in kw:  # argparse checks them, and names them in the usage line
+            parse = str  # type: ignore[assignment]
+        p.add_argument(f"--{name.replace('_', '-')}", type=parse, default=None, help=f.metadata["help"], **kw)
+
+
+def add_shaping_args(p: Any) -> None:
+    """``--reward-weights JSON``, ``--action-history K`` and ``--average-steps N`` of ``train`` and ``sweep`` (None
+    when not given)."""
+    import json
+
+    from agents.training.config import TRAINING_REWARD_WEIGHTS
+    from halfquad_gym.task import REWARD_WEIGHTS
+
+    p.add_argument(
+        "--reward-weights",
+        metavar="JSON",
+        help="reward shaping for training: a JSON object of the weights that differ from the task's (keys: "
+        f"{', '.join(REWARD_WEIGHTS)}; see halfquad_gym.task.RewardWeights); default "
+        f"{json.dumps(TRAINING_REWARD_WEIGHTS)}, while '{{}}' trains on the task's own reward. No score uses "
+        "the reward",
+    )
+    add_config_flags(p, ["action_history", "average_steps"])

@@ -1,7 +1,7 @@
 """The training run's Stable-Baselines3 callbacks: evaluation and the pick of ``best_model.zip``,
 checkpoints, the progress bar and the weight average.
 
-Each is a plain :class:`~stable_baselines3.common.callbacks.BaseCallback`; :func:`agents.train.train`
+Each is a plain :class:`~stable_baselines3.common.callbacks.BaseCallback`; :func:`agents.training.sb3.train`
 hands them to ``model.learn`` as ``Average``, ``SpecEval``, ``Checkpoint``, ``Progress``.
 """
 
@@ -14,10 +14,10 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from .agent import TrainedAgent
-from .checkpoints import PolicyAverage, averaged, next_multiple, save_model, save_run
-from .config import TrainConfig
-from .training.evaluations import EvaluationLog
+from agents.policies.agent import TrainedAgent
+from agents.training.config import TrainConfig
+from agents.training.evaluations import EvaluationLog
+from agents.training.saving import PolicyAverage, averaged, next_multiple, save_model, save_run
 
 __all__ = ["SpecEval", "Checkpoint", "Progress", "Average"]
 

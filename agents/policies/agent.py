@@ -19,11 +19,11 @@ from typing import Any
 
 import yaml
 
-from .config import ALGOS, TrainConfig, algo_class
+from agents.training.config import ALGOS, TrainConfig, algo_class
 
 __all__ = ["load_agent", "agent_config", "TrainedAgent", "export_for_inference", "model_file", "MODEL_SUFFIXES"]
 
-#: the files a run directory keeps its models in: SB3's ``.zip``, the JAX engine's ``.npz`` (agents.mlp_policy)
+#: the files a run directory keeps its models in: SB3's ``.zip``, the JAX engine's ``.npz`` (agents.policies.mlp)
 MODEL_SUFFIXES = (".zip", ".npz")
 
 
@@ -39,11 +39,11 @@ def model_file(run_dir: str | Path, name: str = "best_model") -> Path:
 
 class TrainedAgent:
     """A trained model with ``predict`` and the control period ``dt`` it was trained at: an SB3 model, or
-    the JAX engine's :class:`~agents.mlp_policy.MlpPolicy`.
+    the JAX engine's :class:`~agents.policies.mlp.MlpPolicy`.
 
     An agent trained with an action history (``config.action_history = K``) keeps it in
     SB3's ``state``, an ``(n, K)`` array of its past commands, and sees the task's
-    observation with them appended (:func:`agents.history.augment`), as in training.
+    observation with them appended (:func:`agents.policies.action_history.augment`), as in training.
     """
 
     def __init__(self, model: Any, dt: float, config: TrainConfig, source: str = "config.yaml") -> None:
@@ -61,9 +61,8 @@ class TrainedAgent:
         if not k:
             action, _ = self.model.predict(obs, deterministic=deterministic)
             return action, state
+        from agents.policies.action_history import augment
         from baselines.common import stateful_inputs
-
-        from .history import augment
 
         o, single, start, h = stateful_inputs(obs, state, episode_start, k)
         aug, nxt = augment(o, h, start)
@@ -181,7 +180,7 @@ def load_agent(path: str | Path, dt: float | None = None) -> TrainedAgent:
         raise FileNotFoundError(f"no trained agent at {path}")
     cfg, source = agent_config(path, dt)
     if path.suffix == ".npz":
-        from .mlp_policy import load_mlp
+        from agents.policies.mlp import load_mlp
 
         return TrainedAgent(load_mlp(path), cfg.dt, cfg, source)
     _sb3_data(path)  # a zip that is no SB3 model fails here, in one line

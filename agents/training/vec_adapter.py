@@ -15,9 +15,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from agents.policies.action_history import augment, augmented_space, check_history
 from halfquad_gym.vector import HalfQuadYawVectorEnv
-
-from .history import augment, augmented_space, check_history
 
 __all__ = ["HalfQuadSB3VecEnv", "ActionHistoryVecEnv"]
 

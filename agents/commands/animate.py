@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from .device import add_deprecated_alias, add_profile_arg, check_outputs, seed_arg
-from .policies import POLICY_HELP
+from agents.commands.args import add_deprecated_alias, add_profile_arg, check_outputs, seed_arg
+from agents.policies.loading import POLICY_HELP
 
 __all__ = ["add_parser", "run", "frames_of"]
 
@@ -63,9 +63,8 @@ def run(args: argparse.Namespace) -> int:
     """``halfquad animate``."""
     from PIL import Image, ImageDraw
 
+    from agents.policies.loading import load_policy
     from halfquad_gym.fileio import atomic_path
-
-    from .policies import load_policy
 
     if not (0.0 <= args.start < args.end <= 120.0):
         raise ValueError(f"--start {args.start} / --end {args.end}: need 0 <= start < end <= 120 s")

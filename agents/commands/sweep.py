@@ -10,7 +10,7 @@ stopped (``Tuner.restore``) when run again with the same ``--out``.
 
 At the end it writes, in ``--out``: ``trials.md`` (one row per trial: its best
 evaluation, the one its ``best_model.zip`` holds, and its last), the seed
-aggregate of :mod:`agents.report` (``report.md``, ``report.json``, ``report.png``) and
+aggregate of :mod:`agents.commands.report` (``report.md``, ``report.json``, ``report.png``) and
 ``best_hyperparams.yml``, the best trial's hyperparameters in rl-zoo3's layout, which
 ``python train.py --hyperparams`` accepts.
 
@@ -27,20 +27,16 @@ from typing import Any
 
 import yaml
 
-from halfquad_gym import ENV_ID
-from halfquad_gym.fileio import atomic_write_text
-
-from .config import (
+from agents.commands.args import add_config_flags, add_shaping_args, check_outputs, reward_weights_arg
+from agents.training.config import (
     ALGOS,
     TrainConfig,
-    add_config_flags,
-    add_shaping_args,
     default_action_history,
     load_hyperparams,
-    reward_weights_arg,
 )
-from .device import check_outputs
-from .training.grammar import SEEDS_HELP, parse_seeds, parse_value
+from agents.training.grammar import SEEDS_HELP, parse_seeds, parse_value
+from halfquad_gym import ENV_ID
+from halfquad_gym.fileio import atomic_write_text
 
 __all__ = ["add_parser", "run", "parse_search", "RAY_INSTALL"]
 
@@ -95,8 +91,8 @@ def _trial(config: dict[str, Any]) -> None:
     """One Tune trial: a training run that reports every periodic evaluation."""
     from ray import tune
 
-    from .train import train
-    from .training.evaluations import selection_score
+    from agents.training.evaluations import selection_score
+    from agents.training.sb3 import train
 
     hp = load_hyperparams(config["algo"])
     hp.update(config["hyperparams"])
@@ -232,7 +228,7 @@ def _best_report(result: Any) -> dict[str, Any] | None:
 
 def _write(out: Path, results: Any) -> int:
     """The per-trial table, the seed aggregate and the best configuration."""
-    from . import report
+    from agents.commands import report
 
     rows, dirs, best, best_score = [], [], None, -math.inf
     for r in results:

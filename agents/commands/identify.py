@@ -10,11 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from halfquad_gym.fileio import atomic_write_text, to_json
-from halfquad_gym.identify import EXPERIMENTS as IDENTIFICATION
-from halfquad_gym.params import get_profile
-
-from .device import (
+from agents.commands.args import (
     add_deprecated_alias,
     add_hardware_args,
     add_profile_arg,
@@ -23,6 +19,9 @@ from .device import (
     make_card,
     seed_arg,
 )
+from halfquad_gym.fileio import atomic_write_text, to_json
+from halfquad_gym.identify import EXPERIMENTS as IDENTIFICATION
+from halfquad_gym.params import get_profile
 
 __all__ = ["add_parser", "run", "EXPERIMENT_CHOICES"]
 
@@ -166,9 +165,8 @@ def _record_sized(args: argparse.Namespace, kinds: list[str], plant: Any, base: 
 
 def run(args: argparse.Namespace) -> int:
     """``halfquad identify``: run the chosen experiments and print the estimates."""
+    from agents.commands.calibrate import calibrate
     from halfquad_gym import identify as ident
-
-    from .calibrate import calibrate
 
     truth = get_profile(args.profile).nominal
     if args.hardware and args.traces:

@@ -31,10 +31,9 @@ from typing import Any
 
 import numpy as np
 
+from agents.commands.args import check_outputs
+from agents.training.evaluations import stop_of
 from halfquad_gym.fileio import atomic_path, atomic_write_text
-
-from .device import check_outputs
-from .training.evaluations import stop_of
 
 __all__ = ["RunResult", "collect", "aggregate", "iqm", "write", "add_parser", "run"]
 
@@ -94,9 +93,8 @@ def iqm(x: Any, axis: int = -1) -> Any:
 def collect(run_dirs: list[str]) -> list[RunResult]:
     """Score each run directory's best model (``best_model.zip``, or ``.npz`` from the JAX engine) with the
     protocol and read its evaluations."""
+    from agents.policies.agent import load_agent, model_file
     from halfquad_gym.benchmark import run_protocol
-
-    from .agent import load_agent, model_file
 
     out = []
     for d in run_dirs:

@@ -1,34 +1,32 @@
 """Training configuration: the algorithm table, hyperparameter files and ``TrainConfig``.
 
 Everything that loading a trained agent needs as well as training it, so that
-:mod:`agents.agent` does not depend on :mod:`agents.train`.
+:mod:`agents.policies.agent` does not depend on :mod:`agents.training.sb3`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from agents.training.algos import ALGOS, algorithm
+from agents.training.evaluations import STOP_AFTER, STOP_SHARE, StopRule, check_share
+from agents.training.grammar import apply_overrides
 from halfquad_gym import ENV_ID
 from halfquad_gym.disturbances import make_disturbances
 from halfquad_gym.fileio import atomic_write_text
 from halfquad_gym.params import PROFILES, get_profile, is_profile_file
 from halfquad_gym.suites import N_VALIDATION_PLANTS, check_validation_plants
-from halfquad_gym.task import REWARD_WEIGHTS, RewardWeights
-
-from .training.algos import ALGOS, algorithm
-from .training.evaluations import STOP_AFTER, STOP_SHARE, StopRule, check_share
-from .training.grammar import apply_overrides
+from halfquad_gym.task import RewardWeights
 
 __all__ = [
     "ALGOS",
     "SELECT_ON",
-    "add_config_flags",
     "check_seed",
     "TRAINING_REWARD_WEIGHTS",
     "HYPERPARAMS_DIR",
@@ -40,11 +38,11 @@ __all__ = [
     "algo_class",
 ]
 
-#: what trains: SB3 in PyTorch, or rejax under jit (agents.jax_train)
+#: what trains: SB3 in PyTorch, or rejax under jit (agents.training.jax_engine)
 ENGINES = ("sb3", "jax")
 #: the suites that can rank the evaluations for best_model.zip (see TrainConfig.select_on)
 SELECT_ON = ("validation", "lab")
-HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
+HYPERPARAMS_DIR = Path(__file__).parents[1] / "hyperparams"
 #: the reward weights that training uses unless told otherwise (``--reward-weights``): effort is paid again
 #: where the precision bonus is, so that the policy lets go of the voltage once it has arrived instead of
 #: creeping on through the static friction, which moves its peak to the end of the record; and the yaw past
@@ -80,7 +78,7 @@ def default_action_history(profile: str, dt: float) -> int:
     An Aero 2's 0.16 s at 50 Hz is 8 periods; ``lab``, ``randomized`` and ``ideal`` have no
     nominal lag, so their training is unchanged.
     """
-    from .history import MAX_HISTORY
+    from agents.policies.action_history import MAX_HISTORY
 
     lag = get_profile(profile).nominal.thrust_lag
     return min(MAX_HISTORY, math.ceil(lag / dt - 1e-9)) if lag > 0 else 0
@@ -104,7 +102,8 @@ def load_hyperparams(algo: str, path: str | Path | None = None, overrides: list[
 
 # --------------------------------------------------------------------------- one source for the options
 # Each option of a run is a TrainConfig field whose metadata holds its check and its command-line flag:
-# TrainConfig.validate runs the checks, and add_config_flags makes train's and sweep's flags from them.
+# TrainConfig.validate runs the checks, and agents.commands.args.add_config_flags makes train's and sweep's
+# flags from them.
 def _positive_int(v: Any) -> None:
     if isinstance(v, bool) or not isinstance(v, int) or v < 1:
         raise ValueError(f"must be a positive integer, got {v!r}")
@@ -144,7 +143,7 @@ def _device(v: Any) -> None:
 
 
 def _history(v: Any) -> None:
-    from .history import MAX_HISTORY
+    from agents.policies.action_history import MAX_HISTORY
 
     if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= MAX_HISTORY:
         raise ValueError(f"must be an integer in [0, {MAX_HISTORY}] periods (0: none), got {v!r}")
@@ -168,7 +167,7 @@ class TrainConfig:
         "sac",
         _one_of(ALGOS),
         "algorithm (default sac; ppo on a profile with a rotor lag, for "
-        f"{LAG_RECIPE['timesteps']} steps: agents.config.LAG_RECIPE)",
+        f"{LAG_RECIPE['timesteps']} steps: agents.training.config.LAG_RECIPE)",
         choices=ALGOS,
     )
     timesteps: int = _option(
@@ -244,12 +243,12 @@ class TrainConfig:
         metavar="N",
     )
     #: past commands (before the observation's prev_action) appended to the policy's observation, periods
-    #: (agents.history): what an Aero 2's rotors, 8 periods behind the voltage, still answer to; 0: none
+    #: (agents.policies.action_history): what an Aero 2's rotors, 8 periods behind the voltage, still answer to; 0: none
     action_history: int = _option(
         0,
         _history,
         "append the K commands before prev_action to the policy's "
-        "observation (agents.history): a plant with a rotor lag (an Aero 2's 0.16 s is 8 "
+        "observation (agents.policies.action_history): a plant with a rotor lag (an Aero 2's 0.16 s is 8 "
         "periods) still answers to them; default: the periods of the profile's nominal "
         "lag (0 without one)",
         type=int,
@@ -258,7 +257,7 @@ class TrainConfig:
     #: the trained agent whose policy weights the run starts from (a .zip path, or a shipped agent's name:
     #: pretrained, pretrained-aero2), or None: a fresh policy (transfer to a user's own Aero)
     init: str | None = None
-    #: what trains: "sb3" (Stable-Baselines3 in PyTorch) or "jax" (rejax under jit, agents.jax_train; its
+    #: what trains: "sb3" (Stable-Baselines3 in PyTorch) or "jax" (rejax under jit, agents.training.jax_engine; its
     #: models are .npz files that predict with numpy)
     engine: str = _option(
         "sb3",
@@ -398,67 +397,6 @@ class TrainConfig:
         cfg = cls(**data)
         cfg.validate()
         return cfg
-
-
-def reward_weights_arg(text: str | None) -> dict[str, float] | None:
-    """``--reward-weights``: a JSON object, checked, kept as the weights that differ from the task's.
-
-    None (the flag not given) is :data:`TRAINING_REWARD_WEIGHTS`; ``'{}'`` is the task's reward.
-    """
-    if text is None:
-        return dict(TRAINING_REWARD_WEIGHTS)
-    import json
-
-    try:
-        spec = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"--reward-weights must be a JSON object such as '{{\"hold\": 0.25}}': {exc}") from None
-    return RewardWeights.make(spec).changed() or None
-
-
-def add_config_flags(p: Any, names: Sequence[str]) -> None:
-    """The flags of TrainConfig's fields ``names`` (``--n-envs`` for ``n_envs``), each checked as the field is
-    (:meth:`TrainConfig.validate`), defaulting to ``None``: not given."""
-    import argparse
-
-    by_name = {f.name: f for f in fields(TrainConfig)}
-    for name in names:
-        f = by_name[name]
-        kw = dict(f.metadata["argparse"])
-        convert, check = kw.pop("type", str), f.metadata["check"]
-
-        def parse(text: str, convert: Any = convert, check: Any = check) -> Any:
-            try:
-                value = convert(text)
-            except ValueError:
-                raise argparse.ArgumentTypeError(f"must be {'an integer' if convert is int else 'a number'}, "
-                                                 f"got {text!r}") from None  # fmt: skip
-            if check is not None:
-                try:
-                    check(value)
-                except ValueError as exc:
-                    raise argparse.ArgumentTypeError(str(exc)) from None
-            return value
-
-        if "choices" in kw:  # argparse checks them, and names them in the usage line
-            parse = str  # type: ignore[assignment]
-        p.add_argument(f"--{name.replace('_', '-')}", type=parse, default=None, help=f.metadata["help"], **kw)
-
-
-def add_shaping_args(p: Any) -> None:
-    """``--reward-weights JSON``, ``--action-history K`` and ``--average-steps N`` of ``train`` and ``sweep`` (None
-    when not given)."""
-    import json
-
-    p.add_argument(
-        "--reward-weights",
-        metavar="JSON",
-        help="reward shaping for training: a JSON object of the weights that differ from the task's (keys: "
-        f"{', '.join(REWARD_WEIGHTS)}; see halfquad_gym.task.RewardWeights); default "
-        f"{json.dumps(TRAINING_REWARD_WEIGHTS)}, while '{{}}' trains on the task's own reward. No score uses "
-        "the reward",
-    )
-    add_config_flags(p, ["action_history", "average_steps"])
 
 
 class LinearSchedule:

@@ -10,7 +10,7 @@ Reads top to bottom:
    (``jax.vmap``);
 3. training runs as compiled chunks of ``eval_freq`` environment steps, all seeds in
    one call.  Between chunks the host holds each seed's policy: it is exported to
-   numpy (:class:`~agents.mlp_policy.MlpPolicy`) and scored with the numpy protocol and
+   numpy (:class:`~agents.policies.mlp.MlpPolicy`) and scored with the numpy protocol and
    the validation suite while the next chunk runs, so ``best_model.npz`` is chosen on
    validation as for SB3, and Ctrl-C keeps the last chunk's model;
 4. each seed gets a run directory laid out as SB3's (``config.yaml``,
@@ -34,16 +34,15 @@ from typing import Any
 import numpy as np
 import yaml
 
+from agents.policies.agent import TrainedAgent
+from agents.policies.mlp import MlpPolicy, save_mlp
+from agents.training.algos import algorithm
+from agents.training.config import HYPERPARAMS_DIR, TrainConfig
+from agents.training.evaluations import EvaluationLog
+from agents.training.grammar import apply_overrides
+from agents.training.runs import keep_final_as_best, run_dir_for, score_run
 from halfquad_gym import ENV_ID
 from halfquad_gym.streams import episode_seed
-
-from .agent import TrainedAgent
-from .config import HYPERPARAMS_DIR, TrainConfig
-from .mlp_policy import MlpPolicy, save_mlp
-from .training.algos import algorithm
-from .training.evaluations import EvaluationLog
-from .training.grammar import apply_overrides
-from .training.runs import keep_final_as_best, run_dir_for, score_run
 
 __all__ = [
     "JAX_HYPERPARAMS",
@@ -57,7 +56,6 @@ __all__ = [
     "uniform_replay",
     "build_learner",
     "averaged_chunk",
-    "ACTION_DTYPES",
     "timeout_aware",
     "RUN_KEYS",
 ]
@@ -73,10 +71,6 @@ BANK_EPISODES = 1024
 #: (``bootstrap_timeouts``: SAC and TD3 learn the time limit as a truncation, not a terminal state; see
 #: :func:`timeout_aware`)
 RUN_KEYS = {"n_timesteps", "eval_freq", "average_steps", "bootstrap_timeouts"}
-#: the action spaces' dtype per algorithm: rejax 0.1.3's TD3 adds its exploration noise in float64 under
-#: jax_enable_x64 (which the physics needs) and picks between noisy and uniformly sampled actions with a
-#: lax.cond, which wants one dtype: so its action space is float64 (its networks stay float32)
-ACTION_DTYPES = {"td3": "float64"}
 
 
 def load_jax_hyperparams(algo: str, overrides: list[str] | None = None) -> dict[str, Any]:
@@ -128,14 +122,15 @@ def export_actor(algo: str, params: Any, dt: float, activation: str, obs_rms: An
     into the first layer: ``W (x - m) / s + b = (W / s) x + (b - W m / s)``.
     """
     p = params["params"]
-    if algo == "td3":  # DeterministicPolicy: Dense_0 .. Dense_n, tanh on the last
+    actor = algorithm(algo).actor
+    if actor == "deterministic":  # DeterministicPolicy: Dense_0 .. Dense_n, tanh on the last
         names = sorted(p, key=lambda k: int(k.split("_")[1]))
         layers = [p[k] for k in names]
         log_std = np.zeros(layers[-1]["bias"].shape)
     else:  # Gaussian (PPO) or squashed Gaussian (SAC): an MLP of features, then the mean
         feats = p["features"]
         layers = [feats[k] for k in sorted(feats, key=lambda k: int(k.split("_")[1]))] + [p["action_mean"]]
-        log_std = np.asarray(p["action_log_std"]) if algo == "ppo" else np.zeros(layers[-1]["bias"].shape)
+        log_std = np.asarray(p["action_log_std"]) if actor == "gaussian" else np.zeros(layers[-1]["bias"].shape)
     weights = [np.asarray(x["kernel"], dtype=np.float64) for x in layers]
     biases = [np.asarray(x["bias"], dtype=np.float64) for x in layers]
     if obs_rms is not None:
@@ -143,13 +138,13 @@ def export_actor(algo: str, params: Any, dt: float, activation: str, obs_rms: An
         s = np.sqrt(np.asarray(obs_rms.var, dtype=np.float64) + 1e-8)
         biases[0] = biases[0] - (m / s) @ weights[0]
         weights[0] = weights[0] / s[:, None]
-    return MlpPolicy(weights, biases, activation, log_std, dt, squash=algo != "ppo")
+    return MlpPolicy(weights, biases, activation, log_std, dt, squash=actor != "gaussian")
 
 
 def actor_activation(algo: str, hp: dict[str, Any]) -> str:
     """The actor's hidden activation in a recipe (rejax's defaults: swish for PPO and TD3, relu for SAC)."""
-    kw = hp.get("actor_kwargs" if algo == "td3" else "agent_kwargs", {})
-    return str(kw.get("activation", "relu" if algo == "sac" else "swish"))
+    a = algorithm(algo)
+    return str(hp.get(a.rejax_actor_kwargs, {}).get("activation", a.rejax_activation))
 
 
 # --------------------------------------------------------------------------- the run
@@ -167,9 +162,9 @@ def build_learner(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
     """rejax's algorithm on the training bank, training ``eval_freq`` steps per call."""
     from halfquad_gym.jax_env import gymnax_env
 
-    env = gymnax_env(training_bank(cfg), ACTION_DTYPES.get(cfg.algo, "float32"))
+    env = gymnax_env(training_bank(cfg), algorithm(cfg.algo).rejax_action_dtype)
     if cfg.action_history:  # the last commands in the observation, as SB3's ActionHistoryVecEnv
-        from .history import gymnax_with_history
+        from agents.policies.action_history import gymnax_with_history
 
         env = gymnax_with_history(env, cfg.action_history)
     model = {k: v for k, v in hp.items() if k not in RUN_KEYS}
@@ -179,7 +174,8 @@ def build_learner(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
             if "hidden_layer_sizes" in model[k]:
                 model[k]["hidden_layer_sizes"] = tuple(model[k]["hidden_layer_sizes"])
     # rejax's TD3 builds 64 x 64 networks whatever it is given: a recipe's hidden_layer_sizes replaces both
-    sizes = tuple(model.pop("hidden_layer_sizes")) if cfg.algo == "td3" and "hidden_layer_sizes" in model else None
+    fixed = algorithm(cfg.algo).rejax_fixed_sizes
+    sizes = tuple(model.pop("hidden_layer_sizes")) if fixed and "hidden_layer_sizes" in model else None
     cls = timeout_aware(cfg.algo) if hp.get("bootstrap_timeouts", False) else _algo_class(cfg.algo)
     algo = cls.create(env=env, env_params=env.default_params, total_timesteps=hp["eval_freq"],
                       eval_freq=hp["eval_freq"], skip_initial_evaluation=True, **model)  # fmt: skip
@@ -205,7 +201,7 @@ def _knob(algo: str, hp: dict[str, Any], name: str) -> int:
 def _iteration_steps(algo: str, hp: dict[str, Any]) -> int:
     """Environment steps of one rejax iteration: PPO's rollout, ``num_envs * num_steps``; SAC's ``num_envs``;
     TD3's ``num_envs * policy_delay`` (it collects a step before each of its critic updates)."""
-    extra = {"ppo": "num_steps", "td3": "policy_delay"}.get(algo)
+    extra = algorithm(algo).rejax_iteration_knob
     return _knob(algo, hp, "num_envs") * (_knob(algo, hp, extra) if extra else 1)
 
 
@@ -221,7 +217,7 @@ def averaged_chunk(algo: Any, iterations: int, keep: float) -> Any:
 
     The function maps ``(train_state, average)`` to the same pair: after each iteration the
     average takes in the actor's weights with ``1 - keep``, as SB3's
-    :class:`~agents.checkpoints.PolicyAverage` does after each vector step (``keep =
+    :class:`~agents.training.saving.PolicyAverage` does after each vector step (``keep =
     exp(-steps / horizon)`` for an iteration's environment steps).
     """
     import jax
@@ -325,7 +321,7 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
     if chunk_steps != hp["eval_freq"] or n_chunks * chunk_steps != hp["n_timesteps"]:
         print(f"note: a chunk is a whole number of {base.algo} iterations: {chunk_steps} steps (eval_freq "
               f"{hp['eval_freq']}), so the run trains {n_chunks * chunk_steps} steps", file=sys.stderr)  # fmt: skip
-    init = algo.init_state if base.algo == "ppo" else (lambda rng: uniform_replay(algo.init_state(rng)))
+    init = (lambda rng: uniform_replay(algo.init_state(rng))) if algorithm(base.algo).off_policy else algo.init_state
     ts = jax.jit(jax.vmap(init))(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
     horizon = int(hp.get("average_steps", 0))
     t_compile = time.time()

@@ -9,6 +9,7 @@ physical limit beside it.
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import time
@@ -17,6 +18,15 @@ from typing import Any
 
 import numpy as np
 
+from agents.commands.args import (
+    SEED_HELP,
+    add_deprecated_alias,
+    add_profile_arg,
+    check_outputs,
+    positive_float,
+    seed_arg,
+)
+from agents.policies.loading import POLICY_HELP
 from halfquad_gym.benchmark import Policy, Scorecard, run_protocol, run_suite
 from halfquad_gym.deprecation import renamed
 from halfquad_gym.fileio import atomic_write_text, to_json
@@ -24,7 +34,7 @@ from halfquad_gym.metrics import spec_text
 from halfquad_gym.params import get_profile
 from halfquad_gym.plots import plot_limit_ratio, plot_overlay, plot_suite
 
-__all__ = ["compare", "summary_table", "comparison_table", "compute_time"]
+__all__ = ["add_parser", "compare", "summary_table", "comparison_table", "compute_time"]
 #: what ``compare --out`` writes; a rerun removes the ones it does not write again
 COMPARE_FILES = ("scorecard.md", "compare.json", "compare.png", "limit_ratio.png", "disturbance.png", "tracking.png")
 
@@ -171,7 +181,7 @@ def compare(
     list of Scorecard
         Every scorecard, in the order of ``policies`` (lab, then disturbance and tracking).
     """
-    from .policies import load_policy
+    from agents.policies.loading import load_policy
 
     if suite is not None:  # the name before "suite" meant only a set of tests
         renamed("compare(suite=)", 'extended=(suite == "extended")', suite)
@@ -227,3 +237,25 @@ def compare(
         (out / stale).unlink(missing_ok=True)
     print("wrote " + ", ".join(str(p) for p in written))
     return every
+
+
+def add_parser(sub: Any) -> None:
+    """Add the ``compare`` subcommand to the ``halfquad`` parser."""
+    c = sub.add_parser("compare", help="score several policies and overlay their step responses")
+    c.add_argument("--policies", nargs="+", required=True, metavar="POLICY",
+                   help=f"the policies to score, each one of: {POLICY_HELP}")  # fmt: skip
+    add_profile_arg(c)
+    c.add_argument("--dt", type=positive_float, help="control period of the baselines, s (default 0.02)")
+    c.add_argument("--seed", type=seed_arg, default=0, help=SEED_HELP)
+    c.add_argument("--out", required=True, help="directory for scorecard.md, compare.json and the figures")
+    c.add_argument("--extended", action="store_true",
+                   help="also the disturbance and tracking suites, t_p over the time-optimal limit and compute time "
+                   "(default: the lab suite, the protocol, alone)")  # fmt: skip
+    add_deprecated_alias(c, "--suite", "--extended", "extended", values={"lab": False, "extended": True})
+    c.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    check_outputs(dirs={"--out": args.out})
+    compare(args.policies, profile=args.profile, out=args.out, seed=args.seed, dt=args.dt, extended=args.extended)
+    return 0

@@ -1,5 +1,5 @@
 """What the SB3 engine saves: atomic model, replay-buffer and average saves, the checkpoint of a
-whole run, and the weight average (Polyak).  :mod:`agents.train` and :mod:`agents.callbacks` both
+whole run, and the weight average (Polyak).  :mod:`agents.training.sb3` and :mod:`agents.training.callbacks` both
 use them; what both engines share (the evaluations, the pick, the stop, the final scoring) is
 :mod:`agents.training`.
 """
@@ -13,9 +13,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from agents.training.config import TrainConfig
 from halfquad_gym.fileio import atomic_path
-
-from .config import TrainConfig
 
 __all__ = ["save_model", "save_replay_buffer", "save_average", "save_run", "PolicyAverage", "averaged",
            "next_multiple"]  # fmt: skip

@@ -6,7 +6,7 @@ holds only the last (``prev_action``).  With ``K`` past commands appended, a pol
 what its rotors are still answering to: frame stacking of the one entry that matters.
 
 The task (``HalfQuadYaw-v1``) is unchanged.  Training wraps its vector env in
-:class:`~agents.vec_adapter.ActionHistoryVecEnv` (SB3) or its gymnax env in
+:class:`~agents.training.vec_adapter.ActionHistoryVecEnv` (SB3) or its gymnax env in
 :func:`gymnax_with_history` (the JAX engine); a trained agent keeps the same history in SB3's ``state``
 (:func:`augment`), so it is scored by the same protocol as every other policy, and
 runs on the device unchanged.  All three go through :func:`augment`, one formula, on
@@ -67,7 +67,7 @@ def augment(obs: Any, history: Any, start: Any, xp: Any = np) -> tuple[Any, Any]
 
 def gymnax_with_history(env: Any, k: int) -> Any:
     """A gymnax environment (:func:`halfquad_gym.jax_env.gymnax_env`) whose observations carry the last ``k``
-    commands before ``prev_action``, as :class:`~agents.vec_adapter.ActionHistoryVecEnv`'s do: for the JAX
+    commands before ``prev_action``, as :class:`~agents.training.vec_adapter.ActionHistoryVecEnv`'s do: for the JAX
     engine.
 
     Its state is ``(the task's state, the (k,) history)``; the history restarts at 0 at every
