@@ -3,8 +3,9 @@
 The suites themselves (the protocol's tests, the validation suite, the disturbance and
 tracking suites, their plants and seeds) are :mod:`halfquad_gym.suites`, re-exported
 here.  :func:`run_protocol`, :func:`run_validation` and :func:`run_suite` run every test
-of a suite at once through the vector environment (or one by one through a single env),
-and :class:`Scorecard` holds the records, with JSON, Markdown and CSV forms.
+of a suite at once through the vector environment (or one by one through a single env);
+:class:`Scorecard` (:mod:`halfquad_gym.scorecard`, re-exported here) holds the records,
+with JSON, Markdown and CSV forms.
 
 Each record holds the test name, the profile, the plant index, the time of the scored
 step (``step_time_s``) and its setpoint (``setpoint_deg``), the metrics of
@@ -18,30 +19,15 @@ controller that reaches the setpoint: physics allows no less).
 
 from __future__ import annotations
 
-import csv
-import functools
-import io
-import math
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field, fields
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
 
-from .fileio import atomic_write_text, to_json
-from .limits import time_optimal
-from .metrics import (
-    LAB_SPECS,
-    StepMetrics,
-    TrackingMetrics,
-    rejection_metrics,
-    spec_text,
-    step_metrics,
-    tracking_metrics,
-)
 from .params import AeroParams, Profile, get_profile
+from .scorecard import RunSettings, Scorecard, Series, score_series
 from .streams import episode_seed
 from .suites import (
     DEFAULT_STEPS_DEG,
@@ -92,139 +78,6 @@ class Policy(Protocol):
     def predict(
         self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[Any, Any]: ...
-
-
-@dataclass
-class Scorecard:
-    """Records of one protocol run, with the time series when recorded."""
-
-    policy: str
-    profile: str
-    dt: float
-    records: list[dict[str, Any]]
-    series: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
-    #: the plant's voltage limit, V (for plots)
-    voltage_limit: float = LAB_SPECS.voltage_limit
-
-    @property
-    def n_passed(self) -> int:
-        return sum(bool(r["passed"]) for r in self.records)
-
-    def summary(self) -> dict[str, Any]:
-        """Pass count and mean IAE."""
-        return {
-            "policy": self.policy,
-            "profile": self.profile,
-            "passed": self.n_passed,
-            "tests": len(self.records),
-            "mean_iae": float(np.mean([r["iae"] for r in self.records])) if self.records else math.nan,
-        }
-
-    def to_json(self) -> str:
-        data = {
-            "protocol_version": PROTOCOL_VERSION,
-            "policy": self.policy,
-            "profile": self.profile,
-            "dt": self.dt,
-            "specs": LAB_SPECS.__dict__,
-            "summary": self.summary(),
-            "records": self.records,
-        }
-        return to_json(data)
-
-    def save_json(self, path: str | Path) -> None:
-        """Write the scorecard as JSON, atomically."""
-        atomic_write_text(path, self.to_json())
-
-    def to_markdown(self, title: bool = True, suite: str | None = None) -> str:
-        """A table, one row per test, with each spec's pass or fail (the columns of the suite's kind),
-        under a heading naming the policy and the profile, and ``suite`` where given."""
-        heading = f"### {self.policy} on `{self.profile}`" + (f": the {suite} suite" if suite else "")
-        lines = [heading, ""] if title else []
-        if self.records and all("recovery_time_s" in r for r in self.records):
-            lines += self._table(
-                "| test | max deviation (deg) | recovery (s) | t_sat (s) | max V | IAE | pass |",
-                lambda r, mark: (
-                    f"{r['max_deviation_deg']:.2f}{mark('deviation')} (<= {r['deviation_bound_deg']:g}) | "
-                    f"{r['recovery_time_s']:.2f}{mark('recovery')}"
-                ),
-            )
-        elif self.records and all("lag_s" in r for r in self.records):
-            lines += self._table(
-                "| test | rms error (deg) | max error (deg) | lag (s) | t_sat (s) | max V | IAE | pass |",
-                lambda r, mark: (
-                    f"{r['rms_error_deg']:.2f}{mark('tracking')} | {r['max_error_deg']:.2f} | {r['lag_s']:.3f}"
-                ),
-            )
-        else:
-            lines += self._step_table()
-        s = self.summary()
-        lines += ["", f"{s['passed']}/{s['tests']} tests pass every spec; mean IAE {s['mean_iae']:.3f} rad s."]
-        return "\n".join(lines)
-
-    def _table(self, header: str, cells: Any) -> list[str]:
-        """Rows of ``header``'s table: the test, ``cells(record, mark)``, then the voltage, IAE and verdict."""
-        lines = [header, "|" + "---|" * header.count(" | ") + "---|"]
-        for r in self.records:
-            name = r["test"] + (f" #{r['plant']}" if r.get("plant") is not None else "")
-
-            def mark(check: str, r: dict[str, Any] = r) -> str:
-                return "" if r.get(f"pass_{check}", True) else " ✗"
-
-            lines.append(
-                f"| {name} | {cells(r, mark)} | {r['saturated_time_s']:.2f}{mark('voltage')} | "
-                f"{r['max_abs_voltage']:.1f} | {r['iae']:.3f} | {'pass' if r['passed'] else 'FAIL'} |"
-            )
-        return lines
-
-    def _step_table(self) -> list[str]:
-        def cells(r: dict[str, Any], mark: Any) -> str:
-            if "rms_error_deg" in r:  # a moving setpoint: the rms error in the e_ss column
-                return f"- | - | - | rms {r['rms_error_deg']:.2f}{mark('tracking')}"
-            po = spec_text("overshoot_pct", r["overshoot_pct"]) + mark("PO")
-            return (f"{r['peak_time_s']:.2f}{mark('t_p')} | {r['peak_time_ratio']:.2f} | {po} | "
-                    f"{r['steady_state_error_deg']:.2f}{mark('e_ss')}")  # fmt: skip
-
-        return self._table("| test | t_p (s) | t_p/t* | PO (%) | e_ss (deg) | t_sat (s) | max V | IAE | pass |", cells)
-
-    def save_markdown(self, path: str | Path) -> None:
-        """Write :meth:`to_markdown`, atomically."""
-        atomic_write_text(path, self.to_markdown() + "\n")
-
-    def save_csv(self, path: str | Path) -> None:
-        """The recorded time series (t, reference, yaw, gyro, voltage per test), atomically."""
-        if not self.series:
-            raise ValueError("this scorecard has no time series; run the protocol with record=True")
-        buf = io.StringIO()
-        w = csv.writer(buf)
-        w.writerow(["test", "plant", "t", "reference", "yaw", "gyro", "voltage"])
-        s = self.series
-        for j, rec in enumerate(self.records):
-            for k in range(s["t"].size):
-                w.writerow(
-                    [
-                        rec["test"],
-                        "" if rec.get("plant") is None else rec["plant"],
-                        f"{s['t'][k]:.6g}",
-                        f"{s['reference'][j, k]:.9g}",
-                        f"{s['yaw'][j, k]:.9g}",
-                        f"{s['gyro'][j, k]:.9g}",
-                        f"{s['voltage'][j, k]:.6g}",
-                    ]
-                )
-        atomic_write_text(path, buf.getvalue())
-
-
-@dataclass(frozen=True)
-class RunSettings:
-    """How a suite runs, whatever its tests: the name on the scorecard, the run's seed (of every
-    episode's streams, :func:`~halfquad_gym.streams.episode_seed`), whether the scorecard keeps the
-    time series, and whether ``predict`` is deterministic."""
-
-    name: str = "policy"
-    seed: int = 0
-    record: bool = True
-    deterministic: bool = True
 
 
 @dataclass(frozen=True)
@@ -391,7 +244,7 @@ def _run_batch(policy: Policy, batch: _Batch, run: RunSettings) -> Scorecard:
     if any(t.disturbance is not None for t, _ in rows):
         options["disturbance"] = [None if t.disturbance is None else list(t.disturbance) for t, _ in rows]
     obs, info = venv.reset(seed=[episode_seed(run.seed, t.name, _plant_key(i)) for t, i in rows], options=options)
-    series = _Series(n, venv.n_steps)
+    series = Series(n, venv.n_steps)
     series.record(0, info, obs)
     state = None
     start = np.ones(n, dtype=bool)
@@ -401,7 +254,7 @@ def _run_batch(policy: Policy, batch: _Batch, run: RunSettings) -> Scorecard:
         obs, _, _, _, info = venv.step(np.asarray(action, dtype=np.float64).reshape(n, 1))
         series.record(k + 1, info, obs)
     per_row = [batch.plants[i or 0] for _, i in rows]
-    return _scorecard(run, batch.profile, venv.dt, rows, series, batch.nominal.voltage_limit, per_row)
+    return score_series(run, batch.profile, venv.dt, rows, series, batch.nominal.voltage_limit, per_row)
 
 
 def _plant_key(index: int | None) -> int:
@@ -434,7 +287,7 @@ def _run_single_env(
     base: Any = env.unwrapped
     dt = float(base.dt)
     steps = int(round(DURATION / dt))
-    series = _Series(len(tests), steps)
+    series = Series(len(tests), steps)
     for j, test in enumerate(tests):
         options = {"reference": test.reference, "initial_yaw": test.initial_yaw}
         if test.disturbance is not None:
@@ -452,7 +305,7 @@ def _run_single_env(
     profile = getattr(base, "profile", "custom")
     rows = [(t, plant_index) for t in tests]
     plant = base.plant.params
-    return _scorecard(run, profile, dt, rows, series, float(plant.voltage_limit), [plant] * len(rows))
+    return score_series(run, profile, dt, rows, series, float(plant.voltage_limit), [plant] * len(rows))
 
 
 def run_episode(
@@ -525,78 +378,9 @@ def run_episode(
         name_k = f"step@{k * dt:g}s"
         tests.append(BenchTest(name_k, None, r0, k * dt, r0, float(r[k]), end_time=k_end * dt))
     steps = len(t) - 1
-    series = _Series(max(len(tests), 1), steps)
+    series = Series(max(len(tests), 1), steps)
     series.yaw[:], series.ref[:], series.gyro[:], series.volt[:] = yaw, r, gyro, volt
     vmax = float(base.plant.params.voltage_limit)
     rows = [(x, None) for x in tests]
-    return _scorecard(RunSettings(name, seed, True, deterministic), getattr(base, "profile", "custom"), dt, rows,
+    return score_series(RunSettings(name, seed, True, deterministic), getattr(base, "profile", "custom"), dt, rows,
                       series, vmax, [base.plant.params] * len(rows))  # fmt: skip
-
-
-class _Series:
-    """The recorded time series of a protocol run, one row per test."""
-
-    def __init__(self, n: int, steps: int) -> None:
-        self.yaw = np.empty((n, steps + 1))
-        self.ref = np.empty((n, steps + 1))
-        self.gyro = np.empty((n, steps + 1))
-        self.volt = np.zeros((n, steps + 1))
-        self.steps = steps
-
-    def record(self, k: int, info: dict[str, Any], obs: np.ndarray, row: Any = slice(None)) -> None:
-        """Sample ``k`` of ``row`` (all rows by default); the voltage of step k is held from t_(k-1)."""
-        self.yaw[row, k], self.ref[row, k] = info["yaw"], info["reference"]
-        self.gyro[row, k] = np.asarray(obs)[..., 1]
-        if k > 0:
-            self.volt[row, k - 1] = info["voltage"]
-        if k == self.steps:
-            self.volt[row, k] = self.volt[row, k - 1]
-
-
-@functools.lru_cache(maxsize=4096)
-def _limit(plant: AeroParams, distance: float) -> float:
-    """The time-optimal limit of a step (cached: the randomised protocol asks for the same ones again)."""
-    return time_optimal(plant, distance)
-
-
-#: the step metrics a tracking record leaves at NaN (it has no single step)
-_STEP_ONLY = tuple(f.name for f in fields(StepMetrics) if f.name not in {g.name for g in fields(TrackingMetrics)})
-
-
-def _scorecard(
-    run: RunSettings,
-    profile: str,
-    dt: float,
-    rows: Sequence[tuple[BenchTest, int | None]],
-    series: _Series,
-    vmax: float,
-    plants: Sequence[AeroParams],
-) -> Scorecard:
-    """Score every row's recorded response with :func:`~halfquad_gym.metrics.step_metrics`, and its
-    peak time against the time-optimal limit of its plant (``plants``, one per row)."""
-    t = np.arange(series.steps + 1) * dt
-    records = []
-    for j, (test, plant) in enumerate(rows):
-        m = (t >= test.step_time - 1e-9) & (t <= test.end_time + 1e-9)
-        rec: dict[str, Any] = {"test": test.name, "profile": profile, "plant": plant, "step_time_s": test.step_time,
-                               "setpoint_deg": math.degrees(test.r1)}  # fmt: skip
-        if test.kind == "track":
-            rec["setpoint_deg"] = math.nan  # a moving setpoint
-            rec.update({k: math.nan for k in _STEP_ONLY})
-            rec.update(tracking_metrics(t[m], series.yaw[j, m], series.ref[j, m], u=series.volt[j, m],
-                                        voltage_limit=vmax).as_dict())  # fmt: skip
-        elif test.kind == "reject":
-            rec.update({k: math.nan for k in _STEP_ONLY})
-            rec.update(rejection_metrics(t[m], series.yaw[j, m], test.r1, series.volt[j, m],
-                                         recover_from=test.recover_from,
-                                         deviation_bound_deg=test.deviation_bound_deg,
-                                         voltage_limit=vmax).as_dict())  # fmt: skip
-        else:
-            rec.update(step_metrics(t[m] - test.step_time, series.yaw[j, m], test.r0, test.r1, u=series.volt[j, m],
-                                    voltage_limit=vmax).as_dict())  # fmt: skip
-        limit = _limit(plants[j], test.r1 - test.r0) if test.kind == "step" else math.nan
-        rec["time_optimal_s"] = limit
-        rec["peak_time_ratio"] = rec["peak_time_s"] / limit if limit > 0 else math.nan
-        records.append(rec)
-    data = {"t": t, "yaw": series.yaw, "reference": series.ref, "gyro": series.gyro, "voltage": series.volt}
-    return Scorecard(run.name, profile, dt, records, data if run.record else {}, vmax)

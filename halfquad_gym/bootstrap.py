@@ -15,8 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from .identify import EXPERIMENTS, estimated_fields, first_on, fit_all, fitted_plant, rest_bias, simulate_batch
+from .identify import EXPERIMENTS, estimated_fields, first_on, fit_all, fitted_plant, rest_bias
 from .params import AeroParams, field_checks
+from .recording import simulate_batch
 from .traces import Trace
 
 __all__ = ["bootstrap", "white_noise"]

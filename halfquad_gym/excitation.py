@@ -23,7 +23,7 @@ experiments are sized from what the plant shows, one after the other:
    only where the damping brings the rate to rest within their hold; on an Aero 2 it never
    does, and the Coulomb friction comes from the step tests instead.
 
-Each program is checked by simulating it (:func:`halfquad_gym.identify.simulate`, the exact
+Each program is checked by simulating it (:func:`halfquad_gym.recording.simulate`, the exact
 plant) on the conservative plant known at that point: its largest rate must stay within
 ``budget`` (:data:`RATE_BUDGET_FRACTION` of the rate trip).  On the guide's Aero (``lab``)
 the staircase is the guide's own, while the pulse lasts about 1 s instead of 3 s and the
@@ -42,8 +42,14 @@ import numpy as np
 
 from . import identify as ident
 from .params import AeroParams
+from .recording import simulate
+from .traces import Trace
 
 __all__ = [
+    "free_decay_input",
+    "step_input",
+    "friction_input",
+    "GUIDE_PULSE",
     "RATE_BUDGET_FRACTION",
     "PROBE",
     "probe_input",
@@ -56,6 +62,38 @@ __all__ = [
     "Program",
 ]
 
+# --------------------------------------------------------------------------- the programs
+#: the pulse (V, s) that makes the simulated Aero coast from about the guide's 0.56 rad/s
+GUIDE_PULSE = (8.0, 0.5)
+
+
+def free_decay_input(
+    dt: float, pulse_v: float = 24.0, t_on: float = 1.0, width: float = 3.0, T: float = 8.0
+) -> np.ndarray:
+    """Voltage of the free-decay test: a pulse of ``pulse_v`` V for ``width`` s, then 0."""
+    t = np.arange(int(round(T / dt))) * dt
+    return np.where((t >= t_on) & (t < t_on + width), pulse_v, 0.0)
+
+
+def step_input(dt: float, volts: float = 20.0, t_on: float = 1.0, T: float = 5.0) -> np.ndarray:
+    """Voltage of the step test: ``volts`` from ``t_on`` on (the guide: 20 V at 1 s)."""
+    t = np.arange(int(round(T / dt))) * dt
+    return np.where(t >= t_on, volts, 0.0)
+
+
+def friction_input(
+    dt: float, fine: float = 0.05, hold: float = 0.5, v_max: float = 8.0, coarse_hold: float = 5.0
+) -> np.ndarray:
+    """Staircase for the friction test, one direction: ``fine`` V steps held ``hold`` s up to
+    ``v_max``, then levels every 1 V held ``coarse_hold`` s for the Coulomb fit."""
+    fine_levels = np.arange(0.0, v_max + 1e-9, fine)
+    coarse_levels = np.arange(math.ceil(v_max / 2), v_max + 6.0, 1.0)
+    u = [np.full(int(round(hold / dt)), v) for v in fine_levels]
+    u += [np.full(int(round(coarse_hold / dt)), v) for v in coarse_levels]
+    return np.concatenate(u)
+
+
+# --------------------------------------------------------------------------- their sizing
 #: an experiment's largest yaw rate on the plant known so far, as a fraction of the rate trip
 RATE_BUDGET_FRACTION = 0.65
 #: the probe: volts, start (s), width (s), length (s)
@@ -71,7 +109,7 @@ STEP_VOLTS = (20.0, 12.0, 6.0)
 def probe_input(dt: float = 0.002) -> np.ndarray:
     """The probe's voltage: :data:`PROBE`."""
     volts, t_on, width, T = PROBE
-    return ident.free_decay_input(dt, pulse_v=volts, t_on=t_on, width=width, T=T)
+    return free_decay_input(dt, pulse_v=volts, t_on=t_on, width=width, T=T)
 
 
 def _quiet(p: AeroParams) -> AeroParams:
@@ -79,7 +117,7 @@ def _quiet(p: AeroParams) -> AeroParams:
     return replace(p, gyro_noise_std=0.0, gyro_bias_std=0.0, encoder_counts=0)
 
 
-def probe_plant(trace: ident.Trace, base: AeroParams) -> tuple[AeroParams, float]:
+def probe_plant(trace: Trace, base: AeroParams) -> tuple[AeroParams, float]:
     """The fastest plant that could have answered the probe so, and the probe's deceleration in its coast.
 
     The thrust per volt ``b = 2 |Kyp| / Jy`` from the peak rate ``w`` after ``V`` for ``t``
@@ -113,7 +151,7 @@ def probe_plant(trace: ident.Trace, base: AeroParams) -> tuple[AeroParams, float
 
 def peak_rate(voltage: np.ndarray, params: AeroParams, dt: float) -> float:
     """The largest |yaw rate| of ``params`` under ``voltage`` from rest (exact simulator, ideal sensors), rad/s."""
-    return float(np.max(np.abs(ident.simulate(voltage, params=_quiet(params), dt=dt).rate())))
+    return float(np.max(np.abs(simulate(voltage, params=_quiet(params), dt=dt).rate())))
 
 
 def _largest(candidates: Sequence[Any], make: Callable[[Any], np.ndarray], plant: AeroParams, dt: float,
@@ -125,7 +163,7 @@ def _largest(candidates: Sequence[Any], make: Callable[[Any], np.ndarray], plant
     return None
 
 
-def pulse_thrust(trace: ident.Trace, fit: Mapping[str, Any], Jy: float) -> float:
+def pulse_thrust(trace: Trace, fit: Mapping[str, Any], Jy: float) -> float:
     """The thrust per volt ``b = 2 |Kyp| / Jy`` from a free decay's pulse and its fit, rad/s^2 per V.
 
     From the rate the pulse reached: ``w0 = (b V - fc/Jy) (1 - e^(-a t)) / a`` (``a = Dy/Jy``);
@@ -173,17 +211,17 @@ def sized_programs(kind: str, known: AeroParams, budget: float, decel: float = 1
     if kind == "free-decay":
         dt = 0.002
         widths = [3.0 * 0.85**k for k in range(30) if 3.0 * 0.85**k >= 0.05]
-        width = _largest(widths, lambda w: ident.free_decay_input(dt, width=w, T=1.0 + w + 0.1), known, dt, budget)
+        width = _largest(widths, lambda w: free_decay_input(dt, width=w, T=1.0 + w + 0.1), known, dt, budget)
         if width is None:
             raise ValueError(f"even a 24 V pulse of 0.05 s exceeds the rate budget of {budget:.2f} rad/s")
-        peak = peak_rate(ident.free_decay_input(dt, width=width, T=1.0 + width + 0.1), known, dt)
+        peak = peak_rate(free_decay_input(dt, width=width, T=1.0 + width + 0.1), known, dt)
         coast = min(30.0, max(7.0 - width, 1.5 * 0.63 * peak / decel))  # to a third of the peak, with margin
-        return [("free-decay", ident.free_decay_input(dt, width=width, T=1.0 + width + coast), dt)]
+        return [("free-decay", free_decay_input(dt, width=width, T=1.0 + width + coast), dt)]
     if kind == "step":
         dt = 0.002
 
         def worst(volts: Sequence[float]) -> float:
-            return max(peak_rate(ident.step_input(dt, v), known, dt) for v in volts)
+            return max(peak_rate(step_input(dt, v), known, dt) for v in volts)
 
         # the guide's 4 s steps, their voltages scaled down together until within the budget ...
         scale = next((x for x in (0.9**k for k in range(60)) if worst([x * STEP_VOLTS[0]]) <= budget), None)
@@ -200,14 +238,14 @@ def sized_programs(kind: str, known: AeroParams, budget: float, decel: float = 1
                 raise ValueError(f"the rate budget ({budget:.2f} rad/s) allows steps of {top:.2f} V at most, too close "
                                  f"to the friction ({floor / 3:.2f} V) to identify the thrust gain")  # fmt: skip
             volts = [top, math.sqrt(top * floor), floor]
-        return [(f"step_{v:.3g}V", ident.step_input(dt, v), dt) for v in volts]
+        return [(f"step_{v:.3g}V", step_input(dt, v), dt) for v in volts]
     if kind == "friction":
         dt = 0.01
         coarse = known.Dy > 0 and 3.0 * known.Jy / known.Dy <= 5.0  # steady within a 5 s hold
         tops = [8.0 - 0.5 * k for k in range(15)]  # 8 V down to 1 V
 
         def staircase(top: float, with_coarse: bool = coarse) -> np.ndarray:
-            u = ident.friction_input(dt, v_max=top)
+            u = friction_input(dt, v_max=top)
             return u if with_coarse else u[: int(round(top / 0.05 + 1)) * int(round(0.5 / dt))]
 
         highest: float | None = _largest(tops, staircase, known, dt, budget)

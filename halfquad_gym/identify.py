@@ -1,4 +1,9 @@
-"""The lab's identification experiments (guide, section 2.2) and the ``lab`` calibration.
+"""The lab's identification experiments (guide, section 2.2): the fits of their recordings.
+
+The programs are in :mod:`~halfquad_gym.excitation`, beside their sizing; the recorder,
+on the simulator and on a device, in :mod:`~halfquad_gym.recording`; the recordings
+and what they show (their checks, the rest bias, an encoder velocity's window) in
+:mod:`~halfquad_gym.traces`.
 
 Every experiment runs on the simulator or on recorded data.  Recorded data is a CSV
 file with a header row and the columns
@@ -37,7 +42,6 @@ needs the PD baseline, so it lives above this package, in :mod:`agents.commands.
 
 from __future__ import annotations
 
-import contextlib
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
@@ -45,31 +49,38 @@ from typing import Any
 
 import numpy as np
 
-from .env import HalfQuadYawEnv
-from .params import MIN_LAG, MIN_VELOCITY_WINDOW, AeroParams
-from .plant import SimulatedPlant
-from .traces import Trace, load_csv, save_csv
+from .deprecation import renamed
+from .params import MIN_LAG, AeroParams
+from .traces import (
+    EXPERIMENTS,
+    MAX_PLAUSIBLE_RATE,
+    MIN_MOTION_RATE,
+    Trace,
+    check_trace,
+    first_on,
+    load_csv,
+    rest_bias,
+    save_csv,
+    velocity_window,
+)
 
 __all__ = [
     "Trace",
     "load_csv",
     "save_csv",
-    "simulate",
-    "record",
-    "voltage_in_effect",
-    "free_decay_input",
-    "step_input",
-    "friction_input",
     "identify_free_decay",
     "identify_step",
     "identify_friction",
     "lag_step_response",
     "guide_free_decay",
     "check_trace",
+    "first_on",
+    "rest_bias",
+    "MAX_PLAUSIBLE_RATE",
+    "MIN_MOTION_RATE",
     "fit",
     "fit_all",
     "fitted_plant",
-    "simulate_batch",
     "PROFILE_ESTIMATES",
     "FALLBACK_ESTIMATES",
     "estimated_fields",
@@ -80,245 +91,6 @@ __all__ = [
 
 #: the guide's free-decay result (section 2.2.1): tau = 1.00 s from w0 = 0.56 rad/s, and its band
 GUIDE_FREE_DECAY_TAU = (1.00, 0.1)
-#: the pulse (V, s) that makes the simulated Aero coast from about the guide's 0.56 rad/s
-GUIDE_PULSE = (8.0, 0.5)
-
-
-def free_decay_input(
-    dt: float, pulse_v: float = 24.0, t_on: float = 1.0, width: float = 3.0, T: float = 8.0
-) -> np.ndarray:
-    """Voltage of the free-decay test: a pulse of ``pulse_v`` V for ``width`` s, then 0."""
-    t = np.arange(int(round(T / dt))) * dt
-    return np.where((t >= t_on) & (t < t_on + width), pulse_v, 0.0)
-
-
-def step_input(dt: float, volts: float = 20.0, t_on: float = 1.0, T: float = 5.0) -> np.ndarray:
-    """Voltage of the step test: ``volts`` from ``t_on`` on (the guide: 20 V at 1 s)."""
-    t = np.arange(int(round(T / dt))) * dt
-    return np.where(t >= t_on, volts, 0.0)
-
-
-def friction_input(
-    dt: float, fine: float = 0.05, hold: float = 0.5, v_max: float = 8.0, coarse_hold: float = 5.0
-) -> np.ndarray:
-    """Staircase for the friction test, one direction: ``fine`` V steps held ``hold`` s up to
-    ``v_max``, then levels every 1 V held ``coarse_hold`` s for the Coulomb fit."""
-    fine_levels = np.arange(0.0, v_max + 1e-9, fine)
-    coarse_levels = np.arange(math.ceil(v_max / 2), v_max + 6.0, 1.0)
-    u = [np.full(int(round(hold / dt)), v) for v in fine_levels]
-    u += [np.full(int(round(coarse_hold / dt)), v) for v in coarse_levels]
-    return np.concatenate(u)
-
-
-def simulate(
-    voltage: np.ndarray, profile: str = "lab", params: AeroParams | None = None, dt: float = 0.002, seed: int = 0
-) -> Trace:
-    """Apply a voltage sequence (one value per period) to the simulator and record its sensors."""
-    env = HalfQuadYawEnv(profile=profile, params=params, dt=dt, reference="step",
-                         episode_seconds=(len(voltage) + 1) * dt)  # fmt: skip
-    obs, info = env.reset(seed=seed, options={"initial_yaw": 0.0})
-    n = len(voltage)
-    t = np.arange(n + 1) * dt
-    yaw = np.empty(n + 1)
-    gyro = np.empty(n + 1)
-    volt = np.empty(n + 1)
-    yaw[0], gyro[0] = info["measured_yaw"], obs[1]
-    vmax = env.plant_params.voltage_limit
-    for k, u in enumerate(voltage):
-        obs, _, _, _, info = env.step(np.array([u / vmax]))
-        volt[k] = info["voltage"]
-        yaw[k + 1], gyro[k + 1] = info["measured_yaw"], obs[1]
-    volt[n] = volt[n - 1]
-    return Trace(t, volt, yaw, gyro)
-
-
-def record(plant: Any, voltage: np.ndarray, dt: float) -> Trace:
-    """Play a voltage program (one value per ``dt``) on any :class:`~halfquad_gym.plant.Plant` and record it.
-
-    The recording of a real Aero (:class:`~halfquad_gym.hardware.HardwarePlant`) in the
-    same format as :func:`simulate`.  The plant is first reset at rest where it is
-    (no homing); each value is held for ``dt``, i.e. ``dt / plant.dt`` periods.  A device
-    is parked afterwards (0 V, amplifiers off, watchdog stopped), so whatever the host
-    does next (writing the CSV, fitting) cannot expire the watchdog mid-program.  On a
-    device the program runs open loop (:meth:`HardwarePlant.open_loop`): a late host trips
-    nothing, and the voltage column is what was in effect over each period (the write in
-    effect at its middle, :func:`voltage_in_effect`), not what was meant, so the fits see
-    what the Aero saw.
-
-    Parameters
-    ----------
-    plant : Plant
-        A reset-able plant; its period must divide ``dt``.
-    voltage : ndarray
-        The program, V.
-    dt : float
-        Its sample time, s.
-
-    Returns
-    -------
-    Trace
-        Yaw from the encoder, at ``dt``; ``yaw`` starts at 0.  The rate is the plant's
-        gyro, except on a device whose rate is its card's encoder velocity
-        (``rate_source="encoder_velocity"``, as Quanser's Aero 2 driver reads it): that
-        channel counts backwards over a window and lags by half of it, so the trace
-        keeps no rate column and the fits take the rate from the encoder's counts with
-        no delay (:meth:`Trace.rate`); its readings are kept as ``velocity``, for
-        :func:`velocity_window`.
-    """
-    reps = dt / plant.dt
-    if abs(reps - round(reps)) > 1e-6 or round(reps) < 1:
-        raise ValueError(f"the program's dt={dt!r} s must be a whole number of the plant's periods ({plant.dt!r} s)")
-    device = hasattr(plant, "park")
-    # a device starts where it comes to rest (no homing: its last reading may predate a park it coasted through)
-    plant.reset(None if device else plant.measure()[0], np.random.default_rng(0))
-    n = len(voltage)
-    yaw, gyro, volt = np.empty(n + 1), np.empty(n + 1), np.empty(n + 1)
-    yaw[0], gyro[0] = plant.measure()
-    loop = plant.open_loop() if device else contextlib.nullcontext(None)
-    with loop as writes:
-        t0 = plant.card_time if device else 0.0
-        for k, u in enumerate(voltage):
-            for _ in range(int(round(reps))):
-                volt[k] = plant.apply(float(u))
-            yaw[k + 1], gyro[k + 1] = plant.measure()
-        if device:  # at once: 0 V, amplifiers off, watchdog stopped until the next reset, before any other work
-            plant.park()
-    if writes is not None:  # what was in effect over each period, however late the host wrote it
-        volt[:n] = voltage_in_effect(writes, t0 + (np.arange(n) + 0.5) * dt)
-    volt[n] = volt[n - 1] if n else 0.0
-    from_counts = device and getattr(plant.config, "rate_source", None) == "encoder_velocity"
-    if from_counts:  # the fits take the rate from the counts; the channel's readings tell its window
-        return Trace(np.arange(n + 1) * dt, volt, yaw - yaw[0], None, velocity=gyro)
-    return Trace(np.arange(n + 1) * dt, volt, yaw - yaw[0], gyro)
-
-
-def voltage_in_effect(writes: Sequence[tuple[float, float]], times: np.ndarray) -> np.ndarray:
-    """The voltage in effect at each of ``times``: the last write at or before it, 0 V before the first.
-
-    Parameters
-    ----------
-    writes : sequence of (float, float)
-        ``(time, V)`` of every write, in order (:meth:`HardwarePlant.open_loop`'s log).
-    times : ndarray
-        The instants, on the same clock.
-    """
-    if not writes:
-        return np.zeros(len(times))
-    w = np.asarray(writes, dtype=float)
-    i = np.searchsorted(w[:, 0], np.asarray(times, dtype=float), side="right") - 1
-    return np.where(i >= 0, w[np.maximum(i, 0), 1], 0.0)
-
-
-# ---------------------------------------------------------------------------
-# Estimators
-# ---------------------------------------------------------------------------
-
-
-def velocity_window(traces: Sequence[Trace], resolution: float) -> dict[str, float] | None:
-    """The window of a card's encoder velocity, from its readings (the traces' ``velocity``).
-
-    A card that counts its encoder over a window reads whole counts per window: every
-    reading is a multiple of ``resolution / window``.  The window is the inverse of the
-    largest quantum (in counts/s) that all the nonzero readings are whole multiples of,
-    within 0.1 % of a count; the smallest nonzero reading, or a half, a third or a
-    quarter of it (when no reading was of one count).
-
-    Parameters
-    ----------
-    traces : sequence of Trace
-        Recordings; those without ``velocity`` are skipped.
-    resolution : float
-        The encoder's count, rad.
-
-    Returns
-    -------
-    dict or None
-        ``{"velocity_window": s, "quantum": rad/s, "readings": nonzero readings}``; ``None``
-        where no trace has readings, fewer than 10 are nonzero, or they are on no such grid
-        (a card that times the encoder's edges, say: its rate is then best modelled as the
-        gyro's).
-    """
-    v = [np.asarray(tr.velocity, dtype=float) for tr in traces if tr.velocity is not None]
-    if not v or resolution <= 0.0:
-        return None
-    rates = np.abs(np.concatenate(v)) / resolution  # counts/s
-    rates = rates[rates > 1e-9 * max(float(rates.max(initial=0.0)), 1.0)]
-    if rates.size < 10:
-        return None
-    for m in (1, 2, 3, 4):
-        quantum = float(rates.min()) / m
-        if np.max(np.abs(rates / quantum - np.rint(rates / quantum))) < 1e-3:
-            window = 1.0 / quantum
-            if not MIN_VELOCITY_WINDOW <= window <= 1.0:
-                return None
-            return {"velocity_window": window, "quantum": quantum * resolution, "readings": int(rates.size)}
-    return None
-
-
-def rest_bias(trace: Trace, t_on: float) -> float:
-    """Gyro offset measured while the plant rests before the first voltage."""
-    rest = trace.t < t_on - 1e-9
-    return float(np.mean(trace.rate()[rest])) if rest.sum() >= 5 else 0.0
-
-
-def first_on(trace: Trace) -> float:
-    on = np.flatnonzero(np.abs(trace.voltage) > 1e-9)
-    if on.size == 0:
-        raise ValueError("the trace has no nonzero voltage: not an identification experiment")
-    return float(trace.t[on[0]])
-
-
-#: faster than this, a yaw trace is not the Aero's (whose rates stay below about 10 rad/s), rad/s
-MAX_PLAUSIBLE_RATE = 20.0
-#: an experiment must move the yaw at least this fast somewhere, rad/s
-MIN_MOTION_RATE = 0.05
-
-
-def check_trace(trace: Trace, experiment: str) -> None:
-    """Raise ``ValueError`` naming the problem when ``trace`` is not a run of ``experiment``.
-
-    Checks the voltage program (``free-decay``: a pulse, then at least 1 s at 0 V;
-    ``step``: 0 V, then one constant voltage to the end; ``friction``: a one-signed
-    staircase of at least 5 levels), that the yaw moved, in the voltage's direction,
-    and that its rates are plausible (a yaw column in degrees reads as rates over
-    20 rad/s).
-    """
-    v = np.asarray(trace.voltage)
-    on = np.flatnonzero(np.abs(v) > 1e-9)
-    what = f"not a {experiment} trace"
-    if on.size == 0:
-        raise ValueError(f"{what}: the voltage is 0 throughout")
-    yaw_rate = np.abs(np.gradient(trace.yaw, trace.t))
-    fastest = float(max(yaw_rate.max(), np.abs(trace.gyro).max() if trace.gyro is not None else 0.0))
-    if fastest > MAX_PLAUSIBLE_RATE:
-        hint = (
-            " (the yaw column looks like degrees: pass --yaw-unit deg)" if yaw_rate.max() > MAX_PLAUSIBLE_RATE else ""
-        )
-        raise ValueError(f"{what}: yaw rates reach {fastest:.0f} rad/s, beyond the Aero's ~10 rad/s{hint}")
-    if fastest < MIN_MOTION_RATE:
-        raise ValueError(f"{what}: the yaw never moves faster than {MIN_MOTION_RATE} rad/s")
-    first, last = int(on[0]), int(on[-1])
-    # the Aero turns with the voltage (-2 Kyp u, Kyp < 0): a yaw that runs against it is a sign error
-    moved = float(trace.yaw[last] - trace.yaw[max(first - 1, 0)])
-    if abs(moved) > 0.05 and math.copysign(1.0, moved) != math.copysign(1.0, float(np.sum(v[on]))):
-        raise ValueError(
-            f"{what}: the yaw turns against the voltage ({math.degrees(moved):+.0f} deg under "
-            f"{float(v[first]):+g} V); flip the sign of the voltage or of the yaw (and gyro) column"
-        )
-    if experiment == "free-decay":
-        if trace.t[-1] - trace.t[last] < 1.0 or last == v.size - 1:
-            raise ValueError(f"{what}: it needs at least 1 s at 0 V after the pulse (a coast)")
-    elif experiment == "step":
-        level = v[first]
-        if last != v.size - 1 or not np.allclose(v[first:], level, rtol=1e-6, atol=1e-9):
-            raise ValueError(f"{what}: the voltage must step from 0 to one constant value and hold it to the end")
-    elif experiment == "friction":
-        signs = np.sign(v[on])
-        levels = np.unique(np.round(np.abs(v[on]), 9))
-        if np.any(signs != signs[0]) or levels.size < 5:
-            raise ValueError(f"{what}: it needs a staircase of at least 5 voltage levels of one sign")
-    else:
-        raise ValueError(f"unknown experiment {experiment!r}; allowed: {list(EXPERIMENTS)}")
 
 
 def identify_free_decay(trace: Trace, Jy: float) -> dict[str, Any]:
@@ -639,34 +411,33 @@ def fitted_plant(base: AeroParams, results: Mapping[str, Mapping[str, Any]]) -> 
     return replace(base, **values)
 
 
-def simulate_batch(voltage: np.ndarray, params: Sequence[AeroParams], dt: float = 0.002, seed: int = 0,
-                   start_yaw: np.ndarray | None = None) -> list[Trace]:  # fmt: skip
-    """:func:`simulate` on ``len(params)`` plants at once (one batched plant), each with its own sensor noise,
-    from rest at ``start_yaw`` (rad, one per plant; 0 by default)."""
-    n = len(params)
-    if n < 1:
-        raise ValueError("simulate_batch needs at least one AeroParams")
-    psi0 = np.zeros(n) if start_yaw is None else np.asarray(start_yaw, dtype=float)
-    if psi0.shape != (n,):
-        raise ValueError(f"start_yaw must hold one yaw per plant ({n}), got shape {psi0.shape}")
-    plant = SimulatedPlant(params[0], dt, num=n)
-    plant.reset(psi0, np.random.default_rng(seed), params=list(params))
-    m = len(voltage)
-    yaw, gyro, volt = np.empty((m + 1, n)), np.empty((m + 1, n)), np.empty((m + 1, n))
-    yaw[0], gyro[0] = plant.measure()
-    for k, u in enumerate(np.asarray(voltage, dtype=float)):
-        volt[k] = plant.apply(np.full(n, u))
-        yaw[k + 1], gyro[k + 1] = plant.measure()
-    volt[m] = volt[m - 1] if m else 0.0
-    t = np.arange(m + 1) * dt
-    return [Trace(t, volt[:, i].copy(), yaw[:, i].copy(), gyro[:, i].copy()) for i in range(n)]
-
-
 def guide_free_decay(params: AeroParams, seed: int = 0) -> dict[str, Any]:
     """The guide's free-decay test on a plant: a short pulse to about 0.56 rad/s, then coasting."""
+    from .excitation import GUIDE_PULSE, free_decay_input
+    from .recording import simulate
+
     u = free_decay_input(0.002, pulse_v=GUIDE_PULSE[0], width=GUIDE_PULSE[1])
     return identify_free_decay(simulate(u, params=params, dt=0.002, seed=seed), params.Jy)
 
 
-#: the identification experiments, by name
-EXPERIMENTS = ("free-decay", "step", "friction")
+#: the names of 0.4 that moved: the input programs beside their sizing, the recorder beside the traces
+MOVED = {
+    "free_decay_input": "excitation",
+    "step_input": "excitation",
+    "friction_input": "excitation",
+    "GUIDE_PULSE": "excitation",
+    "simulate": "recording",
+    "simulate_batch": "recording",
+    "record": "recording",
+    "voltage_in_effect": "recording",
+}
+
+
+def __getattr__(name: str) -> Any:
+    """The moved names (:data:`MOVED`), for one release, with a ``DeprecationWarning``."""
+    if name not in MOVED:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    module = f"halfquad_gym.{MOVED[name]}"
+    return renamed(f"halfquad_gym.identify.{name}", f"{module}.{name}", getattr(importlib.import_module(module), name))

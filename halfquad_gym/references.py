@@ -28,7 +28,7 @@ __all__ = [
     "Schedule",
     "ScheduleBatch",
     "draw_schedules",
-    "BatchSchedule",
+    "ScheduleTracker",
     "Step",
     "LabSquare",
     "RandomSteps",
@@ -171,7 +171,7 @@ class ScheduleBatch:
 
         The one setpoint sampler: the single environment's episode, the JAX
         environment's bank, and the vector environment's level tracker
-        (:class:`BatchSchedule`, which counts the same times of the same grid) agree.
+        (:class:`ScheduleTracker`, which counts the same times of the same grid) agree.
         """
         t = np.arange(n_steps + 1) * dt
         # guard against k*dt landing a hair before a switch time
@@ -237,8 +237,9 @@ def draw_schedules(reference: Any, episodes: Episodes, duration: float) -> Sched
     return ScheduleBatch.of([build_schedule(reference, episodes.generator(i, "reference"), duration) for i in range(n)])
 
 
-class BatchSchedule:
-    """Many schedules evaluated together, each at its own time (vector environment).
+class ScheduleTracker:
+    """Many schedules evaluated together, each at its own time, and each one's current level tracked
+    (the vector environment).  Loaded from a :class:`ScheduleBatch`, the schedules' data.
 
     Besides the stateless :meth:`segment` and :meth:`value`, it tracks each row's
     current level (:meth:`restart`, :meth:`tick`, :attr:`level`), so that a step of
@@ -506,3 +507,12 @@ def make_reference(spec: str | Reference) -> Reference:
             f"reference must be one of {sorted(REFERENCES)} or an object with build(rng, duration), got {spec!r}"
         )
     return spec
+
+
+def __getattr__(name: str) -> Any:
+    """``BatchSchedule``, the tracker's name in 0.4 (the words of :class:`ScheduleBatch` swapped), for one release."""
+    if name == "BatchSchedule":
+        from .deprecation import renamed
+
+        return renamed("halfquad_gym.references.BatchSchedule", "ScheduleTracker", ScheduleTracker)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

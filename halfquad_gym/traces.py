@@ -9,14 +9,32 @@ The CSV has the columns ``t`` (s), ``voltage`` (V) and ``yaw`` (rad, or degrees 
 from __future__ import annotations
 
 import csv
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .fileio import atomic_write_text
+from .params import MIN_VELOCITY_WINDOW
 
-__all__ = ["Trace", "REQUIRED", "OPTIONAL", "RATE_WINDOW", "encoder_rate", "load_csv", "save_csv"]
+__all__ = [
+    "Trace",
+    "REQUIRED",
+    "OPTIONAL",
+    "RATE_WINDOW",
+    "encoder_rate",
+    "load_csv",
+    "save_csv",
+    "velocity_window",
+    "rest_bias",
+    "first_on",
+    "check_trace",
+    "MAX_PLAUSIBLE_RATE",
+    "MIN_MOTION_RATE",
+    "EXPERIMENTS",
+]
 
 
 @dataclass
@@ -139,3 +157,115 @@ def save_csv(trace: Trace, path: str | Path) -> None:
 # ---------------------------------------------------------------------------
 # Experiments on the simulator
 # ---------------------------------------------------------------------------
+
+
+# --------------------------------------------------------------------------- what a recording shows
+#: the identification experiments, by name
+EXPERIMENTS = ("free-decay", "step", "friction")
+
+
+def velocity_window(traces: Sequence[Trace], resolution: float) -> dict[str, float] | None:
+    """The window of a card's encoder velocity, from its readings (the traces' ``velocity``).
+
+    A card that counts its encoder over a window reads whole counts per window: every
+    reading is a multiple of ``resolution / window``.  The window is the inverse of the
+    largest quantum (in counts/s) that all the nonzero readings are whole multiples of,
+    within 0.1 % of a count; the smallest nonzero reading, or a half, a third or a
+    quarter of it (when no reading was of one count).
+
+    Parameters
+    ----------
+    traces : sequence of Trace
+        Recordings; those without ``velocity`` are skipped.
+    resolution : float
+        The encoder's count, rad.
+
+    Returns
+    -------
+    dict or None
+        ``{"velocity_window": s, "quantum": rad/s, "readings": nonzero readings}``; ``None``
+        where no trace has readings, fewer than 10 are nonzero, or they are on no such grid
+        (a card that times the encoder's edges, say: its rate is then best modelled as the
+        gyro's).
+    """
+    v = [np.asarray(tr.velocity, dtype=float) for tr in traces if tr.velocity is not None]
+    if not v or resolution <= 0.0:
+        return None
+    rates = np.abs(np.concatenate(v)) / resolution  # counts/s
+    rates = rates[rates > 1e-9 * max(float(rates.max(initial=0.0)), 1.0)]
+    if rates.size < 10:
+        return None
+    for m in (1, 2, 3, 4):
+        quantum = float(rates.min()) / m
+        if np.max(np.abs(rates / quantum - np.rint(rates / quantum))) < 1e-3:
+            window = 1.0 / quantum
+            if not MIN_VELOCITY_WINDOW <= window <= 1.0:
+                return None
+            return {"velocity_window": window, "quantum": quantum * resolution, "readings": int(rates.size)}
+    return None
+
+
+def rest_bias(trace: Trace, t_on: float) -> float:
+    """Gyro offset measured while the plant rests before the first voltage."""
+    rest = trace.t < t_on - 1e-9
+    return float(np.mean(trace.rate()[rest])) if rest.sum() >= 5 else 0.0
+
+
+def first_on(trace: Trace) -> float:
+    on = np.flatnonzero(np.abs(trace.voltage) > 1e-9)
+    if on.size == 0:
+        raise ValueError("the trace has no nonzero voltage: not an identification experiment")
+    return float(trace.t[on[0]])
+
+
+#: faster than this, a yaw trace is not the Aero's (whose rates stay below about 10 rad/s), rad/s
+MAX_PLAUSIBLE_RATE = 20.0
+#: an experiment must move the yaw at least this fast somewhere, rad/s
+MIN_MOTION_RATE = 0.05
+
+
+def check_trace(trace: Trace, experiment: str) -> None:
+    """Raise ``ValueError`` naming the problem when ``trace`` is not a run of ``experiment``.
+
+    Checks the voltage program (``free-decay``: a pulse, then at least 1 s at 0 V;
+    ``step``: 0 V, then one constant voltage to the end; ``friction``: a one-signed
+    staircase of at least 5 levels), that the yaw moved, in the voltage's direction,
+    and that its rates are plausible (a yaw column in degrees reads as rates over
+    20 rad/s).
+    """
+    v = np.asarray(trace.voltage)
+    on = np.flatnonzero(np.abs(v) > 1e-9)
+    what = f"not a {experiment} trace"
+    if on.size == 0:
+        raise ValueError(f"{what}: the voltage is 0 throughout")
+    yaw_rate = np.abs(np.gradient(trace.yaw, trace.t))
+    fastest = float(max(yaw_rate.max(), np.abs(trace.gyro).max() if trace.gyro is not None else 0.0))
+    if fastest > MAX_PLAUSIBLE_RATE:
+        hint = (
+            " (the yaw column looks like degrees: pass --yaw-unit deg)" if yaw_rate.max() > MAX_PLAUSIBLE_RATE else ""
+        )
+        raise ValueError(f"{what}: yaw rates reach {fastest:.0f} rad/s, beyond the Aero's ~10 rad/s{hint}")
+    if fastest < MIN_MOTION_RATE:
+        raise ValueError(f"{what}: the yaw never moves faster than {MIN_MOTION_RATE} rad/s")
+    first, last = int(on[0]), int(on[-1])
+    # the Aero turns with the voltage (-2 Kyp u, Kyp < 0): a yaw that runs against it is a sign error
+    moved = float(trace.yaw[last] - trace.yaw[max(first - 1, 0)])
+    if abs(moved) > 0.05 and math.copysign(1.0, moved) != math.copysign(1.0, float(np.sum(v[on]))):
+        raise ValueError(
+            f"{what}: the yaw turns against the voltage ({math.degrees(moved):+.0f} deg under "
+            f"{float(v[first]):+g} V); flip the sign of the voltage or of the yaw (and gyro) column"
+        )
+    if experiment == "free-decay":
+        if trace.t[-1] - trace.t[last] < 1.0 or last == v.size - 1:
+            raise ValueError(f"{what}: it needs at least 1 s at 0 V after the pulse (a coast)")
+    elif experiment == "step":
+        level = v[first]
+        if last != v.size - 1 or not np.allclose(v[first:], level, rtol=1e-6, atol=1e-9):
+            raise ValueError(f"{what}: the voltage must step from 0 to one constant value and hold it to the end")
+    elif experiment == "friction":
+        signs = np.sign(v[on])
+        levels = np.unique(np.round(np.abs(v[on]), 9))
+        if np.any(signs != signs[0]) or levels.size < 5:
+            raise ValueError(f"{what}: it needs a staircase of at least 5 voltage levels of one sign")
+    else:
+        raise ValueError(f"unknown experiment {experiment!r}; allowed: {list(EXPERIMENTS)}")

@@ -24,7 +24,7 @@ from .backend import Arrays
 from .disturbances import make_disturbances
 from .params import AeroParams
 from .plant import SimulatedPlant
-from .references import BatchSchedule, ScheduleBatch, draw_schedules, make_reference
+from .references import ScheduleBatch, ScheduleTracker, draw_schedules, make_reference
 from .streams import Episodes, EpisodeSeeds
 from .task import ConfigView, EnvConfig, EnvKwargs
 
@@ -105,7 +105,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         self.single_observation_space = task.observation_space(cfg.profile.nominal)
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
-        self._refs = BatchSchedule(n)
+        self._refs = ScheduleTracker(n)
         self._k = np.zeros(n, dtype=np.int64)
         self._t: np.ndarray = np.zeros(n)
         #: the task's bookkeeping of every sub-env (functional core); its arrays are replaced, never written in place
@@ -122,7 +122,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
             self._renderer = Renderer(render_mode, self.metadata["render_fps"])
 
     @property
-    def schedules(self) -> BatchSchedule:
+    def schedules(self) -> ScheduleTracker:
         """Every sub-env's reference schedule in this episode (read it; :meth:`reset` loads it)."""
         return self._refs
 

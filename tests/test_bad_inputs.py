@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from halfquad_gym import AeroParams
+from halfquad_gym import AeroParams, excitation, recording
 from halfquad_gym import identify as ident
 from halfquad_gym.env import HalfQuadYawEnv
 from halfquad_gym.references import LabSquare
@@ -59,7 +59,7 @@ def test_episode_shorter_than_one_period(make):
 # -- identify ----------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def free_decay():
-    return ident.simulate(ident.free_decay_input(0.002), dt=0.002)
+    return recording.simulate(excitation.free_decay_input(0.002), dt=0.002)
 
 
 def test_a_free_decay_trace_is_not_a_step_nor_a_staircase(free_decay):
@@ -72,7 +72,7 @@ def test_a_free_decay_trace_is_not_a_step_nor_a_staircase(free_decay):
 
 def test_a_step_trace_is_not_a_free_decay():
     p = AeroParams()
-    step = ident.simulate(ident.step_input(0.002, 20.0), dt=0.002)
+    step = recording.simulate(excitation.step_input(0.002, 20.0), dt=0.002)
     with pytest.raises(ValueError, match="not a free-decay trace: it needs at least 1 s at 0 V after the pulse"):
         ident.identify_free_decay(step, p.Jy)
 
@@ -221,7 +221,7 @@ def test_dt_with_an_agent_is_rejected(capsys):
 
 
 def test_a_yaw_against_the_voltage_is_a_sign_error():
-    step = ident.simulate(ident.step_input(0.002, 20.0), dt=0.002)
+    step = recording.simulate(excitation.step_input(0.002, 20.0), dt=0.002)
     flipped = ident.Trace(step.t, step.voltage, -step.yaw, -step.gyro)
     with pytest.raises(ValueError, match=r"the yaw turns against the voltage \(-\d+ deg under \+20 V\); flip the sign"):
         ident.identify_step([flipped], AeroParams().Jy, AeroParams().Dy)

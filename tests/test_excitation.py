@@ -11,6 +11,7 @@ import pytest
 
 from halfquad_gym import excitation as ex
 from halfquad_gym import identify as ident
+from halfquad_gym import recording
 from halfquad_gym.hardware import SimulatedHIL
 from halfquad_gym.hardware.simulated import VELOCITY_WINDOW
 from halfquad_gym.params import AeroParams, get_profile
@@ -23,25 +24,25 @@ BUDGET = math.radians(400.0) * ex.RATE_BUDGET_FRACTION
 def test_peak_rate_is_the_analytic_rate_of_a_pulse():
     """No friction, no lag: w(t) = b V tau (1 - e^(-t/tau)) at the pulse's end."""
     p = replace(LAB, coulomb_friction=0.0, static_friction=0.0)
-    u = ident.free_decay_input(0.002, pulse_v=10.0, width=1.5, T=3.0)
+    u = ex.free_decay_input(0.002, pulse_v=10.0, width=1.5, T=3.0)
     b, tau = 2 * abs(p.Kyp) / p.Jy, p.Jy / p.Dy
     assert ex.peak_rate(u, p, 0.002) == pytest.approx(b * 10.0 * tau * -math.expm1(-1.5 / tau), rel=1e-6)
 
 
 @pytest.mark.parametrize("plant", [LAB, AERO2, replace(AERO2, Kyp=2 * AERO2.Kyp)], ids=["lab", "aero2", "2x-thrust"])
 def test_the_probe_never_underestimates_how_fast_the_plant_can_go(plant):
-    probe = ident.simulate(ex.probe_input(), params=plant, dt=0.002)
+    probe = recording.simulate(ex.probe_input(), params=plant, dt=0.002)
     fast, decel = ex.probe_plant(probe, plant)
     assert 2 * abs(fast.Kyp) / fast.Jy >= 2 * abs(plant.Kyp) / plant.Jy * 0.85  # damping and friction cost little
     assert fast.Dy == fast.coulomb_friction == fast.thrust_lag == 0.0 and decel > 0
     # and the fastest plant it implies is faster than the real one under any program
-    u = ident.free_decay_input(0.002, width=1.0, T=2.5)
+    u = ex.free_decay_input(0.002, width=1.0, T=2.5)
     assert ex.peak_rate(u, fast, 0.002) >= ex.peak_rate(u, plant, 0.002)
     assert np.max(np.abs(probe.gyro)) < math.radians(120)  # the probe itself: under 30 % of the 400 deg/s trip
 
 
 def test_the_probe_refuses_a_yaw_that_never_moved():
-    still = ident.simulate(ex.probe_input(), params=replace(LAB, static_friction=0.05, coulomb_friction=0.05),
+    still = recording.simulate(ex.probe_input(), params=replace(LAB, static_friction=0.05, coulomb_friction=0.05),
                            dt=0.002)  # fmt: skip
     with pytest.raises(ValueError, match="did not move the yaw.*halfquad check --hardware"):
         ex.probe_plant(still, LAB)
@@ -98,7 +99,7 @@ def test_identify_all_on_the_card_stays_inside_the_limits_and_finds_the_plant(tm
 def test_sized_programs_keep_the_guides_staircase_on_the_guides_aero_and_drop_the_coarse_levels_on_an_aero2():
     lab_known = replace(LAB, coulomb_friction=0.5 * LAB.coulomb_friction, static_friction=0.5 * LAB.coulomb_friction)
     (_, up, _), _ = ex.sized_programs("friction", lab_known, BUDGET)
-    assert np.array_equal(up, ident.friction_input(0.01))  # the guide's, coarse levels and all
+    assert np.array_equal(up, ex.friction_input(0.01))  # the guide's, coarse levels and all
     a2_known = replace(AERO2, coulomb_friction=0.5 * AERO2.coulomb_friction,
                        static_friction=0.5 * AERO2.coulomb_friction, thrust_lag=0.0)  # fmt: skip
     (_, up2, dt), _ = ex.sized_programs("friction", a2_known, BUDGET)
@@ -138,10 +139,10 @@ def test_open_loop_programs_survive_a_late_host_and_record_what_the_motors_saw()
     and its voltage column is what the card's motors saw, sample by sample."""
     from halfquad_gym.hardware import HardwarePlant, SafetyTrip
 
-    u = ident.step_input(0.002, 6.0, t_on=0.2, T=1.5)
+    u = ex.step_input(0.002, 6.0, t_on=0.2, T=1.5)
     c = _LateHost(profile="lab")
     with HardwarePlant(0.002, card=c) as p:
-        tr = ident.record(p, u, 0.002)
+        tr = recording.record(p, u, 0.002)
         assert p.missed_deadlines > 0.1 * p.periods  # beyond what a closed loop allows
         with pytest.raises(SafetyTrip, match="periods were late"):
             p.reset(None)

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from halfquad_gym import excitation, recording
 from halfquad_gym import identify as ident
 from halfquad_gym.bootstrap import bootstrap
 from halfquad_gym.params import get_profile
@@ -9,12 +10,12 @@ from halfquad_gym.params import get_profile
 def traces(profile, kind, seed=0):
     p = get_profile(profile).nominal
     if kind == "free-decay":
-        return [ident.simulate(ident.free_decay_input(0.002), profile=profile, dt=0.002, seed=seed)]
+        return [recording.simulate(excitation.free_decay_input(0.002), profile=profile, dt=0.002, seed=seed)]
     if kind == "step":
-        return [ident.simulate(ident.step_input(0.002, v), profile=profile, dt=0.002, seed=seed + i)
+        return [recording.simulate(excitation.step_input(0.002, v), profile=profile, dt=0.002, seed=seed + i)
                 for i, v in enumerate((20.0, 12.0, 6.0))]  # fmt: skip
-    u = ident.friction_input(0.01)
-    return [ident.simulate(s * u, params=p, profile=profile, dt=0.01, seed=seed + i) for i, s in enumerate((1, -1))]
+    u = excitation.friction_input(0.01)
+    return [recording.simulate(s * u, params=p, profile=profile, dt=0.01, seed=seed + i) for i, s in enumerate((1, -1))]
 
 
 @pytest.mark.parametrize("profile,tol", [("ideal", 0.02), ("lab", 0.05)])
@@ -123,7 +124,10 @@ def test_thrust_lag_from_the_step_tests(lag):
     from dataclasses import replace
 
     p = replace(get_profile("lab").nominal, thrust_lag=lag)
-    trs = [ident.simulate(ident.step_input(0.002, v), params=p, dt=0.002, seed=i) for i, v in enumerate((20, 12, 6))]
+    trs = [
+        recording.simulate(excitation.step_input(0.002, v), params=p, dt=0.002, seed=i)
+        for i, v in enumerate((20, 12, 6))
+    ]
     st = ident.identify_step(trs, p.Jy, p.Dy)
     assert st["thrust_lag"] == pytest.approx(lag, rel=0.05, abs=1e-3)
     assert st["Kyp"] == pytest.approx(p.Kyp, rel=0.02)
@@ -134,7 +138,7 @@ def _recordings(params, seed):
     """Every experiment of ``halfquad identify --experiment all`` on ``params``, as the CLI runs them."""
     from agents.commands.identify import programs
 
-    return {kind: [ident.simulate(u, params=params, dt=dt, seed=seed + 10 * i) for i, (_, u, dt) in
+    return {kind: [recording.simulate(u, params=params, dt=dt, seed=seed + 10 * i) for i, (_, u, dt) in
                    enumerate(programs(kind))] for kind in ident.EXPERIMENTS}  # fmt: skip
 
 
@@ -145,9 +149,9 @@ def test_simulate_batch_is_simulate_on_each_plant():
 
     lab = replace(get_profile("lab").nominal, gyro_noise_std=0.0, gyro_bias_std=0.0)
     plants = [lab, replace(lab, Dy=0.5 * lab.Dy, thrust_lag=0.05), replace(lab, static_friction=0.03)]
-    u = np.concatenate([ident.step_input(0.002, 9.0, T=2.0), -ident.step_input(0.002, 4.0, T=2.0)])
-    for tr, p in zip(ident.simulate_batch(u, plants, dt=0.002, seed=3), plants, strict=True):
-        ref = ident.simulate(u, params=p, dt=0.002)
+    u = np.concatenate([excitation.step_input(0.002, 9.0, T=2.0), -excitation.step_input(0.002, 4.0, T=2.0)])
+    for tr, p in zip(recording.simulate_batch(u, plants, dt=0.002, seed=3), plants, strict=True):
+        ref = recording.simulate(u, params=p, dt=0.002)
         np.testing.assert_allclose(tr.t, ref.t, rtol=1e-12)
         np.testing.assert_allclose(tr.voltage, ref.voltage, rtol=1e-12)
         np.testing.assert_allclose(tr.gyro, ref.gyro, rtol=1e-7, atol=1e-9)
@@ -255,3 +259,25 @@ def test_identify_cli_reports_and_saves_the_intervals(tmp_path, capsys):
     ):
         assert main(["identify", "--experiment", "step", *bad]) == 2
         assert needle in capsys.readouterr().err
+
+
+def test_the_names_that_moved_out_of_identify_warn_and_are_the_new_ones():
+    import importlib
+
+    for name, module in ident.MOVED.items():
+        with pytest.warns(DeprecationWarning, match=f"halfquad_gym.{module}.{name}"):
+            old = getattr(ident, name)
+        assert old is getattr(importlib.import_module(f"halfquad_gym.{module}"), name)
+
+
+def test_the_recorder_keeps_the_sensors_readings_in_float64():
+    """One recorder for the simulator and the device: the rate as the plant read it, not the observation's float32."""
+    from halfquad_gym.plant import SimulatedPlant
+
+    u = excitation.step_input(0.002, 12.0, T=0.6)
+    tr = recording.simulate(u, profile="lab", dt=0.002, seed=5)
+    plant = SimulatedPlant("lab", 0.002)
+    plant.reset(0.0, 5)
+    gyro = [plant.measure()[1]] + [(plant.apply(float(v)), plant.measure()[1])[1] for v in u]
+    assert np.array_equal(tr.gyro, gyro)  # the same episode, read in float64
+    assert np.any(tr.gyro != tr.gyro.astype(np.float32))

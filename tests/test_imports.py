@@ -85,7 +85,7 @@ def test_the_walker_sees_relative_and_local_imports(tmp_path):
     pkg = ROOT / "halfquad_gym"
     mod = pkg / "identify.py"
     names = imports_of(mod, "halfquad_gym")
-    assert "halfquad_gym.env" in names and "halfquad_gym.env.HalfQuadYawEnv" in names
+    assert "halfquad_gym.recording" in names and "halfquad_gym.recording.simulate" in names  # local, relative
     probe = ast.parse("def f():\n    from baselines import make_baseline\n")
     assert any(isinstance(n, ast.ImportFrom) and n.module == "baselines" for n in ast.walk(probe))
 
@@ -187,3 +187,10 @@ def test_agents_is_three_rooms_and_a_command_line():
             if (n := len(p.read_text().splitlines())) > 450]  # fmt: skip
     assert long == [], "\n".join(long)
     assert len((ROOT / "agents" / "cli.py").read_text().splitlines()) <= 150
+
+
+def test_the_modules_that_held_several_concerns_stay_split():
+    """identify (the fits; programs, recorder and traces apart), hardware/plant (the period on the card; session,
+    safety and homing apart) and benchmark (the runners; the scorecard apart): one concern each."""
+    for rel in ("halfquad_gym/identify.py", "halfquad_gym/hardware/plant.py", "halfquad_gym/benchmark.py"):
+        assert len((ROOT / rel).read_text().splitlines()) <= 450, rel

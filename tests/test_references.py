@@ -5,11 +5,11 @@ import pytest
 from scipy import stats
 
 from halfquad_gym.references import (
-    BatchSchedule,
     LabSquare,
     RandomSteps,
     Schedule,
     ScheduleBatch,
+    ScheduleTracker,
     Sine,
     Step,
     draw_schedules,
@@ -56,7 +56,7 @@ def test_step_and_sine():
 def test_batch_schedule_matches_single():
     rng = np.random.default_rng(3)
     scheds = [RandomSteps().build(rng, 30.0) for _ in range(5)] + [Sine().build(rng, 30.0)]
-    bs = BatchSchedule(len(scheds))
+    bs = ScheduleTracker(len(scheds))
     for i, s in enumerate(scheds):
         bs.set(i, s)
     dt = 0.02
@@ -140,7 +140,7 @@ def test_schedule_batch_round_trip_and_fallback():
 def test_batch_schedule_tracking_equals_stateless_lookup():
     rng = np.random.default_rng(8)
     n, dt, steps = 50, 0.02, 1500
-    bs = BatchSchedule(n)
+    bs = ScheduleTracker(n)
     idx = np.arange(n)
     bs.load(idx[:40], RandomSteps(min_hold=0.5, max_hold=2.0).build_batch(rng, steps * dt, 40))
     bs.load(idx[40:], ScheduleBatch.of([Sine(frequency=0.3).build(rng, 30.0)] * 10))
@@ -175,3 +175,13 @@ def test_schedule_batch_refuses_malformed_rows():
         ScheduleBatch(good, np.zeros((2, 3)), **{**ok, "initial_yaw": np.zeros(3)})
     with pytest.raises(ValueError, match="one shape"):
         ScheduleBatch(good, np.zeros((2, 2)), **ok)
+
+
+def test_the_tracker_is_named_apart_from_the_data_and_keeps_its_old_name_for_a_release():
+    """ScheduleBatch is the schedules' data, ScheduleTracker the vector env's tracker of their levels;
+    the tracker's 0.4 name, BatchSchedule (the same words swapped), still works with a warning."""
+    import halfquad_gym.references as references
+
+    with pytest.warns(DeprecationWarning, match="BatchSchedule is deprecated.*use ScheduleTracker"):
+        old = references.BatchSchedule
+    assert old is ScheduleTracker

@@ -94,32 +94,34 @@ def programs(kind: str, dt: float = 0.002) -> list[tuple[str, np.ndarray, float]
     ``identify`` runs them sized to the Aero at hand (:func:`_record_sized`,
     :mod:`halfquad_gym.excitation`); on the guide's Aero its steps and staircase are these.
     """
-    from halfquad_gym import identify as ident
+    from halfquad_gym import excitation
     from halfquad_gym.excitation import STEP_VOLTS
 
     if kind == "free-decay":
-        return [("free-decay", ident.free_decay_input(dt), dt)]
+        return [("free-decay", excitation.free_decay_input(dt), dt)]
     if kind == "step":
-        return [(f"step_{v:g}V", ident.step_input(dt, v), dt) for v in STEP_VOLTS]
+        return [(f"step_{v:g}V", excitation.step_input(dt, v), dt) for v in STEP_VOLTS]
     if kind == "friction":
-        u = ident.friction_input(0.01)
+        u = excitation.friction_input(0.01)
         return [("friction_up", u, 0.01), ("friction_down", -u, 0.01)]
     raise ValueError(f"unknown experiment {kind!r}; allowed: {list(IDENTIFICATION)}")
 
 
 def _play(args: argparse.Namespace, name: str, u: np.ndarray, dt: float, plant: Any, seed: int) -> Any:
     """One program: recorded on the device (``plant``) or simulated, and saved under --traces-out."""
-    from halfquad_gym import identify as ident
+    from halfquad_gym import recording
 
     if plant is not None:
         print(f"  recording {name} ({u.size * dt:g} s)", flush=True)
-        tr = ident.record(plant, u, dt)
+        tr = recording.record(plant, u, dt)
     else:
-        tr = ident.simulate(u, profile=args.profile, dt=dt, seed=seed)
+        tr = recording.simulate(u, profile=args.profile, dt=dt, seed=seed)
     if args.traces_out:
         from pathlib import Path
 
-        ident.save_csv(tr, Path(args.traces_out) / f"{name}.csv")
+        from halfquad_gym.traces import save_csv
+
+        save_csv(tr, Path(args.traces_out) / f"{name}.csv")
     return tr
 
 
@@ -350,7 +352,7 @@ def _plot(traces: dict, args: argparse.Namespace, fitted: Any) -> None:
     """Each experiment's measured rates, one line per run labelled by its voltage, and the fitted model's."""
     import matplotlib
 
-    from halfquad_gym import identify as ident
+    from halfquad_gym import recording
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -363,7 +365,7 @@ def _plot(traces: dict, args: argparse.Namespace, fitted: Any) -> None:
             volts = float(tr.voltage[np.argmax(np.abs(tr.voltage))])
             (line,) = ax.plot(tr.t, tr.rate(), lw=1.0, label=f"{volts:+g} V: recorded (rad/s)")
             dt = float(np.median(np.diff(tr.t)))
-            sim = ident.simulate(tr.voltage[:-1], params=fitted, dt=dt, seed=args.seed + j)
+            sim = recording.simulate(tr.voltage[:-1], params=fitted, dt=dt, seed=args.seed + j)
             ax.plot(sim.t, sim.rate(), ls="--", lw=1.2, color=line.get_color(), label=f"{volts:+g} V: fitted model")
         ax.set_title(f"{kind}: recorded, and the identified plant's answer to the same voltages")
         ax.set_xlabel("time (s)")

@@ -1,4 +1,10 @@
-"""Homing: the servo that brings the yaw to rest at an episode's initial yaw."""
+"""Homing: bringing the yaw to rest at an episode's initial yaw (a hardware reset), and its servo.
+
+:func:`wait_still` holds 0 V until the yaw is at rest; :func:`home` brings it to the
+target with a homing policy (:class:`HomingServo` by default), stepping the task's own
+period (:func:`halfquad_gym.core.period`), so that the policy sees the environment's
+observation.  Both are bounded in time and raise :class:`HomingError` at 0 V.
+"""
 
 from __future__ import annotations
 
@@ -7,12 +13,14 @@ from typing import Any
 
 import numpy as np
 
+from .. import core
+from ..backend import Floats
 from ..params import AeroParams, validate_dt
-from ..task import columns, setpoint_moved
+from ..task import TASK_WEIGHTS, columns, setpoint_moved
+from ..units import DEG
+from .errors import HomingError
 
-# ---------------------------------------------------------------------------
-# Homing
-# ---------------------------------------------------------------------------
+__all__ = ["HomingServo", "wait_still", "home"]
 
 
 class HomingServo:
@@ -53,3 +61,71 @@ class HomingServo:
         z = np.where(np.abs(u) > self.voltage_limit, z, z_try)
         u = np.clip(self.kp * e - self.kd * w + self.ki * z, -self.voltage_limit, self.voltage_limit)
         return (u / self.voltage_limit).astype(np.float32).reshape(-1, 1), z[:, None]
+
+
+def wait_still(plant: Any) -> None:
+    """0 V on ``plant`` (a :class:`~halfquad_gym.hardware.HardwarePlant`) until the yaw rate stays below
+    ``still_rate_deg`` and the yaw within 3 counts for ``still_time``."""
+    closed, plant._closed_loop = plant._closed_loop, False  # 0 V answers nothing: a late period costs nothing
+    try:
+        _settle(plant)
+    finally:
+        plant._closed_loop = closed
+
+
+def _settle(plant: Any) -> None:
+    c = plant.config
+    q = 2.0 * math.pi / c.counts_per_rev
+    yaw, rate = plant.measure()
+    t, held, anchor = 0.0, 0.0, yaw
+    while held < c.still_time:
+        plant.apply(0.0)
+        yaw, rate = plant.measure()
+        t += plant.dt
+        if abs(rate) < c.still_rate_deg * DEG and abs(yaw - anchor) <= 3 * q:
+            held += plant.dt
+        else:
+            held, anchor = 0.0, yaw
+        if t > c.settle_timeout:
+            plant._quiet_zero()
+            raise HomingError(
+                f"the yaw did not come to rest within settle_timeout={c.settle_timeout:g} s "
+                f"(rate {rate / DEG:.1f} deg/s); outputs set to 0 V"
+            )
+
+
+def home(plant: Any, target: float) -> None:
+    """Bring the yaw of ``plant`` to ``target`` (rad) with its homing policy, bounded in time and voltage."""
+    c = plant.config
+    policy = plant.homing if plant.homing is not None else HomingServo(plant.params, plant.dt)
+    vh = min(c.homing_voltage, c.voltage_limit)
+
+    def hold(voltage: float) -> tuple[float, float, float, float]:  # within the homing's voltage
+        u = plant.apply(max(-vh, min(vh, voltage)))
+        yaw, rate = plant.measure()
+        return u, yaw, rate, yaw
+
+    # the environment's own period, towards a fixed target: its observation and integral
+    yaw, rate = plant.measure()
+    track, obs = core.start(target, yaw, rate, yaw, Floats)
+    state, t, held = None, 0.0, 0.0
+    start = np.ones(1, dtype=bool)
+    while held < c.still_time:
+        action, state = policy.predict(obs[None, :], state=state, episode_start=start, deterministic=True)
+        start = np.zeros(1, dtype=bool)
+        a = float(np.asarray(action, dtype=float).reshape(-1)[0])
+        a = a if math.isfinite(a) else 0.0
+        track, obs, *_ = core.period(
+            track, target, False, a, hold, plant.params.voltage_limit, plant.dt, TASK_WEIGHTS, Floats
+        )
+        yaw, rate = plant.measure()
+        t += plant.dt
+        near = abs(target - yaw) <= c.homing_tolerance_deg * DEG and abs(rate) < c.still_rate_deg * DEG
+        held = held + plant.dt if near else 0.0
+        if t > c.homing_timeout:
+            plant._quiet_zero()
+            raise HomingError(
+                f"homing to {math.degrees(target):.1f} deg did not settle within homing_timeout="
+                f"{c.homing_timeout:g} s (yaw {math.degrees(yaw):.1f} deg); outputs set to 0 V"
+            )
+    plant.apply(0.0)
