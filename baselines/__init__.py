@@ -60,8 +60,13 @@ _HOMES = {
 
 def __getattr__(name: str) -> Any:
     if name == "Baseline":
-        value: Any = (__getattr__("PDController") | __getattr__("LQRController") | __getattr__("LQIController")
-                      | __getattr__("KalmanLQI") | __getattr__("MPCController"))  # fmt: skip
+        value: Any = (
+            __getattr__("PDController")
+            | __getattr__("LQRController")
+            | __getattr__("LQIController")
+            | __getattr__("KalmanLQI")
+            | __getattr__("MPCController")
+        )
     elif name in _HOMES:
         value = getattr(importlib.import_module(f"{__name__}.{_HOMES[name]}"), name)
     else:

@@ -108,8 +108,10 @@ class KalmanLQI:
         self.voltage_limit = self.law.voltage_limit
         self.m = kf.A.shape[0]  # observer states, the bias last
         if (self.m == 4) != lqi.lag:
-            raise ValueError("the LQI design and the Kalman filter must both have the rotor lag or both not: "
-                             f"the filter has {self.m} states, the LQI {len(lqi.K)} gains")  # fmt: skip
+            raise ValueError(
+                "the LQI design and the Kalman filter must both have the rotor lag or both not: "
+                f"the filter has {self.m} states, the LQI {len(lqi.K)} gains"
+            )
 
     def predict(
         self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True

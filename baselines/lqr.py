@@ -44,9 +44,25 @@ from halfquad_gym.params import AeroParams
 
 from .common import OBS, as_batch, new_setpoint, stateful_inputs, to_action
 
-__all__ = ["LQRDesign", "design_lqr", "design_lqi", "lqi_system", "default_weights", "check_weights", "DriveEstimate",
-           "LQRController", "LQIController", "LQR_Q", "LQR_R", "LQI_Q", "LQ_R", "LAG_LQR_Q", "LAG_LQR_R", "LAG_LQI_Q",
-           "LAG_LQ_R"]  # fmt: skip
+__all__ = [
+    "LQRDesign",
+    "design_lqr",
+    "design_lqi",
+    "lqi_system",
+    "default_weights",
+    "check_weights",
+    "DriveEstimate",
+    "LQRController",
+    "LQIController",
+    "LQR_Q",
+    "LQR_R",
+    "LQI_Q",
+    "LQ_R",
+    "LAG_LQR_Q",
+    "LAG_LQR_R",
+    "LAG_LQI_Q",
+    "LAG_LQ_R",
+]
 
 LQR_Q = (250.0, 6.0)
 LQR_R = 0.2
@@ -92,9 +108,10 @@ def check_weights(Q: Any, R: Any, n: int, lag: bool = False) -> tuple[np.ndarray
     Qm = np.diag(np.asarray(Q, dtype=float)) if np.ndim(Q) == 1 else np.asarray(Q, dtype=float)
     Rm = np.atleast_2d(np.asarray(R, dtype=float))
     if Qm.shape != (n, n) or Rm.shape != (1, 1):
-        raise ValueError(f"Q must be {n} weights or an {n}x{n} matrix and R a scalar; got {Qm.shape}, {Rm.shape}"
-                         + (" (this plant has a rotor lag, so its states include the lagged drive)" if lag
-                            else ""))  # fmt: skip
+        raise ValueError(
+            f"Q must be {n} weights or an {n}x{n} matrix and R a scalar; got {Qm.shape}, {Rm.shape}"
+            + (" (this plant has a rotor lag, so its states include the lagged drive)" if lag else "")
+        )
     if np.any(np.linalg.eigvalsh((Qm + Qm.T) / 2) < 0) or Rm[0, 0] <= 0:
         raise ValueError("Q must be positive semidefinite and R positive")
     return Qm, Rm

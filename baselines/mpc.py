@@ -58,8 +58,13 @@ SATURATION_BUDGET = 0.4
 #: the bound once the budget is spent, as a fraction of the limit (below SATURATION_FRACTION)
 HEADROOM = 0.985
 #: OSQP's settings (``osqp.OSQP.setup``)
-SOLVER_SETTINGS: dict[str, Any] = {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 4000, "polishing": False,
-                                   "verbose": False}  # fmt: skip
+SOLVER_SETTINGS: dict[str, Any] = {
+    "eps_abs": 1e-8,
+    "eps_rel": 1e-8,
+    "max_iter": 4000,
+    "polishing": False,
+    "verbose": False,
+}
 #: a solve counts as a success with these OSQP statuses (solved; solved inaccurate is a fallback)
 _SOLVED = 1
 
@@ -186,8 +191,14 @@ class MPCController:
 
     def reset_stats(self) -> None:
         """Zero :attr:`stats`."""
-        self.stats = {"steps": 0, "unconstrained": 0, "solves": 0, "fallbacks": 0, "max_iterations": 0,
-                      "solve_times": []}  # fmt: skip
+        self.stats = {
+            "steps": 0,
+            "unconstrained": 0,
+            "solves": 0,
+            "fallbacks": 0,
+            "max_iterations": 0,
+            "solve_times": [],
+        }
 
     def _solver(self, row: int, q: np.ndarray, bound: float) -> Any:
         s = self._solvers.get(row)

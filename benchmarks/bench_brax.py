@@ -69,8 +69,14 @@ def brax_env(bank: Any) -> Any:
         def _wrap(self, s: Any, key: Any, reward: Any, done: Any) -> State:
             done = done.astype(jnp.float32)
             info = {"key": key, "truncation": done, "episode_done": done, "episode_metrics": {}}
-            return State(pipeline_state=s, obs=yaw.observation(s).astype(jnp.float32),
-                         reward=reward.astype(jnp.float32), done=done, metrics={}, info=info)  # fmt: skip
+            return State(
+                pipeline_state=s,
+                obs=yaw.observation(s).astype(jnp.float32),
+                reward=reward.astype(jnp.float32),
+                done=done,
+                metrics={},
+                info=info,
+            )
 
         def reset(self, rng: Any) -> State:
             key, sub = jax.random.split(rng)
@@ -163,16 +169,48 @@ def worker(seed: int, timesteps: int, out: Path, launched: float) -> None:
         print(evaluation_line(e, False, "brax "), flush=True)
         scoring[0] += time.time() - t0
 
-    network = functools.partial(ppo_networks.make_ppo_networks, policy_hidden_layer_sizes=(64, 64),
-                                value_hidden_layer_sizes=(64, 64), activation=linen.tanh)  # fmt: skip
-    ppo.train(environment=env, num_timesteps=timesteps, episode_length=1000, num_envs=32, unroll_length=256,
-              batch_size=2, num_minibatches=16, num_updates_per_batch=10, learning_rate=3e-4, discounting=0.98,
-              gae_lambda=0.95, clipping_epsilon=0.2, entropy_cost=0.0, vf_loss_coefficient=0.5, max_grad_norm=0.5,
-              normalize_observations=False, reward_scaling=1.0, network_factory=network, seed=seed,
-              num_evals=timesteps // 24576 + 1, run_evals=False, use_pmap_on_reset=False,
-              wrap_env_fn=lambda env, **kw: VmapWrapper(env), policy_params_fn=on_params)  # fmt: skip
-    out.write_text(json.dumps({"evals": evals, "scoring_s": scoring[0], "whole_s": time.time() - launched,
-                               "first_params_s": marks["first_params"]}))  # fmt: skip
+    network = functools.partial(
+        ppo_networks.make_ppo_networks,
+        policy_hidden_layer_sizes=(64, 64),
+        value_hidden_layer_sizes=(64, 64),
+        activation=linen.tanh,
+    )
+    ppo.train(
+        environment=env,
+        num_timesteps=timesteps,
+        episode_length=1000,
+        num_envs=32,
+        unroll_length=256,
+        batch_size=2,
+        num_minibatches=16,
+        num_updates_per_batch=10,
+        learning_rate=3e-4,
+        discounting=0.98,
+        gae_lambda=0.95,
+        clipping_epsilon=0.2,
+        entropy_cost=0.0,
+        vf_loss_coefficient=0.5,
+        max_grad_norm=0.5,
+        normalize_observations=False,
+        reward_scaling=1.0,
+        network_factory=network,
+        seed=seed,
+        num_evals=timesteps // 24576 + 1,
+        run_evals=False,
+        use_pmap_on_reset=False,
+        wrap_env_fn=lambda env, **kw: VmapWrapper(env),
+        policy_params_fn=on_params,
+    )
+    out.write_text(
+        json.dumps(
+            {
+                "evals": evals,
+                "scoring_s": scoring[0],
+                "whole_s": time.time() - launched,
+                "first_params_s": marks["first_params"],
+            }
+        )
+    )
 
 
 # --------------------------------------------------------------------------- the parent
@@ -180,17 +218,32 @@ def _brax(seed: int, timesteps: int) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "brax.json"
         launched = time.time()
-        cmd = [sys.executable, __file__, "--worker", str(out), "--seed", str(seed), "--timesteps", str(timesteps),
-               "--launched", repr(launched)]  # fmt: skip
+        cmd = [
+            sys.executable,
+            __file__,
+            "--worker",
+            str(out),
+            "--seed",
+            str(seed),
+            "--timesteps",
+            str(timesteps),
+            "--launched",
+            repr(launched),
+        ]
         subprocess.run(cmd, check=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
         res = json.loads(out.read_text())
     st = stable_from(res["evals"])
     last = res["evals"][-1]
-    return {"trainer": "brax ppo", "stable_s": st["clock"] - launched if st else None,
-            "stable_steps": st["timesteps"] if st else None, "whole_s": res["whole_s"],
-            "without_scoring_s": res["whole_s"] - res["scoring_s"], "first_epoch_s": res["first_params_s"],
-            "final_passed": f"{last['passed']}/{last['tests']}",
-            "passes": [e["passed"] for e in res["evals"]]}  # fmt: skip
+    return {
+        "trainer": "brax ppo",
+        "stable_s": st["clock"] - launched if st else None,
+        "stable_steps": st["timesteps"] if st else None,
+        "whole_s": res["whole_s"],
+        "without_scoring_s": res["whole_s"] - res["scoring_s"],
+        "first_epoch_s": res["first_params_s"],
+        "final_passed": f"{last['passed']}/{last['tests']}",
+        "passes": [e["passed"] for e in res["evals"]],
+    }
 
 
 def _rejax(seed: int) -> dict[str, Any]:
@@ -202,10 +255,16 @@ def _rejax(seed: int) -> dict[str, Any]:
         whole = time.time() - launched
         run = _runs(tmp)[0]
     st = stable_from(run["evals"])
-    return {"trainer": "rejax ppo (--engine jax)", "stable_s": st["clock"] - launched if st else None,
-            "stable_steps": st["timesteps"] if st else None, "whole_s": whole, "without_scoring_s": None,
-            "first_epoch_s": None, "final_passed": f"{run['final']}/7",
-            "passes": [e["passed"] for e in run["evals"]]}  # fmt: skip
+    return {
+        "trainer": "rejax ppo (--engine jax)",
+        "stable_s": st["clock"] - launched if st else None,
+        "stable_steps": st["timesteps"] if st else None,
+        "whole_s": whole,
+        "without_scoring_s": None,
+        "first_epoch_s": None,
+        "final_passed": f"{run['final']}/7",
+        "passes": [e["passed"] for e in run["evals"]],
+    }
 
 
 def _fmt(x: float | None) -> str:
@@ -231,9 +290,11 @@ def main() -> None:
     )
     print("|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['trainer']} | {_fmt(r['stable_s'])} | {r['stable_steps'] or '-'} | {r['whole_s']:.1f} "
-              f"| {_fmt(r['without_scoring_s']) if r['without_scoring_s'] else '-'} "
-              f"| {_fmt(r['first_epoch_s']) if r['first_epoch_s'] else '-'} | {r['final_passed']} |")  # fmt: skip
+        print(
+            f"| {r['trainer']} | {_fmt(r['stable_s'])} | {r['stable_steps'] or '-'} | {r['whole_s']:.1f} "
+            f"| {_fmt(r['without_scoring_s']) if r['without_scoring_s'] else '-'} "
+            f"| {_fmt(r['first_epoch_s']) if r['first_epoch_s'] else '-'} | {r['final_passed']} |"
+        )
     for r in rows:
         print(f"{r['trainer']}: passes per evaluation {r['passes']}")
 

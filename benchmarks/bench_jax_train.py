@@ -65,9 +65,15 @@ def cold(algos: list[str], engines: tuple[str, ...] = ("sb3", "jax")) -> list[di
                 total = time.time() - t0
                 (run,) = _runs(out) if rc == 0 else [{"evals": [], "best": 0, "final": 0}]
             stable = stable_from(run["evals"])
-            row[engine] = {"rc": rc, "total_s": total, "stable_s": (stable["clock"] - t0) if stable else None,
-                           "stable_steps": stable["timesteps"] if stable else None, "best": run["best"],
-                           "final": run["final"], "passed": [e["passed"] for e in run["evals"]]}  # fmt: skip
+            row[engine] = {
+                "rc": rc,
+                "total_s": total,
+                "stable_s": (stable["clock"] - t0) if stable else None,
+                "stable_steps": stable["timesteps"] if stable else None,
+                "best": run["best"],
+                "final": run["final"],
+                "passed": [e["passed"] for e in run["evals"]],
+            }
         rows.append(row)
         _print_cold([row])
     return rows
@@ -113,9 +119,12 @@ def seeds(algo: str) -> dict:
     res = {"algo": algo, "jax_s": jax_s, "sb3_s": sb3_s, "jax": jax_runs, "sb3": sb3_runs}
     for name, runs in (("SB3, five runs, two side by side", sb3_runs), ("JAX, --seeds 0-4 in one call", jax_runs)):
         wall = res["sb3_s"] if name.startswith("SB3") else res["jax_s"]
-        print(f"{algo}, {name}: {wall:.0f} s; best (validation-picked) / final per seed: "
-              f"{[(r['best'], r['final']) for r in runs]}; stable 7/7 in "
-              f"{sum(stable_from(r['evals']) is not None for r in runs)}/5", flush=True)  # fmt: skip
+        print(
+            f"{algo}, {name}: {wall:.0f} s; best (validation-picked) / final per seed: "
+            f"{[(r['best'], r['final']) for r in runs]}; stable 7/7 in "
+            f"{sum(stable_from(r['evals']) is not None for r in runs)}/5",
+            flush=True,
+        )
     print(f"ratio: {sb3_s / jax_s:.1f}x", flush=True)
     return res
 
@@ -161,9 +170,11 @@ def env_speed() -> list[dict]:
             row[f"jax_{hold}"] = n * k_steps / best_j
             row[f"numpy_{hold}"] = n * k_steps / best_n
         rows.append(row)
-        print(f"| {n} | {row['numpy_1']:,.0f} | {row['jax_1']:,.0f} | {row['jax_1'] / row['numpy_1']:.2f}x | "
-              f"{row['numpy_25']:,.0f} | {row['jax_25']:,.0f} | {row['jax_25'] / row['numpy_25']:.2f}x |",
-              flush=True)  # fmt: skip
+        print(
+            f"| {n} | {row['numpy_1']:,.0f} | {row['jax_1']:,.0f} | {row['jax_1'] / row['numpy_1']:.2f}x | "
+            f"{row['numpy_25']:,.0f} | {row['jax_25']:,.0f} | {row['jax_25'] / row['numpy_25']:.2f}x |",
+            flush=True,
+        )
     return rows
 
 
@@ -172,16 +183,23 @@ def main() -> None:
     ap.add_argument("--part", nargs="+", default=["cold", "seeds", "env"], choices=["cold", "seeds", "env"])
     ap.add_argument("--algos", nargs="+", default=["ppo", "sac", "td3"], choices=["ppo", "sac", "td3"])
     ap.add_argument("--seeds-algo", default="ppo", choices=["ppo", "sac", "td3"])
-    ap.add_argument("--engines", nargs="+", default=["sb3", "jax"], choices=["sb3", "jax"],
-                    help="--part cold: which engines to time (default both, side by side)")  # fmt: skip
+    ap.add_argument(
+        "--engines",
+        nargs="+",
+        default=["sb3", "jax"],
+        choices=["sb3", "jax"],
+        help="--part cold: which engines to time (default both, side by side)",
+    )
     ap.add_argument("--json", help="also write the figures to this JSON file")
     args = ap.parse_args()
     print(f"machine: {bench.machine()}")
     out: dict = {}
     if "cold" in args.part:
         print("\ncold process to a stable 7/7 on lab, seed 0, default recipes (evaluations included)")
-        print("| algo | SB3: to stable | SB3: whole run | SB3 best, final | JAX: to stable | JAX: whole run | "
-              "JAX best, final | ratio (to stable) |")  # fmt: skip
+        print(
+            "| algo | SB3: to stable | SB3: whole run | SB3 best, final | JAX: to stable | JAX: whole run | "
+            "JAX best, final | ratio (to stable) |"
+        )
         print("|---|---|---|---|---|---|---|---|")
         out["cold"] = cold(args.algos, tuple(args.engines))
     if "seeds" in args.part:

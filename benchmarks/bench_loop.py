@@ -65,8 +65,10 @@ def main_bench() -> None:
         if main(["identify", "--experiment", "all", *card, "--bootstrap", str(args.bootstrap), "--save-profile", prof]):
             sys.exit("identify failed")
         with open(out / "baselines.log", "w") as f, contextlib.redirect_stdout(f):
-            recs = {"lqi": run_on_card("lqi", prof, card, out / "lqi"),
-                    "shipped": run_on_card(SHIPPED, prof, card, out / "shipped")}  # fmt: skip
+            recs = {
+                "lqi": run_on_card("lqi", prof, card, out / "lqi"),
+                "shipped": run_on_card(SHIPPED, prof, card, out / "shipped"),
+            }
         lines = []
         for seed in args.seeds:
             t0 = time.time()
@@ -74,8 +76,18 @@ def main_bench() -> None:
             log = out / f"seed_{seed}.log"
             with open(log, "w") as f, contextlib.redirect_stdout(f):  # the scorecards; evaluations go to stderr
                 train = ["train", "--algo", args.algo, "--profile", prof, "--timesteps", str(args.timesteps)]
-                if main([*train, "--seed", str(seed), "--eval-freq", str(args.eval_freq), "--out", str(runs),
-                         "--no-progress"]):  # fmt: skip
+                if main(
+                    [
+                        *train,
+                        "--seed",
+                        str(seed),
+                        "--eval-freq",
+                        str(args.eval_freq),
+                        "--out",
+                        str(runs),
+                        "--no-progress",
+                    ]
+                ):
                     sys.exit(f"training seed {seed} failed (see {log})")
                 (run_dir,) = runs.iterdir()
                 for kind in ("best_model", "model"):
@@ -84,8 +96,10 @@ def main_bench() -> None:
                     )
                     lines.append(row(f"{args.algo} {kind}.zip, seed {seed}", rec))
             print(f"seed {seed}: {time.time() - t0:.0f} s", flush=True)
-        print(f"\nlab_square on the simulated card {Path(args.card).name}, after identify and "
-              f"{args.algo} x {args.timesteps} steps on the identified profile:\n")  # fmt: skip
+        print(
+            f"\nlab_square on the simulated card {Path(args.card).name}, after identify and "
+            f"{args.algo} x {args.timesteps} steps on the identified profile:\n"
+        )
         print("| policy | t_p (s) | PO (%) | e_ss (deg) | t_sat (s) | specs |")
         print("|---|---|---|---|---|---|")
         print(row("LQI designed on the identified profile", recs["lqi"]))

@@ -30,8 +30,15 @@ def _steps_per_s(algo_name: str, buffer_size: int, steps: int, repeat: int, unif
     from halfquad_gym.backend_jax import jax
 
     hp = load_jax_hyperparams(algo_name, [f"buffer_size={buffer_size}", f"eval_freq={steps}"])
-    cfg = TrainConfig(algo=algo_name, engine="jax", timesteps=steps, eval_freq=steps, checkpoint_freq=0,
-                      average_steps=0, hyperparams=hp)  # fmt: skip
+    cfg = TrainConfig(
+        algo=algo_name,
+        engine="jax",
+        timesteps=steps,
+        eval_freq=steps,
+        checkpoint_freq=0,
+        average_steps=0,
+        hyperparams=hp,
+    )
     algo = build_learner(cfg, hp)
     init = (lambda rng: uniform_replay(algo.init_state(rng))) if uniform else algo.init_state
     ts = jax.jit(init)(jax.random.PRNGKey(0))

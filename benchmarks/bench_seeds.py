@@ -42,15 +42,19 @@ def _train(args: list[str], log: Path) -> float:
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     t0 = time.time()
     with open(log, "w") as f:
-        subprocess.run([sys.executable, str(ROOT / "train.py"), *args, "--no-progress"], stdout=f, stderr=f,
-                       env=env, check=True)  # fmt: skip
+        subprocess.run(
+            [sys.executable, str(ROOT / "train.py"), *args, "--no-progress"], stdout=f, stderr=f, env=env, check=True
+        )
     return time.time() - t0
 
 
 #: what each ``--engines`` name runs: the main job, and the main job of one learner (0.3.0's before two)
 SB3_RUNS = {"sb3": [], "sb3-one": ["--learners", "1"]}
-TITLES = {"sb3": "sb3 (python train.py)", "sb3-one": "sb3, one learner (python train.py --learners 1)",
-          "jax": "jax (halfquad train --engine jax)"}  # fmt: skip
+TITLES = {
+    "sb3": "sb3 (python train.py)",
+    "sb3-one": "sb3, one learner (python train.py --learners 1)",
+    "jax": "jax (halfquad train --engine jax)",
+}
 
 
 def run_sb3(seeds: list[int], jobs: int, out: Path, extra: list[str], name: str = "sb3") -> dict[int, float]:
@@ -97,29 +101,49 @@ def rows(engine_dir: Path) -> list[dict]:
         stop = stop_of(d)
         record = learners_of(d)
         kept = f"{record['kept']} of {len(record['learners'])}" if record else "-"
-        out.append({"seed": cfg["seed"], "kept": kept, "algo": cfg["algo"], "picked": best["passed"],
-                    "final": final["passed"], "tests": final["tests"], "picked_iae": best["mean_iae"],
-                    "final_iae": final["mean_iae"],
-                    "stopped": stop["timesteps"] if stop else None, "budget": cfg["timesteps"],
-                    "train_s": cfg["wall_s"]})  # fmt: skip
+        out.append(
+            {
+                "seed": cfg["seed"],
+                "kept": kept,
+                "algo": cfg["algo"],
+                "picked": best["passed"],
+                "final": final["passed"],
+                "tests": final["tests"],
+                "picked_iae": best["mean_iae"],
+                "final_iae": final["mean_iae"],
+                "stopped": stop["timesteps"] if stop else None,
+                "budget": cfg["timesteps"],
+                "train_s": cfg["wall_s"],
+            }
+        )
     return sorted(out, key=lambda r: r["seed"])
 
 
 def table(engine: str, rs: list[dict], walls: dict[int, float] | None, call_s: float | None) -> str:
-    lines = [f"### {engine}", "", "| seed | learner kept | picked | final | mean IAE picked, final "
-             "| stopped at (steps) | training (s) | whole process (s) |", "|---" * 8 + "|"]  # fmt: skip
+    lines = [
+        f"### {engine}",
+        "",
+        "| seed | learner kept | picked | final | mean IAE picked, final "
+        "| stopped at (steps) | training (s) | whole process (s) |",
+        "|---" * 8 + "|",
+    ]
     for r in rs:
         whole = f"{walls[r['seed']]:.0f}" if walls and r["seed"] in walls else "-"
         stop = f"{r['stopped']}" if r["stopped"] is not None else f"budget ({r['budget']})"
         iae = f"{r['picked_iae']:.3f}, {r['final_iae']:.3f}"
-        lines.append(f"| {r['seed']} | {r['kept']} | {r['picked']}/{r['tests']} | {r['final']}/{r['tests']} "
-                     f"| {iae} | {stop} | {r['train_s']:.0f} | {whole} |")  # fmt: skip
+        lines.append(
+            f"| {r['seed']} | {r['kept']} | {r['picked']}/{r['tests']} | {r['final']}/{r['tests']} "
+            f"| {iae} | {stop} | {r['train_s']:.0f} | {whole} |"
+        )
     n = len(rs)
     picked = sum(r["picked"] == r["tests"] for r in rs)
     final = sum(r["final"] == r["tests"] for r in rs)
     both = sum(r["picked"] == r["tests"] == r["final"] for r in rs)
-    lines += ["", f"{engine}: picked 7/7 on {picked} of {n} seeds, final 7/7 on {final} of {n}, both on {both} of {n}"
-              + (f"; all seeds in one call: {call_s:.0f} s" if call_s else "")]  # fmt: skip
+    lines += [
+        "",
+        f"{engine}: picked 7/7 on {picked} of {n} seeds, final 7/7 on {final} of {n}, both on {both} of {n}"
+        + (f"; all seeds in one call: {call_s:.0f} s" if call_s else ""),
+    ]
     if walls:
         w = sorted(walls.values())
         lines[-1] += f"; one process {w[0]:.0f} to {w[-1]:.0f} s (median {w[len(w) // 2]:.0f})"
@@ -139,19 +163,27 @@ def ratio_line(two: dict[int, float], one: dict[int, float]) -> str:
     r = [two[s] / one[s] for s in seeds]
     per = ", ".join(f"{s}: {two[s]:.0f}/{one[s]:.0f} s" for s in seeds)
     total = sum(two[s] for s in seeds) / sum(one[s] for s in seeds)
-    return (f"two learners over one, whole process: median ratio {sorted(r)[len(r) // 2]:.2f}, total "
-            f"{total:.2f} ({per})")  # fmt: skip
+    return f"two learners over one, whole process: median ratio {sorted(r)[len(r) // 2]:.2f}, total {total:.2f} ({per})"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--engines", nargs="+", choices=("sb3", "sb3-one", "jax"), default=["sb3", "jax"],
-                    help="sb3: python train.py; sb3-one: the same with --learners 1, one after another; jax: "
-                    "halfquad train --engine jax (default: sb3 jax)")  # fmt: skip
+    ap.add_argument(
+        "--engines",
+        nargs="+",
+        choices=("sb3", "sb3-one", "jax"),
+        default=["sb3", "jax"],
+        help="sb3: python train.py; sb3-one: the same with --learners 1, one after another; jax: "
+        "halfquad train --engine jax (default: sb3 jax)",
+    )
     ap.add_argument("--seeds", default="0-9", help="seeds (default 0-9)")
-    ap.add_argument("--jobs", type=int, default=1,
-                    help="SB3 runs side by side (default 1: each run trains its two learners side by side, one "
-                    "per core on 2 cores; 2 with -- --learners 1)")  # fmt: skip
+    ap.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="SB3 runs side by side (default 1: each run trains its two learners side by side, one "
+        "per core on 2 cores; 2 with -- --learners 1)",
+    )
     ap.add_argument("--out", help="where the runs go (default: a temporary folder, removed after)")
     ap.add_argument("--from", dest="source", help="print the table of an earlier call's --out, train nothing")
     ap.add_argument("extra", nargs="*", help="after --: flags for every halfquad train run")

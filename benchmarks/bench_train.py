@@ -48,8 +48,23 @@ def time_to_spec(args: argparse.Namespace) -> None:
 
 
 def _train_cmd(out: str, steps: int, threads: int) -> list[str]:
-    return [sys.executable, "train.py", "--timesteps", str(steps), "--eval-freq", "0", "--checkpoint-freq", "0",
-            "--threads", str(threads), "--out", out, "--no-progress", "--set", "learning_starts=500"]  # fmt: skip
+    return [
+        sys.executable,
+        "train.py",
+        "--timesteps",
+        str(steps),
+        "--eval-freq",
+        "0",
+        "--checkpoint-freq",
+        "0",
+        "--threads",
+        str(threads),
+        "--out",
+        out,
+        "--no-progress",
+        "--set",
+        "learning_starts=500",
+    ]
 
 
 def _timed(steps: int, threads: int, load: bool) -> float:
@@ -58,8 +73,9 @@ def _timed(steps: int, threads: int, load: bool) -> float:
         env = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "MKL_NUM_THREADS")}
         rival = None
         if load:  # the same training, side by side, with the same thread count
-            rival = subprocess.Popen(_train_cmd(other, 10 * steps, threads), env=env, stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.DEVNULL)  # fmt: skip
+            rival = subprocess.Popen(
+                _train_cmd(other, 10 * steps, threads), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+            )
             time.sleep(5.0)
         try:
             subprocess.run(_train_cmd(out, steps, threads), env=env, check=True, capture_output=True)

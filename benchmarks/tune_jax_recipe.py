@@ -121,9 +121,16 @@ def main() -> None:
             continue
         hp = load_jax_hyperparams(args.algo, sets)
         out = Path(args.out) / "".join(c if c.isalnum() else "_" for c in name)
-        cfg = TrainConfig(algo=args.algo, engine="jax", timesteps=int(hp["n_timesteps"]),
-                          eval_freq=int(hp["eval_freq"]), checkpoint_freq=0, average_steps=0, out=str(out),
-                          hyperparams=hp)  # fmt: skip
+        cfg = TrainConfig(
+            algo=args.algo,
+            engine="jax",
+            timesteps=int(hp["n_timesteps"]),
+            eval_freq=int(hp["eval_freq"]),
+            checkpoint_freq=0,
+            average_steps=0,
+            out=str(out),
+            hyperparams=hp,
+        )
         t0 = time.time()
         try:
             dirs = train_jax(cfg, seeds, baselines=False)

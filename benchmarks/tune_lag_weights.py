@@ -35,8 +35,7 @@ LQR_RANGES = {"e": (100.0, 1600.0), "rate": (0.25, 4.0), "R": (0.03, 0.3)}
 def draws(ranges: dict[str, tuple[float, float]], n: int, seed: int = 0) -> list[dict[str, float]]:
     """``n`` log-uniform draws over ``ranges``."""
     rng = np.random.default_rng(seed)
-    return [{k: float(np.exp(rng.uniform(np.log(lo), np.log(hi)))) for k, (lo, hi) in ranges.items()}
-            for _ in range(n)]  # fmt: skip
+    return [{k: float(np.exp(rng.uniform(np.log(lo), np.log(hi)))) for k, (lo, hi) in ranges.items()} for _ in range(n)]
 
 
 def score(policy: object) -> tuple[int, float]:
@@ -56,16 +55,20 @@ def main() -> None:
     for w in [{"z": 2.0, "e": 400.0, "rate": 1.0, "R": 0.1}, *draws(LQI_RANGES, args.draws)]:
         q, r = (w["z"], w["e"], w["rate"], 0.0), w["R"]
         d = design_lqi(p, Q=q, R=r)
-        per = [score(LQIController(d, DT, p)),
-               score(KalmanLQI(d, design_kalman(DT, p), p)),
-               score(MPCController(design_mpc(DT, p, Q=q, R=r), p))]  # fmt: skip
+        per = [
+            score(LQIController(d, DT, p)),
+            score(KalmanLQI(d, design_kalman(DT, p), p)),
+            score(MPCController(design_mpc(DT, p, Q=q, R=r), p)),
+        ]
         rows.append((sum(x[0] for x in per), -sum(x[1] for x in per) / 3, q, r, per))
     rows.sort(key=lambda x: (x[0], x[1]), reverse=True)
     n_val = len(run_validation(LQIController(design_lqi(p), DT, p), PROFILE, DT, record=False).records)
     print(f"LQI weights on the validation of '{PROFILE}' ({n_val} tests each for lqi, kalman-lqi, mpc):")
     for passed, neg_iae, q, r, per in rows[:8]:
-        print(f"  Q = diag({', '.join(f'{v:.3g}' for v in q)}), R = {r:.3g}: {passed}/{3 * n_val} "
-              f"(lqi {per[0][0]}, kalman-lqi {per[1][0]}, mpc {per[2][0]}), mean IAE {-neg_iae:.4f}")  # fmt: skip
+        print(
+            f"  Q = diag({', '.join(f'{v:.3g}' for v in q)}), R = {r:.3g}: {passed}/{3 * n_val} "
+            f"(lqi {per[0][0]}, kalman-lqi {per[1][0]}, mpc {per[2][0]}), mean IAE {-neg_iae:.4f}"
+        )
 
     lqr_rows = []
     for w in [{"e": 400.0, "rate": 1.0, "R": 0.1}, *draws(LQR_RANGES, args.draws, seed=1)]:

@@ -52,9 +52,11 @@ def main() -> None:
         n = len(runs)
         tests = runs[0][0]["validation"]["tests"]
         to_budget = [replay(h, StopRule(0)) for h in runs]
-        print(f"## {folder}: {n} runs; to the budget: final 7/7 on "
-              f"{sum(f['passed'] == f['tests'] for f, _ in to_budget)}, picked on "
-              f"{sum(p['passed'] == p['tests'] for _, p in to_budget)}")  # fmt: skip
+        print(
+            f"## {folder}: {n} runs; to the budget: final 7/7 on "
+            f"{sum(f['passed'] == f['tests'] for f, _ in to_budget)}, picked on "
+            f"{sum(p['passed'] == p['tests'] for _, p in to_budget)}"
+        )
         afters = [int(a) for a in args.after.split(",")]
         print("| validation at spec | " + " | ".join(f"{k} in a row: final, picked, mean steps" for k in afters) + " |")
         print("|---|" + "---|" * len(afters))

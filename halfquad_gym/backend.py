@@ -139,8 +139,23 @@ class Floats:
 
 
 #: The elementwise operations an array backend takes from its array module, by the same names.
-_ELEMENTWISE = ("exp", "expm1", "log", "log1p", "tanh", "copysign", "isfinite", "abs", "minimum", "maximum",
-                "rint", "where", "sign", "sqrt", "cos")  # fmt: skip
+_ELEMENTWISE = (
+    "exp",
+    "expm1",
+    "log",
+    "log1p",
+    "tanh",
+    "copysign",
+    "isfinite",
+    "abs",
+    "minimum",
+    "maximum",
+    "rint",
+    "where",
+    "sign",
+    "sqrt",
+    "cos",
+)
 
 
 class ArrayBackend:

@@ -120,8 +120,11 @@ class Jax(ArrayBackend, xp=jnp):
         shape = jnp.broadcast_shapes(*(jnp.shape(x) for x in (*state0, done0, *res0)))
 
         def typed(st: tuple, done: Any, res: tuple) -> tuple:
-            return (tuple(_same(x, shape, jnp.float64) for x in st), _same(done, shape, bool),
-                    tuple(_same(x, shape, jnp.float64) for x in res))  # fmt: skip
+            return (
+                tuple(_same(x, shape, jnp.float64) for x in st),
+                _same(done, shape, bool),
+                tuple(_same(x, shape, jnp.float64) for x in res),
+            )
 
         def cond(carry: tuple) -> Any:
             i, _, done, _ = carry

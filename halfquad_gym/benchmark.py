@@ -91,8 +91,14 @@ class _Batch:
     dt: float
 
     @classmethod
-    def on(cls, profile: str | Profile, params: AeroParams | None, tests: list[BenchTest], dt: float,
-           n_plants: int = N_RANDOM_PLANTS) -> _Batch:  # fmt: skip
+    def on(
+        cls,
+        profile: str | Profile,
+        params: AeroParams | None,
+        tests: list[BenchTest],
+        dt: float,
+        n_plants: int = N_RANDOM_PLANTS,
+    ) -> _Batch:
         """``tests`` on a profile's plants: its one plant, or its seeded set when it is randomised."""
         prof = get_profile(profile)
         nominal = params if params is not None else prof.nominal
@@ -120,8 +126,22 @@ def run_protocol(
 
     Arguments as :func:`run_suite`'s, with the profile second.
     """
-    return run_suite(policy, "lab", profile, dt, params, n_plants, seed, name, record, deterministic,
-                     steps_deg=steps_deg, start_yaws_deg=start_yaws_deg, env=env, plant=plant)  # fmt: skip
+    return run_suite(
+        policy,
+        "lab",
+        profile,
+        dt,
+        params,
+        n_plants,
+        seed,
+        name,
+        record,
+        deterministic,
+        steps_deg=steps_deg,
+        start_yaws_deg=start_yaws_deg,
+        env=env,
+        plant=plant,
+    )
 
 
 def run_validation(
@@ -382,5 +402,12 @@ def run_episode(
     series.yaw[:], series.ref[:], series.gyro[:], series.volt[:] = yaw, r, gyro, volt
     vmax = float(base.plant.params.voltage_limit)
     rows = [(x, None) for x in tests]
-    return score_series(RunSettings(name, seed, True, deterministic), getattr(base, "profile", "custom"), dt, rows,
-                      series, vmax, [base.plant.params] * len(rows))  # fmt: skip
+    return score_series(
+        RunSettings(name, seed, True, deterministic),
+        getattr(base, "profile", "custom"),
+        dt,
+        rows,
+        series,
+        vmax,
+        [base.plant.params] * len(rows),
+    )

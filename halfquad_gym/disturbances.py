@@ -182,8 +182,12 @@ class RandomTorque(_Kind):
     start: Number = 0.0
     duration: Number = math.inf
     kind: ClassVar[str] = "random_torque"
-    _bounds: ClassVar = {"std": (0.0, 10.0, "N m", False), "bandwidth": (0.0, 1e6, "Hz", True), "start": _TIME,
-                         "duration": _DURATION}  # fmt: skip
+    _bounds: ClassVar = {
+        "std": (0.0, 10.0, "N m", False),
+        "bandwidth": (0.0, 1e6, "Hz", True),
+        "start": _TIME,
+        "duration": _DURATION,
+    }
 
     def add_to(self, tr: DisturbanceTrace, t: np.ndarray, dt: float, rng: np.random.Generator) -> None:
         on = _window(self.start, self.duration, rng, t)
@@ -222,8 +226,12 @@ class EncoderGlitch(_Kind):
     start: Number = 0.0
     duration: Number = math.inf
     kind: ClassVar[str] = "encoder_glitch"
-    _bounds: ClassVar = {"probability": _PROBABILITY, "size": (0.0, 4 * math.pi, "rad", False), "start": _TIME,
-                         "duration": _DURATION}  # fmt: skip
+    _bounds: ClassVar = {
+        "probability": _PROBABILITY,
+        "size": (0.0, 4 * math.pi, "rad", False),
+        "start": _TIME,
+        "duration": _DURATION,
+    }
 
     def add_to(self, tr: DisturbanceTrace, t: np.ndarray, dt: float, rng: np.random.Generator) -> None:
         on = _window(self.start, self.duration, rng, t)
@@ -298,8 +306,9 @@ def _one(spec: Any) -> Disturbance | OneOf:
         if kind == "one_of":
             return OneOf(tuple(d.pop("choices", ())), d.pop("weights", None), **d)
         if kind not in DISTURBANCE_KINDS:
-            raise ValueError(f"a disturbance's 'kind' must be one of {sorted(DISTURBANCE_KINDS)} or 'one_of'; got "
-                             f"{kind!r}")  # fmt: skip
+            raise ValueError(
+                f"a disturbance's 'kind' must be one of {sorted(DISTURBANCE_KINDS)} or 'one_of'; got {kind!r}"
+            )
         cls = DISTURBANCE_KINDS[kind]
         names = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - names)

@@ -184,8 +184,7 @@ class Coefficients:
 
 
 #: the per-plant fields of :class:`Coefficients`, and those of them the event solvers read (``_Sub``'s order)
-COLUMNS = ("a", "b", "lam", "fc", "fs", "has_lag", "volts_per_torque", "inv_jy", "vmax", "deadzone", "rolloff",
-           "ea", "Ea", "Fa", "el", "Gb", "Hb")  # fmt: skip
+COLUMNS = tuple("a b lam fc fs has_lag volts_per_torque inv_jy vmax deadzone rolloff ea Ea Fa el Gb Hb".split())
 _SOLVER = ("a", "b", "lam", "fc", "fs", "has_lag", "Ea", "Fa")
 
 
@@ -475,8 +474,7 @@ def _advance(plant: Coefficients, state: PlantState, ue: ArrayLike) -> PlantStat
         ok = ok | held
     if xp.all(ok):
         return PlantState(psi_T, w_T, v_T)
-    new = xp.patch(xp.not_(ok), _advance_with_events, plant.sub, (psi, w, v, ue), (psi_T, w_T, v_T),
-                   SCALAR_EVENT_ROWS)  # fmt: skip
+    new = xp.patch(xp.not_(ok), _advance_with_events, plant.sub, (psi, w, v, ue), (psi_T, w_T, v_T), SCALAR_EVENT_ROWS)
     return PlantState(*new)
 
 
@@ -613,9 +611,7 @@ def _stop_time(
     return xp.on_rows(found, _newton, P, (s, w, v, ue, c, lo, hi, f_lo, f_hi, scale, t_max), xp.inf)
 
 
-def _newton(P: _Sub, s: ArrayLike, w: ArrayLike, v: ArrayLike, ue: ArrayLike, c: ArrayLike, lo: ArrayLike,
-            hi: ArrayLike, f_lo: ArrayLike, f_hi: ArrayLike, scale: ArrayLike, t_max: ArrayLike,
-            xp: Backend) -> ArrayLike:  # fmt: skip
+def _newton(P: _Sub, *args: Any) -> ArrayLike:
     """Root of ``s*w`` in a monotone bracket ``[lo, hi]`` with ``f_lo >= 0 >= f_hi``.
 
     Starts from the secant (regula falsi) point and polishes with Newton, falling
@@ -623,12 +619,15 @@ def _newton(P: _Sub, s: ArrayLike, w: ArrayLike, v: ArrayLike, ue: ArrayLike, c:
     residual reaches the rounding level of the rate's terms, its Newton step falls
     below 1e-9 of the period (quadratic convergence: the step taken leaves an error
     of order 1e-18 of the period) or its bracket below 1e-14; converged rows are
-    done (:meth:`~halfquad_gym.backend.Arrays.solve`).
+    done (:meth:`~halfquad_gym.backend.Arrays.solve`).  ``args`` are ``s, w, v, ue, c, lo, hi, f_lo, f_hi,
+    scale, t_max`` and the backend, as :func:`_stop_time` passes them.
     """
+    s, w, v, ue, c, lo, hi, f_lo, f_hi, scale, t_max, xp = args
     den = f_lo - f_hi
     x = xp.where(den > 0.0, lo + (hi - lo) * xp.div(f_lo, xp.where(den > 0.0, den, 1.0)), hi)
-    (t,) = xp.solve(_newton_pass, P, (s, w, v, ue, c, scale, t_max), (lo, hi, x), 100,
-                    "friction event root search did not converge")  # fmt: skip
+    (t,) = xp.solve(
+        _newton_pass, P, (s, w, v, ue, c, scale, t_max), (lo, hi, x), 100, "friction event root search did not converge"
+    )
     return t
 
 
@@ -673,8 +672,9 @@ def _advance_with_events(
     """
     t_rem = P.dt + 0.0 * psi
     forced = 0.0 * psi  # direction imposed by a breakaway at the segment start
-    failure = (f"more than {MAX_SEGMENTS} friction events in one period of {P.dt} s; check the friction and lag "
-               "parameters")  # fmt: skip
+    failure = (
+        f"more than {MAX_SEGMENTS} friction events in one period of {P.dt} s; check the friction and lag parameters"
+    )
     return xp.solve(_event_pass, P, (ue,), (psi, w, v, t_rem, forced), MAX_SEGMENTS, failure)
 
 

@@ -258,8 +258,9 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
             yaw0 = float(yaw0)
             if not math.isfinite(yaw0):
                 raise ValueError(f"initial_yaw must be a finite angle in rad, got {options['initial_yaw']!r}")
-        episode, seeds_after = self._seeds.draw(np.zeros(1, dtype=np.int64), None if seed is None else [seed],
-                                                self.np_random)  # fmt: skip
+        episode, seeds_after = self._seeds.draw(
+            np.zeros(1, dtype=np.int64), None if seed is None else [seed], self.np_random
+        )
         schedule: Schedule = draw_schedules(reference, episode, self.episode_seconds).row(0)
         ref, seg = schedule.sample(self.dt, self.n_steps)
         self.plant.reset(schedule.initial_yaw if yaw0 is None else yaw0, episode, **extra)

@@ -144,8 +144,16 @@ def probe_plant(trace: Trace, base: AeroParams) -> tuple[AeroParams, float]:
     i = np.flatnonzero(coast)
     drop = float(np.abs(w[i[0]]) - np.abs(w[i[-1]])) if i.size > 1 else 0.0
     decel = max(drop / max(float(trace.t[i[-1]] - trace.t[i[0]]), 1e-9), 1e-3) if i.size > 1 else 1e-3
-    fast = replace(base, Kyp=kyp, Dy=0.0, coulomb_friction=0.0, static_friction=0.0, thrust_lag=0.0,
-                   thrust_rolloff=0.0, voltage_deadzone=0.0)  # fmt: skip
+    fast = replace(
+        base,
+        Kyp=kyp,
+        Dy=0.0,
+        coulomb_friction=0.0,
+        static_friction=0.0,
+        thrust_lag=0.0,
+        thrust_rolloff=0.0,
+        voltage_deadzone=0.0,
+    )
     return fast, decel
 
 
@@ -154,8 +162,9 @@ def peak_rate(voltage: np.ndarray, params: AeroParams, dt: float) -> float:
     return float(np.max(np.abs(simulate(voltage, params=_quiet(params), dt=dt).rate())))
 
 
-def _largest(candidates: Sequence[Any], make: Callable[[Any], np.ndarray], plant: AeroParams, dt: float,
-             budget: float) -> Any | None:  # fmt: skip
+def _largest(
+    candidates: Sequence[Any], make: Callable[[Any], np.ndarray], plant: AeroParams, dt: float, budget: float
+) -> Any | None:
     """The first candidate (they run from the largest down) whose program stays within ``budget``."""
     for c in candidates:
         if peak_rate(make(c), plant, dt) <= budget:
@@ -182,8 +191,9 @@ def coulomb_volts(fit: Mapping[str, Any], Jy: float, thrust: float) -> float:
     return float(fit.get("coulomb_friction", 0.0)) / Jy / thrust if thrust > 0 else 0.0
 
 
-def sized_programs(kind: str, known: AeroParams, budget: float, decel: float = 1.0,
-                   friction_volts: float = 0.0) -> list[Program]:  # fmt: skip
+def sized_programs(
+    kind: str, known: AeroParams, budget: float, decel: float = 1.0, friction_volts: float = 0.0
+) -> list[Program]:
     """An experiment's programs, sized on the plant ``known`` so far to keep its rate within ``budget``.
 
     Parameters
@@ -235,8 +245,10 @@ def sized_programs(kind: str, known: AeroParams, budget: float, decel: float = 1
             top = volts[0]
             floor = min(floor, top / 1.5)
             if floor < 1.2 * friction_volts:
-                raise ValueError(f"the rate budget ({budget:.2f} rad/s) allows steps of {top:.2f} V at most, too close "
-                                 f"to the friction ({floor / 3:.2f} V) to identify the thrust gain")  # fmt: skip
+                raise ValueError(
+                    f"the rate budget ({budget:.2f} rad/s) allows steps of {top:.2f} V at most, too close "
+                    f"to the friction ({floor / 3:.2f} V) to identify the thrust gain"
+                )
             volts = [top, math.sqrt(top * floor), floor]
         return [(f"step_{v:.3g}V", step_input(dt, v), dt) for v in volts]
     if kind == "friction":
@@ -274,6 +286,5 @@ def known_after(kind: str, known: AeroParams, fit: Mapping[str, Any], thrust: fl
         return replace(known, Dy=float(fit["Dy"]), Kyp=kyp, coulomb_friction=fc, static_friction=fc)
     if kind == "step":
         fc = 0.5 * float(fit.get("coulomb_friction_step", known.coulomb_friction))
-        return replace(known, Kyp=1.05 * float(fit["Kyp"]), coulomb_friction=fc, static_friction=fc,
-                       thrust_lag=0.0)  # fmt: skip
+        return replace(known, Kyp=1.05 * float(fit["Kyp"]), coulomb_friction=fc, static_friction=fc, thrust_lag=0.0)
     return known

@@ -224,8 +224,9 @@ class JaxYaw:
             return self._coef
         return self._coef.with_columns({k: v[episode] for k, v in params.coefficients.items()}, Jax)
 
-    def _read(self, params: BankArrays, episode: Any, k: Any, plant: dynamics.PlantState, held: Any,
-              counts_then: Any = None) -> tuple:  # fmt: skip
+    def _read(
+        self, params: BankArrays, episode: Any, k: Any, plant: dynamics.PlantState, held: Any, counts_then: Any = None
+    ) -> tuple:
         """The sensors' readings at sample ``k`` of each row's episode; an encoder drop holds ``held``
         (``None``: a reset's reading, never dropped), and the encoder velocity counts from ``counts_then``."""
         faults: dict = {}
@@ -234,8 +235,17 @@ class JaxYaw:
         if counts_then is not None:
             faults.update(counts_then=counts_then, window=params.window[episode])
         normal = params.noise[episode, k]
-        return sensors.read(plant.psi, plant.omega, params.resolution[episode], params.bias[episode],
-                            params.noise_std[episode], params.full_scale[episode], normal, Jax, **faults)  # fmt: skip
+        return sensors.read(
+            plant.psi,
+            plant.omega,
+            params.resolution[episode],
+            params.bias[episode],
+            params.noise_std[episode],
+            params.full_scale[episode],
+            normal,
+            Jax,
+            **faults,
+        )
 
     # -- the functional env ------------------------------------------------------------
     def initial(self, params: BankArrays, episode: Any) -> JaxState:
@@ -346,8 +356,9 @@ class HalfQuadYawFuncEnv(FuncEnv):
     def observation(self, state: Any, rng: Any = None, params: BankArrays | None = None) -> Any:
         return self.core.observation(unpack(state))
 
-    def reward(self, state: Any, action: Any, next_state: Any, rng: Any = None,
-               params: BankArrays | None = None) -> Any:  # fmt: skip
+    def reward(
+        self, state: Any, action: Any, next_state: Any, rng: Any = None, params: BankArrays | None = None
+    ) -> Any:
         return unpack(next_state).reward
 
     def terminal(self, state: Any, rng: Any = None, params: BankArrays | None = None) -> Any:
@@ -355,8 +366,13 @@ class HalfQuadYawFuncEnv(FuncEnv):
 
     def state_info(self, state: Any, params: BankArrays | None = None) -> dict:
         s = unpack(state)
-        return {"yaw": s.plant.psi, "yaw_rate": s.plant.omega, "reference": s.track.reference,
-                "voltage": s.voltage, "time": s.k * self.core.dt}  # fmt: skip
+        return {
+            "yaw": s.plant.psi,
+            "yaw_rate": s.plant.omega,
+            "reference": s.track.reference,
+            "voltage": s.voltage,
+            "time": s.k * self.core.dt,
+        }
 
 
 def pack(state: JaxState) -> Any:
@@ -370,8 +386,9 @@ def unpack(packed: Any) -> JaxState:
     x = [packed[..., i] for i in range(packed.shape[-1])]
     episode, k = x[0].astype(jnp.int32), x[1].astype(jnp.int32)
     t = 7 + len(core.Track._fields)  # the track's fields follow the plant's and the two readings
-    return JaxState(episode, k, dynamics.PlantState(*x[2:5]), x[5], x[6], core.Track(*x[7:t]), x[t], x[t + 1],
-                    tuple(x[t + 2:]))  # fmt: skip
+    return JaxState(
+        episode, k, dynamics.PlantState(*x[2:5]), x[5], x[6], core.Track(*x[7:t]), x[t], x[t + 1], tuple(x[t + 2 :])
+    )
 
 
 def observation_space_of(bank: EpisodeBank) -> Any:
@@ -409,8 +426,13 @@ def gymnax_env(bank: EpisodeBank, action_dtype: Any = jnp.float32) -> Any:
         def step_env(self, key: Any, state: JaxState, action: Any, params: BankArrays) -> tuple:
             new, done = yaw.step(params, state, jnp.reshape(action, ()))
             # the learner's networks are float32: so are the reward and the observation it sees
-            return (jax.lax.stop_gradient(yaw.observation(new)), jax.lax.stop_gradient(new),
-                    new.reward.astype(jnp.float32), done, {"discount": jnp.where(done, 0.0, 1.0)})  # fmt: skip
+            return (
+                jax.lax.stop_gradient(yaw.observation(new)),
+                jax.lax.stop_gradient(new),
+                new.reward.astype(jnp.float32),
+                done,
+                {"discount": jnp.where(done, 0.0, 1.0)},
+            )
 
         def reset_env(self, key: Any, params: BankArrays) -> tuple:
             state = yaw.initial(params, jax.random.randint(key, (), 0, yaw.num_episodes))

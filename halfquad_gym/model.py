@@ -85,8 +85,7 @@ def state_space(params: AeroParams | None = None) -> control.StateSpace:
     lam = 1.0 / p.thrust_lag
     A = np.array([[0.0, 1.0, 0.0], [0.0, -p.Dy / p.Jy, -2.0 * p.Kyp / p.Jy], [0.0, 0.0, -lam]])
     B = np.array([[0.0], [0.0], [lam]])
-    return control.ss(A, B, [[1.0, 0.0, 0.0]], [[0.0]], inputs="u", outputs="psi",
-                      states=["psi", "psi_dot", "drive"])  # fmt: skip
+    return control.ss(A, B, [[1.0, 0.0, 0.0]], [[0.0]], inputs="u", outputs="psi", states=["psi", "psi_dot", "drive"])
 
 
 def steady_state_gain(params: AeroParams | None = None) -> float:

@@ -174,8 +174,7 @@ class AeroParams:
     gyro_range: float = _f(math.radians(500.0), "rad/s", "TDK IIM-42652: +/-500 deg/s", 0.0, math.inf, True)
     #: where the yaw rate is read: 0 = the gyro; > 0 = the encoder's velocity, a card's count difference over
     #: this window, s (Quanser's Aero 2 driver reads it, other input 14003; :func:`sensors.encoder_velocity`)
-    velocity_window: float = _f(0.0, "s", "0: the IMU's gyro (a card's encoder velocity when identified so)", 0.0,
-                                1.0)  # fmt: skip
+    velocity_window: float = _f(0.0, "s", "0: the IMU's gyro (a card's encoder velocity when identified so)", 0.0, 1.0)
 
     def __post_init__(self) -> None:
         for name, lo, hi, lo_open, unit in field_checks():
@@ -199,8 +198,10 @@ class AeroParams:
                 f"AeroParams.thrust_lag={self.thrust_lag!r} s is too small; allowed 0 (no lag) or [{MIN_LAG}, 10] s"
             )
         if 0.0 < self.velocity_window < MIN_VELOCITY_WINDOW:
-            raise ValueError(f"AeroParams.velocity_window={self.velocity_window!r} s is too small; allowed 0 (the "
-                             f"gyro) or [{MIN_VELOCITY_WINDOW}, 1] s (the encoder's velocity)")  # fmt: skip
+            raise ValueError(
+                f"AeroParams.velocity_window={self.velocity_window!r} s is too small; allowed 0 (the "
+                f"gyro) or [{MIN_VELOCITY_WINDOW}, 1] s (the encoder's velocity)"
+            )
         if self.encoder_counts != int(self.encoder_counts):
             raise ValueError(f"AeroParams.encoder_counts must be an integer, got {self.encoder_counts!r}")
 
@@ -322,8 +323,9 @@ def _check_interval(name: str, iv: Any, value: float, where: str) -> tuple[float
         raise ValueError(f"{where}: the interval of {name!r} must be [lo, hi] (two numbers), got {shown!r}")
     lo, hi = float(ends[0]), float(ends[1])
     if math.isnan(lo) or math.isnan(hi) or not (lo <= value <= hi) or math.isinf(lo):
-        raise ValueError(f"{where}: the interval of {name!r} must satisfy lo <= value <= hi, got {shown!r} "
-                         f"for the value {value!r}")  # fmt: skip
+        raise ValueError(
+            f"{where}: the interval of {name!r} must satisfy lo <= value <= hi, got {shown!r} for the value {value!r}"
+        )
     return lo, hi
 
 
@@ -495,14 +497,14 @@ PROFILES: dict[str, Profile] = {
     "aero2": Profile("aero2", _AERO2, sources=AERO2_SOURCES, spread="aero2-randomized"),
     "randomized": Profile(
         "randomized", _LAB, RANDOMIZATION, ZERO_NOMINAL_RANGES, randomization_sources=RANDOMIZATION_SOURCES
-    ),  # fmt: skip
+    ),
     "aero2-randomized": Profile(
         "aero2-randomized",
         _AERO2,
         AERO2_RANDOMIZATION,
         sources=AERO2_SOURCES,
         randomization_sources=AERO2_RANDOMIZATION_SOURCES,
-    ),  # fmt: skip
+    ),
 }
 
 
@@ -670,8 +672,9 @@ def validate_dt(dt: float) -> float:
     A string or a bool is refused, as actions are: ``dt="0.02"`` is a mistake, not a period.
     """
     if isinstance(dt, bool) or not isinstance(dt, (int, float, np.integer, np.floating)):
-        raise ValueError(f"dt must be a number of seconds (int or float) in {list(DT_RANGE)}, "
-                         f"got {dt!r} ({type(dt).__name__})")  # fmt: skip
+        raise ValueError(
+            f"dt must be a number of seconds (int or float) in {list(DT_RANGE)}, got {dt!r} ({type(dt).__name__})"
+        )
     value = float(dt)
     if not (DT_RANGE[0] <= value <= DT_RANGE[1]):
         raise ValueError(f"dt={dt!r} s is out of range; allowed [{DT_RANGE[0]}, {DT_RANGE[1]}] s")

@@ -237,8 +237,9 @@ class SimulatedPlant:
         nominal = self.profile.nominal
         self._key: Any = None  # each row's key of its episode's noise stream (None before a reset)
         self._z: list[float] = []  # one plant: its episode's standard-normal noise, sample by sample
-        if horizon is not None and (isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer))
-                                    or horizon < 1):  # fmt: skip
+        if horizon is not None and (
+            isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1
+        ):
             raise ValueError(f"horizon must be a positive number of periods, got {horizon!r}")
         self.disturbance = disturbance
         self.horizon = None if horizon is None else int(horizon)
@@ -449,8 +450,9 @@ class SimulatedPlant:
         tr = self.trace
         if rows is None:
             faults = {} if tr is None else self._trace_now().faults(held=self.meas[0])
-            self.meas = sensors.read(psi, w, self._q, self.bias, self._noise, self._range, self._normal(), self.xp,
-                                     **faults, **self._then())  # fmt: skip
+            self.meas = sensors.read(
+                psi, w, self._q, self.bias, self._noise, self._range, self._normal(), self.xp, **faults, **self._then()
+            )
             return self.meas
 
         def sub(x: Any) -> Any:
@@ -458,8 +460,18 @@ class SimulatedPlant:
 
         # rows just reset: the first sample of their traces (never dropped)
         first = {} if tr is None else tr.at(0, rows, Arrays).faults()
-        enc, gyr = sensors.read(psi[rows], w[rows], sub(self._q), self.bias[rows], sub(self._noise), sub(self._range),
-                                self._normal(rows), Arrays, **first, **self._then(rows))  # fmt: skip
+        enc, gyr = sensors.read(
+            psi[rows],
+            w[rows],
+            sub(self._q),
+            self.bias[rows],
+            sub(self._noise),
+            sub(self._range),
+            self._normal(rows),
+            Arrays,
+            **first,
+            **self._then(rows),
+        )
         e, g = self.meas[0].copy(), self.meas[1].copy()
         e[rows], g[rows] = enc, gyr
         self.meas = (e, g)

@@ -79,8 +79,15 @@ def _band(ax: Any, rec: dict[str, Any], t_end: float) -> None:
     if r1 is None:
         return
     e = LAB_SPECS.steady_state_error_deg
-    ax.fill_between([rec["step_time_s"], t_end], r1 - e, r1 + e, color="0.5", alpha=0.18, lw=0,
-                    label=f"+/-{e:g} deg band (e_ss spec)")  # fmt: skip
+    ax.fill_between(
+        [rec["step_time_s"], t_end],
+        r1 - e,
+        r1 + e,
+        color="0.5",
+        alpha=0.18,
+        lw=0,
+        label=f"+/-{e:g} deg band (e_ss spec)",
+    )
 
 
 def plot_step_response(
@@ -112,8 +119,9 @@ def plot_step_response(
     if overlay is not None and overlay.series:
         o = overlay.series
         ax1.plot(o["t"], np.degrees(o["yaw"][0]), "m-.", lw=1.3, label=f"yaw, {overlay.profile} (deg)")
-        ax2.plot(o["t"], o["voltage"][0], "m-.", lw=1.0, drawstyle="steps-post",
-                 label=f"voltage, {overlay.profile} (V)")  # fmt: skip
+        ax2.plot(
+            o["t"], o["voltage"][0], "m-.", lw=1.0, drawstyle="steps-post", label=f"voltage, {overlay.profile} (V)"
+        )
         curves.append((o["t"], np.degrees(o["yaw"][0]), {"color": "m", "ls": "-."}))
     tp = rec["step_time_s"] + rec["peak_time_s"]
     ax1.plot([tp], [rec["peak_value_deg"]], "ko", ms=4, label="peak (t_p)")
@@ -211,8 +219,15 @@ def plot_suite(cards: Sequence[Scorecard], path: str | Path, plant: int | None =
     for ax in axes.ravel()[len(tests) :]:
         ax.axis("off")
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 4), fontsize=9, frameon=False,
-               bbox_to_anchor=(0.5, 1.0 - 0.35 / fig.get_figheight()))  # fmt: skip
+    fig.legend(
+        handles,
+        labels,
+        loc="upper center",
+        ncol=min(len(labels), 4),
+        fontsize=9,
+        frameon=False,
+        bbox_to_anchor=(0.5, 1.0 - 0.35 / fig.get_figheight()),
+    )
     fig.suptitle(f"on '{cards[0].profile}'", fontsize=11, y=1.0 - 0.05 / fig.get_figheight())
     fig.tight_layout(rect=(0, 0, 1, 1.0 - 0.6 / fig.get_figheight()))
     with atomic_path(path, suffix=".png") as tmp:

@@ -72,8 +72,12 @@ class Schedule:
             raise ValueError("Schedule needs 1-D times and levels of the same, nonzero length")
         if t[0] != 0.0 or np.any(np.diff(t) <= 0.0):
             raise ValueError("Schedule.times must start at 0 and increase strictly")
-        if not (np.all(np.isfinite(lv)) and np.isfinite(self.amplitude) and np.isfinite(self.initial_yaw)
-                and np.isfinite(self.slope)):  # fmt: skip
+        if not (
+            np.all(np.isfinite(lv))
+            and np.isfinite(self.amplitude)
+            and np.isfinite(self.initial_yaw)
+            and np.isfinite(self.slope)
+        ):
             raise ValueError("Schedule values must be finite")
         object.__setattr__(self, "times", t)
         object.__setattr__(self, "levels", lv)
@@ -194,16 +198,29 @@ class ScheduleBatch:
         def full(x):
             return np.full(n, float(x))
 
-        return cls(np.tile(s.times, (n, 1)), np.tile(s.levels, (n, 1)), full(s.amplitude), full(s.frequency),
-                   full(s.phase), full(s.initial_yaw), full(s.slope))  # fmt: skip
+        return cls(
+            np.tile(s.times, (n, 1)),
+            np.tile(s.levels, (n, 1)),
+            full(s.amplitude),
+            full(s.frequency),
+            full(s.phase),
+            full(s.initial_yaw),
+            full(s.slope),
+        )
 
     def row(self, i: int) -> Schedule:
         """Row ``i`` as a :class:`Schedule`."""
         m = int(np.sum(np.isfinite(self.times[i])))
         slope = self.slope if self.slope is not None else np.zeros(len(self))
-        return Schedule(self.times[i, :m].copy(), self.levels[i, :m].copy(), float(self.amplitude[i]),
-                        float(self.frequency[i]), float(self.phase[i]), float(self.initial_yaw[i]),
-                        float(slope[i]))  # fmt: skip
+        return Schedule(
+            self.times[i, :m].copy(),
+            self.levels[i, :m].copy(),
+            float(self.amplitude[i]),
+            float(self.frequency[i]),
+            float(self.phase[i]),
+            float(self.initial_yaw[i]),
+            float(slope[i]),
+        )
 
 
 def build_schedule(reference: Any, rng: np.random.Generator, duration: float) -> Schedule:

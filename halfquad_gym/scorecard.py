@@ -131,8 +131,10 @@ class Scorecard:
             if "rms_error_deg" in r:  # a moving setpoint: the rms error in the e_ss column
                 return f"- | - | - | rms {r['rms_error_deg']:.2f}{mark('tracking')}"
             po = spec_text("overshoot_pct", r["overshoot_pct"]) + mark("PO")
-            return (f"{r['peak_time_s']:.2f}{mark('t_p')} | {r['peak_time_ratio']:.2f} | {po} | "
-                    f"{r['steady_state_error_deg']:.2f}{mark('e_ss')}")  # fmt: skip
+            return (
+                f"{r['peak_time_s']:.2f}{mark('t_p')} | {r['peak_time_ratio']:.2f} | {po} | "
+                f"{r['steady_state_error_deg']:.2f}{mark('e_ss')}"
+            )
 
         return self._table("| test | t_p (s) | t_p/t* | PO (%) | e_ss (deg) | t_sat (s) | max V | IAE | pass |", cells)
 
@@ -221,22 +223,40 @@ def score_series(
     records = []
     for j, (test, plant) in enumerate(rows):
         m = (t >= test.step_time - 1e-9) & (t <= test.end_time + 1e-9)
-        rec: dict[str, Any] = {"test": test.name, "profile": profile, "plant": plant, "step_time_s": test.step_time,
-                               "setpoint_deg": math.degrees(test.r1)}  # fmt: skip
+        rec: dict[str, Any] = {
+            "test": test.name,
+            "profile": profile,
+            "plant": plant,
+            "step_time_s": test.step_time,
+            "setpoint_deg": math.degrees(test.r1),
+        }
         if test.kind == "track":
             rec["setpoint_deg"] = math.nan  # a moving setpoint
             rec.update({k: math.nan for k in _STEP_ONLY})
-            rec.update(tracking_metrics(t[m], series.yaw[j, m], series.ref[j, m], u=series.volt[j, m],
-                                        voltage_limit=vmax).as_dict())  # fmt: skip
+            rec.update(
+                tracking_metrics(
+                    t[m], series.yaw[j, m], series.ref[j, m], u=series.volt[j, m], voltage_limit=vmax
+                ).as_dict()
+            )
         elif test.kind == "reject":
             rec.update({k: math.nan for k in _STEP_ONLY})
-            rec.update(rejection_metrics(t[m], series.yaw[j, m], test.r1, series.volt[j, m],
-                                         recover_from=test.recover_from,
-                                         deviation_bound_deg=test.deviation_bound_deg,
-                                         voltage_limit=vmax).as_dict())  # fmt: skip
+            rec.update(
+                rejection_metrics(
+                    t[m],
+                    series.yaw[j, m],
+                    test.r1,
+                    series.volt[j, m],
+                    recover_from=test.recover_from,
+                    deviation_bound_deg=test.deviation_bound_deg,
+                    voltage_limit=vmax,
+                ).as_dict()
+            )
         else:
-            rec.update(step_metrics(t[m] - test.step_time, series.yaw[j, m], test.r0, test.r1, u=series.volt[j, m],
-                                    voltage_limit=vmax).as_dict())  # fmt: skip
+            rec.update(
+                step_metrics(
+                    t[m] - test.step_time, series.yaw[j, m], test.r0, test.r1, u=series.volt[j, m], voltage_limit=vmax
+                ).as_dict()
+            )
         limit = _limit(plants[j], test.r1 - test.r0) if test.kind == "step" else math.nan
         rec["time_optimal_s"] = limit
         rec["peak_time_ratio"] = rec["peak_time_s"] / limit if limit > 0 else math.nan

@@ -106,8 +106,10 @@ def velocity_periods(window: Sequence[float], dt: float) -> int:
     """
     windows = sorted({float(w) for w in window if w > 0.0})
     if len(windows) > 1:
-        raise ValueError(f"the plants' velocity_window differ ({windows} s); a batch reads one encoder velocity "
-                         "window (or the gyro, 0)")  # fmt: skip
+        raise ValueError(
+            f"the plants' velocity_window differ ({windows} s); a batch reads one encoder velocity "
+            "window (or the gyro, 0)"
+        )
     return max(1, round(windows[0] / dt)) if windows else 0
 
 

@@ -196,14 +196,35 @@ def disturbance_tests() -> list[BenchTest]:
         ("torque_impulse", TorqueImpulse(0.005, time=t0), t0, TORQUE_DEVIATION_DEG),
         ("random_torque", RandomTorque(0.01, 1.0, start=t0, duration=span), t0 + span, TORQUE_DEVIATION_DEG),
         ("gyro_bias_step", GyroBiasStep(math.radians(10.0), start=t0), t0, SENSOR_DEVIATION_DEG),
-        ("encoder_glitch", EncoderGlitch(0.05, size=math.radians(5.0), start=t0, duration=span), t0 + span,
-         SENSOR_DEVIATION_DEG),
-        ("encoder_drop", (EncoderDrop(0.5, start=t0, duration=span), TorqueImpulse(0.005, time=t0)), t0 + span,
-         TORQUE_DEVIATION_DEG),
-    ]  # fmt: skip
+        (
+            "encoder_glitch",
+            EncoderGlitch(0.05, size=math.radians(5.0), start=t0, duration=span),
+            t0 + span,
+            SENSOR_DEVIATION_DEG,
+        ),
+        (
+            "encoder_drop",
+            (EncoderDrop(0.5, start=t0, duration=span), TorqueImpulse(0.005, time=t0)),
+            t0 + span,
+            TORQUE_DEVIATION_DEG,
+        ),
+    ]
     hold = Step(final=0.0, initial=0.0)
-    return [BenchTest(name, hold, 0.0, t0, 0.0, 0.0, kind="reject", disturbance=d if isinstance(d, tuple) else (d,),
-                      recover_from=rec, deviation_bound_deg=bound) for name, d, rec, bound in cases]  # fmt: skip
+    return [
+        BenchTest(
+            name,
+            hold,
+            0.0,
+            t0,
+            0.0,
+            0.0,
+            kind="reject",
+            disturbance=d if isinstance(d, tuple) else (d,),
+            recover_from=rec,
+            deviation_bound_deg=bound,
+        )
+        for name, d, rec, bound in cases
+    ]
 
 
 #: the tracking suite's sines: 20 deg at these frequencies, Hz
@@ -218,11 +239,16 @@ TRACKING_FROM = 2.0
 def tracking_tests() -> list[BenchTest]:
     """The ``tracking`` suite: sines of 20 deg at 0.05, 0.1, 0.2 and 0.5 Hz and a 20 deg/s ramp, each
     from rest at its start, scored from 2 s by rms error and lag (:func:`~halfquad_gym.metrics.tracking_metrics`)."""
-    tests = [BenchTest(f"sine_{f:g}Hz", Sine(amplitude=TRACKING_AMPLITUDE, frequency=f), 0.0, TRACKING_FROM, 0.0, 0.0,
-                       kind="track") for f in TRACKING_FREQUENCIES_HZ]  # fmt: skip
+    tests = [
+        BenchTest(
+            f"sine_{f:g}Hz", Sine(amplitude=TRACKING_AMPLITUDE, frequency=f), 0.0, TRACKING_FROM, 0.0, 0.0, kind="track"
+        )
+        for f in TRACKING_FREQUENCIES_HZ
+    ]
     ramp = Ramp(rate=TRACKING_RAMP)
-    tests.append(BenchTest(f"ramp_{math.degrees(TRACKING_RAMP):g}dps", ramp, 0.0, TRACKING_FROM, 0.0, 0.0,
-                           kind="track"))  # fmt: skip
+    tests.append(
+        BenchTest(f"ramp_{math.degrees(TRACKING_RAMP):g}dps", ramp, 0.0, TRACKING_FROM, 0.0, 0.0, kind="track")
+    )
     return tests
 
 
@@ -237,8 +263,9 @@ def check_validation_plants(n: object) -> None:
         raise ValueError(f"must be an integer in [0, {MAX_VALIDATION_PLANTS}] (0: the nominal plant only), got {n!r}")
 
 
-def validation_plants(profile: str | Profile, params: AeroParams | None = None,
-                      n: int = N_VALIDATION_PLANTS) -> list[AeroParams]:  # fmt: skip
+def validation_plants(
+    profile: str | Profile, params: AeroParams | None = None, n: int = N_VALIDATION_PLANTS
+) -> list[AeroParams]:
     """The validation's plants: the nominal, then ``n`` (:data:`N_VALIDATION_PLANTS`) drawn with their own seeds.
 
     The draws come from the profile's own randomisation, or for a fixed plant from the
@@ -253,8 +280,7 @@ def validation_plants(profile: str | Profile, params: AeroParams | None = None,
     prof = get_profile(profile)
     nominal = params if params is not None else prof.nominal
     spread = (prof if prof.randomized else get_profile(prof.spread or "randomized")).with_nominal(nominal)
-    return [nominal, *(spread.sample(np.random.default_rng(VALIDATION_PLANT_SEED + i)) for i in
-                       range(n))]  # fmt: skip
+    return [nominal, *(spread.sample(np.random.default_rng(VALIDATION_PLANT_SEED + i)) for i in range(n))]
 
 
 def randomized_plants(profile: Profile, n: int = N_RANDOM_PLANTS) -> list[AeroParams]:

@@ -79,8 +79,7 @@ INTEGRAL_BOUND = 0.5  # rad s
 #: Weights of the reward terms (see :func:`reward`): ``HalfQuadYaw-v1``'s task.  ``hold``,
 #: ``overshoot`` and ``late`` are 0 in the task; training may shape with them
 #: (``reward_weights=``).
-REWARD_WEIGHTS = {"effort": 0.05, "saturation": 0.1, "precision": 0.25, "hold": 0.0, "overshoot": 0.0,
-                  "late": 0.0}  # fmt: skip
+REWARD_WEIGHTS = {"effort": 0.05, "saturation": 0.1, "precision": 0.25, "hold": 0.0, "overshoot": 0.0, "late": 0.0}
 #: After this long from a setpoint change, s, a new peak is a late one (the ``late`` term
 #: of :func:`reward`): the lab's peak-time spec.
 LATE_AFTER = LAB_SPECS.peak_time_s
@@ -150,8 +149,15 @@ def real_actions(action: Any) -> np.ndarray:
     return a
 
 
-def reward(error: Any, action: Any, saturated: Any, xp: Backend | None = None,
-           weights: RewardWeights | None = None, approach: Any = 0.0, late: Any = 0.0) -> Any:  # fmt: skip
+def reward(
+    error: Any,
+    action: Any,
+    saturated: Any,
+    xp: Backend | None = None,
+    weights: RewardWeights | None = None,
+    approach: Any = 0.0,
+    late: Any = 0.0,
+) -> Any:
     """Per-step reward; floats or arrays.
 
     ``-min(|e|, pi)/pi - 0.05 |a| - 0.1 [saturated] + 0.25 exp(-(max(|e| - 0.5 deg, 0) / 2 deg)^2)``
@@ -273,8 +279,10 @@ class RewardWeights:
         if isinstance(spec, cls):
             return spec
         if not isinstance(spec, dict):
-            raise ValueError(f"reward_weights must be None, a RewardWeights or a dict of {sorted(REWARD_WEIGHTS)}, "
-                             f"got {type(spec).__name__}")  # fmt: skip
+            raise ValueError(
+                f"reward_weights must be None, a RewardWeights or a dict of {sorted(REWARD_WEIGHTS)}, "
+                f"got {type(spec).__name__}"
+            )
         unknown = sorted(set(spec) - set(REWARD_WEIGHTS))
         if unknown:
             raise ValueError(f"unknown reward weight(s) {unknown}; allowed: {sorted(REWARD_WEIGHTS)}")

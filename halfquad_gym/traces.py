@@ -110,8 +110,9 @@ def load_csv(path: str | Path, yaw_unit: str = "rad") -> Trace:
         try:
             header = [h.strip() for h in next(reader)]
         except StopIteration:
-            raise ValueError(f"{path}: empty file; expected a header with columns {list(REQUIRED)} (optional "
-                             f"{list(OPTIONAL)})") from None  # fmt: skip
+            raise ValueError(
+                f"{path}: empty file; expected a header with columns {list(REQUIRED)} (optional {list(OPTIONAL)})"
+            ) from None
         rows = list(reader)
     missing = [c for c in REQUIRED if c not in header]
     if missing:

@@ -161,8 +161,10 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
             # one per sub-env: a list of num_envs lists (or None); anything else is every sub-env's
             if isinstance(d, list) and d and all(isinstance(x, (list, tuple)) or x is None for x in d):
                 if len(d) != self.num_envs:
-                    raise ValueError(f"options['disturbance'] per sub-env must hold {self.num_envs} lists (or "
-                                     f"None), one per sub-env; got {len(d)}")  # fmt: skip
+                    raise ValueError(
+                        f"options['disturbance'] per sub-env must hold {self.num_envs} lists (or "
+                        f"None), one per sub-env; got {len(d)}"
+                    )
                 extra["disturbance"] = [make_disturbances(d[i]) for i in idx]
             else:
                 extra["disturbance"] = make_disturbances(d)

@@ -171,8 +171,11 @@ def check_wiring(
     cfg = config if config is not None else HardwareConfig()
     if not (0.0 < pulse_voltage <= MAX_PULSE_VOLTAGE):
         raise ValueError(f"pulse_voltage={pulse_voltage!r} V; allowed (0, {MAX_PULSE_VOLTAGE:g}] V")
-    for name, v in (("pulse_seconds", pulse_seconds), ("coast_seconds", coast_seconds),
-                    ("still_seconds", still_seconds)):  # fmt: skip
+    for name, v in (
+        ("pulse_seconds", pulse_seconds),
+        ("coast_seconds", coast_seconds),
+        ("still_seconds", still_seconds),
+    ):
         if not (0.0 < v <= 10.0):
             raise ValueError(f"{name}={v!r} s; allowed (0, 10] s")
     say = progress or (lambda line: None)
@@ -247,8 +250,9 @@ def _read_all(card: Any) -> dict[str, float]:
     return out
 
 
-def _analyse(report: WiringReport, rows: np.ndarray, bias: np.ndarray, cfg: HardwareConfig, half: int,
-             volts: float) -> None:  # fmt: skip
+def _analyse(
+    report: WiringReport, rows: np.ndarray, bias: np.ndarray, cfg: HardwareConfig, half: int, volts: float
+) -> None:
     """Motion, motor sign, encoder, gyro axis and velocity channel from the pulses' samples.
 
     ``half`` is the number of samples of one pulse with its coast.
@@ -303,8 +307,12 @@ def _analyse(report: WiringReport, rows: np.ndarray, bias: np.ndarray, cfg: Hard
     for i, ch in enumerate(GYRO_CHANNELS):
         gain, corr = _fit(x, gyro[moving, i])
         follows = abs(corr) >= MIN_CORRELATION and abs(abs(gain) - 1.0) <= GAIN_TOLERANCE
-        report.rates[str(ch)] = {"gain": gain, "correlation": corr, "sign": 1.0 if gain >= 0 else -1.0,
-                                 "follows": follows}  # fmt: skip
+        report.rates[str(ch)] = {
+            "gain": gain,
+            "correlation": corr,
+            "sign": 1.0 if gain >= 0 else -1.0,
+            "follows": follows,
+        }
     gain, corr = _fit(x, vel[moving])
     follows = corr >= MIN_CORRELATION and abs(gain - 1.0) <= GAIN_TOLERANCE
     report.rates[str(cfg.velocity_channel)] = {"gain": gain, "correlation": corr, "sign": 1.0, "follows": follows}

@@ -40,8 +40,9 @@ def scaled_ulps(a: object, b: object) -> float:
     return float(np.max(ulps, initial=0.0))
 
 
-def assert_record_agrees(a: Mapping[str, Any], b: Mapping[str, Any], max_ulps: float = RECORD_ULPS,
-                         ignore: Iterable[str] = ()) -> None:  # fmt: skip
+def assert_record_agrees(
+    a: Mapping[str, Any], b: Mapping[str, Any], max_ulps: float = RECORD_ULPS, ignore: Iterable[str] = ()
+) -> None:
     """Two records of one test: the same keys, the same text, flags and counts, floats within ``max_ulps``
     (``ignore``: keys whose values may differ, such as the name of the profile that ran it)."""
     assert a.keys() == b.keys(), (sorted(a), sorted(b))
@@ -57,8 +58,9 @@ def assert_record_agrees(a: Mapping[str, Any], b: Mapping[str, Any], max_ulps: f
             assert va == vb, f"{a.get('test')} plant {a.get('plant')} {k}: {va!r} vs {vb!r}"
 
 
-def assert_records_agree(a: Iterable[Mapping[str, Any]], b: Iterable[Mapping[str, Any]],
-                         max_ulps: float = RECORD_ULPS) -> int:  # fmt: skip
+def assert_records_agree(
+    a: Iterable[Mapping[str, Any]], b: Iterable[Mapping[str, Any]], max_ulps: float = RECORD_ULPS
+) -> int:
     """Two lists of records, row by row (:func:`assert_record_agrees`); returns how many rows."""
     a, b = list(a), list(b)
     assert len(a) == len(b), (len(a), len(b))

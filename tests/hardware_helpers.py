@@ -67,8 +67,15 @@ def another_aero(Jy=0.9, Dy=1.1, Kyp=1.15, friction=1.2, thrust_lag=0.02):
     (a factor on both) and rotor lag (s)."""
     lab = get_profile("lab").nominal
     fc, fs = lab.coulomb_friction * friction, lab.static_friction * friction
-    return replace(lab, Jy=lab.Jy * Jy, Dy=lab.Dy * Dy, Kyp=lab.Kyp * Kyp, thrust_lag=thrust_lag,
-                   coulomb_friction=fc, static_friction=fs)  # fmt: skip
+    return replace(
+        lab,
+        Jy=lab.Jy * Jy,
+        Dy=lab.Dy * Dy,
+        Kyp=lab.Kyp * Kyp,
+        thrust_lag=thrust_lag,
+        coulomb_friction=fc,
+        static_friction=fs,
+    )
 
 
 class _Stalling(SimulatedHIL):

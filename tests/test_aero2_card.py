@@ -79,8 +79,11 @@ def test_banging_between_the_limits_trips_before_the_reversal_that_makes_n(tmp_p
     env = HalfQuadYawHardwareEnv(card=c, config=cfg, reference="step")
     obs, _ = env.reset(seed=0)
     pol, state = _Banging(), None
-    with pytest.raises(SafetyTrip, match=r"reversed 3 times within 3 s .* 90 ?% of the 24 V limit.*5\.7 A.*"
-                                         r"max_reversals \(0 turns it off\)"):  # fmt: skip
+    with pytest.raises(
+        SafetyTrip,
+        match=r"reversed 3 times within 3 s .* 90 ?% of the 24 V limit.*5\.7 A.*"
+        r"max_reversals \(0 turns it off\)",
+    ):
         for _ in range(200):
             a, state = pol.predict(obs, state)
             obs, *_ = env.step(a[0])
@@ -98,8 +101,9 @@ def test_banging_stop_can_be_turned_off_and_leaves_the_baselines_alone():
     from halfquad_gym.benchmark import run_episode
 
     c = card(profile="aero2")
-    env = HalfQuadYawHardwareEnv(card=c, config=replace(HardwareConfig(), max_reversals=0), reference="step",
-                                 episode_seconds=1.0)  # fmt: skip
+    env = HalfQuadYawHardwareEnv(
+        card=c, config=replace(HardwareConfig(), max_reversals=0), reference="step", episode_seconds=1.0
+    )
     obs, _ = env.reset(seed=0)
     pol, state = _Banging(), None
     for _ in range(49):
@@ -120,8 +124,22 @@ def test_the_lab_agent_on_an_aero2_card_is_stopped(tmp_path, capsys):
     from agents.cli import main
 
     log = tmp_path / "card.json"
-    code = main(["run", "--policy", "pretrained", "--hardware", "--simulated-card", "--virtual-clock",
-                 "--card-profile", "aero2", "--csv", str(tmp_path / "r.csv"), "--card-log", str(log)])  # fmt: skip
+    code = main(
+        [
+            "run",
+            "--policy",
+            "pretrained",
+            "--hardware",
+            "--simulated-card",
+            "--virtual-clock",
+            "--card-profile",
+            "aero2",
+            "--csv",
+            str(tmp_path / "r.csv"),
+            "--card-log",
+            str(log),
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 3, err
     assert "the policy is banging between the limits" in err and "max_reversals" in err
@@ -134,8 +152,9 @@ def test_the_lab_agent_on_an_aero2_card_is_stopped(tmp_path, capsys):
     assert 10.0 < rows[-1, 0] < 13.5
 
 
-@pytest.mark.parametrize("refused", [["set_analog_output_ranges"], ["set_encoder_quadrature_mode"],
-                                     sorted(UNSUPPORTED_CODES)])  # fmt: skip
+@pytest.mark.parametrize(
+    "refused", [["set_analog_output_ranges"], ["set_encoder_quadrature_mode"], sorted(UNSUPPORTED_CODES)]
+)
 def test_a_card_that_refuses_optional_calls_still_runs(refused):
     from baselines import make_baseline
     from halfquad_gym.benchmark import run_episode
@@ -173,9 +192,25 @@ def test_a_second_run_on_a_held_board_is_a_setup_error_and_the_first_goes_on(tmp
         SimulatedHIL(virtual_clock=True, exclusive=True)
     assert e.value.error_code == -109
     SimulatedHIL(virtual_clock=True, card_identifier="1", exclusive=True).close()  # another board is free
-    out = subprocess.run([sys.executable, "-m", "agents.cli", "run", "--policy", "lqi", "--hardware",
-                          "--simulated-card", "--virtual-clock", "--csv", str(tmp_path / "r.csv")],
-                         cwd=ROOT, capture_output=True, text=True, timeout=120)  # fmt: skip
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "agents.cli",
+            "run",
+            "--policy",
+            "lqi",
+            "--hardware",
+            "--simulated-card",
+            "--virtual-clock",
+            "--csv",
+            str(tmp_path / "r.csv"),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 2, out.stderr
     assert "-109" in out.stderr and "Another program holds the card" in out.stderr and "stop it first" in out.stderr
     assert "outputs at 0 V" not in out.stderr and "Is the Aero connected" not in out.stderr

@@ -151,9 +151,25 @@ def test_resume_rejects_flags_that_would_change_the_run(tmp_path, capsys):
 def test_training_warns_when_no_evaluation_will_run(tmp_path, capsys):
     from agents.cli import main
 
-    assert main(["train", "--learners", "1",
-                 "--timesteps", "64", "--n-envs", "2", "--eval-freq", "10000", "--out", str(tmp_path),
-                 "--no-progress"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "train",
+                "--learners",
+                "1",
+                "--timesteps",
+                "64",
+                "--n-envs",
+                "2",
+                "--eval-freq",
+                "10000",
+                "--out",
+                str(tmp_path),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert "no evaluation runs within 64 steps (--eval-freq 10000); best_model.zip will be the final model" in (
         capsys.readouterr().err
     )
@@ -227,10 +243,12 @@ def test_a_yaw_against_the_voltage_is_a_sign_error():
         ident.identify_step([flipped], AeroParams().Jy, AeroParams().Dy)
 
 
-@pytest.mark.parametrize("make", [lambda **kw: gym.make("HalfQuadYaw-v1", **kw), HalfQuadYawEnv,
-                                  lambda **kw: HalfQuadYawVectorEnv(2, **kw)])  # fmt: skip
-@pytest.mark.parametrize("key, bad", [("dt", "0.02"), ("dt", True), ("episode_seconds", "20"),
-                                      ("episode_seconds", False)])  # fmt: skip
+@pytest.mark.parametrize(
+    "make", [lambda **kw: gym.make("HalfQuadYaw-v1", **kw), HalfQuadYawEnv, lambda **kw: HalfQuadYawVectorEnv(2, **kw)]
+)
+@pytest.mark.parametrize(
+    "key, bad", [("dt", "0.02"), ("dt", True), ("episode_seconds", "20"), ("episode_seconds", False)]
+)
 def test_numeric_keywords_refuse_strings_and_bools_naming_the_keyword(make, key, bad):
     """As actions do: a string or a bool is refused, not read as a number, and the error names the keyword."""
     with pytest.raises(ValueError, match=rf"{key} must be a (positive )?number of seconds.*got {bad!r}"):

@@ -175,8 +175,9 @@ def test_the_help_and_the_design_choices_come_from_the_catalogue():
     for name in policy_names():
         assert f"{name} (" in POLICY_HELP, name
     assert "mpc (" in POLICY_HELP and "needs the [mpc] extra" in POLICY_HELP
-    design = next(a for a in build_parser()._subparsers._group_actions[0].choices["design"]._actions
-                  if a.dest == "controller")  # fmt: skip
+    design = next(
+        a for a in build_parser()._subparsers._group_actions[0].choices["design"]._actions if a.dest == "controller"
+    )
     assert list(design.choices) == [n for n, e in BASELINES.items() if e.designable] == ["pd", "lqr", "lqi", "mpc"]
 
 

@@ -11,8 +11,19 @@ from halfquad_gym.env import HalfQuadYawEnv
 from halfquad_gym.metrics import step_metrics
 from halfquad_gym.params import get_profile
 
-FIELDS = ("test", "profile", "peak_time_s", "overshoot_pct", "steady_state_error_deg", "rise_time_s",
-          "settling_time_s", "saturated_time_s", "iae", "max_abs_voltage", "passed")  # fmt: skip
+FIELDS = (
+    "test",
+    "profile",
+    "peak_time_s",
+    "overshoot_pct",
+    "steady_state_error_deg",
+    "rise_time_s",
+    "settling_time_s",
+    "saturated_time_s",
+    "iae",
+    "max_abs_voltage",
+    "passed",
+)
 
 
 def test_protocol_tests():

@@ -57,8 +57,19 @@ def test_eval_writes_json_csv_and_plot(tmp_path, capsys):
     assert "| lab_square |" in out and "pass" in out
     data = json.loads(j.read_text())
     assert data["records"][0]["test"] == "lab_square" and data["profile"] == "ideal"
-    for key in ("peak_time_s", "overshoot_pct", "steady_state_error_deg", "rise_time_s", "settling_time_s",
-                "saturated_time_s", "iae", "max_abs_voltage", "passed", "test", "profile"):  # fmt: skip
+    for key in (
+        "peak_time_s",
+        "overshoot_pct",
+        "steady_state_error_deg",
+        "rise_time_s",
+        "settling_time_s",
+        "saturated_time_s",
+        "iae",
+        "max_abs_voltage",
+        "passed",
+        "test",
+        "profile",
+    ):
         assert key in data["records"][0]
     header = c.read_text().splitlines()[0]
     assert header == "test,plant,t,reference,yaw,gyro,voltage"
@@ -158,8 +169,10 @@ def test_animate_writes_a_gif_of_the_policies_side_by_side(tmp_path):
     from PIL import Image
 
     out = tmp_path / "a.gif"
-    assert main(["animate", "--policies", "pd", "lqi", "--start", "9", "--end", "10", "--fps", "5",
-                 "--out", str(out)]) == 0  # fmt: skip
+    assert (
+        main(["animate", "--policies", "pd", "lqi", "--start", "9", "--end", "10", "--fps", "5", "--out", str(out)])
+        == 0
+    )
     im = Image.open(out)
     assert im.n_frames == 6 and im.size == (800, 400)  # 9.0, 9.2, ..., 10.0 s; two 400 px views
     assert main(["animate", "--start", "5", "--end", "2", "--gif", str(tmp_path / "b.gif")]) == 2
@@ -187,28 +200,64 @@ def test_identify_prints_each_residual_ratio_and_writes_strict_json(tmp_path, ca
 @pytest.mark.parametrize(
     "old, new, dest, value, warning",
     [
-        (["train", "--validation", "protocol"], ["train", "--select-on", "lab"], "select_on", "lab",
-         "--validation is deprecated and goes in the next release; use --select-on"),
-        (["train", "--validation", "suite"], ["train", "--select-on", "validation"], "select_on", "validation",
-         "--validation is deprecated and goes in the next release; use --select-on"),
-        (["compare", "--policies", "pd", "--out", "d", "--suite", "extended"],
-         ["compare", "--policies", "pd", "--out", "d", "--extended"], "extended", True,
-         "--suite is deprecated and goes in the next release; use --extended"),
-        (["compare", "--policies", "pd", "--out", "d", "--suite", "lab"],
-         ["compare", "--policies", "pd", "--out", "d"], "extended", False,
-         "--suite is deprecated and goes in the next release; use --extended"),
-        (["identify", "--experiment", "step", "--csv", "a.csv", "b.csv"],
-         ["identify", "--experiment", "step", "--traces", "a.csv", "b.csv"], "traces", ["a.csv", "b.csv"],
-         "--csv is deprecated and goes in the next release; use --traces"),
-        (["identify", "--experiment", "step", "--csv-out", "d"],
-         ["identify", "--experiment", "step", "--traces-out", "d"], "traces_out", "d",
-         "--csv-out is deprecated and goes in the next release; use --traces-out"),
-        (["animate", "--out", "a.gif"], ["animate", "--gif", "a.gif"], "gif", "a.gif",
-         "--out is deprecated and goes in the next release; use --gif"),
-        (["check", "--out", "x.json"], ["check", "--write-config", "x.json"], "write_config", "x.json",
-         "--out is deprecated and goes in the next release; use --write-config"),
+        (
+            ["train", "--validation", "protocol"],
+            ["train", "--select-on", "lab"],
+            "select_on",
+            "lab",
+            "--validation is deprecated and goes in the next release; use --select-on",
+        ),
+        (
+            ["train", "--validation", "suite"],
+            ["train", "--select-on", "validation"],
+            "select_on",
+            "validation",
+            "--validation is deprecated and goes in the next release; use --select-on",
+        ),
+        (
+            ["compare", "--policies", "pd", "--out", "d", "--suite", "extended"],
+            ["compare", "--policies", "pd", "--out", "d", "--extended"],
+            "extended",
+            True,
+            "--suite is deprecated and goes in the next release; use --extended",
+        ),
+        (
+            ["compare", "--policies", "pd", "--out", "d", "--suite", "lab"],
+            ["compare", "--policies", "pd", "--out", "d"],
+            "extended",
+            False,
+            "--suite is deprecated and goes in the next release; use --extended",
+        ),
+        (
+            ["identify", "--experiment", "step", "--csv", "a.csv", "b.csv"],
+            ["identify", "--experiment", "step", "--traces", "a.csv", "b.csv"],
+            "traces",
+            ["a.csv", "b.csv"],
+            "--csv is deprecated and goes in the next release; use --traces",
+        ),
+        (
+            ["identify", "--experiment", "step", "--csv-out", "d"],
+            ["identify", "--experiment", "step", "--traces-out", "d"],
+            "traces_out",
+            "d",
+            "--csv-out is deprecated and goes in the next release; use --traces-out",
+        ),
+        (
+            ["animate", "--out", "a.gif"],
+            ["animate", "--gif", "a.gif"],
+            "gif",
+            "a.gif",
+            "--out is deprecated and goes in the next release; use --gif",
+        ),
+        (
+            ["check", "--out", "x.json"],
+            ["check", "--write-config", "x.json"],
+            "write_config",
+            "x.json",
+            "--out is deprecated and goes in the next release; use --write-config",
+        ),
     ],
-)  # fmt: skip
+)
 def test_renamed_flags_keep_their_old_names_for_one_release(old, new, dest, value, warning, capsys):
     """One word per idea: --out is a directory, --csv an output file, a suite a set of tests.  The old
     spellings still parse to the same value, with a warning that names the new flag."""
@@ -236,8 +285,12 @@ def test_every_option_of_every_command_says_what_it_does():
     from agents.cli import build_parser
 
     (sub,) = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)]
-    silent = [f"{name} {a.option_strings or a.dest}" for name, p in sub.choices.items() for a in p._actions
-              if a.help is None and "-h" not in a.option_strings]  # fmt: skip
+    silent = [
+        f"{name} {a.option_strings or a.dest}"
+        for name, p in sub.choices.items()
+        for a in p._actions
+        if a.help is None and "-h" not in a.option_strings
+    ]
     assert silent == [], silent
 
 
@@ -257,8 +310,9 @@ sys.exit(main(sys.argv[2:]))
 
 def _without(modules: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
-    return subprocess.run([sys.executable, "-c", WITHOUT, modules, *args], cwd=cwd, capture_output=True, text=True,
-                          env=env, timeout=300)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-c", WITHOUT, modules, *args], cwd=cwd, capture_output=True, text=True, env=env, timeout=300
+    )
 
 
 def test_the_jax_engine_without_jax_names_the_extra_to_install(tmp_path):

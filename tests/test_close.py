@@ -23,8 +23,13 @@ def test_records_agree_within_rounding_and_not_beyond():
     # the case that failed with == on an AVX-512 CPU: a 4-plant against a 7-plant batch
     b = dict(a, iae=0.14606854010892556)
     assert assert_records_agree([a], [b]) == 1
-    for wrong in (dict(a, iae=a["iae"] + 1e-9), dict(a, overshoot_pct=0.0), dict(a, passed=False),
-                  dict(a, plant=1), {k: v for k, v in a.items() if k != "passed"}):  # fmt: skip
+    for wrong in (
+        dict(a, iae=a["iae"] + 1e-9),
+        dict(a, overshoot_pct=0.0),
+        dict(a, passed=False),
+        dict(a, plant=1),
+        {k: v for k, v in a.items() if k != "passed"},
+    ):
         with pytest.raises(AssertionError):
             assert_records_agree([a], [wrong])
     with pytest.raises(AssertionError):

@@ -132,8 +132,9 @@ def test_an_impulse_right_after_the_reset_kicks_a_yaw_at_rest_through_its_static
 def test_random_torque_has_its_stated_std_and_correlation():
     std, bw = 0.01, 2.0
     c = math.exp(-2 * math.pi * bw * DT)
-    xs = np.concatenate([realize(make_disturbances(RandomTorque(std, bw)), np.random.default_rng(s), DT, 5000).torque
-                         for s in range(8)])  # fmt: skip
+    xs = np.concatenate(
+        [realize(make_disturbances(RandomTorque(std, bw)), np.random.default_rng(s), DT, 5000).torque for s in range(8)]
+    )
     # 40 000 samples with a correlation time of 1/(2 pi bw) = 4 samples: the std to about 1 %, rho to 0.01
     assert np.std(xs) == pytest.approx(std, rel=0.04)
     x = xs.reshape(8, -1)
@@ -246,8 +247,10 @@ def test_the_vector_env_takes_one_disturbance_per_sub_env_and_matches_the_single
     venv.reset(seed=0, options={"initial_yaw": 0.0, "disturbance": [None, [TorqueStep(T)], [TorqueImpulse(0.004)]]})
     for _ in range(20):
         _, _, _, _, info = venv.step(np.zeros((3, 1)))
-    single = {name: _run(d, steps=20)[-1][1]["yaw"] for name, d in (("torque", TorqueStep(T)),
-                                                                     ("impulse", TorqueImpulse(0.004)))}  # fmt: skip
+    single = {
+        name: _run(d, steps=20)[-1][1]["yaw"]
+        for name, d in (("torque", TorqueStep(T)), ("impulse", TorqueImpulse(0.004)))
+    }
     assert info["yaw"][0] == 0.0
     assert info["yaw"][1] == pytest.approx(single["torque"], rel=1e-12)
     assert info["yaw"][2] == pytest.approx(single["impulse"], rel=1e-12)

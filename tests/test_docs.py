@@ -39,8 +39,13 @@ def list_problems(text: str) -> list[tuple[int, str]]:
             out.append((n, f"a nested item indented by {len(m.group(1))} spaces (Python-Markdown needs 4)"))
         if m and not m.group(1):  # a top-level item
             if loose and first is not None:
-                out.append((n, "an item right after a nested list that follows a blank line (Python-Markdown "
-                               "nests it: put a blank line before it)"))  # fmt: skip
+                out.append(
+                    (
+                        n,
+                        "an item right after a nested list that follows a blank line (Python-Markdown "
+                        "nests it: put a blank line before it)",
+                    )
+                )
             loose = blank_in_item = False
         elif m and blank_in_item:
             loose = True
@@ -54,8 +59,10 @@ def list_problems(text: str) -> list[tuple[int, str]]:
 
 
 def test_the_checker_finds_both_faults():
-    swallowed = ("an item right after a nested list that follows a blank line (Python-Markdown nests it: put a "
-                 "blank line before it)")  # fmt: skip
+    swallowed = (
+        "an item right after a nested list that follows a blank line (Python-Markdown nests it: put a "
+        "blank line before it)"
+    )
     assert list_problems("- A\n  more\n\n    - n1\n    - n2\n- B\n") == [(6, swallowed)]
     assert list_problems("- A\n  more\n\n    - n1\n    - n2\n\n- B\n") == []
     assert list_problems("- A\n    - n1\n- B\n") == []
@@ -251,9 +258,13 @@ def api_tree():
 def test_the_prose_checker_finds_what_markdown_folds():
     assert prose_problems("Kinds:\n\n``a``\n    the first\n``b``\n    the second\n") == [
         (4, "an indented line under a line of prose (a definition list; use a list item)"),
-        (6, "an indented line under a line of prose (a definition list; use a list item)")]  # fmt: skip
+        (6, "an indented line under a line of prose (a definition list; use a list item)"),
+    ]
     assert [why for _, why in prose_problems("=====  ===\na      b\n=====  ===\nMade by::\n")] == [
-        RST_ONLY[0][1], RST_ONLY[0][1], RST_ONLY[1][1]]  # fmt: skip
+        RST_ONLY[0][1],
+        RST_ONLY[0][1],
+        RST_ONLY[1][1],
+    ]
     assert prose_problems("Kinds:\n\n* ``a``: the first,\n  wrapped\n* ``b``: the second\n\n>>> f(\n...     1)\n") == []
     # code is code: an indented block after a blank line, and a fenced one
     assert prose_problems("The reward:\n\n    r = -|e|\n      + 0.25 exp(-e^2)\n\n```\nf(a,\n  b)\n```\n") == []

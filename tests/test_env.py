@@ -69,8 +69,10 @@ def test_make_without_import_in_fresh_process():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "(5,)"
     # Gymnasium 1.x loads no plugins: the bare id needs the import (or the module prefix above), as the docs say
-    bare = ("import gymnasium as gym\ntry:\n    gym.make('HalfQuadYaw-v1')\n"
-            "except gym.error.NameNotFound:\n    print('not found')")  # fmt: skip
+    bare = (
+        "import gymnasium as gym\ntry:\n    gym.make('HalfQuadYaw-v1')\n"
+        "except gym.error.NameNotFound:\n    print('not found')"
+    )
     out = subprocess.run([sys.executable, "-c", bare], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "not found"
 
@@ -293,8 +295,9 @@ def test_reward_is_the_documented_sum(spread):
     assert got.min() >= -1.15 and got.max() <= 0.25
 
 
-@pytest.mark.parametrize("bad", ["0.5", True, np.bool_(False), None, {"u": 0.5}, 0.5 + 0j, np.array(["0.5"]),
-                                 np.array([1 + 2j]), [True]])  # fmt: skip
+@pytest.mark.parametrize(
+    "bad", ["0.5", True, np.bool_(False), None, {"u": 0.5}, 0.5 + 0j, np.array(["0.5"]), np.array([1 + 2j]), [True]]
+)
 def test_actions_of_the_wrong_type_are_refused_and_change_nothing(bad):
     env = HalfQuadYawEnv()
     env.reset(seed=0)
@@ -318,8 +321,9 @@ def test_step_before_reset_says_to_reset():
         HalfQuadYawEnv().step(np.array([0.0]))
 
 
-@pytest.mark.parametrize("old, new", [("HalfQuadYaw-v0", "HalfQuadYaw-v1"),
-                                      ("HalfQuadYawHardware-v0", "HalfQuadYawHardware-v1")])  # fmt: skip
+@pytest.mark.parametrize(
+    "old, new", [("HalfQuadYaw-v0", "HalfQuadYaw-v1"), ("HalfQuadYawHardware-v0", "HalfQuadYawHardware-v1")]
+)
 def test_v0_is_gymnasiums_deprecated_env_naming_v1(old, new):
     """Gymnasium's version rule: 0.1.0's task is gone, so its name is not registered and Gymnasium itself
     answers with DeprecatedEnv, naming the current version."""
@@ -378,7 +382,8 @@ def test_the_overshoot_term_pays_beyond_the_setpoint_on_the_far_side_only():
         e_short, e_past = side * one, -side * one  # error r - psi: short of it keeps the approach's sign
         assert reward(e_short, 0.2, 0.0, weights=w, approach=side) == reward(e_short, 0.2, 0.0)
         assert reward(e_past, 0.2, 0.0, weights=w, approach=side) - reward(e_past, 0.2, 0.0) == pytest.approx(
-            -0.4 * one / PRECISION_SCALE, abs=1e-15)  # fmt: skip
+            -0.4 * one / PRECISION_SCALE, abs=1e-15
+        )
         far = -side * math.radians(5.0)
         assert reward(far, 0.0, 0.0, weights=w, approach=side) - reward(far, 0.0, 0.0) == pytest.approx(-0.4, abs=1e-15)
         assert reward(e_past, 0.2, 0.0, weights=w, approach=0.0) == reward(e_past, 0.2, 0.0)
@@ -466,14 +471,19 @@ def test_shaped_env_pays_the_late_term_where_the_yaw_sets_a_new_peak_after_the_p
 
 @pytest.mark.parametrize(
     ("bad", "match"),
-    [({"hod": 0.1}, r"unknown reward weight\(s\) \['hod'\]; allowed: \['effort', 'hold', 'late', 'overshoot', "
-                    r"'precision', 'saturation'\]"),
-     ({"hold": -0.1}, "'hold' must be a finite number >= 0, got -0.1"),
-     ({"hold": "0.1"}, "'hold' must be a finite number >= 0, got '0.1'"),
-     ({"effort": True}, "'effort' must be a finite number >= 0, got True"),
-     ({"precision": math.inf}, "'precision' must be a finite number >= 0"),
-     ([("hold", 0.1)], "reward_weights must be None, a RewardWeights or a dict")],
-)  # fmt: skip
+    [
+        (
+            {"hod": 0.1},
+            r"unknown reward weight\(s\) \['hod'\]; allowed: \['effort', 'hold', 'late', 'overshoot', "
+            r"'precision', 'saturation'\]",
+        ),
+        ({"hold": -0.1}, "'hold' must be a finite number >= 0, got -0.1"),
+        ({"hold": "0.1"}, "'hold' must be a finite number >= 0, got '0.1'"),
+        ({"effort": True}, "'effort' must be a finite number >= 0, got True"),
+        ({"precision": math.inf}, "'precision' must be a finite number >= 0"),
+        ([("hold", 0.1)], "reward_weights must be None, a RewardWeights or a dict"),
+    ],
+)
 def test_bad_reward_weights_are_refused_with_what_is_allowed(bad, match):
     from halfquad_gym.vector import HalfQuadYawVectorEnv
 

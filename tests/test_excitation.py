@@ -42,8 +42,9 @@ def test_the_probe_never_underestimates_how_fast_the_plant_can_go(plant):
 
 
 def test_the_probe_refuses_a_yaw_that_never_moved():
-    still = recording.simulate(ex.probe_input(), params=replace(LAB, static_friction=0.05, coulomb_friction=0.05),
-                           dt=0.002)  # fmt: skip
+    still = recording.simulate(
+        ex.probe_input(), params=replace(LAB, static_friction=0.05, coulomb_friction=0.05), dt=0.002
+    )
     with pytest.raises(ValueError, match="did not move the yaw.*halfquad check --hardware"):
         ex.probe_plant(still, LAB)
 
@@ -52,9 +53,28 @@ def _identify_on_card(tmp_path, card_profile, base="aero2"):
     from agents.cli import main
 
     log, prof = tmp_path / "card.json", tmp_path / "my_aero.json"
-    code = main(["identify", "--experiment", "all", "--hardware", "--simulated-card", "--virtual-clock",
-                 "--card-profile", str(card_profile), "--profile", base, "--bootstrap", "20",
-                 "--card-log", str(log), "--save-profile", str(prof), "--traces-out", str(tmp_path)])  # fmt: skip
+    code = main(
+        [
+            "identify",
+            "--experiment",
+            "all",
+            "--hardware",
+            "--simulated-card",
+            "--virtual-clock",
+            "--card-profile",
+            str(card_profile),
+            "--profile",
+            base,
+            "--bootstrap",
+            "20",
+            "--card-log",
+            str(log),
+            "--save-profile",
+            str(prof),
+            "--traces-out",
+            str(tmp_path),
+        ]
+    )
     return code, json.loads(log.read_text()), prof
 
 
@@ -67,13 +87,19 @@ def _true_peak_rate(rec):
 def test_identify_all_on_the_card_stays_inside_the_limits_and_finds_the_plant(tmp_path, card_plant):
     """``identify --experiment all --hardware`` on Aero 1 and Aero 2 cards, one with twice the Aero 2's thrust,
     and an Aero 2 that is no profile: no trip, every rate under the budget, the plant found."""
-    plants = {"lab": LAB, "aero2": AERO2, "2x-thrust": replace(AERO2, Kyp=2 * AERO2.Kyp),
-              "another-aero2": replace(AERO2, Dy=0.0035, thrust_lag=0.14, coulomb_friction=0.004,
-                                       static_friction=0.0075, Kyp=1.1 * AERO2.Kyp)}  # fmt: skip
+    plants = {
+        "lab": LAB,
+        "aero2": AERO2,
+        "2x-thrust": replace(AERO2, Kyp=2 * AERO2.Kyp),
+        "another-aero2": replace(
+            AERO2, Dy=0.0035, thrust_lag=0.14, coulomb_friction=0.004, static_friction=0.0075, Kyp=1.1 * AERO2.Kyp
+        ),
+    }
     truth = plants[card_plant]
     truth.save(tmp_path / "card.json_plant.json")
-    code, rec, prof = _identify_on_card(tmp_path, tmp_path / "card.json_plant.json",
-                                        base="lab" if card_plant == "lab" else "aero2")  # fmt: skip
+    code, rec, prof = _identify_on_card(
+        tmp_path, tmp_path / "card.json_plant.json", base="lab" if card_plant == "lab" else "aero2"
+    )
     assert code == 0
     assert _true_peak_rate(rec) < math.radians(400.0) * 0.7  # the rate trip is 400 deg/s: well inside
     assert not any(e["event"] == "watchdog_expired" for e in rec["events"])
@@ -100,8 +126,12 @@ def test_sized_programs_keep_the_guides_staircase_on_the_guides_aero_and_drop_th
     lab_known = replace(LAB, coulomb_friction=0.5 * LAB.coulomb_friction, static_friction=0.5 * LAB.coulomb_friction)
     (_, up, _), _ = ex.sized_programs("friction", lab_known, BUDGET)
     assert np.array_equal(up, ex.friction_input(0.01))  # the guide's, coarse levels and all
-    a2_known = replace(AERO2, coulomb_friction=0.5 * AERO2.coulomb_friction,
-                       static_friction=0.5 * AERO2.coulomb_friction, thrust_lag=0.0)  # fmt: skip
+    a2_known = replace(
+        AERO2,
+        coulomb_friction=0.5 * AERO2.coulomb_friction,
+        static_friction=0.5 * AERO2.coulomb_friction,
+        thrust_lag=0.0,
+    )
     (_, up2, dt), _ = ex.sized_programs("friction", a2_known, BUDGET)
     assert up2.max() < 8.0 and np.all(np.diff(up2) >= 0)  # fine levels only, to a lower top
     assert ex.peak_rate(up2, a2_known, dt) <= BUDGET
@@ -112,8 +142,11 @@ def test_sized_programs_keep_the_guides_staircase_on_the_guides_aero_and_drop_th
 
 
 def test_without_steady_levels_the_coulomb_friction_comes_from_the_steps():
-    res = {"step": {"Kyp": -0.003, "coulomb_friction_step": 0.004}, "friction": {"static_friction": 0.008},
-           "free-decay": {"Dy": 0.002, "coulomb_friction": 0.0045}}  # fmt: skip
+    res = {
+        "step": {"Kyp": -0.003, "coulomb_friction_step": 0.004},
+        "friction": {"static_friction": 0.008},
+        "free-decay": {"Dy": 0.002, "coulomb_friction": 0.0045},
+    }
     assert ident.estimated_fields(res)["coulomb_friction"] == ("step", "coulomb_friction_step")
     assert ident.fitted_plant(AERO2, res).coulomb_friction == 0.004
     res["friction"]["coulomb_friction"] = 0.0042
@@ -170,9 +203,26 @@ def test_identify_on_a_loaded_host_completes_and_stays_exact(tmp_path):
     root = Path(__file__).resolve().parents[1]
     hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])]  # one other job, as on a lab PC
     try:
-        out = subprocess.run([sys.executable, "-m", "agents.cli", "identify", "--experiment", "step", "--hardware",
-                              "--simulated-card", "--bootstrap", "0", "--json", str(tmp_path / "r.json")],
-                             cwd=root, capture_output=True, text=True, timeout=300)  # fmt: skip
+        out = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "agents.cli",
+                "identify",
+                "--experiment",
+                "step",
+                "--hardware",
+                "--simulated-card",
+                "--bootstrap",
+                "0",
+                "--json",
+                str(tmp_path / "r.json"),
+            ],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
     finally:
         for h in hogs:
             h.kill()
@@ -207,17 +257,51 @@ def test_the_loop_on_an_aero2_card_meets_the_specs_on_its_true_yaw(tmp_path):
     from agents.cli import main
     from halfquad_gym.metrics import step_metrics
 
-    truth = replace(AERO2, Dy=0.0035, thrust_lag=0.14, coulomb_friction=0.004, static_friction=0.0075,
-                    Kyp=1.1 * AERO2.Kyp)  # fmt: skip
+    truth = replace(
+        AERO2, Dy=0.0035, thrust_lag=0.14, coulomb_friction=0.004, static_friction=0.0075, Kyp=1.1 * AERO2.Kyp
+    )
     truth.save(tmp_path / "card_plant.json")
     card = ["--hardware", "--simulated-card", "--card-profile", str(tmp_path / "card_plant.json")]
     prof = tmp_path / "my_aero.json"
-    assert main(["identify", "--experiment", "all", *card, "--virtual-clock", "--profile", "aero2",
-                 "--bootstrap", "20", "--save-profile", str(prof)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "identify",
+                "--experiment",
+                "all",
+                *card,
+                "--virtual-clock",
+                "--profile",
+                "aero2",
+                "--bootstrap",
+                "20",
+                "--save-profile",
+                str(prof),
+            ]
+        )
+        == 0
+    )
     assert main(["design", "lqi", "--profile", str(prof)]) == 0
     log = tmp_path / "card.json"
-    assert main(["run", "--policy", "lqi", "--profile", str(prof), *card, "--csv", str(tmp_path / "run.csv"),
-                 "--card-log", str(log), "--json", str(tmp_path / "run.json")]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "--policy",
+                "lqi",
+                "--profile",
+                str(prof),
+                *card,
+                "--csv",
+                str(tmp_path / "run.csv"),
+                "--card-log",
+                str(log),
+                "--json",
+                str(tmp_path / "run.json"),
+            ]
+        )
+        == 0
+    )
     (scored,) = json.loads((tmp_path / "run.json").read_text())["records"]
     assert scored["passed"], scored
     rows = np.loadtxt(tmp_path / "run.csv", delimiter=",", skiprows=1)

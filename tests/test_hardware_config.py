@@ -118,7 +118,10 @@ def test_one_card_description_per_device_feeds_the_config_and_the_simulated_card
         AERO2.yaw_counts_per_rev,
     )
     assert (cfg.velocity_channel, cfg.led_channels, cfg.gyro_channel in AERO2.gyro) == (
-        AERO2.yaw_velocity, AERO2.led, True)  # fmt: skip
+        AERO2.yaw_velocity,
+        AERO2.led,
+        True,
+    )
     assert SimulatedHIL.CARD_TYPES == ("quanser_aero2_usb", "quanser_aero_usb")
     for d in CARDS.values():
         c = card(card_type=d.card_type)
@@ -128,8 +131,9 @@ def test_one_card_description_per_device_feeds_the_config_and_the_simulated_card
         c.close()
     with pytest.raises(SimulatedHILError) as exc:
         card(card_type="quanser_qube")
-    assert exc.value.get_error_message() == ("unknown card type 'quanser_qube'; this card is quanser_aero2_usb "
-                                             "(Aero 2), quanser_aero_usb (Aero 1)")  # fmt: skip
+    assert exc.value.get_error_message() == (
+        "unknown card type 'quanser_qube'; this card is quanser_aero2_usb (Aero 2), quanser_aero_usb (Aero 1)"
+    )
     with pytest.raises(SimulatedHILError) as exc:
         card(card_type="quanser_aero_usb", card_identifier="0@tcpip://localhost:18950")
     assert exc.value.get_error_message() == "QLabs has no virtual Aero 1: card type ['quanser_aero2_usb (Aero 2)']"

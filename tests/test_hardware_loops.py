@@ -109,14 +109,44 @@ def test_eval_with_the_cards_rate_sensor_reproduces_the_card_run_on_both_sides(t
 
     prof = tmp_path / "lab_counts.json"
     replace(get_profile("lab").nominal, velocity_window=VELOCITY_WINDOW).save(prof)
-    assert main(["run", "--policy", "lqi", "--hardware", "--simulated-card", "--virtual-clock",
-                 "--csv", str(tmp_path / "r.csv"), "--json", str(tmp_path / "hw.json")]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "--policy",
+                "lqi",
+                "--hardware",
+                "--simulated-card",
+                "--virtual-clock",
+                "--csv",
+                str(tmp_path / "r.csv"),
+                "--json",
+                str(tmp_path / "hw.json"),
+            ]
+        )
+        == 0
+    )
     # the run on `lab` says that its rate sensor is not the card's, and the run on the profile that has it does not
     assert "note: the profile 'lab' models the yaw rate as a gyro's, and this device reads its encoder velocity" in (
         capsys.readouterr().err
     )
-    assert main(["run", "--policy", "lqi", "--profile", str(prof), "--hardware", "--simulated-card",
-                 "--virtual-clock", "--csv", str(tmp_path / "r2.csv")]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "--policy",
+                "lqi",
+                "--profile",
+                str(prof),
+                "--hardware",
+                "--simulated-card",
+                "--virtual-clock",
+                "--csv",
+                str(tmp_path / "r2.csv"),
+            ]
+        )
+        == 0
+    )
     assert "models the yaw rate" not in capsys.readouterr().err
     assert main(["eval", "--policy", "lqi", "--profile", str(prof), "--json", str(tmp_path / "sim.json")]) == 0
     (h,) = json.load(open(tmp_path / "hw.json"))["records"]
@@ -202,8 +232,23 @@ def test_identify_train_run_loop_the_agent_meets_the_specs_on_another_plant(tmp_
     card_args = ["--hardware", "--simulated-card", "--virtual-clock", "--card-profile", str(tmp_path / "aero.json")]
     prof = tmp_path / "my_aero.json"
     # the guide's programs (this card is an Aero 1 and takes them): the profile the recipe's 10 seeds were measured on
-    assert main(["identify", "--experiment", "all", *card_args, "--programs", "guide", "--bootstrap", "30",
-                 "--save-profile", str(prof)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "identify",
+                "--experiment",
+                "all",
+                *card_args,
+                "--programs",
+                "guide",
+                "--bootstrap",
+                "30",
+                "--save-profile",
+                str(prof),
+            ]
+        )
+        == 0
+    )
     fields = json.loads(prof.read_text())["fields"]
     lab = get_profile("lab").nominal
     for name in ("Dy", "Kyp", "thrust_lag", "static_friction"):  # the card's plant, in the profile's units (lab's Jy)
@@ -214,21 +259,63 @@ def test_identify_train_run_loop_the_agent_meets_the_specs_on_another_plant(tmp_
     runs = tmp_path / "runs"
     # the recipe of those 10 seeds: the task's reward, unaveraged weights.  Training's default hold term
     # needs more than this CI-sized budget (PPO's first 7/7 on lab came at 217 000 to 240 000 steps with it)
-    assert main(["train", "--learners", "1",
-                 "--algo", "ppo", "--profile", str(prof), "--timesteps", "200000", "--eval-freq", "20000",
-                 "--reward-weights", "{}", "--average-steps", "0", "--action-history", "0", "--out", str(runs),
-                 "--no-progress"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "train",
+                "--learners",
+                "1",
+                "--algo",
+                "ppo",
+                "--profile",
+                str(prof),
+                "--timesteps",
+                "200000",
+                "--eval-freq",
+                "20000",
+                "--reward-weights",
+                "{}",
+                "--average-steps",
+                "0",
+                "--action-history",
+                "0",
+                "--out",
+                str(runs),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert "every episode draws a plant within the intervals of" in capsys.readouterr().err
     (run_dir,) = runs.iterdir()
     scores = {}
     for policy in (str(run_dir / "best_model.zip"), "lqi"):
         out = tmp_path / f"{Path(policy).stem}.json"
-        assert main(["run", "--policy", policy, "--profile", str(prof), *card_args, "--csv", str(out) + ".csv",
-                     "--json", str(out)]) == 0  # fmt: skip
+        assert (
+            main(
+                [
+                    "run",
+                    "--policy",
+                    policy,
+                    "--profile",
+                    str(prof),
+                    *card_args,
+                    "--csv",
+                    str(out) + ".csv",
+                    "--json",
+                    str(out),
+                ]
+            )
+            == 0
+        )
         (scores[policy],) = json.loads(out.read_text())["records"]
     agent, lqi = scores.values()
-    print({k: {m: r[m] for m in ("peak_time_s", "overshoot_pct", "steady_state_error_deg", "saturated_time_s")}
-           for k, r in scores.items()})  # fmt: skip
+    print(
+        {
+            k: {m: r[m] for m in ("peak_time_s", "overshoot_pct", "steady_state_error_deg", "saturated_time_s")}
+            for k, r in scores.items()
+        }
+    )
     # halfquad run scores the lab_square step at 10 s.  On this card the 0.5 s saturation budget is
     # marginal for every design (LQI sits at 0.50 s), and the agent's time at the limit moved by one
     # control period between CPUs (0.48 s on the recording one, 0.52 s on another): so the agent must
@@ -272,8 +359,22 @@ def test_qlabs_card_runs_the_same_code_path(tmp_path, capsys):
 
     log = tmp_path / "card.json"
     args = ["run", "--policy", "lqi", "--hardware", "--simulated-card", "--virtual-clock", "--card", "qlabs"]
-    assert main([*args, "--qlabs-port", "18930", "--csv", str(tmp_path / "r.csv"), "--card-log", str(log),
-                 "--json", str(tmp_path / "s.json")]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                *args,
+                "--qlabs-port",
+                "18930",
+                "--csv",
+                str(tmp_path / "r.csv"),
+                "--card-log",
+                str(log),
+                "--json",
+                str(tmp_path / "s.json"),
+            ]
+        )
+        == 0
+    )
     rec = json.load(open(log))
     assert (rec["card"], rec["board"]) == ("quanser_aero2_usb", "0@tcpip://localhost:18930")
     assert {e["mode"] for e in rec["events"] if e["event"] == "task_start"} == {"wait"}

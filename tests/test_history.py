@@ -68,8 +68,9 @@ def test_a_trained_agent_predicts_with_the_history_it_was_trained_with(tmp_path)
     from agents.policies.agent import TrainedAgent
     from agents.training.sb3 import make_env, make_model
 
-    cfg = TrainConfig(algo="ppo", timesteps=64, n_envs=2, action_history=K,
-                      hyperparams={"n_steps": 32, "batch_size": 32})  # fmt: skip
+    cfg = TrainConfig(
+        algo="ppo", timesteps=64, n_envs=2, action_history=K, hyperparams={"n_steps": 32, "batch_size": 32}
+    )
     env = make_env(cfg)
     model = make_model(cfg, env, tmp_path)
     agent = TrainedAgent(model, cfg.dt, cfg)
@@ -109,13 +110,36 @@ def test_init_starts_from_an_agents_policy_and_refuses_a_mismatch(tmp_path):
     from agents.policies.agent import load_agent
     from agents.training.sb3 import TrainConfig, _load_init, make_env, make_model
 
-    base = ["train", "--learners", "1",
-            "--algo", "ppo", "--timesteps", "64", "--n-envs", "2", "--eval-freq", "0", "--set",
-            "n_steps=32", "--set", "batch_size=32", "--profile", "aero2", "--no-progress"]  # fmt: skip
+    base = [
+        "train",
+        "--learners",
+        "1",
+        "--algo",
+        "ppo",
+        "--timesteps",
+        "64",
+        "--n-envs",
+        "2",
+        "--eval-freq",
+        "0",
+        "--set",
+        "n_steps=32",
+        "--set",
+        "batch_size=32",
+        "--profile",
+        "aero2",
+        "--no-progress",
+    ]
     assert cli([*base, "--out", str(tmp_path / "a")]) == 0
     src = next((tmp_path / "a").iterdir()) / "model.zip"
-    cfg = TrainConfig(algo="ppo", profile="aero2", n_envs=2, action_history=8, init=str(src),
-                      hyperparams={"n_steps": 32, "batch_size": 32})  # fmt: skip
+    cfg = TrainConfig(
+        algo="ppo",
+        profile="aero2",
+        n_envs=2,
+        action_history=8,
+        init=str(src),
+        hyperparams={"n_steps": 32, "batch_size": 32},
+    )
     env = make_env(cfg)
     model = make_model(cfg, env, tmp_path)
     _load_init(model, cfg)

@@ -12,8 +12,10 @@ def traces(profile, kind, seed=0):
     if kind == "free-decay":
         return [recording.simulate(excitation.free_decay_input(0.002), profile=profile, dt=0.002, seed=seed)]
     if kind == "step":
-        return [recording.simulate(excitation.step_input(0.002, v), profile=profile, dt=0.002, seed=seed + i)
-                for i, v in enumerate((20.0, 12.0, 6.0))]  # fmt: skip
+        return [
+            recording.simulate(excitation.step_input(0.002, v), profile=profile, dt=0.002, seed=seed + i)
+            for i, v in enumerate((20.0, 12.0, 6.0))
+        ]
     u = excitation.friction_input(0.01)
     return [recording.simulate(s * u, params=p, profile=profile, dt=0.01, seed=seed + i) for i, s in enumerate((1, -1))]
 
@@ -70,13 +72,15 @@ def test_velocity_window_is_read_off_the_quantum_of_a_cards_readings(window):
     """Readings of whole counts per window give the window back, also when no reading was of one count."""
     q = get_profile("lab").nominal.encoder_resolution
     counts = np.random.default_rng(0).integers(-40, 40, 500)
-    est = ident.velocity_window([ident.Trace(np.arange(500.0), np.zeros(500), np.zeros(500),
-                                             velocity=counts * q / window)], q)  # fmt: skip
+    est = ident.velocity_window(
+        [ident.Trace(np.arange(500.0), np.zeros(500), np.zeros(500), velocity=counts * q / window)], q
+    )
     assert est["velocity_window"] == pytest.approx(window, rel=1e-9)
     assert est["quantum"] == pytest.approx(q / window, rel=1e-9)
     fast = np.random.default_rng(1).choice([2, 3, -5, 7], 500)  # never one count per window
-    est = ident.velocity_window([ident.Trace(np.arange(500.0), np.zeros(500), np.zeros(500),
-                                             velocity=fast * q / window)], q)  # fmt: skip
+    est = ident.velocity_window(
+        [ident.Trace(np.arange(500.0), np.zeros(500), np.zeros(500), velocity=fast * q / window)], q
+    )
     assert est["velocity_window"] == pytest.approx(window, rel=1e-9)
 
 
@@ -113,8 +117,9 @@ def test_lag_step_response_is_the_lagged_first_order_system():
 
     tau, lag = 1.0, 0.05
     s = np.linspace(0.0, 2.0, 201)
-    sol = solve_ivp(lambda t, x: [(x[1] - x[0]) / tau, (1.0 - x[1]) / lag], (0, 2), [0.0, 0.0], t_eval=s,
-                    rtol=1e-11, atol=1e-12)  # fmt: skip
+    sol = solve_ivp(
+        lambda t, x: [(x[1] - x[0]) / tau, (1.0 - x[1]) / lag], (0, 2), [0.0, 0.0], t_eval=s, rtol=1e-11, atol=1e-12
+    )
     np.testing.assert_allclose(ident.lag_step_response(s, lag, tau), sol.y[0], atol=1e-8)
     np.testing.assert_allclose(ident.lag_step_response(s, 0.0, tau), 1.0 - np.exp(-s / tau), atol=1e-15)
 
@@ -138,8 +143,13 @@ def _recordings(params, seed):
     """Every experiment of ``halfquad identify --experiment all`` on ``params``, as the CLI runs them."""
     from agents.commands.identify import programs
 
-    return {kind: [recording.simulate(u, params=params, dt=dt, seed=seed + 10 * i) for i, (_, u, dt) in
-                   enumerate(programs(kind))] for kind in ident.EXPERIMENTS}  # fmt: skip
+    return {
+        kind: [
+            recording.simulate(u, params=params, dt=dt, seed=seed + 10 * i)
+            for i, (_, u, dt) in enumerate(programs(kind))
+        ]
+        for kind in ident.EXPERIMENTS
+    }
 
 
 def test_simulate_batch_is_simulate_on_each_plant():
@@ -235,8 +245,22 @@ def test_identify_cli_reports_and_saves_the_intervals(tmp_path, capsys):
     from agents.cli import main
 
     prof, out_json = tmp_path / "p.json", tmp_path / "r.json"
-    assert main(["identify", "--experiment", "step", "--bootstrap", "20", "--json", str(out_json),
-                 "--save-profile", str(prof)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "identify",
+                "--experiment",
+                "step",
+                "--bootstrap",
+                "20",
+                "--json",
+                str(out_json),
+                "--save-profile",
+                str(prof),
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "bootstrap (20 replicates" in out and "20/20 replicates fitted" in out and "half width" in out
     boot = json.loads(out_json.read_text())["bootstrap"]

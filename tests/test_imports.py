@@ -114,7 +114,11 @@ def test_only_tests_and_the_cli_import_the_simulated_card():
     bad = []
     for path in modules("halfquad_gym"):
         rel = path.relative_to(ROOT).as_posix()
-        if rel in ("halfquad_gym/hardware/simulated.py", "halfquad_gym/hardware/__init__.py"):
+        if rel in (  # the simulated card itself, in two parts, and the package's lazy name
+            "halfquad_gym/hardware/simulated.py",
+            "halfquad_gym/hardware/simulated_watchdog.py",
+            "halfquad_gym/hardware/__init__.py",
+        ):
             continue
         for name in imports_of(path, "halfquad_gym"):
             if name.startswith("halfquad_gym.hardware.simulated") or name.endswith(
@@ -122,8 +126,10 @@ def test_only_tests_and_the_cli_import_the_simulated_card():
             ):
                 bad.append(f"{rel} imports {name}")
     assert bad == [], "\n".join(bad)
-    code = ("import sys, gymnasium as gym, halfquad_gym.hardware, halfquad_gym.wiring; "
-            "print('halfquad_gym.hardware.simulated' in sys.modules)")  # fmt: skip
+    code = (
+        "import sys, gymnasium as gym, halfquad_gym.hardware, halfquad_gym.wiring; "
+        "print('halfquad_gym.hardware.simulated' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     assert out.stdout.strip() == "False"
     from halfquad_gym import hardware
@@ -140,8 +146,9 @@ def test_another_baselines_package_first_on_the_path_fails_naming_both(tmp_path)
     fake.mkdir(parents=True)
     (fake / "__init__.py").write_text("")
     env = {**os.environ, "PYTHONPATH": str(tmp_path / "site")}
-    res = subprocess.run([sys.executable, "-c", "import agents.cli"], capture_output=True, text=True, cwd=tmp_path,
-                         env=env)  # fmt: skip
+    res = subprocess.run(
+        [sys.executable, "-c", "import agents.cli"], capture_output=True, text=True, cwd=tmp_path, env=env
+    )
     assert res.returncode != 0
     assert "Another package uses the same import name" in res.stderr and str(fake / "__init__.py") in res.stderr
     ok = subprocess.run([sys.executable, "-c", "import agents.cli"], capture_output=True, text=True, cwd=ROOT)
@@ -153,8 +160,11 @@ MAX_MODULE_LINES = 700
 
 
 def test_no_environment_module_over_the_line_budget():
-    long = [f"{p.relative_to(ROOT)}: {n} lines" for p in modules("halfquad_gym")
-            if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES]  # fmt: skip
+    long = [
+        f"{p.relative_to(ROOT)}: {n} lines"
+        for p in modules("halfquad_gym")
+        if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES
+    ]
     assert long == [], f"split these modules (at most {MAX_MODULE_LINES} lines each):\n" + "\n".join(long)
 
 
@@ -183,8 +193,11 @@ def test_agents_is_three_rooms_and_a_command_line():
     """No module of agents/ lives outside its rooms but the CLI, and none is over the applications' budget."""
     flat = sorted(p.name for p in (ROOT / "agents").glob("*.py"))
     assert flat == ["__init__.py", "cli.py"]
-    long = [f"{p.relative_to(ROOT)}: {n} lines" for p in (ROOT / "agents").rglob("*.py")
-            if (n := len(p.read_text().splitlines())) > 450]  # fmt: skip
+    long = [
+        f"{p.relative_to(ROOT)}: {n} lines"
+        for p in (ROOT / "agents").rglob("*.py")
+        if (n := len(p.read_text().splitlines())) > 450
+    ]
     assert long == [], "\n".join(long)
     assert len((ROOT / "agents" / "cli.py").read_text().splitlines()) <= 150
 

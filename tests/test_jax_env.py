@@ -65,10 +65,17 @@ def state_of(env: HalfQuadYawVectorEnv) -> JaxState:
     arr = [jnp.asarray(x) for x in env.plant.state]
     # the encoder velocity's history: the numpy plant keeps the counts of the window's start too
     history = () if env.plant._counts is None else tuple(jnp.asarray(c) for c in env.plant._counts[1:])
-    return JaxState(jnp.arange(env.num_envs, dtype=jnp.int32), jnp.asarray(env._k, dtype=jnp.int32),
-                    dynamics.PlantState(*arr), jnp.asarray(env.plant.meas[0]), jnp.asarray(env.plant.meas[1]),
-                    core.Track(*(jnp.asarray(x) for x in env._track)), jnp.asarray(env._voltage),
-                    jnp.zeros(env.num_envs), history)  # fmt: skip
+    return JaxState(
+        jnp.arange(env.num_envs, dtype=jnp.int32),
+        jnp.asarray(env._k, dtype=jnp.int32),
+        dynamics.PlantState(*arr),
+        jnp.asarray(env.plant.meas[0]),
+        jnp.asarray(env.plant.meas[1]),
+        core.Track(*(jnp.asarray(x) for x in env._track)),
+        jnp.asarray(env._voltage),
+        jnp.zeros(env.num_envs),
+        history,
+    )
 
 
 def pair(profile: str, reference: str, disturbance: object, seconds: float, **more: object) -> tuple:
@@ -96,8 +103,9 @@ def velocity_profile(tmp_path: object, base: str, window: float) -> str:
 
 
 @pytest.mark.parametrize("base,window,disturbance", [("lab", 0.02, DISTURBANCES[3:]), ("aero2", 0.04, None)])
-def test_one_period_agrees_with_the_encoder_velocity(tmp_path: object, base: str, window: float,
-                                                     disturbance: object) -> None:  # fmt: skip
+def test_one_period_agrees_with_the_encoder_velocity(
+    tmp_path: object, base: str, window: float, disturbance: object
+) -> None:
     """The rate from the encoder's count difference, over one and over two periods, with the
     sensor faults (which corrupt the encoder's read, not the card's count)."""
     check_one_period(velocity_profile(tmp_path, base, window), "random_steps", disturbance)
@@ -113,10 +121,22 @@ def check_one_period(profile: str, reference: str, disturbance: object) -> None:
     for a in acts:
         s1 = step(state_of(env), jnp.asarray(a))
         obs, rew, _, _, info = env.step(a[:, None])
-        got = {"psi": s1.plant.psi, "omega": s1.plant.omega, "thrust": s1.plant.thrust, "encoder": s1.encoder,
-               "gyro": s1.gyro, "reward": s1.reward}  # fmt: skip
-        want = {"psi": info["yaw"], "omega": info["yaw_rate"], "thrust": env.plant.state.thrust,
-                "encoder": info["measured_yaw"], "gyro": env.plant.meas[1], "reward": rew}  # fmt: skip
+        got = {
+            "psi": s1.plant.psi,
+            "omega": s1.plant.omega,
+            "thrust": s1.plant.thrust,
+            "encoder": s1.encoder,
+            "gyro": s1.gyro,
+            "reward": s1.reward,
+        }
+        want = {
+            "psi": info["yaw"],
+            "omega": info["yaw_rate"],
+            "thrust": env.plant.state.thrust,
+            "encoder": info["measured_yaw"],
+            "gyro": env.plant.meas[1],
+            "reward": rew,
+        }
         for k in worst:
             worst[k] = max(worst[k], scaled_ulps(got[k], want[k]))
         np.testing.assert_allclose(np.asarray(y.observation(s1)), obs, rtol=2e-7, atol=1e-7)
@@ -142,8 +162,9 @@ def test_whole_episodes_agree_with_the_encoder_velocity(tmp_path: object) -> Non
 def test_whole_episodes_agree_with_training_s_shaping_terms() -> None:
     """The hold, overshoot and late-peak terms, whose state (the approach side, the time
     since the setpoint changed, the peak) the track carries across the episode."""
-    check_whole_episodes("aero2-randomized", "random_steps", None,
-                         reward_weights={"hold": 0.25, "overshoot": 0.1, "late": 0.5})  # fmt: skip
+    check_whole_episodes(
+        "aero2-randomized", "random_steps", None, reward_weights={"hold": 0.25, "overshoot": 0.1, "late": 0.5}
+    )
 
 
 def check_whole_episodes(profile: str, reference: str, disturbance: object, **more: object) -> None:
@@ -183,8 +204,9 @@ def test_vmap_of_one_env_is_the_batch_and_runs_are_deterministic() -> None:
         return jax.lax.scan(period, y.initial(y.params, ep), a)[1]
 
     vmapped = jax.jit(jax.vmap(one, in_axes=(0, 1), out_axes=1))(jnp.arange(N), acts)
-    batch = jax.jit(lambda e, a: jax.lax.scan(lambda s, x: (y.step(y.params, s, x)[0],) * 2, y.initial(y.params, e),
-                                              a)[1].plant.psi)(jnp.arange(N), acts)  # fmt: skip
+    batch = jax.jit(
+        lambda e, a: jax.lax.scan(lambda s, x: (y.step(y.params, s, x)[0],) * 2, y.initial(y.params, e), a)[1].plant.psi
+    )(jnp.arange(N), acts)
     assert scaled_ulps(vmapped, batch) <= 4.0
     again = jax.jit(jax.vmap(one, in_axes=(0, 1), out_axes=1))(jnp.arange(N), acts)
     assert np.array_equal(np.asarray(vmapped), np.asarray(again))  # the same program, the same numbers
@@ -246,8 +268,9 @@ def test_ecosystem_adapters_run_the_same_task() -> None:
         obs, r, term, trunc, info = env.step(np.array([0.4], dtype=np.float32))
         ref, _ = y.step(y.params, ref, jnp.asarray(np.float32(0.4), dtype=jnp.float64))  # what the env passes
         assert float(r) == float(ref.reward) and not bool(term)
-    venv = gymnasium_jax.FunctionalJaxVectorEnv(jax_env.HalfQuadYawFuncEnv(bank), num_envs=3,
-                                                max_episode_steps=bank.n_steps)  # fmt: skip
+    venv = gymnasium_jax.FunctionalJaxVectorEnv(
+        jax_env.HalfQuadYawFuncEnv(bank), num_envs=3, max_episode_steps=bank.n_steps
+    )
     venv.reset(seed=0)
     truncs = [np.asarray(venv.step(np.full((3, 1), 0.2, np.float32))[3]) for _ in range(bank.n_steps)]
     assert truncs[-1].all() and not np.any(truncs[:-1])

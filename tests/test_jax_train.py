@@ -54,8 +54,9 @@ def test_exported_actor_predicts_what_rejax_acts(name: str) -> None:
     algo, hp = _algo(name, normalize_observations=True)
     ts = algo.init_state(jax.random.PRNGKey(3))
     rng = np.random.default_rng(0)
-    rms = ts.obs_rms_state.replace(mean=jnp.asarray(rng.normal(size=5), jnp.float32),
-                                   var=jnp.asarray(rng.uniform(0.5, 2.0, 5), jnp.float32))  # fmt: skip
+    rms = ts.obs_rms_state.replace(
+        mean=jnp.asarray(rng.normal(size=5), jnp.float32), var=jnp.asarray(rng.uniform(0.5, 2.0, 5), jnp.float32)
+    )
     obs = rng.normal(size=(64, 5)).astype(np.float32) * 2.0
     x = algo.normalize_obs(rms, jnp.asarray(obs))
     params = ts.actor_ts.params
@@ -73,8 +74,13 @@ def test_exported_actor_predicts_what_rejax_acts(name: str) -> None:
 
 def test_mlp_file_round_trip_and_bad_files(tmp_path: Path) -> None:
     rng = np.random.default_rng(1)
-    p = MlpPolicy([rng.normal(size=(5, 8)), rng.normal(size=(8, 1))], [rng.normal(size=8), rng.normal(size=1)],
-                  "tanh", np.array([-0.5]), 0.02)  # fmt: skip
+    p = MlpPolicy(
+        [rng.normal(size=(5, 8)), rng.normal(size=(8, 1))],
+        [rng.normal(size=8), rng.normal(size=1)],
+        "tanh",
+        np.array([-0.5]),
+        0.02,
+    )
     path = save_mlp(p, tmp_path / "m.npz")
     q = load_mlp(path)
     obs = rng.normal(size=(10, 5))
@@ -110,16 +116,20 @@ def test_recipe_checks() -> None:
 
 def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
-    return subprocess.run([sys.executable, "-m", "agents.cli", *args], cwd=cwd, capture_output=True, text=True,
-                          env=env, timeout=600)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "agents.cli", *args], cwd=cwd, capture_output=True, text=True, env=env, timeout=600
+    )
 
 
-@pytest.mark.parametrize("args,message", [
-    (["--engine", "jax", "--device", "cpu"], "--device is for --engine sb3"),
-    (["--engine", "jax", "--action-history", "101"], "--action-history: must be an integer in [0, 100]"),
-    (["--engine", "jax", "--eval-freq", "0"], "--eval-freq must be a positive number"),
-    (["--engine", "jax", "--seed", "1", "--seeds", "0-2"], "not both"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["--engine", "jax", "--device", "cpu"], "--device is for --engine sb3"),
+        (["--engine", "jax", "--action-history", "101"], "--action-history: must be an integer in [0, 100]"),
+        (["--engine", "jax", "--eval-freq", "0"], "--eval-freq must be a positive number"),
+        (["--engine", "jax", "--seed", "1", "--seeds", "0-2"], "not both"),
+    ],
+)
 def test_cli_refuses_what_the_engine_does_not_take(tmp_path: Path, args: list[str], message: str) -> None:
     r = _cli("train", *args, "--out", str(tmp_path), cwd=tmp_path)
     assert r.returncode != 0 and message in r.stderr, r.stderr[-2000:]
@@ -138,8 +148,15 @@ def test_replay_is_sampled_as_sb3_samples_it_uniformly_with_replacement(name: st
 
     from agents.training.jax_engine import uniform_replay
 
-    algo, _ = _algo(name, buffer_size=64, fill_buffer=16, batch_size=8, total_timesteps=64, eval_freq=64,
-                    skip_initial_evaluation=True)  # fmt: skip
+    algo, _ = _algo(
+        name,
+        buffer_size=64,
+        fill_buffer=16,
+        batch_size=8,
+        total_timesteps=64,
+        eval_freq=64,
+        skip_initial_evaluation=True,
+    )
     algo = algo.replace(eval_callback=lambda algo, ts, rng: ())
     ts = uniform_replay(algo.init_state(jax.random.PRNGKey(0)))
     buf = ts.replay_buffer
@@ -172,24 +189,45 @@ def test_the_averaged_chunk_is_sb3_s_moving_average_of_the_trained_actors(name: 
     want = jax.tree.map(lambda p: np.asarray(p, np.float64), ts.actor_ts.params)
     for _ in range(4):
         ts = step(ts)
-        want = jax.tree.map(lambda a, p: keep * a + (1.0 - keep) * np.asarray(p, np.float64), want,
-                            ts.actor_ts.params)  # fmt: skip
-    for got, ref, trained, plain in zip(jax.tree.leaves(avg), jax.tree.leaves(want),
-                                        jax.tree.leaves(ts_avg.actor_ts.params), jax.tree.leaves(ts.actor_ts.params),
-                                        strict=True):  # fmt: skip
+        want = jax.tree.map(lambda a, p: keep * a + (1.0 - keep) * np.asarray(p, np.float64), want, ts.actor_ts.params)
+    for got, ref, trained, plain in zip(
+        jax.tree.leaves(avg),
+        jax.tree.leaves(want),
+        jax.tree.leaves(ts_avg.actor_ts.params),
+        jax.tree.leaves(ts.actor_ts.params),
+        strict=True,
+    ):
         np.testing.assert_allclose(np.asarray(trained), np.asarray(plain), rtol=1e-6, atol=1e-7)
         np.testing.assert_allclose(np.asarray(got), ref, rtol=1e-5, atol=1e-6)
     assert int(ts_avg.global_step) == int(ts.global_step) > 0
-    moved = [np.max(np.abs(np.asarray(p) - a)) for p, a in zip(jax.tree.leaves(ts.actor_ts.params),
-                                                                jax.tree.leaves(want), strict=True)]  # fmt: skip
+    moved = [
+        np.max(np.abs(np.asarray(p) - a))
+        for p, a in zip(jax.tree.leaves(ts.actor_ts.params), jax.tree.leaves(want), strict=True)
+    ]
     assert max(moved) > 1e-4  # the actor trained, and the average lags it
 
 
 def test_td3_trains_under_jit_and_exports_its_deterministic_actor(tmp_path: Path) -> None:
     """rejax's TD3 trains on a float64 action space (its float64 exploration noise meets its uniform samples in
     one lax.cond); its actor, averaged (``--average-steps``), still exports to numpy, and the protocol scores it."""
-    r = _cli("train", "--engine", "jax", "--algo", "td3", "--seed", "3", "--timesteps", "4000", "--eval-freq",
-             "2000", "--average-steps", "2048", "--out", str(tmp_path / "runs"), cwd=tmp_path)  # fmt: skip
+    r = _cli(
+        "train",
+        "--engine",
+        "jax",
+        "--algo",
+        "td3",
+        "--seed",
+        "3",
+        "--timesteps",
+        "4000",
+        "--eval-freq",
+        "2000",
+        "--average-steps",
+        "2048",
+        "--out",
+        str(tmp_path / "runs"),
+        cwd=tmp_path,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     # a TD3 iteration is 16 envs x policy_delay 2 = 32 steps: a chunk of 2000 rounds up to 63 iterations
     assert "a chunk is a whole number of td3 iterations: 2016 steps" in r.stderr
@@ -206,8 +244,20 @@ def test_td3_trains_under_jit_and_exports_its_deterministic_actor(tmp_path: Path
 
 def test_two_seeds_in_one_call_give_run_directories_that_every_command_takes(tmp_path: Path) -> None:
     # one PPO iteration of the recipe is 32 envs x 256 steps: two chunks of one iteration each
-    r = _cli("train", "--engine", "jax", "--seeds", "0-1", "--timesteps", "16384", "--eval-freq", "8192",
-             "--out", str(tmp_path / "runs"), cwd=tmp_path)  # fmt: skip
+    r = _cli(
+        "train",
+        "--engine",
+        "jax",
+        "--seeds",
+        "0-1",
+        "--timesteps",
+        "16384",
+        "--eval-freq",
+        "8192",
+        "--out",
+        str(tmp_path / "runs"),
+        cwd=tmp_path,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     dirs = sorted((tmp_path / "runs").iterdir())
     assert [d.name.split("__")[2] for d in dirs] == ["0", "1"] and all(d.name.endswith("__jax") for d in dirs)
@@ -222,11 +272,13 @@ def test_two_seeds_in_one_call_give_run_directories_that_every_command_takes(tmp
         card = json.loads((d / "scorecard.json").read_text())
         assert card["summary"]["tests"] == 7
     # the exported model predicts with numpy alone: jax cannot be imported in this process
-    code = ("import sys; sys.modules['jax'] = None; sys.modules['rejax'] = None\n"
-            "from agents.policies.loading import load_policy\n"
-            "from halfquad_gym.benchmark import run_protocol\n"
-            f"p, dt = load_policy({str(dirs[0] / 'best_model.npz')!r})\n"
-            "print(run_protocol(p, profile='lab', dt=dt, record=False).summary()['tests'], dt)")  # fmt: skip
+    code = (
+        "import sys; sys.modules['jax'] = None; sys.modules['rejax'] = None\n"
+        "from agents.policies.loading import load_policy\n"
+        "from halfquad_gym.benchmark import run_protocol\n"
+        f"p, dt = load_policy({str(dirs[0] / 'best_model.npz')!r})\n"
+        "print(run_protocol(p, profile='lab', dt=dt, record=False).summary()['tests'], dt)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert out.returncode == 0 and out.stdout.split() == ["7", "0.02"], out.stderr[-2000:]
     r = _cli("eval", "--policy", str(dirs[1]), cwd=tmp_path)
@@ -234,12 +286,22 @@ def test_two_seeds_in_one_call_give_run_directories_that_every_command_takes(tmp
     r = _cli("report", *map(str, dirs), cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "| ppo (jax) | lab | 2 |" in r.stdout  # the engines aggregate apart
-    r = _cli("compare", "--policies", str(dirs[0] / "best_model.npz"), "lqi", "--out", str(tmp_path / "cmp"),
-             cwd=tmp_path)  # fmt: skip
+    r = _cli(
+        "compare", "--policies", str(dirs[0] / "best_model.npz"), "lqi", "--out", str(tmp_path / "cmp"), cwd=tmp_path
+    )
     assert r.returncode == 0 and (tmp_path / "cmp" / "compare.json").exists(), r.stderr[-2000:]
     # on the simulated card: a policy this short-trained may bang between the limits, which the run stops (3)
-    r = _cli("run", "--policy", str(dirs[0] / "best_model.npz"), "--hardware", "--simulated-card", "--virtual-clock",
-             "--csv", str(tmp_path / "run.csv"), cwd=tmp_path)  # fmt: skip
+    r = _cli(
+        "run",
+        "--policy",
+        str(dirs[0] / "best_model.npz"),
+        "--hardware",
+        "--simulated-card",
+        "--virtual-clock",
+        "--csv",
+        str(tmp_path / "run.csv"),
+        cwd=tmp_path,
+    )
     from halfquad_gym.traces import load_csv
 
     assert r.returncode in (0, 3) and (tmp_path / "run.csv").exists(), r.stderr[-2000:]
@@ -312,10 +374,33 @@ def test_ppo_trains_with_the_profiles_action_history_and_predicts_with_it(tmp_pa
     from agents.policies.agent import load_agent
 
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
-    r = subprocess.run([sys.executable, "-c", WITHOUT_SB3, "train", "--engine", "jax", "--algo", "ppo", "--profile",
-                        "aero2", "--seed", "1", "--timesteps", "4096", "--eval-freq", "4096", "--out",
-                        str(tmp_path / "runs")], cwd=tmp_path, capture_output=True, text=True, env=env,
-                       timeout=600)  # fmt: skip
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            WITHOUT_SB3,
+            "train",
+            "--engine",
+            "jax",
+            "--algo",
+            "ppo",
+            "--profile",
+            "aero2",
+            "--seed",
+            "1",
+            "--timesteps",
+            "4096",
+            "--eval-freq",
+            "4096",
+            "--out",
+            str(tmp_path / "runs"),
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     (d,) = (tmp_path / "runs").iterdir()
     assert TrainConfig.load(d / "config.yaml").action_history == 8
@@ -353,8 +438,7 @@ def test_the_time_limit_is_stored_as_a_truncation_that_the_target_bootstraps_thr
         elif k == n:  # the time limit
             assert np.all(np.asarray(mb_p.done)) and not np.any(np.asarray(mb_a.done))
             np.testing.assert_array_equal(np.asarray(mb_a.obs), np.asarray(mb_p.obs))
-            np.testing.assert_array_equal(np.asarray(mb_a.next_obs), np.asarray(reached(before.env_state,
-                                                                                         mb_a.action)))  # fmt: skip
+            np.testing.assert_array_equal(np.asarray(mb_a.next_obs), np.asarray(reached(before.env_state, mb_a.action)))
             assert not np.array_equal(np.asarray(mb_a.next_obs), np.asarray(p.last_obs))  # not the reset's
             assert np.all(np.asarray(a.env_state.k) == 0)
             np.testing.assert_array_equal(np.asarray(a.last_obs), np.asarray(jax.vmap(env.get_obs)(a.env_state)))

@@ -40,8 +40,9 @@ def test_lag_transfer_function_is_the_guide_model_times_the_lag():
 
 def test_lag_model_discretised_equals_the_exact_simulator():
     """ZOH of the lag-aware model against the env's exact plant (no friction, ideal sensors), over 10 s."""
-    p = replace(AERO2, coulomb_friction=0.0, static_friction=0.0, encoder_counts=0, gyro_noise_std=0.0,
-                gyro_bias_std=0.0)  # fmt: skip
+    p = replace(
+        AERO2, coulomb_friction=0.0, static_friction=0.0, encoder_counts=0, gyro_noise_std=0.0, gyro_bias_std=0.0
+    )
     d = control.c2d(model.state_space(p), DT, method="zoh")
     env = HalfQuadYawEnv(params=p, dt=DT, reference="step", episode_seconds=12.0)
     env.reset(seed=0, options={"initial_yaw": 0.0})
@@ -56,8 +57,10 @@ def test_lag_model_discretised_equals_the_exact_simulator():
 
 
 def test_lag_lqr_and_lqi_gains_solve_the_riccati_equation():
-    for design, (A, B) in ((design_lqr(AERO2), (model.state_space(AERO2).A, model.state_space(AERO2).B)),
-                           (design_lqi(AERO2), lqi_system(AERO2))):  # fmt: skip
+    for design, (A, B) in (
+        (design_lqr(AERO2), (model.state_space(AERO2).A, model.state_space(AERO2).B)),
+        (design_lqi(AERO2), lqi_system(AERO2)),
+    ):
         P = scipy.linalg.solve_continuous_are(A, B, design.Q, design.R)
         assert np.allclose(design.K, (B.T @ P / design.R[0, 0]).ravel(), rtol=1e-8)
         assert design.lag and np.all(np.real(design.poles) < 0)

@@ -27,8 +27,11 @@ def _history(passed: list[int], rule: StopRule = RULE) -> list[dict]:
     """Evaluations every 5000 steps passing ``passed[i]`` of 52 validation tests, the stop marked as the log does."""
     out: list[dict] = []
     for i, p in enumerate(passed):
-        entry = {"timesteps": 5000 * (i + 1), "passed": 7, "validation": {"passed": p, "tests": 52,
-                                                                          "mean_iae": 1.0 - 0.01 * i}}  # fmt: skip
+        entry = {
+            "timesteps": 5000 * (i + 1),
+            "passed": 7,
+            "validation": {"passed": p, "tests": 52, "mean_iae": 1.0 - 0.01 * i},
+        }
         out.append(entry)
         if rule.reached(out):
             entry["stopped"] = "at spec"
@@ -61,8 +64,12 @@ def test_the_first_learner_to_stop_is_kept_once_the_others_have_passed_its_evalu
 def test_the_choice_is_the_same_whichever_learner_runs_ahead():
     """The decision reads evaluation counts, never the clock: every interleaving of two runs' evaluations that
     ends in a decision decides the same learner as the complete histories do."""
-    runs = {"a": _history([10, 30, 46, 20, 46, 47, 48]), "b": _history([40, 46, 47, 44, 46, 46, 46]),
-            "c": _history([0, 1, 2, 3, 4, 5, 6]), "d": _history([46, 46, 45, 46, 46, 46])}  # fmt: skip
+    runs = {
+        "a": _history([10, 30, 46, 20, 46, 47, 48]),
+        "b": _history([40, 46, 47, 44, 46, 46, 46]),
+        "c": _history([0, 1, 2, 3, 4, 5, 6]),
+        "d": _history([46, 46, 45, 46, 46, 46]),
+    }
     for x, y in itertools.permutations(runs, 2):
         full = choose_learner([runs[x], runs[y]], [True, True])
         assert full is not None
@@ -91,8 +98,22 @@ def test_the_main_job_trains_two_learners_and_a_config_one():
 
 
 def test_two_learners_through_the_cli_keep_one_and_say_which(tmp_path, capsys):
-    args = ["train", "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256", "--checkpoint-freq", "0",
-            "--validation-plants", "1", "--no-progress", "--out", str(tmp_path)]  # fmt: skip
+    args = [
+        "train",
+        "--timesteps",
+        "512",
+        "--n-envs",
+        "2",
+        "--eval-freq",
+        "256",
+        "--checkpoint-freq",
+        "0",
+        "--validation-plants",
+        "1",
+        "--no-progress",
+        "--out",
+        str(tmp_path),
+    ]
     assert cli(args) == 0
     out = capsys.readouterr()
     (run,) = tmp_path.iterdir()
@@ -152,8 +173,21 @@ def test_ctrl_c_saves_every_learner_and_each_resumes_as_a_run_of_its_own(tmp_pat
     from stable_baselines3 import SAC
 
     root = Path(__file__).resolve().parents[1]
-    cmd = [sys.executable, "train.py", "--timesteps", "200000", "--n-envs", "2", "--eval-freq", "0",
-           "--checkpoint-freq", "0", "--out", str(tmp_path), "--no-progress"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "train.py",
+        "--timesteps",
+        "200000",
+        "--n-envs",
+        "2",
+        "--eval-freq",
+        "0",
+        "--checkpoint-freq",
+        "0",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+    ]
     cmd += ["--set", "learning_starts=100"]
     proc = subprocess.Popen(cmd, cwd=root, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -177,8 +211,20 @@ def test_ctrl_c_saves_every_learner_and_each_resumes_as_a_run_of_its_own(tmp_pat
         assert (learner / "replay_buffer.pkl").exists() and "interrupted at" in (run / f"learner-{k}.log").read_text()
     assert not (run / "model.zip").exists() and not (run / "learners.json").exists()  # nothing was kept
     steps = SAC.load(run / "learner-2" / "model.zip").num_timesteps
-    out = subprocess.run([sys.executable, "train.py", "--resume", str(run / "learner-2"), "--timesteps",
-                          str(steps + 300), "--no-progress"], cwd=root, capture_output=True, text=True,
-                         timeout=300)  # fmt: skip
+    out = subprocess.run(
+        [
+            sys.executable,
+            "train.py",
+            "--resume",
+            str(run / "learner-2"),
+            "--timesteps",
+            str(steps + 300),
+            "--no-progress",
+        ],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr
     assert TrainConfig.load(run / "learner-2" / "config.yaml").seed == learner_seed(0, 2)

@@ -264,8 +264,13 @@ def test_a_profile_file_with_intervals_draws_each_field_within_its_interval(tmp_
     lab = get_profile("lab").nominal
     p = replace(lab, Dy=0.025, thrust_rolloff=30.0)
     fs = lab.static_friction
-    iv = {"Dy": (0.022, 0.03), "Kyp": (1.05 * lab.Kyp, 0.95 * lab.Kyp), "thrust_lag": (0.0, 0.04),
-          "thrust_rolloff": (20.0, math.inf), "static_friction": (fs, fs)}  # fmt: skip
+    iv = {
+        "Dy": (0.022, 0.03),
+        "Kyp": (1.05 * lab.Kyp, 0.95 * lab.Kyp),
+        "thrust_lag": (0.0, 0.04),
+        "thrust_rolloff": (20.0, math.inf),
+        "static_friction": (fs, fs),
+    }
     path = tmp_path / "my_aero.json"
     p.save(path, sources={"Dy": "identified"}, intervals=iv, interval_note="95 % bootstrap")
     data = json.loads(path.read_text())
@@ -276,8 +281,12 @@ def test_a_profile_file_with_intervals_draws_each_field_within_its_interval(tmp_
     assert prof.randomized and prof.nominal == p
     assert "static_friction" not in prof.randomization  # an empty interval: not drawn
     draws = prof.sample_batch(np.random.default_rng(0), 2000)
-    for name, lo, hi in (("Dy", 0.022, 0.03), ("Kyp", 1.05 * lab.Kyp, 0.95 * lab.Kyp), ("thrust_lag", 0.0, 0.04),
-                         ("thrust_rolloff", 20.0, ROLLOFF_OPEN_FACTOR * 30.0)):  # fmt: skip
+    for name, lo, hi in (
+        ("Dy", 0.022, 0.03),
+        ("Kyp", 1.05 * lab.Kyp, 0.95 * lab.Kyp),
+        ("thrust_lag", 0.0, 0.04),
+        ("thrust_rolloff", 20.0, ROLLOFF_OPEN_FACTOR * 30.0),
+    ):
         x = np.array([getattr(d, name) for d in draws])
         assert lo - 1e-15 <= x.min() and x.max() <= hi + 1e-15, name
         assert x.min() < lo + 0.02 * (hi - lo) and x.max() > hi - 0.02 * (hi - lo), name  # the whole interval

@@ -91,9 +91,12 @@ def test_every_plant_keeps_the_protocol_s_members_and_arguments():
         truth = close = lambda self: None  # right: methods of no arguments
 
     assert isinstance(Wrong(), Plant)
-    assert _breaks_the_protocol(Wrong) == ["params is not a property", "reset takes 0 to 0 arguments, the protocol "
-                                           "passes 2", "apply takes 2 to 2 arguments, the protocol passes 1",
-                                           "measure is not a method"]  # fmt: skip
+    assert _breaks_the_protocol(Wrong) == [
+        "params is not a property",
+        "reset takes 0 to 0 arguments, the protocol passes 2",
+        "apply takes 2 to 2 arguments, the protocol passes 1",
+        "measure is not a method",
+    ]
 
 
 def test_simulated_plant_is_a_plant_and_follows_the_dynamics():
@@ -156,8 +159,15 @@ def test_protocol_through_a_single_env_agrees_with_the_batched_pass(name):
     single = run_protocol(make_baseline(name), env=env)
     assert [r["test"] for r in single.records] == [r["test"] for r in batched.records]
     for a, b in zip(single.records, batched.records, strict=True):
-        for k in ("peak_time_s", "overshoot_pct", "steady_state_error_deg", "saturated_time_s", "iae",
-                  "max_abs_voltage", "final_value_deg"):  # fmt: skip
+        for k in (
+            "peak_time_s",
+            "overshoot_pct",
+            "steady_state_error_deg",
+            "saturated_time_s",
+            "iae",
+            "max_abs_voltage",
+            "final_value_deg",
+        ):
             assert a[k] == pytest.approx(b[k], abs=1e-9), (a["test"], k)
         assert a["passed"] == b["passed"]
     np.testing.assert_allclose(single.series["yaw"], batched.series["yaw"], rtol=0, atol=1e-9)

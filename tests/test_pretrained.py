@@ -15,8 +15,11 @@ def test_pretrained_agent_is_small():
 def test_pretrained_agent_passes_every_spec_on_lab():
     agent = load_agent(PRETRAINED)
     card = run_protocol(agent, profile="lab", dt=agent.dt, name="pretrained")
-    failing = [(r["test"], r["peak_time_s"], r["overshoot_pct"], r["steady_state_error_deg"], r["saturated_time_s"])
-               for r in card.records if not r["passed"]]  # fmt: skip
+    failing = [
+        (r["test"], r["peak_time_s"], r["overshoot_pct"], r["steady_state_error_deg"], r["saturated_time_s"])
+        for r in card.records
+        if not r["passed"]
+    ]
     assert failing == []
     assert card.summary()["tests"] == 7
 
@@ -45,8 +48,11 @@ def test_pretrained_agent_passes_every_step_lqi_passes_from_any_yaw():
     lqi = {r["test"]: r["passed"] for r in run_protocol(make_baseline("lqi"), **kw).records}
     agent = {r["test"]: r for r in run_protocol(load_agent(PRETRAINED), **kw).records}
     assert len(lqi) == 19 and sum(lqi.values()) >= 18  # nearly all are feasible
-    failing = [(t, agent[t]["peak_time_s"], agent[t]["overshoot_pct"]) for t, ok in lqi.items()
-               if ok and not agent[t]["passed"]]  # fmt: skip
+    failing = [
+        (t, agent[t]["peak_time_s"], agent[t]["overshoot_pct"])
+        for t, ok in lqi.items()
+        if ok and not agent[t]["passed"]
+    ]
     assert failing == []
 
 
@@ -91,9 +97,11 @@ def test_the_shipped_agent_carries_no_optimizer_state_and_an_export_predicts_the
     run.mkdir()
     shutil.copy(PRETRAINED.parent / "config.yaml", run / "config.yaml")
     model = load_agent(PRETRAINED).model
-    steps = [(model.actor.optimizer, list(model.actor.parameters())),
-             (model.critic.optimizer, list(model.critic.parameters())),
-             (model.ent_coef_optimizer, [model.log_ent_coef])]  # fmt: skip
+    steps = [
+        (model.actor.optimizer, list(model.actor.parameters())),
+        (model.critic.optimizer, list(model.critic.parameters())),
+        (model.ent_coef_optimizer, [model.log_ent_coef]),
+    ]
     for opt, params in steps:
         opt.zero_grad()
         sum((p**2).sum() for p in params).backward()

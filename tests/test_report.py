@@ -14,9 +14,29 @@ from agents.commands.report import aggregate, iqm
 def runs(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs")
     for seed in (0, 1, 2):
-        assert main(["train", "--learners", "1",
-                     "--timesteps", "256", "--n-envs", "2", "--eval-freq", "128", "--checkpoint-freq", "0",
-                     "--seed", str(seed), "--out", str(out), "--no-progress"]) == 0  # fmt: skip
+        assert (
+            main(
+                [
+                    "train",
+                    "--learners",
+                    "1",
+                    "--timesteps",
+                    "256",
+                    "--n-envs",
+                    "2",
+                    "--eval-freq",
+                    "128",
+                    "--checkpoint-freq",
+                    "0",
+                    "--seed",
+                    str(seed),
+                    "--out",
+                    str(out),
+                    "--no-progress",
+                ]
+            )
+            == 0
+        )
     return sorted(str(p) for p in out.iterdir())
 
 

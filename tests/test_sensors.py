@@ -64,14 +64,26 @@ def test_read_takes_the_rate_from_the_encoder_where_a_row_has_a_window_and_the_g
     q = get_profile("lab").nominal.encoder_resolution
     psi, omega = np.array([10.2 * q, 10.2 * q]), np.array([0.5, 0.5])
     window = np.array([0.04, 0.0])
-    enc, rate = sensors.read(psi, omega, q, 0.01, 0.0, 9.0, 0.0, Arrays, counts_then=np.array([4 * q, 4 * q]),
-                             window=window)  # fmt: skip
+    enc, rate = sensors.read(
+        psi, omega, q, 0.01, 0.0, 9.0, 0.0, Arrays, counts_then=np.array([4 * q, 4 * q]), window=window
+    )
     np.testing.assert_array_equal(enc, [10 * q, 10 * q])
     assert rate[0] == pytest.approx(6 * q / 0.04, rel=1e-15)  # counts, not the true rate nor the bias
     assert rate[1] == 0.5 + 0.01  # the gyro's
     # an encoder glitch corrupts the encoder's read, not the card's own count of it
-    _, glitched = sensors.read(psi, omega, q, 0.0, 0.0, 9.0, 0.0, Arrays, offset=np.array([0.3, 0.3]),
-                               counts_then=np.array([4 * q, 4 * q]), window=window)  # fmt: skip
+    _, glitched = sensors.read(
+        psi,
+        omega,
+        q,
+        0.0,
+        0.0,
+        9.0,
+        0.0,
+        Arrays,
+        offset=np.array([0.3, 0.3]),
+        counts_then=np.array([4 * q, 4 * q]),
+        window=window,
+    )
     assert glitched[0] == rate[0]
 
 

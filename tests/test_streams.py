@@ -87,8 +87,9 @@ def test_a_test_scores_the_same_alone_in_the_protocol_and_in_a_larger_grid(profi
     is the same alone, in the default protocol and in a grid of more steps and starts."""
     default = run_protocol(make_baseline("lqi"), profile, record=False)
     alone = run_protocol(make_baseline("lqi"), profile, steps_deg=(45,), record=False)
-    grid = run_protocol(make_baseline("lqi"), profile, steps_deg=(10, 45, 90, 120, 180),
-                        start_yaws_deg=(0.0, 30.0), record=False)  # fmt: skip
+    grid = run_protocol(
+        make_baseline("lqi"), profile, steps_deg=(10, 45, 90, 120, 180), start_yaws_deg=(0.0, 30.0), record=False
+    )
     assert _same_records(alone, default) == (3 if profile == "lab" else 60)
     assert _same_records(default, grid) == len(default.records)
     other = run_protocol(make_baseline("lqi"), profile, seed=1, record=False)

@@ -102,8 +102,14 @@ def test_the_shipped_agent_tracks_with_about_half_of_lqis_rms_error():
 
 def test_every_suite_runs_on_every_profile_and_keeps_its_tests():
     names = {"disturbance": [t.name for t in disturbance_tests()], "tracking": [t.name for t in tracking_tests()]}
-    assert names["disturbance"] == ["torque_step", "torque_impulse", "random_torque", "gyro_bias_step",
-                                    "encoder_glitch", "encoder_drop"]  # fmt: skip
+    assert names["disturbance"] == [
+        "torque_step",
+        "torque_impulse",
+        "random_torque",
+        "gyro_bias_step",
+        "encoder_glitch",
+        "encoder_drop",
+    ]
     assert names["tracking"] == ["sine_0.05Hz", "sine_0.1Hz", "sine_0.2Hz", "sine_0.5Hz", "ramp_20dps"]
     for suite in ("disturbance", "tracking"):
         card = run_suite(make_baseline("lqi"), suite, "randomized", n_plants=2, record=False)

@@ -53,8 +53,10 @@ def test_two_trial_sweep_on_local_ray(tmp_path, capsys):
     assert [(a["algo"], a["seeds"]) for a in agg] == [("sac", [0, 1])]
     runs = json.loads((out / "report.json").read_text())["runs"]
     head = [c.strip() for c in trials[0].strip("|").split("|")]
-    rows = {int(row.split("|")[2]): dict(zip(head, (c.strip() for c in row.strip("|").split("|")), strict=True))
-            for row in trials[2:]}  # fmt: skip
+    rows = {
+        int(row.split("|")[2]): dict(zip(head, (c.strip() for c in row.strip("|").split("|")), strict=True))
+        for row in trials[2:]
+    }
     for r in runs:  # each trial is a full run directory, with the evaluations Tune saw
         evals = json.loads((__import__("pathlib").Path(r["run_dir"]) / "evaluations.json").read_text())
         assert [e["timesteps"] for e in evals] == [256, 512]

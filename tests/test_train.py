@@ -25,8 +25,24 @@ def only_run(out: Path) -> Path:
 
 @pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
 def test_training_smoke_through_the_cli(tmp_path, algo):
-    args = ["train", "--learners", "1", "--algo", algo, "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256",
-            "--checkpoint-freq", "256", "--out", str(tmp_path), "--no-progress"]  # fmt: skip
+    args = [
+        "train",
+        "--learners",
+        "1",
+        "--algo",
+        algo,
+        "--timesteps",
+        "512",
+        "--n-envs",
+        "2",
+        "--eval-freq",
+        "256",
+        "--checkpoint-freq",
+        "256",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+    ]
     if algo == "ppo":
         args += ["--set", "n_steps=64", "--set", "batch_size=64"]
     assert cli(args) == 0
@@ -103,12 +119,34 @@ def test_signal_saves_everything_and_resume_continues(tmp_path, sig):
     signal disposition the process inherited."""
     from stable_baselines3 import SAC
 
-    cmd = [sys.executable, "train.py", "--learners", "1", "--timesteps", "200000", "--n-envs", "2", "--eval-freq", "0",
-           "--checkpoint-freq", "0", "--out", str(tmp_path), "--no-progress",
-           "--set", "learning_starts=100"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "train.py",
+        "--learners",
+        "1",
+        "--timesteps",
+        "200000",
+        "--n-envs",
+        "2",
+        "--eval-freq",
+        "0",
+        "--checkpoint-freq",
+        "0",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+        "--set",
+        "learning_starts=100",
+    ]
     # started with SIGINT ignored, as a background job is: training must install its own handler
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))  # fmt: skip
+    proc = subprocess.Popen(
+        cmd,
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
     try:
         deadline = time.time() + 120
         while time.time() < deadline:  # wait until it is in the training loop
@@ -131,8 +169,13 @@ def test_signal_saves_everything_and_resume_continues(tmp_path, sig):
     wall = TrainConfig.load(run / "config.yaml").wall_s
     assert wall >= 3.0  # the wall time so far is saved with the run
     total = steps_at_interrupt + 300
-    out = subprocess.run([sys.executable, "train.py", "--resume", str(run), "--timesteps", str(total), "--no-progress"],
-                         cwd=ROOT, capture_output=True, text=True, timeout=300)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "train.py", "--resume", str(run), "--timesteps", str(total), "--no-progress"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr
     assert f"resuming {run} at {steps_at_interrupt}" in out.stderr
     final = SAC.load(run / "model.zip").num_timesteps
@@ -153,17 +196,57 @@ def test_train_on_a_profile_file_and_run_the_agent_on_the_card(tmp_path):
     prof = tmp_path / "my_aero.json"
     dataclasses.replace(get_profile("lab").nominal, Dy=0.025, thrust_lag=0.02).save(prof)
     out = tmp_path / "runs"
-    assert cli(["train", "--learners", "1",
-                "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--checkpoint-freq", "0",
-                "--profile", str(prof), "--out", str(out), "--no-progress"]) == 0  # fmt: skip
+    assert (
+        cli(
+            [
+                "train",
+                "--learners",
+                "1",
+                "--timesteps",
+                "256",
+                "--n-envs",
+                "2",
+                "--eval-freq",
+                "0",
+                "--checkpoint-freq",
+                "0",
+                "--profile",
+                str(prof),
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     run = only_run(out)
     assert TrainConfig.load(run / "config.yaml").profile == str(prof)
     card = json.loads((run / "scorecard.json").read_text())
     assert card["profile"] == "my_aero.json"
     log = tmp_path / "card.json"
-    assert cli(["run", "--policy", str(run / "best_model.zip"), "--profile", str(prof), "--hardware",
-                "--simulated-card", "--virtual-clock", "--card-profile", str(prof), "--seconds", "4",
-                "--csv", str(tmp_path / "r.csv"), "--card-log", str(log)]) == 0  # fmt: skip
+    assert (
+        cli(
+            [
+                "run",
+                "--policy",
+                str(run / "best_model.zip"),
+                "--profile",
+                str(prof),
+                "--hardware",
+                "--simulated-card",
+                "--virtual-clock",
+                "--card-profile",
+                str(prof),
+                "--seconds",
+                "4",
+                "--csv",
+                str(tmp_path / "r.csv"),
+                "--card-log",
+                str(log),
+            ]
+        )
+        == 0
+    )
     rec = json.loads(log.read_text())
     assert rec["closed"] and set(rec["analog"].values()) == {0.0} and set(rec["digital"].values()) == {0}
 
@@ -190,9 +273,29 @@ def test_hyperparameter_files_train_through_rl_zoo3_and_eval_scores_the_zoo_agen
 
     from halfquad_gym.benchmark import run_protocol
 
-    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", "HalfQuadYaw-v1", "--gym-packages",
-           "halfquad_gym", "--conf-file", str(ROOT / "agents" / "hyperparams" / "sac.yml"), "-n", "2000",
-           "--eval-freq", "-1", "--log-folder", str(tmp_path), "--seed", "0", "--env-kwargs", "dt:0.04"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "rl_zoo3.train",
+        "--algo",
+        "sac",
+        "--env",
+        "HalfQuadYaw-v1",
+        "--gym-packages",
+        "halfquad_gym",
+        "--conf-file",
+        str(ROOT / "agents" / "hyperparams" / "sac.yml"),
+        "-n",
+        "2000",
+        "--eval-freq",
+        "-1",
+        "--log-folder",
+        str(tmp_path),
+        "--seed",
+        "0",
+        "--env-kwargs",
+        "dt:0.04",
+    ]
     out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     (model,) = tmp_path.glob("sac/HalfQuadYaw-v1_*/HalfQuadYaw-v1.zip")
@@ -228,16 +331,36 @@ def test_a_file_that_is_no_model_fails_in_one_line(tmp_path, capsys):
     with zipfile.ZipFile(tmp_path / "notes.zip", "w") as z:
         z.writestr("hello.txt", "hi")
     (tmp_path / "noise.zip").write_bytes(bytes(range(256)) * 3)
-    assert cli(["train", "--learners", "1",
-                "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--checkpoint-freq", "0",
-                "--out", str(tmp_path / "runs"), "--no-progress"]) == 0  # fmt: skip
+    assert (
+        cli(
+            [
+                "train",
+                "--learners",
+                "1",
+                "--timesteps",
+                "256",
+                "--n-envs",
+                "2",
+                "--eval-freq",
+                "0",
+                "--checkpoint-freq",
+                "0",
+                "--out",
+                str(tmp_path / "runs"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     (tmp_path / "notes.zip").replace(only_run(tmp_path / "runs") / "notes.zip")
     capsys.readouterr()
     for path in (only_run(tmp_path / "runs") / "notes.zip", tmp_path / "noise.zip"):
         assert cli(["eval", "--policy", str(path)]) == 2
         err = capsys.readouterr().err
-        assert err == (f"halfquad eval: error: {path}: not a Stable-Baselines3 model (a zip with the 'data' entry "
-                       "that model.save writes)\n"), err  # fmt: skip
+        assert err == (
+            f"halfquad eval: error: {path}: not a Stable-Baselines3 model (a zip with the 'data' entry "
+            "that model.save writes)\n"
+        ), err
 
 
 def test_best_model_is_the_best_on_validation_and_the_final_model_is_scored(tmp_path):
@@ -247,13 +370,32 @@ def test_best_model_is_the_best_on_validation_and_the_final_model_is_scored(tmp_
     from agents.training.evaluations import selection_score
     from halfquad_gym.benchmark import run_validation
 
-    assert cli(["train", "--learners", "1",
-                "--timesteps", "768", "--n-envs", "2", "--eval-freq", "256", "--checkpoint-freq", "0",
-                "--out", str(tmp_path), "--no-progress"]) == 0  # fmt: skip
+    assert (
+        cli(
+            [
+                "train",
+                "--learners",
+                "1",
+                "--timesteps",
+                "768",
+                "--n-envs",
+                "2",
+                "--eval-freq",
+                "256",
+                "--checkpoint-freq",
+                "0",
+                "--out",
+                str(tmp_path),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     run = only_run(tmp_path)
     evals = json.loads((run / "evaluations.json").read_text())
-    assert len(evals) == 3 and all(e["validation"]["suite"] == "validation" and e["validation"]["tests"] == 52
-                                   and e["tests"] == 7 for e in evals)  # fmt: skip
+    assert len(evals) == 3 and all(
+        e["validation"]["suite"] == "validation" and e["validation"]["tests"] == 52 and e["tests"] == 7 for e in evals
+    )
     best = max(evals, key=selection_score)
     again = run_validation(load_agent(run / "best_model.zip"), profile="lab").summary()
     want = best["validation"]
@@ -270,9 +412,29 @@ def test_validation_plants_widen_the_suite_that_picks_the_best_model(tmp_path):
     from agents.training.evaluations import selection_score
     from halfquad_gym.benchmark import run_validation
 
-    assert cli(["train", "--learners", "1",
-                "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256", "--checkpoint-freq", "0",
-                "--validation-plants", "1", "--out", str(tmp_path), "--no-progress"]) == 0  # fmt: skip
+    assert (
+        cli(
+            [
+                "train",
+                "--learners",
+                "1",
+                "--timesteps",
+                "512",
+                "--n-envs",
+                "2",
+                "--eval-freq",
+                "256",
+                "--checkpoint-freq",
+                "0",
+                "--validation-plants",
+                "1",
+                "--out",
+                str(tmp_path),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     run = only_run(tmp_path)
     evals = json.loads((run / "evaluations.json").read_text())
     assert len(evals) == 2 and all(e["validation"]["tests"] == 26 for e in evals)
@@ -314,8 +476,22 @@ def test_runs_from_before_the_validation_suite_keep_their_rule(tmp_path):
 
 def test_progress_bar_only_on_a_terminal_and_evaluations_as_plain_lines(tmp_path):
     """Redirected to a file, python train.py writes no progress-bar redraws, one line per evaluation."""
-    cmd = [sys.executable, "train.py", "--learners", "1", "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256",
-           "--checkpoint-freq", "0", "--out", str(tmp_path)]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "train.py",
+        "--learners",
+        "1",
+        "--timesteps",
+        "512",
+        "--n-envs",
+        "2",
+        "--eval-freq",
+        "256",
+        "--checkpoint-freq",
+        "0",
+        "--out",
+        str(tmp_path),
+    ]
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert "\r" not in res.stderr and "steps/s" not in res.stderr and "it/s" not in res.stderr
@@ -328,15 +504,49 @@ def test_rl_zoo_linear_schedules(tmp_path):
     save and a load; anything else that is not a number is refused, naming the key."""
     from stable_baselines3 import SAC
 
-    assert cli(["train", "--learners", "1",
-                "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--checkpoint-freq", "0",
-                "--set", "learning_rate=lin_0.001", "--out", str(tmp_path), "--no-progress"]) == 0  # fmt: skip
+    assert (
+        cli(
+            [
+                "train",
+                "--learners",
+                "1",
+                "--timesteps",
+                "256",
+                "--n-envs",
+                "2",
+                "--eval-freq",
+                "0",
+                "--checkpoint-freq",
+                "0",
+                "--set",
+                "learning_rate=lin_0.001",
+                "--out",
+                str(tmp_path),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     model = SAC.load(only_run(tmp_path) / "model.zip")
     assert model.lr_schedule(1.0) == pytest.approx(1e-3) and model.lr_schedule(0.25) == pytest.approx(2.5e-4)
     assert model.lr_schedule(0.0) == 0.0
-    assert cli(["train", "--learners", "1",
-                "--timesteps", "256", "--set", "learning_rate=exp_0.1", "--out", str(tmp_path / "b"),
-                "--no-progress"]) == 2  # fmt: skip
+    assert (
+        cli(
+            [
+                "train",
+                "--learners",
+                "1",
+                "--timesteps",
+                "256",
+                "--set",
+                "learning_rate=exp_0.1",
+                "--out",
+                str(tmp_path / "b"),
+                "--no-progress",
+            ]
+        )
+        == 2
+    )
     assert not (tmp_path / "b").exists()
 
 
@@ -345,9 +555,27 @@ def test_training_with_disturbances_keeps_them_in_its_config_and_its_envs(tmp_pa
     from halfquad_gym.disturbances import TorqueStep, make_disturbances
 
     spec = '[{"kind": "torque_step", "torque": [-0.03, 0.03], "start": [2, 18]}]'
-    args = ["train", "--learners", "1",
-            "--algo", "ppo", "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--set",
-            "n_steps=128", "--set", "batch_size=64", "--out", str(tmp_path), "--disturbance", spec]  # fmt: skip
+    args = [
+        "train",
+        "--learners",
+        "1",
+        "--algo",
+        "ppo",
+        "--timesteps",
+        "256",
+        "--n-envs",
+        "2",
+        "--eval-freq",
+        "0",
+        "--set",
+        "n_steps=128",
+        "--set",
+        "batch_size=64",
+        "--out",
+        str(tmp_path),
+        "--disturbance",
+        spec,
+    ]
     assert cli(args) == 0
     assert "every training episode meets" in capsys.readouterr().err
     (run,) = tmp_path.iterdir()
@@ -374,10 +602,27 @@ def test_shaped_training_keeps_its_weights_in_config_and_env_and_resumes_with_th
     from agents.training.sb3 import make_env
     from halfquad_gym.task import RewardWeights
 
-    args = ["train", "--learners", "1",
-            "--algo", "ppo", "--timesteps", "256", "--n-envs", "2", "--eval-freq", "0", "--set",
-            "n_steps=128", "--set", "batch_size=64", "--out", str(tmp_path), "--reward-weights",
-            '{"hold": 0.25, "effort": 0.05}']  # fmt: skip
+    args = [
+        "train",
+        "--learners",
+        "1",
+        "--algo",
+        "ppo",
+        "--timesteps",
+        "256",
+        "--n-envs",
+        "2",
+        "--eval-freq",
+        "0",
+        "--set",
+        "n_steps=128",
+        "--set",
+        "batch_size=64",
+        "--out",
+        str(tmp_path),
+        "--reward-weights",
+        '{"hold": 0.25, "effort": 0.05}',
+    ]
     assert cli(args) == 0
     assert "reward shaped for training: {'hold': 0.25}" in capsys.readouterr().err
     (run,) = tmp_path.iterdir()
@@ -404,9 +649,12 @@ def test_training_shapes_by_default_and_empty_weights_train_on_the_task_reward()
 
 @pytest.mark.parametrize(
     ("spec", "needle"),
-    [("{hold: 1}", "--reward-weights must be a JSON object"), ('{"hold": -1}', "'hold' must be a finite number >= 0"),
-     ('{"speed": 1}', "unknown reward weight(s) ['speed']")],
-)  # fmt: skip
+    [
+        ("{hold: 1}", "--reward-weights must be a JSON object"),
+        ('{"hold": -1}', "'hold' must be a finite number >= 0"),
+        ('{"speed": 1}', "unknown reward weight(s) ['speed']"),
+    ],
+)
 def test_bad_reward_weights_fail_before_training(spec, needle, tmp_path, capsys):
     assert cli(["train", "--timesteps", "100", "--out", str(tmp_path), "--reward-weights", spec]) == 2
     assert needle in capsys.readouterr().err and not any(tmp_path.iterdir())
@@ -447,10 +695,28 @@ def test_averaged_run_hands_back_the_average_and_resumes_from_its_training_weigh
     from agents.policies.agent import load_agent
     from halfquad_gym.benchmark import run_protocol
 
-    args = ["train", "--learners", "1",
-            "--algo", "ppo", "--timesteps", "512", "--n-envs", "2", "--eval-freq", "256", "--set",
-            "n_steps=128", "--set", "batch_size=64", "--average-steps", "300", "--out", str(tmp_path),
-            "--no-progress"]  # fmt: skip
+    args = [
+        "train",
+        "--learners",
+        "1",
+        "--algo",
+        "ppo",
+        "--timesteps",
+        "512",
+        "--n-envs",
+        "2",
+        "--eval-freq",
+        "256",
+        "--set",
+        "n_steps=128",
+        "--set",
+        "batch_size=64",
+        "--average-steps",
+        "300",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+    ]
     assert cli(args) == 0
     (run,) = tmp_path.iterdir()
     cfg = TrainConfig.load(run / "config.yaml")
@@ -489,19 +755,47 @@ def test_train_and_sweep_flags_come_from_the_config_fields(tmp_path):
     train_flags = {o[2:].replace("-", "_"): a for a in sub.choices["train"]._actions for o in a.option_strings}
     sweep_flags = {o[2:].replace("-", "_"): a for a in sub.choices["sweep"]._actions for o in a.option_strings}
     flagged = [f for f in fields(TrainConfig) if f.metadata.get("help")]
-    assert {f.name for f in flagged} == {"algo", "timesteps", "seed", "profile", "n_envs", "device", "eval_freq",
-                                         "checkpoint_freq", "threads", "out", "select_on", "validation_plants",
-                                         "average_steps", "action_history", "engine", "stop_after",
-                                         "stop_share", "learners"}  # fmt: skip
+    assert {f.name for f in flagged} == {
+        "algo",
+        "timesteps",
+        "seed",
+        "profile",
+        "n_envs",
+        "device",
+        "eval_freq",
+        "checkpoint_freq",
+        "threads",
+        "out",
+        "select_on",
+        "validation_plants",
+        "average_steps",
+        "action_history",
+        "engine",
+        "stop_after",
+        "stop_share",
+        "learners",
+    }
     for f in flagged:
         action = train_flags[f.name]
         assert action.option_strings == [f"--{f.name.replace('_', '-')}"] and action.help == f.metadata["help"]
         assert action.default is None  # "not given": the hyperparameter file or the profile decides
     for name in ("profile", "timesteps", "eval_freq", "action_history", "average_steps", "stop_after", "stop_share"):
         assert sweep_flags[name].help == train_flags[name].help
-    bad = {"timesteps": 0, "n_envs": -1, "seed": 2**32, "threads": 0, "eval_freq": -1, "average_steps": -2,
-           "action_history": 101, "device": "tpu", "profile": "mars", "validation_plants": 101, "stop_after": -1,
-           "stop_share": 1.5, "learners": 0}  # fmt: skip
+    bad = {
+        "timesteps": 0,
+        "n_envs": -1,
+        "seed": 2**32,
+        "threads": 0,
+        "eval_freq": -1,
+        "average_steps": -2,
+        "action_history": 101,
+        "device": "tpu",
+        "profile": "mars",
+        "validation_plants": 101,
+        "stop_after": -1,
+        "stop_share": 1.5,
+        "learners": 0,
+    }
     for name, value in bad.items():
         with pytest.raises(ValueError) as from_config:
             TrainConfig(**{name: value}).validate()
@@ -509,14 +803,18 @@ def test_train_and_sweep_flags_come_from_the_config_fields(tmp_path):
             train_flags[name].type(str(value))
         assert str(from_config.value) == f"{name} {from_flag.value}", name
     # the defaults agree: where the hyperparameter file is silent, train falls back to the config's own
-    from agents.training.sb3 import config_from_args
+    from agents.commands.train import config_from_args
 
     silent = tmp_path / "silent.yml"
     silent.write_text("HalfQuadYaw-v1:\n  policy: MlpPolicy\n")
     args = build_parser().parse_args(["train", "--algo", "sac", "--hyperparams", str(silent)])
     cfg, default = config_from_args(args), TrainConfig()
     assert (cfg.n_envs, cfg.timesteps, cfg.eval_freq, cfg.select_on) == (
-        default.n_envs, default.timesteps, default.eval_freq, default.select_on)  # fmt: skip
+        default.n_envs,
+        default.timesteps,
+        default.eval_freq,
+        default.select_on,
+    )
 
 
 @pytest.mark.parametrize(("shipped", "algo"), [("pretrained", "sac"), ("pretrained_aero2", "ppo")])

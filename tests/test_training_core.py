@@ -22,9 +22,16 @@ def test_seeds_take_ranges_lists_and_mixes_in_the_order_given():
     assert parse_seeds("0-4") == [0, 1, 2, 3, 4]
     assert parse_seeds("3,7") == [3, 7] and parse_seeds("5") == [5]
     assert parse_seeds("0-1,3") == [0, 1, 3] and parse_seeds("9, 2-3") == [9, 2, 3]
-    for bad, needle in [("a-b", "takes A-B"), ("", "takes A-B"), ("-3", "takes A-B"), ("1,,2", "takes A-B"),
-                        ("4-2", "runs backwards"), ("1,1", "more than once"), ("0-2,1", "more than once"),
-                        (str(2**32), r"\[0, 2\*\*32\)")]:  # fmt: skip
+    for bad, needle in [
+        ("a-b", "takes A-B"),
+        ("", "takes A-B"),
+        ("-3", "takes A-B"),
+        ("1,,2", "takes A-B"),
+        ("4-2", "runs backwards"),
+        ("1,1", "more than once"),
+        ("0-2,1", "more than once"),
+        (str(2**32), r"\[0, 2\*\*32\)"),
+    ]:
         with pytest.raises(ValueError, match=needle):
             parse_seeds(bad)
 
@@ -67,9 +74,15 @@ def test_the_algorithm_table_names_each_engine_s_class():
 
 
 def _entry(passed, tests=52, steps=0, iae=1.0):
-    return {"timesteps": steps, "wall_s": steps / 1000, "passed": 0, "tests": 7, "mean_iae": iae,
-            "lab_square": {"peak_time_s": 1.0, "overshoot_pct": 0.0, "steady_state_error_deg": 0.5},
-            "validation": {"suite": "validation", "passed": passed, "tests": tests, "mean_iae": iae}}  # fmt: skip
+    return {
+        "timesteps": steps,
+        "wall_s": steps / 1000,
+        "passed": 0,
+        "tests": 7,
+        "mean_iae": iae,
+        "lab_square": {"peak_time_s": 1.0, "overshoot_pct": 0.0, "steady_state_error_deg": 0.5},
+        "validation": {"suite": "validation", "passed": passed, "tests": tests, "mean_iae": iae},
+    }
 
 
 def test_the_stop_rule_counts_evaluations_in_a_row_at_the_share():
@@ -92,8 +105,10 @@ def test_the_stop_rule_counts_evaluations_in_a_row_at_the_share():
 def test_the_log_keeps_the_file_the_best_and_the_stop(tmp_path, capsys):
     cfg = TrainConfig(stop_after=2, stop_share=0.75)
     log = EvaluationLog(cfg, tmp_path, 0.0)
-    seen = [log.record(_entry(p, steps=1000 * (i + 1), iae=iae)) for i, (p, iae) in
-            enumerate([(30, 2.0), (40, 1.0), (38, 0.5), (40, 0.9), (45, 1.5)])]  # fmt: skip
+    seen = [
+        log.record(_entry(p, steps=1000 * (i + 1), iae=iae))
+        for i, (p, iae) in enumerate([(30, 2.0), (40, 1.0), (38, 0.5), (40, 0.9), (45, 1.5)])
+    ]
     assert [better for _, better in seen] == [True, True, False, True, True]
     assert [e["at_spec"] for e, _ in seen] == [False, True, False, True, True]
     assert log.stopped and "stopped" in seen[-1][0] and not any("stopped" in e for e, _ in seen[:-1])
@@ -115,14 +130,27 @@ def test_old_configs_trained_to_their_budget(tmp_path):
 
 def _cli(*args, cwd):
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
-    return subprocess.run([sys.executable, "-m", "agents.cli", *args], cwd=cwd, capture_output=True, text=True,
-                          env=env, timeout=600)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "agents.cli", *args], cwd=cwd, capture_output=True, text=True, env=env, timeout=600
+    )
 
 
 def test_the_jax_engine_takes_a_learning_rate_in_e_notation(tmp_path):
     pytest.importorskip("rejax")
-    r = _cli("train", "--engine", "jax", "--set", "learning_rate=3e-4", "--timesteps", "8192", "--eval-freq", "8192",
-             "--out", str(tmp_path / "runs"), cwd=tmp_path)  # fmt: skip
+    r = _cli(
+        "train",
+        "--engine",
+        "jax",
+        "--set",
+        "learning_rate=3e-4",
+        "--timesteps",
+        "8192",
+        "--eval-freq",
+        "8192",
+        "--out",
+        str(tmp_path / "runs"),
+        cwd=tmp_path,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     (d,) = (tmp_path / "runs").iterdir()
     assert TrainConfig.load(d / "config.yaml").hyperparams["learning_rate"] == 3e-4
@@ -135,8 +163,18 @@ def test_seeds_mixing_a_range_and_a_list_make_one_run_each_on_both_engines(tmp_p
         steps = ["--timesteps", "8192", "--eval-freq", "8192"]
     else:
         steps = ["--timesteps", "256", "--n-envs", "2", "--eval-freq", "128", "--checkpoint-freq", "0"]
-    r = _cli("train", "--engine", engine, "--seeds", "0-1,3", *steps, "--no-progress", "--out", str(tmp_path / "r"),
-             cwd=tmp_path)  # fmt: skip
+    r = _cli(
+        "train",
+        "--engine",
+        engine,
+        "--seeds",
+        "0-1,3",
+        *steps,
+        "--no-progress",
+        "--out",
+        str(tmp_path / "r"),
+        cwd=tmp_path,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     dirs = sorted((tmp_path / "r").iterdir())
     assert sorted(TrainConfig.load(d / "config.yaml").seed for d in dirs) == [0, 1, 3]
@@ -151,10 +189,28 @@ def test_sb3_stops_at_spec_and_hands_back_the_model_it_scored_last(tmp_path, cap
     """From the shipped agent (at spec) with learning not yet started, every evaluation is at spec: the run
     stops at its third, and its final model is that evaluation's."""
     out = tmp_path / "runs"
-    args = ["train", "--learners", "1",
-            "--init", "pretrained", "--timesteps", "20000", "--eval-freq", "500", "--checkpoint-freq", "0",
-            "--set", "learning_starts=19000", "--stop-after", "3", "--stop-share", "0.5", "--no-progress",
-            "--out", str(out)]  # fmt: skip
+    args = [
+        "train",
+        "--learners",
+        "1",
+        "--init",
+        "pretrained",
+        "--timesteps",
+        "20000",
+        "--eval-freq",
+        "500",
+        "--checkpoint-freq",
+        "0",
+        "--set",
+        "learning_starts=19000",
+        "--stop-after",
+        "3",
+        "--stop-share",
+        "0.5",
+        "--no-progress",
+        "--out",
+        str(out),
+    ]
     assert cli(args) == 0
     (d,) = out.iterdir()
     evals = json.loads((d / "evaluations.json").read_text())
@@ -177,9 +233,24 @@ def test_sb3_stops_at_spec_and_hands_back_the_model_it_scored_last(tmp_path, cap
     assert cli(["train", "--resume", str(d), "--seed", "0"]) == 2  # a 0 is a given flag too
     assert "--seed cannot change it" in capsys.readouterr().err
     # --no-stop trains to the budget
-    plain = ["train", "--learners", "1",
-             "--init", "pretrained", "--timesteps", "2000", "--eval-freq", "500", "--checkpoint-freq", "0",
-             "--set", "learning_starts=19000", "--no-progress", "--out", str(tmp_path / "all")]  # fmt: skip
+    plain = [
+        "train",
+        "--learners",
+        "1",
+        "--init",
+        "pretrained",
+        "--timesteps",
+        "2000",
+        "--eval-freq",
+        "500",
+        "--checkpoint-freq",
+        "0",
+        "--set",
+        "learning_starts=19000",
+        "--no-progress",
+        "--out",
+        str(tmp_path / "all"),
+    ]
     assert cli([*plain, "--no-stop", "--stop-after", "3"]) == 2
     assert "give --no-stop or --stop-after 3, not both" in capsys.readouterr().err
     assert cli([*plain, "--no-stop"]) == 0
@@ -200,8 +271,9 @@ def test_the_jax_engine_stops_each_seed_at_spec_and_keeps_its_model(tmp_path, mo
 
     monkeypatch.setattr(evaluations.StopRule, "at_spec", lambda self, entry: True)
     hp = {**load_jax_hyperparams("ppo"), "n_timesteps": 8192 * 4, "eval_freq": 8192}
-    cfg = TrainConfig(algo="ppo", engine="jax", stop_after=2, hyperparams=hp, out=str(tmp_path),
-                      n_envs=32, eval_freq=8192)  # fmt: skip
+    cfg = TrainConfig(
+        algo="ppo", engine="jax", stop_after=2, hyperparams=hp, out=str(tmp_path), n_envs=32, eval_freq=8192
+    )
     dirs = train_jax(cfg, [0, 1], baselines=False)
     for d in dirs:
         evals = json.loads((d / "evaluations.json").read_text())

@@ -25,10 +25,15 @@ def test_make_vec_and_spaces():
 
 @pytest.mark.parametrize(
     ("profile", "weights", "reference"),
-    [("ideal", None, "lab_square"), ("lab", None, "lab_square"), ("lab", {"hold": 0.3, "effort": 0.1}, "lab_square"),
-     ("lab", {"hold": 0.25, "overshoot": 0.2}, "lab_square"), ("ideal", {"overshoot": 0.2}, "sine"),
-     ("aero2", {"overshoot": 0.1, "late": 0.5}, "lab_square")],
-)  # fmt: skip
+    [
+        ("ideal", None, "lab_square"),
+        ("lab", None, "lab_square"),
+        ("lab", {"hold": 0.3, "effort": 0.1}, "lab_square"),
+        ("lab", {"hold": 0.25, "overshoot": 0.2}, "lab_square"),
+        ("ideal", {"overshoot": 0.2}, "sine"),
+        ("aero2", {"overshoot": 0.1, "late": 0.5}, "lab_square"),
+    ],
+)
 def test_equivalent_to_single_env(profile, weights, reference):
     """Same physics: each sub-env's true trajectory equals a single env's, deterministic setting."""
     n = 5

@@ -40,8 +40,14 @@ def test_the_wheel_installs_and_runs_outside_the_checkout(tmp_path):
     _run([sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "-q", str(wheel)], cwd=tmp_path)
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
-    where = _run([str(py), "-c", "import halfquad_gym, agents, baselines; print(halfquad_gym.__file__, agents.__file__,"
-                  " baselines.__file__)"], cwd=elsewhere)  # fmt: skip
+    where = _run(
+        [
+            str(py),
+            "-c",
+            "import halfquad_gym, agents, baselines; print(halfquad_gym.__file__, agents.__file__, baselines.__file__)",
+        ],
+        cwd=elsewhere,
+    )
     assert all(str(site) in f for f in where.split()), where
     assert "usage: halfquad" in _run([str(venv / "bin" / "halfquad"), "--help"], cwd=elsewhere)
     out = _run([str(venv / "bin" / "halfquad"), "eval", "--policy", "pretrained", "--profile", "lab"], cwd=elsewhere)

@@ -5,10 +5,10 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
+from tests.test_hardware import assert_safe
 
 from halfquad_gym.hardware import HardwareConfig, SimulatedHIL
 from halfquad_gym.wiring import check_wiring
-from tests.test_hardware import assert_safe
 
 AERO2 = HardwareConfig()
 
@@ -166,9 +166,10 @@ def test_cli_check_fault_exits_1_and_writes_nothing(tmp_path, capsys):
 def test_cli_check_reports_a_card_error_with_quanser_message(monkeypatch, capsys):
     """A card error mid-check (a host stall overflows the reader): exit 3, the message with its
     code, and the outputs left safe."""
+    from tests.test_hardware import _Stalling
+
     from agents.cli import main
     from agents.commands import check as check_command
-    from tests.test_hardware import _Stalling
 
     c = _Stalling(after=400, stall=1.5)
     monkeypatch.setattr(check_command, "make_card", lambda args, cfg: c)

@@ -19,15 +19,15 @@ from agents.policies.loading import POLICY_HELP
 __all__ = ["add_parser", "run", "frames_of"]
 
 
-def frames_of(policy: Any, dt: float, profile: str, reference: str, start: float, end: float, fps: float,
-              seed: int = 0) -> list[np.ndarray]:  # fmt: skip
+def frames_of(
+    policy: Any, dt: float, profile: str, reference: str, start: float, end: float, fps: float, seed: int = 0
+) -> list[np.ndarray]:
     """The rendered frames of one episode of ``policy`` between ``start`` and ``end`` s, ``fps`` a second."""
     from halfquad_gym.benchmark import run_episode
     from halfquad_gym.env import HalfQuadYawEnv
 
     every = max(1, round(1.0 / (fps * dt)))
-    env = HalfQuadYawEnv(profile=profile, dt=dt, reference=reference, episode_seconds=end + dt,
-                         render_mode="rgb_array")  # fmt: skip
+    env = HalfQuadYawEnv(profile=profile, dt=dt, reference=reference, episode_seconds=end + dt, render_mode="rgb_array")
     frames: list[np.ndarray] = []
 
     def grab(k: int, obs: Any, info: Any) -> None:
@@ -86,7 +86,8 @@ def run(args: argparse.Namespace) -> int:
             draw.text((j * f[i].shape[1] + 10, f[i].shape[0] - 20), spec.split("/")[-1], fill=(20, 20, 20))
         images.append(row.convert("P", palette=Image.Palette.ADAPTIVE, colors=64))
     with atomic_path(args.gif, suffix=".gif") as tmp:
-        images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / args.fps),
-                       loop=0)  # fmt: skip
+        images[0].save(
+            tmp, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / args.fps), loop=0
+        )
     print(f"wrote {args.gif} ({n} frames, {len(columns)} policies)")
     return 0

@@ -37,13 +37,19 @@ __all__ = [
 class _DeprecatedAlias(argparse.Action):
     """An old flag that still works for one release: it warns on stderr, and stores into the new flag's dest."""
 
-    def __init__(self, option_strings: list[str], dest: str, new: str = "", values: dict[str, Any] | None = None,
-                 **kwargs: Any) -> None:  # fmt: skip
+    def __init__(
+        self, option_strings: list[str], dest: str, new: str = "", values: dict[str, Any] | None = None, **kwargs: Any
+    ) -> None:
         self.new, self.values = new, values or {}
         super().__init__(option_strings, dest, **kwargs)
 
-    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
-                 option_string: str | None = None) -> None:  # fmt: skip
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
         print(f"warning: {deprecation_text(str(option_string), self.new)}", file=sys.stderr)
         if self.nargs == 0:
             values = True
@@ -52,8 +58,16 @@ class _DeprecatedAlias(argparse.Action):
         setattr(namespace, self.dest, values)
 
 
-def add_deprecated_alias(parser: Any, old: str, new: str, dest: str, *, flag: bool = False,
-                         values: dict[str, Any] | None = None, **kwargs: Any) -> None:  # fmt: skip
+def add_deprecated_alias(
+    parser: Any,
+    old: str,
+    new: str,
+    dest: str,
+    *,
+    flag: bool = False,
+    values: dict[str, Any] | None = None,
+    **kwargs: Any,
+) -> None:
     """``old`` as a deprecated alias of the flag ``new`` (whose ``dest`` it sets), kept for one release.
 
     ``flag``: ``new`` is an on/off flag, so ``old`` takes no value.  ``values`` maps the old
@@ -64,8 +78,16 @@ def add_deprecated_alias(parser: Any, old: str, new: str, dest: str, *, flag: bo
         kwargs["nargs"] = 0
     if values:
         kwargs["choices"] = sorted(values)
-    parser.add_argument(old, dest=dest, action=_DeprecatedAlias, new=new, values=values, default=argparse.SUPPRESS,
-                        help=f"deprecated alias of {new} (goes in the next release)", **kwargs)  # fmt: skip
+    parser.add_argument(
+        old,
+        dest=dest,
+        action=_DeprecatedAlias,
+        new=new,
+        values=values,
+        default=argparse.SUPPRESS,
+        help=f"deprecated alias of {new} (goes in the next release)",
+        **kwargs,
+    )
 
 
 PROFILE_HELP = f"plant profile: one of {sorted(PROFILES)} or a *.json profile file"
@@ -229,8 +251,11 @@ def _make(flags: list[str]) -> str:
 
 def make_card(args: argparse.Namespace, config: Any) -> Any:
     """The card object: a :class:`~halfquad_gym.hardware.SimulatedHIL`, or ``None`` (the plant opens the real one)."""
-    sim_flags = (("--virtual-clock", args.virtual_clock), ("--card-log", args.card_log),
-                 ("--card-wiring", args.card_wiring))  # fmt: skip
+    sim_flags = (
+        ("--virtual-clock", args.virtual_clock),
+        ("--card-log", args.card_log),
+        ("--card-wiring", args.card_wiring),
+    )
     sim_only = [f for f, v in sim_flags if v]
     if not args.hardware:
         extra = [*sim_only, *(["--simulated-card"] if args.simulated_card else [])]
@@ -311,8 +336,9 @@ def add_config_flags(p: Any, names: Sequence[str]) -> None:
             try:
                 value = convert(text)
             except ValueError:
-                raise argparse.ArgumentTypeError(f"must be {'an integer' if convert is int else 'a number'}, "
-                                                 f"got {text!r}") from None  # fmt: skip
+                raise argparse.ArgumentTypeError(
+                    f"must be {'an integer' if convert is int else 'a number'}, got {text!r}"
+                ) from None
             if check is not None:
                 try:
                     check(value)

@@ -207,9 +207,15 @@ def mpc(rounds: int = 3) -> dict[str, Any]:
         ctl = MPCController(design_mpc(0.02), always_solve=always)
         run_protocol(ctl, "lab", steps_deg=steps, name="mpc")
         t = np.array(ctl.stats["solve_times"]) * 1e3
-        res[label] = {"solves": int(t.size), "steps": ctl.stats["steps"], "median_ms": float(np.median(t)),
-                      "p99_ms": float(np.percentile(t, 99)), "max_ms": float(t.max()),
-                      "max_iterations": ctl.stats["max_iterations"], "fallbacks": ctl.stats["fallbacks"]}  # fmt: skip
+        res[label] = {
+            "solves": int(t.size),
+            "steps": ctl.stats["steps"],
+            "median_ms": float(np.median(t)),
+            "p99_ms": float(np.percentile(t, 99)),
+            "max_ms": float(t.max()),
+            "max_iterations": ctl.stats["max_iterations"],
+            "fallbacks": ctl.stats["fallbacks"],
+        }
     res["predict"] = {name: compute_time(make_baseline(name), 0.02) for name in ("lqi", "mpc")}
     res.update(_protocol_times(("lqi", "mpc"), rounds, prefix="protocol/"))
     return res
@@ -222,12 +228,16 @@ def run_mpc_bench(args: argparse.Namespace) -> None:
     for label in ("qp_when_bound_active", "qp_every_step"):
         r = res[label]
         print(f"  {label:22s} {r['solves']:6d} QP solves in {r['steps']} steps, median {r['median_ms']:.3f} ms")
-        print(f"  {'':22s} p99 {r['p99_ms']:.3f} ms, worst {r['max_ms']:.3f} ms = {r['max_ms'] / period:.3f} of "
-              f"the {period:g} ms period")  # fmt: skip
+        print(
+            f"  {'':22s} p99 {r['p99_ms']:.3f} ms, worst {r['max_ms']:.3f} ms = {r['max_ms'] / period:.3f} of "
+            f"the {period:g} ms period"
+        )
         print(f"  {'':22s} most iterations {r['max_iterations']}, fallbacks {r['fallbacks']}")
     for name, r in res["predict"].items():
-        print(f"  predict, one observation, {name:4s}: median {r['median_ms']:.3f} ms, worst {r['max_ms']:.3f} ms "
-              f"({r['max_ms'] / r['period_ms']:.3f} of the period)")  # fmt: skip
+        print(
+            f"  predict, one observation, {name:4s}: median {r['median_ms']:.3f} ms, worst {r['max_ms']:.3f} ms "
+            f"({r['max_ms'] / r['period_ms']:.3f} of the period)"
+        )
     print("protocol wall time, best of 3 (lab: 7 tests; randomized: x 20 plants)")
     for profile in ("lab", "randomized"):
         a, b = res[f"protocol/lqi/{profile}"], res[f"protocol/mpc/{profile}"]
@@ -341,8 +351,9 @@ def script_main(name: str, doc: str | None = None) -> None:
 def add_parser(sub: Any) -> None:
     """Add the ``bench`` subcommand to the ``halfquad`` parser."""
     b = sub.add_parser("bench", help="speed benchmarks against Gymnasium's own environments")
-    b.add_argument("which", nargs="?", default="all", choices=["all", *BENCHMARKS],
-                   help="which benchmark (default all)")  # fmt: skip
+    b.add_argument(
+        "which", nargs="?", default="all", choices=["all", *BENCHMARKS], help="which benchmark (default all)"
+    )
     b.add_argument("--seconds", type=float, default=2.0, help="seconds per measurement round")
     b.set_defaults(func=run)
 

@@ -107,12 +107,19 @@ def calibrate(
         c = sum(((r[k] - mu) / (sd / 5)) ** 2 for k, (mu, sd) in targets.items())
         evals[0] += 1
         if verbose or (progress and evals[0] % 10 == 0):
-            print(f"  fit {evals[0]:4d}: " + "  ".join(f"{v:.5g}" for v in x) + f"  cost {c:.4g}",
-                  file=sys.stderr, flush=True)  # fmt: skip
+            print(
+                f"  fit {evals[0]:4d}: " + "  ".join(f"{v:.5g}" for v in x) + f"  cost {c:.4g}",
+                file=sys.stderr,
+                flush=True,
+            )
         return float(c)
 
-    res = minimize(cost, np.array(start, dtype=float), method="Nelder-Mead",
-                   options={"maxiter": maxiter, "xatol": 1e-6, "fatol": 1e-4})  # fmt: skip
+    res = minimize(
+        cost,
+        np.array(start, dtype=float),
+        method="Nelder-Mead",
+        options={"maxiter": maxiter, "xatol": 1e-6, "fatol": 1e-4},
+    )
     p = plant(res.x)
     if p is None:  # pragma: no cover - Nelder-Mead keeps to the feasible region from a feasible start
         raise RuntimeError(f"calibration left the feasible region at {res.x}")

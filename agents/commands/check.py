@@ -33,9 +33,13 @@ __all__ = ["add_parser", "run"]
 def add_parser(sub: Any) -> None:
     """Add the ``check`` subcommand to the ``halfquad`` parser."""
     p = sub.add_parser("check", help="wiring self-test of the Aero (--hardware): keeps its config")
-    p.add_argument("--write-config", default=None, metavar="FILE.json",
-                   help="where to write the hardware config (default: aero.json in the user folder, "
-                        "read by every --hardware command; simulated-aero.json with --simulated-card)")  # fmt: skip
+    p.add_argument(
+        "--write-config",
+        default=None,
+        metavar="FILE.json",
+        help="where to write the hardware config (default: aero.json in the user folder, "
+        "read by every --hardware command; simulated-aero.json with --simulated-card)",
+    )
     add_deprecated_alias(p, "--out", "--write-config", "write_config", metavar="FILE.json")
     p.add_argument("--json", help="also write the full report as JSON")
     p.add_argument("--pulse-volts", type=float, default=3.0, help="the pulses' voltage, V, at most 3 (default 3)")
@@ -68,8 +72,9 @@ def run(args: argparse.Namespace) -> int:
     where = "the simulated card" if args.simulated_card else f"the Aero ({cfg.card}, board {cfg.board})"
     print(f"wiring check on {where}: pulses of at most {args.pulse_volts:g} V (Ctrl-C stops safely)", flush=True)
     try:
-        report = check_wiring(cfg, card, dt=args.dt, pulse_voltage=args.pulse_volts,
-                              progress=lambda line: print(f"  {line}", flush=True))  # fmt: skip
+        report = check_wiring(
+            cfg, card, dt=args.dt, pulse_voltage=args.pulse_volts, progress=lambda line: print(f"  {line}", flush=True)
+        )
     except Exception as exc:  # a card error (HILError) during the check: the plant left 0 V, amplifiers off
         if isinstance(exc, (ValueError, HardwareUnavailable)):
             raise
@@ -96,8 +101,12 @@ def run(args: argparse.Namespace) -> int:
     if args.write_config:
         print(f"wrote {out}: the yaw rate from {src}; give --hardware-config {out} to every --hardware command")
     else:
-        which = ("--hardware --simulated-card command" if args.simulated_card
-                 else "--hardware --card qlabs command" if args.card == "qlabs"
-                 else "--hardware command on the device")  # fmt: skip
+        which = (
+            "--hardware --simulated-card command"
+            if args.simulated_card
+            else "--hardware --card qlabs command"
+            if args.card == "qlabs"
+            else "--hardware command on the device"
+        )
         print(f"wrote {out}: the yaw rate from {src}; every {which} reads it")
     return 0

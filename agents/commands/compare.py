@@ -111,20 +111,44 @@ def comparison_table(rows: list[dict[str, Any]], extended: bool) -> str:
     """The comparison as markdown, two tables of one row per policy (see :func:`compare`): the lab's specs and
     the step's times, then the compute time (and, ``extended``, the disturbance and tracking suites).  Two
     narrow tables, so that each fits a page's column."""
-    head = ["controller", "lab specs", "rise (s)", "settling (s)", "t_p (s)", "t_p/t*", "PO (%)", "e_ss (deg)",
-            "mean IAE (rad s)"]  # fmt: skip
-    more = ["controller", *(["disturbance", "max dev. (deg)", "tracking rms (deg)", "lag (s)"] if extended else []),
-            "compute (ms/step)"]  # fmt: skip
+    head = [
+        "controller",
+        "lab specs",
+        "rise (s)",
+        "settling (s)",
+        "t_p (s)",
+        "t_p/t*",
+        "PO (%)",
+        "e_ss (deg)",
+        "mean IAE (rad s)",
+    ]
+    more = [
+        "controller",
+        *(["disturbance", "max dev. (deg)", "tracking rms (deg)", "lag (s)"] if extended else []),
+        "compute (ms/step)",
+    ]
     first, second = [_head(head)], [_head(more)]
     for r in rows:
-        cells = [r["policy"], r["lab"], _fmt(r["rise_time_s"]), _fmt(r["settling_time_s"]), _fmt(r["peak_time_s"]),
-                 _fmt(r["peak_time_ratio"]), spec_text("overshoot_pct", r["overshoot_pct"]),
-                 _fmt(r["steady_state_error_deg"]), _fmt(r["mean_iae"], 3)]  # fmt: skip
+        cells = [
+            r["policy"],
+            r["lab"],
+            _fmt(r["rise_time_s"]),
+            _fmt(r["settling_time_s"]),
+            _fmt(r["peak_time_s"]),
+            _fmt(r["peak_time_ratio"]),
+            spec_text("overshoot_pct", r["overshoot_pct"]),
+            _fmt(r["steady_state_error_deg"]),
+            _fmt(r["mean_iae"], 3),
+        ]
         first.append("| " + " | ".join(cells) + " |")
         cells = [r["policy"]]
         if extended:
-            cells += [r["disturbance"], _fmt(r["max_deviation_deg"]), _fmt(r["tracking_rms_deg"]),
-                      _fmt(r["tracking_lag_s"], 3)]  # fmt: skip
+            cells += [
+                r["disturbance"],
+                _fmt(r["max_deviation_deg"]),
+                _fmt(r["tracking_rms_deg"]),
+                _fmt(r["tracking_lag_s"], 3),
+            ]
         cells.append(f"{r['compute_median_ms']:.3f} (max {r['compute_max_ms']:.2f})")
         second.append("| " + " | ".join(cells) + " |")
     return "\n\n".join("\n".join(t) for t in (first, second))
@@ -138,8 +162,14 @@ def _row(name: str, cards: dict[str, Scorecard], timing: dict[str, float], stats
     lab = cards["lab"].records
     s = cards["lab"].summary()
     row: dict[str, Any] = {"policy": name, "lab": f"{s['passed']}/{s['tests']}", "mean_iae": s["mean_iae"]}
-    for key in ("rise_time_s", "settling_time_s", "peak_time_s", "peak_time_ratio", "overshoot_pct",
-                "steady_state_error_deg"):  # fmt: skip
+    for key in (
+        "rise_time_s",
+        "settling_time_s",
+        "peak_time_s",
+        "peak_time_ratio",
+        "overshoot_pct",
+        "steady_state_error_deg",
+    ):
         row[key] = _median(lab, key)
     if "disturbance" in cards:
         d = cards["disturbance"]
@@ -212,8 +242,12 @@ def compare(
             details.append(c.to_markdown(suite=s))
         print(f"scored {name}", flush=True)
     table = comparison_table(rows, extended)
-    notes = [f"- {r['policy']}: {r['solver']['solves']} QP solves over {r['solver']['steps']} planned steps, "
-             f"{r['solver']['fallbacks']} fallbacks" for r in rows if "solver" in r]  # fmt: skip
+    notes = [
+        f"- {r['policy']}: {r['solver']['solves']} QP solves over {r['solver']['steps']} planned steps, "
+        f"{r['solver']['fallbacks']} fallbacks"
+        for r in rows
+        if "solver" in r
+    ]
     print(table)
     for n in notes:
         print(n)
@@ -242,15 +276,23 @@ def compare(
 def add_parser(sub: Any) -> None:
     """Add the ``compare`` subcommand to the ``halfquad`` parser."""
     c = sub.add_parser("compare", help="score several policies and overlay their step responses")
-    c.add_argument("--policies", nargs="+", required=True, metavar="POLICY",
-                   help=f"the policies to score, each one of: {POLICY_HELP}")  # fmt: skip
+    c.add_argument(
+        "--policies",
+        nargs="+",
+        required=True,
+        metavar="POLICY",
+        help=f"the policies to score, each one of: {POLICY_HELP}",
+    )
     add_profile_arg(c)
     c.add_argument("--dt", type=positive_float, help="control period of the baselines, s (default 0.02)")
     c.add_argument("--seed", type=seed_arg, default=0, help=SEED_HELP)
     c.add_argument("--out", required=True, help="directory for scorecard.md, compare.json and the figures")
-    c.add_argument("--extended", action="store_true",
-                   help="also the disturbance and tracking suites, t_p over the time-optimal limit and compute time "
-                   "(default: the lab suite, the protocol, alone)")  # fmt: skip
+    c.add_argument(
+        "--extended",
+        action="store_true",
+        help="also the disturbance and tracking suites, t_p over the time-optimal limit and compute time "
+        "(default: the lab suite, the protocol, alone)",
+    )
     add_deprecated_alias(c, "--suite", "--extended", "extended", values={"lab": False, "extended": True})
     c.set_defaults(func=run)
 

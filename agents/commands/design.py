@@ -18,9 +18,12 @@ __all__ = ["add_parser"]
 def add_parser(sub: Any) -> None:
     """Add the ``design`` subcommand to the ``halfquad`` parser."""
     d = sub.add_parser("design", help="design a classical controller and print its gains")
-    d.add_argument("controller", choices=[name for name, entry in BASELINES.items() if entry.designable],
-                   help="what to design; each prints its gains, its loop margins on the lag-aware model and, but "
-                   "MPC, the step the linear model predicts")  # fmt: skip
+    d.add_argument(
+        "controller",
+        choices=[name for name, entry in BASELINES.items() if entry.designable],
+        help="what to design; each prints its gains, its loop margins on the lag-aware model and, but "
+        "MPC, the step the linear model predicts",
+    )
     d.add_argument("--po", type=float, default=7.5, help="percent overshoot spec for PD (default 7.5)")
     d.add_argument("--tp", type=positive_float, default=1.25, help="peak time spec for PD, s (default 1.25)")
     d.add_argument("--q", type=float, nargs="+", help="LQR/LQI/MPC state weights (diagonal of Q)")
@@ -59,8 +62,9 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_analysis(K: np.ndarray, p: halfquad_gym.AeroParams, profile: str, integral: bool,
-                    dt: float | None = None) -> None:  # fmt: skip
+def _print_analysis(
+    K: np.ndarray, p: halfquad_gym.AeroParams, profile: str, integral: bool, dt: float | None = None
+) -> None:
     """The design's margins and predicted step on the lag-aware model (:mod:`baselines.analysis`)."""
     from baselines.analysis import loop_margins, step_prediction
 
@@ -74,8 +78,10 @@ def _print_analysis(K: np.ndarray, p: halfquad_gym.AeroParams, profile: str, int
         gm = f"down to {m.gain_margin:.3g} of the design ({20 * math.log10(m.gain_margin):.1f} dB)"
     where = f"sampled at {dt:g} s" if dt is not None else "continuous"
     print(f"loop at the plant input, on the model of '{profile}' {lag} ({where}):")
-    print(f"  gain margin {gm}, phase margin {m.phase_margin_deg:.1f} deg at {m.crossover_rad_s:.3g} rad/s, "
-          f"delay margin {m.delay_margin_s:.3f} s" + ("" if m.stable else "; the closed loop is UNSTABLE"))  # fmt: skip
+    print(
+        f"  gain margin {gm}, phase margin {m.phase_margin_deg:.1f} deg at {m.crossover_rad_s:.3g} rad/s, "
+        f"delay margin {m.delay_margin_s:.3f} s" + ("" if m.stable else "; the closed loop is UNSTABLE")
+    )
     if dt is None:
         s = step_prediction(K, p, integral)
         print("predicted step (linear, no saturation or friction):")
@@ -89,15 +95,25 @@ def _design_mpc(args: argparse.Namespace, profile: str, p: halfquad_gym.AeroPara
     d = design_mpc(dt, p, Q=tuple(args.q) if args.q else None, R=args.r, horizon=args.horizon)
     states = "[int(psi - r), psi - r, psi'" + (", v]" if d.A.shape[0] == 4 else "]")
     print(f"MPC on the nominal model of '{profile}', x = {states}, ZOH at dt = {dt:g} s")
-    print(f"horizon N = {d.horizon} ({d.horizon * dt:g} s); stage cost Q dt, R dt with "
-          f"Q = diag({', '.join(f'{v:g}' for v in np.diag(d.Q))}), R = {d.R[0, 0]:g}")  # fmt: skip
-    print("terminal cost P = discrete Riccati solution; unconstrained law K = [" + ", ".join(f"{k:.4f}" for k in d.K)
-          + "]")  # fmt: skip
-    print(f"input bound |u| <= {p.voltage_limit:g} V; after {SATURATION_BUDGET:g} s at the limit per setpoint, "
-          f"|u| <= {HEADROOM * p.voltage_limit:.2f} V")  # fmt: skip
+    print(
+        f"horizon N = {d.horizon} ({d.horizon * dt:g} s); stage cost Q dt, R dt with "
+        f"Q = diag({', '.join(f'{v:g}' for v in np.diag(d.Q))}), R = {d.R[0, 0]:g}"
+    )
+    print(
+        "terminal cost P = discrete Riccati solution; unconstrained law K = ["
+        + ", ".join(f"{k:.4f}" for k in d.K)
+        + "]"
+    )
+    print(
+        f"input bound |u| <= {p.voltage_limit:g} V; after {SATURATION_BUDGET:g} s at the limit per setpoint, "
+        f"|u| <= {HEADROOM * p.voltage_limit:.2f} V"
+    )
     poles = np.linalg.eigvals(d.A - d.B @ d.K[None, :])
     print("closed-loop poles without an active bound: " + ", ".join(f"{complex(e):.4f}".strip("()") for e in poles))
-    print("QP: " + ", ".join(f"{k}={v}" for k, v in SOLVER_SETTINGS.items() if k != "verbose")
-          + " (OSQP, warm-started; no solve where the unconstrained plan is within the bound)")  # fmt: skip
+    print(
+        "QP: "
+        + ", ".join(f"{k}={v}" for k, v in SOLVER_SETTINGS.items() if k != "verbose")
+        + " (OSQP, warm-started; no solve where the unconstrained plan is within the bound)"
+    )
     _print_analysis(d.K, p, profile, integral=True, dt=dt)
     return 0

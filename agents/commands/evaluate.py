@@ -55,13 +55,22 @@ def run(args: argparse.Namespace) -> int:
 
     check_outputs({"--json": args.json, "--csv": args.csv, "--plot": args.plot})
     policy, dt = load_policy(args.policy, dt=args.dt, params=get_profile(args.profile).nominal)
-    card = run_protocol(policy, profile=args.profile, dt=dt, seed=args.seed, name=args.policy,
-                        steps_deg=args.steps_deg, start_yaws_deg=args.start_yaw_deg)  # fmt: skip
+    card = run_protocol(
+        policy,
+        profile=args.profile,
+        dt=dt,
+        seed=args.seed,
+        name=args.policy,
+        steps_deg=args.steps_deg,
+        start_yaws_deg=args.start_yaw_deg,
+    )
     print(card.to_markdown())
     stats = getattr(policy, "stats", None)
     if isinstance(stats, dict) and "fallbacks" in stats:  # MPC: every failed solve is counted, never hidden
-        print(f"{args.policy}: {stats['solves']} QP solves over {stats['steps']} planned steps, "
-              f"{stats['fallbacks']} fallbacks to the clipped LQ law")  # fmt: skip
+        print(
+            f"{args.policy}: {stats['solves']} QP solves over {stats['steps']} planned steps, "
+            f"{stats['fallbacks']} fallbacks to the clipped LQ law"
+        )
     if args.json:
         card.save_json(args.json)
         print(f"wrote {args.json}")

@@ -40,8 +40,12 @@ def add_parser(sub: Any) -> None:
         help="all = free-decay, step and friction (not calibrate, which fits the guide's published run)",
     )
     add_profile_arg(p, ": the simulator without --traces or --hardware, and the fields --save-profile keeps")
-    p.add_argument("--traces", nargs="+", metavar="FILE.csv",
-                   help="recorded trace(s) in the documented CSV format instead of the simulator")  # fmt: skip
+    p.add_argument(
+        "--traces",
+        nargs="+",
+        metavar="FILE.csv",
+        help="recorded trace(s) in the documented CSV format instead of the simulator",
+    )
     add_deprecated_alias(p, "--csv", "--traces", "traces", nargs="+", metavar="FILE.csv")
     p.add_argument(
         "--yaw-unit",
@@ -51,8 +55,12 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("--json", help="write the estimates as JSON")
     p.add_argument("--plot", help="write the experiment's traces (and, with --traces, the simulated overlay) as PNG")
-    p.add_argument("--seed", type=seed_arg, default=0,
-                   help="seed of the simulated experiments' noise and of the bootstrap (default 0)")  # fmt: skip
+    p.add_argument(
+        "--seed",
+        type=seed_arg,
+        default=0,
+        help="seed of the simulated experiments' noise and of the bootstrap (default 0)",
+    )
     p.add_argument(
         "--mode",
         default="friction",
@@ -138,14 +146,19 @@ def _record_sized(args: argparse.Namespace, kinds: list[str], plant: Any, base: 
     probe = _play(args, "probe", ex.probe_input(), 0.002, plant, args.seed + 99)
     known, decel = ex.probe_plant(probe, base)
     peak = math.degrees(float(np.max(np.abs(probe.rate()))))
-    print(f"  probe: {ex.PROBE[0]:g} V for {ex.PROBE[2]:g} s turned the yaw at up to {peak:.0f} deg/s; every "
-          f"program is sized to stay under {math.degrees(budget):.0f} deg/s ({ex.RATE_BUDGET_FRACTION:.0%} of "
-          f"max_rate_deg={max_rate_deg:g})", flush=True)  # fmt: skip
+    print(
+        f"  probe: {ex.PROBE[0]:g} V for {ex.PROBE[2]:g} s turned the yaw at up to {peak:.0f} deg/s; every "
+        f"program is sized to stay under {math.degrees(budget):.0f} deg/s ({ex.RATE_BUDGET_FRACTION:.0%} of "
+        f"max_rate_deg={max_rate_deg:g})",
+        flush=True,
+    )
     traces: dict[str, list] = {}
     stick = 0.0  # the Coulomb friction as a voltage, once the free decay has shown it
     # an experiment that is not run leaves the profile's values for the ones after it, as the fits do
-    assumed = {"free-decay": {"Dy": base.Dy, "coulomb_friction": base.coulomb_friction},
-               "step": {"Kyp": base.Kyp, "coulomb_friction_step": base.coulomb_friction}}  # fmt: skip
+    assumed = {
+        "free-decay": {"Dy": base.Dy, "coulomb_friction": base.coulomb_friction},
+        "step": {"Kyp": base.Kyp, "coulomb_friction_step": base.coulomb_friction},
+    }
     for kind in ident.EXPERIMENTS:
         thrust = None
         if kind in kinds:
@@ -179,8 +192,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--bootstrap {args.bootstrap}: give at least 10 replicates, or 0 for no intervals")
     if not 0.0 < args.level < 1.0:
         raise ValueError(f"--level {args.level}: the confidence level must lie in (0, 1), e.g. 0.95")
-    check_outputs({"--json": args.json, "--plot": args.plot, "--save-profile": args.save_profile,
-                   "--card-log": args.card_log}, dirs={"--traces-out": args.traces_out})  # fmt: skip
+    check_outputs(
+        {"--json": args.json, "--plot": args.plot, "--save-profile": args.save_profile, "--card-log": args.card_log},
+        dirs={"--traces-out": args.traces_out},
+    )
     cfg = hardware_config(args)
     card = make_card(args, cfg)
     measured = bool(args.traces or args.hardware)
@@ -213,8 +228,10 @@ def run(args: argparse.Namespace) -> int:
         if args.traces:
             traces = {kind: [ident.load_csv(f, yaw_unit=args.yaw_unit) for f in args.traces] for kind in kinds}
         elif kinds and args.programs == "guide":
-            traces = {kind: [_play(args, name, u, dt, plant, args.seed + i) for i, (name, u, dt) in
-                             enumerate(programs(kind))] for kind in kinds}  # fmt: skip
+            traces = {
+                kind: [_play(args, name, u, dt, plant, args.seed + i) for i, (name, u, dt) in enumerate(programs(kind))]
+                for kind in kinds
+            }
         elif kinds:
             traces = _record_sized(args, kinds, plant, truth, cfg.max_rate_deg)
     except Exception as exc:
@@ -252,8 +269,10 @@ def run(args: argparse.Namespace) -> int:
         note = ""
         if intervals is not None:
             reps = results["bootstrap"]["replicates"]
-            note = (f"{100 * args.level:g} % basic bootstrap intervals, {reps} replicates (halfquad identify): "
-                    "train on this file draws each field within its interval")  # fmt: skip
+            note = (
+                f"{100 * args.level:g} % basic bootstrap intervals, {reps} replicates (halfquad identify): "
+                "train on this file draws each field within its interval"
+            )
         _save_profile(args.save_profile, truth, results, args.profile, source, intervals, note)
         print(f"wrote {args.save_profile}" + (" (a randomised profile: the fields' intervals)" if intervals else ""))
     if args.json:
@@ -280,11 +299,15 @@ def _print_velocity(traces: list, truth: Any) -> dict:
 
     est = ident.velocity_window(traces, truth.encoder_resolution)
     if est is None:
-        print("encoder velocity: its readings are not whole counts over a window; a profile saved from here "
-              "models the rate as the gyro's (velocity_window 0)")  # fmt: skip
+        print(
+            "encoder velocity: its readings are not whole counts over a window; a profile saved from here "
+            "models the rate as the gyro's (velocity_window 0)"
+        )
         return {"velocity_window": 0.0}
-    print(f"encoder velocity: a count difference over {1000 * est['velocity_window']:.1f} ms (readings in steps of "
-          f"{est['quantum']:.4f} rad/s, {est['readings']} nonzero); the profile's rate sensor reads it")  # fmt: skip
+    print(
+        f"encoder velocity: a count difference over {1000 * est['velocity_window']:.1f} ms (readings in steps of "
+        f"{est['quantum']:.4f} rad/s, {est['readings']} nonzero); the profile's rate sensor reads it"
+    )
     return est
 
 
@@ -314,8 +337,10 @@ def _bootstrap(traces: dict, truth: Any, fits: dict, args: argparse.Namespace) -
     print(f"  residual_ratio (recordings against the identified plant, over noise alone; about 1 is right): {ratios}")
     for kind in boot["model_mismatch"]:
         ratio = boot["residual_ratio"][kind]
-        print(f"  warning: the {kind} recordings leave {ratio:.1f}x the residual that noise alone leaves on the "
-              "identified plant: the model misses part of this Aero, and the intervals are too narrow")  # fmt: skip
+        print(
+            f"  warning: the {kind} recordings leave {ratio:.1f}x the residual that noise alone leaves on the "
+            "identified plant: the model misses part of this Aero, and the intervals are too narrow"
+        )
     return boot
 
 
@@ -337,8 +362,9 @@ def fitted_params(base: Any, results: dict, source: str = "the simulator") -> tu
     return plant, sources
 
 
-def _save_profile(path: str, base: Any, results: dict, base_name: str, source: str,
-                  intervals: dict | None = None, note: str = "") -> None:  # fmt: skip
+def _save_profile(
+    path: str, base: Any, results: dict, base_name: str, source: str, intervals: dict | None = None, note: str = ""
+) -> None:
     """A profile file: the identified fields from ``results`` (with their intervals), the others kept from ``base``."""
     params, sources = fitted_params(base, results, source)
     if not sources:

@@ -106,8 +106,11 @@ def collect(run_dirs: list[str]) -> list[RunResult]:
         cfg = agent.config
         s = run_protocol(agent, profile=cfg.profile, dt=agent.dt, record=False, name=str(path)).summary()
         final_model = model_file(path, "model")
-        f = (run_protocol(load_agent(final_model), profile=cfg.profile, dt=agent.dt, record=False).summary()
-             if final_model.exists() else {"passed": 0, "mean_iae": math.nan})  # fmt: skip
+        f = (
+            run_protocol(load_agent(final_model), profile=cfg.profile, dt=agent.dt, record=False).summary()
+            if final_model.exists()
+            else {"passed": 0, "mean_iae": math.nan}
+        )
         evals = json.loads((path / "evaluations.json").read_text()) if (path / "evaluations.json").exists() else []
         first = next((e for e in evals if e["passed"] == e["tests"]), None)
         stable = stable_from(evals)
@@ -132,7 +135,7 @@ def collect(run_dirs: list[str]) -> list[RunResult]:
                 curve=tuple((int(e["timesteps"]), int(e["passed"])) for e in evals),
                 stopped_steps=float(stop["timesteps"]) if stop else math.nan,
                 stopped_s=float(stop["wall_s"]) if stop else math.nan,
-            )  # fmt: skip
+            )
         )
     return out
 
@@ -158,8 +161,14 @@ def _interval(x: np.ndarray, seed: int = 0) -> tuple[float, float]:
     if x.size < 2 or np.all(x == x[0]):
         v = float(x[0]) if x.size and np.all(x == x[0]) else math.nan
         return v, v
-    res = stats.bootstrap((x,), iqm, confidence_level=0.95, n_resamples=5000, method="percentile",
-                          random_state=np.random.default_rng(seed))  # fmt: skip
+    res = stats.bootstrap(
+        (x,),
+        iqm,
+        confidence_level=0.95,
+        n_resamples=5000,
+        method="percentile",
+        random_state=np.random.default_rng(seed),
+    )
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
@@ -232,8 +241,10 @@ def to_markdown(rows: list[dict[str, Any]]) -> str:
         (lo, hi), (flo, fhi) = r["iqm_iae_ci95"], r["iqm_final_iae_ci95"]
         best = ", ".join(f"{p}/{r['tests']}" for p in r["passed"]) + f" ({r['all_pass']}/{n} at all)"
         final = ", ".join(f"{p}/{r['tests']}" for p in r["final_passed"]) + f" ({r['final_all_pass']}/{n} at all)"
-        lines.append(f"| {r['algo']} | {r['profile']} | {n} | {best} | {r['iqm_iae']:.3f} [{lo:.3f}, {hi:.3f}] "
-                     f"| {final} | {r['iqm_final_iae']:.3f} [{flo:.3f}, {fhi:.3f}] |")  # fmt: skip
+        lines.append(
+            f"| {r['algo']} | {r['profile']} | {n} | {best} | {r['iqm_iae']:.3f} [{lo:.3f}, {hi:.3f}] "
+            f"| {final} | {r['iqm_final_iae']:.3f} [{flo:.3f}, {fhi:.3f}] |"
+        )
     lines += [
         "",
         f"| algorithm | mean pass count of the last {LAST_K} evaluations, per seed (IQM) "
@@ -319,8 +330,11 @@ def plot_curves(results: list[RunResult], path: str | Path) -> None:
         if rs:
             # a run that stopped at spec holds its final model from there on: its last evaluation, carried on
             longest = max(rs, key=lambda r: len(r.curve)).curve
-            curves = [list(r.curve) + ([(s, r.curve[-1][1]) for s, _ in longest[len(r.curve) :]]
-                                       if math.isfinite(r.stopped_steps) else []) for r in rs]  # fmt: skip
+            curves = [
+                list(r.curve)
+                + ([(s, r.curve[-1][1]) for s, _ in longest[len(r.curve) :]] if math.isfinite(r.stopped_steps) else [])
+                for r in rs
+            ]
             n = min(len(c) for c in curves)  # the evaluations every seed has
             grid = np.array([[p for _, p in c[:n]] for c in curves], dtype=float)
             steps = np.array([s for s, _ in longest[:n]])

@@ -42,9 +42,12 @@ def add_parser(sub: Any) -> None:
         "--dt", type=float, help="control period of the baselines, s (default 0.02; an agent runs at its training dt)"
     )
     p.add_argument("--voltage-limit", type=float, default=None, help="largest |u|, V (default 24)")
-    p.add_argument("--seed", type=seed_arg, default=0,
-                   help="seed of the episode: the simulated plant and its noise, on the simulator or a "
-                        "simulated card (default 0)")  # fmt: skip
+    p.add_argument(
+        "--seed",
+        type=seed_arg,
+        default=0,
+        help="seed of the episode: the simulated plant and its noise, on the simulator or a simulated card (default 0)",
+    )
     p.add_argument("--csv", help="write the episode (t, voltage, yaw, gyro, reference); required with --hardware")
     p.add_argument("--json", help="write the scorecard as JSON")
     p.add_argument("--plot", help="write the step response as PNG")
@@ -88,9 +91,11 @@ def rate_sensor_note(profile: str, nominal: Any, cfg: Any) -> str:
     then meets a rate it was not made for ('' where they agree)."""
     window = nominal.velocity_window
     if cfg.rate_source == "encoder_velocity" and window == 0.0:
-        return (f"note: the profile '{profile}' models the yaw rate as a gyro's, and this device reads its encoder "
-                f"velocity (other input {cfg.velocity_channel}): a profile identified on it "
-                "(halfquad identify --hardware --save-profile) models that")  # fmt: skip
+        return (
+            f"note: the profile '{profile}' models the yaw rate as a gyro's, and this device reads its encoder "
+            f"velocity (other input {cfg.velocity_channel}): a profile identified on it "
+            "(halfquad identify --hardware --save-profile) models that"
+        )
     if cfg.rate_source == "gyro" and window > 0.0:
         return (
             f"note: the profile '{profile}' models the yaw rate as an encoder velocity over "

@@ -115,16 +115,18 @@ def _trial(config: dict[str, Any]) -> None:
 
     def report(entry: dict[str, Any]) -> None:
         passed, neg_iae = selection_score(entry)  # trials are ranked as best_model.zip is: on validation
-        tune.report({
-            METRIC: passed - 1e-3 * min(-neg_iae, 100.0),
-            "validation_passed": passed,
-            "passed": entry["passed"],
-            "tests": entry["tests"],
-            "mean_iae": entry["mean_iae"],
-            "timesteps": entry["timesteps"],
-            "wall_s": entry["wall_s"],
-            "run_dir": cfg.run_dir,
-        })  # fmt: skip
+        tune.report(
+            {
+                METRIC: passed - 1e-3 * min(-neg_iae, 100.0),
+                "validation_passed": passed,
+                "passed": entry["passed"],
+                "tests": entry["tests"],
+                "mean_iae": entry["mean_iae"],
+                "timesteps": entry["timesteps"],
+                "wall_s": entry["wall_s"],
+                "run_dir": cfg.run_dir,
+            }
+        )
 
     train(cfg, progress_bar=False, on_eval=report, baselines=False)
 
@@ -135,9 +137,14 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--algos", nargs="+", choices=ALGOS, default=["sac"], help="algorithms (default sac)")
     p.add_argument("--seeds", type=_seeds, default=[0], help=f"seeds, {SEEDS_HELP} (default 0)")
     add_config_flags(p, ["profile", "timesteps", "eval_freq", "stop_after", "stop_share"])  # per trial, as for train
-    p.add_argument("--search", nargs="+", default=[], metavar="KEY=DIST:ARGS",
-                   help="sample hyperparameters (uniform, loguniform, randint LOW:HIGH; choice A,B,...); "
-                        "turns on ASHA early stopping")  # fmt: skip
+    p.add_argument(
+        "--search",
+        nargs="+",
+        default=[],
+        metavar="KEY=DIST:ARGS",
+        help="sample hyperparameters (uniform, loguniform, randint LOW:HIGH; choice A,B,...); "
+        "turns on ASHA early stopping",
+    )
     p.add_argument("--num-samples", type=int, default=1, help="samples of the --search space (default 1)")
     add_shaping_args(p)
     p.add_argument("--address", help="join this Ray cluster (default: start Ray locally)")
@@ -157,8 +164,9 @@ def run(args: argparse.Namespace) -> int:
     search = parse_search(args.search)
     weights = reward_weights_arg(args.reward_weights)
     average_steps = TrainConfig.average_steps if args.average_steps is None else args.average_steps
-    action_history = (default_action_history(profile, TrainConfig.dt) if args.action_history is None
-                      else args.action_history)  # fmt: skip
+    action_history = (
+        default_action_history(profile, TrainConfig.dt) if args.action_history is None else args.action_history
+    )
     TrainConfig(
         average_steps=average_steps,
         action_history=action_history,
@@ -193,8 +201,9 @@ def run(args: argparse.Namespace) -> int:
     scheduler = None
     if search:
         # the longest trial: ASHA stops the others at its rungs
-        steps = args.timesteps or max(int(load_hyperparams(a).get("n_timesteps", TrainConfig.timesteps))
-                                      for a in args.algos)  # fmt: skip
+        steps = args.timesteps or max(
+            int(load_hyperparams(a).get("n_timesteps", TrainConfig.timesteps)) for a in args.algos
+        )
         scheduler = ASHAScheduler(time_attr="timesteps", max_t=steps, grace_period=min(steps, 4 * eval_freq))
     ray.init(address=args.address, include_dashboard=False, log_to_driver=False, configure_logging=False)
     try:
@@ -209,7 +218,7 @@ def run(args: argparse.Namespace) -> int:
                 param_space=space,
                 tune_config=tune.TuneConfig(
                     metric=METRIC, mode="max", scheduler=scheduler, num_samples=args.num_samples
-                ),  # fmt: skip
+                ),
                 run_config=tune.RunConfig(name="tune", storage_path=str(out), verbose=1),
             )
         results = tuner.fit()
@@ -235,10 +244,19 @@ def _write(out: Path, results: Any) -> int:
         m = r.metrics or {}  # the last evaluation
         top = _best_report(r) or m  # the best one: the trial's best_model.zip
         cfg = r.config
-        row = {"algo": cfg["algo"], "seed": cfg["seed"], **cfg["hyperparams"], "best passed": top.get("passed"),
-               "tests": m.get("tests"), "best mean_iae": top.get("mean_iae"), "best at steps": top.get("timesteps"),
-               "last passed": m.get("passed"), "steps": m.get("timesteps"),
-               "error": type(r.error).__name__ if r.error else "", "run_dir": m.get("run_dir", "")}  # fmt: skip
+        row = {
+            "algo": cfg["algo"],
+            "seed": cfg["seed"],
+            **cfg["hyperparams"],
+            "best passed": top.get("passed"),
+            "tests": m.get("tests"),
+            "best mean_iae": top.get("mean_iae"),
+            "best at steps": top.get("timesteps"),
+            "last passed": m.get("passed"),
+            "steps": m.get("timesteps"),
+            "error": type(r.error).__name__ if r.error else "",
+            "run_dir": m.get("run_dir", ""),
+        }
         rows.append(row)
         if m.get("run_dir") and not r.error and Path(m["run_dir"], "best_model.zip").exists():
             dirs.append(m["run_dir"])

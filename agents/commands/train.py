@@ -24,9 +24,29 @@ from agents.training.sb3 import train
 __all__ = ["add_parser", "add_arguments", "config_from_args", "run", "RUN_FLAGS"]
 
 #: the flags a run's config.yaml fixes: --resume continues the run as saved
-RUN_FLAGS = ("algo", "seed", "seeds", "engine", "profile", "n_envs", "hyperparams", "set", "device", "eval_freq",
-             "checkpoint_freq", "threads", "out", "select_on", "validation_plants", "disturbance", "reward_weights",
-             "average_steps", "action_history", "init", "learners")  # fmt: skip
+RUN_FLAGS = (
+    "algo",
+    "seed",
+    "seeds",
+    "engine",
+    "profile",
+    "n_envs",
+    "hyperparams",
+    "set",
+    "device",
+    "eval_freq",
+    "checkpoint_freq",
+    "threads",
+    "out",
+    "select_on",
+    "validation_plants",
+    "disturbance",
+    "reward_weights",
+    "average_steps",
+    "action_history",
+    "init",
+    "learners",
+)
 
 _DEFAULTS = TrainConfig()
 
@@ -114,28 +134,33 @@ def _jax_config(args: argparse.Namespace) -> TrainConfig:
     from agents.training.jax_engine import load_jax_hyperparams
 
     if args.learners not in (None, 1):
-        raise ValueError(f"--learners {args.learners} is for --engine sb3; the JAX engine trains one learner per "
-                         "seed (several in one program with --seeds)")  # fmt: skip
+        raise ValueError(
+            f"--learners {args.learners} is for --engine sb3; the JAX engine trains one learner per "
+            "seed (several in one program with --seeds)"
+        )
     for flag in ("hyperparams", "device", "checkpoint_freq", "threads", "init", "select_on"):
         if getattr(args, flag, None) is not None:
-            raise ValueError(f"--{flag.replace('_', '-')} is for --engine sb3; the JAX engine takes its recipe from "
-                             "agents/hyperparams/jax.yml (change it with --set key=value)")  # fmt: skip
+            raise ValueError(
+                f"--{flag.replace('_', '-')} is for --engine sb3; the JAX engine takes its recipe from "
+                "agents/hyperparams/jax.yml (change it with --set key=value)"
+            )
     algo = args.algo or "ppo"
     hp = load_jax_hyperparams(algo, args.set or [])
     if args.timesteps is not None:
         hp["n_timesteps"] = int(args.timesteps)
     if args.eval_freq is not None:
         if args.eval_freq <= 0:
-            raise ValueError(f"--eval-freq must be a positive number of steps with --engine jax (it scores and "
-                             f"picks between compiled chunks), got {args.eval_freq}")  # fmt: skip
+            raise ValueError(
+                f"--eval-freq must be a positive number of steps with --engine jax (it scores and "
+                f"picks between compiled chunks), got {args.eval_freq}"
+            )
         hp["eval_freq"] = int(args.eval_freq)
     if args.n_envs is not None:
         hp["num_envs"] = int(args.n_envs)
     if args.average_steps is not None:
         hp["average_steps"] = int(args.average_steps)
     profile = args.profile or _DEFAULTS.profile
-    history = (default_action_history(profile, _DEFAULTS.dt) if args.action_history is None
-               else int(args.action_history))  # fmt: skip
+    history = default_action_history(profile, _DEFAULTS.dt) if args.action_history is None else int(args.action_history)
     return TrainConfig(
         algo=algo,
         engine="jax",
@@ -146,9 +171,7 @@ def _jax_config(args: argparse.Namespace) -> TrainConfig:
         eval_freq=int(hp["eval_freq"]),
         checkpoint_freq=0,
         out=args.out or _DEFAULTS.out,
-        validation_plants=(
-            _DEFAULTS.validation_plants if args.validation_plants is None else args.validation_plants
-        ),  # fmt: skip
+        validation_plants=(_DEFAULTS.validation_plants if args.validation_plants is None else args.validation_plants),
         **_stop_args(args),
         disturbance=_disturbance_arg(args.disturbance),
         reward_weights=reward_weights_arg(args.reward_weights),
@@ -199,9 +222,11 @@ def run(args: argparse.Namespace) -> int:
     if args.resume:
         fixed = [f"--{k.replace('_', '-')}" for k in RUN_FLAGS if getattr(args, k) not in (None, [])]
         if fixed:
-            raise ValueError(f"--resume continues {args.resume} as its config.yaml says; {', '.join(fixed)} cannot "
-                             "change it (only --timesteps, --no-stop, --stop-after, --stop-share and --no-progress "
-                             "can be given)")  # fmt: skip
+            raise ValueError(
+                f"--resume continues {args.resume} as its config.yaml says; {', '.join(fixed)} cannot "
+                "change it (only --timesteps, --no-stop, --stop-after, --stop-share and --no-progress "
+                "can be given)"
+            )
         cfg = TrainConfig(timesteps=args.timesteps or 0)
         if args.no_stop or args.stop_after is not None or args.stop_share is not None:
             stop = {k: v for k, v in _stop_args(args).items() if k != "stop_share" or args.stop_share is not None}

@@ -196,8 +196,10 @@ def _check_inputs(path: Path, model: Any, history: int) -> None:
     want = len(OBS_NAMES) + history
     shape = getattr(model.observation_space, "shape", None)
     if shape != (want,):
-        raise ValueError(f"{path}: the model reads observations of shape {shape}; HalfQuadYaw-v1 gives ({want},)"
-                         + (f" with its {history}-command history" if history else ""))  # fmt: skip
+        raise ValueError(
+            f"{path}: the model reads observations of shape {shape}; HalfQuadYaw-v1 gives ({want},)"
+            + (f" with its {history}-command history" if history else "")
+        )
 
 
 def export_for_inference(src: str | Path, dst: str | Path) -> Path:

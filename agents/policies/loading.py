@@ -37,10 +37,14 @@ def agent_path(spec: str | Path) -> Path:
 #: the ``--policy`` help of every command: the names :func:`load_policy` takes, from :data:`baselines.BASELINES`
 #: and :data:`SHIPPED`
 POLICY_HELP = (
-    ", ".join([*(f"{name} ({entry.help})" for name, entry in BASELINES.items()),
-               *(f"{name} ({_SHIPPED_HELP[name]})" for name in SHIPPED)])
+    ", ".join(
+        [
+            *(f"{name} ({entry.help})" for name, entry in BASELINES.items()),
+            *(f"{name} ({_SHIPPED_HELP[name]})" for name in SHIPPED),
+        ]
+    )
     + ", or a trained agent's .zip (or a JAX run's .npz)"
-)  # fmt: skip
+)
 
 
 #: the baselines' default control period, s
@@ -90,5 +94,7 @@ def load_policy(spec: str, dt: float | None = None, params: AeroParams | None = 
                 "baselines (leave it out for an agent)"
             )
         return agent, agent.dt
-    raise ValueError(f"unknown policy {spec!r}; valid names: {policy_names()}, or a path to a trained agent's .zip "
-                     "or .npz, or its run directory")  # fmt: skip
+    raise ValueError(
+        f"unknown policy {spec!r}; valid names: {policy_names()}, or a path to a trained agent's .zip "
+        "or .npz, or its run directory"
+    )

@@ -21,8 +21,11 @@ from halfquad_gym.fileio import atomic_path
 __all__ = ["MlpPolicy", "ACTIVATIONS", "save_mlp", "load_mlp"]
 
 #: the hidden layers' activations an exported policy may name
-ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0),
-               "swish": lambda x: x / (1.0 + np.exp(-x))}  # fmt: skip
+ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "tanh": np.tanh,
+    "relu": lambda x: np.maximum(x, 0.0),
+    "swish": lambda x: x / (1.0 + np.exp(-x)),
+}
 #: the format of the exported file
 FORMAT = "halfquad-mlp-1"
 
@@ -44,8 +47,15 @@ class MlpPolicy:
         ``tanh`` on the mean (SAC's and TD3's squashed actors) instead of a clip.
     """
 
-    def __init__(self, weights: list[np.ndarray], biases: list[np.ndarray], activation: str, log_std: np.ndarray,
-                 dt: float, squash: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self,
+        weights: list[np.ndarray],
+        biases: list[np.ndarray],
+        activation: str,
+        log_std: np.ndarray,
+        dt: float,
+        squash: bool = False,
+    ) -> None:
         if activation not in ACTIVATIONS:
             raise ValueError(f"unknown activation {activation!r}; allowed: {sorted(ACTIVATIONS)}")
         if not weights or len(weights) != len(biases):
@@ -69,8 +79,9 @@ class MlpPolicy:
             x = act(x @ w + b)
         return x @ self.weights[-1] + self.biases[-1]
 
-    def predict(self, obs: Any, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:  # fmt: skip
+    def predict(
+        self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]:
         """SB3's predictor protocol: float32 actions in [-1, 1]."""
         a = self.mean(obs)
         if not deterministic:
@@ -82,8 +93,13 @@ class MlpPolicy:
 def save_mlp(policy: MlpPolicy, path: str | Path) -> Path:
     """Write ``policy`` as an ``.npz`` of plain arrays (atomically)."""
     path = Path(path)
-    meta = {"format": FORMAT, "activation": policy.activation, "dt": policy.dt, "squash": policy.squash,
-            "layers": len(policy.weights)}  # fmt: skip
+    meta = {
+        "format": FORMAT,
+        "activation": policy.activation,
+        "dt": policy.dt,
+        "squash": policy.squash,
+        "layers": len(policy.weights),
+    }
     arrays: dict[str, Any] = {f"w{i}": w for i, w in enumerate(policy.weights)}
     arrays |= {f"b{i}": b for i, b in enumerate(policy.biases)}
     with atomic_path(path, suffix=".npz") as tmp:

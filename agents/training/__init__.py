@@ -11,5 +11,13 @@ from .algos import ALGORITHMS, ALGOS, Algorithm
 from .evaluations import EvaluationLog, StopRule
 from .grammar import apply_overrides, parse_seeds, parse_value
 
-__all__ = ["ALGORITHMS", "ALGOS", "Algorithm", "EvaluationLog", "StopRule", "apply_overrides", "parse_seeds",
-           "parse_value"]  # fmt: skip
+__all__ = [
+    "ALGORITHMS",
+    "ALGOS",
+    "Algorithm",
+    "EvaluationLog",
+    "StopRule",
+    "apply_overrides",
+    "parse_seeds",
+    "parse_value",
+]

@@ -28,9 +28,14 @@ class SpecEval(BaseCallback):
     ``best_model.zip`` is the best on validation (``cfg.select_on``).  Each evaluation is passed
     to ``on_eval``.  At the stop at spec, learning ends: the model just scored is the final one."""
 
-    def __init__(self, cfg: TrainConfig, run_dir: Path, t_start: float,
-                 on_eval: Callable[[dict[str, Any]], None] | None = None,
-                 average: PolicyAverage | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        cfg: TrainConfig,
+        run_dir: Path,
+        t_start: float,
+        on_eval: Callable[[dict[str, Any]], None] | None = None,
+        average: PolicyAverage | None = None,
+    ) -> None:
         super().__init__()
         self.cfg, self.run_dir, self.on_eval, self.average = cfg, run_dir, on_eval, average
         self.log = EvaluationLog(cfg, run_dir, t_start)

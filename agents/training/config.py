@@ -431,8 +431,10 @@ def schedules(hp: dict[str, Any]) -> dict[str, Any]:
                     raise ValueError
                 out[k] = LinearSchedule(float(v.removeprefix("lin_")))
             except ValueError:
-                raise ValueError(f"hyperparameter {k}={v!r}: give a number or rl-zoo3's lin_<number> "
-                                 "(linear decay to 0), e.g. lin_0.001") from None  # fmt: skip
+                raise ValueError(
+                    f"hyperparameter {k}={v!r}: give a number or rl-zoo3's lin_<number> "
+                    "(linear decay to 0), e.g. lin_0.001"
+                ) from None
     return out
 
 

@@ -26,8 +26,19 @@ from typing import Any
 
 from halfquad_gym.fileio import atomic_write_text
 
-__all__ = ["score_policy", "evaluation_entry", "evaluation_line", "spec_score", "selection_score", "StopRule",
-           "EvaluationLog", "STOP_AFTER", "STOP_SHARE", "check_share", "stop_of"]  # fmt: skip
+__all__ = [
+    "score_policy",
+    "evaluation_entry",
+    "evaluation_line",
+    "spec_score",
+    "selection_score",
+    "StopRule",
+    "EvaluationLog",
+    "STOP_AFTER",
+    "STOP_SHARE",
+    "check_share",
+    "stop_of",
+]
 
 #: the stop at spec's default: this many evaluations in a row at spec on validation (see :class:`StopRule`)
 STOP_AFTER = 3
@@ -44,13 +55,17 @@ def score_policy(policy: Any, cfg: Any) -> tuple[dict[str, Any], dict[str, Any],
     card = run_protocol(policy, profile=cfg.profile, dt=cfg.dt, record=False)
     lab = next(r for r in card.records if r["test"] == "lab_square")
     s = card.summary()
-    val = (run_validation(policy, profile=cfg.profile, dt=cfg.dt, n_plants=cfg.validation_plants).summary()
-           if cfg.select_on == "validation" else s)  # fmt: skip
+    val = (
+        run_validation(policy, profile=cfg.profile, dt=cfg.dt, n_plants=cfg.validation_plants).summary()
+        if cfg.select_on == "validation"
+        else s
+    )
     return s, lab, val
 
 
-def evaluation_entry(steps: int, t_start: float, s: dict[str, Any], lab: dict[str, Any], val: dict[str, Any],
-                     suite: str) -> dict[str, Any]:  # fmt: skip
+def evaluation_entry(
+    steps: int, t_start: float, s: dict[str, Any], lab: dict[str, Any], val: dict[str, Any], suite: str
+) -> dict[str, Any]:
     """An ``evaluations.json`` entry from :func:`score_policy`'s results, ``t_start`` the run's start (epoch s)."""
     now = time.time()
     return {
@@ -71,10 +86,12 @@ def evaluation_line(entry: dict[str, Any], better: bool, prefix: str = "", label
     the validation's (``lab_square``'s own metrics are in ``evaluations.json`` and TensorBoard).  ``label``
     leads the step count: ``eval `` (its space pads the count's 7 places), ``learner 2`` for a learner."""
     val = entry["validation"]
-    return (f"[{prefix}{label}{entry['timesteps']:>7d} steps, {entry['wall_s']:5.0f} s] "
-            f"tests {entry['passed']}/{entry['tests']}, IAE {entry['mean_iae']:.3f}; "
-            f"validation {val['passed']}/{val['tests']}, IAE {val['mean_iae']:.3f}"
-            f"{' (best)' if better else ''}")  # fmt: skip
+    return (
+        f"[{prefix}{label}{entry['timesteps']:>7d} steps, {entry['wall_s']:5.0f} s] "
+        f"tests {entry['passed']}/{entry['tests']}, IAE {entry['mean_iae']:.3f}; "
+        f"validation {val['passed']}/{val['tests']}, IAE {val['mean_iae']:.3f}"
+        f"{' (best)' if better else ''}"
+    )
 
 
 def stop_line(entry: dict[str, Any], prefix: str = "") -> str:

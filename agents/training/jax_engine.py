@@ -90,9 +90,11 @@ def check_jax_hyperparams(algo: str, hp: dict[str, Any]) -> None:
     import dataclasses
 
     if hp.get("normalize_observations"):
-        raise ValueError("normalize_observations cannot run in the JAX engine: rejax 0.1.3 keeps its running "
-                         "statistics in float32 and updates them in float64 under jax_enable_x64 (the physics' "
-                         "float64), which its scan refuses")  # fmt: skip
+        raise ValueError(
+            "normalize_observations cannot run in the JAX engine: rejax 0.1.3 keeps its running "
+            "statistics in float32 and updates them in float64 under jax_enable_x64 (the physics' "
+            "float64), which its scan refuses"
+        )
     cls = _algo_class(algo)
     fields = {f.name for f in dataclasses.fields(cls)} - {"env", "env_params", "eval_callback", "actor", "critic"}
     allowed = fields | RUN_KEYS | {"agent_kwargs", "actor_kwargs", "critic_kwargs", "hidden_layer_sizes"}
@@ -108,8 +110,10 @@ def check_jax_hyperparams(algo: str, hp: dict[str, Any]) -> None:
         raise ValueError(f"average_steps must be a whole number of environment steps, 0 (off) or more, got {v!r}")
     if "bootstrap_timeouts" in hp:
         if not algorithm(algo).off_policy:
-            raise ValueError("bootstrap_timeouts is for the replay learners (sac, td3); rejax's PPO ends its "
-                             "advantages at every episode's end")  # fmt: skip
+            raise ValueError(
+                "bootstrap_timeouts is for the replay learners (sac, td3); rejax's PPO ends its "
+                "advantages at every episode's end"
+            )
         if not isinstance(hp["bootstrap_timeouts"], bool):
             raise ValueError(f"bootstrap_timeouts is true or false, got {hp['bootstrap_timeouts']!r}")
 
@@ -154,8 +158,14 @@ def training_bank(cfg: TrainConfig) -> Any:
     from halfquad_gym.jax_env import EpisodeBank
 
     seeds = [episode_seed(0, "jax-train", cfg.profile, i) for i in range(BANK_EPISODES)]
-    return EpisodeBank.draw(seeds, profile=cfg.profile, dt=cfg.dt, reference=cfg.reference,
-                            disturbance=cfg.disturbance, reward_weights=cfg.reward_weights)  # fmt: skip
+    return EpisodeBank.draw(
+        seeds,
+        profile=cfg.profile,
+        dt=cfg.dt,
+        reference=cfg.reference,
+        disturbance=cfg.disturbance,
+        reward_weights=cfg.reward_weights,
+    )
 
 
 def build_learner(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
@@ -177,11 +187,18 @@ def build_learner(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
     fixed = algorithm(cfg.algo).rejax_fixed_sizes
     sizes = tuple(model.pop("hidden_layer_sizes")) if fixed and "hidden_layer_sizes" in model else None
     cls = timeout_aware(cfg.algo) if hp.get("bootstrap_timeouts", False) else _algo_class(cfg.algo)
-    algo = cls.create(env=env, env_params=env.default_params, total_timesteps=hp["eval_freq"],
-                      eval_freq=hp["eval_freq"], skip_initial_evaluation=True, **model)  # fmt: skip
+    algo = cls.create(
+        env=env,
+        env_params=env.default_params,
+        total_timesteps=hp["eval_freq"],
+        eval_freq=hp["eval_freq"],
+        skip_initial_evaluation=True,
+        **model,
+    )
     if sizes is not None:
-        algo = algo.replace(actor=algo.actor.clone(hidden_layer_sizes=sizes),
-                            critic=algo.critic.clone(hidden_layer_sizes=sizes))  # fmt: skip
+        algo = algo.replace(
+            actor=algo.actor.clone(hidden_layer_sizes=sizes), critic=algo.critic.clone(hidden_layer_sizes=sizes)
+        )
     # the host scores the policies between calls: nothing to evaluate inside
     return algo.replace(eval_callback=lambda algo, ts, rng: ())
 
@@ -264,8 +281,7 @@ def timeout_aware(algo: str) -> Any:
             def pick(fresh: Any, old: Any) -> Any:
                 return jnp.where(jnp.reshape(mb.done, mb.done.shape + (1,) * (fresh.ndim - 1)), fresh, old)
 
-            ts = ts.replace(last_obs=pick(obs, ts.last_obs),
-                            env_state=jax.tree.map(pick, state, ts.env_state))  # fmt: skip
+            ts = ts.replace(last_obs=pick(obs, ts.last_obs), env_state=jax.tree.map(pick, state, ts.env_state))
             return ts, mb._replace(done=jnp.zeros_like(mb.done))
 
     TimeoutAware.__name__ = TimeoutAware.__qualname__ = f"TimeoutAware{base.__name__}"
@@ -297,8 +313,9 @@ def uniform_replay(train_state: Any) -> Any:
     one that samples as SB3 does, so an off-policy recipe can keep SB3's buffer size.
     """
     buf = train_state.replay_buffer
-    return train_state.replace(replay_buffer=_uniform_replay_buffer()(size=buf.size, data=buf.data,
-                                                                      index=buf.index, full=buf.full))  # fmt: skip
+    return train_state.replace(
+        replay_buffer=_uniform_replay_buffer()(size=buf.size, data=buf.data, index=buf.index, full=buf.full)
+    )
 
 
 def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> list[Path]:
@@ -319,8 +336,11 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
     chunk_steps = _chunk_steps(base.algo, hp)
     n_chunks = -(-int(hp["n_timesteps"]) // chunk_steps)
     if chunk_steps != hp["eval_freq"] or n_chunks * chunk_steps != hp["n_timesteps"]:
-        print(f"note: a chunk is a whole number of {base.algo} iterations: {chunk_steps} steps (eval_freq "
-              f"{hp['eval_freq']}), so the run trains {n_chunks * chunk_steps} steps", file=sys.stderr)  # fmt: skip
+        print(
+            f"note: a chunk is a whole number of {base.algo} iterations: {chunk_steps} steps (eval_freq "
+            f"{hp['eval_freq']}), so the run trains {n_chunks * chunk_steps} steps",
+            file=sys.stderr,
+        )
     init = (lambda rng: uniform_replay(algo.init_state(rng))) if algorithm(base.algo).off_policy else algo.init_state
     ts = jax.jit(jax.vmap(init))(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
     horizon = int(hp.get("average_steps", 0))
@@ -332,19 +352,33 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
         chunk = jax.jit(jax.vmap(one)).lower(ts).compile()
     else:
         chunk = jax.jit(jax.vmap(lambda ts: algo.train(train_state=ts)[0])).lower(ts).compile()
-    print(f"compiled in {time.time() - t_compile:.1f} s ({time.time() - t_start:.1f} s since the start)",
-          file=sys.stderr)  # fmt: skip
+    print(
+        f"compiled in {time.time() - t_compile:.1f} s ({time.time() - t_start:.1f} s since the start)", file=sys.stderr
+    )
     # the run directories only once the program exists: a recipe that cannot compile leaves nothing behind
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    cfgs = [replace(base, seed=s, engine="jax", average_steps=horizon, n_envs=int(hp.get("num_envs", 1)),
-                    timesteps=n_chunks * chunk_steps, eval_freq=chunk_steps) for s in seeds]  # fmt: skip
+    cfgs = [
+        replace(
+            base,
+            seed=s,
+            engine="jax",
+            average_steps=horizon,
+            n_envs=int(hp.get("num_envs", 1)),
+            timesteps=n_chunks * chunk_steps,
+            eval_freq=chunk_steps,
+        )
+        for s in seeds
+    ]
     dirs = [run_dir_for(c, stamp) for c in cfgs]
     for c, d in zip(cfgs, dirs, strict=True):
         c.run_dir = str(d)
         d.mkdir(parents=True, exist_ok=False)
         c.save(d / "config.yaml")
-    print(f"training {base.algo} on {ENV_ID} ({base.profile}) with JAX: seeds {seeds} in one compiled program, "
-          f"{n_chunks} chunks of {chunk_steps} steps -> {dirs[0].parent}", file=sys.stderr)  # fmt: skip
+    print(
+        f"training {base.algo} on {ENV_ID} ({base.profile}) with JAX: seeds {seeds} in one compiled program, "
+        f"{n_chunks} chunks of {chunk_steps} steps -> {dirs[0].parent}",
+        file=sys.stderr,
+    )
     logs = [EvaluationLog(c, d, t_start, prefix=f"seed {c.seed} ") for c, d in zip(cfgs, dirs, strict=True)]
     last: list[MlpPolicy | None] = [None] * len(seeds)
     pending = chunk(ts)  # dispatched: runs while the host scores the chunk before it

@@ -18,14 +18,25 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .evaluations import selection_score
 
-__all__ = ["LEARNERS_FILE", "LearnerFailed", "learner_log", "learner_seed", "Choice", "choose_learner",
-           "learners_of", "describe_learners"]  # fmt: skip
+if TYPE_CHECKING:
+    pass
+
+__all__ = [
+    "LEARNERS_FILE",
+    "LearnerFailed",
+    "learner_log",
+    "learner_seed",
+    "Choice",
+    "choose_learner",
+    "learners_of",
+    "describe_learners",
+]
 
 #: the file of a run of several learners that says which one it kept and why
 LEARNERS_FILE = "learners.json"
@@ -79,8 +90,9 @@ def choose_learner(histories: list[list[dict[str, Any]]], finished: list[bool]) 
     stopped = [(s, i) for i, s in enumerate(stops) if s is not None]
     if stopped:
         s, i = min(stopped)
-        undecided = [j for j, h in enumerate(histories)
-                     if j != i and stops[j] is None and not finished[j] and len(h) <= s]  # fmt: skip
+        undecided = [
+            j for j, h in enumerate(histories) if j != i and stops[j] is None and not finished[j] and len(h) <= s
+        ]
         if undecided:
             return None
         steps = histories[i][s]["timesteps"]

@@ -10,17 +10,19 @@ from SB3, ``.npz`` from JAX), ``scorecard.json`` / ``.md``, ``scorecard_final.js
 from __future__ import annotations
 
 import shutil
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from halfquad_gym import ENV_ID
 from halfquad_gym.fileio import atomic_path
+from halfquad_gym.params import get_profile, is_profile_file
 
 from .evaluations import stop_of
 from .learners import describe_learners, learners_of
 
-__all__ = ["run_dir_for", "keep_final_as_best", "score_run"]
+__all__ = ["run_dir_for", "keep_final_as_best", "score_run", "print_randomization"]
 
 
 def run_dir_for(cfg: Any, stamp: str | None = None) -> Path:
@@ -63,8 +65,13 @@ def score_run(run_dir: Path, cfg: Any, baselines: bool = True) -> None:
     plot_step_response(card, run_dir / "step_response.png")
     stop = stop_of(run_dir)
     at = f"stopped at spec, {stop['timesteps']} steps" if stop else "at the budget"
-    final = run_protocol(load_agent(model_file(run_dir, "model")), profile=cfg.profile, dt=cfg.dt,
-                         name=f"{cfg.algo} (final model, {at})", record=False)  # fmt: skip
+    final = run_protocol(
+        load_agent(model_file(run_dir, "model")),
+        profile=cfg.profile,
+        dt=cfg.dt,
+        name=f"{cfg.algo} (final model, {at})",
+        record=False,
+    )
     final.save_json(run_dir / "scorecard_final.json")
     if not baselines:
         return
@@ -78,9 +85,23 @@ def score_run(run_dir: Path, cfg: Any, baselines: bool = True) -> None:
     if stop:
         print(f"\ntraining stopped at {stop['timesteps']} steps ({stop['wall_s']:.0f} s), {stop['reason']}")
     else:
-        print(f"\ntraining ran to its budget, {cfg.timesteps} steps (stop at spec: "
-              f"{'off' if not cfg.stop_after else 'not reached'})")  # fmt: skip
+        print(
+            f"\ntraining ran to its budget, {cfg.timesteps} steps (stop at spec: "
+            f"{'off' if not cfg.stop_after else 'not reached'})"
+        )
     learners = learners_of(run_dir)
     if learners:
         print(describe_learners(learners))
     print(f"run directory: {run_dir}")
+
+
+def print_randomization(profile: str) -> None:
+    """Say what every episode draws, for a profile file with the identification's intervals."""
+    prof = get_profile(profile)
+    if not prof.randomized or not is_profile_file(profile):
+        return
+    units = {k: d["unit"] for k, d in prof.nominal.describe().items()}
+    drawn = ", ".join(f"{k} in [{a:.4g}, {b:.4g}] {units[k]}" for k, (a, b) in prof.ranges().items())
+    print(
+        f"every episode draws a plant within the intervals of {profile}: {drawn or 'none (all empty)'}", file=sys.stderr
+    )

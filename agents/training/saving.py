@@ -16,8 +16,7 @@ from typing import Any
 from agents.training.config import TrainConfig
 from halfquad_gym.fileio import atomic_path
 
-__all__ = ["save_model", "save_replay_buffer", "save_average", "save_run", "PolicyAverage", "averaged",
-           "next_multiple"]  # fmt: skip
+__all__ = ["save_model", "save_replay_buffer", "save_average", "save_run", "PolicyAverage", "averaged", "next_multiple"]
 
 
 def save_model(model: Any, path: Path) -> None:

@@ -39,11 +39,10 @@ from agents.training.config import (
 )
 from agents.training.evaluations import evaluation_line, selection_score, stop_line
 from agents.training.learners import LEARNERS_FILE, LearnerFailed, choose_learner, learner_log, learner_seed
-from agents.training.runs import keep_final_as_best, run_dir_for, score_run
+from agents.training.runs import keep_final_as_best, print_randomization, run_dir_for, score_run
 from agents.training.saving import PolicyAverage, save_run
 from halfquad_gym import ENV_ID
 from halfquad_gym.fileio import atomic_path, atomic_write_text
-from halfquad_gym.params import get_profile, is_profile_file
 from halfquad_gym.task import REWARD_WEIGHTS
 
 if TYPE_CHECKING:
@@ -58,9 +57,15 @@ def make_env(cfg: TrainConfig, seed: int | None = None) -> Any:
     of ``cfg.action_history``)."""
     from agents.training.vec_adapter import ActionHistoryVecEnv, HalfQuadSB3VecEnv
 
-    env = HalfQuadSB3VecEnv(cfg.n_envs, seed=cfg.seed if seed is None else seed, profile=cfg.profile,
-                            dt=cfg.dt, reference=cfg.reference, disturbance=cfg.disturbance,
-                            reward_weights=cfg.reward_weights)  # fmt: skip
+    env = HalfQuadSB3VecEnv(
+        cfg.n_envs,
+        seed=cfg.seed if seed is None else seed,
+        profile=cfg.profile,
+        dt=cfg.dt,
+        reference=cfg.reference,
+        disturbance=cfg.disturbance,
+        reward_weights=cfg.reward_weights,
+    )
     return ActionHistoryVecEnv(env, cfg.action_history) if cfg.action_history else env
 
 
@@ -74,8 +79,15 @@ def make_model(cfg: TrainConfig, env: HalfQuadSB3VecEnv, run_dir: Path, algo: An
 
         kwargs["action_noise"] = NormalActionNoise(np.zeros(1), np.full(1, float(hp.get("noise_std", 0.1))))
     Algo = algo_class(cfg.algo) if algo is None else algo
-    return Algo(hp.get("policy", "MlpPolicy"), env, seed=cfg.seed, device=cfg.device, verbose=0,
-                tensorboard_log=str(run_dir / "tb"), **kwargs)  # fmt: skip
+    return Algo(
+        hp.get("policy", "MlpPolicy"),
+        env,
+        seed=cfg.seed,
+        device=cfg.device,
+        verbose=0,
+        tensorboard_log=str(run_dir / "tb"),
+        **kwargs,
+    )
 
 
 def _load_init(model: Any, cfg: TrainConfig) -> None:
@@ -89,19 +101,26 @@ def _load_init(model: Any, cfg: TrainConfig) -> None:
     from agents.policies.loading import agent_path
 
     src = load_agent(agent_path(str(cfg.init)))
-    mismatch = [f"{k} {getattr(src.config, k)!r} (this run: {getattr(cfg, k)!r})"
-                for k in ("algo", "action_history", "dt") if getattr(src.config, k) != getattr(cfg, k)]  # fmt: skip
+    mismatch = [
+        f"{k} {getattr(src.config, k)!r} (this run: {getattr(cfg, k)!r})"
+        for k in ("algo", "action_history", "dt")
+        if getattr(src.config, k) != getattr(cfg, k)
+    ]
     if mismatch:
-        raise ValueError(f"--init {cfg.init}: the agent differs from this run in " + "; ".join(mismatch)
-                         + "; give the same --algo and --action-history")  # fmt: skip
+        raise ValueError(
+            f"--init {cfg.init}: the agent differs from this run in "
+            + "; ".join(mismatch)
+            + "; give the same --algo and --action-history"
+        )
     try:
         model.policy.load_state_dict(src.model.policy.state_dict())
     except RuntimeError as exc:
-        raise ValueError(f"--init {cfg.init}: its network does not match this run's ({exc}); use its hyperparameter "
-                         "file (net_arch)") from None  # fmt: skip
+        raise ValueError(
+            f"--init {cfg.init}: its network does not match this run's ({exc}); use its hyperparameter file (net_arch)"
+        ) from None
 
 
-def _checked_model(cfg: TrainConfig, env: Any, run_dir: Path) -> Any:
+def checked_model(cfg: TrainConfig, env: Any, run_dir: Path) -> Any:
     """The model, where SB3 takes the hyperparameters; else ``ValueError`` (the environment closed) before the
     run directory exists."""
     try:
@@ -111,13 +130,18 @@ def _checked_model(cfg: TrainConfig, env: Any, run_dir: Path) -> Any:
         raise ValueError(f"{cfg.algo} rejects the hyperparameters {cfg.hyperparams}: {exc}") from None
 
 
-def _callbacks(cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = None,
-               average: PolicyAverage | None = None) -> tuple[Any, Any, Any, Any]:  # fmt: skip
+def _callbacks(
+    cfg: TrainConfig, run_dir: Path, t_start: float, on_eval: Any = None, average: PolicyAverage | None = None
+) -> tuple[Any, Any, Any, Any]:
     """The run's SB3 callbacks, in the order they act on a step (:mod:`agents.training.callbacks`)."""
     from agents.training.callbacks import Average, Checkpoint, Progress, SpecEval
 
-    return (Average(average), SpecEval(cfg, run_dir, t_start, on_eval, average),
-            Checkpoint(cfg, run_dir, t_start, average), Progress(cfg.timesteps))  # fmt: skip
+    return (
+        Average(average),
+        SpecEval(cfg, run_dir, t_start, on_eval, average),
+        Checkpoint(cfg, run_dir, t_start, average),
+        Progress(cfg.timesteps),
+    )
 
 
 # --------------------------------------------------------------------------- main flow
@@ -126,7 +150,7 @@ def _average(model: Any, cfg: TrainConfig) -> PolicyAverage | None:
 
 
 @contextlib.contextmanager
-def _interrupts_raise() -> Iterator[None]:
+def interrupts_raise() -> Iterator[None]:
     """SIGINT and SIGTERM raise ``KeyboardInterrupt`` (so both save the run), whatever
     the process inherited: a job started in the background has SIGINT ignored."""
 
@@ -142,17 +166,6 @@ def _interrupts_raise() -> Iterator[None]:
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
-
-
-def _print_randomization(profile: str) -> None:
-    """Say what every episode draws, for a profile file with the identification's intervals."""
-    prof = get_profile(profile)
-    if not prof.randomized or not is_profile_file(profile):
-        return
-    units = {k: d["unit"] for k, d in prof.nominal.describe().items()}
-    drawn = ", ".join(f"{k} in [{a:.4g}, {b:.4g}] {units[k]}" for k, (a, b) in prof.ranges().items())
-    print(f"every episode draws a plant within the intervals of {profile}: {drawn or 'none (all empty)'}",
-          file=sys.stderr)  # fmt: skip
 
 
 def train(
@@ -185,11 +198,15 @@ def train(
     if resume:
         run_dir = Path(resume)
         if (run_dir / "config.yaml").exists() and TrainConfig.load(run_dir / "config.yaml").engine != "sb3":
-            raise ValueError(f"{run_dir} was trained by the JAX engine, whose training state lives in its compiled "
-                             "program: it cannot be resumed; train again (its model.npz is kept)")  # fmt: skip
+            raise ValueError(
+                f"{run_dir} was trained by the JAX engine, whose training state lives in its compiled "
+                "program: it cannot be resumed; train again (its model.npz is kept)"
+            )
         if (run_dir / LEARNERS_FILE).exists():
-            raise ValueError(f"{run_dir} kept one of several learners; resume one of them: --resume "
-                             f"{run_dir / 'learner-1'} (each learner-K folder is a run of its own)")  # fmt: skip
+            raise ValueError(
+                f"{run_dir} kept one of several learners; resume one of them: --resume "
+                f"{run_dir / 'learner-1'} (each learner-K folder is a run of its own)"
+            )
         if not (run_dir / "config.yaml").exists() or not (run_dir / "model.zip").exists():
             raise FileNotFoundError(f"{run_dir} holds no checkpoint (needs config.yaml and model.zip) to resume")
         saved = TrainConfig.load(run_dir / "config.yaml")
@@ -204,8 +221,11 @@ def train(
         run_dir = run_dir or run_dir_for(cfg)
         cfg.run_dir = str(run_dir)
         if cfg.eval_freq == 0 or cfg.eval_freq > cfg.timesteps:
-            print(f"warning: no evaluation runs within {cfg.timesteps} steps (--eval-freq {cfg.eval_freq}); "
-                  "best_model.zip will be the final model", file=sys.stderr)  # fmt: skip
+            print(
+                f"warning: no evaluation runs within {cfg.timesteps} steps (--eval-freq {cfg.eval_freq}); "
+                "best_model.zip will be the final model",
+                file=sys.stderr,
+            )
 
     # one seeding block
     set_random_seed(cfg.seed)
@@ -224,7 +244,7 @@ def train(
             average.load(torch.load(run_dir / "average.pt", weights_only=True))
         print(f"resuming {run_dir} at {model.num_timesteps} of {cfg.timesteps} steps", file=sys.stderr)
     else:
-        model = _checked_model(cfg, env, run_dir)
+        model = checked_model(cfg, env, run_dir)
         if cfg.init:
             try:
                 _load_init(model, cfg)
@@ -233,9 +253,10 @@ def train(
                 raise
         average = _average(model, cfg)
         run_dir.mkdir(parents=True, exist_ok=False)
-        print(f"training {cfg.algo} on {ENV_ID} ({cfg.profile}) for {cfg.timesteps} steps -> {run_dir}",
-              file=sys.stderr)  # fmt: skip
-        _print_randomization(cfg.profile)
+        print(
+            f"training {cfg.algo} on {ENV_ID} ({cfg.profile}) for {cfg.timesteps} steps -> {run_dir}", file=sys.stderr
+        )
+        print_randomization(cfg.profile)
         if cfg.disturbance:
             from halfquad_gym.disturbances import describe, make_disturbances
 
@@ -243,8 +264,10 @@ def train(
         if cfg.reward_weights:
             print(f"reward shaped for training: {cfg.reward_weights} (the task's: {REWARD_WEIGHTS})", file=sys.stderr)
         if cfg.action_history:
-            print(f"the policy sees its last {cfg.action_history} commands before prev_action (--action-history)",
-                  file=sys.stderr)  # fmt: skip
+            print(
+                f"the policy sees its last {cfg.action_history} commands before prev_action (--action-history)",
+                file=sys.stderr,
+            )
         if cfg.init:
             print(f"starting from the policy of {cfg.init} (--init)", file=sys.stderr)
     cfg.save(run_dir / "config.yaml")
@@ -255,14 +278,18 @@ def train(
     # the evaluations are plain lines everywhere
     callbacks = [averager, evaluator, checkpointer] + ([bar] if progress_bar and sys.stderr.isatty() else [])
     try:
-        with _interrupts_raise():
+        with interrupts_raise():
             if remaining > 0:
-                model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=not resume,
-                            tb_log_name="tb")  # fmt: skip
+                model.learn(
+                    remaining, callback=CallbackList(callbacks), reset_num_timesteps=not resume, tb_log_name="tb"
+                )
     except KeyboardInterrupt:
         save_run(model, cfg, run_dir, t_start, average)
-        print(f"\ninterrupted at {model.num_timesteps} steps; saved model, replay buffer and config in {run_dir}"
-              f"\nresume with: python train.py --resume {run_dir}", file=sys.stderr)  # fmt: skip
+        print(
+            f"\ninterrupted at {model.num_timesteps} steps; saved model, replay buffer and config in {run_dir}"
+            f"\nresume with: python train.py --resume {run_dir}",
+            file=sys.stderr,
+        )
         raise
     finally:
         env.close()
@@ -348,7 +375,7 @@ def train_learners(cfg: TrainConfig, baselines: bool = True, poll_s: float = 0.5
     cfg.check_hyperparams()
     run_dir = run_dir_for(cfg)
     env = make_env(cfg)
-    _checked_model(cfg, env, run_dir)  # what SB3 refuses fails here, once, before anything is written
+    checked_model(cfg, env, run_dir)  # what SB3 refuses fails here, once, before anything is written
     env.close()
     cfg.run_dir = str(run_dir)
     run_dir.mkdir(parents=True, exist_ok=False)
@@ -356,13 +383,17 @@ def train_learners(cfg: TrainConfig, baselines: bool = True, poll_s: float = 0.5
     n = cfg.learners
     seeds = [learner_seed(cfg.seed, k) for k in range(1, n + 1)]
     dirs = [run_dir / f"learner-{k}" for k in range(1, n + 1)]
-    print(f"training {n} {cfg.algo} learners on {ENV_ID} ({cfg.profile}) for {cfg.timesteps} steps -> {run_dir}\n"
-          f"side by side, from seeds {', '.join(map(str, seeds))}; the first at spec on validation is kept",
-          file=sys.stderr)  # fmt: skip
+    print(
+        f"training {n} {cfg.algo} learners on {ENV_ID} ({cfg.profile}) for {cfg.timesteps} steps -> {run_dir}\n"
+        f"side by side, from seeds {', '.join(map(str, seeds))}; the first at spec on validation is kept",
+        file=sys.stderr,
+    )
     t0 = time.time()
     ctx = mp.get_context("spawn")  # a fresh interpreter each: torch and the envs start clean
-    procs = [ctx.Process(target=_learner_process, args=(replace(cfg, learners=1, seed=s, run_dir=""), d))
-             for s, d in zip(seeds, dirs, strict=True)]  # fmt: skip
+    procs = [
+        ctx.Process(target=_learner_process, args=(replace(cfg, learners=1, seed=s, run_dir=""), d))
+        for s, d in zip(seeds, dirs, strict=True)
+    ]
 
     def end(alive: list[Any]) -> None:
         for p in alive:
@@ -373,14 +404,17 @@ def train_learners(cfg: TrainConfig, baselines: bool = True, poll_s: float = 0.5
                 p.join()
 
     try:
-        with _interrupts_raise():
+        with interrupts_raise():
             for p in procs:
                 p.start()
             choice = _watch(procs, dirs, seeds, poll_s)
     except KeyboardInterrupt:
         end(procs)
-        print(f"\ninterrupted; every learner saved its model in its folder {run_dir}/learner-K, a run directory "
-              "of its own (resume one with python train.py --resume DIR)", file=sys.stderr)  # fmt: skip
+        print(
+            f"\ninterrupted; every learner saved its model in its folder {run_dir}/learner-K, a run directory "
+            "of its own (resume one with python train.py --resume DIR)",
+            file=sys.stderr,
+        )
         raise
     except BaseException:
         end(procs)

@@ -50,8 +50,10 @@ def open_error(config: HardwareConfig, exc: BaseException) -> CardUnavailable:
     first run goes on undisturbed.
     """
     if getattr(exc, "error_code", None) == BOARD_IN_USE:
-        hint = ("Another program holds the card (another halfquad run, check or identify, a QUARC model, "
-                "Quanser's examples): stop it first, then try again.")  # fmt: skip
+        hint = (
+            "Another program holds the card (another halfquad run, check or identify, a QUARC model, "
+            "Quanser's examples): stop it first, then try again."
+        )
     elif config.is_virtual:
         hint = "Is Quanser Interactive Labs running with the Aero 2 open, and is the port right?"
     else:

@@ -204,8 +204,12 @@ class HardwareConfig:
             raise bad("led_channels", "three different non-negative integer channels, or None")
         if not (isinstance(self.motor_signs, tuple) and len(self.motor_signs) == 2):
             raise bad("motor_signs", "two signs, each +1.0 or -1.0")
-        for name, v in (("motor_signs", self.motor_signs[0]), ("motor_signs", self.motor_signs[1]),
-                        ("encoder_sign", self.encoder_sign), ("gyro_sign", self.gyro_sign)):  # fmt: skip
+        for name, v in (
+            ("motor_signs", self.motor_signs[0]),
+            ("motor_signs", self.motor_signs[1]),
+            ("encoder_sign", self.encoder_sign),
+            ("gyro_sign", self.gyro_sign),
+        ):
             if v not in (1.0, -1.0):
                 raise bad(name, "+1.0 or -1.0")
         if isinstance(self.counts_per_rev, bool) or not isinstance(self.counts_per_rev, int) or self.counts_per_rev < 4:
@@ -218,8 +222,16 @@ class HardwareConfig:
             raise bad("sample_rate", "[10, 1000] Hz")
         if not (0.0 < self.watchdog_timeout <= 0.1):
             raise bad("watchdog_timeout", "(0, 0.1] s")
-        for name in ("max_rate_deg", "disagreement_deg", "disagreement_time", "still_rate_deg", "still_time",
-                     "settle_timeout", "homing_tolerance_deg", "homing_timeout"):  # fmt: skip
+        for name in (
+            "max_rate_deg",
+            "disagreement_deg",
+            "disagreement_time",
+            "still_rate_deg",
+            "still_time",
+            "settle_timeout",
+            "homing_tolerance_deg",
+            "homing_timeout",
+        ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0.0 < v < math.inf):
                 raise bad(name, "a positive finite number")

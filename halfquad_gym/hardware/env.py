@@ -81,8 +81,9 @@ class HalfQuadYawHardwareEnv(HalfQuadYawEnv):
             changes["voltage_limit"] = float(voltage_limit)
         cfg = replace(cfg, **changes)
         dt = kwargs.get("dt", 0.02)
-        plant = HardwarePlant(dt, cfg, card=None if isinstance(card, str) else card,
-                              params=kwargs.get("profile", "lab"), homing=homing)  # fmt: skip
+        plant = HardwarePlant(
+            dt, cfg, card=None if isinstance(card, str) else card, params=kwargs.get("profile", "lab"), homing=homing
+        )
         try:
             super().__init__(plant=plant, **kwargs)
         except BaseException:

@@ -79,9 +79,10 @@ class CardSession:
         card.write_analog(self._ao, 2, np.zeros(2, dtype=np.float64))
         card.set_digital_directions(None, 0, self._do, 2)
         card.write_digital(self._do, 2, np.zeros(2, dtype=np.int8))
-        self._optional("set_encoder_quadrature_mode",
-                       lambda: card.set_encoder_quadrature_mode(self._enc, 1, np.full(1, k.quadrature_4x,
-                                                                                      dtype=np.int32)))  # fmt: skip
+        self._optional(
+            "set_encoder_quadrature_mode",
+            lambda: card.set_encoder_quadrature_mode(self._enc, 1, np.full(1, k.quadrature_4x, dtype=np.int32)),
+        )
         card.set_encoder_counts(self._enc, 1, np.zeros(1, dtype=np.int32))
         self._led_write(LED_STOPPED)
 
@@ -97,8 +98,11 @@ class CardSession:
             if not is_not_supported(exc):
                 raise
             self.unsupported.append(name)
-            warnings.warn(f"the card does not support {name} ({card_error_text(exc)}); going on with the card's "
-                          "default", RuntimeWarning, stacklevel=3)  # fmt: skip
+            warnings.warn(
+                f"the card does not support {name} ({card_error_text(exc)}); going on with the card's default",
+                RuntimeWarning,
+                stacklevel=3,
+            )
 
     def _stop_steps(self, card: Any) -> list[tuple[str, Callable[[], Any]]]:
         """Quanser's stop sequence as named steps: stop the task; 0 V, enables low, LED red; delete; stop watchdog.
@@ -153,8 +157,9 @@ class CardSession:
         if self._led is not None:
             card.watchdog_set_other_expiration_state(self._led, 3, np.array(LED_EXPIRED, dtype=np.float64))
         card.watchdog_start(c.watchdog_timeout)
-        self._task = card.task_create_reader(int(c.sample_rate), None, 0, self._enc, 1, None, 0,
-                                             self._oth, int(self._oth.size))  # fmt: skip
+        self._task = card.task_create_reader(
+            int(c.sample_rate), None, 0, self._enc, 1, None, 0, self._oth, int(self._oth.size)
+        )
         card.task_set_buffer_overflow_mode(self._task, k.overflow[c.resolved_buffer_overflow])
         card.task_start(self._task, k.clock0, c.sample_rate, k.infinite)
         self._tripped = None

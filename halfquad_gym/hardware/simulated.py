@@ -19,6 +19,7 @@ from ..params import AeroParams, Profile, get_profile
 from ..plant import SimulatedPlant
 from .card_record import CardRecord
 from .config import AERO2, AMPLIFIER_LIMIT, ARMATURE_OHMS, CARDS, HardwareConfig, card_description, card_types
+from .simulated_watchdog import SimulatedWatchdog
 from .wrapper_rules import (
     ERR_CARD,
     ERR_CLOSED,
@@ -40,7 +41,7 @@ __all__ = ["SimulatedHIL", "SimulatedHILError", "UNSUPPORTED_CODES", "VELOCITY_W
 VELOCITY_WINDOW = 0.02
 
 
-class SimulatedHIL(CardRecord):
+class SimulatedHIL(SimulatedWatchdog, CardRecord):
     """A Quanser HIL card with a simulated Aero 2 behind it, as strict as Quanser's wrapper.
 
     Parameters
@@ -209,8 +210,13 @@ class SimulatedHIL(CardRecord):
     @property
     def hil_enumerations(self) -> dict[str, Any]:
         """This card's HIL enumerations, which a plant passes back to it in place of Quanser's."""
-        return {"clock0": self.HARDWARE_CLOCK_0, "infinite": self.INFINITE, "overflow": dict(self.OVERFLOW_CODES),
-                "digital_low": self.DIGITAL_STATE_LOW, "quadrature_4x": self.ENCODER_QUADRATURE_4X}  # fmt: skip
+        return {
+            "clock0": self.HARDWARE_CLOCK_0,
+            "infinite": self.INFINITE,
+            "overflow": dict(self.OVERFLOW_CODES),
+            "digital_low": self.DIGITAL_STATE_LOW,
+            "quadrature_4x": self.ENCODER_QUADRATURE_4X,
+        }
 
     @property
     def own_clock(self) -> Callable[[], float] | None:
@@ -281,8 +287,13 @@ class SimulatedHIL(CardRecord):
             self.analog.update(self._wd_analog)
             self.digital.update(self._wd_digital)
             self.other.update(self._wd_other)
-            self._event("watchdog_expired", t=wd["expired_at"], analog=dict(self.analog), digital=dict(self.digital),
-                        other=dict(self.other))  # fmt: skip
+            self._event(
+                "watchdog_expired",
+                t=wd["expired_at"],
+                analog=dict(self.analog),
+                digital=dict(self.digital),
+                other=dict(self.other),
+            )
 
     def _raw_counts(self, enc: float) -> int:
         """The yaw encoder's counts for an encoder angle, as wired (0 from a dead encoder)."""
@@ -295,8 +306,11 @@ class SimulatedHIL(CardRecord):
         as noisy as the counts are, half a window late; it reads nothing of the true rate.
         """
         if self._counts is None:  # the true rate, in counts/s
-            self._velocity = 0.0 if "dead_encoder" in self.faults else (
-                self.wiring.encoder_sign * float(self._plant.state.omega) / self._q)  # fmt: skip
+            self._velocity = (
+                0.0
+                if "dead_encoder" in self.faults
+                else (self.wiring.encoder_sign * float(self._plant.state.omega) / self._q)
+            )
             return
         counts = self._raw_counts(float(sensors.encoder(self._plant.state.psi, self._q)))
         self._counts.append(counts)
@@ -337,8 +351,9 @@ class SimulatedHIL(CardRecord):
     # -- configuration ------------------------------------------------------------
     def _refuse_if_unsupported(self, name: str) -> None:
         if name in self.unsupported:
-            raise SimulatedHILError(UNSUPPORTED_CODES[name], f"The hil_{name} function is not supported by this "
-                                    "particular card.")  # fmt: skip
+            raise SimulatedHILError(
+                UNSUPPORTED_CODES[name], f"The hil_{name} function is not supported by this particular card."
+            )
 
     def set_analog_output_ranges(self, channels: Any, num_channels: int, minimums: Any, maximums: Any) -> None:
         """Set the analog outputs' ranges, V."""
@@ -353,8 +368,9 @@ class SimulatedHIL(CardRecord):
             self._ranges[c] = (float(a), float(b))
         self._event("set_analog_output_ranges", channels=chs, ranges=[self._ranges[c] for c in chs])
 
-    def set_digital_directions(self, input_channels: Any, num_input_channels: int, output_channels: Any,
-                               num_output_channels: int) -> None:  # fmt: skip
+    def set_digital_directions(
+        self, input_channels: Any, num_input_channels: int, output_channels: Any, num_output_channels: int
+    ) -> None:
         """Make digital lines inputs or outputs (the amplifier enables are outputs)."""
         self._require_open()
         ins = check_channels("digital inputs", input_channels, num_input_channels, self.map.digital_outputs)
@@ -419,8 +435,16 @@ class SimulatedHIL(CardRecord):
         """Set 'other' outputs (the LED, 11000 to 11002, 0 to 1; float64)."""
         self._write("other", channels, num_channels, buffer)
 
-    def _read_now(self, kind: str, channels: Any, n: int, buffer: Any, valid: tuple[int, ...], element: str,
-                  value: Callable[[int, tuple[float, int, float, float]], float]) -> None:  # fmt: skip
+    def _read_now(
+        self,
+        kind: str,
+        channels: Any,
+        n: int,
+        buffer: Any,
+        valid: tuple[int, ...],
+        element: str,
+        value: Callable[[int, tuple[float, int, float, float]], float],
+    ) -> None:
         """Immediate I/O: ``value(channel, sample)`` of this instant into ``buffer``, checked as the wrapper would."""
         self._require_open()
         self._catch_up()
@@ -432,8 +456,15 @@ class SimulatedHIL(CardRecord):
 
     def read_encoder(self, channels: Any, num_channels: int, buffer: Any) -> None:
         """Read encoder counts now (int32)."""
-        self._read_now("encoder", channels, num_channels, buffer, self.map.encoders, "int32",
-                       lambda ch, sample: self._encoder_counts(ch, sample[1]))  # fmt: skip
+        self._read_now(
+            "encoder",
+            channels,
+            num_channels,
+            buffer,
+            self.map.encoders,
+            "int32",
+            lambda ch, sample: self._encoder_counts(ch, sample[1]),
+        )
 
     def read_other(self, channels: Any, num_channels: int, buffer: Any) -> None:
         """Read 'other' inputs now (float64): gyro, accelerometer, encoder velocities."""
@@ -441,8 +472,15 @@ class SimulatedHIL(CardRecord):
 
     def read_analog(self, channels: Any, num_channels: int, buffer: Any) -> None:
         """Read the motor currents now, A (float64): the voltage over the 8.4 ohm armature, at most 2 A."""
-        self._read_now("analog input", channels, num_channels, buffer, self.map.analog_outputs, "float64",
-                       lambda ch, sample: max(-2.0, min(2.0, self._motor_outputs()[ch] / ARMATURE_OHMS)))  # fmt: skip
+        self._read_now(
+            "analog input",
+            channels,
+            num_channels,
+            buffer,
+            self.map.analog_outputs,
+            "float64",
+            lambda ch, sample: max(-2.0, min(2.0, self._motor_outputs()[ch] / ARMATURE_OHMS)),
+        )
 
     def set_encoder_counts(self, channels: Any, num_channels: int, counts: Any) -> None:
         """Make the encoders read ``counts`` (int32) now."""
@@ -482,8 +520,12 @@ class SimulatedHIL(CardRecord):
             "overflow": False,
             "mode": "error",  # Quanser's default
         }
-        self._event("task_create_reader", buffer=int(samples_in_buffer), encoders=self._task["encoders"],
-                    others=self._task["others"])  # fmt: skip
+        self._event(
+            "task_create_reader",
+            buffer=int(samples_in_buffer),
+            encoders=self._task["encoders"],
+            others=self._task["others"],
+        )
         return self._task
 
     def task_set_buffer_overflow_mode(self, task: Any, mode: int) -> None:
@@ -517,8 +559,15 @@ class SimulatedHIL(CardRecord):
         self._queue.append(self._read_sensors())
         self._event("task_start", clock=int(clock), frequency=float(frequency), mode=task["mode"])
 
-    def task_read(self, task: Any, num_samples: int, analog_buffer: Any, encoder_buffer: Any,
-                  digital_buffer: Any, other_buffer: Any) -> int:  # fmt: skip
+    def task_read(
+        self,
+        task: Any,
+        num_samples: int,
+        analog_buffer: Any,
+        encoder_buffer: Any,
+        digital_buffer: Any,
+        other_buffer: Any,
+    ) -> int:
         """The next ``num_samples`` samples, waiting for them (the loop's pace); returns how many were read."""
         self._require_open()
         task = self._known(task)
@@ -578,80 +627,6 @@ class SimulatedHIL(CardRecord):
         self._event("task_delete")
 
     # -- watchdog ---------------------------------------------------------------
-    def _expiration(self, what: str, channels: Any, num_channels: int, values: Any, name: str, dtype: str,
-                    outputs: Any) -> tuple[list[int], Any]:  # fmt: skip
-        """The checked channels and values of a ``watchdog_set_*_expiration_state`` call."""
-        self._require_open()
-        chs = check_channels(f"{what} output channels", channels, num_channels, outputs)
-        return chs, check_buffer(name, values, dtype, num_channels)
-
-    def watchdog_set_analog_expiration_state(self, channels: Any, num_channels: int, voltages: Any) -> None:
-        """Analog outputs (float64, V) the card sets when the watchdog expires."""
-        chs, vals = self._expiration("analog", channels, num_channels, voltages, "voltages", "float64",
-                                     self.map.analog_outputs)  # fmt: skip
-        self._wd_analog = {c: float(v) for c, v in zip(chs, vals, strict=False)}
-        self._event("watchdog_set_analog_expiration_state", values=dict(self._wd_analog))
-
-    def watchdog_set_digital_expiration_state(self, channels: Any, num_channels: int, states: Any) -> None:
-        """Digital outputs the card sets when the watchdog expires (``DigitalState`` values, int32)."""
-        chs, vals = self._expiration("digital", channels, num_channels, states, "states", "int32",
-                                     self.map.digital_outputs)  # fmt: skip
-        if any(int(v) not in (0, 1, 2, 3) for v in vals[:num_channels]):
-            raise SimulatedHILError(ERR_INVALID, "digital expiration states are DigitalState values 0 to 3")
-        self._wd_digital = {c: int(v == 1) for c, v in zip(chs, vals, strict=False)}
-        self._event("watchdog_set_digital_expiration_state", values=dict(self._wd_digital))
-
-    def watchdog_set_other_expiration_state(self, channels: Any, num_channels: int, states: Any) -> None:
-        """'Other' outputs (float64; the LED) the card sets when the watchdog expires."""
-        chs, vals = self._expiration("other", channels, num_channels, states, "states", "float64",
-                                     self.map.other_outputs)  # fmt: skip
-        self._wd_other = {c: float(v) for c, v in zip(chs, vals, strict=False)}
-        self._event("watchdog_set_other_expiration_state", values=dict(self._wd_other))
-
-    def watchdog_start(self, timeout: float) -> None:
-        """Arm the watchdog: it expires ``timeout`` s after the last reload."""
-        self._require_open()
-        self._catch_up()
-        if self.watchdog["expired"]:
-            raise SimulatedHILError(ERR_EXPIRED, "the watchdog has expired: call watchdog_clear() before starting it")
-        wd = self.watchdog
-        wd.update(armed=True, timeout=float(timeout), last_reload=self.now(), expired=False)
-        self._event("watchdog_start", timeout=float(timeout), analog=dict(self._wd_analog),
-                    digital=dict(self._wd_digital), other=dict(self._wd_other))  # fmt: skip
-
-    def watchdog_reload(self) -> bool:
-        """Reload the watchdog; ``False`` if it had already expired (or is not running)."""
-        self._require_open()
-        self._catch_up()
-        wd = self.watchdog
-        if wd["expired"] or not wd["armed"]:
-            return False
-        now = self.now()
-        wd["max_reload_gap"] = max(wd["max_reload_gap"], now - wd["last_reload"])
-        wd["last_reload"] = now
-        wd["reloads"] += 1
-        return True
-
-    def watchdog_stop(self) -> None:
-        """Disarm the watchdog (an expiry stays until :meth:`watchdog_clear`)."""
-        self._require_open()
-        self._catch_up()
-        self.watchdog["armed"] = False
-        self._event("watchdog_stop")
-
-    def watchdog_clear(self) -> None:
-        """Clear an expiry so the outputs can be written again (they stay at their expiration states)."""
-        self._require_open()
-        self.watchdog["expired"] = False
-        self._event("watchdog_clear")
-
-    def watchdog_is_expired(self) -> bool:
-        """Whether the watchdog has expired (and not been cleared)."""
-        self._require_open()
-        self._catch_up()
-        return bool(self.watchdog["expired"])
-
-    # -- closing and the record -----------------------------------------------------
     def is_valid(self) -> bool:
         """True while open."""
         return not self.closed

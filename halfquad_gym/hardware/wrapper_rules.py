@@ -76,8 +76,11 @@ def hold_board(card_type: str, identifier: str) -> Any:
         fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         f.close()
-        raise SimulatedHILError(ERR_BOARD_IN_USE, "The board is in use by another process and the board-specific "
-                                "driver does not support multi-process access to the card.") from None  # fmt: skip
+        raise SimulatedHILError(
+            ERR_BOARD_IN_USE,
+            "The board is in use by another process and the board-specific "
+            "driver does not support multi-process access to the card.",
+        ) from None
     return f
 
 

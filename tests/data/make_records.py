@@ -19,10 +19,27 @@ from halfquad_gym.fileio import atomic_write_text
 from halfquad_gym.params import get_profile
 
 FIELDS = (
-    "test", "profile", "plant", "step_time_s", "setpoint_deg", "peak_time_s", "overshoot_pct",
-    "steady_state_error_deg", "rise_time_s", "settling_time_s", "saturated_time_s", "final_value_deg",
-    "peak_value_deg", "iae", "max_abs_voltage", "pass_e_ss", "pass_t_p", "pass_PO", "pass_voltage", "passed",
-)  # fmt: skip
+    "test",
+    "profile",
+    "plant",
+    "step_time_s",
+    "setpoint_deg",
+    "peak_time_s",
+    "overshoot_pct",
+    "steady_state_error_deg",
+    "rise_time_s",
+    "settling_time_s",
+    "saturated_time_s",
+    "final_value_deg",
+    "peak_value_deg",
+    "iae",
+    "max_abs_voltage",
+    "pass_e_ss",
+    "pass_t_p",
+    "pass_PO",
+    "pass_voltage",
+    "passed",
+)
 
 
 def _plain(v):
