@@ -5,16 +5,7 @@ tracking suites, their plants and seeds) are :mod:`halfquad_gym.suites`, re-expo
 here.  :func:`run_protocol`, :func:`run_validation` and :func:`run_suite` run every test
 of a suite at once through the vector environment (or one by one through a single env);
 :class:`Scorecard` (:mod:`halfquad_gym.scorecard`, re-exported here) holds the records,
-with JSON, Markdown and CSV forms.
-
-Each record holds the test name, the profile, the plant index, the time of the scored
-step (``step_time_s``) and its setpoint (``setpoint_deg``), the metrics of
-:func:`halfquad_gym.metrics.step_metrics` (``peak_time_s``, ``overshoot_pct``,
-``steady_state_error_deg``, ``rise_time_s``, ``settling_time_s``,
-``saturated_time_s``, ``iae``, ``max_abs_voltage``) and ``passed``, and for a step the
-time-optimal limit of its plant (``time_optimal_s``, :func:`~halfquad_gym.limits.time_optimal`)
-with the peak time's ratio to it (``peak_time_ratio``, at least 1 up to a sample for every
-controller that reaches the setpoint: physics allows no less).
+with JSON, Markdown and CSV forms; it says what each record holds.
 """
 
 from __future__ import annotations

@@ -361,12 +361,12 @@ def _rolloff(u: ArrayLike, v0: ArrayLike, xp: Backend) -> ArrayLike:
     return xp.where(on, safe * xp.tanh(u / safe), u)
 
 
-def thrust_voltage(plant: Coefficients, u: ArrayLike) -> ArrayLike:
+def thrust_voltage(coef: Coefficients, u: ArrayLike) -> ArrayLike:
     """Effective thrust voltage for an applied (saturated) voltage ``u``: dead zone, then roll-off."""
-    if plant.any_deadzone:
-        u = _deadzone(u, plant.deadzone, plant.xp)
-    if plant.any_rolloff:
-        u = _rolloff(u, plant.rolloff, plant.xp)
+    if coef.any_deadzone:
+        u = _deadzone(u, coef.deadzone, coef.xp)
+    if coef.any_rolloff:
+        u = _rolloff(u, coef.rolloff, coef.xp)
     return u
 
 
@@ -374,16 +374,16 @@ def thrust_voltage(plant: Coefficients, u: ArrayLike) -> ArrayLike:
 
 
 def step(
-    plant: Coefficients, state: PlantState, u_cmd: ArrayLike, torque: ArrayLike | None = None
+    coef: Coefficients, state: PlantState, u_cmd: ArrayLike, torque: ArrayLike | None = None
 ) -> tuple[PlantState, ArrayLike]:
     """Advance every plant by one control period with the voltage (and any disturbance torque) held.
 
     Parameters
     ----------
-    plant : Coefficients
+    coef : Coefficients
         From :func:`plant_coefficients` (float or array form).
     state : PlantState
-        State at the start of the period (same form as ``plant``).
+        State at the start of the period (same form as ``coef``).
     u_cmd : float or ndarray
         Commanded voltage, V, held over the period.  Must be finite; the caller
         validates user input.
@@ -398,87 +398,87 @@ def step(
     u : float or ndarray
         Voltage actually applied after saturation, V.
     """
-    xp = plant.xp
-    u = _saturate(u_cmd, plant.vmax, xp)
-    ue = thrust_voltage(plant, u)
+    xp = coef.xp
+    u = _saturate(u_cmd, coef.vmax, xp)
+    ue = thrust_voltage(coef, u)
     if torque is None or not xp.any(torque != 0.0):
-        return _advance(plant, state, ue), u
+        return _advance(coef, state, ue), u
     # the torque as a constant voltage behind the lag: b (v + shift) = b v + T_d / Jy, and
     # the lagged voltage relaxes to ue + shift as v does to ue
-    shift = torque * plant.volts_per_torque
-    psi, w, v = _advance(plant, PlantState(state.psi, state.omega, state.thrust + shift), ue + shift)
+    shift = torque * coef.volts_per_torque
+    psi, w, v = _advance(coef, PlantState(state.psi, state.omega, state.thrust + shift), ue + shift)
     return PlantState(psi, w, v - shift), u
 
 
-def kick(plant: Coefficients, state: PlantState, impulse: ArrayLike) -> PlantState:
+def kick(coef: Coefficients, state: PlantState, impulse: ArrayLike) -> PlantState:
     """The state right after an angular impulse ``impulse`` (N m s) about the yaw axis.
 
     The rate changes at once by ``impulse / Jy``; the yaw and the thrust do not.  A yaw
     at rest that is kicked moves off (its rate is no longer exactly 0).
     """
-    return PlantState(state.psi, state.omega + impulse * plant.inv_jy, state.thrust)
+    return PlantState(state.psi, state.omega + impulse * coef.inv_jy, state.thrust)
 
 
 def period(
-    plant: Coefficients, state: PlantState, u_cmd: ArrayLike, impulse: ArrayLike | None = None, torque: Any = None
+    coef: Coefficients, state: PlantState, u_cmd: ArrayLike, impulse: ArrayLike | None = None, torque: Any = None
 ) -> tuple[PlantState, ArrayLike]:
     """Every simulator's period: the kick of ``impulse`` (N m s) at its start, then :func:`step` with
     ``u_cmd`` and ``torque`` held (a :class:`~halfquad_gym.disturbances.DisturbanceTrace`'s first sample)."""
-    if impulse is not None and plant.xp.any(impulse != 0.0):
-        state = kick(plant, state, impulse)
-    return step(plant, state, u_cmd, torque=torque)
+    if impulse is not None and coef.xp.any(impulse != 0.0):
+        state = kick(coef, state, impulse)
+    return step(coef, state, u_cmd, torque=torque)
 
 
-def _advance(plant: Coefficients, state: PlantState, ue: ArrayLike) -> PlantState:
+def _advance(coef: Coefficients, state: PlantState, ue: ArrayLike) -> PlantState:
     """One period from ``state`` with the thrust path's output ``ue`` (V) held."""
-    xp = plant.xp
+    xp = coef.xp
     psi, w, v = state
-    if not plant.any_lag:
-        if not plant.frictionless:
-            return _step_without_lag(plant, psi, w, ue)
+    if not coef.any_lag:
+        if not coef.frictionless:
+            return _step_without_lag(coef, psi, w, ue)
         v = ue
-    elif not plant.all_lag:
-        v = xp.where(plant.has_lag, v, ue)
+    elif not coef.all_lag:
+        v = xp.where(coef.has_lag, v, ue)
     d = v - ue
-    if plant.frictionless:
-        acc = plant.b * ue
+    if coef.frictionless:
+        acc = coef.b * ue
         return PlantState(
-            psi + plant.Ea * w + plant.Fa * acc + plant.Hb * d,
-            plant.ea * w + plant.Ea * acc + plant.Gb * d,
-            ue + plant.el * d,
+            psi + coef.Ea * w + coef.Fa * acc + coef.Hb * d,
+            coef.ea * w + coef.Ea * acc + coef.Gb * d,
+            ue + coef.el * d,
         )
 
     # friction with thrust lag (in some rows at least)
     s = xp.sign(w)
-    fcs = plant.fc * s
-    acc = plant.b * ue - fcs
-    w_T = plant.ea * w + plant.Ea * acc + plant.Gb * d
-    v_T = ue + plant.el * d
-    psi_T = psi + plant.Ea * w + plant.Fa * acc + plant.Hb * d
+    fcs = coef.fc * s
+    acc = coef.b * ue - fcs
+    w_T = coef.ea * w + coef.Ea * acc + coef.Gb * d
+    v_T = ue + coef.el * d
+    psi_T = psi + coef.Ea * w + coef.Fa * acc + coef.Hb * d
     # No event in the period if the yaw keeps its direction at both ends and the rate
     # has no interior minimum (towards zero) in between: the rate's derivative
     # w' = -a w + b v - Fc s changes sign at most once.  Where it has such a minimum, a
     # lower bound of s*w over the period still rules a stop out:
     # w = w0 e^{-at} + acc E(a, t) + b d G(t) with e^{-at} >= e^{-aT}, 0 <= E <= E(a, T)
     # and 0 <= G <= T.
-    dw0 = plant.b * v - plant.a * w - fcs
-    dwT = plant.b * v_T - plant.a * w_T - fcs
-    lower = s * w * plant.ea + xp.minimum(0.0, s * acc) * plant.Ea + xp.minimum(0.0, s * plant.b * d) * plant.dt
+    dw0 = coef.b * v - coef.a * w - fcs
+    dwT = coef.b * v_T - coef.a * w_T - fcs
+    lower = s * w * coef.ea + xp.minimum(0.0, s * acc) * coef.Ea + xp.minimum(0.0, s * coef.b * d) * coef.dt
     ok = (s * w > 0.0) & (s * w_T > 0.0) & ((s * dw0 >= 0.0) | (s * dwT <= 0.0) | (lower > 0.0))
     # A yaw at rest stays at rest if the thrust stays inside the breakaway band; the
     # lagged voltage moves monotonically from v to ue, so checking both ends suffices.
-    held = (w == 0.0) & (xp.abs(plant.b * ue) <= plant.fs) & (xp.abs(plant.b * v) <= plant.fs)
+    held = (w == 0.0) & (xp.abs(coef.b * ue) <= coef.fs) & (xp.abs(coef.b * v) <= coef.fs)
     if xp.any(held):
         psi_T = xp.where(held, psi, psi_T)
         w_T = xp.where(held, 0.0, w_T)
         ok = ok | held
     if xp.all(ok):
         return PlantState(psi_T, w_T, v_T)
-    new = xp.patch(xp.not_(ok), _advance_with_events, plant.sub, (psi, w, v, ue), (psi_T, w_T, v_T), SCALAR_EVENT_ROWS)
+    new = xp.patch(xp.not_(ok), _advance_with_events, coef.sub, (psi, w, v, ue), (psi_T, w_T, v_T), SCALAR_EVENT_ROWS)
     return PlantState(*new)
 
 
-def _step_without_lag(plant: Coefficients, psi: ArrayLike, w: ArrayLike, ue: ArrayLike) -> PlantState:
+def _step_without_lag(coef: Coefficients, psi: ArrayLike, w: ArrayLike, ue: ArrayLike) -> PlantState:
     """One period of plants with friction and no thrust lag: the drive is constant.
 
     Where the yaw keeps its direction to the end of the period (the rate moves
@@ -486,15 +486,15 @@ def _step_without_lag(plant: Coefficients, psi: ArrayLike, w: ArrayLike, ue: Arr
     formula holds; every other plant stops or starts within the period and goes
     through :func:`_advance_no_lag`.
     """
-    xp = plant.xp
+    xp = coef.xp
     # Coulomb friction against the motion; its sign is arbitrary at rest, where the
     # event solver takes over anyway
-    acc = plant.b * ue - xp.copysign(plant.fc, w)
-    w_T = plant.ea * w + plant.Ea * acc
-    psi_T = psi + plant.Ea * w + plant.Fa * acc
+    acc = coef.b * ue - xp.copysign(coef.fc, w)
+    w_T = coef.ea * w + coef.Ea * acc
+    psi_T = psi + coef.Ea * w + coef.Fa * acc
     event = w * w_T <= 0.0  # stops in the period, or starts at rest
     if xp.any(event):
-        psi_T, w_T = xp.patch(event, _advance_no_lag, plant.sub, (psi, w, ue, acc), (psi_T, w_T), SCALAR_NO_LAG_ROWS)
+        psi_T, w_T = xp.patch(event, _advance_no_lag, coef.sub, (psi, w, ue, acc), (psi_T, w_T), SCALAR_NO_LAG_ROWS)
     return PlantState(psi_T, w_T, ue)
 
 

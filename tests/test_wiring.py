@@ -5,7 +5,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
-from tests.test_hardware import assert_safe
+from hardware_helpers import assert_safe
 
 from halfquad_gym.hardware import HardwareConfig, SimulatedHIL
 from halfquad_gym.wiring import check_wiring
@@ -166,7 +166,7 @@ def test_cli_check_fault_exits_1_and_writes_nothing(tmp_path, capsys):
 def test_cli_check_reports_a_card_error_with_quanser_message(monkeypatch, capsys):
     """A card error mid-check (a host stall overflows the reader): exit 3, the message with its
     code, and the outputs left safe."""
-    from tests.test_hardware import _Stalling
+    from hardware_helpers import _Stalling
 
     from agents.cli import main
     from agents.commands import check as check_command

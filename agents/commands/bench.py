@@ -315,15 +315,11 @@ def startup(runs: int = 7) -> dict[str, float]:
 def run_startup(args: argparse.Namespace) -> None:
     res = startup()
     print("fresh-process start-up, median of 7 alternating runs")
-    print_rows(
-        [
-            ("gym.make('HalfQuadYaw-v1')", f"{res['halfquad']:.3f} s"),
-            ("gym.make('Pendulum-v1')", f"{res['pendulum']:.3f} s"),
-            ("ratio", f"{res['ratio']:.2f}x Pendulum-v1 (target <= 1.5x)"),
-            ("halfquad --help", f"{res['help']:.3f} s (target < 1 s)"),
-            ("empty interpreter", f"{res['interpreter']:.3f} s"),
-        ]
-    )
+    seconds = {"halfquad": "gym.make('HalfQuadYaw-v1')", "pendulum": "gym.make('Pendulum-v1')"}
+    rows = [(label, f"{res[key]:.3f} s") for key, label in seconds.items()]
+    rows.append(("ratio", f"{res['ratio']:.2f}x Pendulum-v1 (target <= 1.5x)"))
+    rows.append(("halfquad --help", f"{res['help']:.3f} s (target < 1 s)"))
+    print_rows([*rows, ("empty interpreter", f"{res['interpreter']:.3f} s")])
 
 
 #: name -> runner(args)
