@@ -50,6 +50,7 @@ __all__ = [
     "step_input",
     "friction_input",
     "GUIDE_PULSE",
+    "guide_free_decay",
     "RATE_BUDGET_FRACTION",
     "PROBE",
     "probe_input",
@@ -91,6 +92,12 @@ def friction_input(
     u = [np.full(int(round(hold / dt)), v) for v in fine_levels]
     u += [np.full(int(round(coarse_hold / dt)), v) for v in coarse_levels]
     return np.concatenate(u)
+
+
+def guide_free_decay(params: AeroParams, seed: int = 0) -> dict[str, Any]:
+    """The guide's free-decay test on a plant: a short pulse to about 0.56 rad/s, then coasting."""
+    u = free_decay_input(0.002, pulse_v=GUIDE_PULSE[0], width=GUIDE_PULSE[1])
+    return ident.identify_free_decay(simulate(u, params=params, dt=0.002, seed=seed), params.Jy)
 
 
 # --------------------------------------------------------------------------- their sizing

@@ -72,7 +72,6 @@ __all__ = [
     "identify_step",
     "identify_friction",
     "lag_step_response",
-    "guide_free_decay",
     "check_trace",
     "first_on",
     "rest_bias",
@@ -411,15 +410,6 @@ def fitted_plant(base: AeroParams, results: Mapping[str, Mapping[str, Any]]) -> 
     return replace(base, **values)
 
 
-def guide_free_decay(params: AeroParams, seed: int = 0) -> dict[str, Any]:
-    """The guide's free-decay test on a plant: a short pulse to about 0.56 rad/s, then coasting."""
-    from .excitation import GUIDE_PULSE, free_decay_input
-    from .recording import simulate
-
-    u = free_decay_input(0.002, pulse_v=GUIDE_PULSE[0], width=GUIDE_PULSE[1])
-    return identify_free_decay(simulate(u, params=params, dt=0.002, seed=seed), params.Jy)
-
-
 #: the names of 0.4 that moved: the input programs beside their sizing, the recorder beside the traces
 MOVED = {
     "free_decay_input": "excitation",
@@ -430,6 +420,7 @@ MOVED = {
     "simulate_batch": "recording",
     "record": "recording",
     "voltage_in_effect": "recording",
+    "guide_free_decay": "excitation",
 }
 
 

@@ -211,7 +211,9 @@ def run(args: argparse.Namespace) -> int:
             f"e_ss = {rec['steady_state_error_deg']:.2f} deg (final {rec['final_value_deg']:.2f} deg), "
             f"saturated {rec['saturated_time_s']:.2f} s"
         )
-        decay = ident.guide_free_decay(p)
+        from halfquad_gym.excitation import guide_free_decay
+
+        decay = guide_free_decay(p)
         mu = ident.GUIDE_FREE_DECAY_TAU[0]
         print(f"the guide's free-decay test on this plant: 37 % time {decay['tau_guide']:.2f} s (guide: {mu:.2f} s)")
         results["calibrate"] = {"params": fitted, "lab_square": rec, "guide_free_decay": decay}
