@@ -21,6 +21,7 @@ from typing import Any
 
 __all__ = [
     "user_dir",
+    "cache_dir",
     "USER_DIR_ENV",
     "atomic_write_text",
     "atomic_write_bytes",
@@ -49,6 +50,23 @@ def user_dir() -> Path:
     if sys.platform == "darwin":
         return Path.home() / "Library" / "Application Support" / "halfquad"
     return Path(os.environ.get("XDG_CONFIG_HOME") or Path.home() / ".config") / "halfquad"
+
+
+def cache_dir() -> Path:
+    """The folder where the project keeps what it can make again, to save time (not created here).
+
+    ``$HALFQUAD_HOME/cache`` when ``HALFQUAD_HOME`` is set; otherwise the platform's cache
+    folder: ``%LOCALAPPDATA%\\halfquad\\cache`` on Windows, ``~/Library/Caches/halfquad`` on
+    macOS, ``$XDG_CACHE_HOME/halfquad`` (``~/.cache/halfquad``) elsewhere.  Deleting it loses
+    nothing but time.
+    """
+    if os.environ.get(USER_DIR_ENV):
+        return Path(os.environ[USER_DIR_ENV]).expanduser() / "cache"
+    if sys.platform == "win32" and os.environ.get("LOCALAPPDATA"):
+        return Path(os.environ["LOCALAPPDATA"]) / "halfquad" / "cache"
+    if sys.platform == "darwin":
+        return Path.home() / "Library" / "Caches" / "halfquad"
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "halfquad"
 
 
 @contextlib.contextmanager

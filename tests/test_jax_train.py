@@ -445,3 +445,30 @@ def test_the_time_limit_is_stored_as_a_truncation_that_the_target_bootstraps_thr
         else:  # the next episode goes on from its first period
             assert np.all(np.asarray(a.env_state.k) == k - n) and not np.any(np.asarray(mb_a.done))
             np.testing.assert_array_equal(np.asarray(mb_a.obs), np.asarray(jax.vmap(env.get_obs)(before.env_state)))
+
+
+def test_the_persistent_compilation_cache_serves_a_second_process(tmp_path) -> None:
+    """JAX's compilation cache in the user's cache folder: the first process writes the compiled program, a
+    second one loads it and writes nothing; HALFQUAD_JAX_CACHE=off turns it off."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "from agents.training.jax_engine import compilation_cache\n"
+        "p = compilation_cache()\n"
+        "import jax, jax.numpy as jnp\n"
+        "jax.jit(lambda x: jnp.sin(x) * 2.0 + jnp.cumsum(x))(jnp.ones(7)).block_until_ready()\n"
+        "print('off' if p is None else len(list(p.iterdir())))\n"
+    )
+    env = {**os.environ, "HALFQUAD_HOME": str(tmp_path)}
+
+    def run(**extra: str) -> str:
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={**env, **extra})
+        assert out.returncode == 0, out.stderr
+        return out.stdout.strip()
+
+    first = run()
+    assert int(first) >= 1 and (tmp_path / "cache" / "jax").is_dir()
+    assert run() == first  # served from the cache: nothing new written
+    assert run(HALFQUAD_JAX_CACHE="off") == "off"

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import sys
 import time
 from dataclasses import replace
@@ -318,6 +319,32 @@ def uniform_replay(train_state: Any) -> Any:
     )
 
 
+#: the environment variable that turns the persistent compilation cache off (``off``, ``0`` or ``no``)
+CACHE_ENV = "HALFQUAD_JAX_CACHE"
+
+
+def compilation_cache() -> Path | None:
+    """Turn on JAX's persistent compilation cache in ``cache_dir()/jax``, so that every process after the
+    first on a machine loads the compiled program instead of compiling it again; ``None`` where
+    ``$HALFQUAD_JAX_CACHE`` turns it off.  Call before anything compiles."""
+    from halfquad_gym.backend_jax import jax
+    from halfquad_gym.fileio import cache_dir
+
+    if os.environ.get(CACHE_ENV, "").strip().lower() in ("off", "0", "no", "false"):
+        return None
+    path = cache_dir() / "jax"
+    path.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(path))
+    # every program of a run is worth keeping: the chunk takes seconds, the evaluation's pieces less
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return path
+
+
+def _entries(path: Path | None) -> int:
+    return 0 if path is None else sum(1 for _ in path.iterdir())
+
+
 def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> list[Path]:
     """Train ``base.algo`` for every seed of ``seeds`` in one compiled program; returns the run directories.
 
@@ -327,6 +354,9 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
     """
     t_start = time.time()
     from halfquad_gym.backend_jax import jax, jnp
+
+    cache = compilation_cache()
+    cached_before = _entries(cache)
 
     hp = dict(base.hyperparams)
     check_jax_hyperparams(base.algo, hp)
@@ -352,9 +382,15 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
         chunk = jax.jit(jax.vmap(one)).lower(ts).compile()
     else:
         chunk = jax.jit(jax.vmap(lambda ts: algo.train(train_state=ts)[0])).lower(ts).compile()
-    print(
-        f"compiled in {time.time() - t_compile:.1f} s ({time.time() - t_start:.1f} s since the start)", file=sys.stderr
-    )
+    compile_s = time.time() - t_compile
+    new_entries = _entries(cache) - cached_before
+    if cache is None:
+        where = f"no persistent cache (${CACHE_ENV})"
+    elif new_entries:
+        where = f"{new_entries} new entries in the cache {cache}"
+    else:
+        where = f"from the cache {cache}"
+    print(f"compiled in {compile_s:.1f} s, {where} ({time.time() - t_start:.1f} s since the start)", file=sys.stderr)
     # the run directories only once the program exists: a recipe that cannot compile leaves nothing behind
     stamp = time.strftime("%Y%m%d-%H%M%S")
     cfgs = [
@@ -418,7 +454,11 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
         keep_final_as_best(d)
         cfg.wall_s = log.history[-1]["wall_s"] if log.stopped else wall  # a stopped seed's training ended there
         cfg.save(d / "config.yaml")
-    print(f"trained {len(seeds)} seed(s) in {wall:.1f} s, compile and evaluations included", file=sys.stderr)
+    print(
+        f"trained {len(seeds)} seed(s) in {wall:.1f} s: {compile_s:.1f} s compiling the chunk, "
+        f"{wall - compile_s:.1f} s the rest (the bank, training, evaluations)",
+        file=sys.stderr,
+    )
     for cfg, d in zip(cfgs, dirs, strict=True):
         score_run(d, cfg, baselines)
     return dirs
