@@ -22,6 +22,7 @@ from halfquad_gym.hardware import (
     HalfQuadYawHardwareEnv,
     HardwareConfig,
     HardwarePlant,
+    SafetyTrip,
     SimulatedHIL,
 )
 from halfquad_gym.params import get_profile
@@ -206,3 +207,32 @@ def test_overflow_modes_on_the_device_and_on_the_virtual_twin(board, mode):
     assert c.task_read(task, 500, None, np.zeros(500, dtype=np.int32), None, None) == 500
     c.advance(0.1)  # reading made room: the twin runs again, from where it stood
     assert c.samples["t"][-1] == pytest.approx(1.1, abs=0.003)
+
+
+def test_the_collector_is_paused_while_a_card_is_armed_and_back_after():
+    """A full collection in the middle of an episode makes a period late (and a long one expires the watchdog):
+    arming collects once, freezes and disables the collector; parking, closing or a trip turns it back on,
+    once no card of the process is armed."""
+    import gc
+
+    assert gc.isenabled()
+    a = HardwarePlant(0.02, card=card())
+    assert not gc.isenabled() and gc.get_freeze_count() > 0
+    b = HardwarePlant(0.02, card=card(card_identifier="1"))
+    a.park()
+    assert not gc.isenabled()  # b still armed
+    b.close()
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    a.reset(None)  # re-armed
+    assert not gc.isenabled()
+    a.close()
+    assert gc.isenabled()
+    c = card()
+    with HardwarePlant(0.02, card=c, config=replace(HardwareConfig(), max_rate_deg=1.0)) as p:
+        p.reset(None)
+        with pytest.raises(SafetyTrip):
+            for _ in range(100):
+                p.apply(24.0)
+        assert gc.isenabled()  # the trip gave it back, though the plant is still open
+    assert gc.isenabled()
+    assert_safe(c.record())

@@ -252,6 +252,7 @@ class HardwarePlant(CardSession):
             except Exception as exc:
                 errors.append(f"{what}: {card_error_text(exc)}")
         self._u = 0.0
+        self._resume_collector()
         if errors:
             warnings.warn("parking the Aero: " + "; ".join(errors), RuntimeWarning, stacklevel=2)
 
@@ -294,6 +295,7 @@ class HardwarePlant(CardSession):
             for what, fn in self._stop_steps(card):
                 attempt(what, fn)
             attempt("close card", card.close)
+        self._resume_collector()
         self._restore_sigterm()
         atexit.unregister(self.close)
         if errors:
@@ -351,6 +353,7 @@ class HardwarePlant(CardSession):
     def _trip(self, reason: str, kind: type[SafetyTrip] = SafetyTrip) -> None:
         failed = self._quiet_zero()
         self._tripped = reason
+        self._resume_collector()
         where = self._safety.write_log(self.config.trip_log_path(time.time()))
         outputs = "Outputs set to 0 V and amplifiers off"
         if failed:

@@ -9,6 +9,7 @@ safety supervisor and the homing.
 
 from __future__ import annotations
 
+import gc
 import math
 import signal
 import threading
@@ -22,7 +23,42 @@ from .card import HILConstants
 from .config import AMPLIFIER_LIMIT, LED_EXPIRED, LED_RUNNING, LED_STOPPED, HardwareConfig
 from .errors import card_error_text, is_not_supported
 
-__all__ = ["CardSession"]
+__all__ = ["CardSession", "Collector"]
+
+
+class Collector:
+    """Python's cyclic garbage collector, paused while any card of the process is armed.
+
+    A full collection walks every object the process holds (tens of milliseconds with
+    torch or JAX loaded, and more as a recording's samples pile up), and it comes when
+    the allocations say so: in the middle of an episode, a period that waits for it is
+    late, and a long one expires the watchdog.  So arming a card collects once, while
+    nothing waits (the watchdog not yet started), freezes what survives (``gc.freeze``:
+    no later collection walks it) and disables the collector; parking, closing or a trip
+    turns it back on.  Reference counting still frees everything that is not a cycle.
+    """
+
+    held = 0
+    was_enabled = True
+
+    @classmethod
+    def pause(cls) -> None:
+        if cls.held == 0:
+            cls.was_enabled = gc.isenabled()
+            gc.collect()
+            gc.freeze()
+            gc.disable()
+        cls.held += 1
+
+    @classmethod
+    def resume(cls) -> None:
+        if cls.held == 0:
+            return
+        cls.held -= 1
+        if cls.held == 0:
+            gc.unfreeze()
+            if cls.was_enabled:
+                gc.enable()
 
 
 class CardSession:
@@ -50,6 +86,18 @@ class CardSession:
     _m: int
     _t0: float
     unsupported: list[str]
+    #: this plant holds the collector paused (:class:`Collector`)
+    _holds_collector = False
+
+    def _pause_collector(self) -> None:
+        if not self._holds_collector:
+            Collector.pause()
+            self._holds_collector = True
+
+    def _resume_collector(self) -> None:
+        if self._holds_collector:
+            self._holds_collector = False
+            Collector.resume()
 
     def _sample(self) -> None:
         """Read one sample (the plant's)."""
@@ -143,6 +191,7 @@ class CardSession:
         """
         card, c, k = self._card, self.config, self._k
         card.watchdog_stop()
+        self._pause_collector()  # before the watchdog starts: the one collection waits for nothing
         if _expired(card):
             card.watchdog_clear()
         card.write_analog(self._ao, 2, np.zeros(2, dtype=np.float64))
