@@ -455,7 +455,7 @@ def test_the_persistent_compilation_cache_serves_a_second_process(tmp_path) -> N
     import sys
 
     code = (
-        "from agents.training.jax_engine import compilation_cache\n"
+        "from agents.training.jax_cache import compilation_cache\n"
         "p = compilation_cache()\n"
         "import jax, jax.numpy as jnp\n"
         "jax.jit(lambda x: jnp.sin(x) * 2.0 + jnp.cumsum(x))(jnp.ones(7)).block_until_ready()\n"

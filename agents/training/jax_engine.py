@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import functools
 import math
-import os
 import sys
 import time
 from dataclasses import replace
@@ -41,6 +40,7 @@ from agents.training.algos import algorithm
 from agents.training.config import HYPERPARAMS_DIR, TrainConfig
 from agents.training.evaluations import EvaluationLog
 from agents.training.grammar import apply_overrides
+from agents.training.jax_cache import CACHE_ENV, cache_entries, compilation_cache
 from agents.training.runs import keep_final_as_best, run_dir_for, score_run
 from halfquad_gym import ENV_ID
 from halfquad_gym.streams import episode_seed
@@ -319,32 +319,6 @@ def uniform_replay(train_state: Any) -> Any:
     )
 
 
-#: the environment variable that turns the persistent compilation cache off (``off``, ``0`` or ``no``)
-CACHE_ENV = "HALFQUAD_JAX_CACHE"
-
-
-def compilation_cache() -> Path | None:
-    """Turn on JAX's persistent compilation cache in ``cache_dir()/jax``, so that every process after the
-    first on a machine loads the compiled program instead of compiling it again; ``None`` where
-    ``$HALFQUAD_JAX_CACHE`` turns it off.  Call before anything compiles."""
-    from halfquad_gym.backend_jax import jax
-    from halfquad_gym.fileio import cache_dir
-
-    if os.environ.get(CACHE_ENV, "").strip().lower() in ("off", "0", "no", "false"):
-        return None
-    path = cache_dir() / "jax"
-    path.mkdir(parents=True, exist_ok=True)
-    jax.config.update("jax_compilation_cache_dir", str(path))
-    # every program of a run is worth keeping: the chunk takes seconds, the evaluation's pieces less
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    return path
-
-
-def _entries(path: Path | None) -> int:
-    return 0 if path is None else sum(1 for _ in path.iterdir())
-
-
 def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> list[Path]:
     """Train ``base.algo`` for every seed of ``seeds`` in one compiled program; returns the run directories.
 
@@ -356,7 +330,7 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
     from halfquad_gym.backend_jax import jax, jnp
 
     cache = compilation_cache()
-    cached_before = _entries(cache)
+    cached_before = cache_entries(cache)
 
     hp = dict(base.hyperparams)
     check_jax_hyperparams(base.algo, hp)
@@ -383,7 +357,7 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
     else:
         chunk = jax.jit(jax.vmap(lambda ts: algo.train(train_state=ts)[0])).lower(ts).compile()
     compile_s = time.time() - t_compile
-    new_entries = _entries(cache) - cached_before
+    new_entries = cache_entries(cache) - cached_before
     if cache is None:
         where = f"no persistent cache (${CACHE_ENV})"
     elif new_entries:
