@@ -472,3 +472,11 @@ def test_the_persistent_compilation_cache_serves_a_second_process(tmp_path) -> N
     assert int(first) >= 1 and (tmp_path / "cache" / "jax").is_dir()
     assert run() == first  # served from the cache: nothing new written
     assert run(HALFQUAD_JAX_CACHE="off") == "off"
+    # a cache folder that cannot be made: the run goes on without one, and says so in one line
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env={**env, "HALFQUAD_HOME": str(blocked)}
+    )
+    assert out.returncode == 0 and out.stdout.strip() == "off", out.stderr
+    assert "no persistent compilation cache: cannot make" in out.stderr and "Traceback" not in out.stderr
