@@ -16,7 +16,7 @@ nav:
   - Home: index.md
   - Tutorials:
       - Your first agent: getting-started.md
-      - Your own Aero 2: on-an-aero2.md
+      - Your own Aero 2: autotune.md
   - How-to guides:
       - Train, sweep, use the JAX engine: training.md
       - Identify and calibrate: identification.md
@@ -30,6 +30,7 @@ nav:
   - Explanation:
       - "How it works": explanation.md
       - "Beyond the lab's specs": comparison.md
+      - "What an Aero 2 changes": on-an-aero2.md
   - Results:
       - Every measured figure: results.md
       - "Speed against Gymnasium": benchmarks.md

@@ -31,7 +31,7 @@ from halfquad_gym.params import AeroParams
 
 from .lqr import lqi_system
 
-__all__ = ["LoopMargins", "loop_margins", "step_prediction", "StepPrediction", "pd_gain"]
+__all__ = ["LoopMargins", "loop_margins", "step_prediction", "StepPrediction", "pd_gain", "design_summary"]
 
 
 #: a gain margin beyond this is the numerical trace of a phase that only tends to -180 deg
@@ -131,3 +131,51 @@ def step_prediction(K: Any, params: AeroParams | None = None, integral: bool = F
     C[0, ie] = 1.0
     info = control.step_info(control.ss(A - B @ k[None, :], Br[:, None], C, [[0.0]]))
     return StepPrediction(float(info["Overshoot"]), float(info["PeakTime"]))
+
+
+def design_summary(controller: str, params: AeroParams, dt: float = 0.02) -> dict[str, Any]:
+    """What a report says of a design on the nominal ``params``: its states, weights, gain, closed-loop poles,
+    loop margins and, but for MPC, the linear step the model predicts (``halfquad design`` prints the same).
+
+    ``controller`` is ``"lqr"``, ``"lqi"`` or ``"mpc"``; MPC's figures are those of its sampled unconstrained
+    law at ``dt`` (its design needs no solver).  Numbers are plain floats (``inf`` where a margin is unbounded).
+    """
+    from .lqr import design_lqi, design_lqr
+    from .mpc import design_mpc
+
+    if controller not in ("lqr", "lqi", "mpc"):
+        raise ValueError(f"unknown controller {controller!r}; allowed: ['lqi', 'lqr', 'mpc']")
+    lag = model.has_lag(params)
+    if controller == "mpc":
+        d = design_mpc(dt, params)
+        K, Q, R, integral, sampled = d.K, d.Q, d.R, True, dt
+        poles = np.linalg.eigvals(d.A - d.B @ d.K[None, :])
+    else:
+        lq = (design_lqr if controller == "lqr" else design_lqi)(params)
+        K, Q, R, integral, sampled, poles = lq.K, lq.Q, lq.R, lq.integral, None, lq.poles
+    states = ["int(psi - r)"] if integral else []
+    states += ["psi - r", "psi'", *(["v"] if lag else [])]
+    m = loop_margins(K, params, integral, sampled)
+    out: dict[str, Any] = {
+        "controller": controller,
+        "states": states,
+        "Q": [float(q) for q in np.diag(Q)],
+        "R": float(np.asarray(R).reshape(-1)[0]),
+        "K": [float(k) for k in K],
+        "poles": [[float(complex(p).real), float(complex(p).imag)] for p in poles],
+        "poles_domain": "z (sampled at dt)" if sampled else "s (continuous)",
+        "margins": {
+            "gain": float(m.gain_margin),
+            "phase_deg": float(m.phase_margin_deg),
+            "crossover_rad_s": float(m.crossover_rad_s),
+            "delay_s": float(m.delay_margin_s),
+            "stable": bool(m.stable),
+        },
+        "thrust_lag_s": float(params.thrust_lag),
+    }
+    if sampled is None:
+        s = step_prediction(K, params, integral)
+        out["predicted_step"] = {"overshoot_pct": float(s.overshoot_pct), "peak_time_s": float(s.peak_time_s)}
+    if sampled is not None:
+        out["dt"] = float(dt)
+    return out

@@ -17,8 +17,9 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
+from .deprecation import renamed, renamed_attributes
 from .params import AeroParams, Profile, get_profile
-from .scorecard import RunSettings, Scorecard, Series, score_series
+from .scorecard import MIN_SCORED_S, RunSettings, Scorecard, Series, score_recording, score_series
 from .streams import episode_seed
 from .suites import (
     DEFAULT_STEPS_DEG,
@@ -32,9 +33,9 @@ from .suites import (
     BenchTest,
     disturbance_tests,
     protocol_tests,
-    randomized_plants,
+    randomized_params,
     tracking_tests,
-    validation_plants,
+    validation_params,
     validation_tests,
 )
 from .vector import HalfQuadYawVectorEnv
@@ -45,22 +46,21 @@ __all__ = [
     "protocol_tests",
     "run_protocol",
     "validation_tests",
-    "validation_plants",
+    "validation_params",
     "run_validation",
     "disturbance_tests",
     "tracking_tests",
     "run_suite",
     "SUITES",
-    "randomized_plants",
+    "randomized_params",
     "run_episode",
+    "score_recording",
+    "MIN_SCORED_S",
     "Scorecard",
     "RunSettings",
     "PROTOCOL_VERSION",
     "VALIDATION_VERSION",
 ]
-
-#: an episode's setpoint stretch shorter than this is not scored, s (the peak-time spec)
-MIN_SCORED_S = 2.0
 
 
 class Policy(Protocol):
@@ -73,11 +73,12 @@ class Policy(Protocol):
 
 @dataclass(frozen=True)
 class _Batch:
-    """What one batched pass runs: each row a test on plant ``plants[i or 0]``, at the period ``dt``."""
+    """What one batched pass runs: each row a test on the plant ``params[i or 0]`` (the index is the row's draw), at
+    the period ``dt``."""
 
     profile: str
     nominal: AeroParams
-    plants: list[AeroParams]
+    params: list[AeroParams]
     rows: list[tuple[BenchTest, int | None]]
     dt: float
 
@@ -93,9 +94,9 @@ class _Batch:
         """``tests`` on a profile's plants: its one plant, or its seeded set when it is randomised."""
         prof = get_profile(profile)
         nominal = params if params is not None else prof.nominal
-        plants = randomized_plants(prof.with_nominal(nominal), n_plants) if prof.randomized else [nominal]
-        rows = [(t, i if prof.randomized else None) for i, _ in enumerate(plants) for t in tests]
-        return cls(prof.name, nominal, plants, rows, dt)
+        drawn = randomized_params(prof.with_nominal(nominal), n_plants) if prof.randomized else [nominal]
+        rows = [(t, i if prof.randomized else None) for i, _ in enumerate(drawn) for t in tests]
+        return cls(prof.name, nominal, drawn, rows, dt)
 
 
 def run_protocol(
@@ -112,14 +113,18 @@ def run_protocol(
     deterministic: bool = True,
     env: gym.Env | None = None,
     plant: int | None = None,
+    *,
+    draw: int | None = None,
 ) -> Scorecard:
-    """Run ``policy`` through the protocol: ``run_suite(policy, "lab", ...)``.
+    """Run ``policy`` through the protocol: ``run_suite(policy, "protocol", ...)``.
 
-    Arguments as :func:`run_suite`'s, with the profile second.
+    Arguments as :func:`run_suite`'s, with the profile second (``plant``: ``draw``'s name in 0.4).
     """
+    if plant is not None:
+        draw = renamed("run_protocol(plant=)", "draw=", plant)
     return run_suite(
         policy,
-        "lab",
+        "protocol",
         profile,
         dt,
         params,
@@ -131,7 +136,7 @@ def run_protocol(
         steps_deg=steps_deg,
         start_yaws_deg=start_yaws_deg,
         env=env,
-        plant=plant,
+        draw=draw,
     )
 
 
@@ -151,20 +156,20 @@ def run_validation(
     Training ranks checkpoints on this (``halfquad train``'s ``best_model.zip``), so that
     the protocol's scorecard of the model it hands back is a score on unseen cases.
     Arguments as :func:`run_protocol`'s; plant 0 is the nominal, and ``n_plants`` more are
-    drawn (:func:`~halfquad_gym.suites.validation_plants`; 3 by default).
+    drawn (:func:`~halfquad_gym.suites.validation_params`; 3 by default).
     """
     prof = get_profile(profile)
     nominal = params if params is not None else prof.nominal
-    plants = validation_plants(prof, nominal, n_plants)
-    rows: list[tuple[BenchTest, int | None]] = [(t, i) for i, _ in enumerate(plants) for t in validation_tests()]
+    drawn = validation_params(prof, nominal, n_plants)
+    rows: list[tuple[BenchTest, int | None]] = [(t, i) for i, _ in enumerate(drawn) for t in validation_tests()]
     return _run_batch(
-        policy, _Batch(prof.name, nominal, plants, rows, dt), RunSettings(name, seed, record, deterministic)
+        policy, _Batch(prof.name, nominal, drawn, rows, dt), RunSettings(name, seed, record, deterministic)
     )
 
 
 def run_suite(
     policy: Policy,
-    suite: str = "lab",
+    suite: str = "protocol",
     profile: str | Profile = "lab",
     dt: float = 0.02,
     params: AeroParams | None = None,
@@ -177,11 +182,12 @@ def run_suite(
     steps_deg: Sequence[float] = DEFAULT_STEPS_DEG,
     start_yaws_deg: Sequence[float] = (0.0,),
     env: gym.Env | None = None,
+    draw: int | None = None,
     plant: int | None = None,
 ) -> Scorecard:
     """Run ``policy`` through one suite of :data:`SUITES` on a profile's plants, or through one environment.
 
-    ``"lab"`` is the protocol (:func:`~halfquad_gym.suites.protocol_tests`);
+    ``"protocol"`` is the protocol (:func:`~halfquad_gym.suites.protocol_tests`);
     ``"disturbance"`` holds a setpoint through each disturbance kind
     (:func:`disturbance_tests`); ``"tracking"`` follows sines and a ramp
     (:func:`tracking_tests`).  A randomised profile runs each test on its seeded plants.
@@ -211,35 +217,42 @@ def run_suite(
     deterministic : bool
         Passed to ``predict``.
     steps_deg : sequence of float
-        ``"lab"`` only: the step sizes of the step tests, deg.
+        ``"protocol"`` only: the step sizes of the step tests, deg.
     start_yaws_deg : sequence of float
-        ``"lab"`` only: the yaws the step tests start from, deg (the protocol's: 0).
+        ``"protocol"`` only: the yaws the step tests start from, deg (the protocol's: 0).
     env : gymnasium.Env, optional
         A single ``HalfQuadYaw`` environment on any plant: the tests run through it one
         by one (a batch of one row each), instead of the batched simulator.  Its
         episodes must last the suites' 20 s.
-    plant : int, optional
+    draw : int, optional
         With ``env``: the index of the env's plant among a randomised profile's seeded
-        plants (:func:`randomized_plants`), so that its episodes draw what the batched
-        pass draws on that plant; ``None`` (default): a profile's one plant.
+        draws (:func:`randomized_params`), so that its episodes draw what the batched
+        pass draws on that plant; ``None`` (default): a profile's one plant.  The
+        records' ``draw`` field holds it.
+    plant : int, optional
+        ``draw``'s name in 0.4, for one release.
 
     Returns
     -------
     Scorecard
     """
+    if plant is not None:
+        draw = renamed("run_suite(plant=)", "draw=", plant)
+    if suite == "lab":
+        suite = renamed('run_suite(suite="lab")', 'suite="protocol"', "protocol")
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; allowed: {list(SUITES)}")
-    if suite == "lab":
+    if suite == "protocol":
         tests = protocol_tests(steps_deg, start_yaws_deg)
     elif (tuple(steps_deg), tuple(start_yaws_deg)) != (tuple(DEFAULT_STEPS_DEG), (0.0,)):
-        raise ValueError(f"steps_deg and start_yaws_deg shape the lab suite's steps; the {suite} suite has none")
+        raise ValueError(f"steps_deg and start_yaws_deg shape the protocol's steps; the {suite} suite has none")
     else:
         tests = disturbance_tests() if suite == "disturbance" else tracking_tests()
     run = RunSettings(name, seed, record, deterministic)
     if env is not None:
-        return _run_single_env(policy, env, tests, run, plant)
-    if plant is not None:
-        raise ValueError("plant= names the plant of env=; without env the suite runs every plant")
+        return _run_single_env(policy, env, tests, run, draw)
+    if draw is not None:
+        raise ValueError("draw= names the draw of env='s plant; without env the suite runs every draw")
     return _run_batch(policy, _Batch.on(profile, params, tests, dt, n_plants), run)
 
 
@@ -248,13 +261,13 @@ def _run_batch(policy: Policy, batch: _Batch, run: RunSettings) -> Scorecard:
     rows, n = batch.rows, len(batch.rows)
     venv = HalfQuadYawVectorEnv(n, profile=Profile(batch.profile, batch.nominal), dt=batch.dt, episode_seconds=DURATION)
     options: dict[str, Any] = {
-        "reference": [t.reference for t, _ in rows],
+        "schedule": [t.schedule for t, _ in rows],
         "initial_yaw": np.array([t.initial_yaw for t, _ in rows]),
-        "params": [batch.plants[i or 0] for _, i in rows],
+        "params": [batch.params[i or 0] for _, i in rows],
     }
     if any(t.disturbance is not None for t, _ in rows):
         options["disturbance"] = [None if t.disturbance is None else list(t.disturbance) for t, _ in rows]
-    obs, info = venv.reset(seed=[episode_seed(run.seed, t.name, _plant_key(i)) for t, i in rows], options=options)
+    obs, info = venv.reset(seed=[episode_seed(run.seed, t.name, _draw_key(i)) for t, i in rows], options=options)
     series = Series(n, venv.n_steps)
     series.record(0, info, obs)
     state = None
@@ -264,12 +277,12 @@ def _run_batch(policy: Policy, batch: _Batch, run: RunSettings) -> Scorecard:
         start = np.zeros(n, dtype=bool)
         obs, _, _, _, info = venv.step(np.asarray(action, dtype=np.float64).reshape(n, 1))
         series.record(k + 1, info, obs)
-    per_row = [batch.plants[i or 0] for _, i in rows]
+    per_row = [batch.params[i or 0] for _, i in rows]
     return score_series(run, batch.profile, venv.dt, rows, series, batch.nominal.voltage_limit, per_row)
 
 
-def _plant_key(index: int | None) -> int:
-    """The plant's part of an episode's key: 0 for a profile's one plant, ``1 + i`` for plant ``i`` of a set."""
+def _draw_key(index: int | None) -> int:
+    """The draw's part of an episode's key: 0 for a profile's one plant, ``1 + i`` for plant ``i`` of a set."""
     return 0 if index is None else 1 + index
 
 
@@ -292,7 +305,7 @@ def _play(
 
 
 def _run_single_env(
-    policy: Policy, env: gym.Env, tests: list[BenchTest], run: RunSettings, plant_index: int | None = None
+    policy: Policy, env: gym.Env, tests: list[BenchTest], run: RunSettings, draw: int | None = None
 ) -> Scorecard:
     """A suite's ``tests`` through one single environment, test by test (see :func:`run_suite`)."""
     base: Any = env.unwrapped
@@ -300,10 +313,10 @@ def _run_single_env(
     steps = int(round(DURATION / dt))
     series = Series(len(tests), steps)
     for j, test in enumerate(tests):
-        options = {"reference": test.reference, "initial_yaw": test.initial_yaw}
+        options = {"schedule": test.schedule, "initial_yaw": test.initial_yaw}
         if test.disturbance is not None:
             options["disturbance"] = list(test.disturbance)
-        episode = episode_seed(run.seed, test.name, _plant_key(plant_index))
+        episode = episode_seed(run.seed, test.name, _draw_key(draw))
         for k, (obs, info, done) in enumerate(_play(policy, env, episode, options, run.deterministic)):
             series.record(k, info, obs, j)
             if k == steps:
@@ -313,8 +326,8 @@ def _run_single_env(
                     f"the environment's episode ended after {k * dt:g} s; every suite needs {DURATION:g} s "
                     f"(make it with episode_seconds={DURATION:g} and max_episode_steps={steps})"
                 )
-    profile = getattr(base, "profile", "custom")
-    rows = [(t, plant_index) for t in tests]
+    profile = getattr(base, "scored_on", "custom")
+    rows = [(t, draw) for t in tests]
     plant = base.plant.params
     return score_series(run, profile, dt, rows, series, float(plant.voltage_limit), [plant] * len(rows))
 
@@ -378,27 +391,24 @@ def run_episode(
         if on_step is not None:
             on_step(k, obs, info)
     volt.append(volt[-1] if volt else 0.0)
-    r = np.array(ref)
-    changes = [0, *(np.flatnonzero(np.abs(np.diff(r)) > 1e-12) + 1).tolist()]
-    tests = []
-    ends = [*changes[1:], len(t)]
-    for i, (k, k_end) in enumerate(zip(changes, ends, strict=True)):
-        r0 = float(base.schedule.initial_yaw) if i == 0 else float(r[k - 1])
-        if abs(float(r[k]) - r0) <= 1e-9 or (k_end - k) * dt < MIN_SCORED_S - 1e-9:
-            continue  # no step (lab_square's first half, at its starting level), or too short to score
-        name_k = f"step@{k * dt:g}s"
-        tests.append(BenchTest(name_k, None, r0, k * dt, r0, float(r[k]), end_time=k_end * dt))
-    steps = len(t) - 1
-    series = Series(max(len(tests), 1), steps)
-    series.yaw[:], series.ref[:], series.gyro[:], series.volt[:] = yaw, r, gyro, volt
-    vmax = float(base.plant.params.voltage_limit)
-    rows = [(x, None) for x in tests]
-    return score_series(
+    return score_recording(
         RunSettings(name, seed, True, deterministic),
-        getattr(base, "profile", "custom"),
+        getattr(base, "scored_on", "custom"),
         dt,
-        rows,
-        series,
-        vmax,
-        [base.plant.params] * len(rows),
+        ref,
+        yaw,
+        volt,
+        float(base.schedule.initial_yaw),
+        base.plant.params,
+        gyro,
     )
+
+
+#: the names of 0.4 (a plant's parameters were "plants"), for one release
+__getattr__ = renamed_attributes(
+    __name__,
+    {
+        "randomized_plants": "halfquad_gym.suites.randomized_params",
+        "validation_plants": "halfquad_gym.suites.validation_params",
+    },
+)

@@ -36,10 +36,10 @@ def _inverse(v: Any) -> Any:
     return float(out) if out.ndim == 0 else out
 
 
-def _residuals(traces: Sequence[Sequence[Trace]], plants: Sequence[AeroParams]) -> list[list[np.ndarray]]:
-    """``[i][j]``: the rate of ``traces[i][j]`` (less its rest bias) minus plant ``j``'s noise-free
+def _residuals(traces: Sequence[Sequence[Trace]], params: Sequence[AeroParams]) -> list[list[np.ndarray]]:
+    """``[i][j]``: the rate of ``traces[i][j]`` (less its rest bias) minus plant ``params[j]``'s noise-free
     answer to the same voltages, rad/s."""
-    clean = [replace(p, gyro_noise_std=0.0, gyro_bias_std=0.0) for p in plants]
+    clean = [replace(p, gyro_noise_std=0.0, gyro_bias_std=0.0) for p in params]
     out = []
     for row in traces:
         first = row[0]

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import importlib
 import warnings
-from typing import TypeVar
+from collections.abc import Callable, Mapping
+from typing import Any, TypeVar
 
-__all__ = ["deprecation_text", "renamed"]
+__all__ = ["deprecation_text", "renamed", "renamed_attributes"]
 
 T = TypeVar("T")
 
@@ -29,3 +31,29 @@ def renamed(old: str, new: str, value: T, stacklevel: int = 3) -> T:
     """
     warnings.warn(deprecation_text(old, new), DeprecationWarning, stacklevel=stacklevel)
     return value
+
+
+def renamed_attributes(module: str, names: Mapping[str, str]) -> Callable[[str], Any]:
+    """A module ``__getattr__`` that serves each old name of ``names`` as its new one, for one release.
+
+    A new name is a name in ``module`` itself or, dotted, a name elsewhere (``"halfquad_gym.suites.X"``).
+
+    >>> import warnings
+    >>> get = renamed_attributes("halfquad_gym.suites", {"old_suites": "SUITES"})
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     get("old_suites")[0]
+    'protocol'
+    >>> str(caught[0].message)
+    'halfquad_gym.suites.old_suites is deprecated and goes in the next release; use SUITES'
+    """
+
+    def __getattr__(name: str) -> Any:
+        if name not in names:
+            raise AttributeError(f"module {module!r} has no attribute {name!r}")
+        new = names[name]
+        home, _, attr = new.rpartition(".")
+        value = getattr(importlib.import_module(home or module), attr)
+        return renamed(f"{module}.{name}", new, value)
+
+    return __getattr__

@@ -14,9 +14,9 @@ from .backend import Floats
 from .disturbances import make_disturbances
 from .params import AeroParams
 from .plant import Plant, simulator
-from .references import Schedule, draw_schedules, make_reference
+from .references import Schedule, draw_schedules, make_schedule
 from .streams import EpisodeSeeds
-from .task import ConfigView, EnvConfig, EnvKwargs, observation_space, real_actions
+from .task import ConfigView, EnvConfig, EnvKwargs, observation_space, real_actions, renamed_schedule
 
 __all__ = ["HalfQuadYawEnv"]
 
@@ -88,11 +88,11 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
 
     ## Starting State
 
-    At rest (``psi' = 0``, motors off) at the reference's starting yaw: ``-45 deg``
+    At rest (``psi' = 0``, motors off) at the schedule's starting yaw: ``-45 deg``
     for ``lab_square``, the initial level for ``step``, the offset for ``sine``, and
     uniform in ``[-180, 180] deg`` for ``random_steps``.  ``reset(options={"initial_yaw":
-    rad})`` overrides it, and ``options={"reference": name_or_object}`` replaces the
-    reference for that episode.
+    rad})`` overrides it, and ``options={"schedule": name_or_object}`` replaces the
+    schedule for that episode.
 
     ``reset(seed=s)`` runs the episode of seed ``s``: its plant draw, gyro bias,
     reference, disturbances and sensor noise each come from a stream of its own,
@@ -115,7 +115,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
 
     ```python
     gym.make("HalfQuadYaw-v1", profile="lab", params=None, dt=0.02,
-             reference="random_steps", episode_seconds=20.0, render_mode=None,
+             schedule="random_steps", episode_seconds=20.0, render_mode=None,
              disturbance=None, reward_weights=None, plant=None)
     ```
 
@@ -127,11 +127,14 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
       a ``*.json`` profile file.
     * ``params``: an :class:`~halfquad_gym.AeroParams` replacing the profile's values.
     * ``dt``: control period, s, in [0.001, 0.1].
-    * ``reference``: ``"random_steps"``, ``"step"``, ``"sine"``, ``"lab_square"``, ``"ramp"``, an
+    * ``schedule``: how each episode's reference (its setpoint, rad) is drawn:
+      ``"random_steps"``, ``"step"``, ``"sine"``, ``"lab_square"``, ``"ramp"``, an
       object from :mod:`halfquad_gym.references`, or your own object with
       ``build(rng, duration) -> Schedule`` (and optionally
       ``build_batch(rng, duration, n) -> ScheduleBatch``, which both environments use,
       with row-parallel draws of each episode's own stream; a single env draws a batch of one).
+      0.4 named it ``reference``, the name of the setpoint itself; that name still works
+      for one release, with a ``DeprecationWarning`` (in reset's options too).
     * ``episode_seconds``: episode length, s.
     * ``render_mode``: ``"human"`` or ``"rgb_array"`` (a top view of the Aero).
     * ``disturbance``: torques on the yaw and sensor faults of every episode
@@ -243,16 +246,16 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
     # -- Gymnasium API -------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
-        options = dict(options or {})
-        unknown = sorted(set(options) - {"initial_yaw", "reference", "disturbance"})
+        options = renamed_schedule(dict(options or {}), "options['reference']", "options['schedule']")
+        unknown = sorted(set(options) - {"initial_yaw", "schedule", "disturbance"})
         if unknown:
-            raise ValueError(f"unknown reset option(s) {unknown}; allowed: ['disturbance', 'initial_yaw', 'reference']")
+            raise ValueError(f"unknown reset option(s) {unknown}; allowed: ['disturbance', 'initial_yaw', 'schedule']")
         extra: dict[str, Any] = {}
         if "disturbance" in options:
             if not getattr(self.plant, "takes_disturbance", False):
                 raise ValueError("options['disturbance'] acts on the simulated plant, not on this env's plant")
             extra["disturbance"] = make_disturbances(options["disturbance"])
-        reference = make_reference(options["reference"]) if "reference" in options else self.reference
+        kind = make_schedule(options["schedule"]) if "schedule" in options else self.config.schedule
         yaw0 = options.get("initial_yaw")
         if yaw0 is not None:
             yaw0 = float(yaw0)
@@ -261,7 +264,7 @@ class HalfQuadYawEnv(ConfigView, gym.Env):
         episode, seeds_after = self._seeds.draw(
             np.zeros(1, dtype=np.int64), None if seed is None else [seed], self.np_random
         )
-        schedule: Schedule = draw_schedules(reference, episode, self.episode_seconds).row(0)
+        schedule: Schedule = draw_schedules(kind, episode, self.episode_seconds).row(0)
         ref, seg = schedule.sample(self.dt, self.n_steps)
         self.plant.reset(schedule.initial_yaw if yaw0 is None else yaw0, episode, **extra)
         self._seeds = seeds_after

@@ -199,7 +199,12 @@ def coulomb_volts(fit: Mapping[str, Any], Jy: float, thrust: float) -> float:
 
 
 def sized_programs(
-    kind: str, known: AeroParams, budget: float, decel: float = 1.0, friction_volts: float = 0.0
+    kind: str,
+    known: AeroParams,
+    budget: float,
+    decel: float = 1.0,
+    friction_volts: float = 0.0,
+    steady_levels: bool = True,
 ) -> list[Program]:
     """An experiment's programs, sized on the plant ``known`` so far to keep its rate within ``budget``.
 
@@ -218,6 +223,10 @@ def sized_programs(
     friction_volts : float
         The Coulomb friction as a voltage (:func:`coulomb_volts`): no step goes below three
         times it (or below 1.2 times where the budget allows no more).
+    steady_levels : bool
+        The staircase's coarse levels, held 5 s each for the Coulomb fit, where the damping
+        lets the rate settle within them; ``False`` leaves them out (the Coulomb friction then
+        comes from the steps, as on an Aero 2): 100 s less on an Aero 1 (``--programs short``).
 
     Returns
     -------
@@ -260,7 +269,7 @@ def sized_programs(
         return [(f"step_{v:.3g}V", step_input(dt, v), dt) for v in volts]
     if kind == "friction":
         dt = 0.01
-        coarse = known.Dy > 0 and 3.0 * known.Jy / known.Dy <= 5.0  # steady within a 5 s hold
+        coarse = steady_levels and known.Dy > 0 and 3.0 * known.Jy / known.Dy <= 5.0  # steady within a 5 s hold
         tops = [8.0 - 0.5 * k for k in range(15)]  # 8 V down to 1 V
 
         def staircase(top: float, with_coarse: bool = coarse) -> np.ndarray:

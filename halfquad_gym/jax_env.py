@@ -119,10 +119,10 @@ class EpisodeBank:
         episodes = Episodes.of(given)
         n, steps = len(given), cfg.n_steps
         draw = draw_episodes(cfg.profile, episodes, cfg.dt, steps, [cfg.disturbance] * n)
-        coef = dynamics.plant_coefficients(draw.plants, cfg.dt)
+        coef = dynamics.plant_coefficients(draw.params, cfg.dt)
         cols = {} if coef.uniform else {k: np.asarray(v) for k, v in coef.columns().items()}
-        sc = sensor_constants(draw.plants, cfg.dt)
-        schedules = draw_schedules(cfg.reference, episodes, cfg.episode_seconds)
+        sc = sensor_constants(draw.params, cfg.dt)
+        schedules = draw_schedules(cfg.schedule, episodes, cfg.episode_seconds)
         reference, segment = schedules.sample(cfg.dt, steps)
 
         def per_row(x: Any) -> np.ndarray:

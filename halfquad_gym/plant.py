@@ -36,6 +36,7 @@ import numpy as np
 
 from . import dynamics, sensors
 from .backend import Arrays, Floats
+from .deprecation import renamed
 from .disturbances import Disturbances, DisturbanceTrace, realize
 from .params import AeroParams, Profile, get_profile, validate_dt
 from .streams import Episodes, normal_at
@@ -97,8 +98,8 @@ def _per_plant(values: Sequence[float]) -> Any:
 class EpisodeDraw(NamedTuple):
     """What episodes draw for their plants at reset (:func:`draw_episodes`), one entry per episode."""
 
-    #: each episode's plant: the profile's draw on a randomised profile, its nominal plant otherwise
-    plants: list[AeroParams]
+    #: each episode's plant parameters: the profile's draw on a randomised profile, its nominal ones otherwise
+    params: list[AeroParams]
     #: each episode's gyro bias, rad/s
     bias: np.ndarray
     #: each episode's key of its sensor-noise stream: sample ``k``'s noise is ``normal_at(key, k)``
@@ -113,7 +114,7 @@ def draw_episodes(
     dt: float,
     horizon: int | None,
     disturbances: Sequence[Disturbances | None],
-    plants: Sequence[AeroParams] | None = None,
+    params: Sequence[AeroParams] | None = None,
 ) -> EpisodeDraw:
     """The plant side of episodes ``episodes``, each from its own streams (:mod:`~halfquad_gym.streams`).
 
@@ -134,12 +135,12 @@ def draw_episodes(
         some episode has a disturbance.
     disturbances : sequence
         Each episode's disturbances (``None``: none).
-    plants : sequence of AeroParams, optional
-        Each episode's plant instead of the profile's.
+    params : sequence of AeroParams, optional
+        Each episode's plant parameters instead of the profile's.
     """
     n = len(episodes)
-    if plants is not None:
-        drawn = list(plants)
+    if params is not None:
+        drawn = list(params)
     elif profile.randomized:
         drawn = profile.sample_batch(episodes.draws("plant"), n)
     else:
@@ -174,15 +175,15 @@ class SensorConstants(NamedTuple):
     voltage_limit: Any
 
 
-def sensor_constants(plants: Sequence[AeroParams], dt: float, one: bool = False) -> SensorConstants:
-    """The :class:`SensorConstants` of ``plants`` at control period ``dt``: floats where ``one``
+def sensor_constants(params: Sequence[AeroParams], dt: float, one: bool = False) -> SensorConstants:
+    """The :class:`SensorConstants` of plants ``params`` at control period ``dt``: floats where ``one``
     (a single plant), else one float where every plant shares a value, and an array otherwise."""
 
     def const(fn: Any) -> Any:
-        vals = [fn(p) for p in plants]
+        vals = [fn(p) for p in params]
         return vals[0] if one else _per_plant(vals)
 
-    periods = sensors.velocity_periods([p.velocity_window for p in plants], dt)
+    periods = sensors.velocity_periods([p.velocity_window for p in params], dt)
     return SensorConstants(
         const(lambda p: p.encoder_resolution),
         const(lambda p: float(p.gyro_noise_std)),
@@ -268,7 +269,7 @@ class SimulatedPlant:
         """Install plant parameters (one, or one per row) and their derived constants."""
         self.coef = dynamics.plant_coefficients(params, self.dt)
         plist = [params] if isinstance(params, AeroParams) else params
-        self.plants = plist
+        self.row_params = plist
         c = sensor_constants(plist, self.dt, one=self.num is None)
         self._q, self._noise, self._range = c.resolution, c.noise_std, c.full_scale
         self._periods_v, self._window, self.voltage_limit = c.velocity_periods, c.window, c.voltage_limit
@@ -276,7 +277,12 @@ class SimulatedPlant:
     @property
     def params(self) -> AeroParams:
         """This episode's parameters (of row 0 for a batch)."""
-        return self.plants[0]
+        return self.row_params[0]
+
+    @property
+    def plants(self) -> list[AeroParams]:
+        """:attr:`row_params`'s name in 0.4, for one release."""
+        return renamed("SimulatedPlant.plants", "SimulatedPlant.row_params", self.row_params)
 
     # -- the Plant protocol ------------------------------------------------------
     def reset(
@@ -311,10 +317,10 @@ class SimulatedPlant:
             eps = Episodes.coerce(seed, 1)
             d = self.disturbance if disturbance is DEFAULT else disturbance
             draw = draw_episodes(
-                self.profile, eps, self.dt, self.horizon, [d], None if self.profile.randomized else self.plants
+                self.profile, eps, self.dt, self.horizon, [d], None if self.profile.randomized else self.row_params
             )
             if self.profile.randomized:
-                self._set(draw.plants[0])
+                self._set(draw.params[0])
             self.bias = float(draw.bias[0])
             self.state = dynamics.rest_state(float(yaw0))
             self._fill_counts(None)
@@ -342,13 +348,13 @@ class SimulatedPlant:
             self.dt,
             self.horizon,
             per_row,
-            [self.plants[i] for i in idx.tolist()] if fixed else params,
+            [self.row_params[i] for i in idx.tolist()] if fixed else params,
         )
         if not fixed:
-            plants = list(self.plants)
-            for i, p in zip(idx.tolist(), draw.plants, strict=True):
-                plants[i] = p
-            self._set(plants)
+            rows_now = list(self.row_params)
+            for i, p in zip(idx.tolist(), draw.params, strict=True):
+                rows_now[i] = p
+            self._set(rows_now)
         bias = self.bias.copy()
         bias[idx] = draw.bias
         self.bias = bias

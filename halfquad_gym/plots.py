@@ -15,10 +15,11 @@ from typing import Any
 import numpy as np
 
 from .benchmark import Scorecard
+from .deprecation import renamed
 from .fileio import atomic_path
 from .metrics import LAB_SPECS, spec_text
 
-__all__ = ["plot_step_response", "plot_overlay", "plot_suite", "plot_limit_ratio"]
+__all__ = ["plot_step_response", "plot_overlay", "plot_suite", "plot_limit_ratio", "plot_sim_and_device"]
 
 
 def _pyplot() -> Any:
@@ -49,9 +50,9 @@ def _finish(plt: Any, fig: Any, ax1: Any, ax2: Any, path: str | Path) -> None:
     plt.close(fig)
 
 
-def _row(card: Scorecard, test: str, plant: int | None = None) -> int:
+def _row(card: Scorecard, test: str, draw: int | None = None) -> int:
     for j, r in enumerate(card.records):
-        if r["test"] == test and (plant is None or r.get("plant") in (None, plant)):
+        if r["test"] == test and (draw is None or r.get("draw") in (None, draw)):
             return j
     raise ValueError(f"no test {test!r} in the scorecard; tests: {sorted({r['test'] for r in card.records})}")
 
@@ -91,7 +92,13 @@ def _band(ax: Any, rec: dict[str, Any], t_end: float) -> None:
 
 
 def plot_step_response(
-    card: Scorecard, path: str | Path, test: str | None = None, plant: int | None = None, overlay: Any = None
+    card: Scorecard,
+    path: str | Path,
+    test: str | None = None,
+    draw: int | None = None,
+    overlay: Any = None,
+    *,
+    plant: int | None = None,
 ) -> None:
     """One test's response, like the guide's figures, saved as PNG at ``path``.
 
@@ -99,15 +106,18 @@ def plot_step_response(
     on the scored step, and the voltage (V) below with its limits.  ``test`` defaults
     to ``lab_square`` where the scorecard has it, else its first record.  ``overlay``
     is another scorecard (e.g. the simulator's answer to the same reference and policy,
-    ``halfquad run --compare-sim``) drawn dashed over this one.
+    ``halfquad run --compare-sim``) drawn dashed over this one.  ``draw`` picks one plant
+    of a randomised profile (the first by default; ``plant`` is its name in 0.4).
     """
+    if plant is not None:
+        draw = renamed("plot_step_response(plant=)", "draw=", plant)
     if not card.series:
         raise ValueError("the scorecard has no time series; run the protocol with record=True")
     if not card.records:
         raise ValueError("the scorecard has no scored step to plot")
     if test is None:
         test = "lab_square" if any(r["test"] == "lab_square" for r in card.records) else card.records[0]["test"]
-    j = _row(card, test, plant)
+    j = _row(card, test, draw)
     rec = card.records[j]
     s = card.series
     t = s["t"]
@@ -186,13 +196,17 @@ def plot_overlay(cards: Sequence[Scorecard], path: str | Path, test: str = "lab_
     _finish(plt, fig, ax1, ax2, path)
 
 
-def plot_suite(cards: Sequence[Scorecard], path: str | Path, plant: int | None = None) -> None:
+def plot_suite(
+    cards: Sequence[Scorecard], path: str | Path, draw: int | None = None, *, plant: int | None = None
+) -> None:
     """Every test of a suite (one panel each) with every policy's yaw on it (``halfquad compare --suite extended``).
 
     The reference is dashed black; on a disturbance test the grey band is the lab's
-    +/-2 deg and the dotted line the disturbance's onset.  ``plant`` picks one plant of a
-    randomised profile (the first by default).
+    +/-2 deg and the dotted line the disturbance's onset.  ``draw`` picks one plant of a
+    randomised profile (the first by default; ``plant`` is its name in 0.4).
     """
+    if plant is not None:
+        draw = renamed("plot_suite(plant=)", "draw=", plant)
     if not cards or not all(c.series for c in cards):
         raise ValueError("plot_suite needs scorecards with time series (record=True)")
     tests = list(dict.fromkeys(r["test"] for r in cards[0].records))
@@ -203,7 +217,7 @@ def plot_suite(cards: Sequence[Scorecard], path: str | Path, plant: int | None =
     e = LAB_SPECS.steady_state_error_deg
     for ax, test in zip(axes.ravel(), tests, strict=False):
         for k, card in enumerate(cards):
-            j = _row(card, test, plant)
+            j = _row(card, test, draw)
             s, rec = card.series, card.records[j]
             if k == 0:
                 ax.plot(s["t"], np.degrees(s["reference"][j]), "k--", lw=1.0, label="reference")
@@ -211,7 +225,7 @@ def plot_suite(cards: Sequence[Scorecard], path: str | Path, plant: int | None =
                     ax.axhspan(-e, e, color="0.5", alpha=0.18, lw=0)
                     ax.axvline(rec["step_time_s"], color="k", ls=":", lw=0.8)
             ax.plot(s["t"], np.degrees(s["yaw"][j]), ls=STYLES[k % len(STYLES)], lw=1.2, label=card.policy)
-        failed = [c.policy for c in cards if not c.records[_row(c, test, plant)]["passed"]]
+        failed = [c.policy for c in cards if not c.records[_row(c, test, draw)]["passed"]]
         ax.set_title(f"{test}: " + (f"{', '.join(failed)} fail" if failed else "all pass"), fontsize=10)
         ax.set_xlabel("time (s)", fontsize=9)
         ax.set_ylabel("yaw (deg)", fontsize=9)
@@ -259,4 +273,47 @@ def plot_limit_ratio(cards: Sequence[Scorecard], path: str | Path) -> None:
     fig.tight_layout()
     with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+
+
+def plot_sim_and_device(sim: Scorecard, device: Scorecard, path: str | Path, title: str = "") -> None:
+    """One controller's ``lab_square`` in simulation above the same on the device, and both voltages below.
+
+    ``sim`` and ``device`` are scorecards of one episode each, with their series
+    (:func:`~halfquad_gym.benchmark.run_episode`, :func:`~halfquad_gym.benchmark.score_recording`),
+    scored on their last step.  Each yaw panel has the reference, the lab's +/-2 deg band
+    over the scored window, the peak and the verdict, in the style of the lab guide's
+    figures; the voltage panel has both runs against the limits.
+    """
+    if not (sim.series and device.series and sim.records and device.records):
+        raise ValueError("plot_sim_and_device needs two scorecards with a scored step and their time series")
+    plt = _pyplot()
+    fig, axes = plt.subplots(
+        3, 1, figsize=(8.0, 7.6), sharex=True, gridspec_kw={"height_ratios": [2, 2, 1.3]}, squeeze=True
+    )
+    for ax, card, where, colour in ((axes[0], sim, "in simulation", "b"), (axes[1], device, "on the device", "k")):
+        s, rec = card.series, card.records[-1]
+        t = s["t"]
+        _band(ax, rec, float(t[-1]))
+        # the reference up to its last period (at the record's last sample lab_square starts its next half)
+        ax.plot(t[:-1], np.degrees(s["reference"][-1][:-1]), "r--", lw=1.2, drawstyle="steps-post", label="reference")
+        ax.plot(t, np.degrees(s["yaw"][-1]), "-", color=colour, lw=1.5, label=f"yaw {where}")
+        ax.plot([rec["step_time_s"] + rec["peak_time_s"]], [rec["peak_value_deg"]], "o", color="m", ms=4, label="peak")
+        ax.set_title(f"{where}: {_title(rec)}", fontsize=10)
+        ax.set_ylabel("yaw (deg)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="lower right", fontsize=8)
+    for card, label, style in ((sim, "in simulation", "b--"), (device, "on the device", "k-")):
+        s = card.series
+        axes[2].plot(s["t"], s["voltage"][-1], style, lw=1.0, drawstyle="steps-post", label=label)
+    _limits(axes[2], device.voltage_limit)
+    axes[2].set_ylabel("voltage (V)")
+    axes[2].set_xlabel("time (s)")
+    axes[2].grid(True, alpha=0.3)
+    axes[2].legend(loc="lower right", fontsize=8, ncol=3)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
     plt.close(fig)

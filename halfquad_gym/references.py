@@ -1,6 +1,11 @@
-"""Yaw setpoints: steps, the lab's square wave, random step sequences and sines.
+"""The reference: the yaw setpoint r(t), drawn from a schedule (steps, the lab's square wave, random steps, sines).
 
-A reference object is a frozen description; :meth:`build` turns it, with a seeded
+Two words, one idea each.  The *reference* is the setpoint signal itself, in rad: what
+``info["reference"]``, the traces' ``reference`` column and the metrics hold.  A
+*schedule* is how an episode's reference is made: a schedule kind (:data:`SCHEDULES`:
+:class:`Step`, :class:`LabSquare`, :class:`RandomSteps`, :class:`Sine`, :class:`Ramp`,
+or an object of your own with ``build``) is a frozen description, given to the
+environments as ``schedule=`` (``reference=`` in 0.4); :meth:`build` turns it, with a seeded
 generator, into a :class:`Schedule` for one episode, and :func:`draw_schedules` into a
 :class:`ScheduleBatch` for many episodes at once, each from its own random stream
 (:mod:`halfquad_gym.streams`; the built-in references draw a whole batch with a few
@@ -9,8 +14,9 @@ form, a piecewise-constant level plus a sine:
 
     r(t) = levels[k] + amplitude * sin(2 pi frequency t + phase),  times[k] <= t < times[k+1]
 
-so the single and the vector environment evaluate every kind of reference the same
-way.  Angles are in radians, times in seconds.
+so the single and the vector environment evaluate every kind of schedule the same
+way.  Angles are in radians, times in seconds.  (The random stream that schedules draw
+from keeps its name, ``"reference"``, so that every episode draws what it drew in 0.4.)
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from .deprecation import renamed_attributes
 from .streams import Episodes
 from .units import DEG
 
@@ -34,8 +41,9 @@ __all__ = [
     "RandomSteps",
     "Sine",
     "Ramp",
-    "REFERENCES",
-    "make_reference",
+    "ScheduleKind",
+    "SCHEDULES",
+    "make_schedule",
 ]
 
 
@@ -223,35 +231,35 @@ class ScheduleBatch:
         )
 
 
-def build_schedule(reference: Any, rng: np.random.Generator, duration: float) -> Schedule:
-    """One episode's schedule of a reference object, checked to be a :class:`Schedule`."""
-    s = reference.build(rng, duration)
+def build_schedule(kind: Any, rng: np.random.Generator, duration: float) -> Schedule:
+    """One episode's schedule of a schedule kind, checked to be a :class:`Schedule`."""
+    s = kind.build(rng, duration)
     if not isinstance(s, Schedule):
         raise ValueError(
-            f"{type(reference).__name__}.build(rng, duration) returned {type(s).__name__}; "
+            f"{type(kind).__name__}.build(rng, duration) returned {type(s).__name__}; "
             "it must return a halfquad_gym.references.Schedule"
         )
     return s
 
 
-def draw_schedules(reference: Any, episodes: Episodes, duration: float) -> ScheduleBatch:
-    """One schedule of ``reference`` per episode of ``episodes``, each from its own reference stream.
+def draw_schedules(kind: Any, episodes: Episodes, duration: float) -> ScheduleBatch:
+    """One schedule of the schedule kind ``kind`` per episode of ``episodes``, each from its own stream.
 
-    Uses the reference's own ``build_batch(rng, duration, n)`` where it has one (all
-    built-in references do), with row-parallel draws (:class:`~halfquad_gym.streams.RowDraws`),
+    Uses the kind's own ``build_batch(rng, duration, n)`` where it has one (all
+    built-in kinds do), with row-parallel draws (:class:`~halfquad_gym.streams.RowDraws`),
     and otherwise calls its ``build`` once per episode with that episode's generator.
     A single environment draws its episode's schedule the same way, as a batch of one.
     """
     n = len(episodes)
-    if hasattr(reference, "build_batch"):
-        b = reference.build_batch(episodes.draws("reference"), duration, n)
+    if hasattr(kind, "build_batch"):
+        b = kind.build_batch(episodes.draws("reference"), duration, n)
         if not isinstance(b, ScheduleBatch) or len(b) != n:
             raise ValueError(
-                f"{type(reference).__name__}.build_batch(rng, duration, {n}) must return a ScheduleBatch of {n} rows, "
+                f"{type(kind).__name__}.build_batch(rng, duration, {n}) must return a ScheduleBatch of {n} rows, "
                 f"got {type(b).__name__}"
             )
         return b
-    return ScheduleBatch.of([build_schedule(reference, episodes.generator(i, "reference"), duration) for i in range(n)])
+    return ScheduleBatch.of([build_schedule(kind, episodes.generator(i, "reference"), duration) for i in range(n)])
 
 
 class ScheduleTracker:
@@ -501,10 +509,11 @@ class Ramp(_Checked):
         return ScheduleBatch.repeat(self.build(rng, duration), n)
 
 
-Reference = Step | LabSquare | RandomSteps | Sine | Ramp
+#: the built-in schedule kinds
+ScheduleKind = Step | LabSquare | RandomSteps | Sine | Ramp
 
-#: Reference names accepted by the environments.
-REFERENCES: dict[str, type] = {
+#: The schedule names the environments accept (``schedule=``).
+SCHEDULES: dict[str, type] = {
     "random_steps": RandomSteps,
     "step": Step,
     "sine": Sine,
@@ -513,23 +522,27 @@ REFERENCES: dict[str, type] = {
 }
 
 
-def make_reference(spec: str | Reference) -> Reference:
-    """A reference object from a name in :data:`REFERENCES` or an object with ``build``."""
+def make_schedule(spec: str | ScheduleKind) -> ScheduleKind:
+    """A schedule kind from a name in :data:`SCHEDULES` or an object with ``build``."""
     if isinstance(spec, str):
-        if spec not in REFERENCES:
-            raise ValueError(f"unknown reference {spec!r}; valid names: {sorted(REFERENCES)}")
-        return REFERENCES[spec]()
+        if spec not in SCHEDULES:
+            raise ValueError(f"unknown schedule {spec!r}; valid names: {sorted(SCHEDULES)}")
+        return SCHEDULES[spec]()
     if not callable(getattr(spec, "build", None)):
         raise ValueError(
-            f"reference must be one of {sorted(REFERENCES)} or an object with build(rng, duration), got {spec!r}"
+            f"schedule must be one of {sorted(SCHEDULES)} or an object with build(rng, duration), got {spec!r}"
         )
     return spec
 
 
-def __getattr__(name: str) -> Any:
-    """``BatchSchedule``, the tracker's name in 0.4 (the words of :class:`ScheduleBatch` swapped), for one release."""
-    if name == "BatchSchedule":
-        from .deprecation import renamed
-
-        return renamed("halfquad_gym.references.BatchSchedule", "ScheduleTracker", ScheduleTracker)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+#: the names of 0.4, for one release: the tracker's (the words of ScheduleBatch swapped), and the schedule
+#: kinds' ("reference" named the setpoint signal and its schedule both)
+__getattr__ = renamed_attributes(
+    __name__,
+    {
+        "BatchSchedule": "ScheduleTracker",
+        "Reference": "ScheduleKind",
+        "REFERENCES": "SCHEDULES",
+        "make_reference": "make_schedule",
+    },
+)

@@ -3,7 +3,9 @@
 :mod:`halfquad_gym.benchmark` runs the suites; this module turns what a run recorded
 (:class:`Series`) into records (:func:`score_series`) and holds them (:class:`Scorecard`).
 
-Each record holds the test name, the profile, the plant index, the time of the scored
+Each record holds the test name, the profile, the draw (the index of its plant among a
+randomised profile's seeded draws, ``None`` on a profile's one plant; 0.4 named it
+``plant``), the time of the scored
 step (``step_time_s``) and its setpoint (``setpoint_deg``), the metrics of
 :func:`halfquad_gym.metrics.step_metrics` (``peak_time_s``, ``overshoot_pct``,
 ``steady_state_error_deg``, ``rise_time_s``, ``settling_time_s``,
@@ -25,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .fileio import atomic_write_text, to_json
 from .limits import time_optimal
@@ -40,7 +43,10 @@ from .metrics import (
 from .params import AeroParams
 from .suites import PROTOCOL_VERSION, BenchTest
 
-__all__ = ["Scorecard", "RunSettings", "Series", "score_series"]
+__all__ = ["Scorecard", "RunSettings", "Series", "score_series", "score_recording", "MIN_SCORED_S"]
+
+#: an episode's setpoint stretch shorter than this is not scored, s (the peak-time spec)
+MIN_SCORED_S = 2.0
 
 
 @dataclass
@@ -88,7 +94,8 @@ class Scorecard:
     def to_markdown(self, title: bool = True, suite: str | None = None) -> str:
         """A table, one row per test, with each spec's pass or fail (the columns of the suite's kind),
         under a heading naming the policy and the profile, and ``suite`` where given."""
-        heading = f"### {self.policy} on `{self.profile}`" + (f": the {suite} suite" if suite else "")
+        named = "" if not suite else (": the protocol" if suite == "protocol" else f": the {suite} suite")
+        heading = f"### {self.policy} on `{self.profile}`{named}"
         lines = [heading, ""] if title else []
         if self.records and all("recovery_time_s" in r for r in self.records):
             lines += self._table(
@@ -115,7 +122,7 @@ class Scorecard:
         """Rows of ``header``'s table: the test, ``cells(record, mark)``, then the voltage, IAE and verdict."""
         lines = [header, "|" + "---|" * header.count(" | ") + "---|"]
         for r in self.records:
-            name = r["test"] + (f" #{r['plant']}" if r.get("plant") is not None else "")
+            name = r["test"] + (f" #{r['draw']}" if r.get("draw") is not None else "")
 
             def mark(check: str, r: dict[str, Any] = r) -> str:
                 return "" if r.get(f"pass_{check}", True) else " ✗"
@@ -148,14 +155,14 @@ class Scorecard:
             raise ValueError("this scorecard has no time series; run the protocol with record=True")
         buf = io.StringIO()
         w = csv.writer(buf)
-        w.writerow(["test", "plant", "t", "reference", "yaw", "gyro", "voltage"])
+        w.writerow(["test", "draw", "t", "reference", "yaw", "gyro", "voltage"])
         s = self.series
         for j, rec in enumerate(self.records):
             for k in range(s["t"].size):
                 w.writerow(
                     [
                         rec["test"],
-                        "" if rec.get("plant") is None else rec["plant"],
+                        "" if rec.get("draw") is None else rec["draw"],
                         f"{s['t'][k]:.6g}",
                         f"{s['reference'][j, k]:.9g}",
                         f"{s['yaw'][j, k]:.9g}",
@@ -199,9 +206,9 @@ class Series:
 
 
 @functools.lru_cache(maxsize=4096)
-def _limit(plant: AeroParams, distance: float) -> float:
+def _limit(params: AeroParams, distance: float) -> float:
     """The time-optimal limit of a step (cached: the randomised protocol asks for the same ones again)."""
-    return time_optimal(plant, distance)
+    return time_optimal(params, distance)
 
 
 #: the step metrics a tracking record leaves at NaN (it has no single step)
@@ -215,18 +222,18 @@ def score_series(
     rows: Sequence[tuple[BenchTest, int | None]],
     series: Series,
     vmax: float,
-    plants: Sequence[AeroParams],
+    params: Sequence[AeroParams],
 ) -> Scorecard:
     """Score every row's recorded response with :func:`~halfquad_gym.metrics.step_metrics`, and its
-    peak time against the time-optimal limit of its plant (``plants``, one per row)."""
+    peak time against the time-optimal limit of its plant (``params``, one per row; a row is its test and draw)."""
     t = np.arange(series.steps + 1) * dt
     records = []
-    for j, (test, plant) in enumerate(rows):
+    for j, (test, draw) in enumerate(rows):
         m = (t >= test.step_time - 1e-9) & (t <= test.end_time + 1e-9)
         rec: dict[str, Any] = {
             "test": test.name,
             "profile": profile,
-            "plant": plant,
+            "draw": draw,
             "step_time_s": test.step_time,
             "setpoint_deg": math.degrees(test.r1),
         }
@@ -257,9 +264,51 @@ def score_series(
                     t[m] - test.step_time, series.yaw[j, m], test.r0, test.r1, u=series.volt[j, m], voltage_limit=vmax
                 ).as_dict()
             )
-        limit = _limit(plants[j], test.r1 - test.r0) if test.kind == "step" else math.nan
+        limit = _limit(params[j], test.r1 - test.r0) if test.kind == "step" else math.nan
         rec["time_optimal_s"] = limit
         rec["peak_time_ratio"] = rec["peak_time_s"] / limit if limit > 0 else math.nan
         records.append(rec)
     data = {"t": t, "yaw": series.yaw, "reference": series.ref, "gyro": series.gyro, "voltage": series.volt}
     return Scorecard(run.name, profile, dt, records, data if run.record else {}, vmax)
+
+
+def score_recording(
+    run: RunSettings,
+    profile: str,
+    dt: float,
+    reference: ArrayLike,
+    yaw: ArrayLike,
+    voltage: ArrayLike,
+    initial_yaw: float,
+    params: AeroParams,
+    gyro: ArrayLike | None = None,
+) -> Scorecard:
+    """Score one recorded episode as :func:`~halfquad_gym.benchmark.run_episode` does: every setpoint change one step.
+
+    ``reference``, ``yaw`` and ``voltage`` (and ``gyro``) hold one value a period from the
+    episode's start (the voltage at sample k is held over the period after it), and
+    ``initial_yaw`` is the schedule's level before its first sample.  The same scoring
+    serves a record kept elsewhere: a simulated card's true yaw
+    (:func:`~halfquad_gym.hardware.card_record.episode_truth`), or a CSV from a device.
+    """
+    r = np.asarray(reference, dtype=float)
+    y, u = np.asarray(yaw, dtype=float), np.asarray(voltage, dtype=float)
+    g = None if gyro is None else np.asarray(gyro, dtype=float)
+    n = r.size
+    if not (y.size == u.size == n) or (g is not None and g.size != n):
+        sizes = f"{n}, {y.size}, {u.size}" + ("" if g is None else f", {g.size}")
+        raise ValueError(f"reference, yaw, voltage (and gyro) must hold one value a sample, got {sizes}")
+    changes = [0, *(np.flatnonzero(np.abs(np.diff(r)) > 1e-12) + 1).tolist()]
+    tests = []
+    ends = [*changes[1:], n]
+    for i, (k, k_end) in enumerate(zip(changes, ends, strict=True)):
+        r0 = float(initial_yaw) if i == 0 else float(r[k - 1])
+        if abs(float(r[k]) - r0) <= 1e-9 or (k_end - k) * dt < MIN_SCORED_S - 1e-9:
+            continue  # no step (lab_square's first half, at its starting level), or too short to score
+        name_k = f"step@{k * dt:g}s"
+        tests.append(BenchTest(name_k, None, r0, k * dt, r0, float(r[k]), end_time=k_end * dt))
+    series = Series(max(len(tests), 1), n - 1)
+    series.yaw[:], series.ref[:], series.volt[:] = y, r, u
+    series.gyro[:] = np.nan if g is None else g
+    rows = [(x, None) for x in tests]
+    return score_series(run, profile, dt, rows, series, float(params.voltage_limit), [params] * len(rows))

@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from .deprecation import renamed, renamed_attributes
 from .disturbances import (
     EncoderDrop,
     EncoderGlitch,
@@ -60,8 +61,8 @@ __all__ = [
     "BenchTest",
     "protocol_tests",
     "validation_tests",
-    "validation_plants",
-    "randomized_plants",
+    "validation_params",
+    "randomized_params",
     "disturbance_tests",
     "tracking_tests",
     "SUITES",
@@ -93,10 +94,11 @@ VALIDATION_SEED = 1
 
 @dataclass(frozen=True)
 class BenchTest:
-    """One test of the protocol: a reference, where it starts, and the scored window."""
+    """One test of the protocol: its schedule, where it starts, and the scored window."""
 
     name: str
-    reference: Any
+    #: the schedule kind of the test's reference (``reference`` in 0.4)
+    schedule: Any
     initial_yaw: float
     step_time: float
     r0: float
@@ -113,6 +115,11 @@ class BenchTest:
     recover_from: float = math.nan
     #: ``"reject"``: the largest deviation allowed, deg
     deviation_bound_deg: float = math.nan
+
+    @property
+    def reference(self) -> Any:
+        """:attr:`schedule`'s name in 0.4, for one release."""
+        return renamed("BenchTest.reference", "BenchTest.schedule", self.schedule)
 
 
 def protocol_tests(
@@ -252,8 +259,9 @@ def tracking_tests() -> list[BenchTest]:
     return tests
 
 
-#: the suites :func:`run_suite` runs: the protocol, and the two beyond the lab's specs
-SUITES = ("lab", "disturbance", "tracking")
+#: the suites :func:`~halfquad_gym.benchmark.run_suite` runs: the protocol, and the two beyond the lab's specs
+#: (0.4 named the protocol's suite ``"lab"``, the name of a profile; it still works for one release)
+SUITES = ("protocol", "disturbance", "tracking")
 
 
 def check_validation_plants(n: object) -> None:
@@ -263,7 +271,7 @@ def check_validation_plants(n: object) -> None:
         raise ValueError(f"must be an integer in [0, {MAX_VALIDATION_PLANTS}] (0: the nominal plant only), got {n!r}")
 
 
-def validation_plants(
+def validation_params(
     profile: str | Profile, params: AeroParams | None = None, n: int = N_VALIDATION_PLANTS
 ) -> list[AeroParams]:
     """The validation's plants: the nominal, then ``n`` (:data:`N_VALIDATION_PLANTS`) drawn with their own seeds.
@@ -283,6 +291,12 @@ def validation_plants(
     return [nominal, *(spread.sample(np.random.default_rng(VALIDATION_PLANT_SEED + i)) for i in range(n))]
 
 
-def randomized_plants(profile: Profile, n: int = N_RANDOM_PLANTS) -> list[AeroParams]:
+def randomized_params(profile: Profile, n: int = N_RANDOM_PLANTS) -> list[AeroParams]:
     """The fixed, seeded set of plants of a randomised profile in the protocol."""
     return [profile.sample(np.random.default_rng(PLANT_SEED + i)) for i in range(n)]
+
+
+#: the names of 0.4 (a plant's parameters were "plants"), for one release
+__getattr__ = renamed_attributes(
+    __name__, {"randomized_plants": "randomized_params", "validation_plants": "validation_params"}
+)

@@ -11,15 +11,16 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, NamedTuple, TypedDict, Unpack
+from typing import Any, NamedTuple, TypedDict, Unpack, cast
 
 import numpy as np
 from gymnasium import spaces
 
 from .backend import Backend, backend_of
+from .deprecation import renamed
 from .disturbances import Disturbances, make_disturbances
 from .params import AeroParams, Profile, get_profile, validate_dt
-from .references import make_reference
+from .references import make_schedule
 from .specs import LAB_SPECS
 
 __all__ = [
@@ -305,6 +306,8 @@ class EnvKwargs(TypedDict, total=False):
     profile: str | Profile
     params: AeroParams | None
     dt: float
+    schedule: Any
+    #: ``schedule``'s name in 0.4, for one release
     reference: Any
     episode_seconds: float
     render_mode: str | None
@@ -312,12 +315,24 @@ class EnvKwargs(TypedDict, total=False):
     reward_weights: Any
 
 
-#: The default of each of :class:`EnvKwargs`.
+def renamed_schedule(given: dict[str, Any], old: str, new: str) -> dict[str, Any]:
+    """``given`` (an env's keyword arguments or a reset's options) with ``reference``, the name of ``schedule``
+    in 0.4, under its new name, with a ``DeprecationWarning`` that says ``old`` and ``new``.  Giving both fails."""
+    if "reference" not in given:
+        return given
+    if "schedule" in given:
+        raise ValueError("schedule and reference (its name in 0.4) were both given; give schedule alone")
+    out = {k: v for k, v in given.items() if k != "reference"}
+    out["schedule"] = renamed(old, new, given["reference"], stacklevel=4)
+    return out
+
+
+#: The default of each of :class:`EnvKwargs` (``reference``, ``schedule``'s old name, has none).
 ENV_DEFAULTS: EnvKwargs = {
     "profile": "lab",
     "params": None,
     "dt": 0.02,
-    "reference": "random_steps",
+    "schedule": "random_steps",
     "episode_seconds": 20.0,
     "render_mode": None,
     "disturbance": None,
@@ -335,8 +350,9 @@ class EnvConfig:
         Plant profile, with ``params`` already applied as its nominal values.
     dt : float
         Control period, s.
-    reference : object
-        Reference with ``build(rng, duration)`` (see :mod:`halfquad_gym.references`).
+    schedule : object
+        The schedule kind that draws each episode's reference, with ``build(rng, duration)``
+        (see :mod:`halfquad_gym.references`).
     episode_seconds : float
         Episode length, s.
     render_mode : str or None
@@ -348,7 +364,7 @@ class EnvConfig:
 
     profile: Profile
     dt: float
-    reference: Any
+    schedule: Any
     episode_seconds: float
     render_mode: str | None = None
     disturbance: Disturbances | None = None
@@ -365,7 +381,8 @@ class EnvConfig:
         **kwargs
             :class:`EnvKwargs`: ``profile`` (``"lab"``, ``"ideal"``, ``"randomized"``, a
             :class:`Profile` or a ``*.json`` profile file), ``params`` (an :class:`AeroParams` replacing the profile's
-            nominal values), ``dt`` (s), ``reference`` (a name or reference object),
+            nominal values), ``dt`` (s), ``schedule`` (a name of :data:`~halfquad_gym.references.SCHEDULES`
+            or a schedule object; ``reference``, its name in 0.4, for one release),
             ``episode_seconds`` (positive, s), ``render_mode``, ``disturbance`` (see
             :func:`~halfquad_gym.disturbances.make_disturbances`) and ``reward_weights``
             (a dict of some of :data:`REWARD_WEIGHTS`, for shaping in training; see
@@ -376,10 +393,11 @@ class EnvConfig:
         -------
         EnvConfig
         """
-        unknown = sorted(set(kwargs) - set(ENV_DEFAULTS))
+        unknown = sorted(set(kwargs) - set(ENV_DEFAULTS) - {"reference"})
         if unknown:
             raise TypeError(f"unknown keyword argument(s) {unknown}; allowed: {sorted(ENV_DEFAULTS)}")
-        args: EnvKwargs = {**ENV_DEFAULTS, **kwargs}
+        given = renamed_schedule(dict(kwargs), "HalfQuadYaw-v1(reference=)", "schedule=")
+        args = cast(EnvKwargs, {**ENV_DEFAULTS, **given})
         prof = get_profile(args["profile"])
         params = args["params"]
         if params is not None:
@@ -397,7 +415,12 @@ class EnvConfig:
             raise ValueError(f"episode_seconds={seconds!r} s is shorter than one control period (dt={dt!r} s)")
         disturbance = make_disturbances(args["disturbance"])
         weights = RewardWeights.make(args["reward_weights"])
-        return cls(prof, dt, make_reference(args["reference"]), float(seconds), render_mode, disturbance, weights)
+        return cls(prof, dt, make_schedule(args["schedule"]), float(seconds), render_mode, disturbance, weights)
+
+    @property
+    def reference(self) -> Any:
+        """:attr:`schedule`'s name in 0.4, for one release."""
+        return renamed("EnvConfig.reference", "EnvConfig.schedule", self.schedule)
 
     @property
     def n_steps(self) -> int:
@@ -412,8 +435,18 @@ class ConfigView:
 
     @property
     def profile(self) -> str:
-        """Name of the plant profile."""
+        """Name of the plant profile: the simulated plant's, or on hardware the nominal model's."""
         return self.config.profile.name
+
+    @property
+    def runs_on(self) -> str:
+        """Where the episodes run: ``"simulation"`` (the hardware env: ``"hardware"`` or ``"simulated-card"``)."""
+        return "simulation"
+
+    @property
+    def scored_on(self) -> str:
+        """What a scorecard of this env names as its profile: :attr:`profile` in simulation, else :attr:`runs_on`."""
+        return self.profile if self.runs_on == "simulation" else self.runs_on
 
     @property
     def dt(self) -> float:
@@ -422,8 +455,8 @@ class ConfigView:
 
     @property
     def reference(self) -> Any:
-        """The default reference of each episode."""
-        return self.config.reference
+        """``config.schedule``, the schedule kind of each episode, under its name in 0.4, for one release."""
+        return renamed("env.reference", "env.config.schedule", self.config.schedule)
 
     @property
     def episode_seconds(self) -> float:

@@ -24,9 +24,9 @@ from .backend import Arrays
 from .disturbances import make_disturbances
 from .params import AeroParams
 from .plant import SimulatedPlant
-from .references import ScheduleBatch, ScheduleTracker, draw_schedules, make_reference
+from .references import ScheduleBatch, ScheduleTracker, draw_schedules, make_schedule
 from .streams import Episodes, EpisodeSeeds
-from .task import ConfigView, EnvConfig, EnvKwargs
+from .task import ConfigView, EnvConfig, EnvKwargs, renamed_schedule
 
 __all__ = ["HalfQuadYawVectorEnv"]
 
@@ -129,7 +129,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
     @property
     def _params(self) -> list[AeroParams]:
         """The plant of each sub-env in this episode."""
-        return self.plant.plants
+        return self.plant.row_params
 
     # -- internals -----------------------------------------------------------
     def _reset_idx(self, idx: np.ndarray, options: dict[str, Any], seeds: list[int | None] | None = None) -> None:
@@ -169,7 +169,7 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
             else:
                 extra["disturbance"] = make_disturbances(d)
         episodes, seeds_after = self._seeds_state.draw(idx, seeds, self.np_random)
-        batch = self._draw_schedules(idx, options.get("reference", self.reference), episodes)
+        batch = self._draw_schedules(idx, options.get("schedule", self.config.schedule), episodes)
         self.plant.reset(batch.initial_yaw if yaw0 is None else yaw0, episodes, rows=idx, params=params, **extra)
         self._seeds_state = seeds_after
         self._refs.load(idx, batch)
@@ -187,16 +187,16 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
         track[0] = r  # the setpoint of every sub-env, at its own time
         self._track = core.Track(*track)
 
-    def _draw_schedules(self, idx: np.ndarray, refs: Any, episodes: Episodes) -> ScheduleBatch:
-        """The reference schedules of sub-envs ``idx`` for this reset, each from its own episode's stream."""
-        if isinstance(refs, (list, tuple)):
-            if len(refs) != self.num_envs:
-                raise ValueError(f"options['reference'] must be one reference or {self.num_envs} of them")
-            every = [make_reference(r) for r in refs]  # all checked, as a reset of all would
+    def _draw_schedules(self, idx: np.ndarray, kinds: Any, episodes: Episodes) -> ScheduleBatch:
+        """The schedules of sub-envs ``idx`` for this reset, each from its own episode's stream."""
+        if isinstance(kinds, (list, tuple)):
+            if len(kinds) != self.num_envs:
+                raise ValueError(f"options['schedule'] must be one schedule or {self.num_envs} of them")
+            every = [make_schedule(r) for r in kinds]  # all checked, as a reset of all would
             return ScheduleBatch.of(
                 [draw_schedules(every[i], episodes.row(j), self.episode_seconds).row(0) for j, i in enumerate(idx)]
             )
-        return draw_schedules(make_reference(refs), episodes, self.episode_seconds)
+        return draw_schedules(make_schedule(kinds), episodes, self.episode_seconds)
 
     def _obs(self) -> np.ndarray:
         return core.observe(self._track, *self.plant.meas, Arrays)
@@ -227,8 +227,8 @@ class HalfQuadYawVectorEnv(ConfigView, gym.vector.VectorEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         seeds = self._seeds(seed)
         super().reset(seed=int(seed) if isinstance(seed, (int, np.integer)) else None)
-        options = dict(options or {})
-        allowed = {"reset_mask", "initial_yaw", "reference", "params", "disturbance"}
+        options = renamed_schedule(dict(options or {}), "options['reference']", "options['schedule']")
+        allowed = {"reset_mask", "initial_yaw", "schedule", "params", "disturbance"}
         unknown = sorted(set(options) - allowed)
         if unknown:
             raise ValueError(f"unknown reset option(s) {unknown}; allowed: {sorted(allowed)}")

@@ -53,9 +53,9 @@ def assert_record_agrees(
             continue
         if isinstance(va, float) or isinstance(vb, float):
             ulps = scaled_ulps(va, vb)
-            assert ulps <= max_ulps, f"{a.get('test')} plant {a.get('plant')} {k}: {va!r} vs {vb!r} ({ulps} ulp)"
+            assert ulps <= max_ulps, f"{a.get('test')} draw {a.get('draw')} {k}: {va!r} vs {vb!r} ({ulps} ulp)"
         else:
-            assert va == vb, f"{a.get('test')} plant {a.get('plant')} {k}: {va!r} vs {vb!r}"
+            assert va == vb, f"{a.get('test')} draw {a.get('draw')} {k}: {va!r} vs {vb!r}"
 
 
 def assert_records_agree(

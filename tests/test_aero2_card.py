@@ -76,7 +76,7 @@ class _Banging:
 def test_banging_between_the_limits_trips_before_the_reversal_that_makes_n(tmp_path):
     c = card(profile="aero2")
     cfg = replace(HardwareConfig(), trip_log=str(tmp_path / "trip.csv"))
-    env = HalfQuadYawHardwareEnv(card=c, config=cfg, reference="step")
+    env = HalfQuadYawHardwareEnv(card=c, config=cfg, schedule="step")
     obs, _ = env.reset(seed=0)
     pol, state = _Banging(), None
     with pytest.raises(
@@ -102,7 +102,7 @@ def test_banging_stop_can_be_turned_off_and_leaves_the_baselines_alone():
 
     c = card(profile="aero2")
     env = HalfQuadYawHardwareEnv(
-        card=c, config=replace(HardwareConfig(), max_reversals=0), reference="step", episode_seconds=1.0
+        card=c, config=replace(HardwareConfig(), max_reversals=0), schedule="step", episode_seconds=1.0
     )
     obs, _ = env.reset(seed=0)
     pol, state = _Banging(), None
@@ -112,7 +112,7 @@ def test_banging_stop_can_be_turned_off_and_leaves_the_baselines_alone():
     env.close()
     for name in ("lqi", "mpc"):
         c = card(profile="aero2")
-        env = HalfQuadYawHardwareEnv(card=c, reference="lab_square", episode_seconds=20.0)
+        env = HalfQuadYawHardwareEnv(card=c, schedule="lab_square", episode_seconds=20.0)
         run_episode(make_baseline(name, 0.02, get_profile("aero2").nominal), env)  # no trip
         env.close()
     with pytest.raises(ValueError, match="max_reversals"):
@@ -162,7 +162,7 @@ def test_a_card_that_refuses_optional_calls_still_runs(refused):
     c = card(profile="lab", unsupported=refused)
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
-        env = HalfQuadYawHardwareEnv(card=c, reference="lab_square", episode_seconds=20.0)
+        env = HalfQuadYawHardwareEnv(card=c, schedule="lab_square", episode_seconds=20.0)
     notes = [str(x.message) for x in w if "does not support" in str(x.message)]
     assert len(notes) == len(refused)  # once each
     assert all(f"SimulatedHILError {UNSUPPORTED_CODES[n]}" in m for n, m in zip(refused, notes, strict=True))

@@ -19,9 +19,7 @@ class ReturnsNone:
 
 
 # -- environments ----------------------------------------------------------------------
-@pytest.mark.parametrize(
-    "make", [lambda r: HalfQuadYawEnv(reference=r), lambda r: HalfQuadYawVectorEnv(2, reference=r)]
-)
+@pytest.mark.parametrize("make", [lambda r: HalfQuadYawEnv(schedule=r), lambda r: HalfQuadYawVectorEnv(2, schedule=r)])
 def test_custom_reference_must_build_a_schedule(make):
     env = make(ReturnsNone())
     with pytest.raises(ValueError, match=r"ReturnsNone.build\(rng, duration\) returned NoneType; it must return"):
@@ -40,8 +38,8 @@ def test_vector_initial_yaw_of_the_wrong_length():
 def test_vector_env_accepts_what_the_single_env_accepts():
     """A square wave of 0.1 s half period has 201 levels in 20 s: both envs follow it, the same."""
     ref = LabSquare(half_period=0.1)
-    single = HalfQuadYawEnv(reference=ref, profile="ideal")
-    vec = HalfQuadYawVectorEnv(2, reference=ref, profile="ideal")
+    single = HalfQuadYawEnv(schedule=ref, profile="ideal")
+    vec = HalfQuadYawVectorEnv(2, schedule=ref, profile="ideal")
     single.reset(seed=0, options={"initial_yaw": 0.0})
     vec.reset(seed=0, options={"initial_yaw": 0.0})
     for _ in range(1000):

@@ -118,7 +118,7 @@ def test_kalman_gain_matches_control_dlqe():
 
 
 def test_kalman_rate_estimate_beats_the_raw_gyro_on_lab():
-    env = HalfQuadYawEnv(profile="lab", reference="lab_square")
+    env = HalfQuadYawEnv(profile="lab", schedule="lab_square")
     policy = make_baseline("kalman-lqi", dt=env.dt)
     obs, info = env.reset(seed=1)
     state, start = None, np.array([True])

@@ -6,7 +6,7 @@ import pytest
 from close import assert_records_agree
 
 from baselines import make_baseline
-from halfquad_gym.benchmark import protocol_tests, randomized_plants, run_protocol
+from halfquad_gym.benchmark import protocol_tests, randomized_params, run_protocol
 from halfquad_gym.env import HalfQuadYawEnv
 from halfquad_gym.metrics import step_metrics
 from halfquad_gym.params import get_profile
@@ -36,7 +36,7 @@ def test_protocol_tests():
 def test_batched_protocol_equals_a_single_env_run():
     """The batched pass scores lab_square exactly like a single env driven by hand."""
     card = run_protocol(make_baseline("pd"), profile="ideal")
-    env = HalfQuadYawEnv(profile="ideal", reference="lab_square")
+    env = HalfQuadYawEnv(profile="ideal", schedule="lab_square")
     pd = make_baseline("pd")
     obs, info = env.reset(seed=0)
     t, y, u = [0.0], [info["yaw"]], []
@@ -83,10 +83,10 @@ def test_integral_baselines_pass_every_spec_on_lab(name):
 
 def test_randomized_uses_fixed_seeded_plants():
     rnd = get_profile("randomized")
-    a, b = randomized_plants(rnd), randomized_plants(rnd)
+    a, b = randomized_params(rnd), randomized_params(rnd)
     assert a == b and len(a) == 20 and len(set(a)) == 20
     card = run_protocol(make_baseline("pd"), profile="randomized", record=False)
-    assert len(card.records) == 140 and {r["plant"] for r in card.records} == set(range(20))
+    assert len(card.records) == 140 and {r["draw"] for r in card.records} == set(range(20))
     again = run_protocol(make_baseline("pd"), profile="randomized", record=False)
     assert [r["iae"] for r in card.records] == [r["iae"] for r in again.records]
 
@@ -95,9 +95,9 @@ def test_the_validation_suite_shares_no_case_with_the_protocol():
     """Validation picks checkpoints: none of its (start, setpoint) steps, and none of its plants, is the protocol's."""
     from halfquad_gym.benchmark import (
         protocol_tests,
-        randomized_plants,
+        randomized_params,
         run_validation,
-        validation_plants,
+        validation_params,
         validation_tests,
     )
 
@@ -108,11 +108,11 @@ def test_the_validation_suite_shares_no_case_with_the_protocol():
     assert not {case(t) for t in val} & {case(t) for t in proto}
     assert [t.name for t in val if t.kind == "track"] == ["sine"] and len(val) == 13
     rand = get_profile("randomized")
-    assert not set(validation_plants(rand)[1:]) & set(randomized_plants(rand))
-    lab = validation_plants("lab")
+    assert not set(validation_params(rand)[1:]) & set(randomized_params(rand))
+    lab = validation_params("lab")
     assert lab[0] == get_profile("lab").nominal and len(set(lab)) == 4  # the nominal and 3 drawn around it
     card = run_validation(make_baseline("lqi"), "lab")
-    assert card.summary()["tests"] == 52 and {r["plant"] for r in card.records} == {0, 1, 2, 3}
+    assert card.summary()["tests"] == 52 and {r["draw"] for r in card.records} == {0, 1, 2, 3}
     sine = [r for r in card.records if r["test"] == "sine"]
     assert all(r["rms_error_deg"] > 0 and math.isnan(r["peak_time_s"]) for r in sine)
     again = run_validation(make_baseline("lqi"), "lab")
@@ -121,20 +121,20 @@ def test_the_validation_suite_shares_no_case_with_the_protocol():
 
 
 def test_a_wider_validation_keeps_the_narrower_one_s_plants_and_shares_none_with_the_protocol():
-    from halfquad_gym.benchmark import randomized_plants, run_validation, validation_plants
+    from halfquad_gym.benchmark import randomized_params, run_validation, validation_params
     from halfquad_gym.suites import MAX_VALIDATION_PLANTS
 
     rand = get_profile("aero2-randomized")
-    wide = validation_plants(rand, n=MAX_VALIDATION_PLANTS)
-    assert wide[:4] == validation_plants(rand) and len(set(wide)) == MAX_VALIDATION_PLANTS + 1
-    assert not set(wide[1:]) & set(randomized_plants(rand))
-    assert validation_plants(rand, n=0) == [rand.nominal]
+    wide = validation_params(rand, n=MAX_VALIDATION_PLANTS)
+    assert wide[:4] == validation_params(rand) and len(set(wide)) == MAX_VALIDATION_PLANTS + 1
+    assert not set(wide[1:]) & set(randomized_params(rand))
+    assert validation_params(rand, n=0) == [rand.nominal]
     for bad in (-1, MAX_VALIDATION_PLANTS + 1, 2.0, True):
         with pytest.raises(ValueError, match=r"the validation's drawn plants must be an integer in \[0, 100\]"):
-            validation_plants(rand, n=bad)
+            validation_params(rand, n=bad)
     narrow = run_validation(make_baseline("lqi"), "aero2-randomized").records
     more = run_validation(make_baseline("lqi"), "aero2-randomized", n_plants=6).records
-    assert len(more) == 7 * 13 and {r["plant"] for r in more} == set(range(7))
+    assert len(more) == 7 * 13 and {r["draw"] for r in more} == set(range(7))
     # a record is a function of (policy, profile, test, plant, seed): the shared plants score the same, to the
     # ulp-level rounding that numpy's kernels give a batch of another length (tests/close.py)
-    assert assert_records_agree([r for r in more if r["plant"] < 4], narrow) == 52
+    assert assert_records_agree([r for r in more if r["draw"] < 4], narrow) == 52

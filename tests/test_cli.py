@@ -72,7 +72,7 @@ def test_eval_writes_json_csv_and_plot(tmp_path, capsys):
     ):
         assert key in data["records"][0]
     header = c.read_text().splitlines()[0]
-    assert header == "test,plant,t,reference,yaw,gyro,voltage"
+    assert header == "test,draw,t,reference,yaw,gyro,voltage"
     assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert sorted(x.name for x in tmp_path.iterdir()) == ["s.csv", "s.json", "s.png"]  # nothing half-written
 
@@ -122,7 +122,7 @@ def test_compare_extended_table_is_the_scorecards_summarised(tmp_path):
     from baselines import make_baseline
 
     lab = run_protocol(make_baseline("lqi"), "lab")
-    assert lqi["lab"] == f"{lab.n_passed}/7"
+    assert lqi["protocol"] == f"{lab.n_passed}/7"
     assert lqi["peak_time_ratio"] == pytest.approx(np.median([r["peak_time_ratio"] for r in lab.records]))
     dist = run_suite(make_baseline("lqi"), "disturbance", "lab")
     assert lqi["disturbance"] == f"{dist.n_passed}/6"
@@ -139,7 +139,9 @@ def test_compare_extended_table_is_the_scorecards_summarised(tmp_path):
     # one heading per scorecard, naming its suite, so the page's sections (and their links) differ
     headings = [line for line in md.split("\n") if line.startswith("### ")]
     assert headings == [
-        f"### {p} on `lab`: the {s} suite" for p in ("lqi", "mpc") for s in ("lab", "disturbance", "tracking")
+        f"### {p} on `lab`: {s}"
+        for p in ("lqi", "mpc")
+        for s in ("the protocol", "the disturbance suite", "the tracking suite")
     ]
 
 
@@ -202,10 +204,17 @@ def test_identify_prints_each_residual_ratio_and_writes_strict_json(tmp_path, ca
     [
         (
             ["train", "--validation", "protocol"],
-            ["train", "--select-on", "lab"],
+            ["train", "--select-on", "protocol"],
             "select_on",
-            "lab",
+            "protocol",
             "--validation is deprecated and goes in the next release; use --select-on",
+        ),
+        (
+            ["train", "--select-on", "lab"],
+            ["train", "--select-on", "protocol"],
+            "select_on",
+            "protocol",
+            "--select-on lab is deprecated and goes in the next release; use --select-on protocol",
         ),
         (
             ["train", "--validation", "suite"],

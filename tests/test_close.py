@@ -19,7 +19,7 @@ def test_scaled_ulps_counts_ulp_of_the_scale_and_matches_nan_with_nan_only():
 
 
 def test_records_agree_within_rounding_and_not_beyond():
-    a = {"test": "sine", "plant": 0, "iae": 0.1460685401089213, "overshoot_pct": math.nan, "passed": True}
+    a = {"test": "sine", "draw": 0, "iae": 0.1460685401089213, "overshoot_pct": math.nan, "passed": True}
     # the case that failed with == on an AVX-512 CPU: a 4-plant against a 7-plant batch
     b = dict(a, iae=0.14606854010892556)
     assert assert_records_agree([a], [b]) == 1
@@ -27,7 +27,7 @@ def test_records_agree_within_rounding_and_not_beyond():
         dict(a, iae=a["iae"] + 1e-9),
         dict(a, overshoot_pct=0.0),
         dict(a, passed=False),
-        dict(a, plant=1),
+        dict(a, draw=1),
         {k: v for k, v in a.items() if k != "passed"},
     ):
         with pytest.raises(AssertionError):

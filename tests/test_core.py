@@ -113,7 +113,7 @@ def test_the_jax_env_steps_through_the_period(periods):
 
 
 def test_the_hardware_homing_steps_through_the_period_and_builds_no_observation(periods):
-    env = HalfQuadYawHardwareEnv(card=SimulatedHIL(virtual_clock=True), reference="lab_square", episode_seconds=1.0)
+    env = HalfQuadYawHardwareEnv(card=SimulatedHIL(virtual_clock=True), schedule="lab_square", episode_seconds=1.0)
     try:
         _, info = env.reset(seed=0)
         homing = len(periods)

@@ -32,7 +32,7 @@ DT = 0.02
 
 
 def _run(disturbance, profile="ideal", steps=100, params=None, action=0.0, seed=0):
-    env = gym.make("HalfQuadYaw-v1", profile=profile, params=params, reference="step", disturbance=disturbance)
+    env = gym.make("HalfQuadYaw-v1", profile=profile, params=params, schedule="step", disturbance=disturbance)
     obs, info = env.reset(seed=seed, options={"initial_yaw": 0.0})
     rows = [(obs, info)]
     for _ in range(steps):
@@ -243,7 +243,7 @@ def test_a_disturbance_on_a_plant_that_is_not_simulated_is_refused():
 
 def test_the_vector_env_takes_one_disturbance_per_sub_env_and_matches_the_single_env():
     T = 0.02
-    venv = HalfQuadYawVectorEnv(3, profile="ideal", reference="step")
+    venv = HalfQuadYawVectorEnv(3, profile="ideal", schedule="step")
     venv.reset(seed=0, options={"initial_yaw": 0.0, "disturbance": [None, [TorqueStep(T)], [TorqueImpulse(0.004)]]})
     for _ in range(20):
         _, _, _, _, info = venv.step(np.zeros((3, 1)))

@@ -134,13 +134,13 @@ def test_info_keys_after_reset_and_step():
 
 
 def test_observation_is_what_the_hardware_measures():
-    env = HalfQuadYawEnv(profile="lab", reference=Step(final=0.5))
+    env = HalfQuadYawEnv(profile="lab", schedule=Step(final=0.5))
     obs, info = env.reset(seed=0, options={"initial_yaw": 0.1})
     q = get_profile("lab").nominal.encoder_resolution
     assert info["yaw"] == 0.1
     assert obs[0] == pytest.approx(0.5 - round(0.1 / q) * q, abs=1e-6)
     assert obs[2] == 0.0  # no setpoint change yet: the observation holds no absolute angle
-    ideal = HalfQuadYawEnv(profile="ideal", reference=Step(final=0.5))
+    ideal = HalfQuadYawEnv(profile="ideal", schedule=Step(final=0.5))
     obs, info = ideal.reset(seed=0)
     obs, *_ = ideal.step(np.array([0.5]))
     assert obs[1] == pytest.approx(ideal.plant.state.omega, abs=1e-6)  # perfect gyro
@@ -148,7 +148,7 @@ def test_observation_is_what_the_hardware_measures():
 
 
 def test_integral_resets_on_new_setpoint():
-    env = HalfQuadYawEnv(profile="ideal", reference=LabSquare(half_period=1.0))
+    env = HalfQuadYawEnv(profile="ideal", schedule=LabSquare(half_period=1.0))
     obs, _ = env.reset(seed=0)
     for _ in range(49):
         obs, *_ = env.step(np.array([0.0]))
@@ -177,8 +177,8 @@ def test_bad_arguments():
         HalfQuadYawEnv(profile="real")
     with pytest.raises(ValueError, match="dt"):
         HalfQuadYawEnv(dt=0.0)
-    with pytest.raises(ValueError, match="unknown reference"):
-        HalfQuadYawEnv(reference="zigzag")
+    with pytest.raises(ValueError, match="unknown schedule"):
+        HalfQuadYawEnv(schedule="zigzag")
     with pytest.raises(ValueError, match="render_mode"):
         HalfQuadYawEnv(render_mode="ascii")
     with pytest.raises(ValueError, match="unknown reset option"):
@@ -246,7 +246,7 @@ def test_render_rgb_array_headless():
 
 
 def guide_pd_lab_square(profile, dt):
-    env = HalfQuadYawEnv(profile=profile, dt=dt, reference="lab_square", episode_seconds=20.0)
+    env = HalfQuadYawEnv(profile=profile, dt=dt, schedule="lab_square", episode_seconds=20.0)
     obs, info = env.reset(seed=0)
     t, y, u = [0.0], [info["yaw"]], []
     for _ in range(env.n_steps):
@@ -357,8 +357,8 @@ def test_shaped_env_pays_the_hold_term_and_keeps_its_physics():
     """Same plant, same observations; the reward differs by exactly the hold term."""
     from halfquad_gym.task import PRECISION_BAND, PRECISION_SCALE
 
-    plain = HalfQuadYawEnv(reference="lab_square")
-    shaped = HalfQuadYawEnv(reference="lab_square", reward_weights={"hold": 0.5})
+    plain = HalfQuadYawEnv(schedule="lab_square")
+    shaped = HalfQuadYawEnv(schedule="lab_square", reward_weights={"hold": 0.5})
     o1, _ = plain.reset(seed=3)
     o2, _ = shaped.reset(seed=3)
     rng = np.random.default_rng(3)
@@ -399,8 +399,8 @@ def test_shaped_env_pays_overshoot_against_the_side_each_step_is_approached_from
     overshoot term, with the side taken from the error at each new setpoint."""
     from halfquad_gym.task import PRECISION_SCALE
 
-    plain = HalfQuadYawEnv(reference="lab_square")
-    shaped = HalfQuadYawEnv(reference="lab_square", reward_weights={"overshoot": 0.3})
+    plain = HalfQuadYawEnv(schedule="lab_square")
+    shaped = HalfQuadYawEnv(schedule="lab_square", reward_weights={"overshoot": 0.3})
     plain.reset(seed=5)
     _, info = shaped.reset(seed=5)
     side = math.copysign(1.0, info["reference"] - info["yaw"]) if info["reference"] != info["yaw"] else 0.0
@@ -438,8 +438,8 @@ def test_shaped_env_pays_the_late_term_where_the_yaw_sets_a_new_peak_after_the_p
     e_ss spec of it, as tracked here from ``info``."""
     from halfquad_gym.specs import LAB_SPECS
 
-    plain = HalfQuadYawEnv(profile="ideal", reference="lab_square")  # no friction to stop the creep
-    shaped = HalfQuadYawEnv(profile="ideal", reference="lab_square", reward_weights={"late": 0.7})
+    plain = HalfQuadYawEnv(profile="ideal", schedule="lab_square")  # no friction to stop the creep
+    shaped = HalfQuadYawEnv(profile="ideal", schedule="lab_square", reward_weights={"late": 0.7})
     plain.reset(seed=4)
     _, info = shaped.reset(seed=4)
     ref, t_change = info["reference"], 0.0

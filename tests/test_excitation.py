@@ -135,6 +135,10 @@ def test_sized_programs_keep_the_guides_staircase_on_the_guides_aero_and_drop_th
     (_, up2, dt), _ = ex.sized_programs("friction", a2_known, BUDGET)
     assert up2.max() < 8.0 and np.all(np.diff(up2) >= 0)  # fine levels only, to a lower top
     assert ex.peak_rate(up2, a2_known, dt) <= BUDGET
+    # --programs short: the guide's fine staircase alone, 100 s shorter on the guide's Aero (both directions)
+    (_, short, dt), (_, down, _) = ex.sized_programs("friction", lab_known, BUDGET, steady_levels=False)
+    assert np.array_equal(short, up[: short.size]) and np.array_equal(down, -short)
+    assert (up.size - short.size) * dt == pytest.approx(50.0) and short.max() == up[: short.size].max() == 8.0
     with pytest.raises(ValueError, match="unknown experiment"):
         ex.sized_programs("sweep", LAB, BUDGET)
     with pytest.raises(ValueError, match="budget must be a positive rate"):

@@ -18,6 +18,7 @@ from hardware_helpers import assert_safe, card
 import halfquad_gym  # noqa: F401  (registers the envs)
 from baselines import make_baseline
 from halfquad_gym.benchmark import run_protocol
+from halfquad_gym.env import HalfQuadYawEnv
 from halfquad_gym.hardware import (
     HalfQuadYawHardwareEnv,
     HardwareConfig,
@@ -31,7 +32,7 @@ from halfquad_gym.params import get_profile
 def test_hardware_env_passes_check_env():
     from gymnasium.utils.env_checker import check_env
 
-    env = gym.make("HalfQuadYawHardware-v1", card=card(), reference="lab_square", episode_seconds=2.0)
+    env = gym.make("HalfQuadYawHardware-v1", card=card(), schedule="lab_square", episode_seconds=2.0)
     try:
         check_env(env.unwrapped, skip_render_check=True)
     finally:
@@ -40,7 +41,7 @@ def test_hardware_env_passes_check_env():
 
 def test_hardware_env_info_and_reset_homes_to_the_initial_yaw():
     c = card()
-    env = gym.make("HalfQuadYawHardware-v1", card=c, reference="lab_square", episode_seconds=1.0)
+    env = gym.make("HalfQuadYawHardware-v1", card=c, schedule="lab_square", episode_seconds=1.0)
     obs, info = env.reset(seed=0)
     assert abs(info["yaw"] - math.radians(-45)) <= math.radians(2.0)  # homed from 0 deg, at rest
     assert abs(info["yaw_rate"]) < math.radians(2.0) and info["yaw"] == info["measured_yaw"]
@@ -55,7 +56,7 @@ def test_hardware_env_info_and_reset_homes_to_the_initial_yaw():
 def test_homing_that_cannot_settle_raises_and_leaves_zero_volts():
     c = card()
     cfg = replace(HardwareConfig(), homing_timeout=0.3)
-    env = HalfQuadYawHardwareEnv(card=c, config=cfg, reference="lab_square")
+    env = HalfQuadYawHardwareEnv(card=c, config=cfg, schedule="lab_square")
     with pytest.raises(HomingError, match="homing to -45.0 deg did not settle"):
         env.reset(seed=0)
     assert c._motor_voltage() == 0.0
@@ -70,7 +71,7 @@ def test_default_homing_meets_the_tolerance_where_the_lqi_baseline_stalls():
     there.  The LQI can still home through ``homing=``, where a looser tolerance suits."""
     target = math.radians(30.0)
     cfg = replace(HardwareConfig(), homing_timeout=8.0)
-    env = HalfQuadYawHardwareEnv(card=card(), config=cfg, reference="lab_square")
+    env = HalfQuadYawHardwareEnv(card=card(), config=cfg, schedule="lab_square")
     try:
         env.reset(seed=0, options={"initial_yaw": target})
         yaw = env.plant.measure()[0]
@@ -78,7 +79,7 @@ def test_default_homing_meets_the_tolerance_where_the_lqi_baseline_stalls():
     finally:
         env.close()
     lqi = make_baseline("lqi", params=get_profile("lab").nominal)
-    env = HalfQuadYawHardwareEnv(card=card(), config=cfg, reference="lab_square", homing=lqi)
+    env = HalfQuadYawHardwareEnv(card=card(), config=cfg, schedule="lab_square", homing=lqi)
     try:
         with pytest.raises(HomingError, match="homing to 30.0 deg did not settle") as err:
             env.reset(seed=0, options={"initial_yaw": target})
@@ -87,7 +88,7 @@ def test_default_homing_meets_the_tolerance_where_the_lqi_baseline_stalls():
     finally:
         env.close()
     loose = replace(cfg, homing_tolerance_deg=2.0)
-    env = HalfQuadYawHardwareEnv(card=card(), config=loose, reference="lab_square", homing=lqi)
+    env = HalfQuadYawHardwareEnv(card=card(), config=loose, schedule="lab_square", homing=lqi)
     try:
         env.reset(seed=0, options={"initial_yaw": target})  # homes within 2 deg
     finally:
@@ -105,6 +106,19 @@ def test_the_benchmark_protocol_runs_on_the_hardware_env():
     assert [r["test"] for r in score.records][:2] == ["lab_square", "step_+10"] and len(score.records) == 7
     assert score.profile == "simulated-card" and score.n_passed == 7
     assert_safe(c.record())
+
+
+@pytest.mark.parametrize("profile", ["lab", "aero2"])
+def test_the_hardware_envs_profile_is_its_nominal_model_and_runs_on_says_where(profile):
+    """One name for one thing: ``profile`` is the ``profile=`` argument's model, as on every env; where the
+    episodes run is ``runs_on``, and a scorecard names that."""
+    env = HalfQuadYawHardwareEnv(card=card(), profile=profile)
+    try:
+        assert env.profile == profile and env.runs_on == "simulated-card" and env.scored_on == "simulated-card"
+    finally:
+        env.close()
+    sim = HalfQuadYawEnv(profile=profile)
+    assert sim.profile == profile and sim.runs_on == "simulation" and sim.scored_on == profile
 
 
 # -- issue 19: the defects found through Quanser's own wrapper ----------------------------
@@ -141,7 +155,7 @@ def test_hardware_env_names_its_own_keywords_when_one_is_wrong():
     voltage_limit, config and homing beside the task's keywords."""
     with pytest.raises(TypeError, match=r"unknown keyword argument\(s\) \['bogus'\]") as err:
         gym.make("HalfQuadYawHardware-v1", bogus=1)
-    for word in ("card", "board", "voltage_limit", "config", "homing", "profile", "reference"):
+    for word in ("card", "board", "voltage_limit", "config", "homing", "profile", "schedule"):
         assert f"'{word}'" in str(err.value)
 
 

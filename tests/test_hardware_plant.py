@@ -53,7 +53,7 @@ def test_reader_task_at_the_control_rate():
     ``dt * 500`` samples a period)."""
     cfg = replace(HardwareConfig(), sample_rate=50.0)
     c = card(wiring=cfg)
-    env = HalfQuadYawHardwareEnv(card=c, config=cfg, dt=0.02, reference="lab_square", episode_seconds=4.0)
+    env = HalfQuadYawHardwareEnv(card=c, config=cfg, dt=0.02, schedule="lab_square", episode_seconds=4.0)
     lqi = make_baseline("lqi", params=get_profile("lab").nominal)
     seen: list[tuple[int, int]] = []
     try:

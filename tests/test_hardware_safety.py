@@ -34,7 +34,7 @@ from halfquad_gym.params import get_profile
 
 def test_exception_in_the_policy_leaves_the_outputs_safe():
     c = card()
-    env = gym.make("HalfQuadYawHardware-v1", card=c, reference="lab_square")
+    env = gym.make("HalfQuadYawHardware-v1", card=c, schedule="lab_square")
     with pytest.raises(RuntimeError, match="policy failure"):
         try:
             run_episode(Raising(100), env)
@@ -129,7 +129,7 @@ def test_watchdog_expires_in_real_time_too():
 def test_rate_trip(tmp_path):
     c = card(profile="ideal")
     cfg = replace(HardwareConfig(), max_rate_deg=100.0, trip_log=str(tmp_path / "trip.csv"))
-    env = HalfQuadYawHardwareEnv(card=c, config=cfg, reference="step")
+    env = HalfQuadYawHardwareEnv(card=c, config=cfg, schedule="step")
     env.reset(seed=0)
     with pytest.raises(SafetyTrip, match=r"yaw rate reached 10\d deg/s .*limit max_rate_deg=100"):
         for _ in range(1000):
@@ -159,7 +159,7 @@ def test_encoder_gyro_disagreement_trip(tmp_path):
 def test_late_periods_trip(tmp_path):
     c = card(virtual_clock=False, profile="ideal")
     cfg = replace(HardwareConfig(), trip_log=str(tmp_path / "trip.csv"))
-    env = HalfQuadYawHardwareEnv(card=c, config=cfg, reference="step", episode_seconds=5.0)
+    env = HalfQuadYawHardwareEnv(card=c, config=cfg, schedule="step", episode_seconds=5.0)
     with pytest.raises(SafetyTrip, match="periods were late"):
         run_episode(Slow(), env)
     assert env.unwrapped.hardware.missed_deadlines > 5
@@ -203,7 +203,7 @@ def test_a_host_stall_between_episodes_is_harmless():
     """Between episodes the card is parked (0 V, amplifiers off, LED red, watchdog
     stopped): a stall there expires nothing, and the next reset re-arms cleanly."""
     c = card()
-    env = gym.make("HalfQuadYawHardware-v1", card=c, reference="lab_square", episode_seconds=1.0)
+    env = gym.make("HalfQuadYawHardware-v1", card=c, schedule="lab_square", episode_seconds=1.0)
     lqi = make_baseline("lqi", params=get_profile("lab").nominal)
     try:
         for episode in range(2):

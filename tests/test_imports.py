@@ -83,9 +83,9 @@ def test_agents_have_no_import_cycle():
 def test_the_walker_sees_relative_and_local_imports(tmp_path):
     """The checker itself: a function-local relative import of an upper layer is caught."""
     pkg = ROOT / "halfquad_gym"
-    mod = pkg / "references.py"
+    mod = pkg / "env.py"
     names = imports_of(mod, "halfquad_gym")
-    assert "halfquad_gym.deprecation" in names and "halfquad_gym.deprecation.renamed" in names  # local, relative
+    assert "halfquad_gym.render" in names and "halfquad_gym.render.Renderer" in names  # local, relative
     probe = ast.parse("def f():\n    from baselines import make_baseline\n")
     assert any(isinstance(n, ast.ImportFrom) and n.module == "baselines" for n in ast.walk(probe))
 

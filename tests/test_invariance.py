@@ -17,9 +17,9 @@ PRETRAINED = Path(__file__).resolve().parents[1] / "agents" / "pretrained" / "be
 
 
 def response(policy, start_deg, size_deg=45.0):
-    env = HalfQuadYawEnv(profile="ideal", reference="step", episode_seconds=6.0)
+    env = HalfQuadYawEnv(profile="ideal", schedule="step", episode_seconds=6.0)
     ref = Step(final=(start_deg + size_deg) * DEG, initial=start_deg * DEG)
-    card = run_episode(policy, env, options={"reference": ref, "initial_yaw": start_deg * DEG})
+    card = run_episode(policy, env, options={"schedule": ref, "initial_yaw": start_deg * DEG})
     return card.series["yaw"][0] - start_deg * DEG, card.series["voltage"][0]
 
 

@@ -79,7 +79,7 @@ def state_of(env: HalfQuadYawVectorEnv) -> JaxState:
 
 
 def pair(profile: str, reference: str, disturbance: object, seconds: float, **more: object) -> tuple:
-    kw = dict(profile=profile, reference=reference, disturbance=disturbance, episode_seconds=seconds, **more)
+    kw = dict(profile=profile, schedule=reference, disturbance=disturbance, episode_seconds=seconds, **more)
     seeds = list(range(40, 40 + N))
     env = HalfQuadYawVectorEnv(num_envs=N, **kw)
     obs, _ = env.reset(seed=seeds)

@@ -16,7 +16,7 @@ from baselines.analysis import loop_margins, pd_gain, step_prediction
 from baselines.lqr import LAG_LQ_R, LAG_LQI_Q, DriveEstimate, lqi_system
 from baselines.pd import design_pd
 from halfquad_gym import AeroParams, model
-from halfquad_gym.benchmark import run_protocol, validation_plants
+from halfquad_gym.benchmark import run_protocol, validation_params
 from halfquad_gym.env import HalfQuadYawEnv
 from halfquad_gym.params import AERO2_RANDOMIZATION, get_profile
 
@@ -44,7 +44,7 @@ def test_lag_model_discretised_equals_the_exact_simulator():
         AERO2, coulomb_friction=0.0, static_friction=0.0, encoder_counts=0, gyro_noise_std=0.0, gyro_bias_std=0.0
     )
     d = control.c2d(model.state_space(p), DT, method="zoh")
-    env = HalfQuadYawEnv(params=p, dt=DT, reference="step", episode_seconds=12.0)
+    env = HalfQuadYawEnv(params=p, dt=DT, schedule="step", episode_seconds=12.0)
     env.reset(seed=0, options={"initial_yaw": 0.0})
     rng = np.random.default_rng(1)
     x = np.zeros(3)
@@ -91,7 +91,7 @@ def test_weights_of_the_wrong_length_name_the_lag():
 def test_drive_estimate_follows_the_plants_own_lagged_drive():
     """The estimate from the commands sent equals the simulator's lagged voltage (its state), period by period."""
     p = AERO2
-    env = HalfQuadYawEnv(params=p, dt=DT, reference="lab_square")
+    env = HalfQuadYawEnv(params=p, dt=DT, schedule="lab_square")
     obs, _ = env.reset(seed=3)
     est = DriveEstimate(p, DT)
     assert est.a == pytest.approx(math.exp(-DT / p.thrust_lag), rel=1e-12)
@@ -179,5 +179,5 @@ def test_aero2_randomized_ranges_are_the_public_figures():
         assert q.static_friction >= q.coulomb_friction
         assert (q.encoder_counts, q.gyro_noise_std) == (AERO2.encoder_counts, AERO2.gyro_noise_std)
     # the Aero 2's validation plants come from its own spread
-    plants = validation_plants("aero2")
+    plants = validation_params("aero2")
     assert plants[0] == AERO2 and all(0.13 <= q.thrust_lag <= 0.19 for q in plants[1:])

@@ -159,14 +159,14 @@ def test_no_policy_beats_the_time_optimal_limit_on_any_test(profile):
             for r in card.records:
                 start = -45.0 if r["test"] == "lab_square" else 0.0
                 distance = math.radians(abs(r["peak_value_deg"] - start))
-                plant = get_profile(profile).nominal if r["plant"] is None else _protocol_plant(profile, r["plant"])
-                assert r["peak_time_s"] >= time_optimal(plant, distance) - dt, (name, r["test"], r["plant"])
+                plant = get_profile(profile).nominal if r["draw"] is None else _protocol_plant(profile, r["draw"])
+                assert r["peak_time_s"] >= time_optimal(plant, distance) - dt, (name, r["test"], r["draw"])
                 assert r["time_optimal_s"] == pytest.approx(
                     time_optimal(plant, math.radians(r["setpoint_deg"] - start))
                 )
 
 
 def _protocol_plant(profile, index):
-    from halfquad_gym.benchmark import randomized_plants
+    from halfquad_gym.benchmark import randomized_params
 
-    return randomized_plants(get_profile(profile), 5)[index]
+    return randomized_params(get_profile(profile), 5)[index]

@@ -118,10 +118,10 @@ def test_simulated_plant_is_a_plant_and_follows_the_dynamics():
 def test_batch_plant_validates_before_it_changes_anything():
     plant = SimulatedPlant("randomized", 0.02, num=3)
     plant.reset(np.zeros(3), np.random.default_rng(0))
-    before = (list(plant.plants), plant.state, plant.bias.copy())
+    before = (list(plant.row_params), plant.state, plant.bias.copy())
     with pytest.raises(ValueError, match="one AeroParams per reset row"):
         plant.reset(np.zeros(2), np.random.default_rng(1), rows=np.array([0, 2]), params=[get_profile("ideal").nominal])
-    assert plant.plants == before[0] and plant.state is before[1] and np.array_equal(plant.bias, before[2])
+    assert plant.row_params == before[0] and plant.state is before[1] and np.array_equal(plant.bias, before[2])
     with pytest.raises(ValueError, match="num must be"):
         SimulatedPlant("lab", 0.02, num=0)
     with pytest.raises(ValueError, match="for a batch"):
@@ -130,7 +130,7 @@ def test_batch_plant_validates_before_it_changes_anything():
 
 def test_env_on_a_plant_without_truth_uses_the_measurements():
     plant = MeasuredOnly("lab", 0.02)
-    env = HalfQuadYawEnv(plant=plant, reference="step")
+    env = HalfQuadYawEnv(plant=plant, schedule="step")
     obs, info = env.reset(seed=0)
     assert info["yaw"] == info["measured_yaw"]
     for _ in range(20):
@@ -228,7 +228,7 @@ def test_a_plant_with_a_velocity_window_reads_its_encoders_count_difference(wind
     # a row reset mid-run starts at rest: its rate is 0 however the others move
     batch.reset(np.array([2.0]), [9], rows=np.array([2]))
     assert batch.measure(rows=np.array([2]))[1][2] == 0.0
-    constants = sensor_constants(batch.plants, dt)
+    constants = sensor_constants(batch.row_params, dt)
     assert constants.velocity_periods == n and constants.window == pytest.approx(n * dt)
 
 

@@ -13,7 +13,7 @@ from halfquad_gym.references import (
     Sine,
     Step,
     draw_schedules,
-    make_reference,
+    make_schedule,
 )
 from halfquad_gym.streams import Episodes
 
@@ -69,10 +69,10 @@ def test_batch_schedule_matches_single():
 
 
 def test_bad_references():
-    with pytest.raises(ValueError, match="unknown reference 'square'.*lab_square"):
-        make_reference("square")
+    with pytest.raises(ValueError, match="unknown schedule 'square'.*lab_square"):
+        make_schedule("square")
     with pytest.raises(ValueError, match="build"):
-        make_reference(42)
+        make_schedule(42)
     with pytest.raises(ValueError, match="half_period"):
         LabSquare(half_period=0.0)
     with pytest.raises(ValueError, match="increase"):
@@ -185,3 +185,32 @@ def test_the_tracker_is_named_apart_from_the_data_and_keeps_its_old_name_for_a_r
     with pytest.warns(DeprecationWarning, match="BatchSchedule is deprecated.*use ScheduleTracker"):
         old = references.BatchSchedule
     assert old is ScheduleTracker
+
+
+def test_reference_is_the_setpoint_and_schedule_how_it_is_drawn_with_0_4s_names_for_one_release():
+    """One name for one thing: ``schedule=`` (and the reset option ``schedule``) picks how the reference is
+    drawn; ``info["reference"]`` is the setpoint in rad.  0.4's ``reference=`` still works, warning, and draws
+    the same episode."""
+    import gymnasium as gym
+
+    import halfquad_gym  # noqa: F401
+    from halfquad_gym import references
+    from halfquad_gym.vector import HalfQuadYawVectorEnv
+
+    new = gym.make("HalfQuadYaw-v1", schedule="lab_square")
+    with pytest.warns(DeprecationWarning, match=r"HalfQuadYaw-v1\(reference=\) is deprecated .* use schedule="):
+        old = gym.make("HalfQuadYaw-v1", reference="lab_square")
+    assert isinstance(old.unwrapped.config.schedule, LabSquare)
+    a, b = new.reset(seed=3)[1], old.reset(seed=3)[1]
+    assert a["reference"] == b["reference"] == -np.pi / 4  # the setpoint, rad: lab_square starts at -45 deg
+    with pytest.warns(DeprecationWarning, match=r"options\['reference'\] is deprecated .* use options\['schedule'\]"):
+        via_old = new.reset(seed=3, options={"reference": "step"})[1]
+    assert via_old["reference"] == new.reset(seed=3, options={"schedule": "step"})[1]["reference"]
+    venv = HalfQuadYawVectorEnv(2)
+    with pytest.warns(DeprecationWarning, match=r"options\['reference'\]"):
+        venv.reset(seed=0, options={"reference": "lab_square"})
+    with pytest.raises(ValueError, match="schedule and reference .* were both given; give schedule alone"):
+        gym.make("HalfQuadYaw-v1", schedule="step", reference="step")
+    for was, now in (("REFERENCES", "SCHEDULES"), ("make_reference", "make_schedule"), ("Reference", "ScheduleKind")):
+        with pytest.warns(DeprecationWarning, match=f"references.{was} is deprecated .* use {now}"):
+            assert getattr(references, was) is getattr(references, now)

@@ -7,7 +7,7 @@ from scipy import stats
 
 from baselines import make_baseline
 from halfquad_gym.backend import Floats
-from halfquad_gym.benchmark import randomized_plants, run_protocol, run_suite, run_validation
+from halfquad_gym.benchmark import randomized_params, run_protocol, run_suite, run_validation
 from halfquad_gym.env import HalfQuadYawEnv
 from halfquad_gym.params import get_profile
 from halfquad_gym.streams import STREAMS, Episodes, episode_seed, normal_at, uniform_at
@@ -15,8 +15,8 @@ from halfquad_gym.streams import STREAMS, Episodes, episode_seed, normal_at, uni
 
 def _same_records(a, b, tests=None):
     """Records of the same tests agree to the ulp-level rounding of two code paths (tests/close.py)."""
-    ra = {(r["test"], r["plant"]): r for r in a.records}
-    rb = {(r["test"], r["plant"]): r for r in b.records}
+    ra = {(r["test"], r["draw"]): r for r in a.records}
+    rb = {(r["test"], r["draw"]): r for r in b.records}
     keys = set(ra) & set(rb) if tests is None else {k for k in ra if k[0] in tests}
     assert keys
     for k in keys:
@@ -107,29 +107,30 @@ def test_single_env_equals_the_batched_pass_on_lab():
 def test_single_env_equals_the_batched_pass_on_randomized_plants():
     """A single env on plant i of the randomized set, keyed as plant i, scores what the batched pass does."""
     batched = run_protocol(make_baseline("lqi"), "randomized")
-    plants = randomized_plants(get_profile("randomized"))
+    plants = randomized_params(get_profile("randomized"))
     for i in (0, 13):
         env = HalfQuadYawEnv(profile="lab", params=plants[i], episode_seconds=20.0)
-        single = run_protocol(make_baseline("lqi"), env=env, plant=i)
+        single = run_protocol(make_baseline("lqi"), env=env, draw=i)
         assert _same_records(single, batched) == 7
-        rows = [j for j, r in enumerate(batched.records) if r["plant"] == i]
+        rows = [j for j, r in enumerate(batched.records) if r["draw"] == i]
         np.testing.assert_array_max_ulp(single.series["yaw"], batched.series["yaw"][rows], maxulp=8)
-    with pytest.raises(ValueError, match="plant= names the plant of env="):
-        run_protocol(make_baseline("lqi"), "randomized", plant=0)
+    with pytest.raises(ValueError, match="draw= names the draw of env='s plant"):
+        run_protocol(make_baseline("lqi"), "randomized", draw=0)
 
 
 def test_every_suite_runs_through_a_single_env_as_batched():
-    """run_protocol is run_suite("lab"), and the single-env path serves the other suites too."""
+    """run_protocol is run_suite("protocol"), and the single-env path serves the other suites too."""
     lqi = make_baseline("lqi")
-    assert assert_records_agree(run_protocol(lqi, "lab").records, run_suite(lqi, "lab", "lab").records) == 7
+    assert assert_records_agree(run_protocol(lqi, "lab").records, run_suite(lqi, "protocol", "lab").records) == 7
     for suite in ("disturbance", "tracking"):
         batched = run_suite(make_baseline("lqi"), suite, "lab")
         single = run_suite(make_baseline("lqi"), suite, env=HalfQuadYawEnv(profile="lab", episode_seconds=20.0))
         assert _same_records(single, batched) == len(batched.records) > 0
         np.testing.assert_array_max_ulp(single.series["yaw"], batched.series["yaw"], maxulp=8)
-    with pytest.raises(ValueError, match="shape the lab suite's steps; the tracking suite has none"):
+    with pytest.raises(ValueError, match="shape the protocol's steps; the tracking suite has none"):
         run_suite(lqi, "tracking", steps_deg=(30,))
-    with pytest.raises(ValueError, match=r"unknown suite 'validation'; allowed: \['lab', 'disturbance', 'tracking'\]"):
+    allowed = r"allowed: \['protocol', 'disturbance', 'tracking'\]"
+    with pytest.raises(ValueError, match=r"unknown suite 'validation'; " + allowed):
         run_suite(lqi, "validation")
 
 
@@ -152,5 +153,5 @@ def test_row_draws_are_numpy_like_enough_for_the_plant_and_reference_draws():
     p.reset(np.zeros(4), [1, 2, 3, 4])
     q = SimulatedPlant("randomized", 0.02)
     q.reset(0.0, 3)
-    assert p.plants[2] == q.params and p.plants[1] != q.params
+    assert p.row_params[2] == q.params and p.row_params[1] != q.params
     assert p.bias[2] == q.bias

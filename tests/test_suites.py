@@ -10,6 +10,7 @@ import pytest
 
 from baselines import make_baseline
 from halfquad_gym.benchmark import run_suite
+from halfquad_gym.env import HalfQuadYawEnv
 from halfquad_gym.metrics import rejection_metrics, tracking_metrics
 from halfquad_gym.params import get_profile
 from halfquad_gym.suites import DISTURBANCE_ONSET, SUITES, TRACKING_FROM, disturbance_tests, tracking_tests
@@ -114,8 +115,8 @@ def test_every_suite_runs_on_every_profile_and_keeps_its_tests():
     for suite in ("disturbance", "tracking"):
         card = run_suite(make_baseline("lqi"), suite, "randomized", n_plants=2, record=False)
         assert [r["test"] for r in card.records] == names[suite] * 2
-        assert {r["plant"] for r in card.records} == {0, 1}
-    assert SUITES == ("lab", "disturbance", "tracking")
+        assert {r["draw"] for r in card.records} == {0, 1}
+    assert SUITES == ("protocol", "disturbance", "tracking")
     with pytest.raises(ValueError, match="unknown suite 'wind'; allowed"):
         run_suite(make_baseline("lqi"), "wind")
 
@@ -127,3 +128,27 @@ def test_the_tracking_suite_scores_from_its_start_window():
     m = t >= TRACKING_FROM - 1e-9
     expected = math.degrees(math.sqrt(np.mean((y[m] - r[m]) ** 2)))
     assert card.records[j]["rms_error_deg"] == pytest.approx(expected, rel=1e-9)
+
+
+def test_the_names_of_0_4_still_work_for_one_release_and_say_what_replaces_them():
+    """One name for one thing: the protocol's suite is "protocol" (not "lab", a profile), a record's plant index
+    is its ``draw``, and lists of AeroParams are params; the old spellings warn and give the same answer."""
+    from halfquad_gym import benchmark, suites
+    from halfquad_gym.benchmark import run_protocol
+
+    lqi = make_baseline("lqi")
+    with pytest.warns(DeprecationWarning, match=r'run_suite\(suite="lab"\) is deprecated .* use suite="protocol"'):
+        old = run_suite(lqi, "lab", "randomized", n_plants=2, record=False)
+    new = run_suite(lqi, "protocol", "randomized", n_plants=2, record=False)
+    assert old.records == new.records and {r["draw"] for r in new.records} == {0, 1}
+    assert all("plant" not in r for r in new.records)
+    for module in (suites, benchmark):
+        for was, now in (("randomized_plants", "randomized_params"), ("validation_plants", "validation_params")):
+            with pytest.warns(DeprecationWarning, match=f"{module.__name__}.{was} is deprecated .*{now}"):
+                assert getattr(module, was) is suites.__dict__[now]
+    env = HalfQuadYawEnv(profile="lab", episode_seconds=20.0)
+    with pytest.warns(DeprecationWarning, match=r"run_protocol\(plant=\) is deprecated .* use draw="):
+        by_plant = run_protocol(lqi, env=env, plant=0, record=False)
+    assert by_plant.records == run_protocol(lqi, env=env, draw=0, record=False).records
+    with pytest.raises(AttributeError, match="has no attribute 'no_such_name'"):
+        suites.no_such_name  # noqa: B018

@@ -456,13 +456,13 @@ def test_runs_from_before_the_validation_suite_keep_their_rule(tmp_path):
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(data))
     old = TrainConfig.load(tmp_path / "config.yaml")
     # and on the task's reward, unaveraged, without a history, by SB3: runs before versions 5, 6 and 8 were neither
-    assert old.select_on == "lab" and old.reward_weights is None and old.average_steps == 0
-    assert old.action_history == 0 and old.init is None and old.engine == "sb3" and old.version == 12
+    assert old.select_on == "protocol" and old.reward_weights is None and old.average_steps == 0
+    assert old.action_history == 0 and old.init is None and old.engine == "sb3" and old.version == 13
     assert old.validation_plants == 3 and old.stop_after == 0 and old.learners == 1  # to their budget, one learner
-    with pytest.raises(ValueError, match=r"select_on must be one of \['validation', 'lab'\], got 'best'"):
+    with pytest.raises(ValueError, match=r"select_on must be one of \['validation', 'protocol'\], got 'best'"):
         TrainConfig(select_on="best").validate()
     # version 8 named the ranking suite "validation: suite | protocol"
-    for before, after in (("suite", "validation"), ("protocol", "lab")):
+    for before, after in (("suite", "validation"), ("protocol", "protocol")):
         data = {**{k: v for k, v in cfg.__dict__.items() if k != "select_on"}, "version": 8, "validation": before}
         (tmp_path / "config.yaml").write_text(yaml.safe_dump(data))
         assert TrainConfig.load(tmp_path / "config.yaml").select_on == after

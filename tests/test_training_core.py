@@ -125,7 +125,7 @@ def test_old_configs_trained_to_their_budget(tmp_path):
     data = {k: v for k, v in TrainConfig().__dict__.items() if k not in ("stop_after", "stop_share")}
     (tmp_path / "config.yaml").write_text(yaml.safe_dump({**data, "version": 10}))
     cfg = TrainConfig.load(tmp_path / "config.yaml")
-    assert (cfg.stop_after, cfg.learners, cfg.version) == (0, 1, 12)
+    assert (cfg.stop_after, cfg.learners, cfg.version) == (0, 1, 13)
 
 
 def _cli(*args, cwd):

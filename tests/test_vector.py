@@ -37,8 +37,8 @@ def test_make_vec_and_spaces():
 def test_equivalent_to_single_env(profile, weights, reference):
     """Same physics: each sub-env's true trajectory equals a single env's, deterministic setting."""
     n = 5
-    v = make(n, profile=profile, reference=reference, reward_weights=weights)
-    singles = [HalfQuadYawEnv(profile=profile, reference=reference, reward_weights=weights) for _ in range(n)]
+    v = make(n, profile=profile, schedule=reference, reward_weights=weights)
+    singles = [HalfQuadYawEnv(profile=profile, schedule=reference, reward_weights=weights) for _ in range(n)]
     yaw0 = np.linspace(-1.0, 1.0, n)
     v.reset(seed=0, options={"initial_yaw": yaw0})
     for e, y in zip(singles, yaw0, strict=True):
@@ -64,8 +64,8 @@ def test_reference_step_entry_equals_the_single_env(reference):
 
     refs = {"lab_square": LabSquare(half_period=0.3), "sine": Sine(frequency=0.7), "step": Step(final=0.5, time=0.4)}
     ref = refs[reference]
-    v = make(1, profile="ideal", reference=ref, episode_seconds=1.0)  # 50 steps, then an autoreset
-    e = HalfQuadYawEnv(profile="ideal", reference=ref, episode_seconds=1.0)
+    v = make(1, profile="ideal", schedule=ref, episode_seconds=1.0)  # 50 steps, then an autoreset
+    e = HalfQuadYawEnv(profile="ideal", schedule=ref, episode_seconds=1.0)
     obs, _ = v.reset(seed=0)
     o1, _ = e.reset(seed=0)
     seen = [o1[2]]
@@ -146,7 +146,7 @@ def test_bad_arguments():
 
 
 def test_partial_reset_mask():
-    v = HalfQuadYawVectorEnv(3, profile="ideal", reference="lab_square")
+    v = HalfQuadYawVectorEnv(3, profile="ideal", schedule="lab_square")
     v.reset(seed=0)
     for _ in range(10):
         v.step(np.full((3, 1), 0.5))
@@ -160,8 +160,8 @@ def test_bad_reset_options_change_nothing():
     for _ in range(5):
         v.step(np.full((3, 1), 0.3))
     params, psi, k = list(v._params), v.plant.state.psi.copy(), v._k.copy()
-    with pytest.raises(ValueError, match="unknown reference 'square'"):
-        v.reset(options={"reference": ["step", "square", "step"]})
+    with pytest.raises(ValueError, match="unknown schedule 'square'"):
+        v.reset(options={"schedule": ["step", "square", "step"]})
     with pytest.raises(ValueError, match="initial_yaw"):
         v.reset(options={"initial_yaw": [0.0, np.nan, 0.0]})
     assert v._params == params and np.array_equal(v.plant.state.psi, psi) and np.array_equal(v._k, k)
@@ -176,7 +176,7 @@ def test_sub_env_i_is_the_single_env_seeded_s_plus_i(profile):
     autoreset) is the single env's next reset without a seed.  Plants, references, bias
     and noise alike, to a few ulp (the float and the array path may round numpy's and
     libm's exp differently).  Batches of 3 and 70 rows give the same rows."""
-    kw = dict(profile=profile, reference="random_steps", episode_seconds=1.0)
+    kw = dict(profile=profile, schedule="random_steps", episode_seconds=1.0)
     rng = np.random.default_rng(0)
     acts = rng.uniform(-1, 1, (2 * 50 + 1, 70, 1))
     for n in (3, 70):

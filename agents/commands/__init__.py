@@ -17,6 +17,7 @@ COMMANDS = (
     "identify",
     "run",
     "check",
+    "autotune",
     "report",
     "sweep",
     "animate",

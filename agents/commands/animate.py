@@ -13,21 +13,21 @@ from typing import Any
 
 import numpy as np
 
-from agents.commands.args import add_deprecated_alias, add_profile_arg, check_outputs, seed_arg
+from agents.commands.args import add_deprecated_alias, add_profile_arg, add_schedule_arg, check_outputs, seed_arg
 from agents.policies.loading import POLICY_HELP
 
 __all__ = ["add_parser", "run", "frames_of"]
 
 
 def frames_of(
-    policy: Any, dt: float, profile: str, reference: str, start: float, end: float, fps: float, seed: int = 0
+    policy: Any, dt: float, profile: str, schedule: str, start: float, end: float, fps: float, seed: int = 0
 ) -> list[np.ndarray]:
     """The rendered frames of one episode of ``policy`` between ``start`` and ``end`` s, ``fps`` a second."""
     from halfquad_gym.benchmark import run_episode
     from halfquad_gym.env import HalfQuadYawEnv
 
     every = max(1, round(1.0 / (fps * dt)))
-    env = HalfQuadYawEnv(profile=profile, dt=dt, reference=reference, episode_seconds=end + dt, render_mode="rgb_array")
+    env = HalfQuadYawEnv(profile=profile, dt=dt, schedule=schedule, episode_seconds=end + dt, render_mode="rgb_array")
     frames: list[np.ndarray] = []
 
     def grab(k: int, obs: Any, info: Any) -> None:
@@ -48,7 +48,7 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser("animate", help="policies side by side on the Aero seen from above, as a GIF")
     p.add_argument("--policies", nargs="+", default=["pretrained", "pd"], help=f"each one of: {POLICY_HELP}")
     add_profile_arg(p)
-    p.add_argument("--reference", default="lab_square", help="reference name (default lab_square)")
+    add_schedule_arg(p)
     p.add_argument("--start", type=float, default=9.0, help="first frame, s (default 9: before the scored step)")
     p.add_argument("--end", type=float, default=14.0, help="last frame, s (default 14)")
     p.add_argument("--fps", type=float, default=10.0, help="frames a second of episode time and of the GIF")
@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     columns = []
     for spec in args.policies:
         policy, dt = load_policy(spec)
-        frames = frames_of(policy, dt, args.profile, args.reference, args.start, args.end, args.fps, args.seed)
+        frames = frames_of(policy, dt, args.profile, args.schedule, args.start, args.end, args.fps, args.seed)
         print(f"{spec}: {len(frames)} frames", flush=True)
         columns.append((spec, frames))
     n = min(len(f) for _, f in columns)

@@ -24,6 +24,8 @@ __all__ = [
     "add_deprecated_alias",
     "profile_arg",
     "add_profile_arg",
+    "add_schedule_arg",
+    "add_bootstrap_arg",
     "seed_arg",
     "check_outputs",
     "add_hardware_args",
@@ -56,6 +58,24 @@ class _DeprecatedAlias(argparse.Action):
         elif isinstance(values, str):
             values = self.values.get(values, values)
         setattr(namespace, self.dest, values)
+
+
+def add_bootstrap_arg(p: Any, help_text: str) -> None:
+    """``--bootstrap N``: the replicates of the identification's intervals (default 100)."""
+    p.add_argument("--bootstrap", type=int, default=100, metavar="N", help=help_text)
+
+
+def add_schedule_arg(p: Any) -> None:
+    """``--schedule NAME``: how the episode's reference is drawn (``--reference`` in 0.4, for one release)."""
+    from halfquad_gym.references import SCHEDULES
+
+    p.add_argument(
+        "--schedule",
+        default="lab_square",
+        choices=sorted(SCHEDULES),
+        help="the schedule the episode's reference follows (default lab_square)",
+    )
+    add_deprecated_alias(p, "--reference", "--schedule", "schedule", values={k: k for k in SCHEDULES})
 
 
 def add_deprecated_alias(
@@ -331,6 +351,7 @@ def add_config_flags(p: Any, names: Sequence[str]) -> None:
         f = by_name[name]
         kw = dict(f.metadata["argparse"])
         convert, check = kw.pop("type", str), f.metadata["check"]
+        old_values = kw.pop("old_values", {})
 
         def parse(text: str, convert: Any = convert, check: Any = check) -> Any:
             try:
@@ -346,9 +367,13 @@ def add_config_flags(p: Any, names: Sequence[str]) -> None:
                     raise argparse.ArgumentTypeError(str(exc)) from None
             return value
 
-        if "choices" in kw:  # argparse checks them, and names them in the usage line
-            parse = str  # type: ignore[assignment]
-        p.add_argument(f"--{name.replace('_', '-')}", type=parse, default=None, help=f.metadata["help"], **kw)
+        def named(text: str, flag: str = f"--{name.replace('_', '-')}", old: Any = old_values) -> Any:
+            if text in old:  # a value renamed in this release: it works, and says so
+                print(f"warning: {deprecation_text(f'{flag} {text}', f'{flag} {old[text]}')}", file=sys.stderr)
+            return old.get(text, text)
+
+        kind = named if "choices" in kw else parse  # argparse checks the choices, and names them in the usage line
+        p.add_argument(f"--{name.replace('_', '-')}", type=kind, default=None, help=f.metadata["help"], **kw)
 
 
 def add_shaping_args(p: Any) -> None:

@@ -85,7 +85,7 @@ def compute_time(policy: Policy, dt: float, profile: str = "lab") -> dict[str, f
     from halfquad_gym.benchmark import run_episode
 
     timed = _Timed(policy)
-    env = gym.make("HalfQuadYaw-v1", profile=profile, dt=dt, reference="lab_square")
+    env = gym.make("HalfQuadYaw-v1", profile=profile, dt=dt, schedule="lab_square")
     try:
         run_episode(timed, env, seed=0, name="timing")
     finally:
@@ -131,7 +131,7 @@ def comparison_table(rows: list[dict[str, Any]], extended: bool) -> str:
     for r in rows:
         cells = [
             r["policy"],
-            r["lab"],
+            r["protocol"],
             _fmt(r["rise_time_s"]),
             _fmt(r["settling_time_s"]),
             _fmt(r["peak_time_s"]),
@@ -159,9 +159,9 @@ def _head(names: list[str]) -> str:
 
 
 def _row(name: str, cards: dict[str, Scorecard], timing: dict[str, float], stats: dict[str, Any] | None) -> dict:
-    lab = cards["lab"].records
-    s = cards["lab"].summary()
-    row: dict[str, Any] = {"policy": name, "lab": f"{s['passed']}/{s['tests']}", "mean_iae": s["mean_iae"]}
+    lab = cards["protocol"].records
+    s = cards["protocol"].summary()
+    row: dict[str, Any] = {"policy": name, "protocol": f"{s['passed']}/{s['tests']}", "mean_iae": s["mean_iae"]}
     for key in (
         "rise_time_s",
         "settling_time_s",
@@ -202,14 +202,14 @@ def compare(
     ``limit_ratio.png`` (peak time over the time-optimal limit, per step test),
     ``disturbance.png`` and ``tracking.png`` (every test of those suites).  In the table,
     times and errors are medians over the step tests (and plants), the IAE the mean over the
-    lab suite's tests (as the scorecard's summary), ``max dev.`` the largest
+    protocol's tests (as the scorecard's summary), ``max dev.`` the largest
     deviation of any disturbance test, tracking figures medians over its tests; ``compute`` is the
     median (and worst) wall time of one ``predict`` call on one observation.
 
     Returns
     -------
     list of Scorecard
-        Every scorecard, in the order of ``policies`` (lab, then disturbance and tracking).
+        Every scorecard, in the order of ``policies`` (the protocol, then disturbance and tracking).
     """
     from agents.policies.loading import load_policy
 
@@ -223,12 +223,12 @@ def compare(
     rows: list[dict[str, Any]] = []
     every: list[Scorecard] = []
     details: list[str] = []  # each scorecard's table under a heading that names its suite
-    by_suite: dict[str, list[Scorecard]] = {"lab": [], "disturbance": [], "tracking": []}
+    by_suite: dict[str, list[Scorecard]] = {"protocol": [], "disturbance": [], "tracking": []}
     # every policy is built before any is scored, so a missing extra or a bad file fails at once
     loaded = [load_policy(spec, dt=dt, params=nominal) for spec in policies]
     for spec, (policy, pdt) in zip(policies, loaded, strict=True):
         name = Path(spec).parent.name + "/" + Path(spec).name if spec.endswith((".zip", ".npz")) else spec
-        cards = {"lab": run_protocol(policy, profile=profile, dt=pdt, seed=seed, name=name)}
+        cards = {"protocol": run_protocol(policy, profile=profile, dt=pdt, seed=seed, name=name)}
         if extended:
             for s in ("disturbance", "tracking"):
                 cards[s] = run_suite(policy, s, profile=profile, dt=pdt, seed=seed, name=name)
@@ -261,9 +261,9 @@ def compare(
     }
     atomic_write_text(out / "compare.json", to_json(data))
     written = [out / "scorecard.md", out / "compare.json", out / "compare.png"]
-    plot_overlay(by_suite["lab"], out / "compare.png")
+    plot_overlay(by_suite["protocol"], out / "compare.png")
     if extended:
-        plot_limit_ratio(by_suite["lab"], out / "limit_ratio.png")
+        plot_limit_ratio(by_suite["protocol"], out / "limit_ratio.png")
         plot_suite(by_suite["disturbance"], out / "disturbance.png")
         plot_suite(by_suite["tracking"], out / "tracking.png")
         written += [out / "limit_ratio.png", out / "disturbance.png", out / "tracking.png"]
@@ -291,7 +291,7 @@ def add_parser(sub: Any) -> None:
         "--extended",
         action="store_true",
         help="also the disturbance and tracking suites, t_p over the time-optimal limit and compute time "
-        "(default: the lab suite, the protocol, alone)",
+        "(default: the protocol alone)",
     )
     add_deprecated_alias(c, "--suite", "--extended", "extended", values={"lab": False, "extended": True})
     c.set_defaults(func=run)

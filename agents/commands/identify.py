@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from agents.commands.args import (
+    add_bootstrap_arg,
     add_deprecated_alias,
     add_hardware_args,
     add_profile_arg,
@@ -76,21 +77,18 @@ def add_parser(sub: Any) -> None:
         help="write the identified plant as a profile file (the other fields kept from --profile), with the "
         "bootstrap's intervals: train --profile FILE.json then randomises every identified field within them",
     )
-    p.add_argument(
-        "--bootstrap",
-        type=int,
-        default=100,
-        metavar="N",
-        help="confidence intervals of the identified fields from N bootstrap replicates (default 100; 0: none)",
+    add_bootstrap_arg(
+        p, "confidence intervals of the identified fields from N bootstrap replicates (default 100; 0: none)"
     )
     p.add_argument("--level", type=float, default=0.95, help="the intervals' confidence level (default 0.95)")
     p.add_argument(
         "--programs",
-        choices=("sized", "guide"),
+        choices=("sized", "short", "guide"),
         default="sized",
         help="sized (default): a probe, then every program sized on what the Aero showed, within 65 %% of the "
-        "rate trip (halfquad_gym.excitation); guide: the lab guide's own programs (24 V pulse for 3 s, 20/12/6 V "
-        "steps, the staircase to 13 V), which an Aero 1 takes and an Aero 2 does not",
+        "rate trip (halfquad_gym.excitation); short: the same without the staircase's steady levels (the Coulomb "
+        "friction from the steps, as on an Aero 2; 100 s less on an Aero 1); guide: the lab guide's own programs "
+        "(24 V pulse for 3 s, 20/12/6 V steps, the staircase to 13 V), which an Aero 1 takes and an Aero 2 does not",
     )
     add_hardware_args(p)
     p.set_defaults(func=run)
@@ -162,7 +160,9 @@ def _record_sized(args: argparse.Namespace, kinds: list[str], plant: Any, base: 
     for kind in ident.EXPERIMENTS:
         thrust = None
         if kind in kinds:
-            progs = ex.sized_programs(kind, known, budget, decel, friction_volts=stick)
+            progs = ex.sized_programs(
+                kind, known, budget, decel, friction_volts=stick, steady_levels=args.programs != "short"
+            )
             traces[kind] = [_play(args, name, u, dt, plant, args.seed + i) for i, (name, u, dt) in enumerate(progs)]
             fit = ident.fit_all(traces, base)[kind]
             if kind == "free-decay":

@@ -20,6 +20,7 @@ import numpy as np
 from agents.commands.args import (
     add_hardware_args,
     add_profile_arg,
+    add_schedule_arg,
     check_outputs,
     hardware_config,
     make_card,
@@ -36,7 +37,7 @@ def add_parser(sub: Any) -> None:
     p = sub.add_parser("run", help="one episode of a policy on the simulator or the Aero (--hardware), scored")
     p.add_argument("--policy", required=True, help=POLICY_HELP)
     add_profile_arg(p, ": the nominal model the baselines are designed on, and the simulator without --hardware")
-    p.add_argument("--reference", default="lab_square", help="reference name (default lab_square)")
+    add_schedule_arg(p)
     p.add_argument("--seconds", type=float, default=20.0, help="episode length, s (default 20)")
     p.add_argument(
         "--dt", type=float, help="control period of the baselines, s (default 0.02; an agent runs at its training dt)"
@@ -68,7 +69,7 @@ def _env(args: argparse.Namespace, dt: float, cfg: Any, card: Any) -> Any:
     from halfquad_gym.env import HalfQuadYawEnv
     from halfquad_gym.params import get_profile
 
-    kw: dict[str, Any] = {"dt": dt, "reference": args.reference, "episode_seconds": args.seconds}
+    kw: dict[str, Any] = {"dt": dt, "schedule": args.schedule, "episode_seconds": args.seconds}
     if not args.hardware:
         prof = get_profile(args.profile)
         if args.voltage_limit is not None:
@@ -185,9 +186,7 @@ def run(args: argparse.Namespace) -> int:
         from halfquad_gym.env import HalfQuadYawEnv
 
         sim_policy, _ = load_policy(args.policy, dt=args.dt, params=nominal)
-        sim_env = HalfQuadYawEnv(
-            profile=args.compare_sim, dt=dt, reference=args.reference, episode_seconds=args.seconds
-        )
+        sim_env = HalfQuadYawEnv(profile=args.compare_sim, dt=dt, schedule=args.schedule, episode_seconds=args.seconds)
         sim = run_episode(
             sim_policy, sim_env, seed=args.seed, name=f"{args.policy} (simulator)", options={"initial_yaw": rows[0][1]}
         )

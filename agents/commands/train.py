@@ -68,7 +68,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_config_flags(p, ["stop_after", "stop_share", "learners"])
     p.add_argument("--no-stop", action="store_true", help="train to the budget: no stop at spec (--stop-after 0)")
     add_deprecated_alias(
-        p, "--validation", "--select-on", "select_on", values={"suite": "validation", "protocol": "lab"}
+        p, "--validation", "--select-on", "select_on", values={"suite": "validation", "protocol": "protocol"}
     )
     p.add_argument(
         "--disturbance",

@@ -41,7 +41,7 @@ __all__ = [
 #: what trains: SB3 in PyTorch, or rejax under jit (agents.training.jax_engine)
 ENGINES = ("sb3", "jax")
 #: the suites that can rank the evaluations for best_model.zip (see TrainConfig.select_on)
-SELECT_ON = ("validation", "lab")
+SELECT_ON = ("validation", "protocol")
 HYPERPARAMS_DIR = Path(__file__).parents[1] / "hyperparams"
 #: the reward weights that training uses unless told otherwise (``--reward-weights``): effort is paid again
 #: where the precision bonus is, so that the policy lets go of the voltage once it has arrived instead of
@@ -181,7 +181,8 @@ class TrainConfig:
     )
     n_envs: int = _option(4, _positive_int, "parallel plants (default: the hyperparameter file's)", type=int)
     dt: float = 0.02
-    reference: str = "random_steps"
+    #: the schedule of the training episodes' references (``reference`` before version 13)
+    schedule: str = "random_steps"
     device: str = _option("cpu", _device, "cpu (default), cuda, cuda:N or auto")
     eval_freq: int = _option(
         5000, _steps_or_off, "environment steps between spec evaluations (default {default}; 0: off)", type=int
@@ -203,15 +204,16 @@ class TrainConfig:
     #: the environment the run trains on (configs before version 3 trained on HalfQuadYaw-v0)
     env_id: str = ENV_ID
     #: the suite that ranks the periodic evaluations for best_model.zip: "validation", which shares no case
-    #: with the scored protocol (halfquad_gym.benchmark.run_validation); or "lab", the protocol itself (runs
-    #: before version 4)
+    #: with the scored protocol (halfquad_gym.benchmark.run_validation); or "protocol", the protocol itself
+    #: (runs before version 4; versions 9 to 12 named it "lab", the name of a profile)
     select_on: str = _option(
         "validation",
         _one_of(SELECT_ON),
         "the suite that picks best_model.zip: validation "
-        "(default), which shares no case with the protocol that scores it; or lab, the "
+        "(default), which shares no case with the protocol that scores it; or protocol, the "
         "protocol's scored tests themselves",
         choices=SELECT_ON,
+        old_values={"lab": "protocol"},
     )
     #: plants the validation suite draws beside the nominal (halfquad_gym.suites.validation_plants): more
     #: see more of a randomised profile's spread, at the cost of each evaluation's time
@@ -299,8 +301,8 @@ class TrainConfig:
     #: 4: validation recorded; 5: reward weights recorded; 6: action history recorded; 7: init recorded;
     #: 8: engine recorded; 9: select_on names a suite (was validation: suite | protocol); 10: validation_plants
     #: recorded (3 before); 11: the stop at spec recorded (runs before it trained to their budget); 12: learners
-    #: recorded (runs before it trained one)
-    version: int = 12
+    #: recorded (runs before it trained one); 13: select_on "protocol" (was "lab"), reference is schedule
+    version: int = 13
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field and what is allowed."""
@@ -353,6 +355,7 @@ class TrainConfig:
         if not isinstance(data, dict):
             raise ValueError(f"{path}: not a training config (a YAML mapping of TrainConfig fields)")
         known = set(cls.__dataclass_fields__) | ({"validation"} if data.get("version", 1) < 9 else set())
+        known |= {"reference"} if data.get("version", 1) < 13 else set()
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(f"{path}: unknown config key(s) {unknown}")
@@ -383,7 +386,7 @@ class TrainConfig:
             data["version"] = 8
         if data["version"] == 8:  # the field that names the suite ranking best_model.zip was validation: suite|protocol
             old = data.pop("validation", "suite")
-            data["select_on"] = {"suite": "validation", "protocol": "lab"}.get(old, old)
+            data["select_on"] = {"suite": "validation"}.get(old, old)
             data["version"] = 9
         if data["version"] == 9:  # before validation_plants: the validation drew 3 plants
             data.setdefault("validation_plants", 3)
@@ -394,6 +397,9 @@ class TrainConfig:
         if data["version"] == 11:  # before several learners: every run trained one
             data.setdefault("learners", 1)
             data["version"] = 12
+        if data["version"] == 12:  # select_on named the protocol "lab", the name of a profile; schedule was reference
+            picked, data["schedule"] = str(data.get("select_on", "validation")), data.pop("reference", "random_steps")
+            data["select_on"], data["version"] = {"lab": "protocol"}.get(picked, picked), 13
         cfg = cls(**data)
         cfg.validate()
         return cfg

@@ -121,7 +121,7 @@ class StopRule:
     """Training stops at spec: once ``after`` evaluations in a row are at spec on validation.
 
     An evaluation is *at spec* when its ranking suite (the validation suite; the protocol
-    itself where ``select_on`` is ``lab``, then 7 of 7 at the default share) passes at
+    itself where ``select_on`` is ``protocol``, then 7 of 7 at the default share) passes at
     least ``share`` of its tests, rounded up.  The validation
     holds cases that no controller passes whole: its +/-100 deg steps from -120 deg and its
     sine at the plants' spread (LQI passes 28 of 52 on ``lab``, MPC 39), so the share is

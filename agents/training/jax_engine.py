@@ -163,7 +163,7 @@ def training_bank(cfg: TrainConfig) -> Any:
         seeds,
         profile=cfg.profile,
         dt=cfg.dt,
-        reference=cfg.reference,
+        schedule=cfg.schedule,
         disturbance=cfg.disturbance,
         reward_weights=cfg.reward_weights,
     )

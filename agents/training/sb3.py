@@ -62,7 +62,7 @@ def make_env(cfg: TrainConfig, seed: int | None = None) -> Any:
         seed=cfg.seed if seed is None else seed,
         profile=cfg.profile,
         dt=cfg.dt,
-        reference=cfg.reference,
+        schedule=cfg.schedule,
         disturbance=cfg.disturbance,
         reward_weights=cfg.reward_weights,
     )

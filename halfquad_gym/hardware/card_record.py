@@ -11,7 +11,7 @@ from typing import Any
 from ..fileio import atomic_write_text
 from ..params import AeroParams
 
-__all__ = ["CardRecord"]
+__all__ = ["CardRecord", "episode_truth"]
 
 
 class CardRecord:
@@ -69,3 +69,42 @@ class CardRecord:
     def save_record(self, path: str | os.PathLike[str]) -> None:
         """Write :meth:`record` as JSON, atomically."""
         atomic_write_text(path, json.dumps(self.record(), default=float))
+
+
+def episode_truth(record: dict[str, Any], voltages: Any, motors: tuple[int, int] = (0, 1)) -> dict[str, Any]:
+    """Where an episode's periods fell in a simulated card's record, and the card's true yaw at each.
+
+    ``voltages`` are the episode's commands, one a period, in order (a run's CSV: its last
+    sample holds no new one).  The card wrote ``(-u, +u)`` to ``motors`` for each; the
+    episode is the one run of writes that equals them, and its sample ``k`` is the card's
+    state at the write of command ``k`` (the host reads, then writes).  This holds in real
+    time as on a virtual clock, where a late host holds a voltage longer than a period.
+
+    Returns
+    -------
+    dict
+        ``t`` (card time of each period's write, and one period after the last, s: one entry a
+        sample of the episode), ``yaw`` (the true yaw there, rad) and
+        ``start`` (the index of the episode's first write among the card's analog writes).
+    """
+    import numpy as np
+
+    v = np.asarray(voltages, dtype=float)
+    rows = [w for w in record["writes"]["analog"] if list(w["channels"]) == list(motors)]
+    sent = np.array([0.5 * (w["values"][1] - w["values"][0]) for w in rows])
+    times = np.array([w["t"] for w in rows])
+    if v.size == 0 or sent.size < v.size:
+        raise ValueError(f"the card record holds {sent.size} motor writes; the episode has {v.size} commands")
+    hits = [
+        i for i in np.flatnonzero(sent == v[0]) if i + v.size <= sent.size and np.array_equal(sent[i : i + v.size], v)
+    ]
+    if len(hits) != 1:
+        raise ValueError(f"the episode's {v.size} commands appear {len(hits)} times in the card's writes; need once")
+    start = int(hits[0])
+    t = times[start : start + v.size]
+    if v.size > 1:  # the sample after the last command: one period on
+        t = np.append(t, t[-1] + float(np.median(np.diff(t))))
+    st, sy = np.asarray(record["samples"]["t"]), np.asarray(record["samples"]["yaw"])
+    # the card's state at a write: its last sample at or before the write's time (the twin steps 2 ms at a time)
+    idx = np.searchsorted(st, t + 1e-12, side="right") - 1
+    return {"t": t, "yaw": sy[np.clip(idx, 0, sy.size - 1)], "start": start}

@@ -35,7 +35,7 @@ class HalfQuadYawHardwareEnv(HalfQuadYawEnv):
 
     ```python
     gym.make("HalfQuadYawHardware-v1", card="quanser_aero2_usb", board="0", dt=0.02,
-             reference="random_steps", episode_seconds=20.0, voltage_limit=None, config=None)
+             schedule="random_steps", episode_seconds=20.0, voltage_limit=None, config=None)
     ```
 
     * ``card``: the HIL card type, or an open card object such as :class:`SimulatedHIL`.
@@ -47,7 +47,7 @@ class HalfQuadYawHardwareEnv(HalfQuadYawEnv):
       for the homing controller and the observation bounds.
     * ``homing``: a policy with SB3's ``predict`` used by ``reset`` (:class:`HomingServo`
       by default).
-    * ``dt``, ``reference``, ``episode_seconds``, ``render_mode``: as ``HalfQuadYaw-v1``.
+    * ``dt``, ``schedule``, ``episode_seconds``, ``render_mode``: as ``HalfQuadYaw-v1``.
 
     ## Version History
 
@@ -66,7 +66,7 @@ class HalfQuadYawHardwareEnv(HalfQuadYawEnv):
         **kwargs: Unpack[EnvKwargs],
     ) -> None:
         own = {"card", "board", "voltage_limit", "config", "homing"}
-        unknown = sorted(set(kwargs) - set(ENV_DEFAULTS))
+        unknown = sorted(set(kwargs) - set(ENV_DEFAULTS) - {"reference"})
         if unknown:  # before the card opens, naming this env's keywords as well as the task's
             raise TypeError(f"unknown keyword argument(s) {unknown}; allowed: {sorted(own | set(ENV_DEFAULTS))}")
         if kwargs.get("params") is not None:
@@ -92,8 +92,11 @@ class HalfQuadYawHardwareEnv(HalfQuadYawEnv):
         self.hardware: HardwarePlant = plant
 
     @property
-    def profile(self) -> str:
-        """Where the episodes run: ``"hardware"``, or ``"simulated-card"`` on a :class:`SimulatedHIL`."""
+    def runs_on(self) -> str:
+        """Where the episodes run: ``"hardware"``, or ``"simulated-card"`` on a :class:`SimulatedHIL`.
+
+        (0.4 answered this as ``profile``, which is now the nominal model's name, as the ``profile=``
+        argument says.)"""
         return "simulated-card" if getattr(self.hardware._card, "simulated", False) else "hardware"
 
     def _info(self, clipped: bool = False) -> dict[str, Any]:

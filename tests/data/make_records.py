@@ -21,7 +21,7 @@ from halfquad_gym.params import get_profile
 FIELDS = (
     "test",
     "profile",
-    "plant",
+    "draw",
     "step_time_s",
     "setpoint_deg",
     "peak_time_s",
