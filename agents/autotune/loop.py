@@ -207,8 +207,12 @@ class Autotune:
 
     def _identify(self) -> dict[str, Any]:
         traces = self.path("traces")
-        if traces.exists():  # an interrupted identification's partial traces: recorded again
-            shutil.rmtree(traces)
+        if traces.exists():  # an interrupted identification's partial traces: kept aside, and all recorded again
+            kept = self.path("traces-interrupted")
+            if kept.exists():
+                shutil.rmtree(kept)
+            traces.rename(kept)
+            self.log(f"  the interrupted identification's traces are kept in {kept.name}/; recording them all again")
         base = self._base_profile()
         given = {"experiment": "all", "profile": base, "seed": self.settings["seed"]}
         given.update(bootstrap=self.settings["bootstrap"], programs="short", save_profile=self.path("profile.json"))
@@ -262,37 +266,34 @@ class Autotune:
         return {"controllers": list(designs)}
 
     def _train_dir(self) -> Path | None:
-        runs = [d for d in sorted(self.path("train").glob("*")) if (d / "config.yaml").is_file()]
-        return runs[-1] if runs else None
+        """The newest run directory under ``train/`` (an interrupted training's stay beside it, with their models)."""
+        runs = [d for d in self.path("train").glob("*") if (d / "config.yaml").is_file()]
+        return max(runs, key=lambda d: (d / "config.yaml").stat().st_mtime_ns) if runs else None
 
     def _train(self) -> dict[str, Any]:
         plan = training_plan(self._nominal(), self.settings.get("engine", "auto"))
-        run_dir = self._train_dir()
-        if run_dir is not None and (run_dir / "model.zip").is_file():
-            self.log(f"  resuming the interrupted training {run_dir.name}")
-            words = ["train", "--resume", str(run_dir), "--no-progress"]
+        if self._train_dir() is not None:  # its learners' models are kept; a fine-tune takes seconds: train anew
+            self.log("  an interrupted training's run is kept in train/; training again")
+        self.log(
+            f"  the identified Aero is nearer the {'Aero 2' if plan['nearer'] == 'aero2' else 'Aero 1'}: "
+            + (f"fine-tuning {plan['init']} ({plan['algo']}, SB3)" if plan["init"] else "PPO on the JAX engine")
+        )
+        given = {"profile": self.path("profile.json"), "out": self.path("train"), "seed": self.settings["seed"]}
+        words = ["train", *_flags(given), "--no-progress"]
+        if plan["engine"] == "jax":
+            words += ["--engine", "jax"]
         else:
-            if run_dir is not None:  # stopped before its first save: nothing to keep
-                shutil.rmtree(run_dir)
-            self.log(
-                f"  the identified Aero is nearer the {'Aero 2' if plan['nearer'] == 'aero2' else 'Aero 1'}: "
-                + (f"fine-tuning {plan['init']} ({plan['algo']}, SB3)" if plan["init"] else "PPO on the JAX engine")
-            )
-            given = {"profile": self.path("profile.json"), "out": self.path("train"), "seed": self.settings["seed"]}
-            words = ["train", *_flags(given), "--no-progress"]
-            if plan["engine"] == "jax":
-                words += ["--engine", "jax"]
-            else:
-                words += ["--algo", plan["algo"], "--init", str(plan["init"])]
-            if self.settings.get("train_steps"):
-                words += ["--timesteps", str(self.settings["train_steps"])]
+            words += ["--algo", plan["algo"], "--init", str(plan["init"])]
+        if self.settings.get("train_steps"):
+            words += ["--timesteps", str(self.settings["train_steps"])]
+        started = time.time_ns()
         code = self._command(words)
         if code != 0:
             raise StageFailed(
                 "train", f"halfquad train ended with exit code {code} (above)", "its message says what to change", code
             )
         run_dir = self._train_dir()
-        if run_dir is None:
+        if run_dir is None or (run_dir / "config.yaml").stat().st_mtime_ns < started:
             raise StageFailed("train", "training wrote no run directory", "run it again", 1)
         model = next(
             (run_dir / f"best_model.{ext}" for ext in ("zip", "npz") if (run_dir / f"best_model.{ext}").is_file()), None
