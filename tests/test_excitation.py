@@ -255,6 +255,7 @@ def _true_yaw_at_episode_samples(rec, rows, per=10):
     return y_card[off : off + per * (n + 1) : per]
 
 
+@pytest.mark.slow  # the loop by hand; .ci/run runs it, beside autotune's (tests/test_autotune.py)
 def test_the_loop_on_an_aero2_card_meets_the_specs_on_its_true_yaw(tmp_path):
     """On an Aero 2 that is no profile (with its rotor lag): identify it, design LQI on the result, run it in
     real time; the specs hold on the card's true yaw, not only on its encoder."""

@@ -160,6 +160,7 @@ def test_eval_with_the_cards_rate_sensor_reproduces_the_card_run_on_both_sides(t
     assert h["passed"] == sim["passed"]
 
 
+@pytest.mark.slow  # the loop by hand; .ci/run runs it, beside autotune's (tests/test_autotune.py)
 def test_identify_design_run_loop_meets_the_specs_on_another_plant(tmp_path, capsys):
     """The documented loop (docs/hardware.md) on a simulated Aero that differs from ``lab`` in inertia, damping,
     thrust, friction and rotor lag: identify it, design LQI on the result, run it there."""
@@ -217,6 +218,7 @@ def test_identify_design_run_loop_meets_the_specs_on_another_plant(tmp_path, cap
     assert (tmp_path / "run.png").stat().st_size > 10000
 
 
+@pytest.mark.slow  # the loop by hand; .ci/run runs it, beside autotune's (tests/test_autotune.py)
 def test_identify_train_run_loop_the_agent_meets_the_specs_on_another_plant(tmp_path, capsys):
     """The learned way back to the device, on a simulated card whose Aero is no profile (Jy x0.95,
     Dy x1.2, Kyp x1.1, friction x0.8, a 0.03 s lag): identify it with bootstrap intervals, train an
