@@ -212,7 +212,10 @@ def test_ctrl_c_in_a_hardware_stage_leaves_the_card_safe_and_the_stage_to_do(aer
     for s in STAGES[first:]:  # what the interrupted stage writes must be its own (the card logs above all)
         for name in {"check": ["aero.json", "check.json"], "train": ["train"], "device": ["runs"]}.get(s, []):
             path = copy / name
-            shutil.rmtree(path) if path.is_dir() else path.unlink(missing_ok=True)
+            if path.is_dir():
+                shutil.rmtree(path)
+            else:
+                path.unlink(missing_ok=True)
     _resume_in_real_time(copy)
     proc = subprocess.Popen(
         [sys.executable, "-c", SCRIPT, "autotune", "--resume", str(copy)],
@@ -243,3 +246,34 @@ def test_ctrl_c_in_a_hardware_stage_leaves_the_card_safe_and_the_stage_to_do(aer
     if stage in logs:  # the card's own record: 0 V, amplifiers off, watchdog stopped, closed
         assert_safe(json.loads(logs[stage].read_text()))
     assert f"interrupted in '{stage}'" in out_text and f"--resume {copy}" in out_text
+
+
+def test_an_engine_that_cannot_train_this_aero_stops_the_loop_at_train_and_resume_can_change_it(
+    aero2_loop, tmp_path, capsys
+):
+    out, _ = aero2_loop
+    copy = tmp_path / "loop"
+    shutil.copytree(out, copy, ignore=shutil.ignore_patterns("train", "runs", "sim", "report.*"))
+    state = json.loads((copy / "autotune.json").read_text())
+    state["stages"] = {s: v for s, v in state["stages"].items() if STAGES.index(s) < STAGES.index("train")}
+    state["settings"]["engine"] = "jax"
+    (copy / "autotune.json").write_text(json.dumps(state))
+    assert main(["autotune", "--resume", str(copy)]) == 2
+    err = capsys.readouterr().err
+    assert "train failed: --engine jax has no recipe for an Aero with a 0.16 s rotor lag" in err
+    assert "add --engine auto to the --resume below" in err
+    assert main(["autotune", "--resume", str(copy), "--engine", "auto"]) == 0
+    kept = json.loads((copy / "autotune.json").read_text())
+    assert kept["settings"]["engine"] == "auto" and kept["stages"]["train"]["init"] == "pretrained-aero2"
+    assert all(kept["stages"][s]["done"] for s in STAGES)
+
+
+def test_a_kept_loop_that_is_no_loop_fails_in_one_line(tmp_path, capsys):
+    (tmp_path / "loop").mkdir()
+    (tmp_path / "loop" / "autotune.json").write_text("{not json")
+    assert main(["autotune", "--resume", str(tmp_path / "loop")]) == 2
+    err = capsys.readouterr().err
+    assert "autotune.json is not valid JSON" in err and err.count("\n") == 1
+    (tmp_path / "loop" / "autotune.json").write_text('{"version": 7}')
+    assert main(["autotune", "--resume", str(tmp_path / "loop")]) == 2
+    assert "is no loop of version 1 (version 7)" in capsys.readouterr().err

@@ -51,14 +51,12 @@ class Autotune:
 
     ``settings`` holds ``card`` (the card flags, as a list of command-line words), ``profile``
     (the model identification starts from, or ``None``: the card's device), ``seed``,
-    ``bootstrap``, ``engine`` and ``train_steps``.  ``main`` runs one ``halfquad`` command
-    (:func:`agents.cli.main`), replaceable in tests.
+    ``bootstrap``, ``engine``, ``train_steps`` and ``card_logs``.
     """
 
     out: Path
     settings: dict[str, Any]
     stages: dict[str, dict[str, Any]] = field(default_factory=dict)
-    main: Callable[[list[str]], int] | None = None
     log: Callable[[str], None] = field(default=lambda line: print(line, flush=True))
 
     # -- the folder ------------------------------------------------------------
@@ -82,9 +80,13 @@ class Autotune:
         state = path / STATE_FILE
         if not state.is_file():
             raise ValueError(f"--resume {out}: no {STATE_FILE} there; start a loop with --out {out}")
-        data = json.loads(state.read_text())
-        if data.get("version") != STATE_VERSION:
-            raise ValueError(f"--resume {out}: {STATE_FILE} is version {data.get('version')}; this autotune reads 1")
+        try:
+            data = json.loads(state.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"--resume {out}: {STATE_FILE} is not valid JSON ({exc}); start a new loop") from None
+        if not isinstance(data, dict) or data.get("version") != STATE_VERSION or "settings" not in data:
+            version = data.get("version") if isinstance(data, dict) else None
+            raise ValueError(f"--resume {out}: {STATE_FILE} is no loop of version {STATE_VERSION} (version {version})")
         return cls(path.resolve(), data["settings"], data.get("stages", {}))
 
     def save(self) -> None:
@@ -150,12 +152,11 @@ class Autotune:
         self.log(f"the report: {self.path('report.html')} (and report.json)")
 
     def _command(self, words: Sequence[str]) -> int:
-        """One ``halfquad`` command, as typed (``main`` is :func:`agents.cli.main` unless replaced)."""
-        from agents.cli import main as cli_main
+        """One ``halfquad`` command, as typed, in this process (:func:`agents.cli.main`)."""
+        from agents.cli import main
 
-        run = self.main or cli_main
         self.log("  $ halfquad " + " ".join(words))
-        code = int(run(list(words)))
+        code = int(main(list(words)))
         if code == 130:
             raise KeyboardInterrupt
         return code
@@ -173,17 +174,8 @@ class Autotune:
 
     # -- the stages ----------------------------------------------------------------
     def _check(self) -> dict[str, Any]:
-        code = self._command(
-            [
-                "check",
-                *self.settings["card"],
-                *self._log_flag("check"),
-                "--write-config",
-                str(self.path("aero.json")),
-                "--json",
-                str(self.path("check.json")),
-            ]
-        )
+        given = {"write_config": self.path("aero.json"), "json": self.path("check.json")}
+        code = self._command(["check", *_flags(given), *self.settings["card"], *self._log_flag("check")])
         if code == 1:
             raise StageFailed(
                 "check",
@@ -225,9 +217,7 @@ class Autotune:
                 "a safety stop or a card error leaves the outputs at 0 V: make sure the Aero turns freely",
                 code,
             )
-        from halfquad_gym.params import get_profile
-
-        p = get_profile(str(self.path("profile.json"))).nominal
+        p = self._nominal()
         self.log(
             f"  identified from '{base}': Dy/Jy {p.Dy / p.Jy:.4g} 1/s, Kyp/Jy {p.Kyp / p.Jy:.4g} rad/(V s^2), "
             f"rotor lag {p.thrust_lag:.3f} s, Coulomb {p.coulomb_friction:.3g} N m"
@@ -271,7 +261,10 @@ class Autotune:
         return max(runs, key=lambda d: (d / "config.yaml").stat().st_mtime_ns) if runs else None
 
     def _train(self) -> dict[str, Any]:
-        plan = training_plan(self._nominal(), self.settings.get("engine", "auto"))
+        try:
+            plan = training_plan(self._nominal(), self.settings.get("engine", "auto"))
+        except ValueError as exc:  # --engine jax on a lagged Aero
+            raise StageFailed("train", str(exc), "add --engine auto to the --resume below", 2) from None
         if self._train_dir() is not None:  # its learners' models are kept; a fine-tune takes seconds: train anew
             self.log("  an interrupted training's run is kept in train/; training again")
         self.log(

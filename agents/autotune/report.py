@@ -115,7 +115,7 @@ def build_report(loop: Any) -> dict[str, Any]:
 
 def _figures(loop: Any, data: dict[str, Any]) -> dict[str, Path]:
     """Each controller's ``lab_square`` in simulation above the device's, as ``figures/NAME.png``."""
-    from halfquad_gym.benchmark import RunSettings, score_recording
+    from agents.autotune.scoring import score_trace
     from halfquad_gym.params import get_profile
     from halfquad_gym.plots import plot_sim_and_device
     from halfquad_gym.traces import load_csv
@@ -125,20 +125,13 @@ def _figures(loop: Any, data: dict[str, Any]) -> dict[str, Path]:
     figs: dict[str, Path] = {}
     (out / "figures").mkdir(exist_ok=True)
 
-    def card(csv: Path, name: str, where: str) -> Any:
-        tr = load_csv(csv)
-        dt = round(float(sorted(tr.t[1:] - tr.t[:-1])[tr.t.size // 2]), 9)
-        ref = tr.reference if tr.reference is not None else tr.yaw * math.nan
-        return score_recording(
-            RunSettings(name, 0, True, True), where, dt, ref, tr.yaw, tr.voltage, float(ref[0]), params
-        )
-
     for run in data["device_runs"]:
         name = run["name"]
         sim_csv, dev_csv = out / "sim" / f"{name}_lab_square.csv", out / run["csv"]
         if not (sim_csv.is_file() and dev_csv.is_file() and run.get("completed")):
             continue
-        sim, dev = card(sim_csv, name, "simulation"), card(dev_csv, name, "device")
+        sim = score_trace(load_csv(sim_csv), params, name, "simulation")
+        dev = score_trace(load_csv(dev_csv), params, name, "device")
         if sim.records and dev.records:
             figs[name] = out / "figures" / f"{name}.png"
             plot_sim_and_device(sim, dev, figs[name], title=f"{name}: lab_square, the identified model and the device")

@@ -13,7 +13,10 @@ from typing import Any
 
 from agents.commands.args import add_bootstrap_arg, add_hardware_args, profile_arg, seed_arg
 
-__all__ = ["add_parser", "run", "card_flags"]
+__all__ = ["add_parser", "run", "card_flags", "TRAIN_STEPS"]
+
+#: the training's default budget of environment steps (it stops at spec long before on the shipped agents)
+TRAIN_STEPS = 300_000
 
 #: the flags of add_hardware_args that the loop passes on to every hardware stage: (flag, dest, takes a value)
 _CARD_FLAGS = (
@@ -50,16 +53,17 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--engine",
         choices=("auto", "sb3", "jax"),
-        default="auto",
+        default=None,
         help="how the agent trains: auto (default) fine-tunes the nearer Aero's shipped agent with SB3; jax "
-        "trains from scratch with the JAX engine (an Aero 1 only)",
+        "trains from scratch with the JAX engine (an Aero 1 only); with --resume, changes it for the stages to do",
     )
     p.add_argument(
         "--train-steps",
         type=int,
-        default=300_000,
+        default=None,
         metavar="N",
-        help="the training's budget of environment steps; it stops earlier at spec (default 300000)",
+        help=f"the training's budget of environment steps; it stops earlier at spec (default {TRAIN_STEPS}); with "
+        "--resume, changes it for the stages to do",
     )
     add_bootstrap_arg(p, "bootstrap replicates of the identification's intervals (default 100)")
     p.add_argument("--seed", type=seed_arg, default=0, help="seed of the training and the scoring (default 0)")
@@ -100,7 +104,14 @@ def run(args: argparse.Namespace) -> int:
         given = [f for f, v in (("--out", args.out), ("--hardware", args.hardware)) if v]
         if given:
             raise ValueError(f"--resume DIR takes the loop's settings from DIR; leave out {', '.join(given)}")
-        return Autotune.resume(args.resume).run()
+        _check_training_args(args)
+        loop = Autotune.resume(args.resume)
+        changed = {k: v for k, v in (("engine", args.engine), ("train_steps", args.train_steps)) if v is not None}
+        if changed:  # the training's settings, for the stages not yet done
+            loop.settings.update(changed)
+            loop.save()
+            print("autotune: from here on " + ", ".join(f"{k} = {v}" for k, v in changed.items()), flush=True)
+        return loop.run()
     if not args.out:
         raise ValueError("give --out DIR (an empty folder for the loop), or --resume DIR to go on with one")
     if not args.hardware:
@@ -111,8 +122,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("autotune keeps each device run's card log itself (runs/NAME.card.json); leave out --card-log")
     if args.card_logs and not args.simulated_card:
         raise ValueError("--card-logs keeps a simulated card's record: it needs --simulated-card")
-    if args.train_steps <= 0:
-        raise ValueError(f"--train-steps must be a positive number of steps, got {args.train_steps}")
+    _check_training_args(args)
     if args.bootstrap < 10:
         raise ValueError(f"--bootstrap {args.bootstrap}: give at least 10 replicates (the report's intervals)")
     from agents.commands.args import hardware_config, make_card
@@ -128,10 +138,15 @@ def run(args: argparse.Namespace) -> int:
     settings = {
         "card": card_flags(args),
         "profile": profile,
-        "engine": args.engine,
-        "train_steps": args.train_steps,
+        "engine": args.engine or "auto",
+        "train_steps": TRAIN_STEPS if args.train_steps is None else args.train_steps,
         "bootstrap": args.bootstrap,
         "seed": args.seed,
         "card_logs": bool(args.card_logs),
     }
     return Autotune.start(args.out, settings).run()
+
+
+def _check_training_args(args: argparse.Namespace) -> None:
+    if args.train_steps is not None and args.train_steps <= 0:
+        raise ValueError(f"--train-steps must be a positive number of steps, got {args.train_steps}")
