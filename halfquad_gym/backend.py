@@ -173,6 +173,7 @@ class ArrayBackend:
         for name in _ELEMENTWISE:
             setattr(cls, name, getattr(xp, name))
         setattr(cls, "not_", xp.logical_not)  # noqa: B010  (not a name numpy has)
+        setattr(cls, "take", xp.take)  # noqa: B010  (a table's entries at integer indices)
 
     @staticmethod
     def u64(x: Any) -> Any:

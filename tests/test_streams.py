@@ -10,7 +10,7 @@ from halfquad_gym.backend import Floats
 from halfquad_gym.benchmark import randomized_params, run_protocol, run_suite, run_validation
 from halfquad_gym.env import HalfQuadYawEnv
 from halfquad_gym.params import get_profile
-from halfquad_gym.streams import STREAMS, Episodes, episode_seed, normal_at, uniform_at
+from halfquad_gym.streams import STREAMS, Episodes, cos_turn32, episode_seed, normal_at, uniform_at
 
 
 def _same_records(a, b, tests=None):
@@ -53,6 +53,27 @@ def test_noise_is_standard_normal_and_the_same_on_both_backends():
     assert abs(np.corrcoef(one, z[50000:100000])[0, 1]) < 0.02  # two episodes' streams
     floats = np.array([normal_at(int(keys[0]), j, Floats) for j in range(2000)])
     np.testing.assert_array_max_ulp(floats, one[:2000], maxulp=4)
+
+
+def test_the_noise_cosine_is_within_half_an_ulp_of_one_of_the_exact_cosine():
+    """cos_turn32 against a 64-bit-mantissa reference (long double, where the platform has one),
+    at random turns, at every table angle and at the ends of each table interval; bit-equal on
+    floats and arrays (the same IEEE operations); and closer to the exact value than libm's cos
+    of the rounded angle, which the noise used before."""
+    if np.finfo(np.longdouble).nmant < 63:
+        pytest.skip("needs an 80- or 128-bit long double for the reference")
+    rng = np.random.default_rng(3)
+    edges = np.arange(4096, dtype=np.uint64) << np.uint64(20)
+    m = np.concatenate([rng.integers(0, 2**32, size=200_000, dtype=np.uint64), edges, edges + np.uint64(2**20 - 1)])
+    ld = np.longdouble
+    pi = ld("3.14159265358979323846264338327950288")
+    exact = np.cos(ld(2) * pi * m.astype(ld) / ld(2**32))
+    got = cos_turn32(m)
+    assert float(np.max(np.abs(got.astype(ld) - exact))) <= 2.0**-53
+    libm = np.cos(2.0 * np.pi * (m.astype(float) * 2.0**-32))
+    assert float(np.max(np.abs(libm.astype(ld) - exact))) > 2.0**-53  # what the table improves on
+    floats = np.array([cos_turn32(int(x), Floats) for x in m[:3000].tolist()])
+    np.testing.assert_array_max_ulp(floats, got[:3000], maxulp=0)
 
 
 def test_row_draws_serve_numpy_shapes_and_each_row_alone():
