@@ -1,4 +1,6 @@
 site_name: halfquad_gym
+# the deployer sets SITE_URL to where the site is served; a local build and `mkdocs serve` use the default
+site_url: !ENV [SITE_URL, "http://127.0.0.1:8000/"]
 site_description: Reinforcement learning and classical control on the Quanser Aero half-quadrotor
 repo_name: halfquad_gym
 docs_dir: docs
@@ -33,6 +35,8 @@ nav:
       - "What an Aero 2 changes": on-an-aero2.md
   - Results:
       - Every measured figure: results.md
+      - "How training's defaults were chosen": results/training-studies.md
+      - "Identification, designs and the device loop": results/identification-and-hardware.md
       - "Speed against Gymnasium": benchmarks.md
   - Changelog: changelog.md
 hooks:

@@ -6,7 +6,7 @@ the same steps after the same warm-up, one torch thread and one process each, on
 The figure is environment steps per second of ``learn`` (SBX's compile included, as a user meets
 it), and the ratio SB3 time over SBX time.  It measures the learner's speed only: SBX keeps SB3's
 Python loop around every step and the numpy environment, so the evaluations and the stepping stay
-where they are (``docs/training.md``, Choosing the library).
+where they are (``docs/results/training-studies.md``, The JAX engine: choosing the library).
 
 Needs ``sbx-rl`` (not a dependency of this project).
 

@@ -14,7 +14,7 @@ prints the ratio of the two wall times.
     python benchmarks/bench_seeds.py [--engines sb3 sb3-one jax] [--seeds 0-9] [--jobs 1] [--out DIR] [-- FLAGS]
     python benchmarks/bench_seeds.py --from DIR      # the table again, from the runs of an earlier call
 
-The seeds that recipes are chosen on are 100 to 109 (docs/training.md); 0 to 9 are the
+The seeds that recipes are chosen on are 100 to 109 (docs/results/training-studies.md); 0 to 9 are the
 ones reported.
 """
 

@@ -216,7 +216,7 @@ def test_bootstrap_matches_the_spread_of_independent_recordings_and_covers_the_p
         print(
             f"{k:18s} spread over recordings {s:.3g}, bootstrap std {pr:.3g} (x{pr / s if s else 1:.2f}), "
             f"true value inside {c}/{n_rec}"
-        )  # pytest -s shows the figures docs/identification.md quotes
+        )  # pytest -s shows the figures docs/results/identification-and-hardware.md quotes
         if k == "thrust_rolloff":  # linear thrust on every recording: an empty interval at 0
             assert s == pr == 0.0 and c == n_rec
             continue

@@ -3,7 +3,7 @@
 # PPO keeps SB3's recipe (agents/hyperparams/ppo.yml: rollouts of 256 steps, minibatches of 512, 10 epochs,
 # SB3's tanh MLP and gradient clip) with 32 envs instead of 16 and 983 040 steps instead of 400 000 (40
 # chunks of 3 iterations of 8 192): chosen on the validation suite over seeds 100 to 104
-# (benchmarks/tune_jax_recipe.py; docs/training.md), where SB3's own recipe left seeds below spec.
+# (benchmarks/tune_jax_recipe.py; docs/results/training-studies.md), where SB3's own recipe left seeds below spec.
 ppo:
   n_timesteps: 983040
   eval_freq: 24576
@@ -28,7 +28,7 @@ ppo:
 # transitions against 8 100; python benchmarks/bench_replay.py).  SAC keeps sac.yml's buffer and steps,
 # stores the time limit as SB3 does (bootstrap_timeouts: the critic's target bootstraps through it) and
 # averages its actor over 20 000 steps (average_steps), chosen on the validation suite over seeds 100 to 104
-# (python benchmarks/tune_jax_recipe.py --algo sac; docs/training.md): its final models passed 49, 42, 40,
+# (python benchmarks/tune_jax_recipe.py --algo sac; docs/results/training-studies.md): its final models passed 49, 42, 40,
 # 48 and 47 of 52, against 48, 48, 48, 39 and 48 without the average, and 45, 32, 47, 44 and 47 with
 # rejax's terminal time limit.  rejax's TD3 networks are 64 x 64 (its create_agent fixes them).
 sac:
@@ -48,7 +48,7 @@ sac:
   average_steps: 20000
 # TD3: td3.yml's knobs, with exploration noise 0.2 (not 0.1), 300 000 steps and 20 000 transitions, and its
 # actor averaged over 20 000 steps (average_steps), chosen on the validation suite over seeds 100 to 104
-# (python benchmarks/tune_jax_recipe.py --algo td3; docs/training.md): its final models passed 44, 52, 48, 51
+# (python benchmarks/tune_jax_recipe.py --algo td3; docs/results/training-studies.md): its final models passed 44, 52, 48, 51
 # and 44 of 52, against 47, 46, 41, 48 and 45 without the average; bootstrapping through the time limit
 # (bootstrap_timeouts, which SAC's recipe turns on) did not help TD3 (36, 45, 41, 48, 42; averaged 35, 44,
 # 46, 51, 41), so it is off.

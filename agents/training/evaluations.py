@@ -128,7 +128,7 @@ class StopRule:
     what a policy at spec on the protocol reaches there.  ``after = 0`` turns the stop off:
     the run trains to its budget.  The defaults, 3 evaluations at 88 % (46 of 52), were
     chosen on the training seeds 100 to 109 of both engines' default recipes, never on the
-    seeds that are reported (``python benchmarks/tune_stop_rule.py``; docs/training.md,
+    seeds that are reported (``python benchmarks/tune_stop_rule.py``; docs/results/training-studies.md,
     "The stop at spec").
     """
 
