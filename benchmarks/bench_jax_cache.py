@@ -24,6 +24,14 @@ from pathlib import Path
 
 def run(home: Path, out: Path, seed: int, timesteps: int | None, cache: bool, sb3: bool = False) -> tuple[float, float]:
     """One cold process: its wall time and the compile time it printed, s."""
+    wall, compile_s, _ = run_logged(home, out, seed, timesteps, cache, sb3)
+    return wall, compile_s
+
+
+def run_logged(
+    home: Path, out: Path, seed: int, timesteps: int | None, cache: bool, sb3: bool = False
+) -> tuple[float, float, str]:
+    """:func:`run`, with what the process printed (stdout, then stderr)."""
     env = {**os.environ, "HALFQUAD_HOME": str(home), "OMP_NUM_THREADS": "1"}
     if not cache:
         env["HALFQUAD_JAX_CACHE"] = "off"
@@ -37,7 +45,7 @@ def run(home: Path, out: Path, seed: int, timesteps: int | None, cache: bool, sb
     if res.returncode != 0:
         sys.exit(f"the run failed:\n{res.stderr[-2000:]}")
     m = re.search(r"compiled in ([0-9.]+) s", res.stderr)
-    return wall, float(m.group(1)) if m else float("nan")
+    return wall, float(m.group(1)) if m else float("nan"), res.stdout + res.stderr
 
 
 def main() -> None:

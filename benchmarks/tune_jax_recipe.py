@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import time
 from pathlib import Path
 
@@ -50,6 +51,13 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
             "n_timesteps=819200",
             "eval_freq=20480",
         ],
+        # the recipe's 32 envs x 256 and 983k steps, with the stop at spec, its actor averaged over a horizon of
+        # environment steps (--rank steps: fewest steps to the stop; average_steps=0 is the recipe before)
+        "32 envs x 256, not averaged": ["average_steps=0"],
+        "32 envs x 256, averaged over 20 000 steps": ["average_steps=20000"],
+        "32 envs x 256, averaged over 50 000 steps": ["average_steps=50000"],
+        "32 envs x 256, averaged over 100 000 steps": ["average_steps=100000"],
+        "32 envs x 256, averaged over 200 000 steps": ["average_steps=200000"],
     },
     # rejax's observation normalisation cannot run here: its running statistics are float32 and jax_enable_x64
     # (the physics' float64) makes their update float64, which its scan refuses
@@ -105,6 +113,7 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
 
 def main() -> None:
     from agents.training.config import TrainConfig
+    from agents.training.evaluations import StopRule
     from agents.training.grammar import parse_seeds
     from agents.training.jax_engine import load_jax_hyperparams, train_jax
 
@@ -113,6 +122,14 @@ def main() -> None:
     p.add_argument("--seeds", default="100-104")
     p.add_argument("--out", default="runs/tune_jax")
     p.add_argument("--only", nargs="*", help="candidate names to run (default: all)")
+    p.add_argument(
+        "--rank",
+        choices=["validation", "steps"],
+        default="validation",
+        help="validation: the final models' validation (min, then mean); steps: the fewest steps to the end of "
+        "training (the stop at spec, or the budget), median over the seeds, among candidates whose final models "
+        "are all at spec on validation",
+    )
     args = p.parse_args()
     seeds = parse_seeds(args.seeds)
     rows = []
@@ -138,19 +155,33 @@ def main() -> None:
             print(f"candidate {name!r} failed: {type(exc).__name__}: {str(exc)[:300]}")
             continue
         wall = time.time() - t0
-        final_val, final_prot, stable = [], [], 0
+        final_val, final_prot, stable, ended = [], [], 0, []
         for d in dirs:
             evals = json.loads((d / "evaluations.json").read_text())
             final_val.append(evals[-1]["validation"]["passed"])
             final_prot.append(evals[-1]["passed"])
             stable += all(e["passed"] == e["tests"] for e in evals[-3:])
-        rows.append((min(final_val), sum(final_val) / len(final_val), name, final_val, final_prot, stable, wall))
-    rows.sort(key=lambda r: (r[0], r[1]), reverse=True)
-    print(f"\n{args.algo} candidates on seeds {seeds}, ranked by the final models' validation (min, then mean; of 52)")
-    print("| candidate | validation min | mean | per seed | protocol per seed (not ranked) | last 3 all 7/7 | wall s |")
-    print("|---|---|---|---|---|---|---|")
-    for lo, mean, name, val, prot, stable, wall in rows:
-        print(f"| {name} | {lo} | {mean:.1f} | {val} | {prot} | {stable}/{len(seeds)} | {wall:.0f} |")
+            ended.append(int(evals[-1]["timesteps"]))
+            val_tests = int(evals[-1]["validation"]["tests"])
+        rows.append((min(final_val), sum(final_val) / len(final_val), name, final_val, final_prot, stable, wall, ended))
+    if args.rank == "steps":
+        at_spec = StopRule(cfg.stop_after, cfg.stop_share).needed(val_tests)
+        rows.sort(key=lambda r: (r[0] < at_spec, statistics.median(r[7]), statistics.mean(r[7])))
+        order = f"the median steps to the end of training, every final model at spec ({at_spec} of {val_tests})"
+    else:
+        rows.sort(key=lambda r: (r[0], r[1]), reverse=True)
+        order = "the final models' validation (min, then mean; of 52)"
+    print(f"\n{args.algo} candidates on seeds {seeds}, ranked by {order}")
+    print(
+        "| candidate | validation min | mean | per seed | protocol per seed (not ranked) | last 3 all 7/7 "
+        "| steps per seed | median | wall s |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for lo, mean, name, val, prot, stable, wall, ended in rows:
+        print(
+            f"| {name} | {lo} | {mean:.1f} | {val} | {prot} | {stable}/{len(seeds)} | {ended} "
+            f"| {statistics.median(ended):.0f} | {wall:.0f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -4,6 +4,9 @@
 # SB3's tanh MLP and gradient clip) with 32 envs instead of 16 and 983 040 steps instead of 400 000 (40
 # chunks of 3 iterations of 8 192): chosen on the validation suite over seeds 100 to 104
 # (benchmarks/tune_jax_recipe.py; docs/results/training-studies.md), where SB3's own recipe left seeds below spec.
+# Its actor is averaged over 100 000 steps (average_steps), chosen on the same seeds for the fewest steps to
+# the stop at spec (python benchmarks/tune_jax_recipe.py --rank steps): a median of 417 792 steps, against
+# 811 008 without the average and 835 584, 466 944 and 516 096 over 20 000, 50 000 and 200 000 steps.
 ppo:
   n_timesteps: 983040
   eval_freq: 24576
@@ -19,6 +22,7 @@ ppo:
   vf_coef: 0.5
   max_grad_norm: 0.5
   agent_kwargs: {hidden_layer_sizes: [64, 64], activation: tanh}
+  average_steps: 100000
 # SAC and TD3 mirror sac.yml and td3.yml where rejax has the same knob.  A rejax iteration steps num_envs
 # envs once and then takes num_epochs gradient steps: 16 envs and 2 epochs is SB3's 4 envs, train_freq 4 and
 # gradient_steps 2 (2 updates per 16 environment steps; TD3's iteration is policy_delay = 2 such steps).

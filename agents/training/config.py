@@ -57,13 +57,14 @@ NON_MODEL_KEYS = {"n_timesteps", "policy", "n_envs", "noise_type", "noise_std", 
 
 #: training's defaults on a plant with a rotor lag (an Aero 2) where ``--algo`` and ``--timesteps`` are not
 #: given: PPO for 800 000 steps, with the action history of :func:`default_action_history`.  Measured on
-#: ``aero2`` over seeds 0 to 4 (docs/results/training-studies.md): best models 7/7 on every seed, final models on 4 of 5;
-#: SAC with the same history reached 4/7 in its 300 000 steps, and PPO's 400 000 left 5/7
+#: ``aero2`` over seeds 0 to 4 (docs/results/training-studies.md): best models 7/7 on every seed, final models
+#: on 4 of 5; SAC with the same history reached 4/7 in its 300 000 steps, and PPO's 400 000 left 5/7
 LAG_RECIPE = {"algo": "ppo", "timesteps": 800_000}
 
 #: the learners that ``python train.py`` (the SB3 engine) trains side by side, the one that validation prefers
 #: kept (agents.training.learners): chosen on the tuning seeds 100 to 119, where one learner reached 7/7 on 16
-#: of 20 seeds and the pairs of them on 168 of 190 (docs/results/training-studies.md, "Two learners: how they were chosen")
+#: of 20 seeds and the pairs of them on 168 of 190 (docs/results/training-studies.md, "Two learners: how they
+#: were chosen")
 LEARNERS = 2
 
 
