@@ -286,3 +286,28 @@ def test_ecosystem_adapters_run_the_same_task() -> None:
 def test_bank_refuses_no_seeds() -> None:
     with pytest.raises(ValueError, match="at least one seed"):
         EpisodeBank.draw([], profile="lab")
+
+
+def test_gymnax_imports_without_seaborn_and_seaborn_still_works() -> None:
+    """gymnax's Pong imports seaborn (and scipy.stats, pandas) for a renderer: deferred, gymnax imports without
+    loading it, the first use of a seaborn name loads the real module, and a later import gives that module."""
+    import subprocess
+    import sys
+
+    pytest.importorskip("gymnax")
+    pytest.importorskip("seaborn")
+    code = (
+        "import importlib.util, sys\n"
+        "from halfquad_gym.jax_env import defer_renderer_imports\n"
+        "defer_renderer_imports()\n"
+        "assert importlib.util.find_spec('seaborn') is not None\n"
+        "import gymnax, gymnax.environments.misc.pong as pong\n"
+        "assert 'seaborn.palettes' not in sys.modules and 'scipy.stats' not in sys.modules\n"
+        "palette = pong.sns.color_palette('cubehelix', 3)\n"
+        "import seaborn\n"
+        "assert seaborn is sys.modules['seaborn'] and type(seaborn).__name__ == 'module'\n"
+        "assert len(palette) == 3 and pong.sns.color_palette is seaborn.color_palette\n"
+        "print('ok')\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]

@@ -46,6 +46,9 @@ class Algorithm:
 
     def rejax_class(self) -> Any:
         """The rejax class (imports rejax on first use: the jax-train extra)."""
+        from halfquad_gym.jax_env import defer_renderer_imports
+
+        defer_renderer_imports()  # rejax imports gymnax, whose Pong imports seaborn
         return getattr(importlib.import_module("rejax"), self.rejax)
 
 
