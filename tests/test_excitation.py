@@ -198,6 +198,7 @@ def test_open_loop_programs_survive_a_late_host_and_record_what_the_motors_saw()
     assert np.mean(got == saw) > 0.99 and t_card[i0 + 1] > 0
 
 
+@pytest.mark.slow  # about 25 s of real time on a loaded host; .ci/run's slow step runs it
 def test_identify_on_a_loaded_host_completes_and_stays_exact(tmp_path):
     """``identify --hardware`` in real time with a CPU-bound process beside it (on 2 cores it stopped 3 of 3 times
     on late periods before the programs ran open loop), run as a user runs it: a process of its own."""

@@ -186,7 +186,8 @@ def test_fit_all_is_the_chain_of_experiments():
         ident.fit_all({"sweep": []}, lab)
 
 
-@pytest.mark.parametrize("n_rec", [9, pytest.param(18, marks=pytest.mark.slow)])
+# both slow (about a minute and two): .ci/run's slow step runs the 9 recordings
+@pytest.mark.parametrize("n_rec", [pytest.param(9, marks=pytest.mark.slow), pytest.param(18, marks=pytest.mark.slow)])
 def test_bootstrap_matches_the_spread_of_independent_recordings_and_covers_the_plant(n_rec):
     """The bootstrap's claim, checked on plants whose truth is known: from one recording it
     predicts the spread that estimates show over independent recordings (within a factor of
