@@ -1,14 +1,16 @@
 """The environment's speed before and after a change, side by side in one run, with where the time goes.
 
-python benchmarks/bench_before_after.py REV [--which single|vector] [--rounds 3] [--seconds 1]
+python benchmarks/bench_before_after.py REV [--which single|vector] [--rounds 3] [--seconds 1] [--profile-steps N]
 
 ``REV`` is a git revision of this repository (a commit, a tag, ``HEAD~1``).  Its tree is
 exported with ``git archive`` into a temporary folder (the checkout is not touched), and
-each round runs one fresh process on it and one on the working tree, alternating, so that
-both see the same machine.  Each process measures the environment and its Gymnasium
-reference (``Pendulum-v1`` for the single env, ``CartPoleVectorEnv`` at N = 4096 for the
-vector env) and then profiles a fixed number of steps with :mod:`cProfile`.  Prints the
-best round of each, the ratios to the reference and to the revision, and the profile as
+each round runs one fresh process on it and one on the working tree, in turn (the first
+of the two alternates from round to round), so that both see the same machine.  Each
+process measures the environment and its Gymnasium reference (``Pendulum-v1`` for the
+single env, ``CartPoleVectorEnv`` at N = 4096 for the vector env) and then profiles a
+fixed number of steps with :mod:`cProfile`.  Prints the
+best of the rounds for each (the environment's and its reference's, each its own best), the
+ratios to the reference and to the revision, and the profile as
 each module's share of a step (in microseconds of profiled time, which cProfile inflates
 about evenly).
 """
@@ -116,10 +118,16 @@ def worker(which: str, seconds: float, profile_steps: int) -> dict:
 
 def _export(rev: str, into: Path) -> Path:
     """The tree of ``rev``, extracted under ``into`` (``git archive``; the checkout is left as it is)."""
-    try:
-        data = subprocess.run(["git", "archive", "--format=tar", rev], cwd=ROOT, capture_output=True, check=True)
-    except subprocess.CalledProcessError as exc:
-        sys.exit(f"error: cannot export revision {rev!r}: {exc.stderr.decode().strip()}; give a commit, tag or branch")
+    found = subprocess.run(
+        ["git", "rev-parse", "--verify", "--quiet", "--end-of-options", f"{rev}^{{commit}}"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    if found.returncode != 0:
+        sys.exit(f"error: {rev!r} names no commit of this repository; give a commit, a tag or a branch")
+    commit = found.stdout.strip()
+    data = subprocess.run(["git", "archive", "--format=tar", commit], cwd=ROOT, capture_output=True, check=True)
     tar = into / "tree.tar"
     tar.write_bytes(data.stdout)
     tree = into / "tree"
@@ -164,14 +172,16 @@ def main() -> None:
         return
     if not args.rev:
         ap.error("give the revision to compare with, e.g. HEAD~1")
+    if args.rounds < 1 or args.seconds <= 0 or (steps is not None and steps < 1):
+        ap.error("--rounds and --profile-steps must be at least 1, --seconds above 0")
     steps = steps if steps is not None else (20000 if args.which == "single" else 500)
     ref_name = "Pendulum-v1" if args.which == "single" else f"CartPoleVectorEnv (N = {N_VECTOR})"
     with tempfile.TemporaryDirectory() as tmp:
         trees = {args.rev: _export(args.rev, Path(tmp)), "working tree": ROOT}
         best: dict[str, dict] = {}
         for r in range(args.rounds):
-            for label, tree in trees.items():
-                res = _run(tree, args.which, args.seconds, steps if r == 0 else 0)
+            for label, tree in list(trees.items())[:: 1 if r % 2 == 0 else -1]:
+                res = _run(tree, args.which, args.seconds, steps if r == 0 else 0)  # the profile in round 1
                 print(
                     f"round {r + 1}, {label}: {res['ours']:,.0f} steps/s, {ref_name} {res['reference']:,.0f}",
                     file=sys.stderr,

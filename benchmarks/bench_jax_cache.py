@@ -43,7 +43,7 @@ def run_logged(
     res = subprocess.run(cmd, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t0
     if res.returncode != 0:
-        sys.exit(f"the run failed:\n{res.stderr[-2000:]}")
+        sys.exit(f"error: {' '.join(cmd[2:])} failed:\n{res.stderr[-2000:]}")
     m = re.search(r"compiled in ([0-9.]+) s", res.stderr)
     return wall, float(m.group(1)) if m else float("nan"), res.stdout + res.stderr
 

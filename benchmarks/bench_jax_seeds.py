@@ -1,14 +1,15 @@
-"""The JAX engine's warm run on every seed of a range, against SB3's PPO, side by side.
+"""The JAX engine's warm run on every seed of a range, against SB3's PPO, in one script.
 
 python benchmarks/bench_jax_seeds.py [--seeds 0-9] [--sb3-seeds 0,7]
 
 First one run fills a fresh compilation cache (``HALFQUAD_HOME`` of its own); then each
 seed's ``halfquad train --engine jax --seed S`` runs in a cold process with the cache warm,
-as a user's every run after the first on a machine.  SB3's PPO (``halfquad train --algo
-ppo --learners 1``) runs on the seeds of ``--sb3-seeds``, the reference of the engine's
-target (a warm run in at most 0.2x SB3's on the same seed).  Prints, per seed, the whole
-wall time, where training ended (the stop at spec or the budget), the final and picked
-models' protocol passes, and the ratio to SB3's mean time.
+as a user's every run after the first on a machine.  Then SB3's PPO (``halfquad train
+--algo ppo --learners 1``) runs on the seeds of ``--sb3-seeds``, the reference of the
+engine's target (a warm run in at most 0.2x SB3's).  SB3's PPO trains to its budget, so its
+time hardly depends on the seed, and each ratio is to its mean over those seeds.  Prints,
+per seed, the whole wall time, where training ended (the stop at spec or the budget), the
+final and picked models' protocol passes, and the ratio.
 """
 
 from __future__ import annotations
@@ -33,8 +34,8 @@ def _ended(log: str) -> str:
 
 
 def _passes(log: str, which: str) -> str:
-    m = re.search(r"\| \w+ \(" + which + r"[^|]*\|[^|]*\|(?:[^|]*\|){4} (\d)/7 \|", log)
-    return f"{m.group(1)}/7" if m else "?"
+    m = re.search(r"\| \w+ \(" + which + r"[^|]*\|[^|]*\|(?:[^|]*\|){4} (\d+)/(\d+) \|", log)
+    return f"{m.group(1)}/{m.group(2)}" if m else "?"
 
 
 def main() -> None:
@@ -42,7 +43,14 @@ def main() -> None:
     ap.add_argument("--seeds", default="0-9")
     ap.add_argument("--sb3-seeds", default="0,7")
     args = ap.parse_args()
-    seeds, sb3_seeds = parse_seeds(args.seeds), parse_seeds(args.sb3_seeds)
+    try:
+        seeds = parse_seeds(args.seeds)
+    except ValueError as exc:
+        ap.error(str(exc))
+    try:
+        sb3_seeds = parse_seeds(args.sb3_seeds)
+    except ValueError as exc:
+        ap.error(str(exc).replace("--seeds", "--sb3-seeds", 1))
     with tempfile.TemporaryDirectory() as tmp:
         home, out = Path(tmp) / "home", Path(tmp) / "runs"
         first = run_logged(home, out, seeds[0], None, cache=True)
@@ -62,7 +70,7 @@ def main() -> None:
     walls = [r[1] for r in rows]
     print(
         f"  median {statistics.median(walls):.1f} s, range {min(walls):.1f} to {max(walls):.1f} s; "
-        f"median / SB3 {statistics.median(walls) / ref:.2f}x (target 0.2x)"
+        f"median / SB3's mean {statistics.median(walls) / ref:.2f}x (target 0.2x)"
     )
     print("SB3 PPO (--algo ppo --learners 1), whole run: " + ", ".join(f"seed {s} {w:.1f} s" for s, w in sb3.items()))
 

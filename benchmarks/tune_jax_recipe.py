@@ -4,10 +4,12 @@ Each candidate (overrides of ``agents/hyperparams/jax.yml``) trains seeds 100 to
 compiled program (``agents.training.jax_engine.train_jax``).  A candidate is ranked by its *final*
 models on the validation suite (:func:`halfquad_gym.benchmark.run_validation`, which shares
 no case with the protocol): the fewest validation tests passed over the seeds, then the
-mean.  The protocol's own figures are printed beside them but rank nothing, and the seeds
-the README reports (0 to 4) are not used here.
+mean; with ``--rank steps``, by the median steps to the end of training (the stop at spec,
+or the budget) among the candidates whose final models are all at spec on validation.  The
+protocol's own figures are printed beside them but rank nothing, and the seeds that are
+reported (0 to 9) are not used here.
 
-python benchmarks/tune_jax_recipe.py [--algo ppo] [--seeds 100-104] [--out runs/tune_jax]
+python benchmarks/tune_jax_recipe.py [--algo ppo] [--seeds 100-104] [--rank steps] [--only NAME ...]
 """
 
 from __future__ import annotations
@@ -28,21 +30,36 @@ _REJAX_AVERAGED = ["bootstrap_timeouts=false", "average_steps=20000"]
 #: the candidates: name -> --set overrides of the recipe
 CANDIDATES: dict[str, dict[str, list[str]]] = {
     "ppo": {
+        # (every candidate names average_steps, which the recipe later took; 0 is the recipe before it)
         "16 envs x 256, 400k (SB3's recipe)": [
             "num_envs=16",
             "num_minibatches=8",
             "n_timesteps=409600",
             "eval_freq=20480",
+            "average_steps=0",
         ],
-        "16 envs x 256, 800k": ["num_envs=16", "num_minibatches=8", "n_timesteps=819200", "eval_freq=20480"],
+        "16 envs x 256, 800k": [
+            "num_envs=16",
+            "num_minibatches=8",
+            "n_timesteps=819200",
+            "eval_freq=20480",
+            "average_steps=0",
+        ],
         # (the chunks of 20 480 steps round up to 3 iterations of 32 x 256: 40 chunks of 24 576, 983 040 steps)
-        "32 envs x 256, 983k": ["num_envs=32", "num_minibatches=16", "n_timesteps=983040", "eval_freq=24576"],
+        "32 envs x 256, 983k": [
+            "num_envs=32",
+            "num_minibatches=16",
+            "n_timesteps=983040",
+            "eval_freq=24576",
+            "average_steps=0",
+        ],
         "64 envs x 64, 400k": [
             "num_envs=64",
             "num_steps=64",
             "num_minibatches=8",
             "n_timesteps=409600",
             "eval_freq=20480",
+            "average_steps=0",
         ],
         "64 envs x 64, 800k": [
             "num_envs=64",
@@ -50,13 +67,13 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
             "num_minibatches=8",
             "n_timesteps=819200",
             "eval_freq=20480",
+            "average_steps=0",
         ],
         # the recipe's 32 envs x 256 and 983k steps, with the stop at spec, its actor averaged over a horizon of
-        # environment steps (--rank steps: fewest steps to the stop; average_steps=0 is the recipe before)
-        "32 envs x 256, not averaged": ["average_steps=0"],
+        # environment steps (--rank steps: the fewest steps to the stop; "32 envs x 256, 983k" is the one without)
         "32 envs x 256, averaged over 20 000 steps": ["average_steps=20000"],
         "32 envs x 256, averaged over 50 000 steps": ["average_steps=50000"],
-        "32 envs x 256, averaged over 100 000 steps": ["average_steps=100000"],
+        "32 envs x 256, averaged over 100 000 steps (the default)": ["average_steps=100000"],
         "32 envs x 256, averaged over 200 000 steps": ["average_steps=200000"],
     },
     # rejax's observation normalisation cannot run here: its running statistics are float32 and jax_enable_x64
@@ -131,6 +148,9 @@ def main() -> None:
         "are all at spec on validation",
     )
     args = p.parse_args()
+    unknown = sorted(set(args.only or []) - set(CANDIDATES[args.algo]))
+    if unknown:
+        p.error(f"unknown candidate(s) {unknown} for {args.algo}; allowed: {sorted(CANDIDATES[args.algo])}")
     seeds = parse_seeds(args.seeds)
     rows = []
     for name, sets in CANDIDATES[args.algo].items():
@@ -164,6 +184,8 @@ def main() -> None:
             ended.append(int(evals[-1]["timesteps"]))
             val_tests = int(evals[-1]["validation"]["tests"])
         rows.append((min(final_val), sum(final_val) / len(final_val), name, final_val, final_prot, stable, wall, ended))
+    if not rows:
+        raise SystemExit("error: no candidate ran to the end; see the lines above")
     if args.rank == "steps":
         at_spec = StopRule(cfg.stop_after, cfg.stop_share).needed(val_tests)
         rows.sort(key=lambda r: (r[0] < at_spec, statistics.median(r[7]), statistics.mean(r[7])))

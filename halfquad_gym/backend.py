@@ -52,6 +52,11 @@ class Floats:
     maximum = staticmethod(max)
 
     @staticmethod
+    def take(table: np.ndarray, i: int) -> float:
+        """Entry ``i`` of a numpy table, as a float."""
+        return table.item(i)
+
+    @staticmethod
     def u64(x: int) -> int:
         """``x`` modulo 2**64 (unsigned 64-bit arithmetic on Python ints)."""
         return x & 0xFFFFFFFFFFFFFFFF
@@ -162,8 +167,9 @@ class ArrayBackend:
     """What a backend of arrays takes from its array module (numpy or ``jax.numpy``) by name.
 
     A subclass names its module, as in ``class Arrays(ArrayBackend, xp=np)``, and gets the
-    elementwise operations (``exp`` ... ``cos``) and ``not_`` (``logical_not``) from it,
-    so the backends' tables of operations cannot drift apart.
+    elementwise operations (``exp`` ... ``cos``), ``not_`` (``logical_not``) and ``take`` (a
+    table's entries at integer indices) from it, so the backends' tables of operations
+    cannot drift apart.
     """
 
     inf = math.inf

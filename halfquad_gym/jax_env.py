@@ -26,10 +26,6 @@ Requires the ``jax`` extra (``pip install "halfquad_gym[jax]"``).
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
-import sys
-import types
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any, NamedTuple, Unpack
@@ -41,6 +37,7 @@ from gymnasium.experimental.functional import FuncEnv
 from . import core, dynamics, sensors
 from .backend_jax import Jax, jax, jnp
 from .disturbances import DisturbanceTrace
+from .extras import renderer_imports_deferred
 from .plant import draw_episodes, sensor_constants
 from .references import draw_schedules
 from .streams import Episodes, normal_at
@@ -401,43 +398,6 @@ def observation_space_of(bank: EpisodeBank) -> Any:
     return spaces.Box(-high, high, shape=(len(OBS_NAMES),), dtype=np.float32)
 
 
-#: libraries that gymnax's environments import for renderers that this project never calls (its Pong imports
-#: seaborn, and seaborn scipy.stats and pandas: about 1 s of every run's start)
-DEFERRED_IMPORTS = ("seaborn",)
-
-
-class _Deferred(types.ModuleType):
-    """A module that is imported in full at the first use of one of its names, then stands for it.
-
-    (:class:`importlib.util.LazyLoader` would load at once: the ``import`` statement reads
-    the module's ``__spec__``, which is one of its names.)
-    """
-
-    def __getattr__(self, attr: str) -> Any:  # only for names the module does not have yet
-        name = self.__name__
-        if sys.modules.get(name) is self:
-            del sys.modules[name]
-        real = importlib.import_module(name)
-        vars(self).update(vars(real))
-        return getattr(real, attr)
-
-
-def defer_renderer_imports() -> None:
-    """Make the modules of :data:`DEFERRED_IMPORTS` deferred before gymnax (or rejax, which imports it) is imported.
-
-    ``import seaborn`` then gives a stand-in, which imports the real module at the first use
-    of one of its names and answers with it from then on; an ``import`` after that gives the
-    real module.  A module already imported, or not installed, is left as it is.
-    """
-    for name in DEFERRED_IMPORTS:
-        spec = None if name in sys.modules else importlib.util.find_spec(name)
-        if spec is None:
-            continue
-        stand_in = _Deferred(name)
-        stand_in.__spec__ = spec  # what find_spec and the import statement read, without loading it
-        sys.modules[name] = stand_in
-
-
 def gymnax_env(bank: EpisodeBank, action_dtype: Any = jnp.float32) -> Any:
     """The task on ``bank`` with gymnax's ``Environment`` interface (``reset(key, params)``,
     ``step(key, state, action, params)``, with gymnax's automatic reset at the episode's end).
@@ -449,9 +409,9 @@ def gymnax_env(bank: EpisodeBank, action_dtype: Any = jnp.float32) -> Any:
     Needs ``gymnax`` (the ``jax-train`` extra).  Its ``done`` is the truncation after
     ``bank.n_steps`` periods: the task has no terminal state.
     """
-    defer_renderer_imports()
-    from gymnax.environments import environment
-    from gymnax.environments import spaces as gymnax_spaces
+    with renderer_imports_deferred():  # gymnax's Pong imports seaborn for a renderer
+        from gymnax.environments import environment
+        from gymnax.environments import spaces as gymnax_spaces
 
     yaw = JaxYaw(bank)
     high = np.asarray(bank.observation_high, dtype=np.float32)

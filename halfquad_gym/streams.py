@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from .backend import Arrays, Backend, Floats
+from .backend import Arrays, Backend
 
 __all__ = [
     "STREAMS",
@@ -217,8 +217,7 @@ def normal_at(key: Any, counter: Any, xp: Backend = Arrays) -> Any:
     ``counter`` are ints (``xp = Floats``) or uint64 arrays (``Arrays``, ``Jax``).
     """
     z = _bits(key, counter, xp)
-    u = xp.u64_to_float(z >> 32) * 2.0**-32
-    return xp.sqrt(-2.0 * xp.log(1.0 - u)) * cos_turn32(z & 0xFFFFFFFF, xp)
+    return _box_muller(xp.u64_to_float(z >> 32) * 2.0**-32, cos_turn32(z & 0xFFFFFFFF, xp), xp)
 
 
 #: the turn's split of :func:`cos_turn32`: a table of ``2**_TABLE_BITS`` angles, a series between them
@@ -229,31 +228,32 @@ _REST_BITS = 32 - _TABLE_BITS
 def _turn_tables() -> tuple[np.ndarray, np.ndarray]:
     """``cos`` and ``sin`` of ``2 pi j / 2**_TABLE_BITS`` for every ``j``, correctly rounded, the same on every machine.
 
-    The first octant is computed in decimal arithmetic at 40 digits (a rotation by the
-    table's step, from its Taylor series), and the rest follows by the exact symmetries
-    of the circle, so no platform's ``cos`` or ``long double`` enters the tables.
+    The first octant is computed in decimal arithmetic at 40 digits, in a context of its own
+    (a rotation by the table's step, from its Taylor series), and the rest follows by the
+    exact symmetries of the circle, so no platform's ``cos`` or ``long double``, and no
+    caller's decimal settings, enter the tables.
     """
     import decimal
 
-    ctx = decimal.Context(prec=40)
-    pi = decimal.Decimal("3.141592653589793238462643383279502884197169399375")
-    n = 1 << _TABLE_BITS
-    step = ctx.divide(2 * pi, n)
-    c1, s1, term = decimal.Decimal(1), decimal.Decimal(0), decimal.Decimal(1)
-    for k in range(1, 30):  # cos and sin of one step (about 1.5e-3 rad: the terms vanish by k = 10)
-        term = ctx.divide(ctx.multiply(term, step), k)
-        if k % 2:
-            s1 = ctx.add(s1, term if k % 4 == 1 else -term)
-        else:
-            c1 = ctx.add(c1, term if k % 4 == 0 else -term)
-    octant = n // 8
-    cs, sn = [decimal.Decimal(1)], [decimal.Decimal(0)]
-    for _ in range(octant):
-        c, s = cs[-1], sn[-1]
-        cs.append(ctx.subtract(ctx.multiply(c, c1), ctx.multiply(s, s1)))
-        sn.append(ctx.add(ctx.multiply(s, c1), ctx.multiply(c, s1)))
-    co = [float(x) for x in cs]  # correctly rounded: decimal to binary rounds to nearest
-    si = [float(x) for x in sn]
+    with decimal.localcontext(decimal.Context(prec=40)):
+        pi = decimal.Decimal("3.141592653589793238462643383279502884197169399375")
+        n = 1 << _TABLE_BITS
+        step = 2 * pi / n
+        c1, s1, term = decimal.Decimal(1), decimal.Decimal(0), decimal.Decimal(1)
+        for k in range(1, 30):  # cos and sin of one step (about 1.5e-3 rad: the terms vanish by k = 10)
+            term = term * step / k
+            if k % 2:
+                s1 = s1 + term if k % 4 == 1 else s1 - term
+            else:
+                c1 = c1 + term if k % 4 == 0 else c1 - term
+        octant = n // 8
+        cs, sn = [decimal.Decimal(1)], [decimal.Decimal(0)]
+        for _ in range(octant):
+            c, s = cs[-1], sn[-1]
+            cs.append(c * c1 - s * s1)
+            sn.append(s * c1 + c * s1)
+        co = [float(x) for x in cs]  # correctly rounded: decimal to binary rounds to nearest
+        si = [float(x) for x in sn]
     quarter = n // 4
     cos_t, sin_t = np.empty(n), np.empty(n)
     for j in range(n):
@@ -266,27 +266,25 @@ def _turn_tables() -> tuple[np.ndarray, np.ndarray]:
 
 
 _COS_TABLE, _SIN_TABLE = _turn_tables()
-_COS_LIST, _SIN_LIST = _COS_TABLE.tolist(), _SIN_TABLE.tolist()
 _REST_ANGLE = _TWO_PI * 2.0**-32  # one unit of the rest, rad
 
 
 def cos_turn32(m: Any, xp: Backend = Arrays) -> Any:
-    """``cos(2 pi m / 2**32)`` for 32-bit integers ``m`` (ints, or uint64 arrays): Box-Muller's cosine.
+    """``cos(2 pi m / 2**32)`` for unsigned 32-bit integers ``m``, ``0 <= m < 2**32``: Box-Muller's cosine.
 
-    The turn's top 12 bits pick an angle of a correctly rounded table; the rest, an angle
-    ``b`` below ``2 pi / 4096``, enters through ``cos(a + b) = cos a - (cos a (1 - cos b) + sin a sin b)``
-    with the short Taylor series of ``1 - cos b`` and ``sin b``.  Within one unit in the last
-    place of the exact cosine (``tests/test_streams.py`` holds it to a 64-bit reference),
+    ``m`` is an int (``xp = Floats``) or an array of uint64 (``Arrays``, ``Jax``).  The turn's
+    top 12 bits pick an angle of a correctly rounded table; the rest, an angle ``b`` below
+    ``2 pi / 4096``, enters through ``cos(a + b) = cos a - (cos a (1 - cos b) + sin a sin b)``
+    with the short Taylor series of ``1 - cos b`` and ``sin b``.  Within about 2**-53
+    (absolute) of the exact cosine (``tests/test_streams.py`` holds it to a 64-bit reference),
     the same on every backend, and a few times cheaper on arrays than numpy's ``cos``, which
     has no vector kernel for float64.
     """
     hi = m >> _REST_BITS
     b = xp.u64_to_float(m & ((1 << _REST_BITS) - 1)) * _REST_ANGLE
-    if xp is Floats:
-        c, s = _COS_LIST[hi], _SIN_LIST[hi]
-    else:
-        c, s = xp.take(_COS_TABLE, hi), xp.take(_SIN_TABLE, hi)
-    # in place where the backend's values are arrays of their own (fewer temporaries; floats rebind)
+    c, s = xp.take(_COS_TABLE, hi), xp.take(_SIN_TABLE, hi)
+    # in place: every value here is a new array (or a float, or an immutable JAX array, which rebind);
+    # neither the input nor the tables are written
     b2 = b * b
     rest = b2 * (1.0 / 120.0)
     rest -= 1.0 / 6.0
@@ -302,9 +300,9 @@ def cos_turn32(m: Any, xp: Backend = Arrays) -> Any:
     return c - omc
 
 
-def _box_muller(u: Any, v: Any, xp: Backend) -> Any:
-    """A standard normal from two uniforms on [0, 1)."""
-    return xp.sqrt(-2.0 * xp.log(1.0 - u)) * xp.cos(_TWO_PI * v)
+def _box_muller(u: Any, cos_v: Any, xp: Backend) -> Any:
+    """A standard normal from a uniform ``u`` on [0, 1) and ``cos(2 pi v)`` of another, ``v``."""
+    return xp.sqrt(-2.0 * xp.log(1.0 - u)) * cos_v
 
 
 class RowDraws:
@@ -338,4 +336,4 @@ class RowDraws:
 
     def standard_normal(self, size: Any = None) -> np.ndarray:
         u = self.random(size)
-        return _box_muller(u, self.random(size), Arrays)
+        return _box_muller(u, np.cos(_TWO_PI * self.random(size)), Arrays)

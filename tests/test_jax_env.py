@@ -290,7 +290,8 @@ def test_bank_refuses_no_seeds() -> None:
 
 def test_gymnax_imports_without_seaborn_and_seaborn_still_works() -> None:
     """gymnax's Pong imports seaborn (and scipy.stats, pandas) for a renderer: deferred, gymnax imports without
-    loading it, the first use of a seaborn name loads the real module, and a later import gives that module."""
+    loading it; seaborn and its submodules imported afterwards are the real ones (one FacetGrid class), and
+    Pong's stand-in answers with the same objects at its first use."""
     import subprocess
     import sys
 
@@ -298,16 +299,28 @@ def test_gymnax_imports_without_seaborn_and_seaborn_still_works() -> None:
     pytest.importorskip("seaborn")
     code = (
         "import importlib.util, sys\n"
-        "from halfquad_gym.jax_env import defer_renderer_imports\n"
-        "defer_renderer_imports()\n"
-        "assert importlib.util.find_spec('seaborn') is not None\n"
-        "import gymnax, gymnax.environments.misc.pong as pong\n"
-        "assert 'seaborn.palettes' not in sys.modules and 'scipy.stats' not in sys.modules\n"
-        "palette = pong.sns.color_palette('cubehelix', 3)\n"
-        "import seaborn\n"
-        "assert seaborn is sys.modules['seaborn'] and type(seaborn).__name__ == 'module'\n"
-        "assert len(palette) == 3 and pong.sns.color_palette is seaborn.color_palette\n"
+        "from halfquad_gym.extras import renderer_imports_deferred\n"
+        "with renderer_imports_deferred():\n"
+        "    assert importlib.util.find_spec('seaborn') is not None\n"
+        "    import gymnax, gymnax.environments.misc.pong as pong\n"
+        "assert 'seaborn' not in sys.modules and 'scipy.stats' not in sys.modules\n"
+        "import seaborn.axisgrid, seaborn\n"
+        "assert seaborn.FacetGrid is seaborn.axisgrid.FacetGrid and type(seaborn).__name__ == 'module'\n"
+        "assert pong.sns.color_palette is seaborn.color_palette and len(pong.sns.color_palette('cubehelix', 3)) == 3\n"
+        "with renderer_imports_deferred():\n"
+        "    assert sys.modules['seaborn'] is seaborn  # already imported: left as it is\n"
         "print('ok')\n"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr[-2000:]
+
+
+def test_the_noise_on_jax_is_numpy_s() -> None:
+    """normal_at (Box-Muller with the table cosine) under jit on the JAX backend draws numpy's noise, to a few ulp
+    (the JAX environment takes its noise from numpy's draw; this is the backend's own)."""
+    from halfquad_gym.streams import normal_at
+
+    keys = np.random.default_rng(5).integers(0, 2**63, size=4096, dtype=np.uint64)
+    k = np.arange(4096, dtype=np.uint64)
+    on_jax = np.asarray(jax.jit(lambda a, b: normal_at(a, b, Jax))(jnp.asarray(keys), jnp.asarray(k)))
+    np.testing.assert_array_max_ulp(on_jax, normal_at(keys, k), maxulp=4)

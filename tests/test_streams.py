@@ -55,11 +55,11 @@ def test_noise_is_standard_normal_and_the_same_on_both_backends():
     np.testing.assert_array_max_ulp(floats, one[:2000], maxulp=4)
 
 
-def test_the_noise_cosine_is_within_half_an_ulp_of_one_of_the_exact_cosine():
+def test_the_noise_cosine_is_within_about_2_53_of_the_exact_cosine():
     """cos_turn32 against a 64-bit-mantissa reference (long double, where the platform has one),
-    at random turns, at every table angle and at the ends of each table interval; bit-equal on
-    floats and arrays (the same IEEE operations); and closer to the exact value than libm's cos
-    of the rounded angle, which the noise used before."""
+    at random turns, at every table angle and at the ends of each table interval: within 2**-53 (absolute)
+    to 1 %, the reference's own error and the series' included; numpy's cosine of the rounded angle,
+    which the noise used before, is further off (6.4e-16)."""
     if np.finfo(np.longdouble).nmant < 63:
         pytest.skip("needs an 80- or 128-bit long double for the reference")
     rng = np.random.default_rng(3)
@@ -68,12 +68,24 @@ def test_the_noise_cosine_is_within_half_an_ulp_of_one_of_the_exact_cosine():
     ld = np.longdouble
     pi = ld("3.14159265358979323846264338327950288")
     exact = np.cos(ld(2) * pi * m.astype(ld) / ld(2**32))
-    got = cos_turn32(m)
-    assert float(np.max(np.abs(got.astype(ld) - exact))) <= 2.0**-53
+    assert float(np.max(np.abs(cos_turn32(m).astype(ld) - exact))) <= 1.01 * 2.0**-53
     libm = np.cos(2.0 * np.pi * (m.astype(float) * 2.0**-32))
-    assert float(np.max(np.abs(libm.astype(ld) - exact))) > 2.0**-53  # what the table improves on
-    floats = np.array([cos_turn32(int(x), Floats) for x in m[:3000].tolist()])
-    np.testing.assert_array_max_ulp(floats, got[:3000], maxulp=0)
+    assert float(np.max(np.abs(libm.astype(ld) - exact))) > 2 * 2.0**-53
+
+
+def test_the_noise_cosine_is_the_same_on_floats_and_arrays_and_whatever_the_decimal_context():
+    """The same IEEE operations on one float and on arrays give the same bits; the table is built in a
+    decimal context of its own, so a caller's decimal precision does not change it."""
+    import decimal
+
+    from halfquad_gym import streams
+
+    m = np.random.default_rng(4).integers(0, 2**32, size=3000, dtype=np.uint64)
+    floats = np.array([cos_turn32(int(x), Floats) for x in m.tolist()])
+    np.testing.assert_array_max_ulp(floats, cos_turn32(m), maxulp=0)
+    with decimal.localcontext(decimal.Context(prec=12)):
+        low = streams._turn_tables()
+    np.testing.assert_array_max_ulp(np.stack(low), np.stack([streams._COS_TABLE, streams._SIN_TABLE]), maxulp=0)
 
 
 def test_row_draws_serve_numpy_shapes_and_each_row_alone():

@@ -46,10 +46,11 @@ class Algorithm:
 
     def rejax_class(self) -> Any:
         """The rejax class (imports rejax on first use: the jax-train extra)."""
-        from halfquad_gym.jax_env import defer_renderer_imports
+        from halfquad_gym.extras import renderer_imports_deferred
 
-        defer_renderer_imports()  # rejax imports gymnax, whose Pong imports seaborn
-        return getattr(importlib.import_module("rejax"), self.rejax)
+        with renderer_imports_deferred():  # rejax imports gymnax, whose Pong imports seaborn
+            module = importlib.import_module("rejax")
+        return getattr(module, self.rejax)
 
 
 ALGORITHMS = {
