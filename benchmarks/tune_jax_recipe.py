@@ -75,6 +75,12 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
         "32 envs x 256, averaged over 50 000 steps": ["average_steps=50000"],
         "32 envs x 256, averaged over 100 000 steps (the default)": ["average_steps=100000"],
         "32 envs x 256, averaged over 200 000 steps": ["average_steps=200000"],
+        # the default, averaged over 100 000 steps, with one knob more (the update-to-data ratio, the step size,
+        # the horizon, more environments per update)
+        "averaged, 20 epochs": ["average_steps=100000", "num_epochs=20"],
+        "averaged, learning rate 0.0006": ["average_steps=100000", "learning_rate=0.0006"],
+        "averaged, gamma 0.99": ["average_steps=100000", "gamma=0.99"],
+        "averaged, 64 envs x 256": ["average_steps=100000", "num_envs=64", "num_minibatches=32"],
     },
     # rejax's observation normalisation cannot run here: its running statistics are float32 and jax_enable_x64
     # (the physics' float64) makes their update float64, which its scan refuses
