@@ -37,8 +37,8 @@ def _figure(height: float = 6.0) -> tuple[Any, Any, Any, Any]:
     return plt, fig, ax1, ax2
 
 
-def _finish(plt: Any, fig: Any, ax1: Any, ax2: Any, path: str | Path) -> None:
-    """Axis labels, grid, layout, and an atomic PNG write."""
+def _finish(plt: Any, fig: Any, ax1: Any, ax2: Any, path: str | Path, dpi: int = 110) -> None:
+    """Axis labels and grid of a yaw panel and the voltage panel under it, layout, and an atomic PNG write."""
     ax1.set_ylabel("yaw (deg)")
     ax1.grid(True, alpha=0.3)
     ax2.set_ylabel("voltage (V)")
@@ -46,7 +46,7 @@ def _finish(plt: Any, fig: Any, ax1: Any, ax2: Any, path: str | Path) -> None:
     ax2.grid(True, alpha=0.3)
     fig.tight_layout()
     with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+        fig.savefig(tmp, dpi=dpi, format="png")
     plt.close(fig)
 
 
@@ -307,13 +307,7 @@ def plot_sim_and_device(sim: Scorecard, device: Scorecard, path: str | Path, tit
         s = card.series
         axes[2].plot(s["t"], s["voltage"][-1], style, lw=1.0, drawstyle="steps-post", label=label)
     _limits(axes[2], device.voltage_limit)
-    axes[2].set_ylabel("voltage (V)")
-    axes[2].set_xlabel("time (s)")
-    axes[2].grid(True, alpha=0.3)
     axes[2].legend(loc="lower right", fontsize=8, ncol=3)
     if title:
         fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=100, format="png")
-    plt.close(fig)
+    _finish(plt, fig, axes[1], axes[2], path, dpi=100)

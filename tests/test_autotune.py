@@ -277,3 +277,17 @@ def test_a_kept_loop_that_is_no_loop_fails_in_one_line(tmp_path, capsys):
     (tmp_path / "loop" / "autotune.json").write_text('{"version": 7}')
     assert main(["autotune", "--resume", str(tmp_path / "loop")]) == 2
     assert "is no loop of version 1 (version 7)" in capsys.readouterr().err
+
+
+def test_identification_starts_from_the_checked_device_s_profile(tmp_path):
+    """The checked config (``aero.json``, as ``halfquad check`` writes it) names the card: an Aero 1's loop
+    identifies from ``lab``, an Aero 2's from ``aero2``; a profile given by the user wins."""
+    from agents.autotune.loop import Autotune
+    from halfquad_gym.hardware.config import CARDS
+
+    for name, base in (("aero1", "lab"), ("aero2", "aero2")):
+        loop = Autotune.start(tmp_path / name, {})
+        HardwareConfig(card=CARDS[name].card_type).save(loop.path("aero.json"))
+        assert loop._base_profile() == base
+    given = Autotune.start(tmp_path / "given", {"profile": "randomized"})
+    assert given._base_profile() == "randomized"

@@ -21,7 +21,9 @@ from typing import Any
 
 from agents.autotune.agent import training_plan
 from agents.autotune.scoring import save_series, true_yaw_score
+from agents.policies.agent import model_file
 from halfquad_gym.fileio import atomic_write_text, to_json
+from halfquad_gym.hardware.config import CARDS, HardwareConfig
 
 __all__ = ["STAGES", "Autotune", "StageFailed", "STATE_FILE", "STATE_VERSION"]
 
@@ -185,8 +187,7 @@ class Autotune:
         if code != 0:
             raise StageFailed("check", f"halfquad check ended with exit code {code} (above)", "fix what it says", code)
         report = json.loads(self.path("check.json").read_text())
-        cfg = json.loads(self.path("aero.json").read_text())
-        source = cfg.get("rate_source", "gyro")
+        source = HardwareConfig.load(self.path("aero.json")).rate_source
         self.log(f"  wiring: every check passed; the yaw rate from the {source.replace('_', ' ')}")
         return {"rate_source": source, "faults": len(report.get("faults", []))}
 
@@ -194,8 +195,8 @@ class Autotune:
         """The model identification starts from: the one given, else the device's (from the checked config)."""
         if self.settings.get("profile"):
             return str(self.settings["profile"])
-        card = json.loads(self.path("aero.json").read_text()).get("card", "")
-        return "lab" if card == "quanser_aero_usb" else "aero2"
+        card = HardwareConfig.load(self.path("aero.json")).card
+        return "lab" if card == CARDS["aero1"].card_type else "aero2"
 
     def _identify(self) -> dict[str, Any]:
         traces = self.path("traces")
@@ -288,10 +289,8 @@ class Autotune:
         run_dir = self._train_dir()
         if run_dir is None or (run_dir / "config.yaml").stat().st_mtime_ns < started:
             raise StageFailed("train", "training wrote no run directory", "run it again", 1)
-        model = next(
-            (run_dir / f"best_model.{ext}" for ext in ("zip", "npz") if (run_dir / f"best_model.{ext}").is_file()), None
-        )
-        if model is None:
+        model = model_file(run_dir)
+        if not model.is_file():
             raise StageFailed("train", f"{run_dir} holds no best_model", "train again (--resume)", 1)
         self.log(f"  the agent: {model.relative_to(self.out)} (picked on validation on the identified profile)")
         return {"run_dir": str(run_dir.relative_to(self.out)), "agent": str(model.relative_to(self.out)), **plan}
@@ -305,9 +304,10 @@ class Autotune:
         from agents.policies.loading import load_policy
         from halfquad_gym.benchmark import run_episode, run_protocol
         from halfquad_gym.env import HalfQuadYawEnv
-        from halfquad_gym.params import Profile
+        from halfquad_gym.params import Profile, get_profile
 
         profile = str(self.path("profile.json"))
+        drawn = get_profile(profile).randomized  # within the identification's intervals
         p = self._nominal()
         sim = self.path("sim")
         sim.mkdir(exist_ok=True)
@@ -325,7 +325,7 @@ class Autotune:
             out[name] = {"passed": s["passed"], "tests": s["tests"], "mean_iae": s["mean_iae"]}
             self.log(
                 f"  {name}: {s['passed']}/{s['tests']} of the protocol's tests on the identified profile "
-                f"({'its drawn plants' if s['tests'] > 7 else 'its plant'}); lab_square on its nominal plant: "
+                f"({'its drawn plants' if drawn else 'its plant'}); lab_square on its nominal plant: "
                 f"{'pass' if step.records and step.records[-1]['passed'] else 'FAIL'}"
             )
         return {"scores": out}
@@ -356,11 +356,11 @@ class Autotune:
             if code == 0:
                 (rec,) = json.loads(files["json"].read_text())["records"]
                 entry.update(completed=True, metrics=rec, passed=bool(rec["passed"]))
+                if self.simulated and log.is_file():
+                    entry["true_yaw"] = true_yaw_score(files["csv"], log, self._nominal(), name)
+                    entry["card_log"] = str(log.relative_to(self.out))
             else:  # a safety stop: the outputs at 0 V, the samples up to it kept
                 entry.update(completed=False, metrics=None, passed=False, stopped=f"exit {code}: a safety stop")
-            if self.simulated and log.is_file() and code == 0:
-                entry["true_yaw"] = true_yaw_score(files["csv"], log, self._nominal(), name)
-                entry["card_log"] = str(log.relative_to(self.out))
             runs[name] = entry
             self.stages.setdefault("device", {})["runs"] = runs
             self.save()

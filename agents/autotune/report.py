@@ -13,12 +13,11 @@ from __future__ import annotations
 import base64
 import datetime
 import html
-import json
 import math
 from pathlib import Path
 from typing import Any
 
-from halfquad_gym.fileio import atomic_write_text, to_json
+from halfquad_gym.fileio import atomic_write_text, read_json, to_json
 
 __all__ = ["build_report", "write_report", "REPORT_FORMAT", "IDENTIFIED_FIELDS"]
 
@@ -43,7 +42,7 @@ code { background: #f5f5f5; padding: 0 0.2em; }
 
 
 def _read(path: Path) -> Any:
-    return json.loads(path.read_text()) if path.is_file() else None
+    return read_json(path, "autotune result file") if path.is_file() else None
 
 
 def _num(x: Any, digits: int = 4) -> str:
