@@ -5,7 +5,7 @@ python train.py [--algo sac|td3|ppo] [--timesteps N] [--seed S] ...   (= halfqua
 
 import sys
 
-from agents.cli import main
+from agents.cli import console_main
 
 if __name__ == "__main__":
-    sys.exit(main(["train", *sys.argv[1:]]))
+    sys.exit(console_main(["train", *sys.argv[1:]]))

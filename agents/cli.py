@@ -8,13 +8,14 @@ line that says what was wrong (exit 2), without a traceback.
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import sys
 
 import halfquad_gym
 from agents.commands import COMMANDS
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "console_main", "build_parser"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,7 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``halfquad`` console script."""
+    """Run one ``halfquad`` command (``argv``: its arguments; default ``sys.argv[1:]``); returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
@@ -61,5 +62,20 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
 
+def console_main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``halfquad`` console script and of ``python train.py``: :func:`main`, and then the
+    process's objects frozen for its exit.
+
+    The interpreter's last garbage collections walk every object alive at the exit; the
+    JAX engine's libraries hold millions, and their walk took about 1.6 s of a 10 s run
+    (2-core AMD EPYC).  :func:`gc.freeze` moves them out of the collector's sight, so the
+    process ends at once; nothing is collected after the command anyway.  In-process
+    callers (tests) call :func:`main`, which freezes nothing.
+    """
+    code = main(argv)
+    gc.freeze()
+    return code
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(console_main())

@@ -5,11 +5,15 @@ compiled program (``agents.training.jax_engine.train_jax``).  A candidate is ran
 models on the validation suite (:func:`halfquad_gym.benchmark.run_validation`, which shares
 no case with the protocol): the fewest validation tests passed over the seeds, then the
 mean; with ``--rank steps``, by the median steps to the end of training (the stop at spec,
-or the budget) among the candidates whose final models are all at spec on validation.  The
+or the budget) among the candidates whose final models are all at spec on validation; with
+``--rank time``, among the same, by the slowest seed's steps times the seconds a step of one
+seed's compiled chunk takes alone (timed after the candidate's run: the training's own cost,
+without the evaluations the host runs beside it), then the median seed's: a user trains one
+seed and waits for it, so the slowest seed is the wait to bound.  The
 protocol's own figures are printed beside them but rank nothing, and the seeds that are
 reported (0 to 9) are not used here.
 
-python benchmarks/tune_jax_recipe.py [--algo ppo] [--seeds 100-104] [--rank steps] [--only NAME ...]
+python benchmarks/tune_jax_recipe.py [--algo ppo] [--seeds 100-104] [--rank steps|time] [--only NAME ...]
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import os
 import statistics
 import time
 from pathlib import Path
+from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -81,6 +86,29 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
         "averaged, learning rate 0.0006": ["average_steps=100000", "learning_rate=0.0006"],
         "averaged, gamma 0.99": ["average_steps=100000", "gamma=0.99"],
         "averaged, 64 envs x 256": ["average_steps=100000", "num_envs=64", "num_minibatches=32"],
+        # fewer epochs: each environment step costs less to learn from (--rank time: the fewest seconds to the stop)
+        "averaged, 5 epochs": ["average_steps=100000", "num_epochs=5"],
+        "averaged, 3 epochs": ["average_steps=100000", "num_epochs=3"],
+        "averaged, 5 epochs, 64 envs x 256": [
+            "average_steps=100000",
+            "num_epochs=5",
+            "num_envs=64",
+            "num_minibatches=32",
+        ],
+        "averaged, 4 epochs, 64 envs x 256": [
+            "average_steps=100000",
+            "num_epochs=4",
+            "num_envs=64",
+            "num_minibatches=32",
+        ],
+        "averaged, 5 epochs, 64 envs x 128": ["average_steps=100000", "num_epochs=5", "num_envs=64", "num_steps=128"],
+        "averaged, 5 epochs, 128 envs x 128": [
+            "average_steps=100000",
+            "num_epochs=5",
+            "num_envs=128",
+            "num_steps=128",
+            "num_minibatches=32",
+        ],
     },
     # rejax's observation normalisation cannot run here: its running statistics are float32 and jax_enable_x64
     # (the physics' float64) makes their update float64, which its scan refuses
@@ -134,11 +162,28 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
 }
 
 
+def seconds_per_step(programs: list[Any], rounds: int = 5) -> list[float]:
+    """Each compiled program's seconds per environment step, measured side by side: ``rounds`` rounds, each
+    running one chunk of every program in turn (waited for), after one untimed chunk each; the median."""
+    import statistics
+
+    from halfquad_gym.backend_jax import jax
+
+    carries = [jax.block_until_ready(p.chunk(p.carry)) for p in programs]
+    times: list[list[float]] = [[] for _ in programs]
+    for _ in range(rounds):
+        for i, p in enumerate(programs):
+            t = time.perf_counter()
+            carries[i] = jax.block_until_ready(p.chunk(carries[i]))
+            times[i].append(time.perf_counter() - t)
+    return [statistics.median(t) / p.chunk_steps for t, p in zip(times, programs, strict=True)]
+
+
 def main() -> None:
     from agents.training.config import TrainConfig
     from agents.training.evaluations import StopRule
     from agents.training.grammar import parse_seeds
-    from agents.training.jax_engine import load_jax_hyperparams, train_jax
+    from agents.training.jax_engine import compile_program, load_jax_hyperparams, train_jax
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", default="ppo", choices=sorted(CANDIDATES))
@@ -147,18 +192,20 @@ def main() -> None:
     p.add_argument("--only", nargs="*", help="candidate names to run (default: all)")
     p.add_argument(
         "--rank",
-        choices=["validation", "steps"],
+        choices=["validation", "steps", "time"],
         default="validation",
         help="validation: the final models' validation (min, then mean); steps: the fewest steps to the end of "
         "training (the stop at spec, or the budget), median over the seeds, among candidates whose final models "
-        "are all at spec on validation",
+        "are all at spec on validation; time: the slowest seed's steps times the seconds a step of one seed's chunk "
+        "takes, among the same",
     )
     args = p.parse_args()
     unknown = sorted(set(args.only or []) - set(CANDIDATES[args.algo]))
     if unknown:
         p.error(f"unknown candidate(s) {unknown} for {args.algo}; allowed: {sorted(CANDIDATES[args.algo])}")
     seeds = parse_seeds(args.seeds)
-    rows = []
+    rows: list[list[Any]] = []
+    recipes = []
     for name, sets in CANDIDATES[args.algo].items():
         if args.only and name not in args.only:
             continue
@@ -189,26 +236,39 @@ def main() -> None:
             stable += all(e["passed"] == e["tests"] for e in evals[-3:])
             ended.append(int(evals[-1]["timesteps"]))
             val_tests = int(evals[-1]["validation"]["tests"])
-        rows.append((min(final_val), sum(final_val) / len(final_val), name, final_val, final_prot, stable, wall, ended))
+        rows.append([min(final_val), sum(final_val) / len(final_val), name, final_val, final_prot, stable, wall, ended])
+        recipes.append((cfg, hp))
     if not rows:
         raise SystemExit("error: no candidate ran to the end; see the lines above")
+    # one seed's training cost per step, every candidate timed side by side after the trainings
+    for row, per_step in zip(
+        rows, seconds_per_step([compile_program(c, h, seeds[:1]) for c, h in recipes]), strict=True
+    ):
+        row.append(per_step)
+    at_spec = StopRule(cfg.stop_after, cfg.stop_share).needed(val_tests)
     if args.rank == "steps":
-        at_spec = StopRule(cfg.stop_after, cfg.stop_share).needed(val_tests)
         rows.sort(key=lambda r: (r[0] < at_spec, statistics.median(r[7]), statistics.mean(r[7])))
         order = f"the median steps to the end of training, every final model at spec ({at_spec} of {val_tests})"
+    elif args.rank == "time":
+        rows.sort(key=lambda r: (r[0] < at_spec, max(r[7]) * r[8], statistics.median(r[7]) * r[8]))
+        order = (
+            f"the slowest seed's steps to the end of training times one seed's seconds per step (then the median's), "
+            f"every final model at spec ({at_spec} of {val_tests})"
+        )
     else:
         rows.sort(key=lambda r: (r[0], r[1]), reverse=True)
         order = "the final models' validation (min, then mean; of 52)"
     print(f"\n{args.algo} candidates on seeds {seeds}, ranked by {order}")
     print(
         "| candidate | validation min | mean | per seed | protocol per seed (not ranked) | last 3 all 7/7 "
-        "| steps per seed | median | wall s |"
+        "| steps per seed | median | us per step, one seed | training s, median | slowest | wall s |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
-    for lo, mean, name, val, prot, stable, wall, ended in rows:
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for lo, mean, name, val, prot, stable, wall, ended, per_step in rows:
+        med = statistics.median(ended)
         print(
             f"| {name} | {lo} | {mean:.1f} | {val} | {prot} | {stable}/{len(seeds)} | {ended} "
-            f"| {statistics.median(ended):.0f} | {wall:.0f} |"
+            f"| {med:.0f} | {per_step * 1e6:.1f} | {med * per_step:.1f} | {max(ended) * per_step:.1f} | {wall:.0f} |"
         )
 
 

@@ -10,6 +10,7 @@ with JSON, Markdown and CSV forms; it says what each record holds.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -48,6 +49,7 @@ __all__ = [
     "validation_tests",
     "validation_params",
     "run_validation",
+    "run_protocol_and_validation",
     "disturbance_tests",
     "tracking_tests",
     "run_suite",
@@ -97,6 +99,18 @@ class _Batch:
         drawn = randomized_params(prof.with_nominal(nominal), n_plants) if prof.randomized else [nominal]
         rows = [(t, i if prof.randomized else None) for i, _ in enumerate(drawn) for t in tests]
         return cls(prof.name, nominal, drawn, rows, dt)
+
+    def per_row(self) -> list[AeroParams]:
+        """Each row's plant."""
+        return [self.params[i or 0] for _, i in self.rows]
+
+    @classmethod
+    def validation(cls, profile: str | Profile, params: AeroParams | None, dt: float, n_plants: int) -> _Batch:
+        """The validation suite on a profile's nominal (``params`` where given) and ``n_plants`` drawn plants."""
+        prof = get_profile(profile)
+        nominal, tests = params if params is not None else prof.nominal, validation_tests()
+        drawn = validation_params(prof, nominal, n_plants)
+        return cls(prof.name, nominal, drawn, [(t, i) for i, _ in enumerate(drawn) for t in tests], dt)
 
 
 def run_protocol(
@@ -158,13 +172,25 @@ def run_validation(
     Arguments as :func:`run_protocol`'s; plant 0 is the nominal, and ``n_plants`` more are
     drawn (:func:`~halfquad_gym.suites.validation_params`; 3 by default).
     """
-    prof = get_profile(profile)
-    nominal = params if params is not None else prof.nominal
-    drawn = validation_params(prof, nominal, n_plants)
-    rows: list[tuple[BenchTest, int | None]] = [(t, i) for i, _ in enumerate(drawn) for t in validation_tests()]
-    return _run_batch(
-        policy, _Batch(prof.name, nominal, drawn, rows, dt), RunSettings(name, seed, record, deterministic)
-    )
+    run = RunSettings(name, seed, record, deterministic)
+    return _run_batches(policy, [_Batch.validation(profile, params, dt, n_plants)], [run])[0]
+
+
+def run_protocol_and_validation(
+    policy: Policy,
+    profile: str | Profile = "lab",
+    dt: float = 0.02,
+    n_plants: int = N_VALIDATION_PLANTS,
+    deterministic: bool = True,
+) -> tuple[Scorecard, Scorecard]:
+    """``run_protocol(policy, profile, dt, record=False)`` and ``run_validation(policy, profile, dt,
+    n_plants=n_plants)`` in one vector env of both suites' rows: training's evaluation, at about the cost of
+    the validation alone.  Each row runs its own suite's episode, and the policy acts on each suite's rows
+    apart, so every record is the suite's own to a few ulp."""
+    runs = [RunSettings("policy", seed, False, deterministic) for seed in (0, VALIDATION_SEED)]
+    batches = [_Batch.on(profile, None, protocol_tests(), dt), _Batch.validation(profile, None, dt, n_plants)]
+    protocol, validation = _run_batches(policy, batches, runs)
+    return protocol, validation
 
 
 def run_suite(
@@ -253,32 +279,42 @@ def run_suite(
         return _run_single_env(policy, env, tests, run, draw)
     if draw is not None:
         raise ValueError("draw= names the draw of env='s plant; without env the suite runs every draw")
-    return _run_batch(policy, _Batch.on(profile, params, tests, dt, n_plants), run)
+    return _run_batches(policy, [_Batch.on(profile, params, tests, dt, n_plants)], [run])[0]
 
 
-def _run_batch(policy: Policy, batch: _Batch, run: RunSettings) -> Scorecard:
-    """Every row of ``batch`` at once through the vector environment, then scored."""
-    rows, n = batch.rows, len(batch.rows)
-    venv = HalfQuadYawVectorEnv(n, profile=Profile(batch.profile, batch.nominal), dt=batch.dt, episode_seconds=DURATION)
+def _run_batches(policy: Policy, batches: list[_Batch], runs: list[RunSettings]) -> list[Scorecard]:
+    """Every row of ``batches`` (of one profile, nominal plant and period) at once through one vector env, each
+    batch scored apart with its ``runs``' settings.  The policy acts on each batch's rows in calls of that
+    batch's size, so one whose rounding depends on it (torch in float32) acts as in the batch's own pass."""
+    first = batches[0]
+    rows = [(t, i, b, run) for b, run in zip(batches, runs, strict=True) for t, i in b.rows]
+    n = len(rows)
+    venv = HalfQuadYawVectorEnv(n, profile=Profile(first.profile, first.nominal), dt=first.dt, episode_seconds=DURATION)
     options: dict[str, Any] = {
-        "schedule": [t.schedule for t, _ in rows],
-        "initial_yaw": np.array([t.initial_yaw for t, _ in rows]),
-        "params": [batch.params[i or 0] for _, i in rows],
+        "schedule": [t.schedule for t, *_ in rows],
+        "initial_yaw": np.array([t.initial_yaw for t, *_ in rows]),
+        "params": [p for b in batches for p in b.per_row()],
     }
-    if any(t.disturbance is not None for t, _ in rows):
-        options["disturbance"] = [None if t.disturbance is None else list(t.disturbance) for t, _ in rows]
-    obs, info = venv.reset(seed=[episode_seed(run.seed, t.name, _draw_key(i)) for t, i in rows], options=options)
+    if any(t.disturbance is not None for t, *_ in rows):
+        options["disturbance"] = [None if t.disturbance is None else list(t.disturbance) for t, *_ in rows]
+    seeds: list[int | None] = [episode_seed(run.seed, t.name, _draw_key(i)) for t, i, _, run in rows]
+    obs, info = venv.reset(seed=seeds, options=options)
     series = Series(n, venv.n_steps)
     series.record(0, info, obs)
-    state = None
-    start = np.ones(n, dtype=bool)
+    edges = np.cumsum([0, *(len(b.rows) for b in batches)]).tolist()
+    parts, states = [slice(a, b) for a, b in itertools.pairwise(edges)], [None] * len(batches)
+    start, action = np.ones(n, dtype=bool), np.empty((n, 1))
     for k in range(venv.n_steps):
-        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=run.deterministic)
+        for j, (rows_j, run) in enumerate(zip(parts, runs, strict=True)):
+            act, states[j] = policy.predict(obs[rows_j], states[j], start[rows_j], run.deterministic)
+            action[rows_j] = np.asarray(act, dtype=np.float64).reshape(-1, 1)
         start = np.zeros(n, dtype=bool)
-        obs, _, _, _, info = venv.step(np.asarray(action, dtype=np.float64).reshape(n, 1))
+        obs, _, _, _, info = venv.step(action)
         series.record(k + 1, info, obs)
-    per_row = [batch.params[i or 0] for _, i in rows]
-    return score_series(run, batch.profile, venv.dt, rows, series, batch.nominal.voltage_limit, per_row)
+    return [
+        score_series(run, b.profile, venv.dt, b.rows, series.take(j), b.nominal.voltage_limit, b.per_row())
+        for b, run, j in zip(batches, runs, parts, strict=True)
+    ]
 
 
 def _draw_key(index: int | None) -> int:

@@ -195,6 +195,13 @@ class Series:
         self.volt = np.zeros((n, steps + 1))
         self.steps = steps
 
+    def take(self, rows: slice) -> Series:
+        """The series of some of the rows (views of these arrays)."""
+        part = Series.__new__(Series)
+        part.yaw, part.ref, part.gyro, part.volt = self.yaw[rows], self.ref[rows], self.gyro[rows], self.volt[rows]
+        part.steps = self.steps
+        return part
+
     def record(self, k: int, info: dict[str, Any], obs: np.ndarray, row: Any = slice(None)) -> None:
         """Sample ``k`` of ``row`` (all rows by default); the voltage of step k is held from t_(k-1)."""
         self.yaw[row, k], self.ref[row, k] = info["yaw"], info["reference"]

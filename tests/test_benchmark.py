@@ -138,3 +138,25 @@ def test_a_wider_validation_keeps_the_narrower_one_s_plants_and_shares_none_with
     # a record is a function of (policy, profile, test, plant, seed): the shared plants score the same, to the
     # ulp-level rounding that numpy's kernels give a batch of another length (tests/close.py)
     assert assert_records_agree([r for r in more if r["draw"] < 4], narrow) == 52
+
+
+@pytest.mark.parametrize(
+    "profile, policy", [("lab", "lqi"), ("randomized", "lqi"), ("aero2", "pd"), ("lab", "pretrained")]
+)
+def test_protocol_and_validation_in_one_pass_score_as_each_suite_alone(profile, policy):
+    """Training's evaluation runs both suites' rows in one vector env, the policy acting on each suite's rows
+    apart: every record equals the one the suite's own pass gives, to a few ulp, for a numpy policy and for
+    the shipped SAC agent (torch in float32, whose rounding depends on its batch's size)."""
+    from agents.policies.loading import load_policy
+    from halfquad_gym.benchmark import run_protocol_and_validation, run_validation
+    from halfquad_gym.suites import N_RANDOM_PLANTS
+
+    agent = load_policy(policy)[0]
+    protocol, validation = run_protocol_and_validation(agent, profile=profile, n_plants=2)
+    alone = run_protocol(agent, profile=profile, record=False), run_validation(agent, profile=profile, n_plants=2)
+    for together, own in zip((protocol, validation), alone, strict=True):
+        assert len(together.records) == len(own.records) > 0
+        assert_records_agree(together.records, own.records)
+        assert together.summary()["passed"] == own.summary()["passed"]
+    assert len(protocol.records) == 7 * (N_RANDOM_PLANTS if profile == "randomized" else 1)
+    assert len(validation.records) == 13 * 3

@@ -340,3 +340,23 @@ def test_compare_checks_every_policy_before_scoring_any(tmp_path):
     assert r.returncode == 2 and "scored" not in r.stdout, (r.stdout, r.stderr)
     assert r.stderr.strip() == 'halfquad compare: error: the MPC baseline needs OSQP: pip install "halfquad_gym[mpc]"'
     assert not (tmp_path / "cmp").exists()
+
+
+def test_the_console_entry_runs_main_and_freezes_the_objects_for_the_exit(capsys):
+    """``halfquad`` (and ``python train.py``) return :func:`main`'s status, with every object alive moved out
+    of the collector's sight for the exit (``gc.freeze``); ``main`` itself, as tests call it, freezes nothing."""
+    import gc
+    import tomllib
+
+    from agents.cli import console_main
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert project["project"]["scripts"]["halfquad"] == "agents.cli:console_main"
+    assert "console_main" in (ROOT / "train.py").read_text()
+    gc.unfreeze()
+    try:
+        assert main([]) == 2 and gc.get_freeze_count() == 0  # no command: the help, status 2
+        assert console_main([]) == 2 and gc.get_freeze_count() > 0
+    finally:
+        gc.unfreeze()
+    assert "COMMAND" in capsys.readouterr().out

@@ -54,28 +54,62 @@ def _steps_per_second(env: gym.Env, actions: np.ndarray, seconds: float) -> floa
             return n / (now - t0)
 
 
-def single_env(seconds: float = 2.0, rounds: int = 3, profile: str = "lab") -> dict[str, float]:
-    """Single-env steps/s of ``HalfQuadYaw-v1`` against ``Pendulum-v1``.
+class ApiOnly(gym.Env):
+    """An environment that does nothing but ``HalfQuadYaw-v1``'s side of the API: it checks the action as
+    the task does, and hands back a float32 observation of 5 entries, a reward, the time limit and an
+    ``info`` with the task's 7 keys.  Its speed bounds any Python environment with that contract."""
 
-    Both are made with ``gym.make`` and its default wrappers and driven with the same
+    def __init__(self, **kwargs: Any) -> None:  # gym.make's entry point takes the spec's kwargs (none)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(5,), dtype=np.float32)
+        self._k = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self._k = 0
+        return np.zeros(5, dtype=np.float32), self._info(0.0)
+
+    def _info(self, x: float) -> dict[str, Any]:
+        k = self._k
+        return {"yaw": x, "yaw_rate": x, "voltage": x, "reference": x, "time": k * 0.02, "measured_yaw": x,
+                "action_clipped": False}  # fmt: skip
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
+        a = np.asarray(action, dtype=np.float64)
+        if a.size != 1:
+            raise ValueError(f"action must have shape (1,), got shape {a.shape}")
+        x = float(a.item())
+        if not math.isfinite(x):
+            raise ValueError(f"action must be finite, got {x!r}")
+        self._k += 1
+        obs = np.array((x, x, x, x, x), dtype=np.float32)
+        return obs, -abs(x), False, self._k >= 1000, self._info(x)
+
+
+def single_env(seconds: float = 2.0, rounds: int = 3, profile: str = "lab") -> dict[str, float]:
+    """Single-env steps/s of ``HalfQuadYaw-v1`` against ``Pendulum-v1``, and of :class:`ApiOnly`.
+
+    Each is made with ``gym.make`` and its default wrappers and driven with the same
     seeded uniform random actions in [-1, 1]; rounds alternate and the best of each
     is kept.
 
     Returns
     -------
     dict
-        ``halfquad`` and ``pendulum`` steps/s and their ``ratio``.
+        ``halfquad``, ``pendulum`` and ``api_only`` steps/s; ``ratio`` (ours to Pendulum's) and
+        ``api_only_ratio`` (ApiOnly's to Pendulum's: the most any environment with the task's API reaches).
     """
     rng = np.random.default_rng(0)
     acts = rng.uniform(-1, 1, size=(4096, 1)).astype(np.float32)
     ours = gym.make("HalfQuadYaw-v1", profile=profile)
     pend = gym.make("Pendulum-v1")
+    api = gym.make(gym.envs.registration.EnvSpec("ApiOnly-v0", entry_point=ApiOnly))
     pend_acts = acts * 2.0  # Pendulum's box is [-2, 2]
-    best_ours, best_pend = 0.0, 0.0
+    best = {"halfquad": 0.0, "pendulum": 0.0, "api_only": 0.0}
     for _ in range(rounds):
-        best_ours = max(best_ours, _steps_per_second(ours, acts, seconds))
-        best_pend = max(best_pend, _steps_per_second(pend, pend_acts, seconds))
-    return {"halfquad": best_ours, "pendulum": best_pend, "ratio": best_ours / best_pend}
+        for key, env, a in (("halfquad", ours, acts), ("pendulum", pend, pend_acts), ("api_only", api, acts)):
+            best[key] = max(best[key], _steps_per_second(env, a, seconds))
+    return {**best, "ratio": best["halfquad"] / best["pendulum"], "api_only_ratio": best["api_only"] / best["pendulum"]}
 
 
 def print_single(res: dict[str, float], profile: str = "lab") -> None:
@@ -85,6 +119,7 @@ def print_single(res: dict[str, float], profile: str = "lab") -> None:
             ("HalfQuadYaw-v1", f"{res['halfquad']:>12,.0f} steps/s"),
             ("Pendulum-v1", f"{res['pendulum']:>12,.0f} steps/s"),
             ("ratio", f"{res['ratio']:.2f}x Pendulum-v1 (floor: 1.5x)"),
+            ("API alone", f"{res['api_only']:>12,.0f} steps/s: {res['api_only_ratio']:.2f}x Pendulum-v1, the ceiling"),
         ]
     )
 
@@ -192,6 +227,42 @@ def run_protocol_bench(args: argparse.Namespace) -> None:
     print("benchmark protocol wall time (7 tests x 20 s at 50 Hz; randomized: x 20 plants), best of 3")
     for k, v in res.items():
         print(f"  {k:24s} {v:6.2f} s")
+
+
+def evaluation(rounds: int = 5) -> dict[str, dict[str, float]]:
+    """Training's periodic evaluation, the protocol and the validation suite on ``lab``: one pass after the
+    other against both in one pass (:func:`~halfquad_gym.benchmark.run_protocol_and_validation`), for LQI
+    (numpy) and the shipped SAC agent (torch), in alternating rounds; the median of each, seconds."""
+    import torch
+
+    from agents.policies.loading import load_policy
+    from halfquad_gym.benchmark import run_protocol, run_protocol_and_validation, run_validation
+
+    torch.set_num_threads(1)  # as training's evaluations run
+    res = {}
+    for name in ("lqi", "pretrained"):
+        policy = load_policy(name)[0]
+        ways = {
+            "apart": lambda p=policy: (run_protocol(p, record=False), run_validation(p)),
+            "together": lambda p=policy: run_protocol_and_validation(p),
+        }
+        times: dict[str, list[float]] = {k: [] for k in ways}
+        for way in ways.values():
+            way()  # warm
+        for _ in range(rounds):
+            for k, way in ways.items():
+                t0 = time.perf_counter()
+                way()
+                times[k].append(time.perf_counter() - t0)
+        res[name] = {k: statistics.median(v) for k, v in times.items()}
+    return res
+
+
+def run_evaluation_bench(args: argparse.Namespace) -> None:
+    print("training's evaluation on lab (protocol 7 tests + validation 52), median of 5 alternating rounds")
+    for name, r in evaluation().items():
+        ratio = r["together"] / r["apart"]
+        print(f"  {name:10s} apart {r['apart']:.3f} s, in one pass {r['together']:.3f} s: {ratio:.2f}x")
 
 
 def mpc(rounds: int = 3) -> dict[str, Any]:
@@ -328,6 +399,7 @@ BENCHMARKS: dict[str, Callable] = {
     "single": run_single,
     "vector": run_vector,
     "protocol": run_protocol_bench,
+    "evaluation": run_evaluation_bench,
     "mpc": run_mpc_bench,
     "sb3": run_sb3,
 }

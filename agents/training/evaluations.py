@@ -50,17 +50,16 @@ def score_policy(policy: Any, cfg: Any) -> tuple[dict[str, Any], dict[str, Any],
     """One periodic evaluation of ``policy`` on the training profile: the protocol's summary, its
     ``lab_square`` record, and the summary that ranks it (the validation suite's, or the protocol's
     where ``cfg.select_on`` says so)."""
-    from halfquad_gym.benchmark import run_protocol, run_validation
+    from halfquad_gym.benchmark import run_protocol, run_protocol_and_validation
 
-    card = run_protocol(policy, profile=cfg.profile, dt=cfg.dt, record=False)
+    if cfg.select_on == "validation":  # both suites in one batched pass
+        card, validation = run_protocol_and_validation(
+            policy, profile=cfg.profile, dt=cfg.dt, n_plants=cfg.validation_plants
+        )
+    else:
+        card = validation = run_protocol(policy, profile=cfg.profile, dt=cfg.dt, record=False)
     lab = next(r for r in card.records if r["test"] == "lab_square")
-    s = card.summary()
-    val = (
-        run_validation(policy, profile=cfg.profile, dt=cfg.dt, n_plants=cfg.validation_plants).summary()
-        if cfg.select_on == "validation"
-        else s
-    )
-    return s, lab, val
+    return card.summary(), lab, validation.summary()
 
 
 def evaluation_entry(

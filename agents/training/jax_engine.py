@@ -23,13 +23,12 @@ Needs the ``jax-train`` extra (``pip install "halfquad_gym[jax-train]"``).
 
 from __future__ import annotations
 
-import functools
 import math
 import sys
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import yaml
@@ -41,6 +40,7 @@ from agents.training.config import HYPERPARAMS_DIR, TrainConfig
 from agents.training.evaluations import EvaluationLog
 from agents.training.grammar import apply_overrides
 from agents.training.jax_cache import CACHE_ENV, cache_entries, compilation_cache
+from agents.training.jax_replay import timeout_aware, uniform_replay
 from agents.training.runs import keep_final_as_best, run_dir_for, score_run
 from halfquad_gym import ENV_ID
 from halfquad_gym.streams import episode_seed
@@ -59,6 +59,8 @@ __all__ = [
     "averaged_chunk",
     "timeout_aware",
     "RUN_KEYS",
+    "Program",
+    "compile_program",
 ]
 
 #: the JAX engine's recipes, one section per algorithm (rejax's field names)
@@ -247,104 +249,27 @@ def averaged_chunk(algo: Any, iterations: int, keep: float) -> Any:
     return lambda carry: jax.lax.fori_loop(0, iterations, step, carry)
 
 
-@functools.cache
-def timeout_aware(algo: str) -> Any:
-    """rejax's SAC or TD3, storing the time limit as SB3's replay buffer does (``handle_timeout_termination``).
+class Program(NamedTuple):
+    """A recipe's compiled chunk for a batch of seeds (:func:`compile_program`)."""
 
-    rejax stores gymnax's ``done`` as a terminal state, so its critic's target at an episode's
-    last period is the reward alone (``r + gamma (1 - done) Q'``), and gymnax's automatic reset
-    hands it the next episode's first observation as ``next_obs``.  The task has no terminal
-    state: an episode ends only at its time limit.  This learner steps without the automatic
-    reset, stores the last period with ``done`` false and the observation it truly reached, so
-    the target bootstraps through the limit, and then resets the rows whose episode ended
-    before the next period is acted on.  Before the limit it collects exactly what rejax's
-    own learner collects (its random stream is rejax's; the resets draw from a key folded
-    off it).
-    """
-    if not algorithm(algo).off_policy:
-        raise ValueError(f"timeout_aware takes a replay learner (sac or td3), got {algo!r}")
-    import jax
-    import jax.numpy as jnp
-
-    base = _algo_class(algo)
-
-    class TimeoutAware(base):  # type: ignore[misc, valid-type]
-        @property
-        def vmap_step(self) -> Any:
-            return jax.vmap(self.env.step_env, in_axes=(0, 0, 0, None))  # no automatic reset
-
-        def collect_transitions(self, ts: Any, *args: Any, **kwargs: Any) -> Any:  # TD3's takes uniform=
-            ts, mb = super().collect_transitions(ts, *args, **kwargs)
-            # the resets' key folded from the state's, which goes on as rejax's own
-            keys = jax.random.split(jax.random.fold_in(ts.rng, 1), self.num_envs)
-            obs, state = self.vmap_reset(keys, self.env_params)
-
-            def pick(fresh: Any, old: Any) -> Any:
-                return jnp.where(jnp.reshape(mb.done, mb.done.shape + (1,) * (fresh.ndim - 1)), fresh, old)
-
-            ts = ts.replace(last_obs=pick(obs, ts.last_obs), env_state=jax.tree.map(pick, state, ts.env_state))
-            return ts, mb._replace(done=jnp.zeros_like(mb.done))
-
-    TimeoutAware.__name__ = TimeoutAware.__qualname__ = f"TimeoutAware{base.__name__}"
-    return TimeoutAware
+    #: the compiled chunk: the carry before ``chunk_steps`` environment steps of every seed to the one after
+    chunk: Any
+    #: the first carry: the training state of every seed (with its averaged actor where ``horizon``)
+    carry: Any
+    chunk_steps: int
+    #: ``average_steps``: the horizon of the averaged actor, environment steps; 0: none
+    horizon: int
+    #: seconds spent compiling the chunk (or reading it from the persistent cache)
+    compile_s: float
 
 
-@functools.cache
-def _uniform_replay_buffer() -> type:
-    import jax
-    from rejax.buffers import ReplayBuffer
-
-    class UniformReplayBuffer(ReplayBuffer):
-        """rejax's replay buffer, sampling as SB3's: indices uniform over the entries, with replacement."""
-
-        def sample(self, num: int, rng: Any) -> Any:
-            index = jax.random.randint(rng, (num,), 0, self.num_entries)
-            return jax.tree.map(lambda arr: arr[index], self.data)
-
-    return UniformReplayBuffer
-
-
-def uniform_replay(train_state: Any) -> Any:
-    """``train_state`` with SB3's replay sampling: each minibatch drawn uniformly, with replacement.
-
-    rejax 0.1.3's ``ReplayBuffer.sample`` draws without replacement over the whole buffer
-    (``jax.random.choice`` with weights), at a cost that grows with the buffer's size; SB3's
-    ``ReplayBuffer.sample`` draws indices uniformly with replacement, at a cost of the
-    minibatch's size.  This keeps the buffer's data, index and fill, and swaps its class for
-    one that samples as SB3 does, so an off-policy recipe can keep SB3's buffer size.
-    """
-    buf = train_state.replay_buffer
-    return train_state.replace(
-        replay_buffer=_uniform_replay_buffer()(size=buf.size, data=buf.data, index=buf.index, full=buf.full)
-    )
-
-
-def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> list[Path]:
-    """Train ``base.algo`` for every seed of ``seeds`` in one compiled program; returns the run directories.
-
-    Ctrl-C between chunks keeps each seed's last model (``model.npz``) and its
-    evaluations, and re-raises.  A JAX run has no ``--resume``: its training state lives
-    in the compiled program.
-    """
-    t_start = time.time()
+def compile_program(base: TrainConfig, hp: dict[str, Any], seeds: list[int]) -> Program:
+    """Build rejax's learner for ``base``'s task and recipe ``hp``, initialise every seed of ``seeds`` at once,
+    and compile one chunk for them all."""
     from halfquad_gym.backend_jax import jax, jnp
 
-    cache = compilation_cache()
-    cached_before = cache_entries(cache)
-
-    hp = dict(base.hyperparams)
-    check_jax_hyperparams(base.algo, hp)
-    if base.init:
-        raise ValueError("--init starts from an SB3 agent's weights: it is for --engine sb3")
     algo = build_learner(base, hp)
     chunk_steps = _chunk_steps(base.algo, hp)
-    n_chunks = -(-int(hp["n_timesteps"]) // chunk_steps)
-    if chunk_steps != hp["eval_freq"] or n_chunks * chunk_steps != hp["n_timesteps"]:
-        print(
-            f"note: a chunk is a whole number of {base.algo} iterations: {chunk_steps} steps (eval_freq "
-            f"{hp['eval_freq']}), so the run trains {n_chunks * chunk_steps} steps",
-            file=sys.stderr,
-        )
     init = (lambda rng: uniform_replay(algo.init_state(rng))) if algorithm(base.algo).off_policy else algo.init_state
     ts = jax.jit(jax.vmap(init))(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
     horizon = int(hp.get("average_steps", 0))
@@ -356,7 +281,36 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
         chunk = jax.jit(jax.vmap(one)).lower(ts).compile()
     else:
         chunk = jax.jit(jax.vmap(lambda ts: algo.train(train_state=ts)[0])).lower(ts).compile()
-    compile_s = time.time() - t_compile
+    return Program(chunk, ts, chunk_steps, horizon, time.time() - t_compile)
+
+
+def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> list[Path]:
+    """Train ``base.algo`` for every seed of ``seeds`` in one compiled program; returns the run directories.
+
+    Ctrl-C between chunks keeps each seed's last model (``model.npz``) and its
+    evaluations, and re-raises.  A JAX run has no ``--resume``: its training state lives
+    in the compiled program.
+    """
+    t_start = time.time()
+    from halfquad_gym.backend_jax import jax
+
+    cache = compilation_cache()
+    cached_before = cache_entries(cache)
+
+    hp = dict(base.hyperparams)
+    check_jax_hyperparams(base.algo, hp)
+    if base.init:
+        raise ValueError("--init starts from an SB3 agent's weights: it is for --engine sb3")
+    chunk_steps = _chunk_steps(base.algo, hp)
+    n_chunks = -(-int(hp["n_timesteps"]) // chunk_steps)
+    if chunk_steps != hp["eval_freq"] or n_chunks * chunk_steps != hp["n_timesteps"]:
+        print(
+            f"note: a chunk is a whole number of {base.algo} iterations: {chunk_steps} steps (eval_freq "
+            f"{hp['eval_freq']}), so the run trains {n_chunks * chunk_steps} steps",
+            file=sys.stderr,
+        )
+    program = compile_program(base, hp, seeds)
+    chunk, ts, horizon, compile_s = program.chunk, program.carry, program.horizon, program.compile_s
     new_entries = cache_entries(cache) - cached_before
     if cache is None:
         where = f"no persistent cache (${CACHE_ENV})"
