@@ -4,12 +4,14 @@ python benchmarks/bench_jax_seeds.py [--seeds 0-9] [--sb3-seeds 0,7]
 
 First one run fills a fresh compilation cache (``HALFQUAD_HOME`` of its own); then each
 seed's ``halfquad train --engine jax --seed S`` runs in a cold process with the cache warm,
-as a user's every run after the first on a machine.  Then SB3's PPO (``halfquad train
---algo ppo --learners 1``) runs on the seeds of ``--sb3-seeds``, the reference of the
-engine's target (a warm run in at most 0.2x SB3's).  SB3's PPO trains to its budget, so its
-time hardly depends on the seed, and each ratio is to its mean over those seeds.  Prints,
-per seed, the whole wall time, where training ended (the stop at spec or the budget), the
-final and picked models' protocol passes, and the ratio.
+as a user's every run after the first on a machine.  SB3's PPO (``halfquad train
+--algo ppo --learners 1``) runs on the seeds of ``--sb3-seeds`` among them, one before the
+first seed and the others after equal shares of the seeds (the machine's speed drifts over
+the script's minutes): the reference of the engine's target (a warm run in at most 0.2x
+SB3's).  SB3's PPO trains to its budget, so its time hardly depends on the seed, and each
+ratio is to its mean over those seeds.  Prints, per seed, the whole wall time, where
+training ended (the stop at spec or the budget), the final and picked models' protocol
+passes, and the ratio.
 """
 
 from __future__ import annotations
@@ -55,12 +57,19 @@ def main() -> None:
         home, out = Path(tmp) / "home", Path(tmp) / "runs"
         first = run_logged(home, out, seeds[0], None, cache=True)
         print(f"cache filled by seed {seeds[0]}'s first run: {first[0]:.1f} s (compiling {first[1]:.1f} s)")
-        rows = []
-        for s in seeds:
+        rows, sb3 = [], {}
+        # SB3's runs spread among the seeds' (one before the first, the others after equal shares of them), so
+        # that the machine's drift over the script weighs on both sides alike
+        due: dict[int, list[int]] = {}
+        for i, s in enumerate(sb3_seeds):
+            due.setdefault(i * len(seeds) // len(sb3_seeds), []).append(s)
+        for k, s in enumerate(seeds):
+            for r in due.get(k, []):
+                sb3[r] = run_logged(home, out, r, None, cache=True, sb3=True)[0]
+                print(f"  SB3 PPO seed {r}: {sb3[r]:.1f} s", flush=True)
             wall, compile_s, log = run_logged(home, out, s, None, cache=True)
             rows.append((s, wall, compile_s, _ended(log), _passes(log, "final model"), _passes(log, "best_model")))
             print(f"  seed {s}: {wall:.1f} s", flush=True)
-        sb3 = {s: run_logged(home, out, s, None, cache=True, sb3=True)[0] for s in sb3_seeds}
     ref = statistics.mean(sb3.values())
     print("\nhalfquad train --engine jax --seed S, each a cold process with the cache warm")
     print(f"  {'seed':>4} | {'whole run':>9} | {'compile':>7} | {'training ended':<20} | final | picked | / SB3")
