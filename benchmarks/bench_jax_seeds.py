@@ -59,7 +59,7 @@ def main() -> None:
         print(f"cache filled by seed {seeds[0]}'s first run: {first[0]:.1f} s (compiling {first[1]:.1f} s)")
         rows, sb3 = [], {}
         # SB3's runs spread among the seeds' (one before the first, the others after equal shares of them), so
-        # that the machine's drift over the script weighs on both sides alike
+        # that the reference is taken across the script's minutes, not after them (the machine's speed drifts)
         due: dict[int, list[int]] = {}
         for i, s in enumerate(sb3_seeds):
             due.setdefault(i * len(seeds) // len(sb3_seeds), []).append(s)

@@ -7,8 +7,8 @@ no case with the protocol): the fewest validation tests passed over the seeds, t
 mean; with ``--rank steps``, by the median steps to the end of training (the stop at spec,
 or the budget) among the candidates whose final models are all at spec on validation; with
 ``--rank time``, among the same, by the slowest seed's steps times the seconds a step of one
-seed's compiled chunk takes alone (timed after the candidate's run: the training's own cost,
-without the evaluations the host runs beside it), then the median seed's: a user trains one
+seed's compiled chunk takes alone (every candidate timed side by side after all the runs:
+the training's own cost, without the evaluations the host runs beside it), then the median seed's: a user trains one
 seed and waits for it, so the slowest seed is the wait to bound.  The
 protocol's own figures are printed beside them but rank nothing, and the seeds that are
 reported (0 to 9) are not used here.
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import time
@@ -165,8 +166,6 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
 def seconds_per_step(programs: list[Any], rounds: int = 5) -> list[float]:
     """Each compiled program's seconds per environment step, measured side by side: ``rounds`` rounds, each
     running one chunk of every program in turn (waited for), after one untimed chunk each; the median."""
-    import statistics
-
     from halfquad_gym.backend_jax import jax
 
     carries = [jax.block_until_ready(p.chunk(p.carry)) for p in programs]
@@ -240,10 +239,14 @@ def main() -> None:
         recipes.append((cfg, hp))
     if not rows:
         raise SystemExit("error: no candidate ran to the end; see the lines above")
-    # one seed's training cost per step, every candidate timed side by side after the trainings
-    for row, per_step in zip(
-        rows, seconds_per_step([compile_program(c, h, seeds[:1]) for c, h in recipes]), strict=True
-    ):
+    # one seed's training cost per step (--rank time), every candidate timed side by side after the trainings
+    timed = [math.nan] * len(rows)
+    if args.rank == "time":
+        try:
+            timed = seconds_per_step([compile_program(c, h, seeds[:1]) for c, h in recipes])
+        except Exception as exc:  # the trainings' table is printed all the same
+            print(f"timing the candidates failed: {type(exc).__name__}: {str(exc)[:300]}")
+    for row, per_step in zip(rows, timed, strict=True):
         row.append(per_step)
     at_spec = StopRule(cfg.stop_after, cfg.stop_share).needed(val_tests)
     if args.rank == "steps":

@@ -100,8 +100,7 @@ class _Batch:
         rows = [(t, i if prof.randomized else None) for i, _ in enumerate(drawn) for t in tests]
         return cls(prof.name, nominal, drawn, rows, dt)
 
-    def per_row(self) -> list[AeroParams]:
-        """Each row's plant."""
+    def per_row(self) -> list[AeroParams]:  # each row's plant
         return [self.params[i or 0] for _, i in self.rows]
 
     @classmethod
@@ -183,10 +182,10 @@ def run_protocol_and_validation(
     n_plants: int = N_VALIDATION_PLANTS,
     deterministic: bool = True,
 ) -> tuple[Scorecard, Scorecard]:
-    """``run_protocol(policy, profile, dt, record=False)`` and ``run_validation(policy, profile, dt,
-    n_plants=n_plants)`` in one vector env of both suites' rows: training's evaluation, at about the cost of
-    the validation alone.  Each row runs its own suite's episode, and the policy acts on each suite's rows
-    apart, so every record is the suite's own to a few ulp."""
+    """``run_protocol(policy, profile, dt, record=False)`` and ``run_validation(policy, profile, dt, n_plants=
+    n_plants)`` in one vector env of both suites' rows (training's evaluation), the policy acting on each suite's
+    rows apart: every record is its suite's own to a few ulp, for a deterministic policy that keeps its memory
+    in ``state`` (not on itself by row index, as MPC's warm starts)."""
     runs = [RunSettings("policy", seed, False, deterministic) for seed in (0, VALIDATION_SEED)]
     batches = [_Batch.on(profile, None, protocol_tests(), dt), _Batch.validation(profile, None, dt, n_plants)]
     protocol, validation = _run_batches(policy, batches, runs)
@@ -283,9 +282,8 @@ def run_suite(
 
 
 def _run_batches(policy: Policy, batches: list[_Batch], runs: list[RunSettings]) -> list[Scorecard]:
-    """Every row of ``batches`` (of one profile, nominal plant and period) at once through one vector env, each
-    batch scored apart with its ``runs``' settings.  The policy acts on each batch's rows in calls of that
-    batch's size, so one whose rounding depends on it (torch in float32) acts as in the batch's own pass."""
+    """Every row of ``batches`` (one profile, nominal plant and period) at once through one vector env, each batch
+    acted on (``predict`` on its rows: torch rounds by batch size) and scored apart, with its ``runs``' settings."""
     first = batches[0]
     rows = [(t, i, b, run) for b, run in zip(batches, runs, strict=True) for t, i in b.rows]
     n = len(rows)
@@ -301,13 +299,15 @@ def _run_batches(policy: Policy, batches: list[_Batch], runs: list[RunSettings])
     obs, info = venv.reset(seed=seeds, options=options)
     series = Series(n, venv.n_steps)
     series.record(0, info, obs)
-    edges = np.cumsum([0, *(len(b.rows) for b in batches)]).tolist()
-    parts, states = [slice(a, b) for a, b in itertools.pairwise(edges)], [None] * len(batches)
+    parts = [slice(a, b) for a, b in itertools.pairwise([0, *itertools.accumulate(len(b.rows) for b in batches)])]
+    states: list[Any] = [None] * len(batches)
     start, action = np.ones(n, dtype=bool), np.empty((n, 1))
     for k in range(venv.n_steps):
         for j, (rows_j, run) in enumerate(zip(parts, runs, strict=True)):
-            act, states[j] = policy.predict(obs[rows_j], states[j], start[rows_j], run.deterministic)
-            action[rows_j] = np.asarray(act, dtype=np.float64).reshape(-1, 1)
+            act, states[j] = policy.predict(
+                obs[rows_j], state=states[j], episode_start=start[rows_j], deterministic=run.deterministic
+            )
+            action[rows_j] = np.asarray(act, dtype=np.float64).reshape(rows_j.stop - rows_j.start, 1)
         start = np.zeros(n, dtype=bool)
         obs, _, _, _, info = venv.step(action)
         series.record(k + 1, info, obs)

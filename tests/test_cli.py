@@ -360,3 +360,25 @@ def test_the_console_entry_runs_main_and_freezes_the_objects_for_the_exit(capsys
     finally:
         gc.unfreeze()
     assert "COMMAND" in capsys.readouterr().out
+
+
+def test_the_api_only_env_keeps_the_task_s_contract():
+    """``halfquad bench single``'s ceiling, ``ApiOnly``, hands back what ``HalfQuadYaw-v1`` does (the
+    observation's shape and dtype, the info's keys, the truncation after 20 s at 50 Hz), and refuses a bad
+    action in one line as the task does: so its speed bounds that of any environment with the task's API."""
+    import gymnasium as gym
+    import numpy as np
+
+    from agents.commands.bench import ApiOnly
+
+    api = gym.make(gym.envs.registration.EnvSpec("ApiOnly-v0", entry_point=ApiOnly))
+    ours = gym.make("HalfQuadYaw-v1")
+    (o1, i1), (o2, i2) = api.reset(seed=0), ours.reset(seed=0)
+    assert o1.shape == o2.shape and o1.dtype == o2.dtype and set(i1) == set(i2)
+    a = np.array([0.5], dtype=np.float32)
+    steps = [api.step(a) for _ in range(ours.unwrapped.n_steps)]
+    s1, s2 = steps[0], ours.step(a)
+    assert s1[0].shape == s2[0].shape and s1[0].dtype == s2[0].dtype and set(s1[4]) == set(s2[4])
+    assert isinstance(s1[1], float) and not any(s[3] for s in steps[:-1]) and steps[-1][3]
+    with pytest.raises(ValueError, match="finite"):
+        api.unwrapped.step(np.array([np.nan]))

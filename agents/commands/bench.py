@@ -235,10 +235,18 @@ def evaluation(rounds: int = 5) -> dict[str, dict[str, float]]:
     (numpy) and the shipped SAC agent (torch), in alternating rounds; the median of each, seconds."""
     import torch
 
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as training's evaluations run
+    try:
+        return _evaluation_times(rounds)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _evaluation_times(rounds: int) -> dict[str, dict[str, float]]:
     from agents.policies.loading import load_policy
     from halfquad_gym.benchmark import run_protocol, run_protocol_and_validation, run_validation
 
-    torch.set_num_threads(1)  # as training's evaluations run
     res = {}
     for name in ("lqi", "pretrained"):
         policy = load_policy(name)[0]
