@@ -285,7 +285,7 @@ def _run_batches(policy: Policy, batches: list[_Batch], runs: list[RunSettings])
     """Every row of ``batches`` (one profile, nominal plant and period) at once through one vector env, each batch
     acted on (``predict`` on its rows: torch rounds by batch size) and scored apart, with its ``runs``' settings."""
     first = batches[0]
-    rows = [(t, i, b, run) for b, run in zip(batches, runs, strict=True) for t, i in b.rows]
+    rows = [(t, i, run) for b, run in zip(batches, runs, strict=True) for t, i in b.rows]
     n = len(rows)
     venv = HalfQuadYawVectorEnv(n, profile=Profile(first.profile, first.nominal), dt=first.dt, episode_seconds=DURATION)
     options: dict[str, Any] = {
@@ -295,7 +295,7 @@ def _run_batches(policy: Policy, batches: list[_Batch], runs: list[RunSettings])
     }
     if any(t.disturbance is not None for t, *_ in rows):
         options["disturbance"] = [None if t.disturbance is None else list(t.disturbance) for t, *_ in rows]
-    seeds: list[int | None] = [episode_seed(run.seed, t.name, _draw_key(i)) for t, i, _, run in rows]
+    seeds: list[int | None] = [episode_seed(run.seed, t.name, _draw_key(i)) for t, i, run in rows]
     obs, info = venv.reset(seed=seeds, options=options)
     series = Series(n, venv.n_steps)
     series.record(0, info, obs)
