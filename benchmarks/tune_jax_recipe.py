@@ -110,6 +110,15 @@ CANDIDATES: dict[str, dict[str, list[str]]] = {
             "num_steps=128",
             "num_minibatches=32",
         ],
+        # the step size decaying linearly to 0 over the budget (rl-zoo3's lin_, as SB3 reads it): the update late
+        # in a run shrinks, against the collapses to 32 of 52 that the default's runs to the budget show
+        "averaged, learning rate lin_0.0003": ["average_steps=100000", "learning_rate=lin_0.0003"],
+        "averaged, learning rate lin_0.0006": ["average_steps=100000", "learning_rate=lin_0.0006"],
+        "averaged, learning rate lin_0.001": ["average_steps=100000", "learning_rate=lin_0.001"],
+        # a narrower first exploration (rejax's actor starts at a standard deviation of 1 on actions in [-1, 1])
+        "averaged, log std -0.5": ["average_steps=100000", "log_std_init=-0.5"],
+        "averaged, log std -1": ["average_steps=100000", "log_std_init=-1.0"],
+        "averaged, learning rate lin_0.0015": ["average_steps=100000", "learning_rate=lin_0.0015"],
     },
     # rejax's observation normalisation cannot run here: its running statistics are float32 and jax_enable_x64
     # (the physics' float64) makes their update float64, which its scan refuses

@@ -36,7 +36,7 @@ import yaml
 from agents.policies.agent import TrainedAgent
 from agents.policies.mlp import MlpPolicy, save_mlp
 from agents.training.algos import algorithm
-from agents.training.config import HYPERPARAMS_DIR, TrainConfig
+from agents.training.config import HYPERPARAMS_DIR, LinearSchedule, TrainConfig, schedules
 from agents.training.evaluations import EvaluationLog
 from agents.training.grammar import apply_overrides
 from agents.training.jax_cache import CACHE_ENV, cache_entries, compilation_cache
@@ -61,6 +61,7 @@ __all__ = [
     "RUN_KEYS",
     "Program",
     "compile_program",
+    "learning_rate",
 ]
 
 #: the JAX engine's recipes, one section per algorithm (rejax's field names)
@@ -73,7 +74,8 @@ BANK_EPISODES = 1024
 #: picked and the final models hold, as SB3's ``--average-steps``; 0 or absent: the weights as trained)
 #: (``bootstrap_timeouts``: SAC and TD3 learn the time limit as a truncation, not a terminal state; see
 #: :func:`timeout_aware`)
-RUN_KEYS = {"n_timesteps", "eval_freq", "average_steps", "bootstrap_timeouts"}
+#: (``log_std_init``: PPO's first log standard deviation of its actions, as SB3's ``policy_kwargs``; rejax's is 0)
+RUN_KEYS = {"n_timesteps", "eval_freq", "average_steps", "bootstrap_timeouts", "log_std_init"}
 
 
 def load_jax_hyperparams(algo: str, overrides: list[str] | None = None) -> dict[str, Any]:
@@ -119,6 +121,43 @@ def check_jax_hyperparams(algo: str, hp: dict[str, Any]) -> None:
             )
         if not isinstance(hp["bootstrap_timeouts"], bool):
             raise ValueError(f"bootstrap_timeouts is true or false, got {hp['bootstrap_timeouts']!r}")
+    if "log_std_init" in hp:
+        v = hp["log_std_init"]
+        if algo != "ppo":
+            raise ValueError(f"log_std_init is for ppo's Gaussian actor; {algo}'s has no such start, remove it")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not -5 <= v <= 1:
+            raise ValueError(f"log_std_init is a number in [-5, 1] (rejax's start is 0), got {v!r}")
+    rate = schedules({"learning_rate": hp.get("learning_rate", 0.0003)})["learning_rate"]  # names a bad lin_
+    if isinstance(rate, LinearSchedule):
+        if algo != "ppo":
+            raise ValueError(
+                f"learning_rate={rate!r}: the JAX engine's lin_ schedule is for ppo only; give {algo} a "
+                f"number, e.g. learning_rate=0.001"
+            )
+        if not rate.initial > 0:
+            raise ValueError(f"learning_rate={rate!r}: the rate to decay from must be positive")
+
+
+def learning_rate(algo: str, hp: dict[str, Any]) -> Any:
+    """The recipe's learning rate for rejax: its number, or for ``lin_<value>`` a schedule of the update count.
+
+    ``lin_<value>`` is rl-zoo3's linear decay, as SB3 reads it (:class:`~agents.training.config.LinearSchedule`):
+    from ``value`` at the first update to 0 after the run's budget, ``n_timesteps`` rounded up to whole
+    chunks.  rejax hands the rate to ``optax.adam``, which calls it with each network's count of updates:
+    PPO updates its actor and its critic ``num_epochs * num_minibatches`` times per iteration.
+    """
+    rate = schedules({"learning_rate": hp.get("learning_rate", 0.0003)})["learning_rate"]
+    if not isinstance(rate, LinearSchedule):
+        return rate
+    from halfquad_gym.backend_jax import jnp
+
+    chunk = _chunk_steps(algo, hp)
+    iterations = -(-int(hp["n_timesteps"]) // chunk) * chunk // _iteration_steps(algo, hp)
+    updates = iterations * _knob(algo, hp, "num_epochs") * _knob(algo, hp, "num_minibatches")
+    initial = rate.initial
+    # SB3's form, the rate times the share of the run still to go, which is exactly 0 from the budget on (optax's
+    # linear_schedule, init + (end - init) * frac, leaves init's float32 rounding there, about 1e-11)
+    return lambda count: initial * jnp.clip(1.0 - count / updates, 0.0, 1.0)
 
 
 # --------------------------------------------------------------------------- export
@@ -181,6 +220,8 @@ def build_learner(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
 
         env = gymnax_with_history(env, cfg.action_history)
     model = {k: v for k, v in hp.items() if k not in RUN_KEYS}
+    if "learning_rate" in model:
+        model["learning_rate"] = learning_rate(cfg.algo, hp)
     for k in ("agent_kwargs", "actor_kwargs", "critic_kwargs"):
         if k in model:
             model[k] = dict(model[k])
@@ -249,6 +290,21 @@ def averaged_chunk(algo: Any, iterations: int, keep: float) -> Any:
     return lambda carry: jax.lax.fori_loop(0, iterations, step, carry)
 
 
+def _with_log_std(init: Any, log_std: float) -> Any:
+    """``init`` with the actor's ``action_log_std`` set to ``log_std`` (PPO's Gaussian; Adam's moments start at 0
+    whatever the weights, so only the weights change)."""
+    from halfquad_gym.backend_jax import jnp
+
+    def start(rng: Any) -> Any:
+        ts = init(rng)
+        params = ts.actor_ts.params
+        inner = {**params["params"]}
+        inner["action_log_std"] = jnp.full_like(inner["action_log_std"], log_std)
+        return ts.replace(actor_ts=ts.actor_ts.replace(params={**params, "params": inner}))
+
+    return start
+
+
 class Program(NamedTuple):
     """A recipe's compiled chunk for a batch of seeds (:func:`compile_program`)."""
 
@@ -271,6 +327,8 @@ def compile_program(base: TrainConfig, hp: dict[str, Any], seeds: list[int]) -> 
     algo = build_learner(base, hp)
     chunk_steps = _chunk_steps(base.algo, hp)
     init = (lambda rng: uniform_replay(algo.init_state(rng))) if algorithm(base.algo).off_policy else algo.init_state
+    if "log_std_init" in hp:
+        init = _with_log_std(init, float(hp["log_std_init"]))
     ts = jax.jit(jax.vmap(init))(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
     horizon = int(hp.get("average_steps", 0))
     t_compile = time.time()
