@@ -100,8 +100,9 @@ def test_mlp_file_round_trip_and_bad_files(tmp_path: Path) -> None:
 def test_recipe_checks() -> None:
     with pytest.raises(ValueError, match=r"unknown ppo hyperparameter\(s\) \['n_steps'\] for the JAX engine"):
         check_jax_hyperparams("ppo", {**load_jax_hyperparams("ppo"), "n_steps": 256})
-    with pytest.raises(ValueError, match="normalize_observations cannot run in the JAX engine"):
-        check_jax_hyperparams("ppo", load_jax_hyperparams("ppo", ["normalize_observations=true"]))
+    for key in ("normalize_observations", "normalize_rewards"):
+        with pytest.raises(ValueError, match=f"{key} cannot run in the JAX engine"):
+            check_jax_hyperparams("ppo", load_jax_hyperparams("ppo", [f"{key}=true"]))
     with pytest.raises(ValueError, match="eval_freq must be a positive integer"):
         check_jax_hyperparams("ppo", load_jax_hyperparams("ppo", ["eval_freq=0"]))
     with pytest.raises(ValueError, match="average_steps must be a whole number of environment steps, 0"):

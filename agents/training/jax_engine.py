@@ -94,12 +94,13 @@ def check_jax_hyperparams(algo: str, hp: dict[str, Any]) -> None:
     """Every key is a field of rejax's algorithm (or a run key): name the unknown ones and what is allowed."""
     import dataclasses
 
-    if hp.get("normalize_observations"):
-        raise ValueError(
-            "normalize_observations cannot run in the JAX engine: rejax 0.1.3 keeps its running "
-            "statistics in float32 and updates them in float64 under jax_enable_x64 (the physics' "
-            "float64), which its scan refuses"
-        )
+    for key in ("normalize_observations", "normalize_rewards"):
+        if hp.get(key):
+            raise ValueError(
+                f"{key} cannot run in the JAX engine: rejax 0.1.3 keeps its running statistics in "
+                "float32 and updates them in float64 under jax_enable_x64 (the physics' float64), which "
+                "its scan refuses; remove it"
+            )
     cls = _algo_class(algo)
     fields = {f.name for f in dataclasses.fields(cls)} - {"env", "env_params", "eval_callback", "actor", "critic"}
     allowed = fields | RUN_KEYS | {"agent_kwargs", "actor_kwargs", "critic_kwargs", "hidden_layer_sizes"}
@@ -155,8 +156,7 @@ def learning_rate(algo: str, hp: dict[str, Any]) -> Any:
     iterations = -(-int(hp["n_timesteps"]) // chunk) * chunk // _iteration_steps(algo, hp)
     updates = iterations * _knob(algo, hp, "num_epochs") * _knob(algo, hp, "num_minibatches")
     initial = rate.initial
-    # SB3's form, the rate times the share of the run still to go, which is exactly 0 from the budget on (optax's
-    # linear_schedule, init + (end - init) * frac, leaves init's float32 rounding there, about 1e-11)
+    # SB3's form, the rate times the share still to go: exactly 0 from the budget on (optax's leaves about 1e-11)
     return lambda count: initial * jnp.clip(1.0 - count / updates, 0.0, 1.0)
 
 
