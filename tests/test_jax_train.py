@@ -210,12 +210,13 @@ def test_the_averaged_chunk_is_sb3_s_moving_average_of_the_trained_actors(name: 
 
 def test_a_lin_learning_rate_decays_to_zero_over_the_budget() -> None:
     """``learning_rate=lin_<v>`` falls linearly from ``v`` to 0 over the budget's updates: the default recipe's 983 040
-    steps are 120 iterations of 32 x 256, each 10 epochs of 16 minibatches, so 19 200 updates.  On a tiny PPO
-    whose budget is one iteration, the first iteration learns and the second (all at rate 0) leaves the weights
-    exactly as they were.  Other learners and bad schedules are refused, naming what is allowed."""
+    steps are 120 iterations of 32 x 256, each 10 epochs of 16 minibatches, so 19 200 updates.  Through the engine
+    (``compile_program``, one iteration a chunk) on a budget of two iterations, with ``log_std_init``: the program
+    starts at that spread, the second chunk still learns and the third (all at rate 0) leaves every weight exactly
+    as it was, so the decay counts every update of the budget.  Other learners and bad schedules are refused."""
     import jax
 
-    from agents.training.jax_engine import learning_rate
+    from agents.training.jax_engine import compile_program, learning_rate
 
     hp = load_jax_hyperparams("ppo", ["learning_rate=lin_0.0003"])
     check_jax_hyperparams("ppo", hp)
@@ -223,24 +224,26 @@ def test_a_lin_learning_rate_decays_to_zero_over_the_budget() -> None:
     updates = 983040 // (32 * 256) * 10 * 16
     assert [float(rate(n)) for n in (0, updates // 2, updates, updates + 1)] == pytest.approx([3e-4, 1.5e-4, 0, 0])
     assert learning_rate("ppo", load_jax_hyperparams("ppo")) == 0.0003  # a number stays a number
-    tiny = {"num_envs": 2, "num_steps": 8, "num_minibatches": 2, "num_epochs": 3}
-    one = learning_rate("ppo", {**hp, **tiny, "n_timesteps": 16, "eval_freq": 16})
-    assert float(one(0)) == pytest.approx(3e-4) and float(one(6)) == 0.0  # 3 epochs x 2 minibatches
-    algo, _ = _algo("ppo", **tiny, learning_rate=one)
-    step = jax.jit(algo.train_iteration)
-    first = step(algo.init_state(jax.random.PRNGKey(3)))
-    second = step(first)
-    start = jax.tree.leaves(algo.init_state(jax.random.PRNGKey(3)).actor_ts.params)
-    learned = zip(jax.tree.leaves(first.actor_ts.params), start, strict=True)
-    assert max(float(np.max(np.abs(a - b))) for a, b in learned) > 1e-5
-    for a, b in zip(jax.tree.leaves(first.actor_ts.params), jax.tree.leaves(second.actor_ts.params), strict=True):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    with pytest.raises(ValueError, match="lin_ schedule is for ppo only; give sac a number"):
+    tiny = {"num_envs": 2, "num_steps": 8, "num_minibatches": 2, "num_epochs": 3, "n_timesteps": 32, "eval_freq": 16}
+    hp = {**hp, **tiny, "average_steps": 0, "log_std_init": -1.0}
+    check_jax_hyperparams("ppo", hp)
+    program = compile_program(TrainConfig(algo="ppo", engine="jax", hyperparams=hp), hp, [3])
+    assert program.chunk_steps == 16 and float(learning_rate("ppo", hp)(12)) == 0.0  # 2 x 3 epochs x 2 minibatches
+    assert np.asarray(program.carry.actor_ts.params["params"]["action_log_std"]).tolist() == [[-1.0]]
+    states = [program.carry]
+    for _ in range(3):
+        states.append(program.chunk(states[-1]))
+    weights = [jax.tree.leaves(ts.actor_ts.params) + jax.tree.leaves(ts.critic_ts.params) for ts in states]
+    for before, after, learns in ((0, 1, True), (1, 2, True), (2, 3, False)):
+        moved = max(float(np.max(np.abs(a - b))) for a, b in zip(weights[before], weights[after], strict=True))
+        assert (moved > 0) == learns, (before, after, moved)
+    with pytest.raises(ValueError, match="sac takes a number in the JAX engine"):
         check_jax_hyperparams("sac", load_jax_hyperparams("sac", ["learning_rate=lin_0.001"]))
     with pytest.raises(ValueError, match="give a number or rl-zoo3's lin_<number>"):
         check_jax_hyperparams("ppo", load_jax_hyperparams("ppo", ["learning_rate=exp_0.1"]))
-    with pytest.raises(ValueError, match="the rate to decay from must be positive"):
-        check_jax_hyperparams("ppo", load_jax_hyperparams("ppo", ["learning_rate=lin_0"]))
+    for bad in ("lin_0", "lin_inf", "lin_nan"):
+        with pytest.raises(ValueError, match="the rate to decay from must be a positive number"):
+            check_jax_hyperparams("ppo", load_jax_hyperparams("ppo", [f"learning_rate={bad}"]))
 
 
 def test_log_std_init_sets_only_the_first_spread_of_ppo_s_actions() -> None:
@@ -248,11 +251,11 @@ def test_log_std_init_sets_only_the_first_spread_of_ppo_s_actions() -> None:
     it; other learners and values out of range are refused."""
     import jax
 
-    from agents.training.jax_engine import _with_log_std
+    from agents.training.jax_recipe import with_log_std
 
     algo, _ = _algo("ppo", num_envs=2, num_steps=8, num_minibatches=2)
     plain = algo.init_state(jax.random.PRNGKey(4))
-    ts = jax.jit(_with_log_std(algo.init_state, -1.0))(jax.random.PRNGKey(4))
+    ts = jax.jit(with_log_std(algo.init_state, -1.0))(jax.random.PRNGKey(4))
     assert np.asarray(plain.actor_ts.params["params"]["action_log_std"]).tolist() == [0.0]
     assert np.asarray(ts.actor_ts.params["params"]["action_log_std"]).tolist() == [-1.0]
     same = jax.tree.map(lambda a, b: bool(np.array_equal(a, b)), plain.critic_ts.params, ts.critic_ts.params)

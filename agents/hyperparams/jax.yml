@@ -7,8 +7,9 @@
 # Its actor is averaged over 100 000 steps (average_steps), chosen on the same seeds for the fewest steps to
 # the stop at spec (python benchmarks/tune_jax_recipe.py --rank steps): a median of 417 792 steps, against
 # 811 008 without the average and 835 584, 466 944 and 516 096 over 20 000, 50 000 and 200 000 steps.
-# A rate decaying to 0 (learning_rate: lin_0.001 or lin_0.0015) and a narrower first spread (log_std_init) were
-# tried on seeds 100 to 119 and not kept: the decay left late-starting seeds below spec (the same study).
+# A rate decaying to 0 (learning_rate: lin_0.001 or lin_0.0015, on seeds 100 to 119) and a narrower first spread
+# (log_std_init, on 100 to 109) were tried and not kept: the decay left late-starting seeds below spec, the
+# narrower spread started later (the same study).
 ppo:
   n_timesteps: 983040
   eval_freq: 24576

@@ -416,7 +416,7 @@ class LinearSchedule:
     def __init__(self, initial: float) -> None:
         self.initial = float(initial)
 
-    def __call__(self, progress_remaining: float) -> float:
+    def __call__(self, progress_remaining: Any) -> Any:  # a float (SB3), or an array (the JAX engine)
         return progress_remaining * self.initial
 
     def __repr__(self) -> str:

@@ -31,15 +31,23 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
-import yaml
 
 from agents.policies.agent import TrainedAgent
 from agents.policies.mlp import MlpPolicy, save_mlp
 from agents.training.algos import algorithm
-from agents.training.config import HYPERPARAMS_DIR, LinearSchedule, TrainConfig, schedules
+from agents.training.config import TrainConfig
 from agents.training.evaluations import EvaluationLog
-from agents.training.grammar import apply_overrides
 from agents.training.jax_cache import CACHE_ENV, cache_entries, compilation_cache
+from agents.training.jax_recipe import (
+    JAX_HYPERPARAMS,
+    RUN_KEYS,
+    check_jax_hyperparams,
+    chunk_steps,
+    iteration_steps,
+    learning_rate,
+    load_jax_hyperparams,
+    with_log_std,
+)
 from agents.training.jax_replay import timeout_aware, uniform_replay
 from agents.training.runs import keep_final_as_best, run_dir_for, score_run
 from halfquad_gym import ENV_ID
@@ -62,102 +70,12 @@ __all__ = [
     "Program",
     "compile_program",
     "learning_rate",
+    "with_log_std",
 ]
 
-#: the JAX engine's recipes, one section per algorithm (rejax's field names)
-JAX_HYPERPARAMS = HYPERPARAMS_DIR / "jax.yml"
 #: episodes in the training bank, each reset picking one at random: about as many as one seed of the default
 #: recipe plays (983 episodes of 1000 steps; drawn with replacement, a run meets about 60 % of them)
 BANK_EPISODES = 1024
-#: keys of a recipe that are not rejax fields
-#: (``average_steps``: the horizon, in environment steps, of the averaged actor that the evaluations, the
-#: picked and the final models hold, as SB3's ``--average-steps``; 0 or absent: the weights as trained)
-#: (``bootstrap_timeouts``: SAC and TD3 learn the time limit as a truncation, not a terminal state; see
-#: :func:`timeout_aware`)
-#: (``log_std_init``: PPO's first log standard deviation of its actions, as SB3's ``policy_kwargs``; rejax's is 0)
-RUN_KEYS = {"n_timesteps", "eval_freq", "average_steps", "bootstrap_timeouts", "log_std_init"}
-
-
-def load_jax_hyperparams(algo: str, overrides: list[str] | None = None) -> dict[str, Any]:
-    """The recipe of ``algo`` from :data:`JAX_HYPERPARAMS`, with ``key=value`` overrides (read as SB3's are:
-    :func:`~agents.training.grammar.apply_overrides`)."""
-    algorithm(algo)  # names the valid ones
-    data = yaml.safe_load(JAX_HYPERPARAMS.read_text())
-    return apply_overrides(dict(data[algo]), overrides)
-
-
-def _algo_class(algo: str) -> Any:
-    return algorithm(algo).rejax_class()
-
-
-def check_jax_hyperparams(algo: str, hp: dict[str, Any]) -> None:
-    """Every key is a field of rejax's algorithm (or a run key): name the unknown ones and what is allowed."""
-    import dataclasses
-
-    for key in ("normalize_observations", "normalize_rewards"):
-        if hp.get(key):
-            raise ValueError(
-                f"{key} cannot run in the JAX engine: rejax 0.1.3 keeps its running statistics in "
-                "float32 and updates them in float64 under jax_enable_x64 (the physics' float64), which "
-                "its scan refuses; remove it"
-            )
-    cls = _algo_class(algo)
-    fields = {f.name for f in dataclasses.fields(cls)} - {"env", "env_params", "eval_callback", "actor", "critic"}
-    allowed = fields | RUN_KEYS | {"agent_kwargs", "actor_kwargs", "critic_kwargs", "hidden_layer_sizes"}
-    unknown = sorted(set(hp) - allowed)
-    if unknown:
-        raise ValueError(f"unknown {algo} hyperparameter(s) {unknown} for the JAX engine; allowed: {sorted(allowed)}")
-    for k in ("n_timesteps", "eval_freq"):
-        v = hp.get(k)
-        if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
-            raise ValueError(f"{k} must be a positive integer number of environment steps, got {v!r}")
-    v = hp.get("average_steps", 0)
-    if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-        raise ValueError(f"average_steps must be a whole number of environment steps, 0 (off) or more, got {v!r}")
-    if "bootstrap_timeouts" in hp:
-        if not algorithm(algo).off_policy:
-            raise ValueError(
-                "bootstrap_timeouts is for the replay learners (sac, td3); rejax's PPO ends its "
-                "advantages at every episode's end"
-            )
-        if not isinstance(hp["bootstrap_timeouts"], bool):
-            raise ValueError(f"bootstrap_timeouts is true or false, got {hp['bootstrap_timeouts']!r}")
-    if "log_std_init" in hp:
-        v = hp["log_std_init"]
-        if algo != "ppo":
-            raise ValueError(f"log_std_init is for ppo's Gaussian actor; {algo}'s has no such start, remove it")
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not -5 <= v <= 1:
-            raise ValueError(f"log_std_init is a number in [-5, 1] (rejax's start is 0), got {v!r}")
-    rate = schedules({"learning_rate": hp.get("learning_rate", 0.0003)})["learning_rate"]  # names a bad lin_
-    if isinstance(rate, LinearSchedule):
-        if algo != "ppo":
-            raise ValueError(
-                f"learning_rate={rate!r}: the JAX engine's lin_ schedule is for ppo only; give {algo} a "
-                f"number, e.g. learning_rate=0.001"
-            )
-        if not rate.initial > 0:
-            raise ValueError(f"learning_rate={rate!r}: the rate to decay from must be positive")
-
-
-def learning_rate(algo: str, hp: dict[str, Any]) -> Any:
-    """The recipe's learning rate for rejax: its number, or for ``lin_<value>`` a schedule of the update count.
-
-    ``lin_<value>`` is rl-zoo3's linear decay, as SB3 reads it (:class:`~agents.training.config.LinearSchedule`):
-    from ``value`` at the first update to 0 after the run's budget, ``n_timesteps`` rounded up to whole
-    chunks.  rejax hands the rate to ``optax.adam``, which calls it with each network's count of updates:
-    PPO updates its actor and its critic ``num_epochs * num_minibatches`` times per iteration.
-    """
-    rate = schedules({"learning_rate": hp.get("learning_rate", 0.0003)})["learning_rate"]
-    if not isinstance(rate, LinearSchedule):
-        return rate
-    from halfquad_gym.backend_jax import jnp
-
-    chunk = _chunk_steps(algo, hp)
-    iterations = -(-int(hp["n_timesteps"]) // chunk) * chunk // _iteration_steps(algo, hp)
-    updates = iterations * _knob(algo, hp, "num_epochs") * _knob(algo, hp, "num_minibatches")
-    initial = rate.initial
-    # SB3's form, the rate times the share still to go: exactly 0 from the budget on (optax's leaves about 1e-11)
-    return lambda count: initial * jnp.clip(1.0 - count / updates, 0.0, 1.0)
 
 
 # --------------------------------------------------------------------------- export
@@ -230,7 +148,7 @@ def build_learner(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
     # rejax's TD3 builds 64 x 64 networks whatever it is given: a recipe's hidden_layer_sizes replaces both
     fixed = algorithm(cfg.algo).rejax_fixed_sizes
     sizes = tuple(model.pop("hidden_layer_sizes")) if fixed and "hidden_layer_sizes" in model else None
-    cls = timeout_aware(cfg.algo) if hp.get("bootstrap_timeouts", False) else _algo_class(cfg.algo)
+    cls = timeout_aware(cfg.algo) if hp.get("bootstrap_timeouts", False) else algorithm(cfg.algo).rejax_class()
     algo = cls.create(
         env=env,
         env_params=env.default_params,
@@ -245,32 +163,6 @@ def build_learner(cfg: TrainConfig, hp: dict[str, Any]) -> Any:
         )
     # the host scores the policies between calls: nothing to evaluate inside
     return algo.replace(eval_callback=lambda algo, ts, rng: ())
-
-
-def _knob(algo: str, hp: dict[str, Any], name: str) -> int:
-    """A recipe's integer knob, or rejax's default for it."""
-    import dataclasses
-
-    if name in hp:
-        return int(hp[name])
-    default = next(f.default for f in dataclasses.fields(_algo_class(algo)) if f.name == name)
-    if not isinstance(default, int):
-        raise ValueError(f"rejax's {algo} has no integer default for {name!r}: give it in the recipe")
-    return default
-
-
-def _iteration_steps(algo: str, hp: dict[str, Any]) -> int:
-    """Environment steps of one rejax iteration: PPO's rollout, ``num_envs * num_steps``; SAC's ``num_envs``;
-    TD3's ``num_envs * policy_delay`` (it collects a step before each of its critic updates)."""
-    extra = algorithm(algo).rejax_iteration_knob
-    return _knob(algo, hp, "num_envs") * (_knob(algo, hp, extra) if extra else 1)
-
-
-def _chunk_steps(algo: str, hp: dict[str, Any]) -> int:
-    """Environment steps of one compiled chunk: ``eval_freq`` rounded up to whole iterations, as rejax's
-    training loop rounds it."""
-    per_iteration = _iteration_steps(algo, hp)
-    return -(-int(hp["eval_freq"]) // per_iteration) * per_iteration
 
 
 def averaged_chunk(algo: Any, iterations: int, keep: float) -> Any:
@@ -288,21 +180,6 @@ def averaged_chunk(algo: Any, iterations: int, keep: float) -> Any:
         return ts, jax.tree.map(lambda a, p: keep * a + (1.0 - keep) * p, average, ts.actor_ts.params)
 
     return lambda carry: jax.lax.fori_loop(0, iterations, step, carry)
-
-
-def _with_log_std(init: Any, log_std: float) -> Any:
-    """``init`` with the actor's ``action_log_std`` set to ``log_std`` (PPO's Gaussian; Adam's moments start at 0
-    whatever the weights, so only the weights change)."""
-    from halfquad_gym.backend_jax import jnp
-
-    def start(rng: Any) -> Any:
-        ts = init(rng)
-        params = ts.actor_ts.params
-        inner = {**params["params"]}
-        inner["action_log_std"] = jnp.full_like(inner["action_log_std"], log_std)
-        return ts.replace(actor_ts=ts.actor_ts.replace(params={**params, "params": inner}))
-
-    return start
 
 
 class Program(NamedTuple):
@@ -325,21 +202,21 @@ def compile_program(base: TrainConfig, hp: dict[str, Any], seeds: list[int]) -> 
     from halfquad_gym.backend_jax import jax, jnp
 
     algo = build_learner(base, hp)
-    chunk_steps = _chunk_steps(base.algo, hp)
+    per_chunk = chunk_steps(base.algo, hp)
     init = (lambda rng: uniform_replay(algo.init_state(rng))) if algorithm(base.algo).off_policy else algo.init_state
     if "log_std_init" in hp:
-        init = _with_log_std(init, float(hp["log_std_init"]))
+        init = with_log_std(init, float(hp["log_std_init"]))
     ts = jax.jit(jax.vmap(init))(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
     horizon = int(hp.get("average_steps", 0))
     t_compile = time.time()
     if horizon:  # the carry is (training state, averaged actor), the average starting at the first weights
-        per_iteration = _iteration_steps(base.algo, hp)
-        one = averaged_chunk(algo, chunk_steps // per_iteration, math.exp(-per_iteration / horizon))
+        per_iteration = iteration_steps(base.algo, hp)
+        one = averaged_chunk(algo, per_chunk // per_iteration, math.exp(-per_iteration / horizon))
         ts = (ts, ts.actor_ts.params)
         chunk = jax.jit(jax.vmap(one)).lower(ts).compile()
     else:
         chunk = jax.jit(jax.vmap(lambda ts: algo.train(train_state=ts)[0])).lower(ts).compile()
-    return Program(chunk, ts, chunk_steps, horizon, time.time() - t_compile)
+    return Program(chunk, ts, per_chunk, horizon, time.time() - t_compile)
 
 
 def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> list[Path]:
@@ -359,12 +236,12 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
     check_jax_hyperparams(base.algo, hp)
     if base.init:
         raise ValueError("--init starts from an SB3 agent's weights: it is for --engine sb3")
-    chunk_steps = _chunk_steps(base.algo, hp)
-    n_chunks = -(-int(hp["n_timesteps"]) // chunk_steps)
-    if chunk_steps != hp["eval_freq"] or n_chunks * chunk_steps != hp["n_timesteps"]:
+    per_chunk = chunk_steps(base.algo, hp)
+    n_chunks = -(-int(hp["n_timesteps"]) // per_chunk)
+    if per_chunk != hp["eval_freq"] or n_chunks * per_chunk != hp["n_timesteps"]:
         print(
-            f"note: a chunk is a whole number of {base.algo} iterations: {chunk_steps} steps (eval_freq "
-            f"{hp['eval_freq']}), so the run trains {n_chunks * chunk_steps} steps",
+            f"note: a chunk is a whole number of {base.algo} iterations: {per_chunk} steps (eval_freq "
+            f"{hp['eval_freq']}), so the run trains {n_chunks * per_chunk} steps",
             file=sys.stderr,
         )
     program = compile_program(base, hp, seeds)
@@ -386,8 +263,8 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
             engine="jax",
             average_steps=horizon,
             n_envs=int(hp.get("num_envs", 1)),
-            timesteps=n_chunks * chunk_steps,
-            eval_freq=chunk_steps,
+            timesteps=n_chunks * per_chunk,
+            eval_freq=per_chunk,
         )
         for s in seeds
     ]
@@ -398,7 +275,7 @@ def train_jax(base: TrainConfig, seeds: list[int], baselines: bool = True) -> li
         c.save(d / "config.yaml")
     print(
         f"training {base.algo} on {ENV_ID} ({base.profile}) with JAX: seeds {seeds} in one compiled program, "
-        f"{n_chunks} chunks of {chunk_steps} steps -> {dirs[0].parent}",
+        f"{n_chunks} chunks of {per_chunk} steps -> {dirs[0].parent}",
         file=sys.stderr,
     )
     logs = [EvaluationLog(c, d, t_start, prefix=f"seed {c.seed} ") for c, d in zip(cfgs, dirs, strict=True)]
