@@ -26,7 +26,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 def _steps_per_s(algo_name: str, buffer_size: int, steps: int, repeat: int, uniform: bool) -> float:
     from agents.training.config import TrainConfig
-    from agents.training.jax_engine import build_learner, load_jax_hyperparams, uniform_replay
+    from agents.training.jax_engine import build_learner, uniform_replay
+    from agents.training.jax_recipe import load_jax_hyperparams
     from halfquad_gym.backend_jax import jax
 
     hp = load_jax_hyperparams(algo_name, [f"buffer_size={buffer_size}", f"eval_freq={steps}"])

@@ -191,7 +191,8 @@ def main() -> None:
     from agents.training.config import TrainConfig
     from agents.training.evaluations import StopRule
     from agents.training.grammar import parse_seeds
-    from agents.training.jax_engine import compile_program, load_jax_hyperparams, train_jax
+    from agents.training.jax_engine import compile_program, train_jax
+    from agents.training.jax_recipe import load_jax_hyperparams
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", default="ppo", choices=sorted(CANDIDATES))

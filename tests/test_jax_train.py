@@ -20,13 +20,8 @@ pytest.importorskip("rejax", reason="needs the jax-train extra")
 from agents.policies.mlp import MlpPolicy, load_mlp, save_mlp  # noqa: E402
 from agents.training.algos import algorithm  # noqa: E402
 from agents.training.config import TrainConfig  # noqa: E402
-from agents.training.jax_engine import (  # noqa: E402
-    RUN_KEYS,
-    actor_activation,
-    check_jax_hyperparams,
-    export_actor,
-    load_jax_hyperparams,
-)
+from agents.training.jax_engine import actor_activation, export_actor  # noqa: E402
+from agents.training.jax_recipe import RUN_KEYS, check_jax_hyperparams, load_jax_hyperparams  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -216,7 +211,8 @@ def test_a_lin_learning_rate_decays_to_zero_over_the_budget() -> None:
     as it was, so the decay counts every update of the budget.  Other learners and bad schedules are refused."""
     import jax
 
-    from agents.training.jax_engine import compile_program, learning_rate
+    from agents.training.jax_engine import compile_program
+    from agents.training.jax_recipe import learning_rate
 
     hp = load_jax_hyperparams("ppo", ["learning_rate=lin_0.0003"])
     check_jax_hyperparams("ppo", hp)

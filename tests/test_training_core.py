@@ -52,7 +52,7 @@ def test_set_values_are_yaml_with_numbers_where_yaml_1_1_reads_text():
 
 
 def test_both_engines_read_set_the_same_way():
-    from agents.training.jax_engine import load_jax_hyperparams
+    from agents.training.jax_recipe import load_jax_hyperparams
 
     for algo in ALGOS:
         assert load_hyperparams(algo, overrides=["learning_rate=3e-4"])["learning_rate"] == 3e-4
@@ -267,7 +267,8 @@ def test_the_jax_engine_stops_each_seed_at_spec_and_keeps_its_model(tmp_path, mo
 
     from agents.policies.mlp import load_mlp
     from agents.training import evaluations
-    from agents.training.jax_engine import load_jax_hyperparams, train_jax
+    from agents.training.jax_engine import train_jax
+    from agents.training.jax_recipe import load_jax_hyperparams
 
     monkeypatch.setattr(evaluations.StopRule, "at_spec", lambda self, entry: True)
     hp = {**load_jax_hyperparams("ppo"), "n_timesteps": 8192 * 4, "eval_freq": 8192}

@@ -131,7 +131,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 def _jax_config(args: argparse.Namespace) -> TrainConfig:
     """The config of ``--engine jax``: the recipe of agents/hyperparams/jax.yml, with the flags that apply."""
-    from agents.training.jax_engine import load_jax_hyperparams
+    from agents.training.jax_recipe import load_jax_hyperparams
 
     if args.learners not in (None, 1):
         raise ValueError(

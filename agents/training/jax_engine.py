@@ -39,13 +39,11 @@ from agents.training.config import TrainConfig
 from agents.training.evaluations import EvaluationLog
 from agents.training.jax_cache import CACHE_ENV, cache_entries, compilation_cache
 from agents.training.jax_recipe import (
-    JAX_HYPERPARAMS,
     RUN_KEYS,
     check_jax_hyperparams,
     chunk_steps,
     iteration_steps,
     learning_rate,
-    load_jax_hyperparams,
     with_log_std,
 )
 from agents.training.jax_replay import timeout_aware, uniform_replay
@@ -54,23 +52,17 @@ from halfquad_gym import ENV_ID
 from halfquad_gym.streams import episode_seed
 
 __all__ = [
-    "JAX_HYPERPARAMS",
-    "load_jax_hyperparams",
     "training_bank",
     "train_jax",
     "export_actor",
     "BANK_EPISODES",
     "actor_activation",
-    "check_jax_hyperparams",
     "uniform_replay",
     "build_learner",
     "averaged_chunk",
     "timeout_aware",
-    "RUN_KEYS",
     "Program",
     "compile_program",
-    "learning_rate",
-    "with_log_std",
 ]
 
 #: episodes in the training bank, each reset picking one at random: about as many as one seed of the default
